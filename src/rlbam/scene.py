@@ -1,0 +1,313 @@
+"""The social scene: persons in slots 1..6, their cues and proxemics, the object, the gaze.
+
+A scene is one perceived frame (SPEC 2). The same JSON format is the runtime's perception
+input, the test-state file and the simulator's output::
+
+    {"t": 1.5,
+     "persons": [{"slot": 2, "x": 1.1, "y": 0.4, "theta_deg": 15,
+                  "activity": "speaking", "eam": 0.0}],
+     "object": {"x": 0.9, "y": -0.5},
+     "gaze": "environment"}
+
+The robot stands at the origin facing +x. ``theta_deg`` is the angle between the way the
+person faces and the direction to the robot (0 = facing the robot). ``eam`` is the
+elicited-attention memory. Loading never guesses: every malformed field raises
+:class:`SceneError` naming the field and the value.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: Activities a person can show. ``passive`` = looking at the object (joint attention).
+ACTIVITIES: tuple[str, ...] = (
+    "idle",
+    "entering",
+    "speaking",
+    "gesturing",
+    "leaving",
+    "expression",
+    "passive",
+)
+#: Kinect's limit, and so the number of person actions (paper, Eq. 2).
+MAX_PERSONS = 6
+#: The eight gaze targets; the action index is the position in this tuple (paper, Eq. 2).
+TARGETS: tuple[str, ...] = tuple(f"person{i}" for i in range(1, MAX_PERSONS + 1)) + (
+    "object",
+    "environment",
+)
+OBJECT = MAX_PERSONS  # action index of the object
+ENVIRONMENT = MAX_PERSONS + 1  # action index of the environment
+N_ACTIONS = len(TARGETS)
+
+_PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
+_PERSON_REQUIRED = ("slot", "x", "y", "activity")
+_SCENE_FIELDS = ("t", "persons", "object", "gaze")
+
+
+class SceneError(ValueError):
+    """A malformed scene. ``field`` is a JSON path such as ``persons[1].x``."""
+
+    def __init__(self, field: str, value: Any, reason: str, line: int | None = None):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        self.line = line
+        where = f"line {line}: " if line is not None else ""
+        super().__init__(f"{where}{field}: {reason} (got {_show(value)})")
+
+    def at_line(self, line: int) -> SceneError:
+        return SceneError(self.field, self.value, self.reason, line)
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "<missing>"
+
+
+MISSING: Any = _Missing()
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def target_index(name: str) -> int:
+    """Action index of a target name (``person3`` -> 2, ``object`` -> 6)."""
+    try:
+        return TARGETS.index(name)
+    except ValueError:
+        raise SceneError("gaze", name, f"must be one of {', '.join(TARGETS)}") from None
+
+
+@dataclass(frozen=True)
+class Person:
+    slot: int
+    x: float
+    y: float
+    activity: str
+    theta_deg: float = 0.0
+    eam: float = 0.0
+
+    @property
+    def distance(self) -> float:
+        return math.hypot(self.x, self.y)
+
+    @property
+    def azimuth_deg(self) -> float:
+        """Direction of the person from the robot (0 = straight ahead, +y = left)."""
+        return math.degrees(math.atan2(self.y, self.x))
+
+    @property
+    def target(self) -> str:
+        return TARGETS[self.slot - 1]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "slot": self.slot,
+            "x": self.x,
+            "y": self.y,
+            "theta_deg": self.theta_deg,
+            "activity": self.activity,
+            "eam": self.eam,
+        }
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    x: float
+    y: float
+
+    @property
+    def distance(self) -> float:
+        return math.hypot(self.x, self.y)
+
+    @property
+    def azimuth_deg(self) -> float:
+        return math.degrees(math.atan2(self.y, self.x))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"x": self.x, "y": self.y}
+
+
+@dataclass(frozen=True)
+class Scene:
+    persons: tuple[Person, ...] = ()
+    object: SceneObject | None = None
+    gaze: str = "environment"
+    t: float = 0.0
+    _by_slot: dict[int, Person] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        persons = tuple(sorted(self.persons, key=lambda p: p.slot))
+        object.__setattr__(self, "persons", persons)
+        object.__setattr__(self, "_by_slot", {p.slot: p for p in persons})
+
+    def person(self, slot: int) -> Person | None:
+        return self._by_slot.get(slot)
+
+    @property
+    def gaze_index(self) -> int:
+        return target_index(self.gaze)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t": self.t,
+            "persons": [p.to_dict() for p in self.persons],
+            "object": self.object.to_dict() if self.object is not None else None,
+            "gaze": self.gaze,
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Scene:
+        return parse_scene(data)
+
+    @classmethod
+    def from_json(cls, text: str) -> Scene:
+        return parse_scene_json(text)
+
+
+# ---------------------------------------------------------------------------- validation
+
+
+def _number(data: dict[str, Any], key: str, path: str, default: Any = MISSING) -> float:
+    value = data.get(key, default)
+    if value is MISSING:
+        raise SceneError(path, MISSING, "required field is missing")
+    # bool is an int in Python; a JSON true is not a coordinate.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(path, value, "must be a number")
+    if not math.isfinite(value):
+        raise SceneError(path, value, "must be finite (no NaN or infinity)")
+    return float(value)
+
+
+def _check_keys(data: dict[str, Any], allowed: Iterable[str], path: str) -> None:
+    allowed = tuple(allowed)
+    for key in data:
+        if key not in allowed:
+            prefix = f"{path}." if path else ""
+            raise SceneError(f"{prefix}{key}", data[key], f"unknown field; expected {', '.join(allowed)}")
+
+
+def _parse_person(data: Any, i: int) -> Person:
+    path = f"persons[{i}]"
+    if not isinstance(data, dict):
+        raise SceneError(path, data, "must be an object")
+    _check_keys(data, _PERSON_FIELDS, path)
+    slot = data.get("slot", MISSING)
+    if slot is MISSING:
+        raise SceneError(f"{path}.slot", MISSING, "required field is missing")
+    if isinstance(slot, bool) or not isinstance(slot, int):
+        raise SceneError(f"{path}.slot", slot, "must be an integer 1..6")
+    if not 1 <= slot <= MAX_PERSONS:
+        raise SceneError(f"{path}.slot", slot, "must be an integer 1..6")
+    activity = data.get("activity", MISSING)
+    if activity is MISSING:
+        raise SceneError(f"{path}.activity", MISSING, "required field is missing")
+    if not isinstance(activity, str):
+        raise SceneError(f"{path}.activity", activity, "must be a string")
+    if activity not in ACTIVITIES:
+        raise SceneError(f"{path}.activity", activity, f"unknown activity; expected one of {', '.join(ACTIVITIES)}")
+    x = _number(data, "x", f"{path}.x")
+    y = _number(data, "y", f"{path}.y")
+    theta = _number(data, "theta_deg", f"{path}.theta_deg", 0.0)
+    eam = _number(data, "eam", f"{path}.eam", 0.0)
+    if eam < 0:
+        raise SceneError(f"{path}.eam", data["eam"], "must be >= 0")
+    theta = (theta + 180.0) % 360.0 - 180.0  # the same angle, in [-180, 180)
+    return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=theta, eam=eam)
+
+
+def parse_scene(data: Any) -> Scene:
+    """Validate a decoded JSON document and build a :class:`Scene`."""
+    if not isinstance(data, dict):
+        raise SceneError("scene", data, "must be a JSON object")
+    _check_keys(data, _SCENE_FIELDS, "")
+    t = _number(data, "t", "t", 0.0)
+    raw_persons = data.get("persons", MISSING)
+    if raw_persons is MISSING:
+        raise SceneError("persons", MISSING, "required field is missing (use [] for an empty room)")
+    if not isinstance(raw_persons, list):
+        raise SceneError("persons", raw_persons, "must be a list")
+    if len(raw_persons) > MAX_PERSONS:
+        raise SceneError("persons", f"{len(raw_persons)} persons", f"at most {MAX_PERSONS} persons (slots 1..6)")
+    persons: list[Person] = []
+    seen: dict[int, int] = {}
+    for i, raw in enumerate(raw_persons):
+        person = _parse_person(raw, i)
+        if person.slot in seen:
+            raise SceneError(f"persons[{i}].slot", person.slot, f"duplicate slot (also persons[{seen[person.slot]}])")
+        seen[person.slot] = i
+        persons.append(person)
+    raw_object = data.get("object")
+    obj = None
+    if raw_object is not None:
+        if not isinstance(raw_object, dict):
+            raise SceneError("object", raw_object, "must be an object {x, y} or null")
+        _check_keys(raw_object, ("x", "y"), "object")
+        obj = SceneObject(_number(raw_object, "x", "object.x"), _number(raw_object, "y", "object.y"))
+    gaze = data.get("gaze", "environment")
+    if not isinstance(gaze, str) or gaze not in TARGETS:
+        raise SceneError("gaze", gaze, f"must be one of {', '.join(TARGETS)}")
+    return Scene(persons=tuple(persons), object=obj, gaze=gaze, t=t)
+
+
+def parse_scene_json(text: str) -> Scene:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError("scene", text.strip()[:80], f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+    return parse_scene(data)
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read one scene from a JSON file."""
+    return parse_scene_json(Path(path).read_text())
+
+
+def iter_jsonl(lines: Iterable[str]) -> Iterator[Scene | SceneError]:
+    """Parse a JSON-lines stream, yielding a scene or the error of each non-blank line.
+
+    Errors are yielded, not raised, so that a stream with one bad frame goes on.
+    """
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            yield parse_scene_json(line)
+        except SceneError as exc:
+            yield exc.at_line(number)
+
+
+def read_jsonl(path: str | Path) -> list[Scene]:
+    """Read a whole JSON-lines file; the first malformed line raises (with its number)."""
+    scenes = []
+    with open(path) as handle:
+        for item in iter_jsonl(handle):
+            if isinstance(item, SceneError):
+                raise item
+            scenes.append(item)
+    return scenes
+
+
+def write_jsonl(scenes: Iterable[Scene], path: str | Path) -> int:
+    """Write scenes as JSON lines (atomically: a temp file renamed into place)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    count = 0
+    with open(tmp, "w") as handle:
+        for scene in scenes:
+            handle.write(scene.to_json() + "\n")
+            count += 1
+    tmp.replace(path)
+    return count
