@@ -53,5 +53,54 @@ def saliency(
     console.print(f"target: [bold]{ranked[0].target}[/bold] (decided by {deciding_factor(scene, prof)})")
 
 
+@app.command()
+def baselines(
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20, i.e. 1,020 episodes)."),
+    seed: int = typer.Option(0, help="Seed of the initial gazes and of the random policy."),
+    out: Path = typer.Option(Path("out/baselines.json"), help="Where to write the results as JSON."),
+) -> None:
+    """Score the random policy and the rule-based controller on the test states, beside the paper's figures."""
+    from rich.progress import Progress
+
+    from rlbam.evaluation import baselines as run_baselines
+    from rlbam.atomic_io import write_json
+
+    total = 2 * iterations * 51
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("test episodes", total=total)
+        result = run_baselines(iterations=iterations, seed=seed, progress=lambda n: bar.advance(task, n))
+    table = Table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
+    for col in ("policy", "first-gaze accuracy", "paper (first gaze)", "success rate", "stuck", "avg steps"):
+        table.add_column(col, justify="left" if col == "policy" else "right")
+    for name, res in result["policies"].items():
+        o = res["overall"]
+        steps = "-" if o["avg_steps"] is None else f"{o['avg_steps']:.2f}"
+        table.add_row(name, f"{o['first_gaze_accuracy']:.1%}", f"{result['paper'][name]:.1%}",
+                      f"{o['success_rate']:.1%}", str(o["stuck"]), steps)
+    console.print(table)
+    by = Table(title="First-gaze accuracy per category")
+    by.add_column("category")
+    for name in result["policies"]:
+        by.add_column(name, justify="right")
+    rnd, rule = (result["policies"][k] for k in ("random", "rule-based"))
+    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+        for cat in rule[group]:
+            by.add_row(label + cat, f"{rnd[group][cat]['first_gaze_accuracy']:.1%}",
+                       f"{rule[group][cat]['first_gaze_accuracy']:.1%}")
+    console.print(by)
+    misses = result["rule_based_misses"]
+    miss = Table(title=f"The {len(misses)} states the rule-based controller misses "
+                 "(it ignores orientation and memory, and breaks ties to the lower slot)")
+    for col in ("state", "decided by", "goal", "chose"):
+        miss.add_column(col)
+    for m in misses:
+        miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
+    console.print(miss)
+    console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
+                  "where they differ from the paper's, that is a finding.")
+    write_json(out, result)
+    console.print(f"wrote {out}")
+
+
 if __name__ == "__main__":
     app()

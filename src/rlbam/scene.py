@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rlbam.atomic_io import atomic_write_text
+
 #: Activities a person can show. ``passive`` = looking at the object (joint attention).
 ACTIVITIES: tuple[str, ...] = (
     "idle",
@@ -301,13 +303,7 @@ def read_jsonl(path: str | Path) -> list[Scene]:
 
 
 def write_jsonl(scenes: Iterable[Scene], path: str | Path) -> int:
-    """Write scenes as JSON lines (atomically: a temp file renamed into place)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    count = 0
-    with open(tmp, "w") as handle:
-        for scene in scenes:
-            handle.write(scene.to_json() + "\n")
-            count += 1
-    tmp.replace(path)
-    return count
+    """Write scenes as JSON lines, atomically (a reader never sees half a stream)."""
+    lines = [scene.to_json() + "\n" for scene in scenes]
+    atomic_write_text(path, "".join(lines))
+    return len(lines)

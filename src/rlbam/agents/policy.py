@@ -1,0 +1,20 @@
+"""The one verb every gaze policy shares, so evaluation and the runtime treat them alike."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that picks a gaze action (0..7) from an observation.
+
+    Learners also expose ``q_values(obs) -> np.ndarray`` (8 values), from which evaluation
+    reads softmax confidence and Q-margin; a policy without it has no confidence metrics.
+    """
+
+    name: str
+
+    def act(self, obs: np.ndarray) -> int: ...

@@ -1,0 +1,285 @@
+"""The gaze trial as Gymnasium environments: ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` (SPEC 4).
+
+One episode is one trial: a scene held fixed and the robot's gaze at a random initial target.
+Each step the agent picks one of eight gaze targets (keeping the current one is a choice too).
+The episode terminates with success when the chosen target is the elicited-attention ground
+truth and is truncated after ``t_max`` steps (a failure that learners bootstrap through).
+
+Scalar reward: ``r = (EA(a) - EA(goal)) / ea_scale - mis_gaze_penalty * [a != goal]``, 0 on
+success and negative otherwise. The multi-objective variant returns SPEC 4's six objectives
+as a vector in [-1, 0]^6 and declares ``reward_space`` (MO-Gymnasium's convention).
+
+Scenes come from the 51 test states (``"test"``), simulator frames (``"sim"``), a mix of
+both (``"mix"``, the training default), fresh held-out frames never used in training
+(``"heldout"``), or scenes you give. A :class:`~rlbam.perception.PerceptionNoise` turns the
+true scene into what the robot perceives; reward and goal always come from the true scene.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from rlbam.envs.features import GAZE_OFFSET, OBS_DIM, encode_scene
+from rlbam.perception import PerceptionNoise
+from rlbam.saliency import PAPER, SaliencyProfile, ea_vector, get_profile, ground_truth
+from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
+
+SOURCES = ("test", "sim", "mix", "heldout")
+OBJECTIVES: tuple[str, ...] = (
+    "task_success",
+    "proximity",
+    "gaze_alignment",
+    "social_appropriateness",
+    "movement_smoothness",
+    "energy_efficiency",
+)
+N_OBJECTIVES = len(OBJECTIVES)
+TRAIN_SIM_SEED = 0
+HELDOUT_SIM_SEED = 1_000_003  # far from any training seed: the held-out set is never trained on
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A scene with everything a step needs, computed once (the scene is fixed per trial)."""
+
+    scene: Scene
+    goal: int
+    ea: np.ndarray  # (8,) EA of each action's target; 0 for an empty slot
+    azimuth: np.ndarray  # (8,) direction of each target in degrees; empty slot / environment: 0
+    proxemics: np.ndarray  # (8,) P(d) of each target; object from its own distance
+    social: np.ndarray  # (8,) F of each target; NaN for an empty slot
+    base_obs: np.ndarray  # the observation without the gaze one-hot
+
+    @classmethod
+    def of(cls, scene: Scene, profile: SaliencyProfile = PAPER) -> Trial:
+        azimuth = np.zeros(N_ACTIONS)
+        prox = np.zeros(N_ACTIONS)
+        social = np.full(N_ACTIONS, np.nan)
+        for p in scene.persons:
+            azimuth[p.slot - 1] = p.azimuth_deg
+            prox[p.slot - 1] = profile.proxemics_value(p.distance)
+            social[p.slot - 1] = profile.gcs[p.activity]
+        if scene.object is not None:
+            azimuth[OBJECT] = scene.object.azimuth_deg
+            prox[OBJECT] = profile.proxemics_value(scene.object.distance)
+        social[OBJECT] = 0.0 if scene.object is not None else np.nan
+        social[ENVIRONMENT] = 0.0
+        return cls(
+            scene=scene,
+            goal=ground_truth(scene, profile),
+            ea=np.asarray(ea_vector(scene, profile), dtype=np.float64),
+            azimuth=azimuth,
+            proxemics=prox,
+            social=social,
+            base_obs=encode_scene(scene, profile),
+        )
+
+
+def _angle_between(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+class GazeEnv(gym.Env[np.ndarray, np.int64]):
+    """Choose where to look; success when the gaze lands on the elicited-attention target.
+
+    Args:
+        scenes: ``"test"``, ``"sim"``, ``"mix"``, ``"heldout"``, a :class:`Scene`, or a
+            sequence of scenes.
+        mix_fraction: share of test states among the scenes of ``"mix"``.
+        sim_frames: how many simulator frames the ``"sim"``/``"mix"``/``"heldout"`` pools hold.
+        sim_seed: seed of the simulator pool (the held-out pool has its own).
+        noise: a :class:`PerceptionNoise` (or its dict); none by default.
+        t_max: steps before truncation (paper: 50).
+        mis_gaze_penalty, ea_scale: the reward's constants (SPEC 4).
+        profile: the saliency profile (name or object).
+    Reset options: ``scene`` (a Scene), ``index`` (into the pool, cycled), ``gaze`` (initial
+    gaze, index or name). Without them the scene is drawn at random and the gaze uniformly.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenes: str | Scene | Sequence[Scene] = "mix",
+        *,
+        mix_fraction: float = 0.5,
+        sim_frames: int = 2000,
+        sim_seed: int = TRAIN_SIM_SEED,
+        noise: PerceptionNoise | dict[str, float] | None = None,
+        t_max: int = 50,
+        mis_gaze_penalty: float = 3.0,
+        ea_scale: float = 100.0,
+        profile: str | SaliencyProfile = "paper",
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= mix_fraction <= 1.0:
+            raise ValueError(f"mix_fraction: must be in [0, 1] (got {mix_fraction!r})")
+        if not (isinstance(t_max, int) and t_max >= 1):
+            raise ValueError(f"t_max: must be a positive integer (got {t_max!r})")
+        if not (math.isfinite(ea_scale) and ea_scale > 0):
+            raise ValueError(f"ea_scale: must be a positive number (got {ea_scale!r})")
+        if not (math.isfinite(mis_gaze_penalty) and mis_gaze_penalty >= 0):
+            raise ValueError(f"mis_gaze_penalty: must be a number >= 0 (got {mis_gaze_penalty!r})")
+        self.profile = get_profile(profile)
+        self.noise = PerceptionNoise.from_dict(noise) if isinstance(noise, dict) else (noise or PerceptionNoise())
+        self.t_max = t_max
+        self.mis_gaze_penalty = float(mis_gaze_penalty)
+        self.ea_scale = float(ea_scale)
+        self.mix_fraction = mix_fraction
+        self.source = scenes if isinstance(scenes, str) else "given"
+        self._test, self._sim = self._pools(scenes, sim_frames, sim_seed)
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self._trial: Trial | None = None
+        self._obs = np.zeros(OBS_DIM, dtype=np.float32)
+        self._gaze = ENVIRONMENT
+        self._steps = 0
+
+    # -- scene pools ----------------------------------------------------------------------
+    def _pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
+        if isinstance(scenes, Scene):
+            return [Trial.of(scenes, self.profile)], []
+        if isinstance(scenes, str):
+            if scenes not in SOURCES:
+                raise ValueError(f"scenes: unknown source {scenes!r}; expected one of {', '.join(SOURCES)}")
+            test: list[Trial] = []
+            sim: list[Trial] = []
+            if scenes in ("test", "mix"):
+                from rlbam.data import load_test_states
+
+                test = [Trial.of(s.scene, self.profile) for s in load_test_states()]
+            if scenes in ("sim", "mix", "heldout"):
+                from rlbam.simulator import sample_frames
+
+                if not (isinstance(sim_frames, int) and sim_frames >= 1):
+                    raise ValueError(f"sim_frames: must be a positive integer (got {sim_frames!r})")
+                seed = HELDOUT_SIM_SEED + sim_seed if scenes == "heldout" else sim_seed
+                frames = sample_frames(sim_frames, seed=seed, profile=self.profile)
+                if scenes == "heldout":  # generalisation is scored on scenes with somebody in them
+                    frames = [f for f in frames if f.persons]
+                sim = [Trial.of(f, self.profile) for f in frames]
+            return test, sim
+        scenes = list(scenes)
+        if not scenes or not all(isinstance(s, Scene) for s in scenes):
+            raise ValueError("scenes: a given sequence must hold at least one Scene, and only scenes")
+        return [Trial.of(s, self.profile) for s in scenes], []
+
+    @property
+    def trials(self) -> list[Trial]:
+        """Every trial the env can draw, test states first."""
+        return self._test + self._sim
+
+    def _draw(self) -> Trial:
+        if self._test and self._sim:
+            pool = self._test if self.np_random.random() < self.mix_fraction else self._sim
+        else:
+            pool = self._test or self._sim
+        return pool[int(self.np_random.integers(len(pool)))]
+
+    # -- the Env API ----------------------------------------------------------------------
+    @property
+    def goal(self) -> int:
+        """Action index of the current trial's ground-truth target."""
+        if self._trial is None:
+            raise RuntimeError("call reset() first")
+        return self._trial.goal
+
+    @property
+    def trial(self) -> Trial:
+        if self._trial is None:
+            raise RuntimeError("call reset() first")
+        return self._trial
+
+    @property
+    def gaze(self) -> int:
+        return self._gaze
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        options = options or {}
+        if "scene" in options:
+            trial = Trial.of(options["scene"], self.profile)
+        elif "index" in options:
+            trials = self.trials
+            trial = trials[int(options["index"]) % len(trials)]
+        else:
+            trial = self._draw()
+        gaze = options.get("gaze")
+        if gaze is None:
+            self._gaze = int(self.np_random.integers(N_ACTIONS))
+        else:
+            self._gaze = target_index(gaze) if isinstance(gaze, str) else int(gaze)
+            if not 0 <= self._gaze < N_ACTIONS:
+                raise ValueError(f"options.gaze: must be 0..7 or a target name (got {gaze!r})")
+        self._trial = trial
+        self._steps = 0
+        base = trial.base_obs
+        if not self.noise.is_zero:
+            base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
+        self._obs = base.copy()
+        self._obs[GAZE_OFFSET + self._gaze] = 1.0
+        return self._obs.copy(), {"gaze": TARGETS[self._gaze]}
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict]:
+        trial = self.trial
+        a = int(action)
+        if not 0 <= a < N_ACTIONS:
+            raise ValueError(f"action: must be 0..{N_ACTIONS - 1} (got {action!r})")
+        previous = self._gaze
+        self._obs[GAZE_OFFSET + previous] = 0.0
+        self._obs[GAZE_OFFSET + a] = 1.0
+        self._gaze = a
+        self._steps += 1
+        success = a == trial.goal
+        reward = self._reward(trial, previous, a)
+        truncated = not success and self._steps >= self.t_max
+        info = {"gaze": TARGETS[a], "success": success, "steps": self._steps}
+        return self._obs.copy(), reward, success, truncated, info
+
+    def _reward(self, trial: Trial, previous: int, a: int) -> Any:
+        return float(scalar_reward(trial, a, self.ea_scale, self.mis_gaze_penalty))
+
+
+def scalar_reward(trial: Trial, a: int, ea_scale: float = 100.0, penalty: float = 3.0) -> float:
+    """SPEC 4: (EA(a) - EA(goal)) / ea_scale - penalty * [a != goal]; 0 on success."""
+    if a == trial.goal:
+        return 0.0
+    return (trial.ea[a] - trial.ea[trial.goal]) / ea_scale - penalty
+
+
+def objective_rewards(trial: Trial, previous: int, a: int, profile: SaliencyProfile = PAPER) -> np.ndarray:
+    """SPEC 4's six objectives, each in [-1, 0], all 0 on a step that stays on the goal."""
+    g = trial.goal
+    out = np.zeros(N_OBJECTIVES, dtype=np.float32)
+    p_max = max(profile.proxemics.values()) or 1.0
+    f_max = max(profile.gcs.values()) or 1.0
+    out[0] = 0.0 if a == g else -1.0
+    out[1] = -min(abs(trial.proxemics[a] - trial.proxemics[g]) / p_max, 1.0)
+    out[2] = (math.cos(math.radians(trial.azimuth[a] - trial.azimuth[g])) - 1.0) / 2.0
+    out[3] = -1.0 if math.isnan(trial.social[a]) else -min(abs(trial.social[a] - trial.social[g]) / f_max, 1.0)
+    out[4] = -_angle_between(trial.azimuth[a], trial.azimuth[previous]) / 180.0
+    out[5] = 0.0 if a == previous else -1.0
+    return out
+
+
+class GazeMOEnv(GazeEnv):
+    """The same trial with a vector reward over the six objectives (MO-Gymnasium convention).
+
+    Scalarise with ``mo_gymnasium.wrappers.LinearReward`` for single-objective tools.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.reward_space = spaces.Box(-1.0, 0.0, shape=(N_OBJECTIVES,), dtype=np.float32)
+        self.reward_dim = N_OBJECTIVES
+
+    def _reward(self, trial: Trial, previous: int, a: int) -> Any:
+        return objective_rewards(trial, previous, a, self.profile)
+

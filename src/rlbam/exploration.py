@@ -1,0 +1,304 @@
+"""Exploration schedules: epsilon decay (EPS) and the bio-inspired habituation mechanism (HAB).
+
+Both are independent of any learner. The training loop asks for :attr:`Exploration.epsilon`
+before every action and reports what happened::
+
+    exploration.begin_episode()
+    steps = 0
+    while True:
+        action = agent.select(obs, exploration.epsilon)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        exploration.after_step(steps, goal_reached=terminated)
+        if terminated or truncated:
+            break
+    exploration.end_episode(goal_reached=terminated)
+
+**EPS** (SPEC 6): ``epsilon <- max(minimum, epsilon * decay)`` after every episode.
+
+**HAB** (paper, Algorithm 1), in the paper's words:
+
+* *habituation* -- the normal multiplicative decay of the exploration rate after an episode;
+* *dishabituation* -- when an episode runs past the threshold tau (``steps > tau``) without
+  reaching the goal, the agent is taken to be stuck and epsilon is reset to full exploration
+  (1.0) for the rest of the episode;
+* *spontaneous recovery* -- after an episode that reached the goal following a
+  dishabituation, epsilon returns to the value saved before the reset (eps_prev).
+
+Algorithm 1 taken literally has two flaws that SPEC 6 corrects (``literal=False``, the
+default):
+
+(a) line 10 overwrites eps_prev on *every* step past tau, so from the second such step on
+    eps_prev = 1.0 and spontaneous recovery "restores" 1.0 -- the corrected version saves
+    eps_prev at the first dishabituation of an episode only;
+(b) an episode that dishabituates and then fails (truncates) falls to line 17 and decays
+    from the reset value, 1.0 x 0.995 -- the corrected version continues from
+    ``max(minimum, eps_prev * decay)``, i.e. as if the reset had not happened.
+
+With ``literal=True`` Algorithm 1's lines are followed exactly, and a dishabituation reset
+fires (and is counted) on every step past tau; in the corrected version the first one of an
+episode is the only one (the later ones would change nothing: epsilon is already 1.0 and
+eps_prev is kept).
+
+Records (SPEC 5): :attr:`~Exploration.epsilons` (epsilon at the start of each episode),
+:attr:`~Exploration.resets_per_episode`, :attr:`~Exploration.reset_episodes` (episodes with
+at least one reset -- the paper's "resets per run", Table III) and
+:attr:`~Exploration.total_resets`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+MODES: tuple[str, ...] = ("eps", "hab")
+#: Dishabituation restores full exploration (Algorithm 1, line 10).
+DISHABITUATION_EPSILON = 1.0
+
+
+@dataclass
+class ExplorationConfig:
+    """How the exploration rate evolves (SPEC 1 and 6; defaults are the paper's).
+
+    Attributes:
+        mode: ``"eps"`` (epsilon decay) or ``"hab"`` (habituation, Algorithm 1).
+        start: epsilon of the first episode.
+        minimum: the floor epsilon never decays below (epsilon_min).
+        decay: multiplicative decay per episode (delta).
+        tau: habituation threshold in steps per episode; dishabituation when ``steps > tau``.
+        literal: follow Algorithm 1's pseudo-code exactly instead of SPEC 6's corrections.
+    """
+
+    mode: str = "eps"
+    start: float = 1.0
+    minimum: float = 0.01
+    decay: float = 0.995
+    tau: int = 10
+    literal: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
+        for name in ("start", "minimum", "decay"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name}: must be a finite number (got {value!r})")
+            setattr(self, name, float(value))
+        if not 0.0 <= self.minimum <= 1.0:
+            raise ValueError(f"minimum: must be in [0, 1] (got {self.minimum!r})")
+        if not self.minimum <= self.start <= 1.0:
+            raise ValueError(f"start: must be in [minimum={self.minimum!r}, 1] (got {self.start!r})")
+        if not 0.0 < self.decay <= 1.0:
+            raise ValueError(f"decay: must be in (0, 1] (got {self.decay!r})")
+        if isinstance(self.tau, bool) or not isinstance(self.tau, int) or self.tau < 0:
+            raise ValueError(f"tau: must be an integer >= 0 (got {self.tau!r})")
+        if not isinstance(self.literal, bool):
+            raise ValueError(f"literal: must be True or False (got {self.literal!r})")
+
+
+class Exploration:
+    """The common base: epsilon in force, the per-episode protocol, the records.
+
+    Subclasses implement :meth:`_dishabituate` (what happens on a step past the threshold)
+    and :meth:`_next_epsilon` (epsilon for the next episode).
+    """
+
+    def __init__(self, config: ExplorationConfig | None = None) -> None:
+        self.config = config or ExplorationConfig()
+        #: The epsilon in force for the next action.
+        self.epsilon: float = self.config.start
+        #: Epsilon at the start of each episode, one entry per episode begun.
+        self.epsilons: list[float] = []
+        #: Dishabituation resets fired in each episode (0 for every EPS episode).
+        self.resets_per_episode: list[int] = []
+        self._in_episode = False
+        self._steps = 0
+        self._resets = 0  # resets in the current episode
+
+    # -- records ---------------------------------------------------------------------------
+    @property
+    def reset_episodes(self) -> int:
+        """Episodes with at least one dishabituation reset (the paper's "resets per run")."""
+        return sum(1 for n in self.resets_per_episode if n > 0)
+
+    @property
+    def total_resets(self) -> int:
+        """All dishabituation resets fired (with ``literal=True``, one per step past tau)."""
+        return sum(self.resets_per_episode)
+
+    @property
+    def episodes(self) -> int:
+        """Episodes begun so far."""
+        return len(self.epsilons)
+
+    @property
+    def in_episode(self) -> bool:
+        return self._in_episode
+
+    def threshold(self) -> int:
+        """The habituation threshold tau for the current episode.
+
+        A fixed ``config.tau`` here. This is the one place a subclass would adapt it (the
+        paper's future work: an adaptive threshold, e.g. from recent episode lengths); it is
+        read on every step, so it may change between episodes.
+        """
+        return self.config.tau
+
+    # -- the per-episode protocol ----------------------------------------------------------
+    def begin_episode(self) -> None:
+        """Start an episode (Algorithm 1, line 4: steps <- 0, reset occurred <- False)."""
+        if self._in_episode:
+            raise RuntimeError("begin_episode: the previous episode was not ended (call end_episode first)")
+        self._in_episode = True
+        self._steps = 0
+        self._resets = 0
+        self.epsilons.append(self.epsilon)
+
+    def after_step(self, steps: int, goal_reached: bool) -> None:
+        """Report an env step: ``steps`` taken so far in this episode, and whether it hit the goal.
+
+        Dishabituation (Algorithm 1, line 9): ``steps > tau`` and the goal not reached.
+        """
+        if not self._in_episode:
+            raise RuntimeError("after_step: no episode in progress (call begin_episode first)")
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise ValueError(f"steps: must be a positive integer (got {steps!r})")
+        self._steps = steps
+        if steps > self.threshold() and not goal_reached:
+            if self._dishabituate():
+                self._resets += 1
+
+    def end_episode(self, goal_reached: bool) -> None:
+        """End the episode (success or truncation) and set epsilon for the next one."""
+        if not self._in_episode:
+            raise RuntimeError("end_episode: no episode in progress (call begin_episode first)")
+        self.epsilon = self._next_epsilon(bool(goal_reached), self._resets > 0)
+        self.resets_per_episode.append(self._resets)
+        self._in_episode = False
+
+    def _habituate(self, epsilon: float) -> float:
+        """Habituation: the normal decay, floored at the minimum (Algorithm 1, line 17)."""
+        return max(self.config.minimum, epsilon * self.config.decay)
+
+    def _dishabituate(self) -> bool:
+        """A step past the threshold without the goal; return True if a reset fired."""
+        return False
+
+    def _next_epsilon(self, goal_reached: bool, reset_occurred: bool) -> float:
+        return self._habituate(self.epsilon)
+
+    # -- checkpointing ---------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume, as plain JSON-serialisable Python."""
+        return {
+            "config": asdict(self.config),
+            "epsilon": self.epsilon,
+            "epsilons": list(self.epsilons),
+            "resets_per_episode": list(self.resets_per_episode),
+            "in_episode": self._in_episode,
+            "steps": self._steps,
+            "resets": self._resets,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output; the config must match this schedule's."""
+        config = ExplorationConfig(**state["config"])
+        if config != self.config:
+            raise ValueError(f"config: the saved schedule's config {config!r} differs from {self.config!r}")
+        self.epsilon = float(state["epsilon"])
+        self.epsilons = [float(e) for e in state["epsilons"]]
+        self.resets_per_episode = [int(n) for n in state["resets_per_episode"]]
+        if len(self.epsilons) != len(self.resets_per_episode) + int(bool(state["in_episode"])):
+            raise ValueError("epsilons: one entry per episode begun expected, inconsistent with resets_per_episode")
+        self._in_episode = bool(state["in_episode"])
+        self._steps = int(state["steps"])
+        self._resets = int(state["resets"])
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> Exploration:
+        """A schedule of the saved kind, restored (``make_exploration`` + ``load_state_dict``)."""
+        schedule = make_exploration(ExplorationConfig(**state["config"]))
+        schedule.load_state_dict(state)
+        return schedule
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(epsilon={self.epsilon:.4g}, episodes={self.episodes}, "
+            f"reset_episodes={self.reset_episodes})"
+        )
+
+
+class EpsilonDecay(Exploration):
+    """EPS: epsilon <- max(minimum, epsilon x decay) after every episode; never a reset."""
+
+    def __init__(self, config: ExplorationConfig | None = None) -> None:
+        config = config or ExplorationConfig(mode="eps")
+        if config.mode != "eps":
+            raise ValueError(f"mode: EpsilonDecay needs mode 'eps' (got {config.mode!r}); use make_exploration")
+        super().__init__(config)
+
+
+class Habituation(Exploration):
+    """HAB: habituation, dishabituation and spontaneous recovery (paper, Algorithm 1).
+
+    Corrected per SPEC 6 unless ``config.literal``; see the module docstring.
+    """
+
+    def __init__(self, config: ExplorationConfig | None = None) -> None:
+        config = config or ExplorationConfig(mode="hab")
+        if config.mode != "hab":
+            raise ValueError(f"mode: Habituation needs mode 'hab' (got {config.mode!r}); use make_exploration")
+        super().__init__(config)
+        #: epsilon saved at dishabituation, restored by spontaneous recovery (Algorithm 1, line 1).
+        self.eps_prev: float = DISHABITUATION_EPSILON
+
+    def _dishabituate(self) -> bool:
+        if self.config.literal:
+            # Line 10 as written: eps_prev <- eps on every step past tau (from the second such
+            # step on, eps is already 1.0, so eps_prev becomes 1.0).
+            self.eps_prev = self.epsilon
+            self.epsilon = DISHABITUATION_EPSILON
+            return True
+        if self._resets > 0:
+            return False  # already dishabituated this episode; keep the eps_prev saved then
+        self.eps_prev = self.epsilon
+        self.epsilon = DISHABITUATION_EPSILON
+        return True
+
+    def _next_epsilon(self, goal_reached: bool, reset_occurred: bool) -> float:
+        if goal_reached and reset_occurred:
+            return self.eps_prev  # spontaneous recovery (line 15)
+        if reset_occurred and not self.config.literal:
+            # Correction (b): a dishabituated episode that failed continues the habituation
+            # from where it was before the reset, not from the reset value 1.0.
+            return self._habituate(self.eps_prev)
+        return self._habituate(self.epsilon)  # habituation (line 17)
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["eps_prev"] = self.eps_prev
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.eps_prev = float(state["eps_prev"])
+
+
+def make_exploration(config: ExplorationConfig | None = None) -> Exploration:
+    """The schedule of ``config.mode``: :class:`EpsilonDecay` or :class:`Habituation`."""
+    config = config or ExplorationConfig()
+    if config.mode == "hab":
+        return Habituation(config)
+    return EpsilonDecay(config)
+
+
+__all__ = [
+    "DISHABITUATION_EPSILON",
+    "MODES",
+    "EpsilonDecay",
+    "Exploration",
+    "ExplorationConfig",
+    "Habituation",
+    "make_exploration",
+]
