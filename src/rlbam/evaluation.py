@@ -8,9 +8,11 @@ episodes (truncated) are reported beside it, overall and per category.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -31,14 +33,60 @@ class Episode:
     persons: str  # person bucket: nobody, 1, 2, 3, 4-6
     decided_by: str
     goal: int
+    initial_gaze: int
     first_action: int
     success: bool
     steps: int
     ret: float
+    # Means over the episode's decisions; None for a policy without Q-values.
+    confidence: float | None = None
+    margin: float | None = None
+    certainty: float | None = None
 
     @property
     def first_correct(self) -> bool:
         return self.first_action == self.goal
+
+
+def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float]:
+    """Softmax confidence at the chosen action, Q-margin, and action certainty (SPEC 5).
+
+    Softmax at temperature 1 on the reward's scale; margin = best minus second-best Q;
+    certainty = 1 - H(softmax) / log(8).
+    """
+    z = q - q.max()
+    p = np.exp(z)
+    p /= p.sum()
+    top2 = np.partition(q, -2)[-2:]
+    entropy = -float(np.sum(p * np.log(np.clip(p, 1e-300, None))))
+    return float(p[action]), float(top2[1] - top2[0]), 1.0 - entropy / math.log(len(q))
+
+
+def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:
+    """Play one episode from ``obs`` greedily: first action, success, steps, return, confidences."""
+    q_values = getattr(policy, "q_values", None)
+    first, ret, steps = -1, 0.0, 0
+    stats: list[tuple[float, float, float]] = []
+    while True:
+        action = int(policy.act(obs))
+        if q_values is not None:
+            stats.append(decision_confidence(np.asarray(q_values(obs), dtype=np.float64), action))
+        if first < 0:
+            first = action
+        obs, reward, terminated, truncated, _ = env.step(action)
+        ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
+        steps += 1
+        if terminated or truncated:
+            return first, bool(terminated), steps, ret, stats
+
+
+def _episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy) -> Episode:
+    goal, initial = env.goal, env.gaze
+    first, success, steps, ret, stats = play(policy, env, obs)
+    conf = margin = cert = None
+    if stats:
+        conf, margin, cert = (float(np.mean(col)) for col in zip(*stats))
+    return Episode(label, persons, decided_by, goal, initial, first, success, steps, ret, conf, margin, cert)
 
 
 def run_test_episodes(
@@ -59,28 +107,36 @@ def run_test_episodes(
     for _ in range(iterations):
         for k, state in enumerate(states):
             obs, _ = env.reset(options={"index": k})
-            goal = env.goal
-            first = -1
-            ret = 0.0
-            steps = 0
-            success = False
-            while True:
-                action = int(policy.act(obs))
-                if first < 0:
-                    first = action
-                obs, reward, terminated, truncated, info = env.step(action)
-                ret += float(reward)
-                steps += 1
-                if terminated or truncated:
-                    success = bool(terminated)
-                    break
-            episodes.append(Episode(state.id, state.persons, state.decided_by, goal, first, success, steps, ret))
+            episodes.append(_episode(state.id, state.persons, state.decided_by, env, obs, policy))
             if progress is not None:
                 progress(1)
     return episodes
 
 
-def _rates(episodes: list[Episode]) -> dict[str, Any]:
+def run_heldout_episodes(
+    policy: Policy, *, scenes: int = 1020, seed: int = 0, progress: Callable[[int], None] | None = None
+) -> list[Episode]:
+    """One episode on each fresh simulator scene never used in training (generalisation)."""
+    from rlbam.data import person_bucket
+
+    env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed)
+    env.reset(seed=seed)
+    episodes = []
+    for k, trial in enumerate(env.trials):
+        obs, _ = env.reset(options={"index": k})
+        label = f"heldout-{k}"
+        episodes.append(_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy))
+        if progress is not None:
+            progress(1)
+    return episodes
+
+
+def _mean(values: list[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
     n = len(episodes)
     successes = [e.steps for e in episodes if e.success]
     return {
@@ -89,7 +145,12 @@ def _rates(episodes: list[Episode]) -> dict[str, Any]:
         "success_rate": len(successes) / n,
         "stuck": sum(not e.success for e in episodes),
         "avg_steps": float(np.mean(successes)) if successes else None,
+        # a failed episode has efficiency 0; with every episode a success this is 1 - steps/50
+        "efficiency": float(np.mean([max(0.0, 1.0 - e.steps / t_max) if e.success else 0.0 for e in episodes])),
         "avg_return": float(np.mean([e.ret for e in episodes])),
+        "confidence": _mean([e.confidence for e in episodes]),
+        "q_margin": _mean([e.margin for e in episodes]),
+        "certainty": _mean([e.certainty for e in episodes]),
     }
 
 
@@ -120,19 +181,71 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
     }
 
 
-def evaluate(policy: Policy, *, iterations: int = ITERATIONS, seed: int = 0, **kwargs: Any) -> dict[str, Any]:
-    """Run the test episodes of a policy and summarise them."""
-    episodes = run_test_episodes(policy, iterations=iterations, seed=seed, **kwargs)
-    return {"policy": policy.name, "iterations": iterations, "seed": seed, **summarize(episodes)}
+TRANSFER_WEIGHTS = {"success_rate": 0.4, "efficiency": 0.3, "confidence": 0.2, "normalised_reward": 0.1}
+
+
+@lru_cache(maxsize=16)
+def random_return(iterations: int = ITERATIONS, seed: int = 0) -> float:
+    """Total return of the random policy on the same test episodes (same initial gazes)."""
+    from rlbam.agents.baselines import RandomPolicy
+
+    return float(sum(e.ret for e in run_test_episodes(RandomPolicy(seed), iterations=iterations, seed=seed)))
+
+
+def normalised_reward(episodes: list[Episode], random_total: float, optimal_total: float = 0.0) -> float:
+    """(return - random's) / (optimal - random's), clipped to [0, 1] (SPEC 5).
+
+    The optimal return of a trial is 0: the first decision lands on the goal.
+    """
+    total = sum(e.ret for e in episodes)
+    span = optimal_total - random_total
+    return float(np.clip((total - random_total) / span, 0.0, 1.0)) if span else 1.0
+
+
+def transfer_score(metrics: dict[str, Any]) -> float:
+    """0.4 success + 0.3 efficiency + 0.2 confidence + 0.1 normalised reward (paper, Sec. V).
+
+    A policy without Q-values (a baseline) has no confidence and scores 0 on that term.
+    """
+    return float(sum(w * (metrics.get(k) or 0.0) for k, w in TRANSFER_WEIGHTS.items()))
+
+
+def evaluate(
+    policy: Policy,
+    *,
+    iterations: int = ITERATIONS,
+    seed: int = 0,
+    heldout: int = 0,
+    env: GazeEnv | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Score a greedy policy on the test states (and, with ``heldout`` > 0, on fresh scenes).
+
+    Returns the overall metrics (with normalised reward and transfer score), per person
+    bucket, per deciding factor and per state; ``generalisation`` holds the same overall
+    metrics on held-out simulator scenes with at least one person.
+    """
+    episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env, progress=progress)
+    out = {"policy": policy.name, "iterations": iterations, "seed": seed, **summarize(episodes)}
+    overall = out["overall"]
+    overall["normalised_reward"] = normalised_reward(episodes, random_return(iterations, seed))
+    overall["transfer_score"] = transfer_score(overall)
+    if heldout:
+        held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
+        out["generalisation"] = {**_rates(held), "by_persons": summarize(held)["by_persons"]}
+    return out
 
 
 def episodes_to_dicts(episodes: list[Episode]) -> list[dict[str, Any]]:
     return [asdict(e) for e in episodes]
 
 
-def baselines(*, iterations: int = ITERATIONS, seed: int = 0, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+def baselines(
+    *, iterations: int = ITERATIONS, seed: int = 0, heldout: int = 1020, progress: Callable[[int], None] | None = None
+) -> dict[str, Any]:
     """Score the random policy and the rule-based controller; list the rule-based misses.
 
+    Both are also scored on ``heldout`` fresh simulator frames (those with somebody in them).
     The paper's figures (random 12.5 %, rule-based 94.2 %) are quoted beside ours.
     """
     from rlbam import paper
@@ -140,7 +253,7 @@ def baselines(*, iterations: int = ITERATIONS, seed: int = 0, progress: Callable
 
     results = {}
     for policy in (RandomPolicy(seed), RuleBasedController()):
-        results[policy.name] = evaluate(policy, iterations=iterations, seed=seed, progress=progress)
+        results[policy.name] = evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress)
     misses = [
         {"state": name, "decided_by": row["decided_by"], "goal": row["goal"], "chose": row["first_choice"]}
         for name, row in results["rule-based"]["per_state"].items()
@@ -149,6 +262,7 @@ def baselines(*, iterations: int = ITERATIONS, seed: int = 0, progress: Callable
     return {
         "iterations": iterations,
         "seed": seed,
+        "heldout_frames": heldout,
         "policies": results,
         "rule_based_misses": misses,
         "paper": {"random": paper.RANDOM_ACCURACY, "rule-based": paper.RULE_BASED_ACCURACY},

@@ -1,0 +1,71 @@
+"""SPEC 5's metrics: confidence, margin, certainty, normalised reward, transfer, generalisation."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rlbam.agents import RandomPolicy, RuleBasedController
+from rlbam.envs import GazeEnv
+from rlbam.envs.gaze import scalar_reward
+from rlbam.evaluation import decision_confidence, evaluate, run_test_episodes, transfer_score
+
+
+class Oracle:
+    """The optimal Q-function of the trial, read from the env: Q*(s, a) = r(a), 0 at the goal."""
+
+    name = "oracle"
+
+    def __init__(self, env):
+        self.env = env
+
+    def q_values(self, obs):
+        trial = self.env.trial
+        return np.array([scalar_reward(trial, a) for a in range(8)])
+
+    def act(self, obs):
+        return int(np.argmax(self.q_values(obs)))
+
+
+def test_decision_confidence_arithmetic():
+    q = np.array([0.0, -3.0, -3.0, -3.0, -3.0, -3.0, -3.0, -3.0])
+    conf, margin, cert = decision_confidence(q, 0)
+    assert conf == pytest.approx(1 / (1 + 7 * math.exp(-3)))
+    assert margin == 3.0
+    p = np.exp(q) / np.exp(q).sum()
+    assert cert == pytest.approx(1 + np.sum(p * np.log(p)) / math.log(8))
+    conf, margin, cert = decision_confidence(np.zeros(8), 3)
+    assert conf == pytest.approx(1 / 8) and margin == 0 and cert == pytest.approx(0, abs=1e-12)
+
+
+def test_a_perfect_q_function_scores_the_scale_spec_4_promises():
+    env = GazeEnv("test")
+    result = evaluate(Oracle(env), iterations=2, seed=0, env=env)["overall"]
+    assert result["first_gaze_accuracy"] == 1.0 and result["success_rate"] == 1.0
+    assert result["avg_steps"] == 1.0 and result["efficiency"] == pytest.approx(0.98)
+    assert result["confidence"] >= 0.74 and result["q_margin"] >= 3.0
+    assert result["normalised_reward"] == 1.0
+    assert result["transfer_score"] == pytest.approx(0.4 + 0.3 * 0.98 + 0.2 * result["confidence"] + 0.1)
+
+
+def test_random_policy_normalises_to_zero_and_baselines_have_no_confidence():
+    result = evaluate(RandomPolicy(0), iterations=2, seed=0)["overall"]
+    assert result["normalised_reward"] == 0.0 and result["confidence"] is None
+    assert transfer_score({"success_rate": 1, "efficiency": 1, "confidence": 1, "normalised_reward": 1}) == pytest.approx(1)
+
+
+def test_same_seed_same_initial_gazes():
+    a = run_test_episodes(RandomPolicy(1), iterations=1, seed=5)
+    b = run_test_episodes(RandomPolicy(1), iterations=1, seed=5)
+    assert a == b
+    c = run_test_episodes(RandomPolicy(1), iterations=1, seed=6)
+    assert [e.initial_gaze for e in a] != [e.initial_gaze for e in c]
+    assert len({e.initial_gaze for e in a}) == 8
+
+
+def test_generalisation_is_scored_on_fresh_scenes_with_somebody_present():
+    result = evaluate(RuleBasedController(), iterations=1, seed=0, heldout=200)
+    gen = result["generalisation"]
+    assert 0 < gen["episodes"] <= 200
+    assert "nobody" not in gen["by_persons"]
+    assert sum(v["episodes"] for v in gen["by_persons"].values()) == gen["episodes"]
