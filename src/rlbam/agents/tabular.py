@@ -1,0 +1,182 @@
+"""What the tabular learners (VQL, MOL) share: the state key, the table, ties, rng, checkpoints.
+
+The table maps SPEC 4's discretised state, ``tabular_key(obs) = scene_key(obs) * 8 + gaze``,
+to a row of Q-values (a missing key reads as ``init_q``). Keys are Python ints: the mixed
+radix of ``scene_key`` exceeds 64 bits for some scenes, so checkpoints store them as decimal
+strings.
+
+Speed: ``scene_key`` walks six slots in Python. The scene is fixed during an episode and
+only the gaze one-hot (the last 8 entries of the observation) changes, so the scene part is
+keyed by its bytes in a cache and ``scene_key`` runs once per distinct scene.
+
+Ties between equal Q-values break uniformly at random with the agent's own seeded
+generator, never towards the lowest index (SPEC 4): on a fresh table every action is
+equally likely, so no target is favoured by its position in ``TARGETS``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rlbam.envs.features import GAZE_OFFSET, scene_key
+from rlbam.scene import N_ACTIONS
+
+_SCENE_CACHE_MAX = 200_000  # distinct scenes cached before the cache is cleared (memory bound)
+
+
+def validate_common(config: Any) -> None:
+    """Check alpha, gamma, init_q and seed of a tabular config (ValueError naming the field)."""
+    alpha, gamma, init_q, seed = config.alpha, config.gamma, config.init_q, config.seed
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha <= 1.0:
+        raise ValueError(f"alpha: must be in (0, 1] (got {alpha!r})")
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma: must be in [0, 1] (got {gamma!r})")
+    if isinstance(init_q, bool) or not isinstance(init_q, (int, float)) or not math.isfinite(init_q):
+        raise ValueError(f"init_q: must be a finite number (got {init_q!r})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+    config.alpha, config.gamma, config.init_q = float(alpha), float(gamma), float(init_q)
+
+
+class TabularAgent:
+    """Base of the tabular learners. Subclasses set ``name``, ``config_class`` and ``row_shape``
+    and implement :meth:`q_values` (the scalar Q used for acting) and :meth:`observe`.
+    """
+
+    name: ClassVar[str] = "tabular"
+    config_class: ClassVar[type]
+    row_shape: ClassVar[tuple[int, ...]] = (N_ACTIONS,)
+
+    def __init__(self, config: Any = None) -> None:
+        self.config = config if config is not None else self.config_class()
+        if not isinstance(self.config, self.config_class):
+            raise TypeError(f"config: expected {self.config_class.__name__} (got {type(self.config).__name__})")
+        self.rng = np.random.default_rng(self.config.seed)
+        self.table: dict[int, np.ndarray] = {}
+        # A read-only row for unseen states, so reading never grows the table.
+        self._default = np.full(self.row_shape, self.config.init_q, dtype=np.float64)
+        self._default.flags.writeable = False
+        self._scene_keys: dict[bytes, int] = {}
+
+    # -- keys and rows ---------------------------------------------------------------------
+    def key(self, obs: np.ndarray) -> int:
+        """SPEC 4's tabular key of ``obs`` (equal to ``features.tabular_key(obs)``), cached by scene."""
+        obs = np.asarray(obs, dtype=np.float32)
+        scene_bytes = obs[:GAZE_OFFSET].tobytes()
+        skey = self._scene_keys.get(scene_bytes)
+        if skey is None:
+            if len(self._scene_keys) >= _SCENE_CACHE_MAX:
+                self._scene_keys.clear()
+            skey = self._scene_keys[scene_bytes] = scene_key(obs)
+        return skey * N_ACTIONS + int(np.argmax(obs[GAZE_OFFSET:]))
+
+    def _row(self, key: int) -> np.ndarray:
+        """The stored row of ``key`` for reading (the shared init row if unseen)."""
+        return self.table.get(key, self._default)
+
+    def _row_for_update(self, key: int) -> np.ndarray:
+        row = self.table.get(key)
+        if row is None:
+            row = self.table[key] = np.full(self.row_shape, self.config.init_q, dtype=np.float64)
+        return row
+
+    def __len__(self) -> int:
+        """States visited (rows stored)."""
+        return len(self.table)
+
+    # -- acting ----------------------------------------------------------------------------
+    def _greedy(self, q: np.ndarray) -> int:
+        """argmax of ``q`` with ties broken uniformly at random (never towards index 0)."""
+        best = np.flatnonzero(q == q.max())
+        if best.size == 1:
+            return int(best[0])
+        return int(best[self.rng.integers(best.size)])
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """The 8 Q-values acting maximises (float64; a copy)."""
+        raise NotImplementedError
+
+    def _scalar_q(self, key: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def act(self, obs: np.ndarray) -> int:
+        """The greedy gaze action, ties at random."""
+        return self._greedy(self._scalar_q(self.key(obs)))
+
+    def select(self, obs: np.ndarray, epsilon: float) -> int:
+        """Epsilon-greedy: a uniform action with probability ``epsilon``, else greedy."""
+        if self.rng.random() < epsilon:
+            return int(self.rng.integers(N_ACTIONS))
+        return self.act(obs)
+
+    def observe(self, obs: np.ndarray, action: int, reward: Any, next_obs: np.ndarray, terminated: bool) -> Any:
+        raise NotImplementedError
+
+    def end_episode(self) -> None:
+        """Nothing to do at the end of an episode for a tabular learner (kept for the common verbs)."""
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """The agent as plain Python/numpy: config, keys (decimal strings), Q rows, rng state."""
+        keys = list(self.table)
+        rows = np.stack([self.table[k] for k in keys]) if keys else np.zeros((0, *self.row_shape))
+        return {
+            "agent": self.name,
+            "config": asdict(self.config),
+            "keys": np.array([str(k) for k in keys], dtype=np.str_),
+            "q": rows.astype(np.float64),
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output (the config must be this agent's)."""
+        if state.get("agent") != self.name:
+            raise ValueError(f"agent: the state is of {state.get('agent')!r}, not {self.name!r}")
+        config = self.config_class(**state["config"])
+        if config != self.config:
+            raise ValueError(f"config: the saved agent's config {config!r} differs from {self.config!r}")
+        keys = [int(k) for k in np.asarray(state["keys"]).tolist()]
+        rows = np.asarray(state["q"], dtype=np.float64)
+        if rows.shape != (len(keys), *self.row_shape):
+            raise ValueError(f"q: expected shape {(len(keys), *self.row_shape)} (got {rows.shape})")
+        self.table = {k: rows[i].copy() for i, k in enumerate(keys)}
+        self.rng.bit_generator.state = state["rng"]
+
+    def save(self, path: str | Path) -> Path:
+        """Write the agent to ``path`` (npz, exactly that name), atomically: temp file + os.replace."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        state = self.state_dict()
+        meta = json.dumps({"agent": state["agent"], "config": state["config"], "rng": state["rng"]})
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+        try:
+            with os.fdopen(fd, "wb") as handle:  # a file object: np.savez adds no ".npz"
+                np.savez(handle, keys=state["keys"], q=state["q"], meta=np.array(meta))
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> TabularAgent:
+        """An agent restored from :meth:`save`'s file; it continues exactly as the saved one would."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"][()]))
+            state = {**meta, "keys": data["keys"], "q": data["q"]}
+        agent = cls(cls.config_class(**meta["config"]))
+        agent.load_state_dict(state)
+        return agent
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.config!r}, states={len(self)})"

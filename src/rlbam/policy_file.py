@@ -1,0 +1,87 @@
+"""The exported gaze policy: an MLP's weights in one ``.npz`` that numpy runs without torch.
+
+This is what goes on the robot. The file holds ``W0, b0, W1, b1, ...`` (``W`` shaped
+``(in, out)``, ReLU between layers, none after the last) and a JSON ``meta`` record (input
+size, the eight target names, where it came from). Loading checks shapes and names the array
+that is wrong.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlbam.atomic_io import atomic_write_bytes
+from rlbam.scene import TARGETS
+
+FORMAT = "rlbam-mlp-policy/1"
+
+
+@dataclass
+class MLPPolicy:
+    """A greedy policy from an MLP's Q-values: ``act`` is the argmax, as on the robot."""
+
+    weights: list[np.ndarray]
+    biases: list[np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+    name: str = "dql-numpy"
+
+    def __post_init__(self) -> None:
+        if len(self.weights) != len(self.biases) or not self.weights:
+            raise ValueError("policy: need as many biases as weight matrices, at least one layer")
+        self.weights = [np.ascontiguousarray(w, dtype=np.float32) for w in self.weights]
+        self.biases = [np.ascontiguousarray(b, dtype=np.float32) for b in self.biases]
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if w.ndim != 2 or b.shape != (w.shape[1],):
+                raise ValueError(f"policy: W{i} {w.shape} and b{i} {b.shape} do not fit")
+            if i and w.shape[0] != self.weights[i - 1].shape[1]:
+                raise ValueError(f"policy: W{i} takes {w.shape[0]} inputs, layer {i - 1} gives {self.weights[i - 1].shape[1]}")
+        if self.weights[-1].shape[1] != len(TARGETS):
+            raise ValueError(f"policy: the last layer must give {len(TARGETS)} Q-values, gives {self.weights[-1].shape[1]}")
+
+    @property
+    def obs_dim(self) -> int:
+        return self.weights[0].shape[0]
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values of one observation (8,) or a batch (n, 8), in float32 as torch computes them."""
+        x = np.asarray(obs, dtype=np.float32)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = x @ w + b
+            if i < last:
+                np.maximum(x, 0.0, out=x)
+        return x
+
+    def act(self, obs: np.ndarray) -> int:
+        return int(np.argmax(self.q_values(obs)))
+
+    def save(self, path: str | Path) -> Path:
+        arrays: dict[str, np.ndarray] = {}
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            arrays[f"W{i}"], arrays[f"b{i}"] = w, b
+        meta = {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta}
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        return atomic_write_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> MLPPolicy:
+        with np.load(path, allow_pickle=False) as data:
+            if "meta" not in data:
+                raise ValueError(f"{path}: not an rlbam policy file (no meta record)")
+            meta = json.loads(bytes(data["meta"]).decode())
+            if meta.get("format") != FORMAT:
+                raise ValueError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+            if meta.get("targets") != list(TARGETS):
+                raise ValueError(f"{path}: targets {meta.get('targets')!r} differ from {list(TARGETS)!r}")
+            n = sum(1 for k in data.files if k.startswith("W"))
+            weights = [data[f"W{i}"] for i in range(n)]
+            biases = [data[f"b{i}"] for i in range(n)]
+        return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
