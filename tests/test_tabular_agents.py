@@ -65,7 +65,8 @@ def test_truncation_is_bootstrapped_in_a_loop():
     # t_max = 1: the first wrong step truncates; the learner is told terminated=False.
     env = GazeEnv("test", t_max=1)
     agent = VQLAgent()
-    obs, _ = env.reset(options={"index": 3})
+    env.reset(seed=0, options={"index": 3})
+    obs, _ = env.reset(options={"index": 3, "gaze": env.goal})  # start on the goal: obs differs from nxt
     wrong = (env.goal + 1) % N_ACTIONS
     nxt, r, terminated, truncated, _ = env.step(wrong)
     assert truncated and not terminated
