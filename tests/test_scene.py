@@ -179,3 +179,23 @@ def test_every_valid_scene_loads_and_round_trips(doc):
     scene = parse_scene(doc)
     assert len(scene.persons) == len(doc["persons"])
     assert Scene.from_json(scene.to_json()) == scene
+
+
+def test_scenes_built_in_code_are_checked_too():
+    from rlbam.scene import Person
+
+    with pytest.raises(SceneError) as info:
+        Person(slot=9, x=1.0, y=0.0, activity="idle")
+    assert info.value.field == "slot"
+    with pytest.raises(SceneError, match="activity"):
+        Person(slot=1, x=1.0, y=0.0, activity="juggling")
+    with pytest.raises(SceneError, match="finite"):
+        Person(slot=1, x=float("nan"), y=0.0, activity="idle")
+    a, b = Person(1, 1.0, 0.0, "idle"), Person(1, 2.0, 0.0, "idle")
+    with pytest.raises(SceneError, match="duplicate slot"):
+        Scene((a, b))
+
+
+def test_an_in_range_angle_survives_parsing_exactly():
+    scene = parse_scene(bad(persons__0__theta_deg=12.34))
+    assert scene.persons[0].theta_deg == 12.34

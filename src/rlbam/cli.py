@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 from rich.console import Console
@@ -18,7 +19,7 @@ app = typer.Typer(
 console = Console()
 
 
-def _fail(message: str) -> None:
+def _fail(message: str) -> NoReturn:
     console.print(f"[red]error:[/red] {message}")
     raise typer.Exit(code=2)
 
@@ -236,7 +237,7 @@ def render_command(
         written = render_scene(scene, out, profile=prof, title=title)
     except OSError as exc:
         _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
-    console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} persons, target {TARGETS[ground_truth(scene, prof)]})")
+    console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} person{'s' if len(scene.persons) != 1 else ''}, target {TARGETS[ground_truth(scene, prof)]})")
 
 
 if __name__ == "__main__":

@@ -44,9 +44,41 @@ def _position(scene: Scene, target: int) -> tuple[float, float] | None:
     return (person.x, person.y) if person is not None else None
 
 
+_LABEL_OFFSETS = ((0.0, -0.42), (0.0, 0.42), (0.7, 0.0), (-0.7, 0.0), (0.55, -0.36), (-0.55, -0.36), (0.55, 0.36), (-0.55, 0.36))
+
+
+def _place_label(
+    x: float, y: float, points: list[tuple[float, float]], labels: list[tuple[float, float]], scale: float
+) -> tuple[float, float]:
+    """A label spot next to (x, y), the candidate farthest from markers, arrows and labels.
+
+    Distances are measured in label-box units (a label is wide and short), which is enough
+    to keep up to six persons' labels from piling onto each other.
+    """
+
+    def clearance(cx: float, cy: float) -> float:
+        near_points = (math.hypot((cx - px) / (0.55 * scale), (cy - py) / (0.22 * scale)) for px, py in points)
+        near_labels = (math.hypot((cx - lx) / (1.0 * scale), (cy - ly) / (0.34 * scale)) for lx, ly in labels)
+        return min([*near_points, *near_labels], default=math.inf)
+
+    best, best_score = (x, y - 0.42 * scale), -math.inf
+    for dx, dy in _LABEL_OFFSETS:
+        cx, cy = x + dx * scale, y + dy * scale
+        score = min(clearance(cx, cy), 1.2)  # past "clear", prefer the earlier (tidier) candidate
+        if score > best_score + 1e-9:
+            best, best_score = (cx, cy), score
+    return best
+
+
 def _facing_deg(x: float, y: float, theta_deg: float) -> float:
     """World direction a person faces: the direction to the robot rotated by theta (CCW +)."""
     return math.degrees(math.atan2(-y, -x)) + theta_deg
+
+
+def view_limit(scene: Scene) -> float:
+    """Half-width (m) of the drawn room: at least 4.5 m, more if someone stands farther out."""
+    far = max([p.distance for p in scene.persons] + ([scene.object.distance] if scene.object else []) + [0.0])
+    return max(4.5, far + 0.9)
 
 
 def render_scene(
@@ -66,8 +98,7 @@ def render_scene(
     ranked = ranking(scene, profile)
     best = ranked[0]
 
-    far = max([p.distance for p in scene.persons] + ([scene.object.distance] if scene.object else []) + [0.0])
-    lim = max(4.5, far + 0.9)
+    lim = view_limit(scene)
 
     fig = Figure(figsize=(9.6, 7.2), dpi=110)
     FigureCanvasAgg(fig)
@@ -97,6 +128,7 @@ def render_scene(
     if target_xy is None:  # the environment: straight ahead
         ax.plot([0.35, _AHEAD_M], [0, 0], color=_TARGET_COLOUR, lw=2.6, alpha=0.8, zorder=3)
         ax.add_patch(Circle((_AHEAD_M + 0.3, 0), 0.3, fill=False, edgecolor=_TARGET_COLOUR, lw=2.6, zorder=5))
+        ax.text(_AHEAD_M + 0.3, -0.45, "environment", ha="center", va="top", fontsize=8, color=_TARGET_COLOUR, zorder=5)
     else:
         ax.plot([0, target_xy[0]], [0, target_xy[1]], color=_TARGET_COLOUR, lw=2.6, alpha=0.8, zorder=3)
         ax.add_patch(Circle(target_xy, 0.32, fill=False, edgecolor=_TARGET_COLOUR, lw=2.6, zorder=7))
@@ -112,19 +144,26 @@ def render_scene(
             if p.activity == "passive":
                 ax.plot([p.x, ox], [p.y, oy], color=ACTIVITY_COLOURS["passive"], lw=1.3, ls="--", zorder=4)
         ax.scatter([ox], [oy], marker="s", s=130, color=_OBJECT_COLOUR, edgecolor="black", zorder=8)
-        ax.annotate("object", (ox, oy), xytext=(9, -11), textcoords="offset points", fontsize=8, color=_OBJECT_COLOUR, zorder=9)
 
     # The persons: a disk in their cue's colour, a facing arrow, a label with slot and cue.
+    obstacles: list[tuple[float, float]] = [(0.0, 0.0)]
+    if scene.object is not None:
+        obstacles.append((scene.object.x, scene.object.y))
     for p in scene.persons:
         facing = math.radians(_facing_deg(p.x, p.y, p.theta_deg))
-        ax.add_patch(FancyArrow(p.x, p.y, 0.5 * math.cos(facing), 0.5 * math.sin(facing), width=0.035, head_width=0.16, head_length=0.14, length_includes_head=True, color="#444444", zorder=8))
+        tip = (p.x + 0.5 * math.cos(facing), p.y + 0.5 * math.sin(facing))
+        obstacles += [(p.x, p.y), tip, ((p.x + tip[0]) / 2, (p.y + tip[1]) / 2)]
+        ax.add_patch(FancyArrow(p.x, p.y, tip[0] - p.x, tip[1] - p.y, width=0.035, head_width=0.16, head_length=0.14, length_includes_head=True, color="#444444", zorder=8))
         ax.add_patch(Circle((p.x, p.y), 0.17, facecolor=ACTIVITY_COLOURS[p.activity], edgecolor="black", lw=1.0, zorder=9))
-        label = f"P{p.slot} {p.activity}"
-        if p.eam > 0.05:
-            label += f"\nEAM {p.eam:.0f}"
-        # Put the label on the side away from the facing arrow.
-        side = -1.0 if math.sin(facing) > 0.3 else 1.0
-        ax.annotate(label, (p.x, p.y), xytext=(0, 13 * side), textcoords="offset points", ha="center", va="bottom" if side > 0 else "top", fontsize=8, zorder=10, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75})
+    placed: list[tuple[float, float]] = []
+    labels = [(p.x, p.y, f"P{p.slot} {p.activity}" + (f"\nEAM {p.eam:.0f}" if p.eam >= 0.5 else ""), "black") for p in scene.persons]
+    if scene.object is not None:
+        labels.append((scene.object.x, scene.object.y, "object", _OBJECT_COLOUR))
+    scale = lim / 4.5  # label sizes are fixed in points, so they grow in metres as the room does
+    for x, y, text, colour in labels:
+        lx, ly = _place_label(x, y, obstacles, placed, scale)
+        placed.append((lx, ly))
+        ax.text(lx, ly, text, ha="center", va="center", fontsize=8, color=colour, zorder=10, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75})
 
     # Legend (outside the room, on the right) and the EA ranking under it.
     handles = [

@@ -97,6 +97,19 @@ class Person:
     theta_deg: float = 0.0
     eam: float = 0.0
 
+    def __post_init__(self) -> None:
+        # Scenes built in code get the same guarantees as parsed ones (parsing names the
+        # JSON path; this names the attribute).
+        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or not 1 <= self.slot <= MAX_PERSONS:
+            raise SceneError("slot", self.slot, "must be an integer 1..6")
+        if self.activity not in ACTIVITIES:
+            raise SceneError("activity", self.activity, f"unknown activity; expected one of {', '.join(ACTIVITIES)}")
+        for name in ("x", "y", "theta_deg", "eam"):
+            if not math.isfinite(getattr(self, name)):
+                raise SceneError(name, getattr(self, name), "must be finite (no NaN or infinity)")
+        if self.eam < 0:
+            raise SceneError("eam", self.eam, "must be >= 0")
+
     @property
     def distance(self) -> float:
         return math.hypot(self.x, self.y)
@@ -148,6 +161,12 @@ class Scene:
 
     def __post_init__(self) -> None:
         persons = tuple(sorted(self.persons, key=lambda p: p.slot))
+        if len(persons) > MAX_PERSONS:
+            raise SceneError("persons", f"{len(persons)} persons", f"at most {MAX_PERSONS} persons (slots 1..6)")
+        if len({p.slot for p in persons}) != len(persons):
+            raise SceneError("persons", [p.slot for p in persons], "duplicate slot")
+        if self.gaze not in TARGETS:
+            raise SceneError("gaze", self.gaze, f"must be one of {', '.join(TARGETS)}")
         object.__setattr__(self, "persons", persons)
         object.__setattr__(self, "_by_slot", {p.slot: p for p in persons})
 
@@ -226,7 +245,8 @@ def _parse_person(data: Any, i: int) -> Person:
     eam = _number(data, "eam", f"{path}.eam", 0.0)
     if eam < 0:
         raise SceneError(f"{path}.eam", data["eam"], "must be >= 0")
-    theta = (theta + 180.0) % 360.0 - 180.0  # the same angle, in [-180, 180)
+    if not -180.0 <= theta < 180.0:
+        theta = (theta + 180.0) % 360.0 - 180.0  # the same angle, in [-180, 180)
     return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=theta, eam=eam)
 
 
