@@ -7,7 +7,7 @@ from typer.testing import CliRunner
 from rlbam.agents import RandomPolicy, RuleBasedController
 from rlbam.cli import app
 from rlbam.data import load_test_states
-from rlbam.envs import encode_scene
+from rlbam.observation import encode_scene
 from rlbam.evaluation import baselines, evaluate
 from rlbam.scene import TARGETS, Person, Scene
 

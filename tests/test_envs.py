@@ -9,7 +9,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rlbam  # noqa: F401  (registers the environments)
 from rlbam.envs import OBS_DIM, GazeEnv, GazeMOEnv, scene_key, tabular_key
-from rlbam.envs.features import GAZE_OFFSET, encode_scene
+from rlbam.observation import GAZE_OFFSET, encode_scene
 from rlbam.perception import PerceptionNoise
 from rlbam.saliency import ea_vector, ground_truth
 from rlbam.scene import ENVIRONMENT, OBJECT, Person, Scene, SceneObject

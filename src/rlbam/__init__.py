@@ -6,12 +6,13 @@ environments ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` (entry points are strings
 below is imported until an environment is made).
 """
 
-from gymnasium.envs.registration import register, registry
-
 __version__ = "0.1.0"
 
-T_MAX = 50
-
-for _id, _entry in (("rlbam/Gaze-v0", "rlbam.envs.gaze:GazeEnv"), ("rlbam/GazeMO-v0", "rlbam.envs.gaze:GazeMOEnv")):
-    if _id not in registry:
-        register(id=_id, entry_point=_entry, max_episode_steps=None)
+try:  # the robot runtime needs numpy only; without gymnasium there is nothing to register
+    from gymnasium.envs.registration import register, registry
+except ImportError:  # pragma: no cover - exercised on the robot, not in the dev install
+    pass
+else:
+    for _id, _entry in (("rlbam/Gaze-v0", "rlbam.envs.gaze:GazeEnv"), ("rlbam/GazeMO-v0", "rlbam.envs.gaze:GazeMOEnv")):
+        if _id not in registry:
+            register(id=_id, entry_point=_entry, max_episode_steps=None)

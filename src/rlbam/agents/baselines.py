@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlbam.envs.features import OBJECT_OFFSET, SLOT_DIM
+from rlbam.observation import OBJECT_OFFSET, SLOT_DIM
 from rlbam.saliency import PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
 

@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.envs.features import GAZE_OFFSET, scene_key
+from rlbam.observation import GAZE_OFFSET, scene_key
 from rlbam.scene import N_ACTIONS
 
 _SCENE_CACHE_MAX = 200_000  # distinct scenes cached before the cache is cleared (memory bound)

@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rlbam.envs.features import GAZE_OFFSET, OBS_DIM, encode_scene
+from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
 from rlbam.saliency import PAPER, SaliencyProfile, ea_vector, get_profile, ground_truth
 from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index

@@ -1,5 +1,7 @@
 """What the agent sees: the observation vector of a scene, and the tabular key of SPEC 4.
 
+Numpy only: the environments, the learners and the robot runtime all encode scenes here.
+
 Layout (all in [0, 1], float32), per slot 1..6 (``SLOT_DIM`` = 20 values each):
 
 ====  ===================================================================
