@@ -1,0 +1,130 @@
+"""One gaze decision: the policy's target, where to look, and whether a human should check it.
+
+The decision carries the two confidence signals the paper validates on ARI (Sec. VI.C):
+softmax confidence at the chosen action and the Q-margin (best minus second best). A decision
+is flagged for oversight when confidence < 0.60 or margin < 1.5 (both settable).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from rlbam.observation import GAZE_OFFSET, encode_scene
+from rlbam.saliency import PAPER, SaliencyProfile
+from rlbam.scene import ENVIRONMENT, OBJECT, TARGETS, Scene
+
+
+class QPolicy(Protocol):
+    def q_values(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class OversightConfig:
+    """Flag a decision for human oversight below these (paper Sec. VI.C: 0.60 and 1.5)."""
+
+    min_confidence: float = 0.60
+    min_margin: float = 1.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_confidence <= 1.0:
+            raise ValueError(f"min_confidence: must be in [0, 1] (got {self.min_confidence!r})")
+        if not (math.isfinite(self.min_margin) and self.min_margin >= 0):
+            raise ValueError(f"min_margin: must be a number >= 0 (got {self.min_margin!r})")
+
+
+@dataclass(frozen=True)
+class LookAtConfig:
+    """Heights of what the robot looks at, in the robot frame (metres above its base)."""
+
+    head_height_m: float = 1.6  # a standing person's face
+    object_height_m: float = 0.8  # a table top
+    environment_distance_m: float = 3.0  # the scanning gaze looks this far ahead
+    environment_height_m: float = 1.5
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the runtime emits every tick."""
+
+    t: float
+    target: str
+    action: int
+    look_at: tuple[float, float, float]  # robot frame: x forward, y left, z up
+    confidence: float | None
+    margin: float | None
+    oversight: bool
+    source: str  # "policy", or why the policy was not asked: "empty", "stale"
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["look_at"] = [round(v, 4) for v in self.look_at]
+        return out
+
+
+def softmax_confidence(q: np.ndarray, action: int) -> tuple[float, float]:
+    """Softmax (temperature 1) at ``action`` and the Q-margin, as evaluation computes them."""
+    q = np.asarray(q, dtype=np.float64)
+    p = np.exp(q - q.max())
+    p /= p.sum()
+    top2 = np.partition(q, -2)[-2:]
+    return float(p[action]), float(top2[1] - top2[0])
+
+
+def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0) -> tuple[float, float, float]:
+    """The point in the robot frame that gazing at ``action`` means.
+
+    A person's face, the object's top, or, for the environment (and an empty slot), a point
+    ``environment_distance_m`` ahead at ``azimuth_deg`` (the scanning gaze).
+    """
+    if action < OBJECT:
+        person = scene.person(action + 1)
+        if person is not None:
+            return (person.x, person.y, config.head_height_m)
+    elif action == OBJECT and scene.object is not None:
+        return (scene.object.x, scene.object.y, config.object_height_m)
+    a = math.radians(azimuth_deg)
+    d = config.environment_distance_m
+    return (d * math.cos(a), d * math.sin(a), config.environment_height_m)
+
+
+class GazeDecider:
+    """Turns a perceived scene into a :class:`Decision` with an exported policy.
+
+    The observation is the scene plus the current gaze (the previous decision), exactly as
+    in training.
+    """
+
+    def __init__(
+        self,
+        policy: QPolicy,
+        *,
+        profile: SaliencyProfile = PAPER,
+        oversight: OversightConfig = OversightConfig(),
+        look_at: LookAtConfig = LookAtConfig(),
+    ) -> None:
+        self.policy = policy
+        self.profile = profile
+        self.oversight = oversight
+        self.look_at = look_at
+        self.gaze = ENVIRONMENT
+
+    def decide(self, scene: Scene) -> Decision:
+        obs = encode_scene(scene, self.profile)
+        obs[GAZE_OFFSET + self.gaze] = 1.0
+        q = np.asarray(self.policy.q_values(obs))
+        action = int(np.argmax(q))
+        confidence, margin = softmax_confidence(q, action)
+        flagged = confidence < self.oversight.min_confidence or margin < self.oversight.min_margin
+        self.gaze = action
+        return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
+                        confidence, margin, flagged, "policy")
+
+    def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
+        """The environment/scanning gaze when there is nobody to look at or no fresh perception."""
+        self.gaze = ENVIRONMENT
+        point = look_at_point(scene or Scene(), ENVIRONMENT, self.look_at, scan_azimuth_deg)
+        return Decision(t, "environment", ENVIRONMENT, point, None, None, False, why)
