@@ -88,8 +88,24 @@ def target_index(name: str) -> int:
         raise SceneError("gaze", name, f"must be one of {', '.join(TARGETS)}") from None
 
 
+class _Located:
+    """Something at (x, y) in the robot frame: its distance and direction from the robot."""
+
+    x: float
+    y: float
+
+    @property
+    def distance(self) -> float:
+        return math.hypot(self.x, self.y)
+
+    @property
+    def azimuth_deg(self) -> float:
+        """Direction from the robot (0 = straight ahead, +y = left)."""
+        return math.degrees(math.atan2(self.y, self.x))
+
+
 @dataclass(frozen=True)
-class Person:
+class Person(_Located):
     slot: int
     x: float
     y: float
@@ -111,15 +127,6 @@ class Person:
             raise SceneError("eam", self.eam, "must be >= 0")
 
     @property
-    def distance(self) -> float:
-        return math.hypot(self.x, self.y)
-
-    @property
-    def azimuth_deg(self) -> float:
-        """Direction of the person from the robot (0 = straight ahead, +y = left)."""
-        return math.degrees(math.atan2(self.y, self.x))
-
-    @property
     def target(self) -> str:
         return TARGETS[self.slot - 1]
 
@@ -135,17 +142,9 @@ class Person:
 
 
 @dataclass(frozen=True)
-class SceneObject:
+class SceneObject(_Located):
     x: float
     y: float
-
-    @property
-    def distance(self) -> float:
-        return math.hypot(self.x, self.y)
-
-    @property
-    def azimuth_deg(self) -> float:
-        return math.degrees(math.atan2(self.y, self.x))
 
     def to_dict(self) -> dict[str, Any]:
         return {"x": self.x, "y": self.y}

@@ -16,16 +16,16 @@ equally likely, so no target is favoured by its position in ``TARGETS``.
 
 from __future__ import annotations
 
+import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import GAZE_OFFSET, scene_key
 from rlbam.scene import N_ACTIONS
 
@@ -152,21 +152,11 @@ class TabularAgent:
 
     def save(self, path: str | Path) -> Path:
         """Write the agent to ``path`` (npz, exactly that name), atomically: temp file + os.replace."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         state = self.state_dict()
         meta = json.dumps({"agent": state["agent"], "config": state["config"], "rng": state["rng"]})
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-        try:
-            with os.fdopen(fd, "wb") as handle:  # a file object: np.savez adds no ".npz"
-                np.savez(handle, keys=state["keys"], q=state["q"], meta=np.array(meta))
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        buffer = io.BytesIO()  # a file object: np.savez adds no ".npz"
+        np.savez(buffer, keys=state["keys"], q=state["q"], meta=np.array(meta))
+        return atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> TabularAgent:
