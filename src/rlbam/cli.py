@@ -118,6 +118,36 @@ _NOISE_OPTIONS = {
     "activity_confusion": "--activity-confusion",
     "orientation_sigma_deg": "--orientation-sigma",
 }
+_SIMULATE_OPTIONS = {"scenario": "--scenario", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+
+# Options that `simulate` and `run` share: declared once, so both explain them alike.
+_SEED_OPTION = typer.Option(0, help="Seed of the scenario and of the perception noise: the same seed gives the same stream.")
+_PERSONS_OPTION = typer.Option(None, "--persons", help="multiparty only: how many persons, 1..6 (default: random 2..6).")
+_MISS_RATE_OPTION = typer.Option(0.0, "--miss-rate", help="Perception noise: probability that a present person is not detected in a frame, 0..1.")
+_DISTANCE_SIGMA_OPTION = typer.Option(0.0, "--distance-sigma", help="Perception noise: SD (metres) of Gaussian noise on a person's distance (bearing kept).")
+_ACTIVITY_CONFUSION_OPTION = typer.Option(0.0, "--activity-confusion", help="Perception noise: probability that a person's social cue is read as another one, 0..1.")
+_ORIENTATION_SIGMA_OPTION = typer.Option(0.0, "--orientation-sigma", help="Perception noise: SD (degrees) of Gaussian noise on a person's orientation theta.")
+
+
+def _option_message(message: str, options: dict[str, str]) -> str:
+    """``field: reason`` -> ``--option (field): reason`` for the option that sets the field."""
+    field, sep, rest = message.partition(":")
+    return f"{options[field]} ({field}):{rest}" if sep and field in options else message
+
+
+def _perception_noise(miss_rate: float, distance_sigma: float, activity_confusion: float, orientation_sigma: float):
+    """The perception-noise model of the noise options; ValueError names the option."""
+    from rlbam.perception import PerceptionNoise
+
+    try:
+        return PerceptionNoise(
+            miss_rate=miss_rate,
+            distance_sigma_m=distance_sigma,
+            activity_confusion=activity_confusion,
+            orientation_sigma_deg=orientation_sigma,
+        )
+    except ValueError as exc:
+        raise ValueError(_option_message(str(exc), _NOISE_OPTIONS)) from None
 
 
 @app.command("simulate")
@@ -127,19 +157,17 @@ def simulate_command(
         "active_engagement, departure_reentry or multiparty (see --list)."
     ),
     seconds: float = typer.Option(10.0, help="Length of the stream in seconds (30 frames per second)."),
-    seed: int = typer.Option(0, help="Seed of the scenario and of the perception noise: the same seed gives the same stream."),
+    seed: int = _SEED_OPTION,
     out: Path | None = typer.Option(None, "--out", "-o", help="Where to write the stream: JSON lines, one scene (SPEC 2) per frame."),
-    persons: int | None = typer.Option(None, "--persons", help="multiparty only: how many persons, 1..6 (default: random 2..6)."),
-    miss_rate: float = typer.Option(0.0, "--miss-rate", help="Perception noise: probability that a present person is not detected in a frame, 0..1."),
-    distance_sigma: float = typer.Option(0.0, "--distance-sigma", help="Perception noise: SD (metres) of Gaussian noise on a person's distance (bearing kept)."),
-    activity_confusion: float = typer.Option(0.0, "--activity-confusion", help="Perception noise: probability that a person's social cue is read as another one, 0..1."),
-    orientation_sigma: float = typer.Option(0.0, "--orientation-sigma", help="Perception noise: SD (degrees) of Gaussian noise on a person's orientation theta."),
+    persons: int | None = _PERSONS_OPTION,
+    miss_rate: float = _MISS_RATE_OPTION,
+    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
     list_scenarios: bool = typer.Option(False, "--list", help="List the scenarios with their descriptions, and exit."),
 ) -> None:
     """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
-    import numpy as np
-
-    from rlbam.perception import PerceptionNoise
+    from rlbam.runtime.sources import perceive_stream
     from rlbam.scene import write_jsonl
     from rlbam.simulator import SCENARIOS, simulate
 
@@ -156,28 +184,16 @@ def simulate_command(
     if out is None:
         _fail("--out: required (the JSON-lines file to write)")
     try:
-        noise = PerceptionNoise(
-            miss_rate=miss_rate,
-            distance_sigma_m=distance_sigma,
-            activity_confusion=activity_confusion,
-            orientation_sigma_deg=orientation_sigma,
-        )
+        noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
     except ValueError as exc:
-        message = str(exc)
-        field, _, rest = message.partition(":")
-        _fail(f"{_NOISE_OPTIONS[field]} ({field}):{rest}" if field in _NOISE_OPTIONS else message)
+        _fail(str(exc))
     try:
         frames = simulate(scenario, seconds, seed, n_persons=persons)
     except ValueError as exc:
-        message = str(exc)
-        for name, option in (("scenario", "--scenario"), ("seconds", "--seconds"), ("seed", "--seed"), ("n_persons", "--persons")):
-            if message.startswith(name + ":"):
-                message = f"{option} ({name}){message[len(name):]}"
-                break
-        _fail(message)
-    # The noise has its own generator (seeded from --seed) so the scenario is the same with or without it.
-    rng = np.random.default_rng([seed, 1])
-    perceived = [noise.perceive(scene, rng) for scene in frames]
+        _fail(_option_message(str(exc), _SIMULATE_OPTIONS))
+    # The noise has its own generator (seeded from --seed) so the scenario is the same with or
+    # without it; `rlbam run --source sim:...` perceives the same way.
+    perceived = perceive_stream(frames, noise, seed)
     try:
         written = write_jsonl(perceived, out)
     except OSError as exc:
@@ -238,6 +254,187 @@ def render_command(
     except OSError as exc:
         _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
     console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} person{'s' if len(scene.persons) != 1 else ''}, target {TARGETS[ground_truth(scene, prof)]})")
+
+
+_RUN_OPTIONS = {
+    "rate_hz": "--rate",
+    "stale_after_s": "--stale-after",
+    "min_confidence": "--min-confidence",
+    "min_margin": "--min-margin",
+    "scan_period_s": "--scan-period",
+    "scan_amplitude_deg": "--scan-amplitude",
+    "duration_s": "--seconds",
+}
+_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+_stderr = Console(stderr=True)
+
+
+def _run_fail(message: str) -> NoReturn:
+    # `run` writes decisions to stdout, so its errors go to stderr.
+    _stderr.print(f"[red]error:[/red] {message}")
+    raise typer.Exit(code=2)
+
+
+def _print_run_stats(stats, config, log: Path | None) -> None:
+    def ms(summary: dict) -> str:
+        return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
+
+    table = Table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    d = stats.decisions
+    table.add_row("ticks (decisions)", str(stats.ticks))
+    table.add_row("  from the policy", str(d.get("policy", 0)))
+    table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
+    table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
+    table.add_row("frames received", str(stats.frames))
+    table.add_row("frames skipped (bad)", str(stats.skipped_frames))
+    table.add_row("frames dropped (superseded)", str(stats.dropped_frames))
+    table.add_row("decision latency p50 / p99 / max", ms(stats.latency_ms) + " ms")
+    if not config.lockstep:
+        table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
+        table.add_row("deadline misses", f"{stats.deadline_misses} ({stats.slots_skipped} slots skipped)")
+    table.add_row("elapsed", f"{stats.elapsed_s:.3f} s" + (" (interrupted)" if stats.interrupted else "")
+                  + (" (decision reader went away)" if stats.sink_closed else ""))
+    _stderr.print(table)
+    for frame in stats.first_skipped:
+        _stderr.print(f"skipped line {frame.line}: {frame.field}: {frame.reason} (got {frame.value})", markup=False, highlight=False)
+    if stats.skipped_frames > len(stats.first_skipped):
+        _stderr.print(f"... {stats.skipped_frames - len(stats.first_skipped)} more skipped frames"
+                      + (f"; all are in {log}" if log else "; --log records them all"))
+
+
+@app.command("run")
+def run_command(
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (an MLP's weights, rlbam-mlp-policy/1), run with numpy alone."),
+    source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
+    sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
+    rate: float = typer.Option(30.0, "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
+    lockstep: bool = typer.Option(False, "--lockstep", help="One decision per good frame, in order, as fast as possible (replaying logged streams, tests); no clock and no staleness."),
+    stale_after: float = typer.Option(0.5, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
+    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (paper Sec. VI.C: 0.60)."),
+    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (paper: 1.5)."),
+    scan_period: float = typer.Option(6.0, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
+    scan_amplitude: float = typer.Option(30.0, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
+    log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
+    seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
+    follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    seed: int = _SEED_OPTION,
+    persons: int | None = _PERSONS_OPTION,
+    miss_rate: float = _MISS_RATE_OPTION,
+    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
+) -> None:
+    """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
+
+    Every tick takes the newest perceived scene and asks the policy for a target. A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin) and source: "policy", or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+
+    Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
+    """
+    from rlbam.observation import OBS_DIM
+    from rlbam.policy_file import MLPPolicy
+    from rlbam.runtime.loop import RuntimeConfig, run
+    from rlbam.runtime.sinks import JsonlSink, RunLog
+    from rlbam.runtime.sources import JsonlSource, SimulatorSource
+
+    try:
+        config = RuntimeConfig(rate_hz=rate, stale_after_s=stale_after, min_confidence=min_confidence,
+                               min_margin=min_margin, scan_period_s=scan_period,
+                               scan_amplitude_deg=scan_amplitude, lockstep=lockstep,
+                               duration_s=None if lockstep else seconds)
+    except ValueError as exc:
+        _run_fail(_option_message(str(exc), _RUN_OPTIONS))
+    is_sim = source.startswith("sim:")
+    if not is_sim:
+        given = [opt for opt, value, default in (
+            ("--seed", seed, 0), ("--persons", persons, None), ("--miss-rate", miss_rate, 0.0),
+            ("--distance-sigma", distance_sigma, 0.0), ("--activity-confusion", activity_confusion, 0.0),
+            ("--orientation-sigma", orientation_sigma, 0.0)) if value != default]
+        if given:
+            _run_fail(f"{given[0]}: applies to a sim:SCENARIO source only (got --source {source})")
+        if lockstep and seconds is not None:
+            _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
+    if follow and (is_sim or source == "-"):
+        _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
+    try:
+        gaze_policy = MLPPolicy.load(policy)
+    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
+        _run_fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
+    if gaze_policy.obs_dim != OBS_DIM:
+        _run_fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    if is_sim:
+        try:
+            noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons)
+        except ValueError as exc:
+            _run_fail(_option_message(str(exc), _SIM_SOURCE_OPTIONS))
+    else:
+        if source != "-" and not Path(source).is_file():
+            _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
+        try:
+            src = JsonlSource(source, follow=follow)
+        except OSError as exc:
+            _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
+    try:
+        out = JsonlSink(sink)
+    except OSError as exc:
+        _run_fail(f"--sink: cannot write {sink} ({exc.strerror or exc})")
+    try:
+        run_log = RunLog(log) if log is not None else None
+    except OSError as exc:
+        _run_fail(f"--log: cannot write {log} ({exc.strerror or exc})")
+    try:
+        stats = run(gaze_policy, src, out, config, run_log)
+    finally:
+        src.close()
+        out.close()
+        if run_log is not None:
+            run_log.close()
+    if out.broken and sink == "-":
+        try:  # the reader of stdout went away: keep Python's exit flush from complaining
+            import os
+            import sys
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+    _print_run_stats(stats, config, log)
+
+
+@app.command("ros", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def ros_command(
+    ctx: typer.Context,
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (rlbam-mlp-policy/1)."),
+    tracked_topic: str = typer.Option("/humans/bodies/tracked", "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
+    base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
+    rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),
+    disable_attention_manager: bool = typer.Option(False, "--disable-attention-manager", help="First set ARI's attention manager to DISABLED (/attention_manager/set_policy), so that it does not compete for the head."),
+) -> None:
+    """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
+
+    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision as JSON on /rlbam/decision and the scene on /rlbam/scene. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
+    """
+    import importlib.util
+    import sys
+
+    from rlbam.runtime import ros_bridge
+
+    if not policy.is_file():
+        _fail(f"--policy: no such file: {policy}")
+    argv = ["--policy", str(policy.resolve())]
+    for option, value, default in (("--tracked-topic", tracked_topic, "/humans/bodies/tracked"),
+                                   ("--base-frame", base_frame, "base_link"), ("--rate", rate, 30.0)):
+        if value != default:  # left out, a ROS parameter (_base_frame:=...) can still set it
+            argv += [option, f"{value:g}" if isinstance(value, float) else value]
+    if disable_attention_manager:
+        argv.append("--disable-attention-manager")
+    argv += list(ctx.args)
+    if importlib.util.find_spec("rospy") is None:
+        print(ros_bridge.not_ros_python_message(argv), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_bridge.main(argv))
 
 
 if __name__ == "__main__":

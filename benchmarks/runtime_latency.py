@@ -1,0 +1,174 @@
+"""Is the gaze runtime fast enough for ARI's 30 Hz (a 33.3 ms budget per decision)?
+
+Two measurements, numpy only (what the robot has):
+
+1. **Decision latency** on one core: ``GazeDecider.decide`` (encode the scene, the MLP's
+   131-128-64-8 forward pass, softmax confidence, Q-margin, oversight flag, look-at point)
+   on simulated scenes, timed with ``time.perf_counter`` around ``decide`` alone, the
+   process pinned to one core. Target: p99 < 0.1 ms, i.e. < 0.3 % of the budget.
+2. **Loop jitter** at 30 Hz for ~10 s with the other core kept busy by a spinning process
+   pinned to it: each tick's actual start minus its scheduled time, deadline misses, and the
+   decision latency inside the paced loop (caches are cold after 33 ms of sleep). Target:
+   p99 jitter < 5 ms, no deadline miss. The loop runs twice when the OS allows it: with
+   default scheduling (as ``rlbam run`` starts), then with real-time priority SCHED_FIFO
+   (as ``chrt -f 10 rlbam run ...`` would start it on the robot).
+
+    python benchmarks/runtime_latency.py [--seconds 10] [--decisions 20000] [--policy POLICY.npz] [--no-realtime]
+
+Without ``--policy`` it uses an MLP of the exported DQL's shape with seeded random weights
+(latency does not depend on the weights' values).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from rlbam.observation import OBS_DIM
+from rlbam.policy_file import MLPPolicy
+from rlbam.runtime.decision import GazeDecider
+from rlbam.runtime.loop import RuntimeConfig, run
+from rlbam.runtime.sinks import JsonlSink
+from rlbam.runtime.sources import SimulatorSource
+from rlbam.simulator import SCENARIOS
+
+BUDGET_MS = 1000.0 / 30.0
+LATENCY_TARGET_MS = 0.1
+JITTER_TARGET_MS = 5.0
+BUSY_LOOP = "while True: pass"
+
+
+def random_policy(seed: int = 0) -> MLPPolicy:
+    rng = np.random.default_rng(seed)
+    sizes = [OBS_DIM, 128, 64, 8]
+    return MLPPolicy([rng.normal(0.0, 0.3, (a, b)) for a, b in zip(sizes, sizes[1:])],
+                     [rng.normal(0.0, 0.1, b) for b in sizes[1:]])
+
+
+def cores() -> list[int]:
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def pin(pid: int, core: int) -> bool:
+    try:
+        os.sched_setaffinity(pid, {core})
+        return True
+    except (AttributeError, OSError):
+        return False
+
+
+def scenes_with_people(n: int) -> list:
+    """Simulated frames with at least one person, from every scenario with people."""
+    out = []
+    seed = 0
+    while len(out) < n:
+        for name in SCENARIOS:
+            if name != "empty_room":
+                out.extend(s for s in SimulatorSource(name, 10.0, seed).scenes if s.persons)
+        seed += 1
+    return out[:n]
+
+
+def pct(values_ms: np.ndarray) -> tuple[float, float, float, float]:
+    p50, p99 = np.percentile(values_ms, [50, 99])
+    return float(p50), float(p99), float(values_ms.max()), float(values_ms.mean())
+
+
+def bench_latency(policy, n: int) -> np.ndarray:
+    scenes = scenes_with_people(min(n, 5000))
+    decider = GazeDecider(policy)
+    for scene in scenes[:500]:  # warm up
+        decider.decide(scene)
+    times = np.empty(n)
+    perf = time.perf_counter
+    for i in range(n):
+        scene = scenes[i % len(scenes)]
+        start = perf()
+        decider.decide(scene)
+        times[i] = perf() - start
+    return times * 1000.0
+
+
+def bench_loop(policy, seconds: float):
+    source = SimulatorSource("multiparty", seconds, 1, n_persons=4)
+    with open(os.devnull, "w") as devnull:
+        return run(policy, source, JsonlSink(devnull), RuntimeConfig(rate_hz=30.0, duration_s=seconds))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="length of the 30 Hz loop run (default 10)")
+    parser.add_argument("--decisions", type=int, default=20000, help="decisions timed in the latency run (default 20000)")
+    parser.add_argument("--policy", default=None, help="an exported policy .npz (default: random weights, DQL shape)")
+    parser.add_argument("--no-realtime", action="store_true", help="skip the second loop run under SCHED_FIFO")
+    args = parser.parse_args()
+
+    policy = MLPPolicy.load(args.policy) if args.policy else random_policy()
+    available = cores()
+    runtime_core = available[0]
+    pinned = pin(0, runtime_core)
+    print(f"rlbam runtime benchmark: python {platform.python_version()}, numpy {np.__version__}, "
+          f"{platform.machine()}, {len(available)} core(s) available {available}")
+    print(f"policy: {args.policy or 'random weights'} ({' -> '.join(str(w.shape[0]) for w in policy.weights)} -> 8)")
+    print(f"runtime pinned to core {runtime_core}" if pinned else "runtime NOT pinned (sched_setaffinity unavailable)")
+    if hasattr(os, "getloadavg"):
+        print("load average before the runs (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+
+    lat = bench_latency(policy, args.decisions)
+    p50, p99, worst, mean = pct(lat)
+    print()
+    print(f"1. decision latency, one core, {len(lat)} decisions (GazeDecider.decide, perf_counter around it)")
+    print(f"   p50 {p50:.4f} ms   p99 {p99:.4f} ms   max {worst:.4f} ms   mean {mean:.4f} ms")
+    print(f"   target p99 < {LATENCY_TARGET_MS} ms: {'MET' if p99 < LATENCY_TARGET_MS else 'NOT MET'}"
+          f"   p99 / 33.3 ms budget = {p99 / BUDGET_MS:.2%} (budget / p99 = {BUDGET_MS / p99:,.0f}x)")
+
+    busy = None
+    busy_core = next((c for c in available if c != runtime_core), None)
+    if busy_core is not None:
+        busy = subprocess.Popen([sys.executable, "-c", BUSY_LOOP])
+        busy_pinned = pin(busy.pid, busy_core)
+        load = f"busy-loop process {busy.pid} spinning on core {busy_core}" + ("" if busy_pinned else " (not pinned)")
+    else:
+        load = "no other core: nothing spinning beside the loop"
+    runs = [("default scheduling", None)]
+    if not args.no_realtime and hasattr(os, "SCHED_FIFO"):
+        runs.append(("SCHED_FIFO priority 10", os.SCHED_FIFO))
+    try:
+        time.sleep(0.2)
+        for label, policy_class in runs:
+            if policy_class is not None:
+                try:
+                    os.sched_setscheduler(0, policy_class, os.sched_param(10))
+                except OSError as exc:
+                    print(f"\n2b. {label}: not permitted here ({exc}); skipped")
+                    break
+            stats = bench_loop(policy, args.seconds)
+            report_loop(stats, args.seconds, f"{label}, {load}", "2" if policy_class is None else "2b")
+    finally:
+        if busy is not None:
+            busy.kill()
+            busy.wait()
+
+
+def report_loop(stats, seconds: float, what: str, number: str) -> None:
+    j, lt = stats.jitter_ms, stats.latency_ms
+    print()
+    print(f"{number}. loop at 30 Hz for {seconds:g} s ({stats.ticks} ticks), {what}")
+    print(f"   jitter  p50 {j['p50']:.3f} ms   p99 {j['p99']:.3f} ms   max {j['max']:.3f} ms"
+          f"   target p99 < {JITTER_TARGET_MS} ms: {'MET' if j['p99'] < JITTER_TARGET_MS else 'NOT MET'}")
+    print(f"   deadline misses {stats.deadline_misses} ({stats.slots_skipped} slots skipped)   decisions {stats.decisions}")
+    print(f"   decision latency in the paced loop: p50 {lt['p50']:.4f} ms   p99 {lt['p99']:.4f} ms   max {lt['max']:.4f} ms"
+          f"   (p99 / budget = {lt['p99'] / BUDGET_MS:.2%})")
+
+
+if __name__ == "__main__":
+    main()

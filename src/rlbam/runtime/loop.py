@@ -1,0 +1,279 @@
+"""The 30 Hz gaze loop: perceived scenes in, one gaze decision per tick out (numpy only).
+
+Two modes:
+
+* **fixed rate** (the robot): a tick every ``1 / rate_hz`` seconds, scheduled against
+  deadlines (tick k at ``start + k * period``). Each tick takes the newest perceived scene
+  and decides. A tick that finishes after the next tick's scheduled time is a *deadline
+  miss*: the loop skips to the next slot still ahead instead of catching up with a burst.
+  Between frames the last scene is decided on again (the policy's gaze moves step by step,
+  as in training); when no frame has arrived for ``stale_after_s`` the perception is
+  *stale* and the robot falls back to the scanning gaze; a scene with nobody in it is
+  *empty* and falls back the same way. The scanning azimuth sweeps sinusoidally,
+  ``scan_amplitude_deg * sin(2 pi t / scan_period_s)``.
+* **lockstep** (replaying a logged stream, tests): one decision per good frame, in order, as
+  fast as possible, no sleeping and no staleness.
+
+Bad frames never stop the loop: each is logged (line, field, value, reason) and counted.
+``clock`` and ``sleep`` are injectable so that tests drive the loop with a fake clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from array import array
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from rlbam.runtime.decision import Decision, GazeDecider, OversightConfig, QPolicy
+from rlbam.runtime.sinks import RunLog
+from rlbam.runtime.sources import SkippedFrame, Source
+from rlbam.scene import Scene
+
+#: Why the policy was not asked (``Decision.source``), besides ``policy`` itself.
+DECISION_SOURCES: tuple[str, ...] = ("policy", "empty", "stale")
+KEEP_SKIPPED = 10
+
+
+class Sink(Protocol):
+    broken: bool
+
+    def write(self, decision: Decision) -> None: ...
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Settings of the gaze loop (defaults: the paper's 30 Hz and oversight thresholds)."""
+
+    rate_hz: float = 30.0
+    #: No new frame for this long: perception is stale, fall back to scanning.
+    stale_after_s: float = 0.5
+    #: Oversight flag below this softmax confidence (paper Sec. VI.C: 0.60) ...
+    min_confidence: float = 0.60
+    #: ... or below this Q-margin (best minus second-best Q; paper: 1.5).
+    min_margin: float = 1.5
+    scan_period_s: float = 6.0
+    scan_amplitude_deg: float = 30.0
+    lockstep: bool = False
+    #: Stop after this many ticks (decisions); None: no limit.
+    max_ticks: int | None = None
+    #: Fixed rate: stop after this many seconds of the loop's clock; None: no limit.
+    duration_s: float | None = None
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
+
+        for name in ("rate_hz", "stale_after_s", "scan_period_s"):
+            positive(name)
+        if self.duration_s is not None:
+            positive("duration_s")
+        a = self.scan_amplitude_deg
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 <= a <= 180.0:
+            raise ValueError(f"scan_amplitude_deg: must be a number in [0, 180] (got {a!r})")
+        m = self.max_ticks
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
+            raise ValueError(f"max_ticks: must be an integer >= 1 (got {m!r})")
+        try:
+            OversightConfig(self.min_confidence, self.min_margin)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(str(exc) if str(exc).startswith("min_") else f"min_confidence: {exc}") from None
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def oversight(self) -> OversightConfig:
+        return OversightConfig(self.min_confidence, self.min_margin)
+
+    def scan_azimuth_deg(self, t: float) -> float:
+        """The scanning gaze's azimuth at time ``t`` (seconds): a sinusoidal sweep."""
+        return self.scan_amplitude_deg * math.sin(2.0 * math.pi * t / self.scan_period_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _summary(samples: array, scale: float = 1000.0) -> dict[str, float | None]:
+    if not len(samples):
+        return {"p50": None, "p99": None, "max": None}
+    values = np.frombuffer(samples, dtype=np.float64) * scale
+    p50, p99 = np.percentile(values, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(values.max())}
+
+
+@dataclass
+class RunStats:
+    """What a run did. Latency is the time of ``GazeDecider.decide`` alone (policy decisions);
+    jitter is each tick's actual start minus its scheduled time (fixed rate only)."""
+
+    ticks: int = 0
+    decisions: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DECISION_SOURCES, 0))
+    frames: int = 0  # good frames received
+    skipped_frames: int = 0  # bad frames (logged)
+    dropped_frames: int = 0  # good frames superseded by a newer one before a tick took them
+    oversight_flags: int = 0
+    deadline_misses: int = 0
+    slots_skipped: int = 0  # tick slots given up after misses (no catching up)
+    elapsed_s: float = 0.0
+    interrupted: bool = False  # stopped by Ctrl-C
+    sink_closed: bool = False  # stopped because the decision stream's reader went away
+    #: The first bad frames (at most ``KEEP_SKIPPED``), for a summary; the log has them all.
+    first_skipped: list[SkippedFrame] = field(default_factory=list, repr=False)
+    latencies_s: array = field(default_factory=lambda: array("d"), repr=False)
+    jitters_s: array = field(default_factory=lambda: array("d"), repr=False)
+
+    @property
+    def latency_ms(self) -> dict[str, float | None]:
+        return _summary(self.latencies_s)
+
+    @property
+    def jitter_ms(self) -> dict[str, float | None]:
+        return _summary(self.jitters_s)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "ticks": self.ticks,
+            "decisions": dict(self.decisions),
+            "frames": self.frames,
+            "skipped_frames": self.skipped_frames,
+            "dropped_frames": self.dropped_frames,
+            "oversight_flags": self.oversight_flags,
+            "latency_ms": self.latency_ms,
+            "deadline_misses": self.deadline_misses,
+            "slots_skipped": self.slots_skipped,
+            "jitter_ms": self.jitter_ms,
+            "elapsed_s": self.elapsed_s,
+            "interrupted": self.interrupted,
+            "sink_closed": self.sink_closed,
+        }
+
+
+class _Runner:
+    def __init__(self, policy: QPolicy, source: Source, sink: Sink, config: RuntimeConfig,
+                 log: RunLog | None, clock: Callable[[], float], sleep: Callable[[float], None]) -> None:
+        self.decider = GazeDecider(policy, oversight=config.oversight)
+        self.source, self.sink, self.config, self.log = source, sink, config, log
+        self.clock, self.sleep = clock, sleep
+        self.stats = RunStats()
+        self.t0 = clock()
+
+    def skipped(self, frame: SkippedFrame, tick: int | None) -> None:
+        self.stats.skipped_frames += 1
+        if len(self.stats.first_skipped) < KEEP_SKIPPED:
+            self.stats.first_skipped.append(frame)
+        if self.log is not None:
+            self.log.skipped(frame, tick)
+
+    def decide(self, scene: Scene, scan_t: float) -> tuple[Decision, float | None]:
+        if not scene.persons:
+            return self.decider.fallback(scene.t, "empty", self.config.scan_azimuth_deg(scan_t), scene), None
+        start = time.perf_counter()
+        decision = self.decider.decide(scene)
+        latency = time.perf_counter() - start
+        self.stats.latencies_s.append(latency)
+        return decision, latency * 1000.0
+
+    def emit(self, decision: Decision, latency_ms: float | None, now: float) -> bool:
+        """Write a decision out; False when the sink is gone (the run stops)."""
+        stats = self.stats
+        self.sink.write(decision)
+        if self.log is not None:
+            self.log.decision(stats.ticks, now - self.t0, decision, latency_ms)
+        stats.decisions[decision.source] = stats.decisions.get(decision.source, 0) + 1
+        stats.oversight_flags += bool(decision.oversight)
+        stats.ticks += 1
+        if getattr(self.sink, "broken", False):
+            stats.sink_closed = True
+            return False
+        return self.config.max_ticks is None or stats.ticks < self.config.max_ticks
+
+    def lockstep(self) -> None:
+        for item in self.source.frames():
+            if isinstance(item, SkippedFrame):
+                self.skipped(item, None)
+                continue
+            self.stats.frames += 1
+            decision, latency = self.decide(item, item.t)
+            if not self.emit(decision, latency, self.clock()):
+                break
+
+    def fixed_rate(self) -> None:
+        cfg, stats, clock = self.config, self.stats, self.clock
+        period, t0 = cfg.period_s, self.t0
+        k = 0  # slot index: tick k is scheduled at t0 + k * period
+        last: Scene | None = None
+        arrived = 0.0
+        while True:
+            scheduled = t0 + k * period
+            if cfg.duration_s is not None and k * period >= cfg.duration_s - 1e-9:
+                break
+            now = clock()
+            if now < scheduled:
+                self.sleep(scheduled - now)
+                now = clock()
+            stats.jitters_s.append(now - scheduled)
+            scene, skipped = self.source.poll(now)
+            for frame in skipped:
+                self.skipped(frame, stats.ticks)
+            if scene is not None:
+                stats.frames += 1
+                last, arrived = scene, now
+            elapsed = now - t0
+            if last is None or now - arrived > cfg.stale_after_s:
+                t = elapsed if last is None else last.t + (now - arrived)
+                decision = self.decider.fallback(t, "stale", cfg.scan_azimuth_deg(elapsed))
+                latency = None
+            else:  # the newest scene (again, until a newer one comes); empty -> scanning
+                decision, latency = self.decide(last, elapsed)
+            go_on = self.emit(decision, latency, now)
+            deadline = scheduled + period
+            end = clock()
+            k += 1
+            if end > deadline:  # this tick overran the next one's slot: a miss, and no burst
+                stats.deadline_misses += 1
+                skip = math.ceil((end - deadline) / period - 1e-9)
+                stats.slots_skipped += skip
+                k += skip
+            if not go_on or self.source.exhausted:
+                break
+
+
+def run(
+    policy: QPolicy,
+    source: Source,
+    sink: Sink,
+    config: RuntimeConfig = RuntimeConfig(),
+    log: RunLog | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> RunStats:
+    """Run the gaze loop until the source ends, ``max_ticks``/``duration_s``, or Ctrl-C.
+
+    ``policy`` is anything with ``q_values(obs) -> (8,)`` (an :class:`~rlbam.policy_file.MLPPolicy`
+    on the robot). Every decision goes to ``sink.write``; ``log`` (a :class:`RunLog`) records
+    every decision and every skipped frame, then the stats.
+    """
+    runner = _Runner(policy, source, sink, config, log, clock, sleep)
+    if log is not None:
+        log.start(config.to_dict(), source=getattr(source, "name", type(source).__name__))
+    try:
+        if config.lockstep:
+            runner.lockstep()
+        else:
+            runner.fixed_rate()
+    except KeyboardInterrupt:
+        runner.stats.interrupted = True
+    stats = runner.stats
+    stats.dropped_frames = int(getattr(source, "dropped", 0))
+    stats.elapsed_s = clock() - runner.t0
+    if log is not None:
+        log.stats(stats.to_dict())
+    return stats
