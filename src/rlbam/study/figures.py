@@ -1,0 +1,368 @@
+"""Figures 2-7 of the paper, drawn from stored run results (matplotlib, Agg, object API, PNG).
+
+One colour per method (DQL blue, VQL orange, MOL green); EPS is the solid colour, HAB a lighter
+shade of it with hatching (bars) or a diamond marker (Fig. 7). Error bars are +-1 SD over the
+runs (ddof = 1), except Fig. 7's 95 % t-based confidence intervals. Every figure function takes
+the runs and an output path and returns the path; a configuration without runs is marked "n/a"
+rather than failing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib import rc_context
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.ticker import PercentFormatter
+
+from rlbam import paper
+from rlbam.study import stats
+
+COLORS = {"dql": "#1f77b4", "vql": "#ff7f0e", "mol": "#2ca02c"}
+OTHER_COLOR = "#7f7f7f"
+HAB_HATCH = "///"
+DPI = 150
+MAX_POINTS = 500  # Fig. 5: at most this many points per curve (block means)
+STYLE = {
+    "font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "xtick.labelsize": 10,
+    "ytick.labelsize": 10, "legend.fontsize": 9.5, "axes.spines.top": False, "axes.spines.right": False,
+    "hatch.linewidth": 0.8, "savefig.facecolor": "white",
+}
+
+Runs = Sequence[Mapping[str, Any]]
+
+
+def color(method: str) -> str:
+    return COLORS.get(method, OTHER_COLOR)
+
+
+def shade(method: str, mode: str) -> tuple[float, float, float]:
+    """The method's colour for EPS; a lighter shade of it for HAB."""
+    rgb = np.asarray(to_rgb(color(method)))
+    return tuple(rgb if mode == "eps" else 1 - 0.55 * (1 - rgb))
+
+
+def _new(width: float, height: float, ncols: int = 1, sharey: bool = False) -> tuple[Figure, list]:
+    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained" if ncols > 1 else None)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, ncols, squeeze=False, sharey=sharey)[0].tolist()
+    return fig, axes
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight")
+    return path
+
+
+def _methods(groups) -> list[str]:
+    return stats.methods_in(groups)
+
+
+def _mode_legend(ax, extra: Sequence[Any] = (), below: float = -0.17) -> None:
+    """EPS / HAB legend in a row below the axes (never over the bars)."""
+    handles = [Patch(facecolor="#9a9a9a", edgecolor="#444444", label="EPS (epsilon decay)"),
+               Patch(facecolor="#e6e6e6", edgecolor="#444444", hatch=HAB_HATCH, label="HAB (habituation)"), *extra]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, below), ncol=len(handles), frameon=False)
+
+
+def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None) -> None:
+    """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar."""
+    methods = _methods(groups)
+    width = 0.38
+    tops, entries = [], []
+    for i, method in enumerate(methods):
+        for j, mode in enumerate(stats.MODES):
+            x = i + (j - 0.5) * width
+            st = stats.describe(stats.series(groups.get((method, mode), {}), key).values())
+            entries.append((x, method, mode, st))
+            if st["n"]:
+                tops.append(st["mean"] + (st["sd"] or 0.0))
+    top = max(tops) if tops else 1.0
+    if ylim is None:
+        ylim = (0.0, top * 1.18 if top > 0 else 1.0)
+    ax.set_ylim(*ylim)
+    span = ylim[1] - ylim[0]
+    for x, method, mode, st in entries:
+        if not st["n"]:
+            ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=9, color="#555555")
+            continue
+        ax.bar(x, st["mean"], width * 0.92, color=shade(method, mode), edgecolor=color(method), linewidth=1.2,
+               hatch=HAB_HATCH if mode == "hab" else None, zorder=2)
+        if st["sd"]:
+            ax.errorbar(x, st["mean"], yerr=st["sd"], fmt="none", ecolor="#222222", elinewidth=1.1, capsize=4, zorder=3)
+        value = st["mean"] * (100 if percent else 1)
+        ax.text(x, min(st["mean"] + (st["sd"] or 0.0), ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
+                ha="center", va="bottom", fontsize=8.5, zorder=4)
+    ax.set_xticks(range(len(methods)))
+    ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
+    ax.set_xlim(-0.6, len(methods) - 0.4)
+    if percent:
+        ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
+    ax.grid(axis="y", color="#dddddd", linewidth=0.8, zorder=0)
+    ax.set_axisbelow(True)
+
+
+def _n_text(groups) -> str:
+    ns = sorted({len(v) for v in groups.values()})
+    if not ns:
+        return "no runs"
+    return f"{_seeds(ns[0])} per configuration" if len(ns) == 1 else f"{ns[0]}-{ns[-1]} seeds per configuration"
+
+
+def _seeds(n: int) -> str:
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
+def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | None = None) -> Path:
+    """Fig. 2: success rate per method x mode, mean +- 1 SD; the rule-based controller's as a line."""
+    groups = stats.group_runs(runs)
+    with rc_context(STYLE):
+        fig, (ax,) = _new(8.0, 5.0)
+        _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
+        rb = stats._baseline_overall(baselines, "rule-based")
+        extra = []
+        if rb and stats._num(rb.get("success_rate")) is not None:
+            ax.axhline(rb["success_rate"], color="#333333", linestyle=":", linewidth=1.4, zorder=5)
+            extra.append(Line2D([], [], color="#333333", linestyle=":", linewidth=1.4,
+                                label=f"rule-based controller ({100 * rb['success_rate']:.1f} %)"))
+        ax.set_ylabel("Success rate (goal within 50 steps)")
+        ax.set_title(f"Fig. 2  Success rate on the test episodes (mean ± 1 SD, {_n_text(groups)})")
+        _mode_legend(ax, extra)
+        return _save(fig, path)
+
+
+def fig3_steps(runs: Runs, path: str | Path) -> Path:
+    """Fig. 3: average steps to goal (successful episodes), mean +- 1 SD."""
+    groups = stats.group_runs(runs)
+    with rc_context(STYLE):
+        fig, (ax,) = _new(8.0, 5.0)
+        _bars(ax, groups, "avg_steps", fmt="{:.2f}")
+        ax.set_ylabel("Average steps to goal (decisions, successful episodes)")
+        ax.set_title(f"Fig. 3  Average steps to goal (mean ± 1 SD, {_n_text(groups)})")
+        _mode_legend(ax)
+        return _save(fig, path)
+
+
+def fig4_confidence(runs: Runs, path: str | Path) -> Path:
+    """Fig. 4: softmax confidence, Q-margin and action certainty, three panels."""
+    groups = stats.group_runs(runs)
+    panels = (("confidence", "Softmax confidence", "p(chosen action), 0-1", (0.0, 1.15), "{:.3f}"),
+              ("q_margin", "Q-margin", "best − second-best Q (reward units)", None, "{:.2f}"),
+              ("certainty", "Action certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15), "{:.3f}"))
+    with rc_context(STYLE):
+        fig, axes = _new(15.0, 4.8, ncols=3)
+        for ax, (key, title, ylabel, ylim, fmt) in zip(axes, panels):
+            _bars(ax, groups, key, fmt=fmt, ylim=ylim)
+            ax.set_title(title)
+            ax.set_ylabel(ylabel)
+        _mode_legend(axes[1], below=-0.2)
+        fig.suptitle(f"Fig. 4  Decision confidence on the test episodes (mean ± 1 SD, {_n_text(groups)})")
+        return _save(fig, path)
+
+
+def _block_means(x: np.ndarray, size: int) -> np.ndarray:
+    n = (x.size // size) * size
+    head = x[:n].reshape(-1, size).mean(axis=1)
+    return np.concatenate([head, [x[n:].mean()]]) if n < x.size else head
+
+
+def epsilon_curves(runs: Runs) -> dict[tuple[str, str], dict[str, Any]]:
+    """Per (method, mode): episode index, mean and SD of epsilon over runs, block-averaged."""
+    groups = stats.group_runs(runs)
+    out = {}
+    for key, by_seed in groups.items():
+        series = [np.asarray(stats.training_series(r, "epsilons"), dtype=float) for r in by_seed.values()]
+        series = [s for s in series if s.size]
+        if not series:
+            continue
+        length = min(s.size for s in series)
+        mat = np.vstack([s[:length] for s in series])
+        mean = mat.mean(axis=0)
+        sd = mat.std(axis=0, ddof=1) if mat.shape[0] > 1 else np.zeros(length)
+        block = max(1, int(np.ceil(length / MAX_POINTS)))
+        x = _block_means(np.arange(1, length + 1, dtype=float), block)
+        out[key] = {"episode": x, "mean": _block_means(mean, block), "sd": _block_means(sd, block),
+                    "runs": mat.shape[0], "block": block, "length": length}
+    return out
+
+
+def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
+    """Fig. 5: epsilon over training episodes, mean line +- 1 SD band, one panel per method."""
+    groups = stats.group_runs(runs)
+    curves = epsilon_curves(runs)
+    methods = _methods(groups)
+    blocks = sorted({c["block"] for c in curves.values()})
+    runs_n: set[int] = set()
+    with rc_context(STYLE):
+        fig, axes = _new(5.0 * len(methods), 4.6, ncols=len(methods), sharey=True)
+        for ax, method in zip(axes, methods):
+            drawn = False
+            for mode, style in (("eps", "--"), ("hab", "-")):
+                c = curves.get((method, mode))
+                if c is None:
+                    continue
+                lo = np.clip(c["mean"] - c["sd"], 0.005, None)
+                hi = np.clip(c["mean"] + c["sd"], None, 1.0)
+                ax.fill_between(c["episode"], lo, hi, color=shade(method, mode), alpha=0.35 if mode == "hab" else 0.25,
+                                linewidth=0)
+                ax.plot(c["episode"], c["mean"], style, color=color(method), linewidth=1.6 if mode == "hab" else 1.3)
+                drawn = True
+                runs_n.add(c["runs"])
+            ax.set_yscale("log")
+            ax.set_ylim(0.005, 1.3)
+            ax.set_title(stats.METHOD_LONG_NAMES.get(method, method.upper()))
+            ax.set_xlabel("Training episode")
+            ax.grid(color="#e3e3e3", linewidth=0.7)
+            if not drawn:
+                ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", color="#555555")
+        axes[0].set_ylabel("ε, exploration rate (log scale)")
+        note = f"; block means of {blocks[-1]} episodes" if blocks and blocks[-1] > 1 else ""
+        if not runs_n:
+            over = "no runs"
+        elif len(runs_n) == 1:
+            over = f"mean over {_seeds(min(runs_n))}, band ± 1 SD"
+        else:
+            over = f"mean over {min(runs_n)}-{max(runs_n)} seeds, band ± 1 SD"
+        fig.suptitle(f"Fig. 5  Epsilon during training ({over}{note})")
+        handles = [Line2D([], [], color="#444444", linestyle="--", linewidth=1.3, label="EPS (epsilon decay)"),
+                   Line2D([], [], color="#444444", linestyle="-", linewidth=1.6, label="HAB (habituation)"),
+                   Patch(facecolor="#cccccc", label="± 1 SD over seeds")]
+        fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
+        return _save(fig, path)
+
+
+def fig6_resets(runs: Runs, path: str | Path) -> Path:
+    """Fig. 6: HAB runs' reset episodes per run, points per seed and the mean, log scale.
+
+    A log axis cannot show 0: when any run has no reset, every value is plotted +1 and the
+    axis label says so.
+    """
+    groups = stats.group_runs(runs)
+    methods = _methods(groups)
+    values = {m: [v for v in (stats.training_value(r, "reset_episodes") for r in groups.get((m, "hab"), {}).values())
+                  if v is not None] for m in methods}
+    shift = 1.0 if any(v <= 0 for vs in values.values() for v in vs) else 0.0
+    with rc_context(STYLE):
+        fig, (ax,) = _new(7.5, 5.0)
+        ax.set_yscale("log")
+        all_vals = [v + shift for vs in values.values() for v in vs] + [
+            paper.TABLE_III_RESETS[m][0] for m in methods if m in paper.TABLE_III_RESETS]
+        lo, hi = (min(all_vals), max(all_vals)) if all_vals else (1.0, 10.0)
+        ax.set_ylim(max(0.5, lo / 3), hi * 4)
+        rng = np.random.default_rng(0)  # fixed jitter
+        for i, m in enumerate(methods):
+            vs = np.asarray(values[m], dtype=float) + shift
+            if vs.size:
+                jitter = rng.uniform(-0.12, 0.12, size=vs.size)
+                ax.scatter(i + jitter, vs, s=36, color=shade(m, "hab"), edgecolor=color(m), linewidth=1.1, zorder=3)
+                mean = float(np.mean(values[m]))
+                ax.hlines(mean + shift, i - 0.28, i + 0.28, color=color(m), linewidth=2.6, zorder=4)
+                ax.text(i + 0.31, mean + shift, f"mean {mean:,.1f}", va="center", fontsize=9, zorder=5)
+            else:
+                ax.text(i, np.sqrt(ax.get_ylim()[0] * ax.get_ylim()[1]), "no HAB runs", ha="center", color="#555555")
+            if m in paper.TABLE_III_RESETS:
+                ax.scatter([i - 0.36], [paper.TABLE_III_RESETS[m][0] + shift], marker="D", s=34, facecolor="white",
+                           edgecolor="#444444", linewidth=1.1, zorder=4)
+        ax.set_xticks(range(len(methods)))
+        ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
+        ax.set_xlim(-0.6, len(methods) - 0.1)
+        ylabel = "Reset episodes per run" + (" + 1" if shift else "") + " (log scale)"
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="y", which="major", color="#dddddd", linewidth=0.8)
+        ax.set_axisbelow(True)
+        handles = [Line2D([], [], marker="o", linestyle="none", markerfacecolor="#e6e6e6", markeredgecolor="#444444",
+                          label="one seed (HAB run)"),
+                   Line2D([], [], color="#444444", linewidth=2.6, label="mean over seeds"),
+                   Line2D([], [], marker="D", linestyle="none", markerfacecolor="white", markeredgecolor="#444444",
+                          label="paper's mean (Table III)")]
+        ax.legend(handles=handles, loc="upper left", frameon=False)
+        n = sorted({len(v) for v in values.values() if v})
+        ax.set_title("Fig. 6  Training episodes with a habituation reset, per run"
+                     + (f" ({_seeds(n[0])})" if len(n) == 1 else ""))
+        return _save(fig, path)
+
+
+def transfer_ranking(runs: Runs) -> list[dict[str, Any]]:
+    """Configurations ranked by mean transfer score, best first, with 95 % CIs."""
+    groups = stats.group_runs(runs)
+    rows = []
+    for (method, mode), by_seed in groups.items():
+        xs = list(stats.series(by_seed, "transfer_score").values())
+        if not xs:
+            continue
+        lo, hi = stats.ci95(xs)
+        rows.append({"method": method, "mode": mode, "label": stats.label(method, mode), "n": len(xs),
+                     "mean": float(np.mean(xs)), "lo": lo, "hi": hi,
+                     "paper": stats._paper_ii(method, mode, "transfer_score")})
+    return sorted(rows, key=lambda r: -r["mean"])
+
+
+def fig7_transfer(runs: Runs, path: str | Path) -> Path:
+    """Fig. 7: transfer-score ranking, best first, with t-based 95 % CIs (horizontal)."""
+    ranking = transfer_ranking(runs)
+    with rc_context(STYLE):
+        height = 1.2 + 0.62 * max(len(ranking), 2)
+        fig, (ax,) = _new(8.5, height)
+        if not ranking:
+            ax.text(0.5, 0.5, "no runs with a transfer score", transform=ax.transAxes, ha="center")
+            ax.set_yticks([])
+        for y, row in enumerate(ranking):
+            m, mode = row["method"], row["mode"]
+            if row["lo"] is not None:
+                ax.hlines(y, row["lo"], row["hi"], color=color(m), linewidth=2.2, zorder=2)
+                ax.vlines([row["lo"], row["hi"]], y - 0.15, y + 0.15, color=color(m), linewidth=1.6, zorder=2)
+            ax.scatter([row["mean"]], [y], marker="o" if mode == "eps" else "D", s=70, facecolor=shade(m, mode),
+                       edgecolor=color(m), linewidth=1.5, zorder=3)
+            if row["paper"] is not None:
+                ax.scatter([row["paper"]], [y], marker="x", s=40, color="#444444", linewidth=1.3, zorder=4)
+        ax.set_yticks(range(len(ranking)))
+        ax.set_yticklabels([
+            f"{r['label']}  {r['mean']:.3f}" + (f" [{r['lo']:.3f}, {r['hi']:.3f}]" if r["lo"] is not None else " (n = 1)")
+            for r in ranking])
+        ax.invert_yaxis()  # best on top
+        if ranking:
+            xs = [v for r in ranking for v in (r["lo"], r["hi"], r["mean"], r["paper"]) if v is not None]
+            pad = 0.06 * (max(xs) - min(xs) or 0.1)
+            ax.set_xlim(min(xs) - pad, max(xs) + pad)
+            ax.set_ylim(len(ranking) - 0.5, -0.5)
+        ax.set_xlabel("Transfer score (0.4 success + 0.3 efficiency + 0.2 confidence + 0.1 normalised reward)")
+        ax.grid(axis="x", color="#dddddd", linewidth=0.8)
+        ax.set_axisbelow(True)
+        handles = [Line2D([], [], marker="o", linestyle="none", markerfacecolor="#9a9a9a", markeredgecolor="#444444", label="EPS mean"),
+                   Line2D([], [], marker="D", linestyle="none", markerfacecolor="#e6e6e6", markeredgecolor="#444444", label="HAB mean"),
+                   Line2D([], [], color="#444444", linewidth=2.2, label="95 % CI (t)"),
+                   Line2D([], [], marker="x", linestyle="none", color="#444444", label="paper's mean")]
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.62 / (0.77 * height)),
+                  ncol=4, frameon=False)
+        ax.set_title("Fig. 7  Transfer-score ranking (mean, 95 % CI over seeds)")
+        return _save(fig, path)
+
+
+FIGURES = {
+    "fig2_success": fig2_success,
+    "fig3_steps": fig3_steps,
+    "fig4_confidence": fig4_confidence,
+    "fig5_epsilon": fig5_epsilon,
+    "fig6_resets": fig6_resets,
+    "fig7_transfer": fig7_transfer,
+}
+
+
+def make_all(runs: Runs, out_dir: str | Path, baselines: Mapping[str, Any] | None = None) -> dict[str, Path]:
+    """Draw every figure into ``out_dir`` as ``<name>.png``; {name: path}."""
+    out_dir = Path(out_dir)
+    runs = list(runs)
+    paths = {}
+    for name, fn in FIGURES.items():
+        target = out_dir / f"{name}.png"
+        paths[name] = fn(runs, target, baselines) if name == "fig2_success" else fn(runs, target)
+    return paths

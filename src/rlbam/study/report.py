@@ -1,0 +1,451 @@
+"""The study report: ``report.md`` and a self-contained ``report.html`` from stored results.
+
+Both are rendered from one list of blocks (headings, paragraphs, tables, bullet lists, figures),
+so they hold the same tables. Every number is computed from the runs (:mod:`rlbam.study.stats`)
+except the paper's, which are quoted beside ours. Beside the two reports the study directory
+gets ``figures/*.png`` and ``statistics.json`` (everything :func:`stats.summary` returns).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import re
+import subprocess
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rlbam
+from rlbam import paper
+from rlbam.atomic_io import atomic_write_text, write_json
+from rlbam.study import figures, stats
+
+DASH = "—"
+
+
+# ----------------------------------------------------------------------------- blocks
+
+
+@dataclass
+class Heading:
+    level: int
+    text: str
+
+
+@dataclass
+class Para:
+    text: str
+
+
+@dataclass
+class Bullets:
+    items: list[str]
+
+
+@dataclass
+class Table:
+    headers: list[str]
+    rows: list[list[str]]
+    caption: str | None = None
+
+
+@dataclass
+class Image:
+    path: Path
+    rel: str
+    caption: str
+
+
+@dataclass
+class Doc:
+    blocks: list[Any] = field(default_factory=list)
+
+    def add(self, *blocks: Any) -> None:
+        self.blocks.extend(blocks)
+
+
+# ----------------------------------------------------------------------------- formatting
+
+
+def _f(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return DASH
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return str(x)
+    return stats._f(x, digits)
+
+
+def _ms(entry: Mapping[str, Any], digits: int) -> str:
+    """mean ± SD from a :func:`stats.describe` dict."""
+    if entry.get("mean") is None:
+        return DASH
+    if entry.get("sd") is None:
+        return _f(entry["mean"], digits)
+    return f"{_f(entry['mean'], digits)} ± {_f(entry['sd'], digits)}"
+
+
+def _paper(x: float | None, digits: int) -> str:
+    """A quoted number at (at least) the precision the paper printed it with."""
+    if x is None:
+        return DASH
+    return f"{x:.{max(digits, stats._decimals(x))}f}"
+
+
+def _p(p: float | None) -> str:
+    return stats._fp(p) if p is not None else DASH
+
+
+def _pct(x: float | None, digits: int = 1) -> str:
+    return DASH if x is None else f"{100 * x:.{digits}f} %"
+
+
+def code_version() -> dict[str, Any]:
+    """rlbam's version and, when the package sits in a git work tree, its commit."""
+    info: dict[str, Any] = {"version": getattr(rlbam, "__version__", None), "commit": None, "dirty": None}
+    pkg = Path(rlbam.__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(pkg), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            info["commit"] = out.stdout.strip()
+            st = subprocess.run(["git", "-C", str(pkg), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10)
+            info["dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return info
+
+
+def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
+    if isinstance(config, Mapping):
+        out = []
+        for k, v in config.items():
+            out.extend(_flatten(v, f"{prefix}{k}."))
+        return out
+    if hasattr(config, "__dataclass_fields__"):
+        from dataclasses import asdict
+
+        return _flatten(asdict(config), prefix)
+    text = json.dumps(config, default=str) if isinstance(config, (list, tuple)) else str(config)
+    return [(prefix.rstrip("."), text)]
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str]) -> None:
+    groups = stats.group_runs(runs)
+    methods = sorted({m for m, _ in groups}, key=lambda m: (stats.METHODS + (m,)).index(m))
+    modes = sorted({mode for _, mode in groups}, key=lambda m: (stats.MODES + (m,)).index(m))
+    seeds = sorted({s for by_seed in groups.values() for s in by_seed}, key=stats._seed_key)
+    grid_methods = list(dict.fromkeys(list(stats.METHODS) + methods))
+    grid_modes = list(dict.fromkeys(list(stats.MODES) + modes))
+    expected = len(grid_methods) * len(grid_modes) * len(seeds)
+    n_runs = sum(len(v) for v in groups.values())
+    train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
+    tests = sorted({int(v) for r in runs if (v := stats._num((r.get("metrics") or {}).get("episodes"))) is not None})
+    wall = [v for r in runs if (v := stats.training_value(r, "wall_time_s")) is not None]
+    version = code_version()
+    code = f"rlbam {version['version']}"
+    if version["commit"]:
+        code += f", commit {version['commit'][:12]}" + (" (working tree with uncommitted changes)" if version["dirty"] else "")
+    else:
+        code += " (no git commit found)"
+    rows = [
+        ["Methods", ", ".join(f"{stats.METHOD_LONG_NAMES.get(m, m)} ({stats.METHOD_NAMES.get(m, m)})" for m in methods) or DASH],
+        ["Modes", ", ".join(stats.MODE_NAMES.get(m, m) for m in modes) or DASH],
+        ["Seeds", ", ".join(str(s) for s in seeds) or DASH],
+        ["Runs", f"{n_runs} of {expected} ({len(grid_methods)} methods x {len(grid_modes)} modes x {len(seeds)} "
+                 f"seed{'s' if len(seeds) != 1 else ''})"],
+        ["Training episodes per run", ", ".join(str(t) for t in train) or DASH],
+        ["Test episodes per run", ", ".join(str(t) for t in tests) or DASH],
+        ["Training wall time", f"{sum(wall) / 3600:.2f} h in total, {sum(wall) / len(wall) / 60:.1f} min per run" if wall else DASH],
+        ["Code", code],
+    ]
+    doc.add(Heading(2, "1. Study"), Table(["", "value"], rows))
+    missing = [stats.label(m, mode) for m in stats.METHODS for mode in stats.MODES if (m, mode) not in groups]
+    if missing:
+        issues = [f"no runs of {', '.join(missing)}"] + list(issues)
+    if issues:
+        doc.add(Para("Data issues:"), Bullets(issues))
+    if config:
+        doc.add(Para("Configuration of the study:"), Table(["setting", "value"], [[k, v] for k, v in _flatten(config)]))
+    else:
+        doc.add(Para("No study configuration was given."))
+
+
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any]) -> None:
+    doc.add(Heading(2, "2. Table II: results per method and mode"),
+            Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean. Our numbers are on "
+                 "the 1,020 greedy test episodes of each run."))
+    keys = list(stats.PAPER_TABLE_II_KEYS)
+    headers = ["Configuration", "n"]
+    for k in keys:
+        headers += [stats.METRICS[k], "paper"]
+    rows = []
+    for row in t2["rows"]:
+        cells = [row["label"], str(row["n"])]
+        for k in keys:
+            v = row["values"][k]
+            cells += [_ms(v, stats.DECIMALS[k]), _paper(v["paper"], stats.DECIMALS[k])]
+        rows.append(cells)
+    doc.add(Table(headers, rows, "Table II (the paper's metrics)"))
+    others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS]
+    rows = [[row["label"], str(row["n"])] + [_ms(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
+    doc.add(Table(["Configuration", "n"] + [stats.METRICS[k] for k in others], rows,
+                  "Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes)"))
+    notes = [f"{row['label']}: {row['note']}" for row in t2["rows"] if row["note"]]
+    if notes:
+        doc.add(Bullets(notes))
+
+
+def _table_iii_section(doc: Doc, t3: Mapping[str, Any]) -> None:
+    doc.add(Heading(2, "3. Table III: habituation resets (HAB runs)"),
+            Para("Reset episodes per run: training episodes in which at least one habituation reset happened; "
+                 "split by episodes on test states and on fresh simulator scenes; total resets counts every "
+                 "reset. The paper's ratio and share are computed from its quoted means."))
+    rows = []
+    for row in t3["rows"]:
+        pp = row["paper"]
+        rows.append([
+            row["name"], str(row["n"]), _ms(row["reset_episodes"], 1),
+            f"{_paper(pp['mean'], 1)} ± {_paper(pp['sd'], 1)}" if pp["mean"] is not None else DASH,
+            f"{row['ratio_to_dql']:.1f}x" if row["ratio_to_dql"] is not None else DASH,
+            f"{pp['ratio_to_dql']:.1f}x" if pp["ratio_to_dql"] is not None else DASH,
+            _pct(row["share"]["mean"]), _pct(pp["share"]),
+            _ms(row["reset_episodes_test"], 1), _ms(row["reset_episodes_fresh"], 1), _ms(row["total_resets"], 1),
+            row["note"] or "",
+        ])
+    doc.add(Table(["Method", "HAB runs", "Reset episodes / run", "paper", "Ratio to DQL", "paper",
+                   "Share of episodes", "paper", "on test states", "on fresh scenes", "Total resets / run", "note"],
+                  rows, "Table III"))
+
+
+def _table_iv_section(doc: Doc, t4: Mapping[str, Any]) -> None:
+    doc.add(Heading(2, "4. Table IV: HAB vs EPS within each method (paired by seed)"),
+            Para(f"Paired t-test (scipy.stats.ttest_rel); signed statistics are EPS − HAB, the paper's orientation "
+                 f"(t > 0: EPS higher). d: Cohen's d with the pooled SD, labelled N/S/M/L at |d| 0.2/0.5/0.8; d_z: "
+                 f"mean difference / SD of the differences. Holm correction over the whole table "
+                 f"({t4['family_size']} tests). Seeds for 80 % power (alpha 0.05, two-sided, effect d_z) for the "
+                 f"effects not significant after Holm. *paper*: the paper's Table IV where it reports the row."))
+    rows = []
+    for r in t4["rows"]:
+        d = stats.DECIMALS.get(r["metric"], 3)
+        pp = r["paper"] or {}
+        rows.append([
+            stats.METHOD_NAMES.get(r["method"], r["method"]), r["name"], str(r["n_pairs"]),
+            _ms({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), _ms({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
+            _f(r["t"], 2), _paper(pp.get("t"), 2), _p(r["p"]), _p(r["p_holm"]), pp.get("p_text", DASH),
+            f"{_f(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
+            f"{pp['d']:.2f} ({pp['label']})" if pp else DASH,
+            _f(r["d_z"], 2), _f(r["seeds_for_80_power"]),
+            "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"], r["power_note"]])),
+        ])
+    doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "paper p", "d", "paper d",
+                   "d_z", "seeds for 80 % power", "note"], rows, "Table IV"))
+
+
+def _table_v_section(doc: Doc, t5: Mapping[str, Any]) -> None:
+    doc.add(Heading(2, "5. Table V: one-way ANOVA across methods within each mode"),
+            Para("scipy.stats.f_oneway across DQL, VQL and MOL, per metric and mode; *paper*: the paper's Table V."))
+    rows = []
+    for row in t5["rows"]:
+        cells = [row["name"]]
+        notes = []
+        for mode in stats.MODES:
+            e = row["modes"][mode]
+            pp = e["paper"] or {}
+            cells += [_f(e["F"], 2), _p(e["p"]), _paper(pp.get("F"), 2), pp.get("p_text", DASH)]
+            if e["note"]:
+                notes.append(f"{stats.MODE_NAMES[mode]}: {e['note']}")
+        rows.append(cells + ["; ".join(notes)])
+    doc.add(Table(["Metric", "EPS F", "EPS p", "paper F", "paper p", "HAB F", "HAB p", "paper F", "paper p", "note"],
+                  rows, "Table V"))
+
+
+def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
+    doc.add(Heading(2, "6. Baselines"),
+            Para("The paper's baselines (random 12.5 %, rule-based controller 94.2 %) are in the first-gaze sense "
+                 "(SPEC 5): the first decision is the goal. Success rate (goal within 50 steps) and stuck "
+                 "episodes are shown beside it."))
+    rows = []
+    for r in bt["rows"]:
+        rows.append([r["policy"], _pct(r["first_gaze_accuracy"]), _pct(r["paper"]), _pct(r["success_rate"]),
+                     _f(r["stuck"]), _f(r["episodes"]), _f(r["avg_steps"], 2), r["note"] or ""])
+    doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
+                   "note"], rows, "Baselines"))
+
+
+RULES = [
+    "**holds**: a directional claim whose difference is in the claimed direction and significant (Holm-adjusted "
+    "p < 0.05 for the HAB-vs-EPS claims of Table IV, plain p < 0.05 otherwise), or a threshold claim whose "
+    "threshold is met.",
+    "**does not hold**: the difference is significant and opposite to the claim, or a threshold fails (100 % "
+    "success; MOL's resets at least 10x VQL's for \"<<\"; Cohen's d >= 0.8 for \"far above\").",
+    "**not significant**: not significant in either direction, or no difference at all; the evidence says which "
+    "way the data lean.",
+    "**not testable**: data missing (a configuration without runs, fewer than two runs).",
+    "A compound claim does not hold if any part does not hold; else it is not testable, not significant or holds "
+    "as its weakest part. The null claim on VQL holds when nothing differs significantly and every |d| < 0.2.",
+    "Tests: paired t by seed for HAB vs EPS; Welch's t between configurations; one-sample t against the "
+    "rule-based controller's single score; Levene (median-centred) for SDs; one-way ANOVA. Where a t or F "
+    "statistic would be infinite (no variance), the sign test, Mann-Whitney U or Kruskal-Wallis gives p.",
+]
+
+
+def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]]) -> None:
+    counts = {v: sum(c["verdict"] == v for c in cl) for v in (stats.HOLDS, stats.NOT_SIGNIFICANT, stats.FAILS, stats.NOT_TESTABLE)}
+    doc.add(Heading(2, "7. The paper's claims, tested"),
+            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + "."),
+            Table(["#", "Claim", "Source", "Verdict", "Rule"],
+                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", c["rule"]] for c in cl], "Claims"))
+    for c in cl:
+        items = [f"{p['evidence']} — *{p['verdict']}*" if p["verdict"] not in (c["verdict"],) or len(c["parts"]) > 1
+                 else p["evidence"] for p in c["parts"]]
+        doc.add(Para(f"**({c['id']}) {c['claim']}: {c['verdict']}.**"), Bullets(items or ["no data"]))
+    doc.add(Para("Verdict rules:"), Bullets(RULES))
+
+
+def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> None:
+    captions = {
+        "fig2_success": "Fig. 2: success rate per method and mode, ±1 SD over seeds.",
+        "fig3_steps": "Fig. 3: average steps to goal (successful episodes), ±1 SD.",
+        "fig4_confidence": "Fig. 4: softmax confidence, Q-margin and action certainty, ±1 SD.",
+        "fig5_epsilon": "Fig. 5: epsilon during training, mean ±1 SD over seeds.",
+        "fig6_resets": "Fig. 6: habituation reset episodes per HAB run (log scale), seeds and mean, paper's mean.",
+        "fig7_transfer": "Fig. 7: transfer-score ranking with t-based 95 % confidence intervals.",
+    }
+    doc.add(Heading(2, "8. Figures"))
+    for name, path in figs.items():
+        rel = Path(path).resolve().relative_to(study_dir.resolve()).as_posix() if Path(path).resolve().is_relative_to(
+            study_dir.resolve()) else str(path)
+        doc.add(Image(Path(path), rel, captions.get(name, name)))
+
+
+def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
+    doc.add(Heading(2, "9. Differences from the paper"))
+    if not diffs:
+        doc.add(Para("None of our means differs from the paper's by more than 2 SD of our runs or 10 % of the paper's "
+                     "value, and no significance verdict of Tables IV-V disagrees with the paper's."))
+        return
+    by_value = [d for d in diffs if "significance" not in d["rules"]]
+    by_sig = [d for d in diffs if "significance" in d["rules"]]
+    text = (f"{len(by_value)} of our means differ from the paper's by more than 2 SD of our runs or 10 % of the paper's "
+            f"value" + (f", and {len(by_sig)} significance verdicts of Tables IV-V disagree with the paper's" if by_sig else "")
+            + ". These are findings of this reproduction, not errors of the report:")
+    doc.add(Para(text), Bullets([d["text"] for d in diffs]))
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def _md_inline(text: str) -> str:
+    return text.replace("\n", " ")
+
+
+def _md_cell(text: str) -> str:
+    return _md_inline(str(text)).replace("|", "\\|") or " "
+
+
+def render_markdown(doc: Doc, title: str) -> str:
+    out = [f"# {title}", ""]
+    for b in doc.blocks:
+        if isinstance(b, Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, Para):
+            out += [_md_inline(b.text), ""]
+        elif isinstance(b, Bullets):
+            out += [f"- {_md_inline(i)}" for i in b.items] + [""]
+        elif isinstance(b, Table):
+            if b.caption:
+                out += [f"*{b.caption}*", ""]
+            out.append("| " + " | ".join(_md_cell(h) for h in b.headers) + " |")
+            out.append("|" + "|".join(" --- " for _ in b.headers) + "|")
+            out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
+            out.append("")
+        elif isinstance(b, Image):
+            out += [f"![{b.caption}]({b.rel})", "", f"*{b.caption}*", ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _html_inline(text: str) -> str:
+    t = html.escape(str(text))
+    t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
+    return re.sub(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])", r"<em>\1</em>", t)
+
+
+CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;max-width:1200px;margin:2em auto;
+padding:0 1.2em;color:#1d1d1f;line-height:1.45}
+h1{font-size:1.7em;border-bottom:2px solid #ddd;padding-bottom:.3em}h2{margin-top:2em;border-bottom:1px solid #eee}
+table{border-collapse:collapse;margin:.8em 0 1.4em;font-size:.86em;display:block;overflow-x:auto}
+th,td{border:1px solid #d5d5d5;padding:.3em .55em;text-align:left;vertical-align:top}
+th{background:#f2f4f7}tr:nth-child(even) td{background:#fafbfc}caption{caption-side:top;text-align:left;
+font-style:italic;padding:.3em 0;color:#555}figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #eee}
+figcaption{color:#555;font-style:italic}li{margin:.2em 0}
+"""
+
+
+def render_html(doc: Doc, title: str) -> str:
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           f"<title>{html.escape(title)}</title>", f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
+    for b in doc.blocks:
+        if isinstance(b, Heading):
+            out.append(f"<h{b.level}>{_html_inline(b.text)}</h{b.level}>")
+        elif isinstance(b, Para):
+            out.append(f"<p>{_html_inline(b.text)}</p>")
+        elif isinstance(b, Bullets):
+            out.append("<ul>" + "".join(f"<li>{_html_inline(i)}</li>" for i in b.items) + "</ul>")
+        elif isinstance(b, Table):
+            cap = f"<caption>{_html_inline(b.caption)}</caption>" if b.caption else ""
+            head = "<tr>" + "".join(f"<th>{_html_inline(h)}</th>" for h in b.headers) + "</tr>"
+            body = "".join("<tr>" + "".join(f"<td>{_html_inline(c)}</td>" for c in row) + "</tr>" for row in b.rows)
+            out.append(f"<table>{cap}<thead>{head}</thead><tbody>{body}</tbody></table>")
+        elif isinstance(b, Image):
+            data = base64.b64encode(Path(b.path).read_bytes()).decode("ascii")
+            out.append(f'<figure><img alt="{html.escape(b.caption)}" src="data:image/png;base64,{data}">'
+                       f"<figcaption>{_html_inline(b.caption)}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------- entry point
+
+
+def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None, config: Any,
+          summary: Mapping[str, Any], figs: Mapping[str, Path]) -> Doc:
+    doc = Doc()
+    doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
+                 "Every number is computed from the runs, except those marked *paper*, quoted from the paper."))
+    _config_section(doc, runs, config, summary["issues"])
+    _table_ii_section(doc, summary["table_ii"])
+    _table_iii_section(doc, summary["table_iii"])
+    _table_iv_section(doc, summary["table_iv"])
+    _table_v_section(doc, summary["table_v"])
+    _baselines_section(doc, summary["baselines"])
+    _claims_section(doc, summary["claims"])
+    _figures_section(doc, figs, study_dir)
+    _differences_section(doc, summary["differences"])
+    return doc
+
+
+def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None,
+                 config: Any = None) -> tuple[Path, Path]:
+    """Write ``report.md``, ``report.html``, ``statistics.json`` and ``figures/`` into ``study_dir``."""
+    study_dir = Path(study_dir)
+    study_dir.mkdir(parents=True, exist_ok=True)
+    runs = list(runs)
+    summary = stats.summary(runs, baselines)
+    figs = figures.make_all(runs, study_dir / "figures", baselines)
+    doc = build(study_dir, runs, baselines, config, summary, figs)
+    title = "RLBAM ablation study: report"
+    md_path = atomic_write_text(study_dir / "report.md", render_markdown(doc, title))
+    html_path = atomic_write_text(study_dir / "report.html", render_html(doc, title))
+    write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
+                                                         "table_iii_resets": paper.TABLE_III_RESETS},
+                                               **summary})
+    return md_path, html_path

@@ -1,0 +1,536 @@
+"""The ROS 1 bridge end to end: a real roscore on loopback, the node, a scripted ROS4HRI scene.
+
+ROS in (IdsList, is_speaking, Gesture, Expression, TF) -> the scene the bridge built (checked
+against the script) -> its decisions (checked against the numpy GazeDecider run here on the
+same scenes with the same policy file) -> /look_at (checked against the decisions and the TF
+positions).
+
+Needs Debian's ROS 1 (ros-core, python3-rospy, python3-tf2-ros, ...): skipped without it,
+except with RLBAM_REQUIRE_ROS=1 (CI), where a missing ROS fails. The node and the script run
+under the ROS Python (RLBAM_ROS_PYTHON, else the venv RLBAM_ROS_VENV or ~/.venvs/rlbam-ros,
+else /usr/bin/python3) with this tree's src/ first on PYTHONPATH. Only 127.0.0.1 is used.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+import xmlrpc.client
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlbam.observation import OBS_DIM, SLOT_DIM
+from rlbam.policy_file import MLPPolicy
+from rlbam.runtime.decision import GazeDecider
+from rlbam.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene, target_index
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+HEAD_HEIGHT = 1.6
+
+# The scripted scene: positions in base_link, orientation as theta (0 = facing the robot).
+PEOPLE = [
+    {"id": "anna", "x": 1.0, "y": 0.5, "theta": 0.0},
+    {"id": "ben", "x": 2.0, "y": -0.8, "theta": 45.0, "voice": "vben"},
+    {"id": "cleo", "x": 3.0, "y": 1.5, "theta": 180.0},
+    {"id": "dan", "x": 1.5, "y": -1.5, "theta": -60.0, "face": "fdan"},
+]
+ALL = [p["id"] for p in PEOPLE]
+ENTERING_S = 0.6
+LEAVING_S = 0.4
+PHASES = [
+    # ben speaks, cleo waves, dan smiles (Expression.HAPPY, quotes and all, as ROS 1 sends it)
+    {"name": "enter", "duration": 1.6, "tracked": ALL, "speaking": {"vben": True},
+     "gesture": {"cleo": 6}, "expression": {"fdan": '"happy"'}},
+    {"name": "quiet", "duration": 1.0, "tracked": ALL, "speaking": {"vben": False},
+     "gesture": {"cleo": 6}, "expression": {"fdan": '"happy"'}},
+    {"name": "dan_leaves", "duration": 1.0, "tracked": ["anna", "ben", "cleo"], "speaking": {"vben": False},
+     "gesture": {"cleo": 6}, "expression": {}},
+]
+
+SCRIPT = textwrap.dedent(
+    r'''
+    """Scripted ROS4HRI perception for rlbam's bridge test; prints RESULT <json> at the end."""
+    import json, math, sys, time
+
+    import rospy
+    import tf2_ros
+    from geometry_msgs.msg import PointStamped, TransformStamped
+    from std_msgs.msg import Bool, String
+
+    from rlbam.runtime import hri_msgs
+    from rlbam.runtime.ros_scene import yaw_quaternion
+
+    cfg = json.load(open(sys.argv[1]))
+    rospy.init_node("rlbam_scripted_scene", disable_signals=True)
+    hri = hri_msgs.load(prefer_installed=False)
+    got = {"scenes": [], "decisions": [], "look_at": [], "marks": {}, "md5": hri_msgs.md5sums(hri)}
+    subs = [
+        rospy.Subscriber("/rlbam/scene", String, lambda m: got["scenes"].append(m.data), queue_size=1000),
+        rospy.Subscriber("/rlbam/decision", String, lambda m: got["decisions"].append(m.data), queue_size=1000),
+        rospy.Subscriber("/look_at", PointStamped, lambda m: got["look_at"].append(
+            [m.header.stamp.to_sec(), m.header.frame_id, m.point.x, m.point.y, m.point.z]), queue_size=1000),
+    ]
+    tracked = rospy.Publisher(cfg["tracked_topic"], hri.IdsList, queue_size=10)
+    speaking, gestures, expressions, matches = {}, {}, {}, []
+    for p in cfg["people"]:
+        voice, face = p.get("voice", p["id"]), p.get("face", p["id"])
+        speaking[voice] = rospy.Publisher(f"/humans/voices/{voice}/is_speaking", Bool, queue_size=10, latch=True)
+        gestures[p["id"]] = rospy.Publisher(f"/humans/bodies/{p['id']}/gesture", hri.Gesture, queue_size=10)
+        expressions[face] = rospy.Publisher(f"/humans/faces/{face}/expression", hri.Expression, queue_size=10)
+        for feature in ("voice", "face"):
+            if feature in p:
+                pub = rospy.Publisher(f"/humans/persons/{p['id']}/{feature}_id", String, queue_size=1, latch=True)
+                pub.publish(String(data=p[feature]))
+                matches.append(pub)
+    frames = []
+    for p in cfg["people"]:
+        t = TransformStamped()
+        t.header.stamp = rospy.Time.now()
+        t.header.frame_id = "base_link"
+        t.child_frame_id = cfg["frame_prefix"] + p["id"]
+        t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = p["x"], p["y"], 1.65
+        # facing the robot, turned by theta (positive: the robot on the person's left)
+        yaw = math.atan2(-p["y"], -p["x"]) - math.radians(p["theta"])
+        q = yaw_quaternion(yaw)
+        t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w = q
+        frames.append(t)
+    tf_static = tf2_ros.StaticTransformBroadcaster()
+    tf_static.sendTransform(frames)
+
+    deadline = time.monotonic() + cfg["ready_timeout_s"]
+    while not got["decisions"] or tracked.get_num_connections() == 0:
+        if time.monotonic() > deadline:
+            print("RESULT " + json.dumps({"error": "the bridge published no decision / did not subscribe in time", **got}))
+            sys.exit(0)
+        time.sleep(0.05)
+
+    for phase in cfg["phases"]:
+        got["marks"][phase["name"]] = len(got["decisions"])
+        end = time.monotonic() + phase["duration"]
+        for voice, state in phase["speaking"].items():
+            speaking[voice].publish(Bool(data=state))
+        while time.monotonic() < end:
+            msg = hri.IdsList(ids=phase["tracked"])
+            msg.header.stamp = rospy.Time.now()
+            tracked.publish(msg)
+            for body, gesture in phase["gesture"].items():
+                g = hri.Gesture(gesture=gesture)
+                g.header.stamp = rospy.Time.now()
+                gestures[body].publish(g)
+            for face, expression in phase["expression"].items():
+                e = hri.Expression(expression=expression, confidence=0.9)
+                e.header.stamp = rospy.Time.now()
+                expressions[face].publish(e)
+            time.sleep(0.1)
+    got["marks"]["end"] = len(got["decisions"])
+    time.sleep(0.3)
+    for s in subs:
+        s.unregister()
+    print("RESULT " + json.dumps(got), flush=True)
+    '''
+)
+
+
+# ------------------------------------------------------------------------------ ROS here?
+
+
+def _ros_python() -> str:
+    if os.environ.get("RLBAM_ROS_PYTHON"):
+        return os.environ["RLBAM_ROS_PYTHON"]
+    venv = Path(os.environ.get("RLBAM_ROS_VENV") or Path.home() / ".venvs" / "rlbam-ros")
+    if (venv / "bin" / "python").exists():
+        return str(venv / "bin" / "python")
+    return "/usr/bin/python3"
+
+
+def _why_no_ros(python: str) -> str | None:
+    if shutil.which("roscore") is None:
+        return "roscore is not on PATH (apt-get install ros-core)"
+    if not Path(python).exists():
+        return f"{python} does not exist"
+    try:
+        probe = subprocess.run([python, "-c", "import rospy, genpy, tf2_ros, numpy, geometry_msgs.msg, std_msgs.msg"],
+                               capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        return f"{python} took over 60 s to import rospy"
+    if probe.returncode != 0:
+        return f"{python} cannot import the ROS 1 modules: {probe.stderr.strip().splitlines()[-1:]}"
+    return None
+
+
+@pytest.fixture(scope="module")
+def ros_python():
+    python = _ros_python()
+    why = _why_no_ros(python)
+    if why is not None:
+        if os.environ.get("RLBAM_REQUIRE_ROS") == "1":
+            pytest.fail(f"RLBAM_REQUIRE_ROS=1 but ROS 1 is not usable: {why}")
+        pytest.skip(f"ROS 1 is not installed: {why} (Debian: apt-get install ros-core python3-rospy "
+                    "ros-std-msgs ros-geometry-msgs python3-genpy python3-tf2-ros python3-numpy)")
+    return python
+
+
+# ------------------------------------------------------------------------------- helpers
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _Transport(xmlrpc.client.Transport):
+    def make_connection(self, host):
+        conn = super().make_connection(host)
+        conn.timeout = 2.0
+        return conn
+
+
+def _wait_for_master(uri: str, core: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < deadline:
+        if core.poll() is not None:
+            raise RuntimeError(f"roscore exited with {core.returncode}")
+        try:
+            code, _, _ = xmlrpc.client.ServerProxy(uri, transport=_Transport()).getSystemState("/rlbam_test")
+            if code == 1:
+                return
+        except (OSError, xmlrpc.client.Error) as exc:
+            last = exc
+        time.sleep(0.1)
+    raise TimeoutError(f"no ROS master at {uri} after {timeout} s ({last})")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is not None:
+        return
+    for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def known_policy() -> MLPPolicy:
+    """One linear layer whose Q-values encode a known rule: a present person scores 1 plus
+    their cue (entering 9, speaking 8, gesturing 5, leaving 4, expression 3) plus 6 x EAM/100;
+    the environment 0.5, the object 0."""
+    w = np.zeros((OBS_DIM, 8), dtype=np.float32)
+    b = np.zeros(8, dtype=np.float32)
+    for slot in range(MAX_PERSONS):
+        row = slot * SLOT_DIM
+        w[row + 0, slot] = 1.0
+        for k, activity in enumerate(ACTIVITIES):
+            w[row + 1 + k, slot] = CUE_Q.get(activity, 0.0)
+        w[row + 16, slot] = 6.0
+    b[ENVIRONMENT] = 0.5
+    return MLPPolicy([w], [b], {"source": "rlbam test: known linear rule"})
+
+
+CUE_Q = {"entering": 9.0, "speaking": 8.0, "gesturing": 5.0, "leaving": 4.0, "expression": 3.0}
+
+
+def rule_q(scene: Scene) -> list[float]:
+    """The Q-values :func:`known_policy` encodes, computed from the scene directly."""
+    q = [0.0] * 8
+    for p in scene.persons:
+        q[p.slot - 1] = 1.0 + CUE_Q.get(p.activity, 0.0) + 6.0 * min(p.eam / 100.0, 1.0)
+    q[ENVIRONMENT] = 0.5
+    return q
+
+
+def _scene_activities(scene: Scene) -> dict[int, str]:
+    return {p.slot: p.activity for p in scene.persons}
+
+
+# --------------------------------------------------------------------------------- test
+
+
+def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
+    policy_path = known_policy().save(tmp_path / "policy.npz")
+    port = _free_port()
+    master = f"http://127.0.0.1:{port}"
+    ros_home = tmp_path / "ros_home"
+    ros_home.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
+    env.update({
+        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_HOME": str(ros_home), "ROS_LOG_DIR": str(ros_home / "log"),
+        "PYTHONPATH": os.pathsep.join([str(SRC), *filter(None, [env.get("PYTHONPATH")])]),
+        "PYTHONUNBUFFERED": "1",
+    })
+    script = tmp_path / "scripted_scene.py"
+    script.write_text(SCRIPT)
+    config = tmp_path / "scene.json"
+    config.write_text(json.dumps({
+        "tracked_topic": "/humans/persons/tracked", "frame_prefix": "person_",
+        "people": PEOPLE, "phases": PHASES, "ready_timeout_s": 30.0,
+    }))
+    logs = {name: open(tmp_path / f"{name}.log", "w+") for name in ("roscore", "bridge")}
+    procs: list[subprocess.Popen] = []
+    started = time.monotonic()
+    try:
+        core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=logs["roscore"],
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(core)
+        _wait_for_master(master, core, timeout=30.0)
+        bridge = subprocess.Popen(
+            [ros_python, "-m", "rlbam.runtime.ros_bridge", "--policy", str(policy_path),
+             "--tracked-topic", "/humans/persons/tracked", "--base-frame", "base_link", "--rate", "30",
+             "--entering-s", str(ENTERING_S), "--leaving-s", str(LEAVING_S), "--bundled-msgs",
+             "--disable-attention-manager", "--attention-manager-timeout", "0.5", "--exit-after", "60"],
+            env=env, stdout=logs["bridge"], stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(bridge)
+        scripted = subprocess.Popen([ros_python, str(script), str(config)], env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+        procs.append(scripted)
+        try:
+            out, err = scripted.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            _stop(scripted)
+            out, err = scripted.communicate(timeout=5)
+            pytest.fail(f"the scripted scene did not finish in 60 s; stderr:\n{err[-3000:]}")
+        assert bridge.poll() is None, f"the bridge died:\n{_tail(logs['bridge'])}"
+    finally:
+        for proc in reversed(procs):
+            _stop(proc)
+        bridge_log = _tail(logs["bridge"], 20000)
+        for f in logs.values():
+            f.close()
+    elapsed = time.monotonic() - started
+    lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
+    assert lines, f"no result from the scripted scene; stdout:\n{out[-2000:]}\nstderr:\n{err[-3000:]}\nbridge:\n{bridge_log[-3000:]}"
+    got = json.loads(lines[-1][len("RESULT "):])
+    assert "error" not in got, f"{got['error']}\nbridge log:\n{bridge_log[-3000:]}"
+    print(f"ROS end-to-end: {elapsed:.1f} s, {len(got['decisions'])} decisions, {len(got['look_at'])} look_at points")
+
+    # --- the bundled hri_msgs definitions reproduce the ROS 1 MD5 sums of hri_msgs 0.9
+    from rlbam.runtime.hri_msgs import EXPECTED_MD5
+
+    assert got["md5"] == EXPECTED_MD5
+
+    # --- --disable-attention-manager says clearly that there is none here
+    assert "/attention_manager/set_policy is not available" in bridge_log
+
+    scenes = {s.t: s for s in (Scene.from_json(text) for text in got["scenes"])}
+    decisions = [json.loads(text) for text in got["decisions"]]
+    assert len(decisions) >= 60, f"only {len(decisions)} decisions in {sum(p['duration'] for p in PHASES)} s"
+    ticks = [d["tick"] for d in decisions]
+    assert ticks == sorted(ticks)
+
+    # --- every decision is what the numpy decider gives on the published scene (same policy file)
+    policy = MLPPolicy.load(policy_path)
+    paired = 0
+    for d in decisions:
+        scene = scenes.get(d["t"])
+        if scene is None:
+            continue
+        paired += 1
+        decider = GazeDecider(policy)
+        decider.gaze = target_index(scene.gaze)
+        if d["source"] == "policy":
+            ref = decider.decide(scene)
+            assert d["confidence"] == pytest.approx(ref.confidence, abs=1e-6)
+            assert d["margin"] == pytest.approx(ref.margin, abs=1e-5)
+        else:
+            assert d["source"] == "empty" and not scene.persons
+            ref = decider.fallback(scene.t, "empty", scene=scene)
+        assert (d["target"], d["action"], d["oversight"]) == (ref.target, ref.action, ref.oversight), (d, scene)
+        assert d["look_at"] == pytest.approx(ref.look_at, abs=1e-3)
+        assert d["frame_id"] == "base_link"
+    assert paired >= 0.9 * len(decisions)
+
+    # --- the scene's gaze is the previous tick's decision
+    by_tick = {d["tick"]: d for d in decisions}
+    chained = 0
+    for d in decisions:
+        prev = by_tick.get(d["tick"] - 1)
+        if prev is not None and d["t"] in scenes:
+            assert scenes[d["t"]].gaze == prev["target"]
+            chained += 1
+    assert chained >= 0.8 * len(decisions)
+
+    # --- the scene matches the script: slots in IdsList order, cues, positions within 1 cm
+    ordered = [scenes[t] for t in sorted(scenes)]
+    with_people = [s for s in ordered if s.persons]
+    assert with_people, "the bridge never put anybody in the scene"
+    first = with_people[0]
+    assert {p.activity for p in first.persons} == {"entering"}
+    expected = {1: "idle", 2: "speaking", 3: "gesturing", 4: "expression"}
+    steady = [s for s in ordered if _scene_activities(s) == expected]
+    assert len(steady) >= 15, f"the scripted cues never showed as {expected}: {[_scene_activities(s) for s in ordered[::10]]}"
+    for scene in steady:
+        for slot, p in enumerate(PEOPLE, 1):
+            person = scene.person(slot)
+            assert person.x == pytest.approx(p["x"], abs=0.01) and person.y == pytest.approx(p["y"], abs=0.01)
+            assert math.cos(math.radians(person.theta_deg - p["theta"])) == pytest.approx(1.0, abs=1e-4)
+    assert abs(steady[0].person(3).theta_deg) == pytest.approx(180.0, abs=0.1)
+
+    # --- every policy decision follows the known rule (float near-ties aside)
+    for d in decisions:
+        if d["source"] == "policy" and d["t"] in scenes:
+            q = rule_q(scenes[d["t"]])
+            best = sorted(q, reverse=True)
+            if best[0] - best[1] > 1e-3:
+                assert d["action"] == q.index(best[0]), (d, scenes[d["t"]])
+
+    # --- once the memories of 'entering' have faded, the known policy looks at the speaker,
+    # where TF says he is, and the oversight flag is off
+    settled = [s for s in steady if max(p.eam for p in s.persons) < 30.0]
+    assert len(settled) >= 5, f"only {len(settled)} settled ticks"
+    steady_t = {s.t for s in settled}
+    at_ben = [d for d in decisions if d["t"] in steady_t]
+    assert at_ben and all(d["target"] == "person2" and d["target_id"] == "ben" for d in at_ben)
+    assert all(d["look_at"] == pytest.approx([2.0, -0.8, HEAD_HEIGHT], abs=0.01) for d in at_ben)
+    assert not any(d["oversight"] for d in at_ben)
+    assert all(d["ids"] == {"anna": 1, "ben": 2, "cleo": 3, "dan": 4} for d in at_ben)
+    entering = [d for d in decisions if d["t"] in scenes and _scene_activities(scenes[d["t"]]).get(1) == "entering"
+                and len(scenes[d["t"]].persons) == 4]
+    assert entering and all(d["oversight"] for d in entering)  # four equal entrants: margin 0
+
+    # --- ben stops speaking: EAM 100 on the next tick, then 90; the gaze moves to cleo
+    quiet = [s for s in ordered if s.person(2) is not None and s.person(2).activity == "idle" and s.person(2).eam > 0
+             and s.person(1).activity == "idle"]
+    assert quiet, "ben's memory never showed"
+    k = ordered.index(quiet[0])
+    assert ordered[k].person(2).eam == pytest.approx(100.0)
+    if abs(ordered[k + 1].t - ordered[k].t - 1 / 30) < 0.5 / 30:  # the next scene is the next tick
+        assert ordered[k + 1].person(2).eam == pytest.approx(90.0)
+    last_quiet = [d for d in decisions[got["marks"]["quiet"]:got["marks"]["dan_leaves"]]][-10:]
+    assert last_quiet and all(d["target"] == "person3" and d["target_id"] == "cleo" for d in last_quiet)
+    assert all(d["look_at"] == pytest.approx([3.0, 1.5, HEAD_HEIGHT], abs=0.01) for d in last_quiet)
+
+    # --- dan is no longer tracked: leaving at his last position, then his slot frees
+    leaving = [s for s in ordered if s.person(4) is not None and s.person(4).activity == "leaving"]
+    assert leaving
+    assert (leaving[0].person(4).x, leaving[0].person(4).y) == pytest.approx((1.5, -1.5), abs=0.01)
+    after = [s for s in ordered if s.t > leaving[-1].t]
+    assert after and all(s.person(4) is None for s in after)
+    assert leaving[-1].t - leaving[0].t == pytest.approx(LEAVING_S, abs=0.1)
+
+    # --- /look_at: in base_link, one per decision, the decision's point
+    looks = {round(stamp, 6): (frame, (x, y, z)) for stamp, frame, x, y, z in got["look_at"]}
+    assert {frame for frame, _ in looks.values()} == {"base_link"}
+    matched = 0
+    for d in decisions:
+        look = looks.get(round(d["stamp"], 6))
+        if look is None:
+            continue
+        matched += 1
+        assert look[1] == pytest.approx(d["look_at"], abs=1e-3)
+        if d["action"] < MAX_PERSONS:
+            person = scenes[d["t"]].person(d["action"] + 1) if d["t"] in scenes else None
+            if person is not None:
+                assert look[1] == pytest.approx((person.x, person.y, HEAD_HEIGHT), abs=0.01)
+    assert matched >= 0.9 * len(decisions)
+    assert elapsed < 45, f"the ROS test took {elapsed:.1f} s"
+
+
+FAKE_SRV = textwrap.dedent(
+    """
+    # A stand-in for PAL's attention_manager_msgs/SetPolicy (policy + frame), for the test only.
+    import hashlib
+
+    from genpy.dynamic import generate_dynamic
+
+    _REQ = "uint8 DISABLED=0\\nuint8 RANDOM=1\\nuint8 IDLE_SOCIAL=2\\nuint8 FOCUSED_SOCIAL=3\\nuint8 policy\\nstring frame\\n"
+    _RES = "bool success\\n"
+
+
+    class SetPolicy:
+        _type = "attention_manager_msgs/SetPolicy"
+        _md5sum = hashlib.md5((_REQ + _RES).encode()).hexdigest()
+        _request_class = generate_dynamic("attention_manager_msgs/SetPolicyRequest", _REQ)["attention_manager_msgs/SetPolicyRequest"]
+        _response_class = generate_dynamic("attention_manager_msgs/SetPolicyResponse", _RES)["attention_manager_msgs/SetPolicyResponse"]
+    """
+)
+
+FAKE_SERVER = textwrap.dedent(
+    """
+    import json, sys, time
+
+    import rospy
+    from attention_manager_msgs.srv import SetPolicy
+
+    calls = []
+    rospy.init_node("attention_manager", disable_signals=True)
+    server = rospy.Service("/attention_manager/set_policy", SetPolicy,
+                           lambda req: (calls.append([req.policy, req.frame]), SetPolicy._response_class(success=True))[1])
+    print("READY", flush=True)
+    end = time.monotonic() + float(sys.argv[1])
+    while time.monotonic() < end and not calls:
+        time.sleep(0.05)
+    time.sleep(0.2)
+    print("CALLS " + json.dumps(calls), flush=True)
+    """
+)
+
+
+def test_disable_attention_manager_calls_the_service_with_disabled(ros_python, tmp_path):
+    pkg = tmp_path / "fake" / "attention_manager_msgs"
+    (pkg / "srv").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "srv" / "__init__.py").write_text(FAKE_SRV)
+    (tmp_path / "server.py").write_text(FAKE_SERVER)
+    policy_path = known_policy().save(tmp_path / "policy.npz")
+    port = _free_port()
+    master = f"http://127.0.0.1:{port}"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
+    env.update({
+        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_HOME": str(tmp_path / "ros_home"), "PYTHONUNBUFFERED": "1",
+        "PYTHONPATH": os.pathsep.join([str(SRC), str(tmp_path / "fake")]),
+    })
+    procs: list[subprocess.Popen] = []
+    log = open(tmp_path / "bridge.log", "w+")
+    try:
+        core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(core)
+        _wait_for_master(master, core, timeout=30.0)
+        server = subprocess.Popen([ros_python, str(tmp_path / "server.py"), "20"], env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+        procs.append(server)
+        assert server.stdout.readline().strip() == "READY", server.stderr.read()[-2000:]
+        bridge = subprocess.Popen(
+            [ros_python, "-m", "rlbam.runtime.ros_bridge", "--policy", str(policy_path), "--bundled-msgs",
+             "--disable-attention-manager", "--exit-after", "1.5"],
+            env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(bridge)
+        out, err = server.communicate(timeout=30)
+        bridge.wait(timeout=30)
+    finally:
+        for proc in reversed(procs):
+            _stop(proc)
+        bridge_log = _tail(log, 20000)
+        log.close()
+    calls = [json.loads(line[len("CALLS "):]) for line in out.splitlines() if line.startswith("CALLS ")]
+    assert calls == [[[0, ""]]], f"server: {out}\n{err[-2000:]}\nbridge:\n{bridge_log[-3000:]}"
+    assert "set to DISABLED (policy 0)" in bridge_log and "attention_manager_msgs/SetPolicy" in bridge_log
+    assert bridge.returncode == 0, bridge_log[-3000:]
+
+
+def _tail(handle, n: int = 4000) -> str:
+    handle.flush()
+    handle.seek(0)
+    return handle.read()[-n:]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(pytest.main([__file__, "-q", "-s"]))
