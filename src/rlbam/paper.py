@@ -45,3 +45,63 @@ TABLE_V: dict[str, dict[str, dict[str, Any]]] = {
 }
 # Sec. V: training episodes per run (for the paper's share of episodes with a reset).
 TRAINING_EPISODES = 10_000
+
+
+# ---------------------------------------------------------------------------------------------
+# Real-world validation on ARI (Sec. VI.C and VII). QUOTED from the paper, for putting beside
+# ours (rlbam.validation); never used to compute anything of ours.
+# ---------------------------------------------------------------------------------------------
+
+#: Simulation accuracy the 4.9-point gap is measured from (Sec. VI.C: "the perfect 100%").
+SIMULATION_ACCURACY = 1.000
+
+#: Table VI: accuracy by state category, Wilson 95 % CI (lo, hi), as printed.
+TABLE_VI: dict[str, dict[str, Any]] = {
+    "Single experimenter": {"n": 112, "accuracy": 0.938, "ci": (0.877, 0.969)},
+    "Two experimenters": {"n": 157, "accuracy": 0.981, "ci": (0.945, 0.993)},
+    "Three experimenters": {"n": 112, "accuracy": 0.964, "ci": (0.912, 0.986)},
+    "Low Saliency": {"n": 67, "accuracy": 0.881, "ci": (0.782, 0.938)},
+    "Overall": {"n": 448, "accuracy": 0.951, "ci": (0.927, 0.967)},
+}
+
+#: Table VII: per-class precision, recall, F1, support. The paper's "Gaze At experimenter k"
+#: is our ``personk``; it has no rows for persons 4-6 (three experimenters took part).
+TABLE_VII: dict[str, dict[str, float]] = {
+    "person2": {"precision": 0.667, "recall": 0.952, "f1": 0.784, "support": 105},
+    "person1": {"precision": 0.724, "recall": 0.728, "f1": 0.726, "support": 169},
+    "person3": {"precision": 0.609, "recall": 0.654, "f1": 0.631, "support": 107},
+    "environment": {"precision": 0.400, "recall": 0.030, "f1": 0.056, "support": 67},
+    "object": {"precision": 0.000, "recall": 0.000, "f1": 0.000, "support": 0},
+}
+TABLE_VII_MACRO = {"precision": 0.600, "recall": 0.591, "f1": 0.549, "support": 448}
+
+#: The confidence analysis of Sec. VI.C (softmax confidence mean, SD; Q-margin means; the
+#: Welch/Student t is not named in the paper; "p_text" as printed).
+VALIDATION_CONFIDENCE: dict[str, Any] = {
+    "correct": {"mean": 0.752, "sd": 0.221},
+    "incorrect": {"mean": 0.562, "sd": 0.318},
+    "t": 3.21,
+    "p": 0.002,
+    "p_text": "0.002",
+    "margin_correct": 2.906,
+    "margin_incorrect": 0.867,
+    "margin_ratio": 3.35,
+    "spearman_rho": 0.42,
+    "spearman_p_text": "<0.001",
+    "share_above_070": 0.62,  # "high confidence (>0.70) across 62% of trials"
+    "share_040_060": 0.15,  # "lower confidence (0.40-0.60) in the 15% of ambiguous scenarios"
+    "two_experimenter_confidence": 0.782,  # "mean softmax: 0.782 for two-experimenter states"
+    "overall_sec_vii": {"mean": 0.742, "sd": 0.239},  # Sec. VII: "softmax: 0.742±0.239"
+}
+
+#: Sec. VI.C's proposed oversight thresholds: ask a human below these.
+OVERSIGHT_MIN_CONFIDENCE = 0.60
+OVERSIGHT_MIN_MARGIN = 1.5
+
+#: The sim-to-real gap decomposition, in percentage points (Sec. VI.C and VII).
+SIM_TO_REAL_GAP: dict[str, float] = {
+    "total": 4.9,
+    "sensor_noise": 2.5,  # "sensor noise and perception errors" (Kinect tracking failures, occlusion)
+    "distribution_shift": 1.5,  # "environmental distribution shift (lighting, spatial layout)"
+    "policy_limitations": 0.9,  # "genuine policy limitations" (ambiguous, similar engagement)
+}
