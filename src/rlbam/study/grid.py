@@ -1,0 +1,152 @@
+"""The study's grid: methods x modes x seeds, its scales, and its TOML config file.
+
+``StudyConfig`` holds everything a study depends on; every run of the grid is a
+:class:`~rlbam.study.store.RunSpec` whose config (training + evaluation + rlbam version) is
+hashed, so a changed setting never reuses a result made under another.
+
+A TOML file may set any of these (all optional; the command-line flags win)::
+
+    [study]
+    methods = ["dql", "vql", "mol"]
+    modes = ["eps", "hab"]
+    seeds = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    episodes = 10000
+    iterations = 20        # passes over the 51 test states at evaluation
+    heldout = 1020         # fresh simulator frames for generalisation (0: skip)
+    scenes = "mix"
+
+    [env]                  # GazeEnv keyword arguments (mix_fraction, sim_frames, t_max, ...)
+    [exploration]          # ExplorationConfig: tau, decay, minimum, literal, ...
+    [dql]                  # DQLConfig: learning_rate, buffer_size, batch_size, ...
+    [vql]                  # VQLConfig: alpha, gamma, ...
+    [mol]                  # MOLConfig: alpha, weights, ...
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from rlbam import __version__
+from rlbam.study.store import RunSpec
+
+METHODS: tuple[str, ...] = ("dql", "vql", "mol")
+MODES: tuple[str, ...] = ("eps", "hab")
+SECTIONS: tuple[str, ...] = ("env", "exploration", "dql", "vql", "mol")
+
+
+@dataclass
+class StudyConfig:
+    """The 3 methods x 2 modes x 9 seeds ablation of the paper, and what shapes each run."""
+
+    methods: tuple[str, ...] = METHODS
+    modes: tuple[str, ...] = MODES
+    seeds: tuple[int, ...] = tuple(range(9))
+    episodes: int = 10_000
+    iterations: int = 20
+    heldout: int = 1020
+    scenes: str = "mix"
+    env: dict[str, Any] = field(default_factory=dict)
+    exploration: dict[str, Any] = field(default_factory=dict)
+    dql: dict[str, Any] = field(default_factory=dict)
+    vql: dict[str, Any] = field(default_factory=dict)
+    mol: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.methods = tuple(self.methods)
+        self.modes = tuple(self.modes)
+        self.seeds = tuple(int(s) for s in self.seeds)
+        for name, allowed in (("methods", METHODS), ("modes", MODES)):
+            values = getattr(self, name)
+            bad = [v for v in values if v not in allowed]
+            if bad or not values:
+                raise ValueError(f"{name}: must be a non-empty list of {', '.join(allowed)} (got {list(values)!r})")
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name}: lists a value twice (got {list(values)!r})")
+        if not self.seeds or any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds: must be distinct integers >= 0 (got {list(self.seeds)!r})")
+        for name, lo in (("episodes", 1), ("iterations", 1), ("heldout", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+        for name in SECTIONS:
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
+
+    # -- the grid ---------------------------------------------------------------------------
+    def train_config(self, method: str, mode: str, seed: int) -> Any:
+        from rlbam.training import TrainConfig
+
+        return TrainConfig(
+            method=method,
+            mode=mode,
+            seed=seed,
+            episodes=self.episodes,
+            scenes=self.scenes,
+            agent=dict(getattr(self, method)) or None,
+            exploration=dict(self.exploration) or None,
+            env=dict(self.env),
+        )
+
+    def specs(self) -> list[RunSpec]:
+        """Every run of the grid, DQL first (the longest runs start first)."""
+        out = []
+        for method in self.methods:
+            for mode in self.modes:
+                for seed in self.seeds:
+                    train = self.train_config(method, mode, seed).to_dict()
+                    config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
+                              "rlbam": __version__}
+                    out.append(RunSpec(method, mode, seed, config))
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        for key in ("methods", "modes", "seeds"):
+            data[key] = list(data[key])
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StudyConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{unknown[0]}: unknown study setting; expected one of {', '.join(sorted(known))}")
+        return cls(**data)
+
+
+#: Named scales. ``paper`` is the paper's study; ``quick`` keeps every cell of the grid but
+#: fewer seeds and episodes, so the whole pipeline runs to a report in about a minute.
+SCALES: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "quick": {"seeds": (0, 1, 2), "episodes": 1500, "iterations": 5, "heldout": 300},
+}
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a study TOML file into StudyConfig keyword arguments (tables flattened)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    out: dict[str, Any] = dict(data.pop("study", {}))
+    for section in SECTIONS:
+        if section in data:
+            out[section] = data.pop(section)
+    if data:
+        raise ValueError(f"{path}: unknown table [{sorted(data)[0]}]; expected [study] or one of {', '.join(SECTIONS)}")
+    return out
+
+
+def build_config(scale: str = "paper", toml: str | Path | None = None, **overrides: Any) -> StudyConfig:
+    """Scale defaults, then the TOML file, then the command line's overrides (None = unset)."""
+    if scale not in SCALES:
+        raise ValueError(f"scale: must be one of {', '.join(SCALES)} (got {scale!r})")
+    settings: dict[str, Any] = dict(SCALES[scale])
+    if toml is not None:
+        settings.update(load_toml(toml))
+    settings.update({k: v for k, v in overrides.items() if v is not None})
+    return StudyConfig.from_dict(settings)

@@ -1,0 +1,229 @@
+"""Running a study: the grid's pending runs on local worker processes or a Ray cluster.
+
+Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
+share in lockstep with stacked weights (``training.train_many``, identical to training each run
+alone); every VQL and MOL run is a job of its own. A job trains, evaluates (51 test states x
+``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
+run's checkpoint and then its run file (atomically: the run file is the completion mark).
+Killing a study at any point loses only the runs in flight; the same command resumes it.
+
+Every run depends only on its own config and seed, so the local and Ray backends give the same
+numbers.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from rlbam.atomic_io import atomic_write_bytes, write_json
+from rlbam.study.grid import StudyConfig
+from rlbam.study.store import RunSpec, StudyStore
+
+BACKENDS = ("local", "ray")
+STUDY_FILE = "study.json"
+BASELINES_FILE = "baselines.json"
+# One thread per worker process: two threads per process collapse when the other core is busy.
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass
+class StudyProgress:
+    """What the progress display sees whenever something changes."""
+
+    total: int
+    done: int  # finished (including those found already on disk)
+    skipped: int  # found on disk from an earlier invocation
+    running: int
+    elapsed: float
+
+    @property
+    def left(self) -> int:
+        return self.total - self.done - self.running
+
+
+def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """DQL runs dealt round-robin into ``workers`` lockstep groups; every other run alone."""
+    dql = [s for s in specs if s.method == "dql"]
+    groups = [dql[i::workers] for i in range(max(1, workers))]
+    return [g for g in groups if g] + [[s] for s in specs if s.method != "dql"]
+
+
+def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
+    """Train, evaluate and package one job's runs (runs in a worker process or a Ray task)."""
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    from rlbam.evaluation import evaluate
+    from rlbam.training import TrainConfig, train_many
+
+    configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
+    results = train_many(configs)
+    out = []
+    for spec, result in zip(specs, results):
+        iterations, heldout = spec.config["iterations"], spec.config["heldout"]
+        t0 = time.perf_counter()
+        scored = evaluate(result.agent, iterations=iterations, seed=spec.seed, heldout=heldout)
+        eval_s = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            checkpoint = result.agent.save(Path(tmp) / "agent.npz").read_bytes()
+        totals, episodes = result.totals, result.episodes
+        out.append({
+            "metrics": scored["overall"],
+            "by_persons": scored["by_persons"],
+            "by_decided_by": scored["by_decided_by"],
+            "generalisation": scored.get("generalisation"),
+            "training": {
+                "episodes": totals["episodes"],
+                "steps_total": totals["steps"],
+                "success_rate": totals["success_rate"],
+                "reset_episodes": totals["reset_episodes"],
+                "reset_episodes_test": totals["reset_episodes_test"],
+                "reset_episodes_fresh": totals["reset_episodes_sim"],
+                "total_resets": totals["total_resets"],
+                "epsilons": episodes["epsilon"],
+                "steps": episodes["steps"],
+                "success": episodes["success"],
+            },
+            "timing": {**result.timing, "evaluation_s": eval_s},
+            "checkpoint": checkpoint,
+        })
+    return out
+
+
+def _local_executor(workers: int) -> ProcessPoolExecutor:
+    for var in _THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    # spawn, not fork: the driver runs a live display thread, and forking threads is unsafe
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+
+
+class _RayExecutor:
+    """The same submit/result interface on Ray (``ray`` is an optional extra)."""
+
+    def __init__(self, workers: int, address: str | None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("backend: 'ray' needs the ray extra: pip install -e '.[ray]'") from None
+        self.ray = ray
+        env = {"env_vars": {var: "1" for var in _THREAD_VARS}}
+        if address:
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=env, log_to_driver=False)
+        self._remote = ray.remote(num_cpus=1)(run_job)
+
+    def submit(self, specs: list[RunSpec]) -> Any:
+        return self._remote.remote(specs)
+
+    def wait(self, pending: list[Any], timeout: float) -> tuple[list[Any], list[Any]]:
+        done, rest = self.ray.wait(pending, num_returns=1, timeout=timeout)
+        return done, rest
+
+    def result(self, ref: Any) -> list[dict[str, Any]]:
+        return self.ray.get(ref)
+
+    def shutdown(self) -> None:
+        self.ray.shutdown()
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def run_study(
+    config: StudyConfig,
+    study_dir: str | Path,
+    *,
+    workers: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    progress: Callable[[StudyProgress], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every pending run of ``config`` into ``study_dir``; return all the study's results."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {backend!r})")
+    workers = workers or default_workers()
+    if workers < 1:
+        raise ValueError(f"workers: must be >= 1 (got {workers!r})")
+    study_dir = Path(study_dir)
+    store = StudyStore(study_dir)
+    specs = config.specs()
+    write_json(study_dir / STUDY_FILE, {"config": config.to_dict(), "runs": [s.filename for s in specs]})
+    pending = store.pending(specs)
+    skipped = len(specs) - len(pending)
+    start = time.perf_counter()
+    done = skipped
+    running = 0
+
+    def report() -> None:
+        if progress is not None:
+            progress(StudyProgress(len(specs), done, skipped, running, time.perf_counter() - start))
+
+    report()
+    if pending:
+        jobs = plan_jobs(pending, workers)
+        if backend == "local":
+            executor: Any = _local_executor(min(workers, len(jobs)))
+        else:
+            executor = _RayExecutor(workers, address)
+        try:
+            if backend == "local":
+                futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job): job for job in jobs}
+            else:
+                futures = {executor.submit(job): job for job in jobs}
+            in_flight = list(futures)
+            while in_flight:
+                # every job starts on a free worker in submission order: the first `workers` run
+                running = sum(len(futures[f]) for f in in_flight[:workers])
+                report()
+                if backend == "local":
+                    finished, rest = wait(in_flight, timeout=0.5, return_when=FIRST_COMPLETED)
+                    finished, in_flight = list(finished), [f for f in in_flight if f in rest]
+                else:
+                    finished, in_flight = executor.wait(in_flight, timeout=0.5)
+                for fut in finished:
+                    results = fut.result() if isinstance(fut, Future) else executor.result(fut)
+                    for spec, result in zip(futures[fut], results):
+                        _store(store, spec, result)
+                        done += 1
+        finally:
+            if backend == "local":
+                executor.shutdown(wait=False, cancel_futures=True)
+            else:
+                executor.shutdown()
+    running = 0
+    report()
+    return store.results(specs)
+
+
+def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
+    """The checkpoint first, then the run file: the run file marks the run complete."""
+    atomic_write_bytes(checkpoint_path(store, spec), result.pop("checkpoint"))
+    store.write(spec, result)
+
+
+def checkpoint_path(store: StudyStore, spec: RunSpec) -> Path:
+    """Where a run's trained agent is kept (``agents/<run file name>.npz``)."""
+    return store.root / "agents" / spec.filename.replace(".json", ".npz")
+
+
+def load_study(study_dir: str | Path) -> tuple[StudyConfig, list[RunSpec], list[dict[str, Any]]]:
+    """The config, the grid and the finished results of a study directory (stored data only)."""
+    import json
+
+    study_dir = Path(study_dir)
+    try:
+        data = json.loads((study_dir / STUDY_FILE).read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"study: {study_dir} holds no {STUDY_FILE}; is it a study directory?") from None
+    config = StudyConfig.from_dict(data["config"])
+    specs = config.specs()
+    return config, specs, StudyStore(study_dir).results(specs)

@@ -1,0 +1,115 @@
+"""The study runner: resumable, never reuses another config's results, same numbers on Ray."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rlbam.cli import app
+from rlbam.study.grid import StudyConfig, build_config, load_toml
+from rlbam.study.runner import plan_jobs, run_study
+from rlbam.study.store import StudyStore
+
+TINY = dict(methods=("dql", "vql", "mol"), modes=("eps", "hab"), seeds=(0,), episodes=40, iterations=1, heldout=0)
+
+
+def comparable(results):
+    """Run results without what legitimately differs between invocations (timing)."""
+    return {r["hash"]: {k: v for k, v in r.items() if k != "timing"} for r in results}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference")
+    return out, run_study(StudyConfig(**TINY), out, workers=2)
+
+
+def test_a_changed_config_gets_new_hashes_and_never_reuses_results(tmp_path):
+    a = StudyConfig(**TINY).specs()
+    b = StudyConfig(**{**TINY, "exploration": {"tau": 20}}).specs()
+    c = StudyConfig(**TINY).specs()
+    assert [s.hash for s in a] == [s.hash for s in c]
+    hab = [i for i, s in enumerate(a) if s.mode == "hab"]
+    assert all(a[i].hash != b[i].hash for i in hab)
+    store = StudyStore(tmp_path)
+    store.write(a[0], {"metrics": {}})
+    assert store.is_done(a[0]) and not store.is_done(StudyConfig(**{**TINY, "episodes": 41}).specs()[0])
+    assert store.stale(b) == [store.path(a[0])] or a[0].hash == b[0].hash
+
+
+def test_jobs_batch_dql_per_worker_and_run_the_rest_alone():
+    specs = StudyConfig(**{**TINY, "seeds": (0, 1, 2)}).specs()
+    jobs = plan_jobs(specs, 2)
+    dql_jobs = [j for j in jobs if j[0].method == "dql"]
+    assert len(dql_jobs) == 2 and sum(map(len, dql_jobs)) == 6
+    assert all(len(j) == 1 for j in jobs if j[0].method != "dql")
+
+
+def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(reference, tmp_path):
+    out, results = reference
+    assert len(results) == 6 and {r["method"] for r in results} == {"dql", "vql", "mol"}
+    seen = []
+    again = run_study(StudyConfig(**TINY), out, workers=2, progress=seen.append)
+    assert seen[-1].skipped == 6 and comparable(again) == comparable(results)
+    runner = CliRunner()
+    result = runner.invoke(app, ["report", str(out)])
+    assert result.exit_code == 0, result.output
+    assert (out / "report.html").exists() and (out / "report.md").exists()
+    assert runner.invoke(app, ["report", str(tmp_path)]).exit_code == 2  # not a study directory
+
+
+def test_ray_backend_gives_identical_results(reference, tmp_path):
+    pytest.importorskip("ray")
+    _, local = reference
+    on_ray = run_study(StudyConfig(**TINY), tmp_path, workers=2, backend="ray")
+    assert comparable(on_ray) == comparable(local)
+
+
+def test_sigkill_mid_study_then_rerun_gives_every_run_once_with_the_same_numbers(reference, tmp_path):
+    _, uninterrupted = reference
+    cmd = [sys.executable, "-m", "rlbam.cli", "study", "--scale", "quick", "--seeds", "0", "--episodes", "40",
+           "--workers", "1", "--no-report", "--out", str(tmp_path)]
+    toml = tmp_path.parent / f"{tmp_path.name}.toml"
+    toml.write_text("[study]\niterations = 1\nheldout = 0\n")
+    cmd += ["--config", str(toml)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    runs = tmp_path / "runs"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if runs.exists() and len(list(runs.glob("*.json"))) >= 1:
+                break
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers, mid-way
+    finally:
+        proc.wait(timeout=30)
+    killed_with = len(list(runs.glob("*.json")))
+    assert 1 <= killed_with < 6, "the kill should land mid-study"
+    resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    files = sorted(p.name for p in runs.glob("*.json"))
+    assert len(files) == 6 == len(set(f.rsplit("-", 1)[0] for f in files))
+    results = [json.loads((runs / f).read_text()) for f in files]
+    assert comparable(results) == comparable(uninterrupted)
+
+
+def test_scales_toml_and_flags_compose(tmp_path):
+    toml = tmp_path / "s.toml"
+    toml.write_text('[study]\nepisodes = 77\nseeds = [4, 5]\n[exploration]\ntau = 30\n[dql]\nbatch_size = 32\n')
+    assert load_toml(toml)["exploration"] == {"tau": 30}
+    config = build_config("quick", toml, episodes=88)
+    assert config.episodes == 88 and config.seeds == (4, 5) and config.exploration == {"tau": 30}
+    assert config.specs()[0].config["train"]["agent"]["batch_size"] == 32
+    assert build_config("paper").seeds == tuple(range(9)) and build_config("paper").episodes == 10_000
+    with pytest.raises(ValueError, match="methods"):
+        build_config("quick", methods=("dql", "sarsa"))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[trainer]\nx = 1\n")
+    with pytest.raises(ValueError, match="unknown table"):
+        load_toml(bad)
