@@ -437,5 +437,341 @@ def ros_command(
     raise typer.Exit(code=ros_bridge.main(argv))
 
 
+_TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
+                  "scenes": "--scenes", "backend": "--backend"}
+
+
+@app.command("train")
+def train_command(
+    method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning) or mol (multi-objective Q-table over six objectives)."),
+    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode) or hab (habituation, Algorithm 1 with SPEC 6's corrections)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
+    episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
+    out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
+    scenes: str = typer.Option("mix", "--scenes", help="Training scenes: mix (half the 51 test states, half simulator frames), test, sim."),
+    backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
+    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states x 20 iterations and store the scores in run.json."),
+    force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
+) -> None:
+    """Train one run (method x mode x seed) and write its checkpoint and run record."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rlbam import training
+    from rlbam.agents.dql import DQLConfig
+
+    if method == "dql":
+        try:
+            agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
+        except ValueError as exc:
+            _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+    else:
+        agent_config = None
+        if backend != "numpy":
+            _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+    try:
+        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=scenes,
+                                      agent=agent_config)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+    out = out if out is not None else Path("runs") / config.name
+    if training.is_complete(out) and not force:
+        _fail(f"--out: {out} already holds a complete run; pass --force to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
+
+    columns = (
+        TextColumn("[bold]{task.description}"), BarColumn(bar_width=8), MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]:.0f} ep/s"), TextColumn("eps {task.fields[epsilon]:.3f}"),
+        TextColumn("resets {task.fields[resets]}"), TextColumn("success {task.fields[success]:.0%}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as bar:
+        task = bar.add_task(config.name, total=config.episodes, rate=0.0, epsilon=1.0, resets=0, success=0.0)
+
+        def progress(p: training.Progress) -> None:
+            if p.episode % 50 == 0 or p.episode == p.episodes:
+                bar.update(task, completed=p.episode, rate=p.episode / max(p.elapsed, 1e-9),
+                           epsilon=p.epsilon, resets=p.reset_episodes, success=p.recent_success)
+
+        try:
+            result = training.train_and_save(config, out, progress, evaluate=evaluate)
+        except OSError as exc:
+            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    t, timing = result.totals, result.timing
+    table = Table(title=f"{config.name}: {t['episodes']} episodes, {t['steps']} env steps")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    table.add_row("wall time", f"{timing['wall_time_s']:.1f} s ({timing['steps_per_s']:.0f} steps/s, {timing['episodes_per_s']:.0f} episodes/s)")
+    table.add_row("peak memory", f"{timing['peak_memory_mb']:.0f} MB")
+    table.add_row("training success (last 100)", f"{t['recent_success_rate']:.1%}")
+    table.add_row("mean steps per episode", f"{t['mean_steps']:.2f}")
+    table.add_row("habituation resets (episodes)", f"{t['reset_episodes']} (test states {t['reset_episodes_test']}, fresh scenes {t['reset_episodes_sim']})")
+    table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
+    if result.evaluation is not None:
+        o = result.evaluation["overall"]
+        table.add_row("first-gaze accuracy (51 test states x 20)", f"{o['first_gaze_accuracy']:.1%}")
+        table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
+    console.print(table)
+    console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.DONE_FILE}")
+
+
+def _with_default(option, default, note: str):
+    """A shared option declaration with another default and a note added to its help."""
+    import copy
+
+    changed = copy.copy(option)
+    changed.default = default
+    changed.help = f"{option.help} {note}"
+    return changed
+
+
+_VALIDATE_NOISE_NOTE = "validate's default: {value:g} (our Kinect-like level); 0 turns the source off. --policy only."
+_VALIDATE_OPTIONS = {"min_confidence": "--min-confidence", "min_margin": "--min-margin", "initial_gaze": "--initial-gaze",
+                     "seed": "--seed"}
+
+
+def _print_validation(analysis: dict, gap: dict | None) -> None:
+    from rlbam import validation as v
+
+    def table(title: str, headers: list[str], rows: list[list[str]], paper_from: int | None = None) -> None:
+        t = Table(title=title)
+        for i, h in enumerate(headers):
+            t.add_column(h, justify="left" if i == 0 or h.startswith(("What", "our counterpart")) else "right",
+                         style="dim" if paper_from is not None and i >= paper_from else None,
+                         overflow="fold")
+        for row in rows:
+            t.add_row(*row)
+        console.print(t)
+
+    table("Table VI: accuracy by state category (Wilson 95 % CI), beside the paper's", v.TABLE_VI_HEADERS,
+          v.table_vi_rows(analysis), paper_from=5)
+    table("Table VII: per-class metrics, beside the paper's (its experimenter k = our person k)", v.TABLE_VII_HEADERS,
+          v.table_vii_rows(analysis), paper_from=6)
+    table("Confidence: correct vs incorrect decisions, beside the paper's (Sec. VI.C)", ["metric", "ours", "paper"],
+          v.confidence_rows(analysis), paper_from=2)
+    table("The oversight flag as an error detector (the paper gives no figures for it)", ["metric", "ours"],
+          v.oversight_rows(analysis))
+    notes = analysis["notes"] + analysis["table_vii"]["notes"] + analysis["confidence"]["notes"] + analysis["oversight"]["notes"]
+    for note in notes:
+        console.print(f"[yellow]note:[/yellow] {note}")
+    if gap is not None:
+        table(f"Sim-to-real gap: the same {gap['n']} true trials through each perception setting", v.GAP_HEADERS[:-1],
+              v.gap_rows(gap, details=False))
+        table("The gap decomposed, beside the paper's 2.5 / 1.5 / 0.9 points", v.ATTRIBUTION_HEADERS[:-1],
+              v.attribution_rows(gap, details=False))
+        m = gap["mapping"]
+        console.print(f"[bold]sensor noise[/bold] = {m['sensor_noise']}\n[bold]distribution shift[/bold] = "
+                      f"{m['distribution_shift']}\n[bold]policy limitations[/bold] = {m['policy_limitations']}")
+
+
+@app.command("validate")
+def validate_command(
+    policy: Path | None = typer.Option(None, "--policy", metavar="POLICY.npz", help="Validate this exported gaze policy (rlbam-mlp-policy/1) on the paper's 448 simulated trials."),
+    trials: Path | None = typer.Option(None, "--trials", metavar="TRIALS.jsonl", help="Score a lab's own logged robot trials instead: one JSON object per line with target, confidence, margin and the annotated truth (see the README, \"Validating on a robot\")."),
+    seed: int = typer.Option(0, "--seed", help="--policy: seed of the trial draws, the perception noise and the initial gazes; the same seed gives the same trials."),
+    out: Path = typer.Option(Path("validation"), "--out", help="Folder for report.md, report.html, validation.json, fig8.png (and, with --policy, trials.jsonl: the scored trials in the --trials format)."),
+    miss_rate: float | None = _with_default(_MISS_RATE_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.03)),
+    distance_sigma: float | None = _with_default(_DISTANCE_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.15)),
+    activity_confusion: float | None = _with_default(_ACTIVITY_CONFUSION_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.05)),
+    orientation_sigma: float | None = _with_default(_ORIENTATION_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=15)),
+    no_gap: bool = typer.Option(False, "--no-gap", help="--policy: skip the sim-to-real gap decomposition (the trials again noise-free, per noise source, all sources)."),
+    initial_gaze: str = typer.Option("random", "--initial-gaze", help="--policy: the robot's gaze before each decision: random (uniform over the 8 targets, seeded, as in training) or environment (the runtime's start-up gaze)."),
+    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence is below this (paper Sec. VI.C: 0.60); --trials: for lines without an oversight field."),
+    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin is below this (paper: 1.5); --trials: for lines without an oversight field."),
+    skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
+) -> None:
+    """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
+
+    With --policy: 448 trials drawn from the simulator (1 person 112, 2 persons 157, 3 persons 112, nobody 67), the ground truth the EA argmax of the true scene, the decision the policy's on the scene as perceived through the perception-noise options (default: our Kinect-like levels), one decision per trial through the robot's GazeDecider; then, unless --no-gap, the same trials noise-free, with each noise source alone and with all, to decompose the accuracy lost beside the paper's 2.5 / 1.5 / 0.9 points.
+
+    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field.
+
+    Writes report.md, a self-contained report.html, validation.json and fig8.png to --out.
+    """
+    from dataclasses import replace
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rlbam import validation as v
+    from rlbam.runtime.decision import OversightConfig
+
+    if (policy is None) == (trials is None):
+        _fail("give exactly one of --policy POLICY.npz (simulated trials) and --trials TRIALS.jsonl (a lab's logged trials)")
+    try:
+        oversight = OversightConfig(min_confidence, min_margin)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
+    if trials is not None:
+        given = [opt for opt, value, default in (
+            ("--seed", seed, 0), ("--miss-rate", miss_rate, None), ("--distance-sigma", distance_sigma, None),
+            ("--activity-confusion", activity_confusion, None), ("--orientation-sigma", orientation_sigma, None),
+            ("--no-gap", no_gap, False), ("--initial-gaze", initial_gaze, "random")) if value != default]
+        if given:
+            _fail(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
+        if not trials.is_file():
+            _fail(f"--trials: no such file: {trials}")
+        import warnings
+
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                results = v.load_trials_jsonl(trials, skip_malformed=skip_malformed, oversight=oversight)
+            with_warnings = [str(w.message) for w in caught]
+        except v.TrialsFileError as exc:
+            _fail(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
+        except OSError as exc:
+            _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
+        for message in with_warnings:
+            console.print(f"[yellow]warning:[/yellow] {message}")
+        if not results:
+            _fail(f"--trials: {trials} holds no trials")
+        analysis = v.analyse(results)
+        _print_validation(analysis, None)
+        try:
+            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials))
+        except OSError as exc:
+            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+        console.print(f"{len(results)} trials from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
+        return
+    if skip_malformed:
+        _fail("--skip-malformed: applies to --trials only")
+    from rlbam.observation import OBS_DIM
+    from rlbam.policy_file import MLPPolicy
+
+    defaults = v.DEFAULT_NOISE
+    try:
+        noise = _perception_noise(
+            defaults.miss_rate if miss_rate is None else miss_rate,
+            defaults.distance_sigma_m if distance_sigma is None else distance_sigma,
+            defaults.activity_confusion if activity_confusion is None else activity_confusion,
+            defaults.orientation_sigma_deg if orientation_sigma is None else orientation_sigma,
+        )
+        config = v.ValidationConfig(noise=noise, seed=seed, min_confidence=min_confidence, min_margin=min_margin,
+                                    initial_gaze=initial_gaze)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
+    try:
+        gaze_policy = MLPPolicy.load(policy)
+    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
+        _fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
+    if gaze_policy.obs_dim != OBS_DIM:
+        _fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    settings = 0 if no_gap else len(v.gap_settings(config.noise))
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("validation trials", total=config.n_trials * (2 + settings))
+        done = v.validate(gaze_policy, config, gap=not no_gap, progress=lambda n: bar.advance(task, n))
+    analysis, gap = done["analysis"], done["gap"]
+    console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}")
+    _print_validation(analysis, gap)
+    try:
+        md, html = v.write_validation_report(out, analysis, gap, config, source=str(policy))
+        v.write_trials_jsonl(done["results"], out / "trials.jsonl")
+    except OSError as exc:
+        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    console.print(f"wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}, {out / 'trials.jsonl'}")
+
+
+def _parse_list(text: str | None, what: str) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
+    """``0-8``, ``0,1,5`` or ``3`` (a count: seeds 0..2 for ``3``? no: a single list item)."""
+    if text is None:
+        return None
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                seeds.extend(range(lo, hi + 1))
+            elif part:
+                seeds.append(int(part))
+    except ValueError:
+        _fail(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r})")
+    return tuple(seeds)
+
+
+def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
+    from rlbam.study.report import write_report
+    from rlbam.study.runner import BASELINES_FILE, load_study
+
+    config, _, runs = load_study(study_dir)
+    baselines_path = study_dir / BASELINES_FILE
+    base = json.loads(baselines_path.read_text())["policies"] if baselines_path.exists() else None
+    return write_report(study_dir, runs, base, config.to_dict())
+
+
+@app.command("study")
+def study_command(
+    scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
+    config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
+    methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
+    modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab."),
+    seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-8, 0,1,2."),
+    episodes: int | None = typer.Option(None, "--episodes", help="Training episodes per run (paper: 10,000)."),
+    out: Path | None = typer.Option(None, "--out", help="Study directory (default: studies/SCALE). Re-running the same command there resumes: finished runs are kept, only the others run."),
+    workers: int | None = typer.Option(None, "--workers", help="Worker processes (default: every core), one thread each."),
+    backend: str = typer.Option("local", "--backend", help="local (worker processes on this machine) or ray (a Ray cluster; pip install -e '.[ray]')."),
+    address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
+    report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
+) -> None:
+    """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from rlbam.atomic_io import write_json
+    from rlbam.evaluation import baselines as run_baselines
+    from rlbam.study.grid import build_config
+    from rlbam.study.runner import BASELINES_FILE, run_study
+
+    try:
+        config = build_config(scale, config_file, methods=_parse_list(methods, "methods"),
+                              modes=_parse_list(modes, "modes"), seeds=_parse_seeds(seeds), episodes=episodes)
+    except (ValueError, OSError) as exc:
+        _fail(str(exc))
+    study_dir = out or Path("studies") / scale
+    n = len(config.methods) * len(config.modes) * len(config.seeds)
+    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
+                  f"{config.episodes:,} episodes each, into {study_dir}")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn())
+    with Progress(*columns, console=console) as bar:
+        task = bar.add_task("runs", total=n)
+
+        def show(p) -> None:
+            bar.update(task, completed=p.done,
+                       description=f"runs: {p.done} done ({p.skipped} from before), {p.running} running, {p.left} left")
+
+        try:
+            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show)
+        except (ValueError, RuntimeError) as exc:
+            _fail(str(exc))
+    with console.status("baselines"):
+        base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
+        write_json(study_dir / BASELINES_FILE, base)
+    if report:
+        with console.status("statistics, figures, report"):
+            md, html = _write_study_report(study_dir)
+        console.print(f"report: {html} (and {md.name})")
+
+
+@app.command("report")
+def report_command(
+    study_dir: Path = typer.Argument(..., metavar="STUDY_DIR", help="A study directory written by rlbam study."),
+) -> None:
+    """Rebuild a study's statistics, figures, report.md and report.html from its stored results alone."""
+    try:
+        md, html = _write_study_report(study_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    console.print(f"report: {html} (and {md.name})")
+
+
 if __name__ == "__main__":
     app()
