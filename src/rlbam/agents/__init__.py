@@ -1,8 +1,13 @@
 """Gaze policies: the learners (DQL, VQL, MOL) and the baselines (random, rule-based)."""
 
 from rlbam.agents.baselines import RandomPolicy, RuleBasedController
+from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig
 from rlbam.agents.mol import MOLAgent, MOLConfig
 from rlbam.agents.policy import Policy
 from rlbam.agents.vql import VQLAgent, VQLConfig
 
-__all__ = ["MOLAgent", "MOLConfig", "Policy", "RandomPolicy", "RuleBasedController", "VQLAgent", "VQLConfig"]
+__all__ = [
+    "DQLAgent",
+    "DQLBatch",
+    "DQLConfig",
+    "MOLAgent", "MOLConfig", "Policy", "RandomPolicy", "RuleBasedController", "VQLAgent", "VQLConfig"]

@@ -1,0 +1,177 @@
+"""Training speed: stable-baselines3's DQN against rlbam's DQL on the same gaze env.
+
+Every contender trains on ``GazeEnv("mix")`` for the same number of env steps with the same
+gamma (0.988), learning rate (0.0016), batch (64), replay buffer (10,000), warm-up (128
+steps), one gradient step per env step, an MLP 131-128-64-8 with ReLU, Huber loss, Adam and
+no gradient clipping:
+
+  (a) stable-baselines3 ``DQN`` (``policy_kwargs=dict(net_arch=[128, 64])``, ``train_freq=1``,
+      ``gradient_steps=1``, ``learning_starts`` = our warm-up, ``target_update_interval`` = our
+      10 episodes in steps, ``exploration_fraction`` set so its linear epsilon reaches 0.01
+      when ours does, ``max_grad_norm=inf``);
+  (b) rlbam DQL, one run (numpy backend, the default), and the torch reference backend;
+  (c) rlbam DQL as the study runs it: several runs in one process, in lockstep with stacked
+      weights (``rlbam.training.train_many``, which batches every compatible DQL run it is
+      given). ``rlbam study`` spreads its 18 DQL runs over its workers, 9 each on two cores;
+      here seeds 0..N-1, all EPS like (a) and (b).
+
+Each contender runs in its own subprocess (one after another, never at the same time), with
+one torch thread and one BLAS thread, so that its peak memory (ru_maxrss) is its own. Env
+construction and imports are outside the timed part for everyone. Steps/s are given on wall
+time and on the process's CPU time; on a shared machine the CPU-time figure is the steadier.
+
+    python benchmarks/train_speed.py                    # 20,000 steps, 9 runs batched
+    python benchmarks/train_speed.py --steps 5000 --seeds 4 --no-torch
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+
+def _peak_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _train_config(steps: int, seed: int, backend: str = "numpy"):
+    from rlbam.agents.dql import DQLConfig
+    from rlbam.training import TrainConfig
+
+    return TrainConfig(method="dql", mode="eps", seed=seed, episodes=10**9, max_steps=steps,
+                       agent=DQLConfig(backend=backend))
+
+
+def stage_ours(steps: int, seeds: int, backend: str) -> dict:
+    import torch  # noqa: F401 - imported outside the timing, as for SB3
+
+    from rlbam.agents.dql import limit_threads
+    from rlbam.training import make_env, train, train_many
+
+    limit_threads(1)
+    configs = [_train_config(steps, s, backend) for s in range(seeds)]
+    make_env(configs[0])  # build the scene pools outside the timing
+    wall, cpu = time.perf_counter(), time.process_time()
+    if seeds == 1:
+        results = [train(configs[0])]
+    else:
+        results = train_many(configs)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    total = sum(r.totals["steps"] for r in results)
+    first = results[0]
+    eps = first.episodes["epsilon"]
+    steps_per_episode = [int(x) for x in first.episodes["steps"]]
+    floor_episode = next((i for i, e in enumerate(eps) if e <= 0.01), len(eps))
+    return {
+        "steps": total, "runs": len(results), "wall_s": wall, "cpu_s": cpu, "peak_mb": _peak_mb(),
+        "episodes": first.totals["episodes"],
+        "mean_episode_steps": first.totals["steps"] / max(1, first.totals["episodes"]),
+        "steps_until_epsilon_floor": sum(steps_per_episode[:floor_episode]),
+        "warmup": first.config.agent.warmup_steps,
+        "target_every_episodes": first.config.agent.target_every_episodes,
+    }
+
+
+def stage_sb3(steps: int, warmup: int, target_interval: int, exploration_fraction: float) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from stable_baselines3 import DQN
+
+    from rlbam.agents.dql import limit_threads
+    from rlbam.envs import GazeEnv
+
+    limit_threads(1)
+    env = GazeEnv("mix")
+    model = DQN(
+        "MlpPolicy", env, learning_rate=0.0016, gamma=0.988, buffer_size=10_000, batch_size=64,
+        learning_starts=warmup, train_freq=1, gradient_steps=1, target_update_interval=target_interval,
+        exploration_fraction=exploration_fraction, exploration_initial_eps=1.0, exploration_final_eps=0.01,
+        max_grad_norm=float("inf"), policy_kwargs=dict(net_arch=[128, 64]), seed=0, device="cpu", verbose=0,
+    )
+    wall, cpu = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {"steps": steps, "runs": 1, "wall_s": wall, "cpu_s": cpu, "peak_mb": _peak_mb(),
+            "target_update_interval": target_interval, "exploration_fraction": exploration_fraction}
+
+
+def _run_stage(args: list[str]) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--stage", *args], capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        sys.stderr.write(out.stderr)
+        raise SystemExit(f"stage {args} failed (exit {out.returncode})")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=20_000, help="env steps per run (default 20,000)")
+    parser.add_argument("--seeds", type=int, default=9,
+                        help="runs trained together in (c) (default 9: what each of the study's two local "
+                             "workers trains of its 18 DQL runs)")
+    parser.add_argument("--no-torch", action="store_true", help="skip rlbam's torch reference backend")
+    parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3")
+    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    parser.add_argument("--stage", nargs="+", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+
+    if args.stage:
+        kind = args.stage[0]
+        if kind == "ours":
+            result = stage_ours(int(args.stage[1]), int(args.stage[2]), args.stage[3])
+        else:
+            result = stage_sb3(int(args.stage[1]), int(args.stage[2]), int(args.stage[3]), float(args.stage[4]))
+        print(json.dumps(result))
+        return
+
+    if args.steps < 1 or args.seeds < 1:
+        parser.error(f"--steps and --seeds must be >= 1 (got {args.steps}, {args.seeds})")
+    print(f"training speed on GazeEnv('mix'), {args.steps} env steps per run, one thread "
+          f"(python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f})", flush=True)
+    rows: dict[str, dict] = {}
+    rows["(b) rlbam DQL, 1 run, numpy"] = single = _run_stage(["ours", str(args.steps), "1", "numpy"])
+    # match SB3's step-based settings to what our episode-based ones came to in (b)
+    target_interval = max(1, round(single["target_every_episodes"] * single["mean_episode_steps"]))
+    fraction = min(1.0, max(1e-3, single["steps_until_epsilon_floor"] / args.steps))
+    if not args.no_sb3:
+        rows["(a) stable-baselines3 DQN"] = _run_stage(
+            ["sb3", str(args.steps), str(single["warmup"]), str(target_interval), f"{fraction:.6f}"])
+    if not args.no_torch:
+        rows["(b) rlbam DQL, 1 run, torch"] = _run_stage(["ours", str(args.steps), "1", "torch"])
+    if args.seeds > 1:
+        rows[f"(c) rlbam DQL, {args.seeds} runs batched"] = _run_stage(["ours", str(args.steps), str(args.seeds), "numpy"])
+
+    base = rows.get("(a) stable-baselines3 DQN")
+    order = sorted(rows, key=lambda k: (k[:3], "torch" in k))
+    header = f"{'contender':34s} {'runs':>4s} {'env steps':>10s} {'wall s':>8s} {'steps/s':>9s} {'x SB3':>6s} " \
+             f"{'cpu steps/s':>11s} {'x SB3':>6s} {'peak MB':>8s}"
+    print(header)
+    print("-" * len(header))
+    for name in order:
+        r = rows[name]
+        r["steps_per_s"] = r["steps"] / r["wall_s"]
+        r["cpu_steps_per_s"] = r["steps"] / r["cpu_s"]
+        ratio = f"{r['steps_per_s'] / base['steps_per_s']:6.1f}" if base else "     -"
+        cratio = f"{r['cpu_steps_per_s'] / base['cpu_steps_per_s']:6.1f}" if base else "     -"
+        print(f"{name:34s} {r['runs']:4d} {r['steps']:10d} {r['wall_s']:8.1f} {r['steps_per_s']:9.0f} {ratio} "
+              f"{r['cpu_steps_per_s']:11.0f} {cratio} {r['peak_mb']:8.0f}")
+    print(f"SB3 settings matched to (b): target_update_interval={target_interval} steps "
+          f"(10 episodes x {single['mean_episode_steps']:.2f} steps), exploration_fraction={fraction:.3f} "
+          f"(epsilon floor after {single['steps_until_epsilon_floor']} steps), learning_starts={single['warmup']}")
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"steps": args.steps, "seeds": args.seeds, "results": rows}, handle, indent=2)
+
+
+if __name__ == "__main__":
+    main()
