@@ -164,3 +164,12 @@ def test_tabular_key_is_the_discretised_state():
     obs = encode_scene(base)
     obs[GAZE_OFFSET + OBJECT] = 1
     assert tabular_key(obs) == scene_key(obs) * 8 + OBJECT
+
+
+def test_reset_says_where_the_scene_came_from():
+    env = GazeEnv("mix", sim_frames=200)
+    env.reset(seed=0)
+    sources = {env.reset()[1]["source"] for _ in range(100)}
+    assert sources == {"test", "sim"}
+    assert GazeEnv("heldout", sim_frames=100).reset(seed=0)[1]["source"] == "heldout"
+    assert GazeEnv(SCENE).reset(seed=0)[1]["source"] == "given"

@@ -246,15 +246,11 @@ class _Run:
     """The episode bookkeeping of one run: env, exploration, the records."""
 
     def __init__(self, config: TrainConfig, index: int = 0) -> None:
-        from rlbam.data import load_test_states
-
         self.config = config
         self.index = index
         self.env = make_env(config)
         self.vector = config.method == "mol"
         self.exploration = make_exploration(config.exploration)
-        n_test = len(load_test_states()) if config.scenes in ("test", "mix") else 0
-        self._test_ids = {id(t) for t in self.env.trials[:n_test]}  # ``trials`` lists test states first
         self.records: dict[str, list] = {k: [] for k in ("epsilon", "steps", "success", "resets", "test_scene", "return")}
         self.total_steps = 0
         self.obs: np.ndarray | None = None
@@ -301,7 +297,7 @@ class _Run:
         resets = expl.resets_per_episode[-1]
         rec["resets"].append(resets)
         self._reset_episodes += resets > 0
-        rec["test_scene"].append(id(self.env.trial) in self._test_ids)
+        rec["test_scene"].append(self.env.trial.source == "test")
         rec["return"].append(float(self._ep_return))
         self._recent.append(1 if terminated else 0)
 

@@ -56,9 +56,10 @@ class Trial:
     proxemics: np.ndarray  # (8,) P(d) of each target; object from its own distance
     social: np.ndarray  # (8,) F of each target; NaN for an empty slot
     base_obs: np.ndarray  # the observation without the gaze one-hot
+    source: str = "given"  # "test" (one of the 51 test states), "sim", "heldout" or "given"
 
     @classmethod
-    def of(cls, scene: Scene, profile: SaliencyProfile = PAPER) -> Trial:
+    def of(cls, scene: Scene, profile: SaliencyProfile = PAPER, source: str = "given") -> Trial:
         azimuth = np.zeros(N_ACTIONS)
         prox = np.zeros(N_ACTIONS)
         social = np.full(N_ACTIONS, np.nan)
@@ -79,6 +80,7 @@ class Trial:
             proxemics=prox,
             social=social,
             base_obs=encode_scene(scene, profile),
+            source=source,
         )
 
 
@@ -154,7 +156,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             if scenes in ("test", "mix"):
                 from rlbam.data import load_test_states
 
-                test = [Trial.of(s.scene, self.profile) for s in load_test_states()]
+                test = [Trial.of(s.scene, self.profile, "test") for s in load_test_states()]
             if scenes in ("sim", "mix", "heldout"):
                 from rlbam.simulator import sample_frames
 
@@ -164,7 +166,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
                 frames = sample_frames(sim_frames, seed=seed, profile=self.profile)
                 if scenes == "heldout":  # generalisation is scored on scenes with somebody in them
                     frames = [f for f in frames if f.persons]
-                sim = [Trial.of(f, self.profile) for f in frames]
+                sim = [Trial.of(f, self.profile, "heldout" if scenes == "heldout" else "sim") for f in frames]
             return test, sim
         scenes = list(scenes)
         if not scenes or not all(isinstance(s, Scene) for s in scenes):
@@ -225,7 +227,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
         self._obs = base.copy()
         self._obs[GAZE_OFFSET + self._gaze] = 1.0
-        return self._obs.copy(), {"gaze": TARGETS[self._gaze]}
+        return self._obs.copy(), {"gaze": TARGETS[self._gaze], "source": trial.source}
 
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict]:
         trial = self.trial
