@@ -773,5 +773,84 @@ def report_command(
     console.print(f"report: {html} (and {md.name})")
 
 
+_EVAL_ROWS = (
+    ("first_gaze_accuracy", "first-gaze accuracy", "{:.1%}"), ("success_rate", "success rate", "{:.1%}"),
+    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps to goal", "{:.2f}"),
+    ("efficiency", "efficiency", "{:.3f}"), ("confidence", "softmax confidence", "{:.3f}"),
+    ("q_margin", "Q-margin", "{:.2f}"), ("certainty", "action certainty", "{:.3f}"),
+    ("normalised_reward", "normalised reward", "{:.3f}"), ("transfer_score", "transfer score", "{:.3f}"),
+)
+
+
+def _fmt(value, pattern: str) -> str:
+    return "-" if value is None else pattern.format(value)
+
+
+@app.command("evaluate")
+def evaluate_command(
+    run: Path = typer.Argument(..., metavar="RUN", help="A run directory (rlbam train --out) or an agent checkpoint (.npz, e.g. a study's agents/*.npz)."),
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20 = 1,020 episodes)."),
+    seed: int = typer.Option(0, help="Seed of the initial gazes (and of the held-out scenes)."),
+    heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames never trained on, for generalisation (those with somebody present); 0 skips."),
+    out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
+) -> None:
+    """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
+    from rlbam.atomic_io import write_json
+    from rlbam.evaluation import evaluate
+    from rlbam.export import load_checkpoint, resolve_checkpoint
+
+    try:
+        checkpoint = resolve_checkpoint(run)
+        agent = load_checkpoint(checkpoint)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    with console.status(f"evaluating {agent.name} on {51 * iterations} test episodes and {heldout} fresh scenes"):
+        result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout)
+    table = Table(title=f"{agent.name.upper()} from {checkpoint} (51 test states x {iterations}, greedy)")
+    table.add_column("metric")
+    table.add_column("test states", justify="right")
+    if heldout:
+        table.add_column("fresh scenes", justify="right")
+    gen = result.get("generalisation") or {}
+    for key, label, pattern in _EVAL_ROWS:
+        row = [label, _fmt(result["overall"].get(key), pattern)]
+        if heldout:
+            row.append(_fmt(gen.get(key), pattern))
+        table.add_row(*row)
+    console.print(table)
+    by = Table(title="First-gaze accuracy per category (test states)")
+    by.add_column("category")
+    by.add_column("first gaze", justify="right")
+    by.add_column("stuck", justify="right")
+    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+        for cat, rates in result[group].items():
+            by.add_row(label + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
+    console.print(by)
+    result.pop("per_state", None)
+    target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
+    write_json(target, result)
+    console.print(f"wrote {target}")
+
+
+@app.command("export")
+def export_command(
+    run: Path = typer.Argument(..., metavar="RUN", help="A DQL run directory (rlbam train --out) or a DQL agent checkpoint (.npz)."),
+    out: Path = typer.Option(Path("policy.npz"), "--out", help="The robot's policy file: the network's weights, run by numpy alone (rlbam run, rlbam ros)."),
+    onnx: Path | None = typer.Option(None, "--onnx", help="Also write the network as ONNX (input obs (batch, 131), output q (batch, 8)); needs the onnx extra."),
+) -> None:
+    """Export a trained DQL for the robot: a numpy weights file (no torch there), ONNX as an option."""
+    from rlbam.export import export_numpy, export_onnx, load_checkpoint, resolve_checkpoint
+
+    try:
+        agent = load_checkpoint(resolve_checkpoint(run))
+        console.print(f"wrote {export_numpy(agent, out)}")
+        if onnx is not None:
+            console.print(f"wrote {export_onnx(agent, onnx)}")
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    except ImportError as exc:
+        _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
+
+
 if __name__ == "__main__":
     app()

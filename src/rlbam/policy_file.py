@@ -34,8 +34,10 @@ class MLPPolicy:
     def __post_init__(self) -> None:
         if len(self.weights) != len(self.biases) or not self.weights:
             raise ValueError("policy: need as many biases as weight matrices, at least one layer")
-        self.weights = [np.ascontiguousarray(w, dtype=np.float32) for w in self.weights]
-        self.biases = [np.ascontiguousarray(b, dtype=np.float32) for b in self.biases]
+        # Stored as float32 (what training computes), run in float64: the forward pass is then
+        # within float32 rounding of torch's (|dQ| < 1e-5 on Q of tens) at negligible cost.
+        self.weights = [np.ascontiguousarray(w, dtype=np.float32).astype(np.float64) for w in self.weights]
+        self.biases = [np.ascontiguousarray(b, dtype=np.float32).astype(np.float64) for b in self.biases]
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             if w.ndim != 2 or b.shape != (w.shape[1],):
                 raise ValueError(f"policy: W{i} {w.shape} and b{i} {b.shape} do not fit")
@@ -49,8 +51,8 @@ class MLPPolicy:
         return self.weights[0].shape[0]
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """Q-values of one observation (8,) or a batch (n, 8), in float32 as torch computes them."""
-        x = np.asarray(obs, dtype=np.float32)
+        """Q-values of one observation (8,) or a batch (n, 8)."""
+        x = np.asarray(obs, dtype=np.float64)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = x @ w + b
@@ -64,7 +66,7 @@ class MLPPolicy:
     def save(self, path: str | Path) -> Path:
         arrays: dict[str, np.ndarray] = {}
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            arrays[f"W{i}"], arrays[f"b{i}"] = w, b
+            arrays[f"W{i}"], arrays[f"b{i}"] = w.astype(np.float32), b.astype(np.float32)
         meta = {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta}
         arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
