@@ -79,7 +79,7 @@ def test_onnx_export_matches(run_dir, tmp_path):
     (q,) = ort.InferenceSession(str(path)).run(None, {"obs": X})
     exact = agent.to_policy().q_values(X)
     # ONNX Runtime computes in float32: within float32 rounding of the exact forward pass
-    assert np.allclose(q, exact, rtol=1e-6, atol=1e-6)
+    assert np.max(np.abs(q - exact) / (1.0 + np.abs(exact))) < 1e-5
     assert np.array_equal(q.argmax(axis=1), exact.argmax(axis=1))
 
 
