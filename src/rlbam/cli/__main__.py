@@ -1,0 +1,3 @@
+from rlbam.cli import app
+
+app()

@@ -1,0 +1,235 @@
+"""Commands that train and score gaze policies: baselines, train, evaluate, export."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from rlbam.cli.common import (
+    _fail,
+    _option_message,
+    app,
+    console,
+)
+
+
+@app.command()
+def baselines(
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20, i.e. 1,020 episodes)."),
+    seed: int = typer.Option(0, help="Seed of the initial gazes and of the random policy."),
+    heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames to score as well (those with somebody in them); 0 skips."),
+    out: Path = typer.Option(Path("out/baselines.json"), help="Where to write the results as JSON."),
+) -> None:
+    """Score the random policy and the rule-based controller on the test states, beside the paper's figures."""
+    from rich.progress import Progress
+
+    from rlbam.evaluation import baselines as run_baselines
+    from rlbam.atomic_io import write_json
+
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("episodes", total=None)
+        result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n))
+    table = Table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
+    cols = ["policy", "first gaze", "paper", "success", "stuck", "steps"]
+    if heldout:
+        cols.append("fresh scenes")
+    for col in cols:
+        table.add_column(col, justify="left" if col == "policy" else "right")
+    for name, res in result["policies"].items():
+        o = res["overall"]
+        steps = "-" if o["avg_steps"] is None else f"{o['avg_steps']:.2f}"
+        row = [name, f"{o['first_gaze_accuracy']:.1%}", f"{result['paper'][name]:.1%}",
+               f"{o['success_rate']:.1%}", str(o["stuck"]), steps]
+        if heldout:
+            g = res["generalisation"]
+            row.append(f"{g['first_gaze_accuracy']:.1%} of {g['episodes']}")
+        table.add_row(*row)
+    console.print(table)
+    console.print("first gaze = the first decision is the goal (the paper's sense); success = goal within "
+                  "50 steps; fresh scenes = held-out simulator frames with somebody present, first gaze.")
+    by = Table(title="First-gaze accuracy per category")
+    by.add_column("category")
+    for name in result["policies"]:
+        by.add_column(name, justify="right")
+    rnd, rule = (result["policies"][k] for k in ("random", "rule-based"))
+    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+        for cat in rule[group]:
+            by.add_row(label + cat, f"{rnd[group][cat]['first_gaze_accuracy']:.1%}",
+                       f"{rule[group][cat]['first_gaze_accuracy']:.1%}")
+    console.print(by)
+    misses = result["rule_based_misses"]
+    miss = Table(title=f"The {len(misses)} states the rule-based controller misses "
+                 "(it ignores orientation and memory, and breaks ties to the lower slot)")
+    for col in ("state", "decided by", "goal", "chose"):
+        miss.add_column(col)
+    for m in misses:
+        miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
+    console.print(miss)
+    console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
+                  "where they differ from the paper's, that is a finding.")
+    write_json(out, result)
+    console.print(f"wrote {out}")
+
+
+
+_TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
+                  "scenes": "--scenes", "backend": "--backend"}
+
+
+@app.command("train")
+def train_command(
+    method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning) or mol (multi-objective Q-table over six objectives)."),
+    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode) or hab (habituation, Algorithm 1 with SPEC 6's corrections)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
+    episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
+    out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
+    scenes: str = typer.Option("mix", "--scenes", help="Training scenes: mix (half the 51 test states, half simulator frames), test, sim."),
+    backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
+    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states x 20 iterations and store the scores in run.json."),
+    force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
+) -> None:
+    """Train one run (method x mode x seed) and write its checkpoint and run record."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rlbam import training
+    from rlbam.agents.dql import DQLConfig
+
+    if method == "dql":
+        try:
+            agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
+        except ValueError as exc:
+            _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+    else:
+        agent_config = None
+        if backend != "numpy":
+            _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+    try:
+        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=scenes,
+                                      agent=agent_config)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+    out = out if out is not None else Path("runs") / config.name
+    if training.is_complete(out) and not force:
+        _fail(f"--out: {out} already holds a complete run; pass --force to replace it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
+
+    columns = (
+        TextColumn("[bold]{task.description}"), BarColumn(bar_width=8), MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]:.0f} ep/s"), TextColumn("eps {task.fields[epsilon]:.3f}"),
+        TextColumn("resets {task.fields[resets]}"), TextColumn("success {task.fields[success]:.0%}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as bar:
+        task = bar.add_task(config.name, total=config.episodes, rate=0.0, epsilon=1.0, resets=0, success=0.0)
+
+        def progress(p: training.Progress) -> None:
+            if p.episode % 50 == 0 or p.episode == p.episodes:
+                bar.update(task, completed=p.episode, rate=p.episode / max(p.elapsed, 1e-9),
+                           epsilon=p.epsilon, resets=p.reset_episodes, success=p.recent_success)
+
+        try:
+            result = training.train_and_save(config, out, progress, evaluate=evaluate)
+        except OSError as exc:
+            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    t, timing = result.totals, result.timing
+    table = Table(title=f"{config.name}: {t['episodes']} episodes, {t['steps']} env steps")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    table.add_row("wall time", f"{timing['wall_time_s']:.1f} s ({timing['steps_per_s']:.0f} steps/s, {timing['episodes_per_s']:.0f} episodes/s)")
+    table.add_row("peak memory", f"{timing['peak_memory_mb']:.0f} MB")
+    table.add_row("training success (last 100)", f"{t['recent_success_rate']:.1%}")
+    table.add_row("mean steps per episode", f"{t['mean_steps']:.2f}")
+    table.add_row("habituation resets (episodes)", f"{t['reset_episodes']} (test states {t['reset_episodes_test']}, fresh scenes {t['reset_episodes_sim']})")
+    table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
+    if result.evaluation is not None:
+        o = result.evaluation["overall"]
+        table.add_row("first-gaze accuracy (51 test states x 20)", f"{o['first_gaze_accuracy']:.1%}")
+        table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
+    console.print(table)
+    console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.DONE_FILE}")
+
+
+
+_EVAL_ROWS = (
+    ("first_gaze_accuracy", "first-gaze accuracy", "{:.1%}"), ("success_rate", "success rate", "{:.1%}"),
+    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps to goal", "{:.2f}"),
+    ("efficiency", "efficiency", "{:.3f}"), ("confidence", "softmax confidence", "{:.3f}"),
+    ("q_margin", "Q-margin", "{:.2f}"), ("certainty", "action certainty", "{:.3f}"),
+    ("normalised_reward", "normalised reward", "{:.3f}"), ("transfer_score", "transfer score", "{:.3f}"),
+)
+
+
+def _fmt(value, pattern: str) -> str:
+    return "-" if value is None else pattern.format(value)
+
+
+@app.command("evaluate")
+def evaluate_command(
+    run: Path = typer.Argument(..., metavar="RUN", help="A run directory (rlbam train --out) or an agent checkpoint (.npz, e.g. a study's agents/*.npz)."),
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20 = 1,020 episodes)."),
+    seed: int = typer.Option(0, help="Seed of the initial gazes (and of the held-out scenes)."),
+    heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames never trained on, for generalisation (those with somebody present); 0 skips."),
+    out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
+) -> None:
+    """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
+    from rlbam.atomic_io import write_json
+    from rlbam.evaluation import evaluate
+    from rlbam.export import load_checkpoint, resolve_checkpoint
+
+    try:
+        checkpoint = resolve_checkpoint(run)
+        agent = load_checkpoint(checkpoint)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    with console.status(f"evaluating {agent.name} on {51 * iterations} test episodes and {heldout} fresh scenes"):
+        result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout)
+    table = Table(title=f"{agent.name.upper()} from {checkpoint} (51 test states x {iterations}, greedy)")
+    table.add_column("metric")
+    table.add_column("test states", justify="right")
+    if heldout:
+        table.add_column("fresh scenes", justify="right")
+    gen = result.get("generalisation") or {}
+    for key, label, pattern in _EVAL_ROWS:
+        row = [label, _fmt(result["overall"].get(key), pattern)]
+        if heldout:
+            row.append(_fmt(gen.get(key), pattern))
+        table.add_row(*row)
+    console.print(table)
+    by = Table(title="First-gaze accuracy per category (test states)")
+    by.add_column("category")
+    by.add_column("first gaze", justify="right")
+    by.add_column("stuck", justify="right")
+    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+        for cat, rates in result[group].items():
+            by.add_row(label + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
+    console.print(by)
+    result.pop("per_state", None)
+    target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
+    write_json(target, result)
+    console.print(f"wrote {target}")
+
+
+@app.command("export")
+def export_command(
+    run: Path = typer.Argument(..., metavar="RUN", help="A DQL run directory (rlbam train --out) or a DQL agent checkpoint (.npz)."),
+    out: Path = typer.Option(Path("policy.npz"), "--out", help="The robot's policy file: the network's weights, run by numpy alone (rlbam run, rlbam ros)."),
+    onnx: Path | None = typer.Option(None, "--onnx", help="Also write the network as ONNX (input obs (batch, 131), output q (batch, 8)); needs the onnx extra."),
+) -> None:
+    """Export a trained DQL for the robot: a numpy weights file (no torch there), ONNX as an option."""
+    from rlbam.export import export_numpy, export_onnx, load_checkpoint, resolve_checkpoint
+
+    try:
+        agent = load_checkpoint(resolve_checkpoint(run))
+        console.print(f"wrote {export_numpy(agent, out)}")
+        if onnx is not None:
+            console.print(f"wrote {export_onnx(agent, onnx)}")
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    except ImportError as exc:
+        _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
+

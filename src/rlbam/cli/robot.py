@@ -1,0 +1,354 @@
+"""Commands for the robot: the 30 Hz runtime, the ROS 1 bridge, the validation protocol."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NoReturn
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from rlbam.cli.common import (
+    _ACTIVITY_CONFUSION_OPTION,
+    _DISTANCE_SIGMA_OPTION,
+    _MISS_RATE_OPTION,
+    _ORIENTATION_SIGMA_OPTION,
+    _PERSONS_OPTION,
+    _SEED_OPTION,
+    _fail,
+    _option_message,
+    _perception_noise,
+    _with_default,
+    app,
+    console,
+)
+
+
+_RUN_OPTIONS = {
+    "rate_hz": "--rate",
+    "stale_after_s": "--stale-after",
+    "min_confidence": "--min-confidence",
+    "min_margin": "--min-margin",
+    "scan_period_s": "--scan-period",
+    "scan_amplitude_deg": "--scan-amplitude",
+    "duration_s": "--seconds",
+}
+_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+_stderr = Console(stderr=True)
+
+
+def _run_fail(message: str) -> NoReturn:
+    # `run` writes decisions to stdout, so its errors go to stderr.
+    _stderr.print(f"[red]error:[/red] {message}")
+    raise typer.Exit(code=2)
+
+
+def _print_run_stats(stats, config, log: Path | None) -> None:
+    def ms(summary: dict) -> str:
+        return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
+
+    table = Table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    d = stats.decisions
+    table.add_row("ticks (decisions)", str(stats.ticks))
+    table.add_row("  from the policy", str(d.get("policy", 0)))
+    table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
+    table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
+    table.add_row("frames received", str(stats.frames))
+    table.add_row("frames skipped (bad)", str(stats.skipped_frames))
+    table.add_row("frames dropped (superseded)", str(stats.dropped_frames))
+    table.add_row("decision latency p50 / p99 / max", ms(stats.latency_ms) + " ms")
+    if not config.lockstep:
+        table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
+        table.add_row("deadline misses", f"{stats.deadline_misses} ({stats.slots_skipped} slots skipped)")
+    table.add_row("elapsed", f"{stats.elapsed_s:.3f} s" + (" (interrupted)" if stats.interrupted else "")
+                  + (" (decision reader went away)" if stats.sink_closed else ""))
+    _stderr.print(table)
+    for frame in stats.first_skipped:
+        _stderr.print(f"skipped line {frame.line}: {frame.field}: {frame.reason} (got {frame.value})", markup=False, highlight=False)
+    if stats.skipped_frames > len(stats.first_skipped):
+        _stderr.print(f"... {stats.skipped_frames - len(stats.first_skipped)} more skipped frames"
+                      + (f"; all are in {log}" if log else "; --log records them all"))
+
+
+@app.command("run")
+def run_command(
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (an MLP's weights, rlbam-mlp-policy/1), run with numpy alone."),
+    source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
+    sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
+    rate: float = typer.Option(30.0, "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
+    lockstep: bool = typer.Option(False, "--lockstep", help="One decision per good frame, in order, as fast as possible (replaying logged streams, tests); no clock and no staleness."),
+    stale_after: float = typer.Option(0.5, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
+    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (paper Sec. VI.C: 0.60)."),
+    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (paper: 1.5)."),
+    scan_period: float = typer.Option(6.0, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
+    scan_amplitude: float = typer.Option(30.0, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
+    log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
+    seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
+    follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    seed: int = _SEED_OPTION,
+    persons: int | None = _PERSONS_OPTION,
+    miss_rate: float = _MISS_RATE_OPTION,
+    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
+) -> None:
+    """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
+
+    Every tick takes the newest perceived scene and asks the policy for a target. A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin) and source: "policy", or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+
+    Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
+    """
+    from rlbam.observation import OBS_DIM
+    from rlbam.policy_file import MLPPolicy
+    from rlbam.runtime.loop import RuntimeConfig, run
+    from rlbam.runtime.sinks import JsonlSink, RunLog
+    from rlbam.runtime.sources import JsonlSource, SimulatorSource
+
+    try:
+        config = RuntimeConfig(rate_hz=rate, stale_after_s=stale_after, min_confidence=min_confidence,
+                               min_margin=min_margin, scan_period_s=scan_period,
+                               scan_amplitude_deg=scan_amplitude, lockstep=lockstep,
+                               duration_s=None if lockstep else seconds)
+    except ValueError as exc:
+        _run_fail(_option_message(str(exc), _RUN_OPTIONS))
+    is_sim = source.startswith("sim:")
+    if not is_sim:
+        given = [opt for opt, value, default in (
+            ("--seed", seed, 0), ("--persons", persons, None), ("--miss-rate", miss_rate, 0.0),
+            ("--distance-sigma", distance_sigma, 0.0), ("--activity-confusion", activity_confusion, 0.0),
+            ("--orientation-sigma", orientation_sigma, 0.0)) if value != default]
+        if given:
+            _run_fail(f"{given[0]}: applies to a sim:SCENARIO source only (got --source {source})")
+        if lockstep and seconds is not None:
+            _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
+    if follow and (is_sim or source == "-"):
+        _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
+    try:
+        gaze_policy = MLPPolicy.load(policy)
+    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
+        _run_fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
+    if gaze_policy.obs_dim != OBS_DIM:
+        _run_fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    if is_sim:
+        try:
+            noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons)
+        except ValueError as exc:
+            _run_fail(_option_message(str(exc), _SIM_SOURCE_OPTIONS))
+    else:
+        if source != "-" and not Path(source).is_file():
+            _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
+        try:
+            src = JsonlSource(source, follow=follow)
+        except OSError as exc:
+            _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
+    try:
+        out = JsonlSink(sink)
+    except OSError as exc:
+        _run_fail(f"--sink: cannot write {sink} ({exc.strerror or exc})")
+    try:
+        run_log = RunLog(log) if log is not None else None
+    except OSError as exc:
+        _run_fail(f"--log: cannot write {log} ({exc.strerror or exc})")
+    try:
+        stats = run(gaze_policy, src, out, config, run_log)
+    finally:
+        src.close()
+        out.close()
+        if run_log is not None:
+            run_log.close()
+    if out.broken and sink == "-":
+        try:  # the reader of stdout went away: keep Python's exit flush from complaining
+            import os
+            import sys
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+    _print_run_stats(stats, config, log)
+
+
+@app.command("ros", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def ros_command(
+    ctx: typer.Context,
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (rlbam-mlp-policy/1)."),
+    tracked_topic: str = typer.Option("/humans/bodies/tracked", "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
+    base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
+    rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),
+    disable_attention_manager: bool = typer.Option(False, "--disable-attention-manager", help="First set ARI's attention manager to DISABLED (/attention_manager/set_policy), so that it does not compete for the head."),
+) -> None:
+    """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
+
+    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision as JSON on /rlbam/decision and the scene on /rlbam/scene. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
+    """
+    import importlib.util
+    import sys
+
+    from rlbam.runtime import ros_bridge
+
+    if not policy.is_file():
+        _fail(f"--policy: no such file: {policy}")
+    argv = ["--policy", str(policy.resolve())]
+    for option, value, default in (("--tracked-topic", tracked_topic, "/humans/bodies/tracked"),
+                                   ("--base-frame", base_frame, "base_link"), ("--rate", rate, 30.0)):
+        if value != default:  # left out, a ROS parameter (_base_frame:=...) can still set it
+            argv += [option, f"{value:g}" if isinstance(value, float) else value]
+    if disable_attention_manager:
+        argv.append("--disable-attention-manager")
+    argv += list(ctx.args)
+    if importlib.util.find_spec("rospy") is None:
+        print(ros_bridge.not_ros_python_message(argv), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_bridge.main(argv))
+
+
+
+_VALIDATE_NOISE_NOTE = "validate's default: {value:g} (our Kinect-like level); 0 turns the source off. --policy only."
+_VALIDATE_OPTIONS = {"min_confidence": "--min-confidence", "min_margin": "--min-margin", "initial_gaze": "--initial-gaze",
+                     "seed": "--seed"}
+
+
+def _print_validation(analysis: dict, gap: dict | None) -> None:
+    from rlbam import validation as v
+
+    def table(title: str, headers: list[str], rows: list[list[str]], paper_from: int | None = None) -> None:
+        t = Table(title=title)
+        for i, h in enumerate(headers):
+            t.add_column(h, justify="left" if i == 0 or h.startswith(("What", "our counterpart")) else "right",
+                         style="dim" if paper_from is not None and i >= paper_from else None,
+                         overflow="fold")
+        for row in rows:
+            t.add_row(*row)
+        console.print(t)
+
+    table("Table VI: accuracy by state category (Wilson 95 % CI), beside the paper's", v.TABLE_VI_HEADERS,
+          v.table_vi_rows(analysis), paper_from=5)
+    table("Table VII: per-class metrics, beside the paper's (its experimenter k = our person k)", v.TABLE_VII_HEADERS,
+          v.table_vii_rows(analysis), paper_from=6)
+    table("Confidence: correct vs incorrect decisions, beside the paper's (Sec. VI.C)", ["metric", "ours", "paper"],
+          v.confidence_rows(analysis), paper_from=2)
+    table("The oversight flag as an error detector (the paper gives no figures for it)", ["metric", "ours"],
+          v.oversight_rows(analysis))
+    notes = analysis["notes"] + analysis["table_vii"]["notes"] + analysis["confidence"]["notes"] + analysis["oversight"]["notes"]
+    for note in notes:
+        console.print(f"[yellow]note:[/yellow] {note}")
+    if gap is not None:
+        table(f"Sim-to-real gap: the same {gap['n']} true trials through each perception setting", v.GAP_HEADERS[:-1],
+              v.gap_rows(gap, details=False))
+        table("The gap decomposed, beside the paper's 2.5 / 1.5 / 0.9 points", v.ATTRIBUTION_HEADERS[:-1],
+              v.attribution_rows(gap, details=False))
+        m = gap["mapping"]
+        console.print(f"[bold]sensor noise[/bold] = {m['sensor_noise']}\n[bold]distribution shift[/bold] = "
+                      f"{m['distribution_shift']}\n[bold]policy limitations[/bold] = {m['policy_limitations']}")
+
+
+@app.command("validate")
+def validate_command(
+    policy: Path | None = typer.Option(None, "--policy", metavar="POLICY.npz", help="Validate this exported gaze policy (rlbam-mlp-policy/1) on the paper's 448 simulated trials."),
+    trials: Path | None = typer.Option(None, "--trials", metavar="TRIALS.jsonl", help="Score a lab's own logged robot trials instead: one JSON object per line with target, confidence, margin and the annotated truth (see the README, \"Validating on a robot\")."),
+    seed: int = typer.Option(0, "--seed", help="--policy: seed of the trial draws, the perception noise and the initial gazes; the same seed gives the same trials."),
+    out: Path = typer.Option(Path("validation"), "--out", help="Folder for report.md, report.html, validation.json, fig8.png (and, with --policy, trials.jsonl: the scored trials in the --trials format)."),
+    miss_rate: float | None = _with_default(_MISS_RATE_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.03)),
+    distance_sigma: float | None = _with_default(_DISTANCE_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.15)),
+    activity_confusion: float | None = _with_default(_ACTIVITY_CONFUSION_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.05)),
+    orientation_sigma: float | None = _with_default(_ORIENTATION_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=15)),
+    no_gap: bool = typer.Option(False, "--no-gap", help="--policy: skip the sim-to-real gap decomposition (the trials again noise-free, per noise source, all sources)."),
+    initial_gaze: str = typer.Option("random", "--initial-gaze", help="--policy: the robot's gaze before each decision: random (uniform over the 8 targets, seeded, as in training) or environment (the runtime's start-up gaze)."),
+    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence is below this (paper Sec. VI.C: 0.60); --trials: for lines without an oversight field."),
+    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin is below this (paper: 1.5); --trials: for lines without an oversight field."),
+    skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
+) -> None:
+    """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
+
+    With --policy: 448 trials drawn from the simulator (1 person 112, 2 persons 157, 3 persons 112, nobody 67), the ground truth the EA argmax of the true scene, the decision the policy's on the scene as perceived through the perception-noise options (default: our Kinect-like levels), one decision per trial through the robot's GazeDecider; then, unless --no-gap, the same trials noise-free, with each noise source alone and with all, to decompose the accuracy lost beside the paper's 2.5 / 1.5 / 0.9 points.
+
+    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field.
+
+    Writes report.md, a self-contained report.html, validation.json and fig8.png to --out.
+    """
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rlbam import validation as v
+    from rlbam.runtime.decision import OversightConfig
+
+    if (policy is None) == (trials is None):
+        _fail("give exactly one of --policy POLICY.npz (simulated trials) and --trials TRIALS.jsonl (a lab's logged trials)")
+    try:
+        oversight = OversightConfig(min_confidence, min_margin)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
+    if trials is not None:
+        given = [opt for opt, value, default in (
+            ("--seed", seed, 0), ("--miss-rate", miss_rate, None), ("--distance-sigma", distance_sigma, None),
+            ("--activity-confusion", activity_confusion, None), ("--orientation-sigma", orientation_sigma, None),
+            ("--no-gap", no_gap, False), ("--initial-gaze", initial_gaze, "random")) if value != default]
+        if given:
+            _fail(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
+        if not trials.is_file():
+            _fail(f"--trials: no such file: {trials}")
+        import warnings
+
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                results = v.load_trials_jsonl(trials, skip_malformed=skip_malformed, oversight=oversight)
+            with_warnings = [str(w.message) for w in caught]
+        except v.TrialsFileError as exc:
+            _fail(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
+        except OSError as exc:
+            _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
+        for message in with_warnings:
+            console.print(f"[yellow]warning:[/yellow] {message}")
+        if not results:
+            _fail(f"--trials: {trials} holds no trials")
+        analysis = v.analyse(results)
+        _print_validation(analysis, None)
+        try:
+            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials))
+        except OSError as exc:
+            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+        console.print(f"{len(results)} trials from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
+        return
+    if skip_malformed:
+        _fail("--skip-malformed: applies to --trials only")
+    from rlbam.observation import OBS_DIM
+    from rlbam.policy_file import MLPPolicy
+
+    defaults = v.DEFAULT_NOISE
+    try:
+        noise = _perception_noise(
+            defaults.miss_rate if miss_rate is None else miss_rate,
+            defaults.distance_sigma_m if distance_sigma is None else distance_sigma,
+            defaults.activity_confusion if activity_confusion is None else activity_confusion,
+            defaults.orientation_sigma_deg if orientation_sigma is None else orientation_sigma,
+        )
+        config = v.ValidationConfig(noise=noise, seed=seed, min_confidence=min_confidence, min_margin=min_margin,
+                                    initial_gaze=initial_gaze)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
+    try:
+        gaze_policy = MLPPolicy.load(policy)
+    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
+        _fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
+    if gaze_policy.obs_dim != OBS_DIM:
+        _fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    settings = 0 if no_gap else len(v.gap_settings(config.noise))
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("validation trials", total=config.n_trials * (2 + settings))
+        done = v.validate(gaze_policy, config, gap=not no_gap, progress=lambda n: bar.advance(task, n))
+    analysis, gap = done["analysis"], done["gap"]
+    console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}")
+    _print_validation(analysis, gap)
+    try:
+        md, html = v.write_validation_report(out, analysis, gap, config, source=str(policy))
+        v.write_trials_jsonl(done["results"], out / "trials.jsonl")
+    except OSError as exc:
+        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    console.print(f"wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}, {out / 'trials.jsonl'}")
+

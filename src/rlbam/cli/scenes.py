@@ -1,0 +1,163 @@
+"""Commands on scenes: saliency ranking, the simulator's streams, the top-view drawing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from rlbam.cli.common import (
+    _ACTIVITY_CONFUSION_OPTION,
+    _DISTANCE_SIGMA_OPTION,
+    _MISS_RATE_OPTION,
+    _ORIENTATION_SIGMA_OPTION,
+    _PERSONS_OPTION,
+    _SEED_OPTION,
+    _SIMULATE_OPTIONS,
+    _fail,
+    _option_message,
+    _perception_noise,
+    app,
+    console,
+)
+
+
+@app.command()
+def saliency(
+    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (SPEC 2)."),
+    as_json: bool = typer.Option(False, "--json", help='Print {"target": ..., "ranking": [...]} instead of a table.'),
+    profile: str = typer.Option("paper", help="Saliency profile (the EA tables); 'paper' is the paper's."),
+) -> None:
+    """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
+    from rlbam.saliency import deciding_factor, get_profile, ranking
+    from rlbam.scene import SceneError, load_scene
+
+    try:
+        prof = get_profile(profile)
+        scene = load_scene(scene_path)
+    except (SceneError, ValueError, OSError) as exc:
+        _fail(str(exc))
+    ranked = ranking(scene, prof)
+    if as_json:
+        print(json.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
+        return
+    table = Table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
+    for col in ("rank", "target", "cue", "F", "P(d)", "O(θ)", "EAM", "EA"):
+        table.add_column(col, justify="right" if col not in ("target", "cue") else "left")
+    for i, r in enumerate(ranked, 1):
+        cue = r.cue if r.action < 6 else (f"{r.attending} attending" if r.action == 6 else "")
+        style = "bold green" if i == 1 else None
+        table.add_row(str(i), r.target, cue, f"{r.f:g}", f"{r.p:g}", f"{r.o:g}", f"{r.eam:.1f}", f"{r.ea:.1f}", style=style)
+    console.print(table)
+    console.print(f"target: [bold]{ranked[0].target}[/bold] (decided by {deciding_factor(scene, prof)})")
+
+
+
+@app.command("simulate")
+def simulate_command(
+    scenario: str | None = typer.Option(
+        None, "--scenario", "-s", help="Scenario to stream: empty_room, single_entry, passive_object, "
+        "active_engagement, departure_reentry or multiparty (see --list)."
+    ),
+    seconds: float = typer.Option(10.0, help="Length of the stream in seconds (30 frames per second)."),
+    seed: int = _SEED_OPTION,
+    out: Path | None = typer.Option(None, "--out", "-o", help="Where to write the stream: JSON lines, one scene (SPEC 2) per frame."),
+    persons: int | None = _PERSONS_OPTION,
+    miss_rate: float = _MISS_RATE_OPTION,
+    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
+    list_scenarios: bool = typer.Option(False, "--list", help="List the scenarios with their descriptions, and exit."),
+) -> None:
+    """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
+    from rlbam.runtime.sources import perceive_stream
+    from rlbam.scene import write_jsonl
+    from rlbam.simulator import SCENARIOS, simulate
+
+    if list_scenarios:
+        table = Table(title="Scenarios (the paper's validation protocol, Sec. VI.C)")
+        table.add_column("scenario")
+        table.add_column("what happens")
+        for name, description in SCENARIOS.items():
+            table.add_row(name, description)
+        console.print(table)
+        return
+    if scenario is None:
+        _fail(f"--scenario: required (one of {', '.join(SCENARIOS)}; see --list)")
+    if out is None:
+        _fail("--out: required (the JSON-lines file to write)")
+    try:
+        noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+    except ValueError as exc:
+        _fail(str(exc))
+    try:
+        frames = simulate(scenario, seconds, seed, n_persons=persons)
+    except ValueError as exc:
+        _fail(_option_message(str(exc), _SIMULATE_OPTIONS))
+    # The noise has its own generator (seeded from --seed) so the scenario is the same with or
+    # without it; `rlbam run --source sim:...` perceives the same way.
+    perceived = perceive_stream(frames, noise, seed)
+    try:
+        written = write_jsonl(perceived, out)
+    except OSError as exc:
+        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    at_once = max((len(s.persons) for s in frames), default=0)
+    appearances = sum(
+        1 for prev, cur in zip([None, *frames], frames) for p in cur.persons if prev is None or prev.person(p.slot) is None
+    )
+    console.print(
+        f"{scenario}: wrote {written} frames ({seconds:g} s at 30 Hz) to {out}; persons seen: "
+        f"up to {at_once} at once, {appearances} appearance{'s' if appearances != 1 else ''}; noise: {noise.describe()}"
+    )
+
+
+@app.command("render")
+def render_command(
+    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene (JSON, SPEC 2) or a stream (JSON lines, one scene per line)."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="PNG to write (default: the input's name with .png)."),
+    frame: int | None = typer.Option(None, "--frame", min=0, help="For a JSON-lines stream: the frame to draw, 0 = the first (default 0)."),
+    title: str | None = typer.Option(None, help="Title above the room (default: time, persons and target)."),
+    profile: str = typer.Option("paper", help="Saliency profile used to find the target; 'paper' is the paper's."),
+) -> None:
+    """Draw a scene top-down: robot, proxemic zones, persons and cues, joint attention, the EA target and the gaze."""
+    from rlbam.render import render_scene
+    from rlbam.saliency import get_profile, ground_truth
+    from rlbam.scene import TARGETS, SceneError, parse_scene_json
+
+    try:
+        prof = get_profile(profile)
+        text = scene_path.read_text()
+    except (ValueError, OSError) as exc:
+        _fail(str(exc))
+    is_stream = frame is not None or scene_path.suffix.lower() in (".jsonl", ".ndjson")
+    if not is_stream:
+        try:
+            json.loads(text)
+        except json.JSONDecodeError:
+            is_stream = sum(1 for line in text.splitlines() if line.strip()) > 1
+    try:
+        if is_stream:
+            index = frame or 0
+            lines = [(number, line) for number, line in enumerate(text.splitlines(), 1) if line.strip()]
+            if index >= len(lines):
+                _fail(f"--frame: {index} is out of range; {scene_path} holds {len(lines)} frame(s) (0..{len(lines) - 1})")
+            number, line = lines[index]
+            try:
+                scene = parse_scene_json(line)
+            except SceneError as exc:
+                raise exc.at_line(number) from None
+        else:
+            scene = parse_scene_json(text)
+    except SceneError as exc:
+        _fail(f"{scene_path}: {exc}")
+    if out is None:
+        out = scene_path.with_name(scene_path.stem + (f"-frame{frame}" if frame is not None else "") + ".png")
+    try:
+        written = render_scene(scene, out, profile=prof, title=title)
+    except OSError as exc:
+        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+    console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} person{'s' if len(scene.persons) != 1 else ''}, target {TARGETS[ground_truth(scene, prof)]})")
+
+

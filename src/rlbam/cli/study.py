@@ -1,0 +1,115 @@
+"""Commands of the ablation study: run it (resumably) and rebuild its report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from rlbam.cli.common import (
+    _fail,
+    app,
+    console,
+)
+
+
+def _parse_list(text: str | None, what: str) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
+    """``0-8``, ``0,1,5`` or ``3`` (a count: seeds 0..2 for ``3``? no: a single list item)."""
+    if text is None:
+        return None
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                seeds.extend(range(lo, hi + 1))
+            elif part:
+                seeds.append(int(part))
+    except ValueError:
+        _fail(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r})")
+    return tuple(seeds)
+
+
+def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
+    from rlbam.study.report import write_report
+    from rlbam.study.runner import BASELINES_FILE, load_study
+
+    config, _, runs = load_study(study_dir)
+    baselines_path = study_dir / BASELINES_FILE
+    base = json.loads(baselines_path.read_text())["policies"] if baselines_path.exists() else None
+    return write_report(study_dir, runs, base, config.to_dict())
+
+
+@app.command("study")
+def study_command(
+    scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
+    config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
+    methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
+    modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab."),
+    seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-8, 0,1,2."),
+    episodes: int | None = typer.Option(None, "--episodes", help="Training episodes per run (paper: 10,000)."),
+    out: Path | None = typer.Option(None, "--out", help="Study directory (default: studies/SCALE). Re-running the same command there resumes: finished runs are kept, only the others run."),
+    workers: int | None = typer.Option(None, "--workers", help="Worker processes (default: every core), one thread each."),
+    backend: str = typer.Option("local", "--backend", help="local (worker processes on this machine) or ray (a Ray cluster; pip install -e '.[ray]')."),
+    address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
+    report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
+) -> None:
+    """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from rlbam.atomic_io import write_json
+    from rlbam.evaluation import baselines as run_baselines
+    from rlbam.study.grid import build_config
+    from rlbam.study.runner import BASELINES_FILE, run_study
+
+    try:
+        config = build_config(scale, config_file, methods=_parse_list(methods, "methods"),
+                              modes=_parse_list(modes, "modes"), seeds=_parse_seeds(seeds), episodes=episodes)
+    except (ValueError, OSError) as exc:
+        _fail(str(exc))
+    study_dir = out or Path("studies") / scale
+    n = len(config.methods) * len(config.modes) * len(config.seeds)
+    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
+                  f"{config.episodes:,} episodes each, into {study_dir}")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn())
+    with Progress(*columns, console=console) as bar:
+        task = bar.add_task("runs", total=n)
+
+        def show(p) -> None:
+            bar.update(task, completed=p.done,
+                       description=f"runs: {p.done} done ({p.skipped} from before), {p.running} running, {p.left} left")
+
+        try:
+            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show)
+        except (ValueError, RuntimeError) as exc:
+            _fail(str(exc))
+    with console.status("baselines"):
+        base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
+        write_json(study_dir / BASELINES_FILE, base)
+    if report:
+        with console.status("statistics, figures, report"):
+            md, html = _write_study_report(study_dir)
+        console.print(f"report: {html} (and {md.name})")
+
+
+@app.command("report")
+def report_command(
+    study_dir: Path = typer.Argument(..., metavar="STUDY_DIR", help="A study directory written by rlbam study."),
+) -> None:
+    """Rebuild a study's statistics, figures, report.md and report.html from its stored results alone."""
+    try:
+        md, html = _write_study_report(study_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    console.print(f"report: {html} (and {md.name})")
+
+
