@@ -174,6 +174,7 @@ def run_study(
             executor: Any = _local_executor(min(workers, len(jobs)))
         else:
             executor = _RayExecutor(workers, address)
+        finished_cleanly = False
         try:
             if backend == "local":
                 futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job): job for job in jobs}
@@ -194,9 +195,12 @@ def run_study(
                     for spec, result in zip(futures[fut], results):
                         _store(store, spec, result)
                         done += 1
+            finished_cleanly = True
         finally:
             if backend == "local":
-                executor.shutdown(wait=False, cancel_futures=True)
+                # on success wait for the workers to exit (so their CPU time is accounted);
+                # on an interrupt drop what is queued and leave at once
+                executor.shutdown(wait=finished_cleanly, cancel_futures=not finished_cleanly)
             else:
                 executor.shutdown()
     running = 0
