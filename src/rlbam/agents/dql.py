@@ -318,6 +318,20 @@ class _Stack:
 # ------------------------------------------------------------------------------------------
 # learners: the network, its target and Adam, for R lockstepped runs
 # ------------------------------------------------------------------------------------------
+def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
+    """The stacked MLP: X (R, n, in) -> Q (R, n, 8), ReLU between layers, in place where it can."""
+    W1, b1, W2, b2, W3, b3 = views
+    h = X @ W1
+    h += b1[:, None]
+    np.maximum(h, 0, out=h)
+    h = h @ W2
+    h += b2[:, None]
+    np.maximum(h, 0, out=h)
+    q = h @ W3
+    q += b3[:, None]
+    return q
+
+
 class _NumpyLearner:
     """The MLP, its target network and Adam in numpy, for R runs with stacked weights."""
 
@@ -403,16 +417,7 @@ class _NumpyLearner:
     # the network
     def q(self, X: np.ndarray) -> np.ndarray:
         """Q-values of X (R, n, obs_dim) -> (R, n, 8)."""
-        W1, b1, W2, b2, W3, b3 = self.params.views
-        h = X @ W1
-        h += b1[:, None]
-        np.maximum(h, 0, out=h)
-        h = h @ W2
-        h += b2[:, None]
-        np.maximum(h, 0, out=h)
-        q = h @ W3
-        q += b3[:, None]
-        return q
+        return _forward(self.params.views, X)
 
     def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """y += gamma * max_a' Q_target(s', a') on the rows that did not terminate.
@@ -434,16 +439,7 @@ class _NumpyLearner:
         order = np.argsort(~live, axis=1, kind="stable")[:, :M]  # live rows first, in order
         ri = self._ri if R == self.R else np.arange(R)[:, None]
         X = Xn.take(ri, order) if isinstance(Xn, _NextObs) else Xn[ri, order]
-        W1, b1, W2, b2, W3, b3 = self.target.views
-        h = X @ W1
-        h += b1[:, None]
-        np.maximum(h, 0, out=h)
-        h = h @ W2
-        h += b2[:, None]
-        np.maximum(h, 0, out=h)
-        q = h @ W3
-        q += b3[:, None]
-        nxt = q.max(axis=2)
+        nxt = _forward(self.target.views, X).max(axis=2)
         nxt *= self.dtype.type(self.config.gamma)
         nxt[np.arange(M)[None, :] >= counts[:, None]] = 0  # padding adds an exact 0 (to a terminal row)
         y[ri, order] += nxt
