@@ -178,10 +178,12 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         doc.add(Para("No study configuration was given."))
 
 
-def _table_ii_section(doc: Doc, t2: Mapping[str, Any]) -> None:
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]]) -> None:
+    counts = sorted({int(r["metrics"]["episodes"]) for r in runs if r.get("metrics", {}).get("episodes")})
+    episodes = " or ".join(f"{n:,}" for n in counts) or "the"
     doc.add(Heading(2, "2. Table II: results per method and mode"),
-            Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean. Our numbers are on "
-                 "the 1,020 greedy test episodes of each run."))
+            Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean (over 1,020 test "
+                 f"episodes per run). Our numbers are on the {episodes} greedy test episodes of each run."))
     keys = list(stats.PAPER_TABLE_II_KEYS)
     headers = ["Configuration", "n"]
     for k in keys:
@@ -422,7 +424,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
                  "Every number is computed from the runs, except those marked *paper*, quoted from the paper."))
     _config_section(doc, runs, config, summary["issues"])
-    _table_ii_section(doc, summary["table_ii"])
+    _table_ii_section(doc, summary["table_ii"], runs)
     _table_iii_section(doc, summary["table_iii"])
     _table_iv_section(doc, summary["table_iv"])
     _table_v_section(doc, summary["table_v"])

@@ -1,7 +1,7 @@
 """Statistics of the ablation study from stored run results (SPEC 7, 8; paper Sec. V, VI.B, VII).
 
 Input: a list of run results (dicts, as stored in JSON) with ``method``, ``mode``, ``seed``,
-``metrics`` (greedy evaluation on the 1,020 test episodes), ``generalisation`` (fresh held-out
+``metrics`` (greedy evaluation on the test states, 1,020 episodes at paper scale), ``generalisation`` (fresh held-out
 scenes) and ``training`` (reset counts, epsilon per episode, ...), and optionally the study's
 ``baselines`` (``{"random": {"overall": {...}}, "rule-based": {"overall": {...}}}``, or the
 output of :func:`rlbam.evaluation.baselines`, whose ``policies`` entry has that shape).
