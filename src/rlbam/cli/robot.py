@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import typer
 from rich.console import Console
@@ -42,6 +43,20 @@ def _run_fail(message: str) -> NoReturn:
     # `run` writes decisions to stdout, so its errors go to stderr.
     _stderr.print(f"[red]error:[/red] {message}")
     raise typer.Exit(code=2)
+
+
+def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
+    """The exported policy file, or an error naming --policy (a bad file in any way is an option error)."""
+    from rlbam.observation import OBS_DIM
+    from rlbam.policy_file import MLPPolicy
+
+    try:
+        policy = MLPPolicy.load(path)
+    except Exception as exc:  # noqa: BLE001
+        fail(f"--policy: cannot load {path} ({getattr(exc, 'strerror', None) or exc})")
+    if policy.obs_dim != OBS_DIM:
+        fail(f"--policy: {path} takes {policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    return policy
 
 
 def _print_run_stats(stats, config, log: Path | None) -> None:
@@ -102,8 +117,6 @@ def run_command(
 
     Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
     """
-    from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
     from rlbam.runtime.loop import RuntimeConfig, run
     from rlbam.runtime.sinks import JsonlSink, RunLog
     from rlbam.runtime.sources import JsonlSource, SimulatorSource
@@ -127,12 +140,7 @@ def run_command(
             _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
-    try:
-        gaze_policy = MLPPolicy.load(policy)
-    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
-        _run_fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
-    if gaze_policy.obs_dim != OBS_DIM:
-        _run_fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    gaze_policy = _load_policy(policy, _run_fail)
     if is_sim:
         try:
             noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
@@ -316,8 +324,6 @@ def validate_command(
         return
     if skip_malformed:
         _fail("--skip-malformed: applies to --trials only")
-    from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
 
     defaults = v.DEFAULT_NOISE
     try:
@@ -331,12 +337,7 @@ def validate_command(
                                     initial_gaze=initial_gaze)
     except ValueError as exc:
         _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
-    try:
-        gaze_policy = MLPPolicy.load(policy)
-    except Exception as exc:  # noqa: BLE001 - a bad file in any way is an option error
-        _fail(f"--policy: cannot load {policy} ({getattr(exc, 'strerror', None) or exc})")
-    if gaze_policy.obs_dim != OBS_DIM:
-        _fail(f"--policy: {policy} takes {gaze_policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    gaze_policy = _load_policy(policy, _fail)
     settings = 0 if no_gap else len(v.gap_settings(config.noise))
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
