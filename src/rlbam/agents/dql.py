@@ -40,7 +40,6 @@ the other core is busy. Running R seeds in lockstep shares the Python overhead o
 from __future__ import annotations
 
 import copy
-import ctypes
 import io
 import json
 import math
@@ -67,22 +66,15 @@ _FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see 
 # threads
 # ------------------------------------------------------------------------------------------
 _LIMITED: set[tuple[int, int]] = set()
-_BLAS_SETTERS = (
-    "scipy_openblas_set_num_threads64_",
-    "scipy_openblas_set_num_threads",
-    "openblas_set_num_threads64_",
-    "openblas_set_num_threads",
-    "MKL_Set_Num_Threads",
-)
 
 
 def limit_threads(n: int = 1) -> None:
     """Run BLAS (numpy's OpenBLAS) and torch with ``n`` threads in this process.
 
     Tiny matrices gain nothing from a second thread, and lose 15-30x when the other core is
-    busy. OpenBLAS is found among the loaded libraries and told directly (setting
-    ``OPENBLAS_NUM_THREADS`` only works before numpy is imported); the ``*_NUM_THREADS``
-    variables are set (if unset) for child processes. torch is only touched when it is
+    busy. threadpoolctl tells the loaded BLAS directly (setting ``OPENBLAS_NUM_THREADS`` only
+    works before numpy is imported); the ``*_NUM_THREADS`` variables are set (if unset) for
+    child processes. torch is only touched when it is
     already imported; this function never imports it.
     """
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -94,24 +86,9 @@ def limit_threads(n: int = 1) -> None:
     if key in _LIMITED:
         return
     _LIMITED.add(key)
-    try:
-        with open("/proc/self/maps") as handle:
-            libs = {line.split()[-1] for line in handle if "blas" in line.lower() and ".so" in line}
-    except OSError:
-        libs = set()
-    for lib_path in sorted(libs):
-        try:
-            lib = ctypes.CDLL(lib_path)
-        except OSError:
-            continue
-        for name in _BLAS_SETTERS:
-            setter = getattr(lib, name, None)
-            if setter is not None:
-                try:
-                    setter(ctypes.c_int(n))
-                except Exception:  # noqa: BLE001 - a foreign symbol; never fatal
-                    pass
-                break
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=n, user_api="blas")  # applies now, for the rest of the process
 
 
 def _fused_adam_kernel() -> Any:
