@@ -1,0 +1,170 @@
+"""A lab's own logged robot trials (JSON lines): decisions with their annotated ground truth."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+from rlbam.atomic_io import atomic_write_text
+from rlbam.runtime.decision import OversightConfig
+from rlbam.scene import (
+    TARGETS,
+    Scene,
+    SceneError,
+    parse_scene,
+)
+from rlbam.validation.protocol import (
+    CATEGORIES,
+    CATEGORY_PERSONS,
+    TRIAL_OPTIONAL,
+    TRIAL_REQUIRED,
+    UNSPECIFIED,
+    TrialResult,
+)
+
+
+# --------------------------------------------------------------------------- a lab's trials
+
+
+@dataclass(frozen=True)
+class TrialProblem:
+    line: int
+    field: str
+    value: Any
+    reason: str
+
+    def __str__(self) -> str:
+        text = repr(self.value)
+        text = text if len(text) <= 60 else text[:57] + "..."
+        return f"line {self.line}: {self.field}: {self.reason} (got {text})"
+
+
+class TrialsFileError(ValueError):
+    """A trials file with malformed lines; ``problems`` lists every one (line, field, reason)."""
+
+    def __init__(self, path: str | Path, problems: Sequence[TrialProblem]):
+        self.path = str(path)
+        self.problems = list(problems)
+        shown = "\n  ".join(str(p) for p in self.problems[:20])
+        more = f"\n  ... and {len(self.problems) - 20} more" if len(self.problems) > 20 else ""
+        super().__init__(f"{path}: {len(self.problems)} malformed line(s):\n  {shown}{more}")
+
+
+_MISSING = object()
+
+
+def _category_of_scene(scene: Scene) -> str:
+    n = len(scene.persons)
+    for cat, k in CATEGORY_PERSONS.items():
+        if k == n:
+            return cat
+    return f"{n} persons"
+
+
+def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = OversightConfig()) -> TrialResult:
+    """One logged trial (a decoded JSON object); raises :class:`TrialProblem` as ValueError."""
+    def bad(fld: str, value: Any, reason: str) -> ValueError:
+        err = ValueError(reason)
+        err.problem = TrialProblem(line, fld, value, reason)  # type: ignore[attr-defined]
+        return err
+
+    if not isinstance(data, dict):
+        raise bad("trial", data, "must be a JSON object")
+    for key in data:
+        if key not in TRIAL_REQUIRED + TRIAL_OPTIONAL:
+            raise bad(key, data[key], f"unknown field; expected {', '.join(TRIAL_REQUIRED + TRIAL_OPTIONAL)}")
+    for key in TRIAL_REQUIRED:
+        if key not in data:
+            raise bad(key, "<missing>", "required field is missing")
+    names = {}
+    for key in ("target", "truth"):
+        value = data[key]
+        if not isinstance(value, str) or value not in TARGETS:
+            raise bad(key, value, f"must be one of {', '.join(TARGETS)}")
+        names[key] = value
+    numbers: dict[str, float | None] = {}
+    for key, lo, hi in (("confidence", 0.0, 1.0), ("margin", 0.0, math.inf)):
+        value = data[key]
+        if value is None:
+            numbers[key] = None
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
+            rng = "in [0, 1]" if hi == 1.0 else ">= 0"
+            raise bad(key, value, f"must be a number {rng} (or null for a decision without Q-values)")
+        numbers[key] = float(value)
+    if "action" in data:
+        action = data["action"]
+        if isinstance(action, bool) or not isinstance(action, int) or action != TARGETS.index(names["target"]):
+            raise bad("action", action, f"must be the index of target {names['target']} ({TARGETS.index(names['target'])})")
+    scene = None
+    if data.get("scene") is not None:
+        try:
+            scene = parse_scene(data["scene"])
+        except SceneError as exc:
+            raise bad(f"scene.{exc.field}", exc.value, exc.reason) from None
+    flag = data.get("oversight", _MISSING)
+    if flag is _MISSING:
+        c, m = numbers["confidence"], numbers["margin"]
+        flag = c is not None and (c < oversight.min_confidence or (m is not None and m < oversight.min_margin))
+    elif not isinstance(flag, bool):
+        raise bad("oversight", flag, "must be true or false")
+    category = data.get("category", _MISSING)
+    if category is _MISSING or category is None:
+        category = _category_of_scene(scene) if scene is not None else UNSPECIFIED
+    elif not isinstance(category, str) or not category.strip():
+        raise bad("category", category, "must be a non-empty string (the paper's: " + ", ".join(CATEGORIES) + ")")
+    return TrialResult(index, category, names["truth"], names["target"], numbers["confidence"], numbers["margin"],
+                       bool(flag), None, line, scene)
+
+
+def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
+                      oversight: OversightConfig = OversightConfig()) -> list[TrialResult]:
+    """A lab's logged trials: one JSON object per line, blank lines ignored.
+
+    Each line: ``target``, ``confidence``, ``margin`` (the decision; confidence and margin may
+    be null for a fallback without Q-values) and ``truth`` (the annotated ground-truth target),
+    optionally ``oversight`` (computed from the thresholds when absent), ``category`` (else
+    from the scene's person count, else "Unspecified") and ``scene`` (rlbam's scene JSON). The
+    runtime's decision fields (``t``, ``action``, ``look_at``, ``source``) and ``id``/``note``
+    are accepted; any other field is an error (a typo must not pass silently).
+
+    Malformed lines: by default the whole file is rejected with a :class:`TrialsFileError`
+    listing every one (line number, field, reason), because scoring a robot on a silently
+    thinned set would bias its accuracy; with ``skip_malformed`` they are skipped, each with
+    a warning, and the rest is returned.
+    """
+    problems: list[TrialProblem] = []
+    results: list[TrialResult] = []
+    with open(path, encoding="utf-8", errors="strict") as handle:
+        try:
+            lines = handle.read().splitlines()
+        except UnicodeDecodeError as exc:
+            raise TrialsFileError(path, [TrialProblem(0, "file", str(exc)[:60], "not UTF-8 text")]) from None
+    for number, text in enumerate(lines, start=1):
+        if not text.strip():
+            continue
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            problems.append(TrialProblem(number, "line", text.strip()[:60], f"not valid JSON ({exc.msg} at column {exc.colno})"))
+            continue
+        try:
+            results.append(parse_trial(data, number, len(results), oversight))
+        except ValueError as exc:
+            problems.append(getattr(exc, "problem", TrialProblem(number, "trial", data, str(exc))))
+    if problems and not skip_malformed:
+        raise TrialsFileError(path, problems)
+    for p in problems:
+        warnings.warn(f"{path}: skipped {p}", stacklevel=2)
+    return results
+
+
+def write_trials_jsonl(results: Iterable[TrialResult], path: str | Path) -> Path:
+    """Scored trials in the format :func:`load_trials_jsonl` reads (with the perceived scene)."""
+    return atomic_write_text(path, "".join(json.dumps(r.to_dict(), separators=(",", ":")) + "\n" for r in results))
