@@ -295,18 +295,23 @@ class _Stack:
 # ------------------------------------------------------------------------------------------
 # learners: the network, its target and Adam, for R lockstepped runs
 # ------------------------------------------------------------------------------------------
-def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
-    """The stacked MLP: X (R, n, in) -> Q (R, n, 8), ReLU between layers, in place where it can."""
+def _activations(views: Sequence[np.ndarray], X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stacked MLP on X (R, n, in): both hidden activations and Q (R, n, 8), in place where it can."""
     W1, b1, W2, b2, W3, b3 = views
-    h = X @ W1
-    h += b1[:, None]
-    np.maximum(h, 0, out=h)
-    h = h @ W2
-    h += b2[:, None]
-    np.maximum(h, 0, out=h)
-    q = h @ W3
+    h1 = X @ W1
+    h1 += b1[:, None]
+    np.maximum(h1, 0, out=h1)
+    h2 = h1 @ W2
+    h2 += b2[:, None]
+    np.maximum(h2, 0, out=h2)
+    q = h2 @ W3
     q += b3[:, None]
-    return q
+    return h1, h2, q
+
+
+def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
+    """Q-values of X (R, n, in) -> (R, n, 8)."""
+    return _activations(views, X)[2]
 
 
 class _NumpyLearner:
@@ -434,14 +439,7 @@ class _NumpyLearner:
         # forward, keeping the activations
         W1, b1, W2, b2, W3, b3 = self.params.views
         gW1, gb1, gW2, gb2, gW3, gb3 = self.grads.views
-        h1 = X @ W1
-        h1 += b1[:, None]
-        np.maximum(h1, 0, out=h1)
-        h2 = h1 @ W2
-        h2 += b2[:, None]
-        np.maximum(h2, 0, out=h2)
-        q = h2 @ W3
-        q += b3[:, None]
+        h1, h2, q = _activations(self.params.views, X)
         ri = self._ri if R == self.R else np.arange(R)[:, None]
         bi = self._bi if B == self._bi.shape[1] else np.arange(B)[None, :]
         diff = q[ri, bi, A]
