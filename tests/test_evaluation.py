@@ -8,7 +8,8 @@ import pytest
 from rlbam.agents import RandomPolicy, RuleBasedController
 from rlbam.envs import GazeEnv
 from rlbam.envs.gaze import scalar_reward
-from rlbam.evaluation import decision_confidence, evaluate, run_test_episodes, transfer_score
+from rlbam.confidence import decision_confidence
+from rlbam.evaluation import evaluate, run_test_episodes, transfer_score
 
 
 class Oracle:

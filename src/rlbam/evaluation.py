@@ -8,7 +8,6 @@ episodes (truncated) are reported beside it, overall and per category.
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from rlbam.agents.policy import Policy
+from rlbam.confidence import decision_confidence
 from rlbam.data import load_test_states
 from rlbam.envs.gaze import GazeEnv
 from rlbam.scene import TARGETS
@@ -46,20 +46,6 @@ class Episode:
     @property
     def first_correct(self) -> bool:
         return self.first_action == self.goal
-
-
-def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float]:
-    """Softmax confidence at the chosen action, Q-margin, and action certainty (SPEC 5).
-
-    Softmax at temperature 1 on the reward's scale; margin = best minus second-best Q;
-    certainty = 1 - H(softmax) / log(8).
-    """
-    z = q - q.max()
-    p = np.exp(z)
-    p /= p.sum()
-    top2 = np.partition(q, -2)[-2:]
-    entropy = -float(np.sum(p * np.log(np.clip(p, 1e-300, None))))
-    return float(p[action]), float(top2[1] - top2[0]), 1.0 - entropy / math.log(len(q))
 
 
 def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:

@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rlbam.confidence import confidence_and_margin
 from rlbam.observation import GAZE_OFFSET, encode_scene
 from rlbam.saliency import PAPER, SaliencyProfile
 from rlbam.scene import ENVIRONMENT, OBJECT, TARGETS, Scene
@@ -65,15 +66,6 @@ class Decision:
         return out
 
 
-def softmax_confidence(q: np.ndarray, action: int) -> tuple[float, float]:
-    """Softmax (temperature 1) at ``action`` and the Q-margin, as evaluation computes them."""
-    q = np.asarray(q, dtype=np.float64)
-    p = np.exp(q - q.max())
-    p /= p.sum()
-    top2 = np.partition(q, -2)[-2:]
-    return float(p[action]), float(top2[1] - top2[0])
-
-
 def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0) -> tuple[float, float, float]:
     """The point in the robot frame that gazing at ``action`` means.
 
@@ -117,7 +109,7 @@ class GazeDecider:
         obs[GAZE_OFFSET + self.gaze] = 1.0
         q = np.asarray(self.policy.q_values(obs))
         action = int(np.argmax(q))
-        confidence, margin = softmax_confidence(q, action)
+        confidence, margin = confidence_and_margin(q, action)
         flagged = confidence < self.oversight.min_confidence or margin < self.oversight.min_margin
         self.gaze = action
         return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),

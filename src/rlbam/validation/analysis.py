@@ -147,10 +147,8 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
     skipped = len(results) - len(scored)
     if skipped:
         notes.append(f"{skipped} decision(s) without confidence (fallbacks without Q-values) are left out")
-    # Rounded to 12 decimals: a softmax computed with the best action at another index differs
-    # in the last bits, which would otherwise make a constant confidence look variable.
-    good = [round(r.confidence, 12) for r in scored if r.correct]
-    bad = [round(r.confidence, 12) for r in scored if not r.correct]
+    good = [r.confidence for r in scored if r.correct]
+    bad = [r.confidence for r in scored if not r.correct]
     gm = [r.margin for r in scored if r.correct and r.margin is not None]
     bm = [r.margin for r in scored if not r.correct and r.margin is not None]
     out: dict[str, Any] = {"n": len(scored), "without_confidence": skipped,
@@ -163,7 +161,7 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
         out["notes"] = notes
         out["paper"] = paper.VALIDATION_CONFIDENCE
         return out
-    confs = np.array([round(r.confidence, 12) for r in scored], dtype=np.float64)
+    confs = np.array([r.confidence for r in scored], dtype=np.float64)
     out["share_above_070"] = float(np.mean(confs > HIGH_CONFIDENCE))
     lo, hi = AMBIGUOUS_BAND
     out["share_040_060"] = float(np.mean((confs >= lo) & (confs <= hi)))
