@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -220,10 +220,6 @@ def evaluate(
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
         out["generalisation"] = {**_rates(held), "by_persons": summarize(held)["by_persons"]}
     return out
-
-
-def episodes_to_dicts(episodes: list[Episode]) -> list[dict[str, Any]]:
-    return [asdict(e) for e in episodes]
 
 
 def baselines(

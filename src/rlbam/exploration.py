@@ -132,10 +132,6 @@ class Exploration:
         """Episodes begun so far."""
         return len(self.epsilons)
 
-    @property
-    def in_episode(self) -> bool:
-        return self._in_episode
-
     def threshold(self) -> int:
         """The habituation threshold tau for the current episode.
 

@@ -28,7 +28,6 @@ from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, Scene
 
 D_MAX = 8.0  # metres; Kinect-range scenes lie inside, farther persons clip to 1.0
-EAM_LEVELS: tuple[str, ...] = ("none", "low", "high")
 EAM_HIGH = 50.0  # SPEC 4: EAM levels 0, < 50, >= 50
 EAM_NONE = 1.0  # below one point of EA a faded memory counts as none
 
@@ -110,5 +109,5 @@ def scene_key(obs: np.ndarray) -> int:
 
 def tabular_key(obs: np.ndarray) -> int:
     """SPEC 4's discretised state: the scene key and the current gaze target."""
-    gaze = int(np.argmax(obs[GAZE_OFFSET:]))
+    gaze = int(obs[GAZE_OFFSET:].argmax())
     return scene_key(obs) * N_ACTIONS + gaze

@@ -52,9 +52,6 @@ TRAINING_EPISODES = 10_000
 # ours (rlbam.validation); never used to compute anything of ours.
 # ---------------------------------------------------------------------------------------------
 
-#: Simulation accuracy the 4.9-point gap is measured from (Sec. VI.C: "the perfect 100%").
-SIMULATION_ACCURACY = 1.000
-
 #: Table VI: accuracy by state category, Wilson 95 % CI (lo, hi), as printed.
 TABLE_VI: dict[str, dict[str, Any]] = {
     "Single experimenter": {"n": 112, "accuracy": 0.938, "ci": (0.877, 0.969)},
@@ -94,9 +91,6 @@ VALIDATION_CONFIDENCE: dict[str, Any] = {
     "overall_sec_vii": {"mean": 0.742, "sd": 0.239},  # Sec. VII: "softmax: 0.742±0.239"
 }
 
-#: Sec. VI.C's proposed oversight thresholds: ask a human below these.
-OVERSIGHT_MIN_CONFIDENCE = 0.60
-OVERSIGHT_MIN_MARGIN = 1.5
 
 #: The sim-to-real gap decomposition, in percentage points (Sec. VI.C and VII).
 SIM_TO_REAL_GAP: dict[str, float] = {

@@ -48,7 +48,6 @@ ENVIRONMENT = MAX_PERSONS + 1  # action index of the environment
 N_ACTIONS = len(TARGETS)
 
 _PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
-_PERSON_REQUIRED = ("slot", "x", "y", "activity")
 _SCENE_FIELDS = ("t", "persons", "object", "gaze")
 
 

@@ -66,6 +66,8 @@ _FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see 
 # threads
 # ------------------------------------------------------------------------------------------
 _LIMITED: set[tuple[int, int]] = set()
+#: The thread-count variables of the BLAS and OpenMP libraries (read when they load).
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def limit_threads(n: int = 1) -> None:
@@ -77,7 +79,7 @@ def limit_threads(n: int = 1) -> None:
     child processes. torch is only touched when it is
     already imported; this function never imports it.
     """
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in THREAD_VARS:
         os.environ.setdefault(var, str(n))  # for child processes
     torch = sys.modules.get("torch")
     if torch is not None and torch.get_num_threads() != n:
@@ -261,13 +263,6 @@ class _Stack:
             self.views.append(self.flat[offset:offset + n].reshape((R, *s)))
             offset += n
 
-    def copy_rows_from(self, other: _Stack, rows: np.ndarray | slice | None = None) -> None:
-        if rows is None:
-            self.flat[...] = other.flat
-        else:
-            for mine, theirs in zip(self.views, other.views):
-                mine[rows] = theirs[rows]
-
     def take(self, rows: Sequence[int]) -> _Stack:
         out = _Stack(self.shapes, len(rows), self.flat.dtype)
         for mine, theirs in zip(out.views, self.views):
@@ -350,11 +345,6 @@ class _NumpyLearner:
                 self._torch_views = [torch.from_numpy(s.flat) for s in (self.params, self.grads, self.m, self.v)]
                 self._step = np.zeros((), dtype=np.float32)  # shared with the tensor the kernel reads
                 self._torch_step = torch.from_numpy(self._step)
-
-    @property
-    def adam_impl(self) -> str:
-        """Which Adam kernel runs: ``"torch-fused"`` or ``"numpy"``."""
-        return "torch-fused" if self._fused is not None else "numpy"
 
     # parameters in the canonical layout (float64 numpy, W as [in, out])
     def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:

@@ -76,7 +76,7 @@ class TabularAgent:
             if len(self._scene_keys) >= _SCENE_CACHE_MAX:
                 self._scene_keys.clear()
             skey = self._scene_keys[scene_bytes] = scene_key(obs)
-        return skey * N_ACTIONS + int(np.argmax(obs[GAZE_OFFSET:]))
+        return skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
 
     def _row(self, key: int) -> np.ndarray:
         """The stored row of ``key`` for reading (the shared init row if unseen)."""

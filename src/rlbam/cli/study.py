@@ -14,14 +14,15 @@ from rlbam.cli.common import (
 )
 
 
-def _parse_list(text: str | None, what: str) -> tuple[str, ...] | None:
+def _parse_list(text: str | None) -> tuple[str, ...] | None:
+    """``dql,vql`` -> ('dql', 'vql'); None stays None (not given)."""
     if text is None:
         return None
     return tuple(v.strip() for v in text.split(",") if v.strip())
 
 
 def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
-    """``0-8``, ``0,1,5`` or ``3`` (a count: seeds 0..2 for ``3``? no: a single list item)."""
+    """``0-8``, ``0,1,5`` or ``3`` (ranges and single seeds, comma-separated)."""
     if text is None:
         return None
     seeds: list[int] = []
@@ -71,8 +72,8 @@ def study_command(
     from rlbam.study.runner import BASELINES_FILE, run_study
 
     try:
-        config = build_config(scale, config_file, methods=_parse_list(methods, "methods"),
-                              modes=_parse_list(modes, "modes"), seeds=_parse_seeds(seeds), episodes=episodes)
+        config = build_config(scale, config_file, methods=_parse_list(methods),
+                              modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes)
     except (ValueError, OSError) as exc:
         _fail(str(exc))
     study_dir = out or Path("studies") / scale

@@ -31,10 +31,17 @@ class OversightConfig:
     min_margin: float = 1.5
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.min_confidence <= 1.0:
-            raise ValueError(f"min_confidence: must be in [0, 1] (got {self.min_confidence!r})")
-        if not (math.isfinite(self.min_margin) and self.min_margin >= 0):
-            raise ValueError(f"min_margin: must be a number >= 0 (got {self.min_margin!r})")
+        c, m = self.min_confidence, self.min_margin
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not 0.0 <= c <= 1.0:
+            raise ValueError(f"min_confidence: must be a number in [0, 1] (got {c!r})")
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and m >= 0):
+            raise ValueError(f"min_margin: must be a number >= 0 (got {m!r})")
+
+    def flags(self, confidence: float | None, margin: float | None) -> bool:
+        """True when a decision needs a human look; a decision without Q-values is never flagged."""
+        if confidence is None:
+            return False
+        return confidence < self.min_confidence or (margin is not None and margin < self.min_margin)
 
 
 @dataclass(frozen=True)
@@ -110,7 +117,7 @@ class GazeDecider:
         q = np.asarray(self.policy.q_values(obs))
         action = int(np.argmax(q))
         confidence, margin = confidence_and_margin(q, action)
-        flagged = confidence < self.oversight.min_confidence or margin < self.oversight.min_margin
+        flagged = self.oversight.flags(confidence, margin)
         self.gaze = action
         return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
                         confidence, margin, flagged, "policy")

@@ -53,9 +53,9 @@ class RuntimeConfig:
     #: No new frame for this long: perception is stale, fall back to scanning.
     stale_after_s: float = 0.5
     #: Oversight flag below this softmax confidence (paper Sec. VI.C: 0.60) ...
-    min_confidence: float = 0.60
+    min_confidence: float = OversightConfig.min_confidence
     #: ... or below this Q-margin (best minus second-best Q; paper: 1.5).
-    min_margin: float = 1.5
+    min_margin: float = OversightConfig.min_margin
     scan_period_s: float = 6.0
     scan_amplitude_deg: float = 30.0
     lockstep: bool = False
@@ -80,10 +80,7 @@ class RuntimeConfig:
         m = self.max_ticks
         if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
             raise ValueError(f"max_ticks: must be an integer >= 1 (got {m!r})")
-        try:
-            OversightConfig(self.min_confidence, self.min_margin)
-        except (ValueError, TypeError) as exc:
-            raise ValueError(str(exc) if str(exc).startswith("min_") else f"min_confidence: {exc}") from None
+        OversightConfig(self.min_confidence, self.min_margin)  # checks both, naming the field
 
     @property
     def period_s(self) -> float:

@@ -23,6 +23,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from rlbam.agents.dql import THREAD_VARS
 from rlbam.atomic_io import atomic_write_bytes, write_json
 from rlbam.study.grid import StudyConfig
 from rlbam.study.store import RunSpec, StudyStore
@@ -30,8 +31,6 @@ from rlbam.study.store import RunSpec, StudyStore
 BACKENDS = ("local", "ray")
 STUDY_FILE = "study.json"
 BASELINES_FILE = "baselines.json"
-# One thread per worker process: two threads per process collapse when the other core is busy.
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass
@@ -58,8 +57,6 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task)."""
-    for var in _THREAD_VARS:
-        os.environ.setdefault(var, "1")
     from rlbam.evaluation import evaluate
     from rlbam.training import TrainConfig, train_many
 
@@ -98,7 +95,9 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
 
 
 def _local_executor(workers: int) -> ProcessPoolExecutor:
-    for var in _THREAD_VARS:
+    # One thread per worker, set before a worker imports numpy: two threads per process
+    # collapse when the other core is busy.
+    for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
     # spawn, not fork: the driver runs a live display thread, and forking threads is unsafe
     return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
@@ -113,7 +112,7 @@ class _RayExecutor:
         except ImportError:
             raise RuntimeError("backend: 'ray' needs the ray extra: pip install -e '.[ray]'") from None
         self.ray = ray
-        env = {"env_vars": {var: "1" for var in _THREAD_VARS}}
+        env = {"env_vars": {var: "1" for var in THREAD_VARS}}
         if address:
             ray.init(address=address, runtime_env=env, log_to_driver=False)
         else:

@@ -110,8 +110,7 @@ def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = O
             raise bad(f"scene.{exc.field}", exc.value, exc.reason) from None
     flag = data.get("oversight", _MISSING)
     if flag is _MISSING:
-        c, m = numbers["confidence"], numbers["margin"]
-        flag = c is not None and (c < oversight.min_confidence or (m is not None and m < oversight.min_margin))
+        flag = oversight.flags(numbers["confidence"], numbers["margin"])
     elif not isinstance(flag, bool):
         raise bad("oversight", flag, "must be true or false")
     category = data.get("category", _MISSING)

@@ -83,8 +83,8 @@ class ValidationConfig:
     low_saliency: int = 67
     noise: PerceptionNoise = DEFAULT_NOISE
     seed: int = 0
-    min_confidence: float = 0.60
-    min_margin: float = 1.5
+    min_confidence: float = OversightConfig.min_confidence
+    min_margin: float = OversightConfig.min_margin
     #: The robot's gaze before each decision: "random" (uniform over the 8 targets, seeded;
     #: SPEC 4's trials) or "environment" (the runtime's start-up gaze).
     initial_gaze: str = "random"
