@@ -1,0 +1,31 @@
+"""How sure a Q-function is of its choice: softmax confidence, Q-margin, action certainty (SPEC 5).
+
+One definition for evaluation, validation and the robot runtime (numpy only). Softmax at
+temperature 1 on the reward's scale; the normaliser is an exactly rounded sum (``math.fsum``),
+so the same Q-values in another order give the same confidence to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def softmax(q: np.ndarray) -> np.ndarray:
+    p = np.exp(np.asarray(q, dtype=np.float64) - np.max(q))
+    return p / math.fsum(p)
+
+
+def confidence_and_margin(q: np.ndarray, action: int) -> tuple[float, float]:
+    """Softmax probability of ``action`` and the Q-margin (best minus second-best Q)."""
+    top2 = np.partition(np.asarray(q, dtype=np.float64), -2)[-2:]
+    return float(softmax(q)[action]), float(top2[1] - top2[0])
+
+
+def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float]:
+    """Softmax confidence at ``action``, Q-margin, and action certainty 1 - H(softmax) / log(n)."""
+    p = softmax(q)
+    top2 = np.partition(np.asarray(q, dtype=np.float64), -2)[-2:]
+    entropy = -float(np.sum(p * np.log(np.clip(p, 1e-300, None))))
+    return float(p[action]), float(top2[1] - top2[0]), 1.0 - entropy / math.log(len(p))
