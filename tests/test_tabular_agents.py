@@ -111,7 +111,7 @@ def test_mol_update_uses_scalarised_greedy_next_action(env):
     nxt[2] = [-0.5, -0.2, -0.2, -0.2, -0.2, -0.2]  # w.Q = -0.35: the scalarised greedy a*
     nxt[[0, 3, 4, 5, 6, 7]] = -2.0
     agent.table[agent.key(s2)] = nxt
-    assert agent._greedy(agent.q_values(s2)) == 2
+    assert agent.greedy(agent.q_values(s2)) == 2
     r = np.array([-1.0, -0.3, -0.25, -0.5, -0.1, -1.0], dtype=np.float32)
     agent.observe(s, 5, r, s2, terminated=False)
     expected = ALPHA * (r.astype(np.float64) + GAMMA * nxt[2])  # same a* = 2 for all objectives

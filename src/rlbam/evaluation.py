@@ -51,12 +51,17 @@ class Episode:
 def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:
     """Play one episode from ``obs`` greedily: first action, success, steps, return, confidences."""
     q_values = getattr(policy, "q_values", None)
+    greedy = getattr(policy, "greedy", None)
     first, ret, steps = -1, 0.0, 0
     stats: list[tuple[float, float, float]] = []
     while True:
-        action = int(policy.act(obs))
-        if q_values is not None:
-            stats.append(decision_confidence(np.asarray(q_values(obs), dtype=np.float64), action))
+        if q_values is None:
+            action = int(policy.act(obs))
+        else:
+            # one Q evaluation per decision: the action (greedy, as act would choose) and its confidence
+            q = np.asarray(q_values(obs), dtype=np.float64)
+            action = int(greedy(q)) if greedy is not None else int(policy.act(obs))
+            stats.append(decision_confidence(q, action))
         if first < 0:
             first = action
         obs, reward, terminated, truncated, _ = env.step(action)

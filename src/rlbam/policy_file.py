@@ -60,8 +60,11 @@ class MLPPolicy:
                 np.maximum(x, 0.0, out=x)
         return x
 
+    def greedy(self, q: np.ndarray) -> int:
+        return int(np.argmax(q))  # as on the robot: the first of equal Q-values
+
     def act(self, obs: np.ndarray) -> int:
-        return int(np.argmax(self.q_values(obs)))
+        return self.greedy(self.q_values(obs))
 
     def save(self, path: str | Path) -> Path:
         arrays: dict[str, np.ndarray] = {}

@@ -913,6 +913,10 @@ class DQLAgent:
         x = np.asarray(obs, dtype=self._core.replay.dtype).reshape(1, -1, OBS_DIM)
         return self._core.learner.q(x)[0].astype(np.float64)
 
+    def greedy(self, q: np.ndarray) -> int:
+        """The greedy action for Q-values ``q`` (from :meth:`q_values`); ties at random."""
+        return self._core.greedy(0, np.asarray(q))
+
     def act(self, obs: np.ndarray) -> int:
         """The greedy gaze action; ties break at random with the agent's generator."""
         x = np.asarray(obs, dtype=self._core.replay.dtype).reshape(1, 1, OBS_DIM)

@@ -95,7 +95,7 @@ class MOLAgent(TabularAgent):
             target = r
         else:
             nxt = self._row(self.key(next_obs))
-            a_star = self._greedy(nxt @ self.weights)
+            a_star = self.greedy(nxt @ self.weights)
             target = r + self.config.gamma * nxt[a_star]
         td = target - row[action]
         row[action] += self.config.alpha * td

@@ -12,7 +12,9 @@ class Policy(Protocol):
     """Anything that picks a gaze action (0..7) from an observation.
 
     Learners also expose ``q_values(obs) -> np.ndarray`` (8 values), from which evaluation
-    reads softmax confidence and Q-margin; a policy without it has no confidence metrics.
+    reads softmax confidence and Q-margin (a policy without it has no confidence metrics), and
+    ``greedy(q) -> int``, the action ``act`` would choose for those Q-values (ties at random),
+    so that one Q evaluation serves both.
     """
 
     name: str

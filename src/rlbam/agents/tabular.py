@@ -93,7 +93,7 @@ class TabularAgent:
         return len(self.table)
 
     # -- acting ----------------------------------------------------------------------------
-    def _greedy(self, q: np.ndarray) -> int:
+    def greedy(self, q: np.ndarray) -> int:
         """argmax of ``q`` with ties broken uniformly at random (never towards index 0)."""
         best = np.flatnonzero(q == q.max())
         if best.size == 1:
@@ -109,7 +109,7 @@ class TabularAgent:
 
     def act(self, obs: np.ndarray) -> int:
         """The greedy gaze action, ties at random."""
-        return self._greedy(self._scalar_q(self.key(obs)))
+        return self.greedy(self._scalar_q(self.key(obs)))
 
     def select(self, obs: np.ndarray, epsilon: float) -> int:
         """Epsilon-greedy: a uniform action with probability ``epsilon``, else greedy."""
