@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from rlbam.saliency import (
     PAPER,
+    saliencies,
     SaliencyProfile,
     deciding_factor,
     ea_vector,
@@ -17,6 +18,7 @@ from rlbam.saliency import (
     reward_core,
     update_eam,
 )
+from rlbam.saliency import best as best_of
 from rlbam.scene import ACTIVITIES, TARGETS, Person, Scene, SceneObject
 
 
@@ -147,7 +149,7 @@ def test_saliency_never_crashes_and_picks_a_present_best_target(scene):
     assert best.present and all(best.ea >= r.ea - 1e-9 for r in ranked)
     assert ranked[-1].ea >= 0 and any(r.target == "environment" for r in ranked)
     goal = ground_truth(scene)
-    assert goal == best.action
+    assert goal == best.action == best_of(saliencies(scene)).action
     if goal < 6:
         assert scene.person(goal + 1) is not None
     if not scene.persons:

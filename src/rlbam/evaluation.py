@@ -158,12 +158,13 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
 
     state_order = list(dict.fromkeys(e.state for e in episodes))
     per_state = _grouped(episodes, lambda e: e.state, state_order)
+    firsts: dict[str, list[int]] = defaultdict(list)
     for e in episodes:  # name the goal and the policy's usual first choice of each state
         per_state[e.state].setdefault("goal", TARGETS[e.goal])
         per_state[e.state].setdefault("decided_by", e.decided_by)
-    for name, rows in per_state.items():
-        firsts = [e.first_action for e in episodes if e.state == name]
-        rows["first_choice"] = TARGETS[max(set(firsts), key=firsts.count)]
+        firsts[e.state].append(e.first_action)
+    for name, rows in per_state.items():  # the most frequent first action; ties to the lower index
+        rows["first_choice"] = TARGETS[int(np.bincount(firsts[name], minlength=len(TARGETS)).argmax())]
     return {
         "overall": _rates(episodes),
         "by_persons": _grouped(episodes, lambda e: e.persons, PERSON_BUCKETS),
@@ -223,7 +224,9 @@ def evaluate(
     overall["transfer_score"] = transfer_score(overall)
     if heldout:
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
-        out["generalisation"] = {**_rates(held), "by_persons": summarize(held)["by_persons"]}
+        from rlbam.data import PERSON_BUCKETS
+
+        out["generalisation"] = {**_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
     return out
 
 

@@ -32,13 +32,13 @@ EAM_HIGH = 50.0  # SPEC 4: EAM levels 0, < 50, >= 50
 EAM_NONE = 1.0  # below one point of EA a faded memory counts as none
 
 SLOT_DIM = 20
-_ACT = slice(1, 1 + len(ACTIVITIES))
-_DIST = 8
-_ZONE = slice(9, 12)
-_THETA = 12
-_ORIENT = slice(13, 16)
-_EAM = 16
-_EAMLVL = slice(17, 20)
+ACT = slice(1, 1 + len(ACTIVITIES))
+DIST = 8
+ZONE = slice(9, 12)
+THETA = 12
+ORIENT = slice(13, 16)
+EAM = 16
+EAMLVL = slice(17, 20)
 OBJECT_OFFSET = MAX_PERSONS * SLOT_DIM
 GAZE_OFFSET = OBJECT_OFFSET + 3
 OBS_DIM = GAZE_OFFSET + N_ACTIONS  # 131
@@ -53,18 +53,17 @@ def eam_level(eam: float) -> int:
 def encode_scene(scene: Scene, profile: SaliencyProfile = PAPER) -> np.ndarray:
     """The observation of a scene without its gaze part (the gaze one-hot is left at 0)."""
     obs = np.zeros(OBS_DIM, dtype=np.float32)
-    eam_max = max(profile.gcs.values()) or 1.0
     for person in scene.persons:
         row = obs[(person.slot - 1) * SLOT_DIM : person.slot * SLOT_DIM]
         d = person.distance
         row[0] = 1.0
-        row[_ACT][ACTIVITIES.index(person.activity)] = 1.0
-        row[_DIST] = min(d / D_MAX, 1.0)
-        row[_ZONE][ZONES.index(profile.zone(d))] = 1.0
-        row[_THETA] = abs(person.theta_deg) / 180.0
-        row[_ORIENT][ORIENTATION_LEVELS.index(profile.orientation_level(person.theta_deg))] = 1.0
-        row[_EAM] = min(person.eam / eam_max, 1.0)
-        row[_EAMLVL][eam_level(person.eam)] = 1.0
+        row[ACT][ACTIVITIES.index(person.activity)] = 1.0
+        row[DIST] = min(d / D_MAX, 1.0)
+        row[ZONE][ZONES.index(profile.zone(d))] = 1.0
+        row[THETA] = abs(person.theta_deg) / 180.0
+        row[ORIENT][ORIENTATION_LEVELS.index(profile.orientation_level(person.theta_deg))] = 1.0
+        row[EAM] = min(person.eam / profile.gcs_max, 1.0)
+        row[EAMLVL][eam_level(person.eam)] = 1.0
     if scene.object is not None:
         attending = sum(1 for p in scene.persons if p.activity == "passive")
         obs[OBJECT_OFFSET] = 1.0
@@ -88,7 +87,7 @@ def scene_key(obs: np.ndarray) -> int:
     """
     slots = obs[:OBJECT_OFFSET].reshape(MAX_PERSONS, SLOT_DIM)
     present = slots[:, 0] > 0.5
-    dists = slots[present, _DIST]
+    dists = slots[present, DIST]
     ranks = np.searchsorted(np.unique(dists), dists)
     key = 0
     r = 0
@@ -96,10 +95,10 @@ def scene_key(obs: np.ndarray) -> int:
         code = 0
         if present[i]:
             row = slots[i]
-            act = int(np.argmax(row[_ACT]))
-            zone = int(np.argmax(row[_ZONE]))
-            orient = int(np.argmax(row[_ORIENT]))
-            lvl = int(np.argmax(row[_EAMLVL]))
+            act = int(np.argmax(row[ACT]))
+            zone = int(np.argmax(row[ZONE]))
+            orient = int(np.argmax(row[ORIENT]))
+            lvl = int(np.argmax(row[EAMLVL]))
             code = 1 + (((act * 3 + zone) * 3 + orient) * 3 + lvl) * MAX_PERSONS + int(ranks[r])
             r += 1
         key = key * (1 + len(ACTIVITIES) * 27 * MAX_PERSONS) + code

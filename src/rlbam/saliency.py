@@ -86,6 +86,10 @@ class SaliencyProfile:
         object.__setattr__(self, "gcs", _frozen(self.gcs))
         object.__setattr__(self, "proxemics", _frozen(self.proxemics))
         object.__setattr__(self, "orientation", _frozen(self.orientation))
+        # Derived once (not fields): the scales that normalise F and P(d) in observations and
+        # in the multi-objective rewards.
+        object.__setattr__(self, "gcs_max", max(self.gcs.values()) or 1.0)
+        object.__setattr__(self, "proxemics_max", max(self.proxemics.values()) or 1.0)
 
     # -- the terms of Eq. 3 ------------------------------------------------------------
     def zone(self, distance: float) -> str:
@@ -230,8 +234,12 @@ def ranking(scene: Scene, profile: SaliencyProfile = PAPER) -> list[TargetSalien
     Ties go to the cue earlier in Table I's priority order, then the nearer target, then the
     lower slot (SPEC 2).
     """
-    candidates = [s for s in saliencies(scene, profile) if s.present]
-    return sorted(candidates, key=lambda s: _tie_key(s, profile))
+    return sorted((s for s in saliencies(scene, profile) if s.present), key=lambda s: _tie_key(s, profile))
+
+
+def best(sal: list[TargetSaliency], profile: SaliencyProfile = PAPER) -> TargetSaliency:
+    """The ground-truth target among already computed :func:`saliencies` (SPEC 2's ties)."""
+    return min((s for s in sal if s.present), key=lambda s: _tie_key(s, profile))
 
 
 def ground_truth(scene: Scene, profile: SaliencyProfile = PAPER) -> int:

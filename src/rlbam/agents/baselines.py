@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlbam.observation import OBJECT_OFFSET, SLOT_DIM
+from rlbam.observation import ACT, OBJECT_OFFSET, SLOT_DIM, ZONE
 from rlbam.saliency import PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
 
@@ -40,8 +40,8 @@ class RuleBasedController:
         """The controller's weighted saliency of each action (empty slot: -inf)."""
         slots = obs[:OBJECT_OFFSET].reshape(MAX_PERSONS, SLOT_DIM)
         present = slots[:, 0] > 0.5
-        act = slots[:, 1 : 1 + len(ACTIVITIES)].argmax(axis=1)
-        p = self._p[slots[:, 9:12].argmax(axis=1)]
+        act = slots[:, ACT].argmax(axis=1)
+        p = self._p[slots[:, ZONE].argmax(axis=1)]
         scores = np.full(N_ACTIONS, -np.inf)
         scores[:MAX_PERSONS] = np.where(present, self._f[act] + p, -np.inf)
         if obs[OBJECT_OFFSET] > 0.5:

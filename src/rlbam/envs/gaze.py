@@ -28,7 +28,7 @@ from gymnasium import spaces
 
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
-from rlbam.saliency import PAPER, SaliencyProfile, ea_vector, get_profile, ground_truth
+from rlbam.saliency import PAPER, SaliencyProfile, best, get_profile, saliencies
 from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
 
 SOURCES = ("test", "sim", "mix", "heldout")
@@ -60,13 +60,13 @@ class Trial:
 
     @classmethod
     def of(cls, scene: Scene, profile: SaliencyProfile = PAPER, source: str = "given") -> Trial:
+        sal = saliencies(scene, profile)  # one pass: the goal, EA, P and F all come from it
         azimuth = np.zeros(N_ACTIONS)
         prox = np.zeros(N_ACTIONS)
         social = np.full(N_ACTIONS, np.nan)
         for p in scene.persons:
-            azimuth[p.slot - 1] = p.azimuth_deg
-            prox[p.slot - 1] = profile.proxemics_value(p.distance)
-            social[p.slot - 1] = profile.gcs[p.activity]
+            s = sal[p.slot - 1]
+            azimuth[s.action], prox[s.action], social[s.action] = p.azimuth_deg, s.p, s.f
         if scene.object is not None:
             azimuth[OBJECT] = scene.object.azimuth_deg
             prox[OBJECT] = profile.proxemics_value(scene.object.distance)
@@ -74,8 +74,8 @@ class Trial:
         social[ENVIRONMENT] = 0.0
         return cls(
             scene=scene,
-            goal=ground_truth(scene, profile),
-            ea=np.asarray(ea_vector(scene, profile), dtype=np.float64),
+            goal=best(sal, profile).action,
+            ea=np.array([s.ea for s in sal], dtype=np.float64),
             azimuth=azimuth,
             proxemics=prox,
             social=social,
@@ -260,8 +260,7 @@ def objective_rewards(trial: Trial, previous: int, a: int, profile: SaliencyProf
     """SPEC 4's six objectives, each in [-1, 0], all 0 on a step that stays on the goal."""
     g = trial.goal
     out = np.zeros(N_OBJECTIVES, dtype=np.float32)
-    p_max = max(profile.proxemics.values()) or 1.0
-    f_max = max(profile.gcs.values()) or 1.0
+    p_max, f_max = profile.proxemics_max, profile.gcs_max
     out[0] = 0.0 if a == g else -1.0
     out[1] = -min(abs(trial.proxemics[a] - trial.proxemics[g]) / p_max, 1.0)
     out[2] = (math.cos(math.radians(trial.azimuth[a] - trial.azimuth[g])) - 1.0) / 2.0
