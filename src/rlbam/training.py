@@ -218,28 +218,14 @@ def make_agent(config: TrainConfig) -> Any:
     return AGENTS[config.method][0](config.agent)
 
 
-_ENV_PROTOTYPES: dict[str, GazeEnv] = {}
-
-
 def make_env(config: TrainConfig) -> GazeEnv:
     """The run's env: GazeMOEnv for MOL, GazeEnv otherwise, with ``config.env``'s arguments.
 
-    Building an env draws and analyses its 2,000 simulator frames (~0.4 s). Runs in one
-    process with the same env settings share one prototype's immutable scene pools: each run
-    gets a shallow copy, whose mutable state (scene, gaze, observation, generator) is
-    replaced on its first ``reset(seed=...)``, which the training loop always does.
+    The scene pools (2,000 simulator frames analysed) are built once per process and shared
+    by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
     env_class = GazeMOEnv if config.method == "mol" else GazeEnv
-    key = json.dumps([env_class.__name__, config.scenes, config.env], sort_keys=True, default=repr)
-    proto = _ENV_PROTOTYPES.get(key)
-    if proto is None:
-        proto = env_class(config.scenes, **config.env)
-        if len(_ENV_PROTOTYPES) >= 8:
-            _ENV_PROTOTYPES.clear()
-        _ENV_PROTOTYPES[key] = proto
-    env = copy.copy(proto)
-    env._obs = proto._obs.copy()  # replaced by reset() anyway; never shared
-    return env
+    return env_class(config.scenes, **config.env)
 
 
 class _Run:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import gymnasium as gym
@@ -28,7 +29,7 @@ from gymnasium import spaces
 
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
-from rlbam.saliency import PAPER, SaliencyProfile, best, get_profile, saliencies
+from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
 from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
 
 SOURCES = ("test", "sim", "mix", "heldout")
@@ -82,6 +83,34 @@ class Trial:
             base_obs=encode_scene(scene, profile),
             source=source,
         )
+
+
+def _pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+    """The trials of a named source. Building 2,000 simulator trials takes a fraction of a second,
+    and training, evaluation and the study build the same pools over and over: those of a
+    registered profile are kept (trials are never modified; every env copies what it changes)."""
+    if PROFILES.get(profile.name) is profile:
+        return _cached_pool(source, sim_frames, sim_seed, profile.name)
+    return _build_pool(source, sim_frames, sim_seed, profile)
+
+
+@lru_cache(maxsize=16)
+def _cached_pool(source: str, sim_frames: int, sim_seed: int, profile_name: str) -> tuple[Trial, ...]:
+    return _build_pool(source, sim_frames, sim_seed, PROFILES[profile_name])
+
+
+def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+    if source == "test":
+        from rlbam.data import load_test_states
+
+        return tuple(Trial.of(s.scene, profile, "test") for s in load_test_states())
+    from rlbam.simulator import sample_frames
+
+    seed = HELDOUT_SIM_SEED + sim_seed if source == "heldout" else sim_seed
+    frames = sample_frames(sim_frames, seed=seed, profile=profile)
+    if source == "heldout":  # generalisation is scored on scenes with somebody in them
+        frames = [f for f in frames if f.persons]
+    return tuple(Trial.of(f, profile, source) for f in frames)
 
 
 def _angle_between(a: float, b: float) -> float:
@@ -154,19 +183,11 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             test: list[Trial] = []
             sim: list[Trial] = []
             if scenes in ("test", "mix"):
-                from rlbam.data import load_test_states
-
-                test = [Trial.of(s.scene, self.profile, "test") for s in load_test_states()]
+                test = list(_pool("test", 0, 0, self.profile))
             if scenes in ("sim", "mix", "heldout"):
-                from rlbam.simulator import sample_frames
-
                 if not (isinstance(sim_frames, int) and sim_frames >= 1):
                     raise ValueError(f"sim_frames: must be a positive integer (got {sim_frames!r})")
-                seed = HELDOUT_SIM_SEED + sim_seed if scenes == "heldout" else sim_seed
-                frames = sample_frames(sim_frames, seed=seed, profile=self.profile)
-                if scenes == "heldout":  # generalisation is scored on scenes with somebody in them
-                    frames = [f for f in frames if f.persons]
-                sim = [Trial.of(f, self.profile, "heldout" if scenes == "heldout" else "sim") for f in frames]
+                sim = list(_pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile))
             return test, sim
         scenes = list(scenes)
         if not scenes or not all(isinstance(s, Scene) for s in scenes):
