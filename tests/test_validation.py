@@ -241,6 +241,16 @@ def test_gap_decomposition_runs_and_reports_its_parts(oracle_gap):
     assert [n for n, _ in one] == ["noise-free", "miss_rate", "all sources"]
 
 
+
+def test_validate_reuses_its_own_run_as_the_all_sources_setting(config, trials, oracle_gap):
+    policy = random_mlp(3)
+    results = v.run_trials(policy, trials, config)
+    reused = v.gap_decomposition(policy, config, trials=trials, all_sources=results)
+    rerun = v.gap_decomposition(policy, config, trials=trials)
+    assert reused["settings"] == rerun["settings"]
+    assert reused["settings"][-1]["accuracy"] == v.analyse(results)["table_vi"]["overall"]["accuracy"]
+
+
 # ----------------------------------------------------------------------------- report
 
 

@@ -338,10 +338,11 @@ def validate_command(
     except ValueError as exc:
         _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
     gaze_policy = _load_policy(policy, _fail)
-    settings = 0 if no_gap else len(v.gap_settings(config.noise))
+    # drawing and running the trials, then each gap setting but "all sources" (the run itself)
+    reruns = 0 if no_gap else len(v.gap_settings(config.noise)) - 1
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
-        task = bar.add_task("validation trials", total=config.n_trials * (2 + settings))
+        task = bar.add_task("validation trials", total=config.n_trials * (2 + reruns))
         done = v.validate(gaze_policy, config, gap=not no_gap, progress=lambda n: bar.advance(task, n))
     analysis, gap = done["analysis"], done["gap"]
     console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}")

@@ -298,7 +298,8 @@ SOURCE_MEANING = {
 
 
 def gap_decomposition(policy: QPolicy, config: ValidationConfig = ValidationConfig(), *, trials: Sequence[Trial] | None = None,
-                      profile: SaliencyProfile = PAPER, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+                      all_sources: Sequence[TrialResult] | None = None, profile: SaliencyProfile = PAPER,
+                      progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """The validation repeated on the same true trials noise-free, with each noise source of
     ``config.noise`` alone, and with all together; the accuracy drop from noise-free of each.
 
@@ -309,12 +310,19 @@ def gap_decomposition(policy: QPolicy, config: ValidationConfig = ValidationConf
     * "environmental distribution shift (lighting, spatial layout)" (1.5 points) <- not
       modelled: our simulator has no lighting and the same rooms in training and validation;
     * "genuine policy limitations" (0.9 points) <- 100 % minus the noise-free accuracy.
+
+    ``all_sources``: the results of ``trials`` already run through ``config.noise`` (what
+    :func:`~rlbam.validation.report.validate` has), reused instead of running them again.
     """
     if trials is None:
         trials = draw_trials(replace(config, noise=NOISE_FREE), profile=profile)
     settings = []
     for name, noise in gap_settings(config.noise):
-        results = run_trials(policy, perceive_trials(trials, noise, config.seed), config, profile=profile, progress=progress)
+        if name == "all sources" and all_sources is not None:
+            results = list(all_sources)
+        else:
+            results = run_trials(policy, perceive_trials(trials, noise, config.seed), config, profile=profile,
+                                 progress=progress)
         t6 = table_vi(results)
         settings.append({"setting": name, "label": SOURCE_LABEL[name], "noise": noise.to_dict(),
                          "meaning": SOURCE_MEANING.get(name, ""),

@@ -232,7 +232,7 @@ def consistency_notes() -> list[str]:
 
 
 def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, config: ValidationConfig | None,
-                 fig_path: Path, source: str | None = None):
+                 fig_path: Path, source: str | None = None, version: str | None = None):
     from rlbam.study.report import Bullets, Doc, Heading, Image, Para, Table, code_version
 
     doc = Doc()
@@ -240,7 +240,7 @@ def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, con
     doc.add(Para(f"Real-world validation protocol of the paper (Sec. VI.C): {n} trials"
                  + (f" from {source}" if source else "") + ". Every number is computed here, except those marked *paper*, "
                  "quoted from the paper (Tables VI-VII, Sec. VI.C and VII)."))
-    version = code_version()
+    version = version or code_version()
     rows = [["Source", source or "—"], ["Trials", str(n)],
             ["Code", f"rlbam {version['version']}" + (f", commit {version['commit'][:12]}" if version["commit"] else "")]]
     if config is not None:
@@ -304,12 +304,13 @@ def write_validation_report(out_dir: str | Path, analysis: Mapping[str, Any], ga
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig = draw_confusion(analysis["confusion"], out_dir / "fig8.png")
-    doc = build_report(analysis, gap, config, fig, source)
+    version = code_version()  # a few git calls: once
+    doc = build_report(analysis, gap, config, fig, source, version)
     title = "RLBAM real-world validation protocol: report"
     md = atomic_write_text(out_dir / "report.md", render_markdown(doc, title))
     html = atomic_write_text(out_dir / "report.html", render_html(doc, title))
     write_json(out_dir / "validation.json", {
-        "source": source, "code": code_version(), "config": config.to_dict() if config is not None else None,
+        "source": source, "code": version, "config": config.to_dict() if config is not None else None,
         "analysis": analysis, "gap": gap,
         "paper": {"table_vi": paper.TABLE_VI, "table_vii": paper.TABLE_VII, "table_vii_macro": paper.TABLE_VII_MACRO,
                   "confidence": paper.VALIDATION_CONFIDENCE, "sim_to_real_gap": paper.SIM_TO_REAL_GAP,
@@ -322,10 +323,11 @@ def validate(policy: QPolicy, config: ValidationConfig = ValidationConfig(), *, 
              progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Draw the trials, run them, analyse them and (``gap``) decompose the gap: ``{"trials",
     "results", "analysis", "gap"}``. ``progress(n)`` is called as trials are drawn and decided
-    (total ``config.n_trials * (2 + settings)`` with the gap, else ``2 * n_trials``)."""
+    (total ``config.n_trials * (1 + settings)`` with the gap, else ``2 * n_trials``)."""
     trials = draw_trials(config, profile=profile, progress=progress)
     results = run_trials(policy, trials, config, profile=profile, progress=progress)
     out: dict[str, Any] = {"trials": trials, "results": results, "analysis": analyse(results), "gap": None}
     if gap:
-        out["gap"] = gap_decomposition(policy, config, trials=trials, profile=profile, progress=progress)
+        out["gap"] = gap_decomposition(policy, config, trials=trials, all_sources=results, profile=profile,
+                                       progress=progress)
     return out
