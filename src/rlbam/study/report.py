@@ -96,11 +96,11 @@ def _paper(x: float | None, digits: int) -> str:
     return f"{x:.{max(digits, stats._decimals(x))}f}"
 
 
-def _p(p: float | None) -> str:
+def fmt_p(p: float | None) -> str:
     return stats._fp(p) if p is not None else DASH
 
 
-def _pct(x: float | None, digits: int = 1) -> str:
+def fmt_pct(x: float | None, digits: int = 1) -> str:
     return DASH if x is None else f"{100 * x:.{digits}f} %"
 
 
@@ -218,7 +218,7 @@ def _table_iii_section(doc: Doc, t3: Mapping[str, Any]) -> None:
             f"{_paper(pp['mean'], 1)} ± {_paper(pp['sd'], 1)}" if pp["mean"] is not None else DASH,
             f"{row['ratio_to_dql']:.1f}x" if row["ratio_to_dql"] is not None else DASH,
             f"{pp['ratio_to_dql']:.1f}x" if pp["ratio_to_dql"] is not None else DASH,
-            _pct(row["share"]["mean"]), _pct(pp["share"]),
+            fmt_pct(row["share"]["mean"]), fmt_pct(pp["share"]),
             _ms(row["reset_episodes_test"], 1), _ms(row["reset_episodes_fresh"], 1), _ms(row["total_resets"], 1),
             row["note"] or "",
         ])
@@ -241,7 +241,7 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any]) -> None:
         rows.append([
             stats.METHOD_NAMES.get(r["method"], r["method"]), r["name"], str(r["n_pairs"]),
             _ms({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), _ms({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
-            _f(r["t"], 2), _paper(pp.get("t"), 2), _p(r["p"]), _p(r["p_holm"]), pp.get("p_text", DASH),
+            _f(r["t"], 2), _paper(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), pp.get("p_text", DASH),
             f"{_f(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
             f"{pp['d']:.2f} ({pp['label']})" if pp else DASH,
             _f(r["d_z"], 2), _f(r["seeds_for_80_power"]),
@@ -261,7 +261,7 @@ def _table_v_section(doc: Doc, t5: Mapping[str, Any]) -> None:
         for mode in stats.MODES:
             e = row["modes"][mode]
             pp = e["paper"] or {}
-            cells += [_f(e["F"], 2), _p(e["p"]), _paper(pp.get("F"), 2), pp.get("p_text", DASH)]
+            cells += [_f(e["F"], 2), fmt_p(e["p"]), _paper(pp.get("F"), 2), pp.get("p_text", DASH)]
             if e["note"]:
                 notes.append(f"{stats.MODE_NAMES[mode]}: {e['note']}")
         rows.append(cells + ["; ".join(notes)])
@@ -276,7 +276,7 @@ def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
                  "episodes are shown beside it."))
     rows = []
     for r in bt["rows"]:
-        rows.append([r["policy"], _pct(r["first_gaze_accuracy"]), _pct(r["paper"]), _pct(r["success_rate"]),
+        rows.append([r["policy"], fmt_pct(r["first_gaze_accuracy"]), fmt_pct(r["paper"]), fmt_pct(r["success_rate"]),
                      _f(r["stuck"]), _f(r["episodes"]), _f(r["avg_steps"], 2), r["note"] or ""])
     doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
                    "note"], rows, "Baselines"))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -17,6 +16,7 @@ from rlbam.scene import (
     N_ACTIONS,
     TARGETS,
 )
+from rlbam.study.stats import _num, describe
 from rlbam.validation.protocol import (
     AMBIGUOUS_BAND,
     LOW_SALIENCY,
@@ -35,14 +35,6 @@ from rlbam.validation.protocol import (
 # ------------------------------------------------------------------------------- analysis
 
 
-def _num(x: Any) -> float | None:
-    """A JSON-ready float: None for None, NaN or infinity."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def wilson(k: int, n: int) -> tuple[float | None, float | None]:
     """Wilson score 95 % CI of k successes in n (statsmodels); (None, None) for n = 0."""
     from statsmodels.stats.proportion import proportion_confint
@@ -51,14 +43,6 @@ def wilson(k: int, n: int) -> tuple[float | None, float | None]:
         return None, None
     lo, hi = proportion_confint(k, n, alpha=0.05, method="wilson")
     return float(lo), float(hi)
-
-
-def _describe(values: Sequence[float]) -> dict[str, Any]:
-    n = len(values)
-    if n == 0:
-        return {"n": 0, "mean": None, "sd": None}
-    arr = np.asarray(values, dtype=np.float64)
-    return {"n": n, "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if n > 1 else None}
 
 
 def _categories_in(results: Sequence[TrialResult]) -> list[str]:
@@ -152,8 +136,8 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
     gm = [r.margin for r in scored if r.correct and r.margin is not None]
     bm = [r.margin for r in scored if not r.correct and r.margin is not None]
     out: dict[str, Any] = {"n": len(scored), "without_confidence": skipped,
-                           "correct": _describe(good), "incorrect": _describe(bad),
-                           "margin_correct": _describe(gm), "margin_incorrect": _describe(bm),
+                           "correct": describe(good), "incorrect": describe(bad),
+                           "margin_correct": describe(gm), "margin_incorrect": describe(bm),
                            "t": None, "p": None, "df": None, "margin_ratio": None, "spearman_rho": None, "spearman_p": None,
                            "share_above_070": None, "share_040_060": None}
     if not scored:

@@ -12,6 +12,7 @@ from rlbam import paper
 from rlbam.atomic_io import atomic_write_text, write_json
 from rlbam.runtime.decision import QPolicy
 from rlbam.saliency import PAPER, SaliencyProfile
+from rlbam.study.report import fmt_p, fmt_pct
 from rlbam.validation.analysis import analyse, confusion, gap_decomposition, paper_consistency
 from rlbam.validation.protocol import TrialResult, ValidationConfig, draw_trials, run_trials
 
@@ -80,10 +81,6 @@ def fig8_confusion(results: Sequence[TrialResult], path: str | Path, title: str 
 # --------------------------------------------------------------------------------- report
 
 
-def _pct(x: float | None, digits: int = 1) -> str:
-    return "—" if x is None else f"{100 * x:.{digits}f} %"
-
-
 def _ci(ci: Sequence[float | None] | None) -> str:
     if not ci or ci[0] is None:
         return "—"
@@ -94,13 +91,9 @@ def _n3(x: float | None, digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
-def _pv(p: float | None) -> str:
-    return "—" if p is None else ("< 0.001" if p < 0.001 else f"{p:.3f}")
-
-
 def _peq(p: float | None) -> str:
     """``p = 0.012`` or ``p < 0.001`` (``p = —`` when undefined)."""
-    text = _pv(p)
+    text = fmt_p(p)
     return f"p {text}" if text.startswith("<") else f"p = {text}"
 
 
@@ -120,8 +113,8 @@ def table_vi_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
     out = []
     for row in [*t6["rows"], t6["overall"]]:
         pp = row["paper"]
-        out.append([row["category"], str(row["n"]), _pct(row["accuracy"]), _ci(row["ci"]), _n3(row["mean_confidence"]),
-                    str(pp["n"]) if pp else "—", _pct(pp["accuracy"]) if pp else "—", _ci(pp["ci"]) if pp else "—"])
+        out.append([row["category"], str(row["n"]), fmt_pct(row["accuracy"]), _ci(row["ci"]), _n3(row["mean_confidence"]),
+                    str(pp["n"]) if pp else "—", fmt_pct(pp["accuracy"]) if pp else "—", _ci(pp["ci"]) if pp else "—"])
     return out
 
 
@@ -158,20 +151,20 @@ def confidence_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
          f"{pp['margin_ratio']:.2f}x"],
         ["Spearman rho (confidence vs correctness)", f"{_n3(c['spearman_rho'], 2)}, {_peq(c['spearman_p'])}",
          f"{pp['spearman_rho']:.2f}, p {pp['spearman_p_text'].replace('<', '< ')}"],
-        ["Decisions with confidence > 0.70", _pct(c["share_above_070"], 0), _pct(pp["share_above_070"], 0)],
-        ["Decisions with confidence 0.40-0.60", _pct(c["share_040_060"], 0), _pct(pp["share_040_060"], 0)],
+        ["Decisions with confidence > 0.70", fmt_pct(c["share_above_070"], 0), fmt_pct(pp["share_above_070"], 0)],
+        ["Decisions with confidence 0.40-0.60", fmt_pct(c["share_040_060"], 0), fmt_pct(pp["share_040_060"], 0)],
     ]
 
 
 def oversight_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
     o = analysis["oversight"]
     return [
-        ["Decisions flagged", f"{o['flagged']} of {o['n']} ({_pct(o['flag_rate'])})"],
-        ["Errors caught (recall on errors)", f"{o['caught']} of {o['errors']} ({_pct(o['recall_on_errors'])})"],
+        ["Decisions flagged", f"{o['flagged']} of {o['n']} ({fmt_pct(o['flag_rate'])})"],
+        ["Errors caught (recall on errors)", f"{o['caught']} of {o['errors']} ({fmt_pct(o['recall_on_errors'])})"],
         ["Errors missed", str(o["missed"])],
-        ["Correct decisions flagged (the cost)", f"{o['cost']} of {o['n'] - o['errors']} ({_pct(o['cost_share'])})"],
-        ["Precision of the flag (flags that are errors)", _pct(o["precision"])],
-        ["Accuracy of unflagged decisions", _pct(o["unflagged_accuracy"])],
+        ["Correct decisions flagged (the cost)", f"{o['cost']} of {o['n'] - o['errors']} ({fmt_pct(o['cost_share'])})"],
+        ["Precision of the flag (flags that are errors)", fmt_pct(o["precision"])],
+        ["Accuracy of unflagged decisions", fmt_pct(o["unflagged_accuracy"])],
     ]
 
 
@@ -183,7 +176,7 @@ def gap_rows(gap: Mapping[str, Any], details: bool = True) -> list[list[str]]:
     out = []
     for s in gap["settings"]:
         noise = ", ".join(f"{k}={v:g}" for k, v in s["noise"].items() if v) or "no perception noise: the true scenes"
-        out.append([s["label"], _pct(s["accuracy"]), _ci(s["ci"]), _pts(s["drop_points"]),
+        out.append([s["label"], fmt_pct(s["accuracy"]), _ci(s["ci"]), _pts(s["drop_points"]),
                     (s["meaning"] + f" [{noise}]") if s["meaning"] else noise])
     a = gap["attribution"]
     out.append(["sum of single sources", "", "", _pts(a["sum_of_single_sources"]), ""])
@@ -218,9 +211,9 @@ def consistency_notes() -> list[str]:
          + "; ".join(f"{r['category']} {r['k']}/{r['n']}: {_ci(r['ci'])} vs {_ci(r['paper_ci'])}" for r in c["table_vi_wilson"]
                      if not r["matches"])) + ".",
         f"Table VII's recalls and supports imply {c['table_vii_implied_correct']:.0f} correct of 448 "
-        f"({_pct(c['table_vii_implied_accuracy'])}), not the 95.1 % of Table VI; its environment recall "
+        f"({fmt_pct(c['table_vii_implied_accuracy'])}), not the 95.1 % of Table VI; its environment recall "
         f"{c['environment_recall_vs_low_saliency'][0]:.3f} (support 67) cannot be the Low Saliency accuracy "
-        f"{_pct(c['environment_recall_vs_low_saliency'][1])} if those 67 states' ground truth is the environment. "
+        f"{fmt_pct(c['environment_recall_vs_low_saliency'][1])} if those 67 states' ground truth is the environment. "
         "We put our numbers beside both tables as printed.",
         f"Table VII's macro average is the mean over its four classes without the unseen object class "
         f"({mac['precision']:.3f} / {mac['recall']:.3f} / {mac['f1']:.3f}); ours is over the classes that occur.",
