@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from rlbam.scene import ACTIVITIES, Person, Scene
+from rlbam.scene import ACTIVITIES, Person, Scene, wrap_deg
 
 #: The noise sources, in the order their random numbers are drawn for each person.
 NOISE_SOURCES: tuple[str, ...] = ("miss_rate", "distance_sigma_m", "activity_confusion", "orientation_sigma_deg")
@@ -32,8 +32,7 @@ MIN_DISTANCE_M = 0.05
 def _wrap_deg(deg: float) -> float:
     """Into [-180, 180), in 1/64-degree steps so that the scene parser's own wrap leaves the
     value exactly as it is (a JSON round trip gives the same theta)."""
-    q = round(deg * 64.0) / 64.0
-    return (q + 180.0) % 360.0 - 180.0
+    return wrap_deg(round(deg * 64.0) / 64.0)
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,13 @@ def _show(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def wrap_deg(angle: float) -> float:
+    """The same angle in [-180, 180); an angle already there is kept exactly as it is."""
+    if -180.0 <= angle < 180.0:
+        return angle
+    return (angle + 180.0) % 360.0 - 180.0
+
+
 def target_index(name: str) -> int:
     """Action index of a target name (``person3`` -> 2, ``object`` -> 6)."""
     try:
@@ -243,9 +250,7 @@ def _parse_person(data: Any, i: int) -> Person:
     eam = _number(data, "eam", f"{path}.eam", 0.0)
     if eam < 0:
         raise SceneError(f"{path}.eam", data["eam"], "must be >= 0")
-    if not -180.0 <= theta < 180.0:
-        theta = (theta + 180.0) % 360.0 - 180.0  # the same angle, in [-180, 180)
-    return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=theta, eam=eam)
+    return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=wrap_deg(theta), eam=eam)
 
 
 def parse_scene(data: Any) -> Scene:

@@ -51,6 +51,7 @@ from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
+from rlbam.agents.policy import greedy_random_ties
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.scene import N_ACTIONS
@@ -794,12 +795,7 @@ class _Core:
 
     def greedy(self, r: int, q: np.ndarray) -> int:
         """argmax with ties at random (the run's generator), never towards the lowest index."""
-        a = int(q.argmax())
-        best = q[a]
-        if np.count_nonzero(q == best) > 1:
-            ties = np.flatnonzero(q == best)
-            a = int(ties[self.rngs[r].integers(ties.size)])
-        return a
+        return greedy_random_ties(q, self.rngs[r])
 
     def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]:
         """Epsilon-greedy actions of the R runs for their observations obs (R, obs_dim)."""

@@ -20,3 +20,16 @@ class Policy(Protocol):
     name: str
 
     def act(self, obs: np.ndarray) -> int: ...
+
+
+def greedy_random_ties(q: np.ndarray, rng: np.random.Generator) -> int:
+    """argmax of ``q`` with ties broken uniformly at random (SPEC 4: never towards index 0).
+
+    The generator is drawn from only when there is a tie.
+    """
+    a = int(q.argmax())
+    best = q[a]
+    if np.count_nonzero(q == best) > 1:
+        ties = np.flatnonzero(q == best)
+        a = int(ties[rng.integers(ties.size)])
+    return a

@@ -25,6 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam.agents.policy import greedy_random_ties
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import GAZE_OFFSET, scene_key
 from rlbam.scene import N_ACTIONS
@@ -95,10 +96,7 @@ class TabularAgent:
     # -- acting ----------------------------------------------------------------------------
     def greedy(self, q: np.ndarray) -> int:
         """argmax of ``q`` with ties broken uniformly at random (never towards index 0)."""
-        best = np.flatnonzero(q == q.max())
-        if best.size == 1:
-            return int(best[0])
-        return int(best[self.rng.integers(best.size)])
+        return greedy_random_ties(q, self.rng)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """The 8 Q-values acting maximises (float64; a copy)."""

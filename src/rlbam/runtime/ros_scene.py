@@ -49,7 +49,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from rlbam.saliency import PAPER, SaliencyProfile, update_eam
-from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject
+from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject, wrap_deg
 
 #: hri_msgs/Gesture constants (ROS4HRI hri_msgs 0.9, ROS 1).
 GESTURE_OTHER = 0
@@ -135,11 +135,6 @@ def pose_from_transform(
     return x, y, wrap_deg(theta)
 
 
-def wrap_deg(angle: float) -> float:
-    """The same angle in [-180, 180), as the scene parser keeps it."""
-    if -180.0 <= angle < 180.0:
-        return angle
-    return (angle + 180.0) % 360.0 - 180.0
 
 
 def yaw_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
