@@ -48,7 +48,6 @@ ARI's attention manager
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import shlex
@@ -233,8 +232,10 @@ class RosBridge:
 
         from rlbam.runtime.decision import GazeDecider, OversightConfig
         from rlbam.runtime.ros_scene import SceneTracker, TrackerConfig
+        from rlbam.runtime.sinks import dumps
 
         self.rospy, self.tf2_ros = rospy, tf2_ros
+        self.dumps = dumps  # the runtime's JSON writer (NaN-safe, compact)
         self.Bool, self.String, self.PointStamped = Bool, String, PointStamped
         self.hri = hri
         self.o = options
@@ -398,7 +399,7 @@ class RosBridge:
             "ids": slots,
         })
         self.pub_scene.publish(self.String(data=scene.to_json()))
-        self.pub_decision.publish(self.String(data=json.dumps(out, separators=(",", ":"))))
+        self.pub_decision.publish(self.String(data=self.dumps(out)))
         point = decision.look_at
         deadband = self.o["look_at_deadband"]
         if deadband > 0 and self.last_look_at is not None and self.last_look_at[0] == decision.target \

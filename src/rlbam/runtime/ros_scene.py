@@ -248,12 +248,6 @@ class SceneTracker:
         """Every id that holds a slot (tracked, or leaving), and its slot."""
         return {t.id: t.slot for t in sorted(self._tracks.values(), key=lambda t: t.slot)}
 
-    def id_of_slot(self, slot: int) -> str | None:
-        for track in self._tracks.values():
-            if track.slot == slot:
-                return track.id
-        return None
-
     def live_ids(self) -> list[str]:
         """Ids that hold a slot and are still tracked (their pose is worth looking up)."""
         return [t.id for t in sorted(self._tracks.values(), key=lambda t: t.slot) if t.lost_at is None]
