@@ -12,6 +12,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -105,12 +106,13 @@ def run_test_episodes(
 
 
 def run_heldout_episodes(
-    policy: Policy, *, scenes: int = 1020, seed: int = 0, progress: Callable[[int], None] | None = None
+    policy: Policy, *, scenes: int = 1020, seed: int = 0, progress: Callable[[int], None] | None = None,
+    profile: Any = "paper",
 ) -> list[Episode]:
     """One episode on each fresh simulator scene never used in training (generalisation)."""
     from rlbam.data import person_bucket
 
-    env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed)
+    env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed, profile=profile)
     env.reset(seed=seed)
     episodes = []
     for k, trial in enumerate(env.trials):
@@ -228,6 +230,93 @@ def evaluate(
 
         out["generalisation"] = {**_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
     return out
+
+
+def run_scene_episodes(
+    policy: Policy, env: GazeEnv, *, iterations: int = ITERATIONS, seed: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> list[Episode]:
+    """``iterations`` passes over every trial of ``env`` (e.g. a lab's test scenes), as for the
+    test states: categories from the scene's person count and what decided its target."""
+    from rlbam.data import person_bucket
+    from rlbam.saliency import deciding_factor
+
+    if iterations < 1:
+        raise ValueError(f"iterations: must be >= 1 (got {iterations!r})")
+    trials = env.trials
+    labels = [(person_bucket(len(t.scene.persons)), deciding_factor(t.scene, env.profile)) for t in trials]
+    env.reset(seed=seed)
+    episodes: list[Episode] = []
+    for _ in range(iterations):
+        for k, (persons, decided_by) in enumerate(labels):
+            obs, _ = env.reset(options={"index": k})
+            episodes.append(_episode(f"scene-{k}", persons, decided_by, env, obs, policy))
+            if progress is not None:
+                progress(1)
+    return episodes
+
+
+def evaluate_for(
+    policy: Policy,
+    *,
+    profile: Any = "paper",
+    scene_file: dict[str, Any] | None = None,
+    iterations: int = ITERATIONS,
+    seed: int = 0,
+    heldout: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate` under a run's own profile and scenes (docs/design.md#own-scenes).
+
+    With a ``scene_file`` (a run's recorded file) the scored set is its held-out test part;
+    otherwise the 51 test states, their targets the EA argmax under ``profile``. Generalisation
+    (``heldout``) is on fresh simulator scenes under the same profile. The paper's profile and
+    no file give exactly :func:`evaluate`.
+    """
+    from rlbam.agents.baselines import RandomPolicy
+    from rlbam.profile_file import resolve_profile, same_tables
+    from rlbam.saliency import PAPER
+
+    prof = resolve_profile(profile)
+    if scene_file is None and same_tables(prof, PAPER):
+        return {**evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress),
+                "scenes": "test states", "profile": prof.name}
+    if scene_file is not None:
+        from rlbam.user_scenes import load_part
+
+        test_scenes = load_part(scene_file, "test")
+
+        def run(p: Policy, report: Callable[[int], None] | None) -> list[Episode]:
+            return run_scene_episodes(p, GazeEnv(test_scenes, profile=prof), iterations=iterations, seed=seed,
+                                      progress=report)
+        label = f"test part of {Path(scene_file['path']).name} ({len(test_scenes)} scenes)"
+    else:
+        def run(p: Policy, report: Callable[[int], None] | None) -> list[Episode]:
+            return run_test_episodes(p, iterations=iterations, seed=seed, env=GazeEnv("test", profile=prof),
+                                     progress=report)
+        label = "test states"
+    episodes = run(policy, progress)
+    random_total = float(sum(e.ret for e in run(RandomPolicy(seed), None)))
+    out = {"policy": policy.name, "iterations": iterations, "seed": seed, "scenes": label, "profile": prof.name,
+           **summarize(episodes)}
+    overall = out["overall"]
+    overall["normalised_reward"] = normalised_reward(episodes, random_total)
+    overall["transfer_score"] = transfer_score(overall)
+    if heldout:
+        from rlbam.data import PERSON_BUCKETS
+
+        held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress, profile=prof)
+        out["generalisation"] = {**_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
+    return out
+
+
+def evaluate_run_config(policy: Policy, train_config: dict[str, Any], **kwargs: Any) -> dict[str, Any]:
+    """:func:`evaluate_for` with the profile and scene file a run was trained with."""
+    from rlbam.profile_file import profile_of_env
+
+    env = train_config.get("env") or {}
+    scene_file = env.get("scene_file") if train_config.get("scenes") == "file" else None
+    return evaluate_for(policy, profile=profile_of_env(env), scene_file=scene_file, **kwargs)
 
 
 def baselines(

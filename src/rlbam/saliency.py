@@ -132,10 +132,72 @@ class SaliencyProfile:
 PAPER = SaliencyProfile()
 PROFILES: dict[str, SaliencyProfile] = {"paper": PAPER}
 
+# The tables a profile's data may hold, and the keys each must have (docs/design.md#own-saliency-profile).
+_TABLE_KEYS: dict[str, tuple[str, ...]] = {"gcs": ACTIVITIES, "proxemics": ZONES, "orientation": ORIENTATION_LEVELS}
+_NUMBERS: tuple[str, ...] = ("personal_limit_m", "social_limit_m", "facing_deg", "turned_deg",
+                             "joint_attention_bonus", "environment", "eam_decay")
 
-def get_profile(name: str | SaliencyProfile) -> SaliencyProfile:
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}: must be a finite number (got {value!r})")
+    return float(value)
+
+
+def profile_from_dict(data: Any, where: str = "profile") -> SaliencyProfile:
+    """A profile from plain data (a TOML file's tables, a run record's or a policy file's copy).
+
+    Every key is checked and named in the error (``profile.gcs.speaking``); a key left out keeps
+    the paper's value, an unknown key is an error (a typo must not pass silently).
+    """
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where}: must be a table of profile settings (got {data!r})")
+    known = set(SaliencyProfile.__dataclass_fields__)
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{where}.{unknown[0]}: unknown profile setting; expected one of {', '.join(sorted(known))}")
+    kwargs: dict[str, Any] = {}
+    if "name" in data:
+        if not isinstance(data["name"], str) or not data["name"].strip():
+            raise ValueError(f"{where}.name: must be a non-empty string (got {data['name']!r})")
+        kwargs["name"] = data["name"]
+    for table, keys in _TABLE_KEYS.items():
+        if table not in data:
+            continue
+        given = data[table]
+        if not isinstance(given, Mapping):
+            raise ValueError(f"{where}.{table}: must be a table of {', '.join(keys)} (got {given!r})")
+        bad = sorted(set(given) - set(keys))
+        if bad:
+            raise ValueError(f"{where}.{table}.{bad[0]}: unknown key; expected {', '.join(keys)}")
+        merged = dict(getattr(PAPER, table))
+        merged.update({k: _number(f"{where}.{table}.{k}", v) for k, v in given.items()})
+        kwargs[table] = merged
+    for key in _NUMBERS:
+        if key in data:
+            kwargs[key] = _number(f"{where}.{key}", data[key])
+    if "priority" in data:
+        order = data["priority"]
+        if not isinstance(order, (list, tuple)) or not all(isinstance(a, str) for a in order):
+            raise ValueError(f"{where}.priority: must be a list of activities (got {order!r})")
+        bad = [a for a in order if a not in ACTIVITIES]
+        if bad or len(set(order)) != len(order):
+            raise ValueError(f"{where}.priority: must list distinct activities of {', '.join(ACTIVITIES)} (got {list(order)!r})")
+        kwargs["priority"] = tuple(order)
+    if "eam_decay" in kwargs and not 0.0 <= kwargs["eam_decay"] < 1.0:
+        raise ValueError(f"{where}.eam_decay: must be in [0, 1) (got {kwargs['eam_decay']!r})")
+    try:
+        return SaliencyProfile(**kwargs)
+    except ValueError as exc:  # the cross-field checks (zone limits, angle order)
+        raise ValueError(f"{where}: {str(exc).split(': ', 1)[-1]}") from None
+
+
+def get_profile(name: str | SaliencyProfile | Mapping[str, Any]) -> SaliencyProfile:
+    """A profile by name, as given, or from its data (``SaliencyProfile.to_dict()``)."""
     if isinstance(name, SaliencyProfile):
         return name
+    if isinstance(name, Mapping):
+        return profile_from_dict(name)
     try:
         return PROFILES[name]
     except KeyError:

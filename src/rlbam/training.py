@@ -446,11 +446,14 @@ def evaluate_run(result: TrainResult, iterations: int = 20, seed: int | None = N
 
     A copy of the agent is scored, so the agent (and its checkpoint) stay as training left them.
     """
-    from rlbam.evaluation import evaluate
+    from rlbam.evaluation import evaluate_run_config
 
     agent = copy.deepcopy(result.agent)
-    summary = evaluate(agent, iterations=iterations, seed=result.config.seed if seed is None else seed)
-    result.evaluation = {"iterations": iterations, "seed": summary["seed"], "overall": summary["overall"],
+    # under the run's own profile and scenes (the paper's: the 51 test states, as evaluate)
+    summary = evaluate_run_config(agent, result.config.to_dict(), iterations=iterations,
+                                  seed=result.config.seed if seed is None else seed)
+    result.evaluation = {"iterations": iterations, "seed": summary["seed"], "scenes": summary["scenes"],
+                         "profile": summary["profile"], "overall": summary["overall"],
                          "by_persons": summary["by_persons"], "by_decided_by": summary["by_decided_by"]}
     return result.evaluation
 

@@ -11,7 +11,8 @@ as a vector in [-1, 0]^6 and declares ``reward_space`` (MO-Gymnasium's conventio
 
 Scenes come from the 51 test states (``"test"``), simulator frames (``"sim"``), a mix of
 both (``"mix"``, the training default), fresh held-out frames never used in training
-(``"heldout"``), or scenes you give. A :class:`~rlbam.perception.PerceptionNoise` turns the
+(``"heldout"``), the train part of a lab's own scene file (``"file"`` with ``scene_file``, see
+:mod:`rlbam.user_scenes`), or scenes you give. A :class:`~rlbam.perception.PerceptionNoise` turns the
 true scene into what the robot perceives; reward and goal always come from the true scene.
 """
 
@@ -32,7 +33,7 @@ from rlbam.perception import PerceptionNoise
 from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
 from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
 
-SOURCES = ("test", "sim", "mix", "heldout")
+SOURCES = ("test", "sim", "mix", "heldout", "file")  # "file": a lab's scene file (rlbam.user_scenes)
 OBJECTIVES: tuple[str, ...] = (
     "task_success",
     "proximity",
@@ -129,7 +130,9 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         noise: a :class:`PerceptionNoise` (or its dict); none by default.
         t_max: steps before truncation (paper: 50).
         mis_gaze_penalty, ea_scale: the reward's constants (SPEC 4).
-        profile: the saliency profile (name or object).
+        profile: the saliency profile (name, object or its ``to_dict()`` data).
+        scene_file: with ``scenes="file"``: the recorded scene file
+            (:func:`rlbam.user_scenes.scene_file_spec`); the env draws from its train part.
     Reset options: ``scene`` (a Scene), ``index`` (into the pool, cycled), ``gaze`` (initial
     gaze, index or name). Without them the scene is drawn at random and the gaze uniformly.
     """
@@ -147,7 +150,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         t_max: int = 50,
         mis_gaze_penalty: float = 3.0,
         ea_scale: float = 100.0,
-        profile: str | SaliencyProfile = "paper",
+        profile: str | SaliencyProfile | dict[str, Any] = "paper",
+        scene_file: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= mix_fraction <= 1.0:
@@ -165,6 +169,12 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         self.ea_scale = float(ea_scale)
         self.mix_fraction = mix_fraction
         self.source = scenes if isinstance(scenes, str) else "given"
+        if (scenes == "file") != (scene_file is not None):
+            raise ValueError("scene_file: give it with scenes='file', and only then")
+        if scene_file is not None:
+            from rlbam.user_scenes import load_part
+
+            scenes = load_part(scene_file, "train")
         self._test, self._sim = self._pools(scenes, sim_frames, sim_seed)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)
@@ -192,7 +202,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         scenes = list(scenes)
         if not scenes or not all(isinstance(s, Scene) for s in scenes):
             raise ValueError("scenes: a given sequence must hold at least one Scene, and only scenes")
-        return [Trial.of(s, self.profile) for s in scenes], []
+        source = "file" if self.source == "file" else "given"
+        return [Trial.of(s, self.profile, source) for s in scenes], []
 
     @property
     def trials(self) -> list[Trial]:

@@ -57,7 +57,7 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task)."""
-    from rlbam.evaluation import evaluate
+    from rlbam.evaluation import evaluate_run_config
     from rlbam.training import TrainConfig, train_many
 
     configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
@@ -66,7 +66,8 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     for spec, result in zip(specs, results):
         iterations, heldout = spec.config["iterations"], spec.config["heldout"]
         t0 = time.perf_counter()
-        scored = evaluate(result.agent, iterations=iterations, seed=spec.seed, heldout=heldout)
+        scored = evaluate_run_config(result.agent, spec.config["train"], iterations=iterations, seed=spec.seed,
+                                     heldout=heldout)
         eval_s = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             checkpoint = result.agent.save(Path(tmp) / "agent.npz").read_bytes()
