@@ -261,6 +261,7 @@ def evaluate_for(
     *,
     profile: Any = "paper",
     scene_file: dict[str, Any] | None = None,
+    scene_part: str = "test",
     iterations: int = ITERATIONS,
     seed: int = 0,
     heldout: int = 0,
@@ -268,7 +269,8 @@ def evaluate_for(
 ) -> dict[str, Any]:
     """:func:`evaluate` under a run's own profile and scenes (docs/design.md#own-scenes).
 
-    With a ``scene_file`` (a run's recorded file) the scored set is its held-out test part;
+    With a ``scene_file`` (a run's recorded file) the scored set is its held-out test part
+    (``scene_part="all"``: every scene, for a file the policy was not trained on);
     otherwise the 51 test states, their targets the EA argmax under ``profile``. Generalisation
     (``heldout``) is on fresh simulator scenes under the same profile. The paper's profile and
     no file give exactly :func:`evaluate`.
@@ -284,12 +286,13 @@ def evaluate_for(
     if scene_file is not None:
         from rlbam.user_scenes import load_part
 
-        test_scenes = load_part(scene_file, "test")
+        test_scenes = load_part(scene_file, scene_part)
 
         def run(p: Policy, report: Callable[[int], None] | None) -> list[Episode]:
             return run_scene_episodes(p, GazeEnv(test_scenes, profile=prof), iterations=iterations, seed=seed,
                                       progress=report)
-        label = f"test part of {Path(scene_file['path']).name} ({len(test_scenes)} scenes)"
+        which = "every scene" if scene_part == "all" else f"{scene_part} part"
+        label = f"{which} of {Path(scene_file['path']).name} ({len(test_scenes)} scenes)"
     else:
         def run(p: Policy, report: Callable[[int], None] | None) -> list[Episode]:
             return run_test_episodes(p, iterations=iterations, seed=seed, env=GazeEnv("test", profile=prof),

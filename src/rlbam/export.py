@@ -19,6 +19,7 @@ import numpy as np
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.policy_file import MLPPolicy
+from rlbam.scene import TARGETS
 
 AGENT_CLASSES = ("dql", "vql", "mol")
 
@@ -63,9 +64,47 @@ def to_policy(agent: Any) -> MLPPolicy:
     return agent.to_policy()
 
 
-def export_numpy(agent: Any, path: str | Path) -> Path:
-    """The DQL network as an ``rlbam-mlp-policy/1`` file (numpy only)."""
-    return to_policy(agent).save(path)
+def export_numpy(agent: Any, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    """The DQL network as an ``rlbam-mlp-policy/1`` file (numpy only); ``meta`` adds to its record
+    (the run's ``profile`` and ``scenes``: see :func:`run_meta`)."""
+    policy = to_policy(agent)
+    policy.meta.update(meta or {})
+    return policy.save(path)
+
+
+def train_config_of(checkpoint: str | Path) -> dict[str, Any] | None:
+    """The training config of a checkpoint, from its run record: ``run.json`` beside a run's
+    ``agent.npz``, or a study's ``runs/NAME.json`` for its ``agents/NAME.npz``; None if neither."""
+    checkpoint = Path(checkpoint)
+    for record in (checkpoint.parent / "run.json", checkpoint.parent.parent / "runs" / (checkpoint.stem + ".json")):
+        if record.is_file():
+            try:
+                data = json.loads(record.read_text())
+            except (OSError, ValueError):
+                return None
+            config = data.get("config", {})
+            return config.get("train", config) if isinstance(config, dict) else None
+    return None
+
+
+def run_meta(train_config: dict[str, Any] | None, profile: Any = None) -> dict[str, Any]:
+    """What a policy file records of where it came from: the saliency profile it was trained
+    with (the runtime encodes and scores with it) and its training scenes (a scene file by
+    name and content hash)."""
+    from rlbam.profile_file import META_KEY, profile_of_env
+
+    env = (train_config or {}).get("env") or {}
+    prof = profile if profile is not None else profile_of_env(env)
+    meta: dict[str, Any] = {META_KEY: prof.to_dict()}
+    if train_config:
+        scenes: dict[str, Any] = {"source": train_config.get("scenes")}
+        if train_config.get("scenes") == "file" and isinstance(env.get("scene_file"), dict):
+            spec = env["scene_file"]
+            scenes.update({"file": Path(spec["path"]).name, "sha256": spec["sha256"],
+                           "test_fraction": spec.get("test_fraction"), "split_seed": spec.get("split_seed")})
+        meta["scenes"] = scenes
+        meta["run"] = f"{train_config.get('method')}-{train_config.get('mode')}-{train_config.get('seed')}"
+    return meta
 
 
 def torch_network(policy: MLPPolicy) -> Any:
@@ -101,3 +140,45 @@ def export_onnx(agent_or_policy: Any, path: str | Path) -> Path:
         torch.onnx.export(net, torch.zeros(1, OBS_DIM), buffer, input_names=["obs"], output_names=["q"],
                           dynamic_axes={"obs": {0: "batch"}, "q": {0: "batch"}}, dynamo=False)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def policy_from_sb3(path: str | Path) -> MLPPolicy:
+    """The Q-network of a Stable-Baselines3 DQN trained on ``rlbam/Gaze-v0`` as a policy file's MLP.
+
+    SB3's DQN Q-network is a flattening feature extractor and an ``nn.Sequential`` of Linear
+    layers with ReLU between them (its default); anything else (another algorithm, another
+    activation, image or dict observations, another env's shapes) is refused with the reason.
+    The weights are copied as they are (``Linear`` stores ``W^T``), so argmax and Q-values are
+    SB3's, within float32 rounding (tested).
+    """
+    import torch
+    from stable_baselines3 import DQN
+
+    try:
+        model = DQN.load(str(path), device="cpu")
+    except Exception as exc:  # noqa: BLE001  (SB3 raises many kinds for a file that is not its DQN)
+        raise ValueError(f"--from-sb3: cannot load {path} as a Stable-Baselines3 DQN ({exc})") from None
+    obs_shape = getattr(model.observation_space, "shape", None)
+    n_actions = getattr(model.action_space, "n", None)
+    if obs_shape != (OBS_DIM,) or n_actions != len(TARGETS):
+        raise ValueError(f"--from-sb3: {path} was trained on observations {obs_shape} and {n_actions} actions; "
+                         f"rlbam/Gaze-v0 has ({OBS_DIM},) and {len(TARGETS)}")
+    q_net = model.policy.q_net
+    extractor = type(q_net.features_extractor).__name__
+    if extractor != "FlattenExtractor":
+        raise ValueError(f"--from-sb3: features extractor {extractor} is not supported (only SB3's default FlattenExtractor)")
+    weights, biases = [], []
+    layers = list(q_net.q_net)
+    for i, layer in enumerate(layers):
+        if isinstance(layer, torch.nn.Linear):
+            weights.append(layer.weight.detach().cpu().numpy().T.copy())
+            biases.append(layer.bias.detach().cpu().numpy().copy())
+        elif isinstance(layer, torch.nn.ReLU) and 0 < i < len(layers) - 1:
+            continue
+        else:
+            raise ValueError(f"--from-sb3: layer {i} is {type(layer).__name__}; the policy file runs Linear layers "
+                             "with ReLU between them (SB3's default net_arch with activation_fn=nn.ReLU)")
+    if any(isinstance(a, torch.nn.Linear) and isinstance(b, torch.nn.Linear) for a, b in zip(layers, layers[1:])):
+        raise ValueError("--from-sb3: two Linear layers without a ReLU between them are not supported")
+    return MLPPolicy(weights, biases, meta={"source": "stable-baselines3 DQN", "sb3_file": Path(path).name,
+                                            "net_arch": [w.shape[1] for w in weights[:-1]]})

@@ -60,6 +60,7 @@ AGENTS: dict[str, tuple[type, type]] = {
 RECORD_FORMAT = "rlbam-run/1"
 RECORD_FILE = "run.json"
 CHECKPOINT_FILE = "agent.npz"
+EPISODES_CSV = "episodes.csv"  # the per-episode series as CSV, beside the record (for plotting elsewhere)
 DONE_FILE = "DONE"
 RECENT = 100  # episodes in the "recent success rate" window
 
@@ -173,6 +174,11 @@ class Progress:
     reset_episodes: int  # episodes with a habituation reset so far
     recent_success: float  # success rate over the last RECENT episodes
     elapsed: float  # seconds since the run started
+    # Of the last RECENT episodes: how often the first decision was the goal (what success says
+    # little about early on, when even random play reaches the goal within 50 steps), and the
+    # mean steps per episode.
+    recent_first_correct: float = 0.0
+    recent_steps: float = 0.0
 
 
 @dataclass
@@ -243,6 +249,8 @@ class _Run:
         self._ep_steps = 0
         self._ep_return = 0.0
         self._recent: deque[int] = deque(maxlen=RECENT)
+        self._recent_first: deque[int] = deque(maxlen=RECENT)
+        self._recent_steps: deque[int] = deque(maxlen=RECENT)
         self._reset_episodes = 0
         self._first = True
         self.start = time.perf_counter()
@@ -286,6 +294,8 @@ class _Run:
         rec["test_scene"].append(self.env.trial.source == "test")
         rec["return"].append(float(self._ep_return))
         self._recent.append(1 if terminated else 0)
+        self._recent_first.append(1 if terminated and self._ep_steps == 1 else 0)  # success at step 1
+        self._recent_steps.append(self._ep_steps)
 
     def progress(self) -> Progress:
         expl = self.exploration
@@ -295,6 +305,8 @@ class _Run:
             reset_episodes=self._reset_episodes,
             recent_success=sum(self._recent) / len(self._recent) if self._recent else 0.0,
             elapsed=time.perf_counter() - self.start,
+            recent_first_correct=sum(self._recent_first) / len(self._recent_first) if self._recent_first else 0.0,
+            recent_steps=sum(self._recent_steps) / len(self._recent_steps) if self._recent_steps else 0.0,
         )
 
     def result(self, agent: Any, wall: float, batched_with: int = 1) -> TrainResult:
@@ -469,8 +481,26 @@ def _write_record(path: Path, record: dict[str, Any]) -> None:
     atomic_write_text(path, json.dumps(record, separators=(",", ":")) + "\n")
 
 
+def series_csv(episodes: dict[str, list]) -> str:
+    """Per-episode series as CSV: an ``episode`` column (1-based), ``first_correct`` (the first
+    decision was the goal: success in one step) after ``success``, then the series as recorded."""
+    columns = dict(episodes)
+    if "steps" in columns and "success" in columns:
+        columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(columns["success"], columns["steps"])]
+    names = [k for k in ("epsilon", "steps", "success", "first_correct") if k in columns]
+    names += [k for k in columns if k not in names]
+    n = len(next(iter(columns.values()), []))
+
+    def cell(v: Any) -> str:
+        return str(int(v)) if isinstance(v, (bool, np.bool_)) else repr(float(v)) if isinstance(v, float) else str(v)
+
+    rows = [",".join(["episode", *names])]
+    rows += [",".join([str(i + 1), *(cell(columns[k][i]) for k in names)]) for i in range(n)]
+    return "\n".join(rows) + "\n"
+
+
 def save_run(result: TrainResult, out_dir: str | Path) -> Path:
-    """Write ``agent.npz``, ``run.json`` and, last, ``DONE`` into ``out_dir`` (each atomic).
+    """Write ``agent.npz``, ``episodes.csv``, ``run.json`` and, last, ``DONE`` into ``out_dir`` (each atomic).
 
     An old ``DONE`` is removed first, so a run killed while saving never looks complete.
     """
@@ -478,6 +508,7 @@ def save_run(result: TrainResult, out_dir: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     (out / DONE_FILE).unlink(missing_ok=True)
     result.agent.save(out / CHECKPOINT_FILE)
+    atomic_write_text(out / EPISODES_CSV, series_csv(result.episodes))
     _write_record(out / RECORD_FILE, result.record())
     atomic_write_text(out / DONE_FILE, json.dumps({"record": RECORD_FILE, "checkpoint": CHECKPOINT_FILE,
                                                    "name": result.config.name}) + "\n")

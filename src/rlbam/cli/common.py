@@ -5,7 +5,9 @@ from __future__ import annotations
 from typing import NoReturn
 
 import typer
+from rich import box
 from rich.console import Console
+from rich.table import Table
 
 app = typer.Typer(
     help="rlbam: teach a social robot where to look (RLBAM: reinforcement learning with habituation).",
@@ -13,7 +15,38 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
+
+
+def plain_output(stream=None) -> bool:
+    """True when the output is not a terminal (a log, a pipe, CI): plain text then."""
+    import sys
+
+    stream = stream if stream is not None else sys.stdout
+    try:
+        return not stream.isatty()
+    except (AttributeError, ValueError):
+        return True
+
+
+def make_console(stderr: bool = False) -> Console:
+    """A terminal gets rich's tables and colours; anything else plain text: ASCII tables
+    (Markdown pipes), no colour, no wrapping of long lines (a log reader's viewer wraps them,
+    and never mid-word)."""
+    import sys
+
+    if plain_output(sys.stderr if stderr else sys.stdout):
+        return Console(stderr=stderr, width=1000, soft_wrap=True, no_color=True, highlight=False, emoji=False)
+    return Console(stderr=stderr)
+
+
+def _table(*args, **kwargs) -> Table:
+    """A rich table; in plain output its frame is ASCII (Markdown's pipes) instead of box drawing."""
+    if plain_output():
+        kwargs.setdefault("box", box.MARKDOWN)
+    return Table(*args, **kwargs)
+
+
+console = make_console()
 
 
 def _fail(message: str) -> NoReturn:
@@ -69,3 +102,65 @@ def _with_default(option, default, note: str):
     changed.help = f"{option.help} {note}"
     return changed
 
+
+
+# -- own scenes, own profile, file kinds (docs/design.md#own-scenes, #own-saliency-profile) ----
+_PROFILE_HELP = ("Saliency profile: paper (the paper's tables) or a TOML file of your own "
+                 "(every table of the EA model; see examples/profile.toml).")
+_SCENES_HELP = ("Training scenes: mix (half the 51 test states, half simulator frames), test, sim, or a "
+                "FILE.jsonl of your own scenes (scene JSON per line; its train part is trained on, its held-out "
+                "test part scored; see --test-fraction, --split-seed).")
+_TEST_FRACTION_OPTION = typer.Option(0.2, "--test-fraction", help="--scenes FILE.jsonl: share of its scenes held out for testing (the split is by each scene's content, seeded by --split-seed).")
+_SPLIT_SEED_OPTION = typer.Option(0, "--split-seed", help="--scenes FILE.jsonl: seed of the train/test split; the same file and seed give the same split everywhere.")
+
+
+def _profile_option(value: str | None, option: str = "--profile"):
+    """--profile as a SaliencyProfile (None when not given); errors name the option and the key."""
+    if value is None:
+        return None
+    from rlbam.profile_file import resolve_profile
+
+    try:
+        return resolve_profile(value)
+    except ValueError as exc:
+        _fail(f"{option}: {exc}")
+
+
+def _scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) -> tuple[str, dict]:
+    """--scenes: a named source -> (name, {}); a scene file -> ("file", {"scene_file": its spec})."""
+    from pathlib import Path
+
+    from rlbam.envs import SOURCES
+
+    if value in SOURCES and value != "file":
+        return value, {}
+    from rlbam.user_scenes import scene_file_spec
+
+    path = Path(value)
+    if not path.is_file():
+        named = ", ".join(s for s in SOURCES if s != "file")
+        _fail(f"--scenes: {value!r} is neither a named source ({named}) nor an existing scene file (.jsonl)")
+    kind = _kind(path)
+    if kind.kind not in ("scenes", "other"):
+        _fail(f"--scenes: {path} is {kind.description}, not a scene file (scene JSON, one per line)")
+    try:
+        return "file", {"scene_file": scene_file_spec(path, test_fraction, split_seed)}
+    except ValueError as exc:
+        message = str(exc)
+        _fail(message if message.startswith(str(path)) else f"--scenes: {_option_message(message, {'test_fraction': '--test-fraction', 'split_seed': '--split-seed'})}")
+
+
+def _kind(path):
+    from rlbam.file_kinds import detect
+
+    return detect(path)
+
+
+def _require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail=None):
+    """Fail, naming ``option``, with what to do when ``path`` is not of an ``allowed`` kind."""
+    from rlbam.file_kinds import advice
+
+    kind = _kind(path)
+    if kind.kind not in allowed:
+        (fail or _fail)(f"{option}: {advice(path, kind, wanted)}")
+    return kind

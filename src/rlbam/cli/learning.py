@@ -5,11 +5,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
 from rlbam.cli.common import (
+    _table,
+    _PROFILE_HELP,
+    _SCENES_HELP,
+    _SPLIT_SEED_OPTION,
+    _TEST_FRACTION_OPTION,
     _fail,
     _option_message,
+    _profile_option,
+    _require_kind,
+    _scenes_option,
     app,
     console,
 )
@@ -31,7 +38,7 @@ def baselines(
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("episodes", total=None)
         result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n))
-    table = Table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
+    table = _table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
     cols = ["policy", "first gaze", "paper", "success", "stuck", "steps"]
     if heldout:
         cols.append("fresh scenes")
@@ -49,7 +56,7 @@ def baselines(
     console.print(table)
     console.print("first gaze = the first decision is the goal (the paper's sense); success = goal within "
                   "50 steps; fresh scenes = held-out simulator frames with somebody present, first gaze.")
-    by = Table(title="First-gaze accuracy per category")
+    by = _table(title="First-gaze accuracy per category")
     by.add_column("category")
     for name in result["policies"]:
         by.add_column(name, justify="right")
@@ -60,7 +67,7 @@ def baselines(
                        f"{rule[group][cat]['first_gaze_accuracy']:.1%}")
     console.print(by)
     misses = result["rule_based_misses"]
-    miss = Table(title=f"The {len(misses)} states the rule-based controller misses "
+    miss = _table(title=f"The {len(misses)} states the rule-based controller misses "
                  "(it ignores orientation and memory, and breaks ties to the lower slot)")
     for col in ("state", "decided by", "goal", "chose"):
         miss.add_column(col)
@@ -85,9 +92,12 @@ def train_command(
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
-    scenes: str = typer.Option("mix", "--scenes", help="Training scenes: mix (half the 51 test states, half simulator frames), test, sim."),
+    scenes: str = typer.Option("mix", "--scenes", metavar="SOURCE|FILE.jsonl", help=_SCENES_HELP),
+    test_fraction: float = _TEST_FRACTION_OPTION,
+    split_seed: int = _SPLIT_SEED_OPTION,
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Stored in run.json and in the exported policy."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
-    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states x 20 iterations and store the scores in run.json."),
+    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states (with --scenes FILE: its held-out test part) x 20 iterations and store the scores in run.json."),
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
 ) -> None:
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
@@ -95,6 +105,13 @@ def train_command(
 
     from rlbam import training
     from rlbam.agents.dql import DQLConfig
+    from rlbam.profile_file import env_settings
+
+    prof = _profile_option(profile)
+    source, env = _scenes_option(scenes, test_fraction, split_seed)
+    if source != "file" and (test_fraction != 0.2 or split_seed != 0):
+        _fail(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
+    env.update(env_settings(prof))
 
     if method == "dql":
         try:
@@ -106,8 +123,8 @@ def train_command(
         if backend != "numpy":
             _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     try:
-        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=scenes,
-                                      agent=agent_config)
+        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=source,
+                                      agent=agent_config, env=env)
     except ValueError as exc:
         _fail(_option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
@@ -121,23 +138,37 @@ def train_command(
     columns = (
         TextColumn("[bold]{task.description}"), BarColumn(bar_width=8), MofNCompleteColumn(),
         TextColumn("{task.fields[rate]:.0f} ep/s"), TextColumn("eps {task.fields[epsilon]:.3f}"),
-        TextColumn("resets {task.fields[resets]}"), TextColumn("success {task.fields[success]:.0%}"),
-        TimeElapsedColumn(),
+        TextColumn("resets {task.fields[resets]}"), TextColumn("first {task.fields[first]:.0%}"),
+        TextColumn("steps {task.fields[steps]:.1f}"), TimeElapsedColumn(),
     )
+    if source == "file":
+        from rlbam.user_scenes import load_part
+
+        spec = env["scene_file"]
+        n_train, n_test = (len(load_part(spec, part)) for part in ("train", "test"))
+        console.print(f"scenes: {scenes} ({n_train} train, {n_test} held-out test; split seed {split_seed}, "
+                      f"test fraction {test_fraction:g}; sha256 {spec['sha256'][:12]})")
+    if prof is not None and "profile" in env:
+        from rlbam.profile_file import profile_digest
+
+        console.print(f"profile: {prof.name} (digest {profile_digest(prof)})")
     with Progress(*columns, console=console, transient=False) as bar:
-        task = bar.add_task(config.name, total=config.episodes, rate=0.0, epsilon=1.0, resets=0, success=0.0)
+        # first = the first decision of the episode was the goal, steps = mean steps per episode,
+        # both over the last 100 episodes (success alone says little: random play reaches the goal)
+        task = bar.add_task(config.name, total=config.episodes, rate=0.0, epsilon=1.0, resets=0, first=0.0, steps=0.0)
 
         def progress(p: training.Progress) -> None:
             if p.episode % 50 == 0 or p.episode == p.episodes:
                 bar.update(task, completed=p.episode, rate=p.episode / max(p.elapsed, 1e-9),
-                           epsilon=p.epsilon, resets=p.reset_episodes, success=p.recent_success)
+                           epsilon=p.epsilon, resets=p.reset_episodes, first=p.recent_first_correct,
+                           steps=p.recent_steps)
 
         try:
             result = training.train_and_save(config, out, progress, evaluate=evaluate)
         except OSError as exc:
             _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
     t, timing = result.totals, result.timing
-    table = Table(title=f"{config.name}: {t['episodes']} episodes, {t['steps']} env steps")
+    table = _table(title=f"{config.name}: {t['episodes']} episodes, {t['steps']} env steps")
     table.add_column("what")
     table.add_column("value", justify="right")
     table.add_row("wall time", f"{timing['wall_time_s']:.1f} s ({timing['steps_per_s']:.0f} steps/s, {timing['episodes_per_s']:.0f} episodes/s)")
@@ -148,10 +179,11 @@ def train_command(
     table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
     if result.evaluation is not None:
         o = result.evaluation["overall"]
-        table.add_row("first-gaze accuracy (51 test states x 20)", f"{o['first_gaze_accuracy']:.1%}")
+        table.add_row(f"first-gaze accuracy ({result.evaluation['scenes']} x 20)", f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
     console.print(table)
-    console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.DONE_FILE}")
+    console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.EPISODES_CSV}, "
+                  f"{out / training.DONE_FILE}")
 
 
 
@@ -170,43 +202,89 @@ def _fmt(value, pattern: str) -> str:
 
 @app.command("evaluate")
 def evaluate_command(
-    run: Path = typer.Argument(..., metavar="RUN", help="A run directory (rlbam train --out) or an agent checkpoint (.npz, e.g. a study's agents/*.npz)."),
-    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20 = 1,020 episodes)."),
+    run: Path = typer.Argument(..., metavar="RUN", help="A run directory (rlbam train --out), an agent checkpoint (.npz, e.g. a study's agents/*.npz) or an exported policy file."),
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states, or over the scenes of --scenes (paper: 20 = 1,020 episodes)."),
     seed: int = typer.Option(0, help="Seed of the initial gazes (and of the held-out scenes)."),
     heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames never trained on, for generalisation (those with somebody present); 0 skips."),
+    scenes: str | None = typer.Option(None, "--scenes", metavar="test|FILE.jsonl", help="Scored scenes (default: the run's own: its scene file's held-out test part, else the 51 test states). A FILE.jsonl the run was trained on is scored on its test part; any other file on all its scenes."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="Saliency profile (default: the one the run or policy was trained with; another one is refused unless --allow-profile-mismatch)."),
+    allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="Score with --profile even though the run was trained with another."),
     out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
 ) -> None:
     """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
     from rlbam.atomic_io import write_json
-    from rlbam.evaluation import evaluate
-    from rlbam.export import load_checkpoint, resolve_checkpoint
+    from rlbam.evaluation import evaluate_for
+    from rlbam.export import load_checkpoint, resolve_checkpoint, train_config_of
+    from rlbam.profile_file import check_profile, profile_of, profile_of_env
 
+    kind = _require_kind(run, "agent", ("run", "checkpoint", "policy"), "RUN")
+    train_config = None
     try:
-        checkpoint = resolve_checkpoint(run)
-        agent = load_checkpoint(checkpoint)
+        if kind.kind == "policy":
+            from rlbam.policy_file import MLPPolicy
+
+            checkpoint = run
+            agent = MLPPolicy.load(run)
+            own_profile = profile_of(agent)
+            trained_on = agent.meta.get("scenes") or {}
+        else:
+            checkpoint = resolve_checkpoint(run)
+            agent = load_checkpoint(checkpoint)
+            train_config = train_config_of(checkpoint)
+            own_profile = profile_of_env((train_config or {}).get("env"))
+            trained_on = {}
     except (FileNotFoundError, ValueError) as exc:
         _fail(str(exc))
-    with console.status(f"evaluating {agent.name} on {51 * iterations} test episodes and {heldout} fresh scenes"):
-        result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout)
-    table = Table(title=f"{agent.name.upper()} from {checkpoint} (51 test states x {iterations}, greedy)")
+    try:
+        prof = check_profile(own_profile, _profile_option(profile), allow_profile_mismatch)
+    except ValueError as exc:
+        _fail(str(exc))
+    scene_file, part = None, "test"
+    train_env = (train_config or {}).get("env") or {}
+    if scenes is None:
+        if (train_config or {}).get("scenes") == "file":
+            scene_file = train_env["scene_file"]
+        elif trained_on.get("source") == "file":
+            console.print(f"note: this policy was trained on {trained_on.get('file')}; pass --scenes FILE to score its "
+                          "held-out test part (scoring the 51 test states)")
+    elif scenes != "test":
+        source, env = _scenes_option(scenes)
+        if source != "file":
+            _fail(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
+        scene_file = env["scene_file"]
+        trained_sha = (train_env.get("scene_file") or {}).get("sha256") or trained_on.get("sha256")
+        if trained_sha == scene_file["sha256"]:  # the training file: its held-out part, split as in training
+            recorded = train_env.get("scene_file") or trained_on
+            scene_file.update({k: recorded[k] for k in ("test_fraction", "split_seed") if recorded.get(k) is not None})
+        else:
+            part = "all"
+    name = getattr(agent, "name", "policy")
+    with console.status(f"evaluating {name} ({iterations} passes, {heldout} fresh scenes)"):
+        try:
+            result = evaluate_for(agent, profile=prof, scene_file=scene_file, scene_part=part, iterations=iterations,
+                                  seed=seed, heldout=heldout)
+        except ValueError as exc:
+            _fail(str(exc))
+    label = result["scenes"]
+    table = _table(title=f"{name.upper()} from {checkpoint} ({label} x {iterations}, greedy; profile {prof.name})")
     table.add_column("metric")
-    table.add_column("test states", justify="right")
+    table.add_column("scored scenes", justify="right")
     if heldout:
         table.add_column("fresh scenes", justify="right")
     gen = result.get("generalisation") or {}
-    for key, label, pattern in _EVAL_ROWS:
-        row = [label, _fmt(result["overall"].get(key), pattern)]
+    for key, label_, pattern in _EVAL_ROWS:
+        row = [label_, _fmt(result["overall"].get(key), pattern)]
         if heldout:
             row.append(_fmt(gen.get(key), pattern))
         table.add_row(*row)
     console.print(table)
-    by = Table(title="First-gaze accuracy per category (test states)")
+    by = _table(title=f"First-gaze accuracy per category ({label})")
     by.add_column("category")
     by.add_column("first gaze", justify="right")
     by.add_column("stuck", justify="right")
-    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+    for group, glabel in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
         for cat, rates in result[group].items():
-            by.add_row(label + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
+            by.add_row(glabel + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
     console.print(by)
     result.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
@@ -216,20 +294,46 @@ def evaluate_command(
 
 @app.command("export")
 def export_command(
-    run: Path = typer.Argument(..., metavar="RUN", help="A DQL run directory (rlbam train --out) or a DQL agent checkpoint (.npz)."),
-    out: Path = typer.Option(Path("policy.npz"), "--out", help="The robot's policy file: the network's weights, run by numpy alone (rlbam run, rlbam ros)."),
+    run: Path | None = typer.Argument(None, metavar="RUN", help="A DQL run directory (rlbam train --out) or a DQL agent checkpoint (.npz); not with --from-sb3."),
+    out: Path = typer.Option(Path("policy.npz"), "--out", help="The robot's policy file: the network's weights and the saliency profile it was trained with, run by numpy alone (rlbam run, rlbam ros)."),
     onnx: Path | None = typer.Option(None, "--onnx", help="Also write the network as ONNX (input obs (batch, 131), output q (batch, 8)); needs the onnx extra."),
+    from_sb3: Path | None = typer.Option(None, "--from-sb3", metavar="MODEL.zip", help="Export a Stable-Baselines3 DQN trained on rlbam/Gaze-v0 (model.save's .zip) instead of an rlbam run; needs stable-baselines3."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="The saliency profile the model was trained with, stored in the policy file (default: the run's; for --from-sb3 or a checkpoint without its run record: paper)."),
 ) -> None:
-    """Export a trained DQL for the robot: a numpy weights file (no torch there), ONNX as an option."""
-    from rlbam.export import export_numpy, export_onnx, load_checkpoint, resolve_checkpoint
+    """Export a trained DQL for the robot: a numpy weights file (no torch there) that carries its saliency profile; ONNX as an option."""
+    from rlbam.export import export_numpy, export_onnx, load_checkpoint, policy_from_sb3, resolve_checkpoint, run_meta, train_config_of
+    from rlbam.profile_file import profile_of_env
 
+    given = _profile_option(profile)
     try:
-        agent = load_checkpoint(resolve_checkpoint(run))
-        console.print(f"wrote {export_numpy(agent, out)}")
+        if from_sb3 is not None:
+            if run is not None:
+                _fail(f"--from-sb3: give either RUN or --from-sb3, not both (got RUN {run})")
+            _require_kind(from_sb3, "agent", ("sb3",), "--from-sb3")
+            try:
+                policy = policy_from_sb3(from_sb3)
+            except ImportError as exc:
+                _fail(f"--from-sb3: {exc.name or 'stable_baselines3'} is not installed (pip install stable-baselines3)")
+            policy.meta.update(run_meta(None, given))
+            console.print(f"wrote {policy.save(out)} (from {from_sb3}, profile {(given or profile_of_env(None)).name})")
+            if onnx is not None:
+                console.print(f"wrote {export_onnx(policy, onnx)}")
+            return
+        if run is None:
+            _fail("RUN: give a DQL run directory or checkpoint (or --from-sb3 MODEL.zip)")
+        _require_kind(run, "agent", ("run", "checkpoint"), "RUN")
+        checkpoint = resolve_checkpoint(run)
+        agent = load_checkpoint(checkpoint)
+        train_config = train_config_of(checkpoint)
+        if train_config is not None and given is not None:
+            from rlbam.profile_file import check_profile
+
+            check_profile(profile_of_env(train_config.get("env")), given, False, "--profile")
+        meta = run_meta(train_config, given)
+        console.print(f"wrote {export_numpy(agent, out, meta)} (profile {meta['profile']['name']})")
         if onnx is not None:
             console.print(f"wrote {export_onnx(agent, onnx)}")
     except (FileNotFoundError, ValueError) as exc:
         _fail(str(exc))
     except ImportError as exc:
         _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
-

@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from rlbam.cli.common import (
+    _table,
+    make_console,
     _ACTIVITY_CONFUSION_OPTION,
     _DISTANCE_SIGMA_OPTION,
     _MISS_RATE_OPTION,
@@ -20,6 +20,8 @@ from rlbam.cli.common import (
     _fail,
     _option_message,
     _perception_noise,
+    _profile_option,
+    _require_kind,
     _with_default,
     app,
     console,
@@ -36,7 +38,7 @@ _RUN_OPTIONS = {
     "duration_s": "--seconds",
 }
 _SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
-_stderr = Console(stderr=True)
+_stderr = make_console(stderr=True)
 
 
 def _run_fail(message: str) -> NoReturn:
@@ -45,17 +47,42 @@ def _run_fail(message: str) -> NoReturn:
     raise typer.Exit(code=2)
 
 
-def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
-    """The exported policy file, or an error naming --policy (a bad file in any way is an option error)."""
+_PROFILE_CHECK_HELP = ("Check the policy's saliency profile: paper or a TOML file. The runtime scores and encodes "
+                       "scenes with the profile stored in the policy file; another one is refused unless "
+                       "--allow-profile-mismatch.")
+_ALLOW_MISMATCH_HELP = "Run with --profile although the policy was trained with another profile (its scenes are then encoded with tables it never learnt)."
+
+
+def _load_policy(path: Path, fail: Callable[[str], NoReturn], profile: str | None = None,
+                 allow_mismatch: bool = False) -> Any:
+    """The exported policy file, or an error naming --policy (a bad file in any way is an option error).
+
+    The policy's own profile (its meta record) is what it runs with; ``profile`` (--profile)
+    must have the same tables unless ``allow_mismatch``, and then replaces it.
+    """
     from rlbam.observation import OBS_DIM
     from rlbam.policy_file import MLPPolicy
+    from rlbam.profile_file import META_KEY, check_profile, profile_of
 
+    _require_kind(path, "policy", ("policy",), "--policy", fail)
     try:
         policy = MLPPolicy.load(path)
     except Exception as exc:  # noqa: BLE001
         fail(f"--policy: cannot load {path} ({getattr(exc, 'strerror', None) or exc})")
     if policy.obs_dim != OBS_DIM:
         fail(f"--policy: {path} takes {policy.obs_dim} inputs; the observation has {OBS_DIM}")
+    try:
+        own = profile_of(policy)
+        given = None
+        if profile is not None:
+            from rlbam.profile_file import resolve_profile
+
+            given = resolve_profile(profile)
+        chosen = check_profile(own, given, allow_mismatch)
+    except ValueError as exc:
+        message = str(exc)
+        fail(message if message.startswith("--profile") else f"--profile: {message}")
+    policy.meta[META_KEY] = chosen.to_dict()  # what the runtime encodes and scores with
     return policy
 
 
@@ -63,7 +90,7 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     def ms(summary: dict) -> str:
         return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
 
-    table = Table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
+    table = _table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
     table.add_column("what")
     table.add_column("value", justify="right")
     d = stats.decisions
@@ -104,6 +131,8 @@ def run_command(
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP),
+    allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -140,7 +169,7 @@ def run_command(
             _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
-    gaze_policy = _load_policy(policy, _run_fail)
+    gaze_policy = _load_policy(policy, _run_fail, profile, allow_profile_mismatch)
     if is_sim:
         try:
             noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
@@ -188,6 +217,7 @@ def ros_command(
     base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
     rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),
     disable_attention_manager: bool = typer.Option(False, "--disable-attention-manager", help="First set ARI's attention manager to DISABLED (/attention_manager/set_policy), so that it does not compete for the head."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="Check that the policy was trained with this saliency profile (the node always runs with the profile stored in the policy file)."),
 ) -> None:
     """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
 
@@ -200,6 +230,7 @@ def ros_command(
 
     if not policy.is_file():
         _fail(f"--policy: no such file: {policy}")
+    _load_policy(policy, _fail, profile)  # the right kind of file, and the profile it carries
     argv = ["--policy", str(policy.resolve())]
     for option, value, default in (("--tracked-topic", tracked_topic, "/humans/bodies/tracked"),
                                    ("--base-frame", base_frame, "base_link"), ("--rate", rate, 30.0)):
@@ -224,7 +255,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
     from rlbam import validation as v
 
     def table(title: str, headers: list[str], rows: list[list[str]], paper_from: int | None = None) -> None:
-        t = Table(title=title)
+        t = _table(title=title)
         for i, h in enumerate(headers):
             t.add_column(h, justify="left" if i == 0 or h.startswith(("What", "our counterpart")) else "right",
                          style="dim" if paper_from is not None and i >= paper_from else None,
@@ -269,6 +300,8 @@ def validate_command(
     min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence is below this (paper Sec. VI.C: 0.60); --trials: for lines without an oversight field."),
     min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin is below this (paper: 1.5); --trials: for lines without an oversight field."),
     skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="--policy: " + _PROFILE_CHECK_HELP + " The trials' ground truth is the EA argmax under the same profile."),
+    allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="--policy: " + _ALLOW_MISMATCH_HELP),
 ) -> None:
     """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
 
@@ -294,7 +327,8 @@ def validate_command(
         given = [opt for opt, value, default in (
             ("--seed", seed, 0), ("--miss-rate", miss_rate, None), ("--distance-sigma", distance_sigma, None),
             ("--activity-confusion", activity_confusion, None), ("--orientation-sigma", orientation_sigma, None),
-            ("--no-gap", no_gap, False), ("--initial-gaze", initial_gaze, "random")) if value != default]
+            ("--no-gap", no_gap, False), ("--initial-gaze", initial_gaze, "random"), ("--profile", profile, None),
+            ("--allow-profile-mismatch", allow_profile_mismatch, False)) if value != default]
         if given:
             _fail(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
         if not trials.is_file():
@@ -337,15 +371,20 @@ def validate_command(
                                     initial_gaze=initial_gaze)
     except ValueError as exc:
         _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
-    gaze_policy = _load_policy(policy, _fail)
+    gaze_policy = _load_policy(policy, _fail, profile, allow_profile_mismatch)
+    from rlbam.profile_file import profile_of
+
+    run_profile = profile_of(gaze_policy)
     # drawing and running the trials, then each gap setting but "all sources" (the run itself)
     reruns = 0 if no_gap else len(v.gap_settings(config.noise)) - 1
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task("validation trials", total=config.n_trials * (2 + reruns))
-        done = v.validate(gaze_policy, config, gap=not no_gap, progress=lambda n: bar.advance(task, n))
+        done = v.validate(gaze_policy, config, gap=not no_gap, profile=run_profile,
+                          progress=lambda n: bar.advance(task, n))
     analysis, gap = done["analysis"], done["gap"]
-    console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}")
+    console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}, "
+                  f"profile {run_profile.name}")
     _print_validation(analysis, gap)
     try:
         md, html = v.write_validation_report(out, analysis, gap, config, source=str(policy))

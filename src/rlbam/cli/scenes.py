@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
 from rlbam.cli.common import (
+    _table,
     _ACTIVITY_CONFUSION_OPTION,
     _DISTANCE_SIGMA_OPTION,
     _MISS_RATE_OPTION,
@@ -43,7 +43,7 @@ def saliency(
     if as_json:
         print(json.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
         return
-    table = Table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
+    table = _table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
     for col in ("rank", "target", "cue", "F", "P(d)", "O(θ)", "EAM", "EA"):
         table.add_column(col, justify="right" if col not in ("target", "cue") else "left")
     for i, r in enumerate(ranked, 1):
@@ -77,7 +77,7 @@ def simulate_command(
     from rlbam.simulator import SCENARIOS, simulate
 
     if list_scenarios:
-        table = Table(title="Scenarios (the paper's validation protocol, Sec. VI.C)")
+        table = _table(title="Scenarios (the paper's validation protocol, Sec. VI.C)")
         table.add_column("scenario")
         table.add_column("what happens")
         for name, description in SCENARIOS.items():

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rlbam.profile_file import profile_of
 from rlbam.runtime.decision import Decision, GazeDecider, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
@@ -156,7 +157,8 @@ class RunStats:
 class _Runner:
     def __init__(self, policy: QPolicy, source: Source, sink: Sink, config: RuntimeConfig,
                  log: RunLog | None, clock: Callable[[], float], sleep: Callable[[float], None]) -> None:
-        self.decider = GazeDecider(policy, oversight=config.oversight)
+        # the policy's own saliency profile encodes its scenes (docs/design.md#own-saliency-profile)
+        self.decider = GazeDecider(policy, profile=profile_of(policy), oversight=config.oversight)
         self.source, self.sink, self.config, self.log = source, sink, config, log
         self.clock, self.sleep = clock, sleep
         self.stats = RunStats()

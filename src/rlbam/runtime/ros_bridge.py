@@ -242,6 +242,9 @@ class RosBridge:
         self.base_frame = options["base_frame"]
         self.persons_mode = "/persons/" in options["tracked_topic"]
         self.lock = threading.RLock()
+        from rlbam.profile_file import profile_of
+
+        profile = profile_of(policy)  # the policy's own tables score and encode its scenes
         self.tracker = SceneTracker(
             TrackerConfig(
                 entering_s=options["entering_s"],
@@ -250,10 +253,11 @@ class RosBridge:
                 leaving_speed_mps=options["leaving_speed"],
                 rate_hz=options["rate"],
             ),
+            profile=profile,
             log=rospy.logwarn,
         )
         self.decider = GazeDecider(
-            policy, oversight=OversightConfig(min_confidence=options["min_confidence"], min_margin=options["min_margin"])
+            policy, profile=profile, oversight=OversightConfig(min_confidence=options["min_confidence"], min_margin=options["min_margin"])
         )
         self.t0 = rospy.get_time()
         self.last_tracked: float | None = None

@@ -209,8 +209,14 @@ def run_study(
 
 
 def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
-    """The checkpoint first, then the run file: the run file marks the run complete."""
+    """The checkpoint and the series CSV first, then the run file: the run file marks the run complete."""
+    from rlbam.atomic_io import atomic_write_text
+    from rlbam.training import series_csv
+
     atomic_write_bytes(checkpoint_path(store, spec), result.pop("checkpoint"))
+    t = result["training"]  # the per-episode series as CSV beside the run file
+    atomic_write_text(store.path(spec).with_suffix(".csv"),
+                      series_csv({"epsilon": t["epsilons"], "steps": t["steps"], "success": t["success"]}))
     store.write(spec, result)
 
 
