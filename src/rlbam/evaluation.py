@@ -323,7 +323,8 @@ def evaluate_run_config(policy: Policy, train_config: dict[str, Any], **kwargs: 
 
 
 def baselines(
-    *, iterations: int = ITERATIONS, seed: int = 0, heldout: int = 1020, progress: Callable[[int], None] | None = None
+    *, iterations: int = ITERATIONS, seed: int = 0, heldout: int = 1020, progress: Callable[[int], None] | None = None,
+    profile: Any = "paper", scene_file: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Score the random policy and the rule-based controller; list the rule-based misses.
 
@@ -333,9 +334,13 @@ def baselines(
     from rlbam import paper
     from rlbam.agents.baselines import RandomPolicy, RuleBasedController
 
+    from rlbam.profile_file import resolve_profile
+
+    prof = resolve_profile(profile)  # a lab's profile and scenes score the baselines too
     results = {}
-    for policy in (RandomPolicy(seed), RuleBasedController()):
-        results[policy.name] = evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress)
+    for policy in (RandomPolicy(seed), RuleBasedController(prof)):
+        results[policy.name] = evaluate_for(policy, profile=prof, scene_file=scene_file, iterations=iterations,
+                                            seed=seed, heldout=heldout, progress=progress)
     misses = [
         {"state": name, "decided_by": row["decided_by"], "goal": row["goal"], "chose": row["first_choice"]}
         for name, row in results["rule-based"]["per_state"].items()

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from rlbam.cli.common import (
+    _PROFILE_HELP,
     _table,
     _ACTIVITY_CONFUSION_OPTION,
     _DISTANCE_SIGMA_OPTION,
@@ -28,10 +29,11 @@ from rlbam.cli.common import (
 def saliency(
     scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (SPEC 2)."),
     as_json: bool = typer.Option(False, "--json", help='Print {"target": ..., "ranking": [...]} instead of a table.'),
-    profile: str = typer.Option("paper", help="Saliency profile (the EA tables); 'paper' is the paper's."),
+    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help=_PROFILE_HELP),
 ) -> None:
     """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
-    from rlbam.saliency import deciding_factor, get_profile, ranking
+    from rlbam.profile_file import resolve_profile as get_profile
+    from rlbam.saliency import deciding_factor, ranking
     from rlbam.scene import SceneError, load_scene
 
     try:
@@ -119,11 +121,12 @@ def render_command(
     out: Path | None = typer.Option(None, "--out", "-o", help="PNG to write (default: the input's name with .png)."),
     frame: int | None = typer.Option(None, "--frame", min=0, help="For a JSON-lines stream: the frame to draw, 0 = the first (default 0)."),
     title: str | None = typer.Option(None, help="Title above the room (default: time, persons and target)."),
-    profile: str = typer.Option("paper", help="Saliency profile used to find the target; 'paper' is the paper's."),
+    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help="Used to find the target. " + _PROFILE_HELP),
 ) -> None:
     """Draw a scene top-down: robot, proxemic zones, persons and cues, joint attention, the EA target and the gaze."""
     from rlbam.render import render_scene
-    from rlbam.saliency import get_profile, ground_truth
+    from rlbam.profile_file import resolve_profile as get_profile
+    from rlbam.saliency import ground_truth
     from rlbam.scene import TARGETS, SceneError, parse_scene_json
 
     try:

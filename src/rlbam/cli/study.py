@@ -8,7 +8,12 @@ from pathlib import Path
 import typer
 
 from rlbam.cli.common import (
+    _PROFILE_HELP,
+    _SPLIT_SEED_OPTION,
+    _TEST_FRACTION_OPTION,
     _fail,
+    _profile_option,
+    _scenes_option,
     app,
     console,
 )
@@ -49,6 +54,32 @@ def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
     return write_report(study_dir, runs, base, config.to_dict())
 
 
+def _own_scenes_and_profile(config, scenes: str | None, test_fraction: float, split_seed: int,
+                            profile: str | None) -> None:
+    """A scene file (flag or the TOML's ``scenes``) and a profile (flag, or ``[env] profile`` as a
+    file name or a table) into the config's env settings, as the runs record them."""
+    from rlbam.profile_file import env_settings
+
+    source = scenes if scenes is not None else config.scenes
+    if source != "file" or "scene_file" not in config.env:
+        name, env = _scenes_option(source, test_fraction, split_seed)
+        config.scenes = name
+        config.env = {k: v for k, v in config.env.items() if k != "scene_file"} | env
+    given = profile if profile is not None else config.env.get("profile")
+    if given is not None:
+        prof = _profile_option(given) if isinstance(given, str) else _profile_option_data(given)
+        config.env = {k: v for k, v in config.env.items() if k != "profile"} | env_settings(prof)
+
+
+def _profile_option_data(data):
+    from rlbam.saliency import get_profile
+
+    try:
+        return get_profile(data)
+    except ValueError as exc:
+        _fail(f"--config [env] profile: {exc}")
+
+
 @app.command("study")
 def study_command(
     scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
@@ -62,6 +93,10 @@ def study_command(
     backend: str = typer.Option("local", "--backend", help="local (worker processes on this machine) or ray (a Ray cluster; pip install -e '.[ray]')."),
     address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
+    scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes of every run: mix (default), test, sim, or a FILE.jsonl of your own (its train part trained on, its held-out test part scored; the file's content hash is part of every run's config)."),
+    test_fraction: float = _TEST_FRACTION_OPTION,
+    split_seed: int = _SPLIT_SEED_OPTION,
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Part of every run's config (and hash); the baselines are scored with it too."),
 ) -> None:
     """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -76,6 +111,7 @@ def study_command(
                               modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes)
     except (ValueError, OSError) as exc:
         _fail(str(exc))
+    _own_scenes_and_profile(config, scenes, test_fraction, split_seed, profile)
     study_dir = out or Path("studies") / scale
     n = len(config.methods) * len(config.modes) * len(config.seeds)
     console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
@@ -94,7 +130,11 @@ def study_command(
         except (ValueError, RuntimeError) as exc:
             _fail(str(exc))
     with console.status("baselines"):
-        base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
+        from rlbam.profile_file import profile_of_env
+
+        base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout,
+                             profile=profile_of_env(config.env),
+                             scene_file=config.env.get("scene_file") if config.scenes == "file" else None)
         write_json(study_dir / BASELINES_FILE, base)
     if report:
         with console.status("statistics, figures, report"):

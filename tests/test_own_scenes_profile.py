@@ -1,0 +1,205 @@
+"""A lab's own scenes and saliency profile: loading, the split, training on them, and the
+profile travelling from the run config into the exported policy and the runtime."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rlbam.cli import app
+from rlbam.envs import GazeEnv
+from rlbam.policy_file import MLPPolicy
+from rlbam.profile_file import (
+    check_profile,
+    env_settings,
+    load_profile_toml,
+    profile_of,
+    same_tables,
+)
+from rlbam.saliency import PAPER, ground_truth, profile_from_dict
+from rlbam.scene import Person, Scene, write_jsonl
+from rlbam.simulator import sample_frames
+from rlbam.user_scenes import SceneFileError, load_part, load_scene_file, scene_file_spec, split_indices
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+LAB_TOML = 'name = "lab"\npersonal_limit_m = 0.8\n[gcs]\nspeaking = 120\n[proxemics]\npersonal = 300\n'
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("scenes") / "lab.jsonl"
+    write_jsonl([f for f in sample_frames(300, seed=11) if f.persons], path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def lab_toml(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("profile") / "lab.toml"
+    path.write_text(LAB_TOML)
+    return path
+
+
+# -- the profile ---------------------------------------------------------------------------
+def test_the_example_profile_file_is_the_papers_tables():
+    profile = load_profile_toml(ROOT / "examples" / "profile.toml")
+    assert same_tables(profile, PAPER)
+    assert profile.to_dict() == PAPER.to_dict()
+
+
+def test_a_profile_file_sets_what_it_names_and_keeps_the_papers_rest(lab_toml):
+    profile = load_profile_toml(lab_toml)
+    assert profile.name == "lab" and profile.gcs["speaking"] == 120 and profile.gcs["gesturing"] == 65
+    assert profile.proxemics["personal"] == 300 and profile.personal_limit_m == 0.8
+    assert profile_from_dict(json.loads(json.dumps(profile.to_dict()))) == profile  # JSON round trip
+
+
+@pytest.mark.parametrize("text, named", [
+    ("[gcs]\nspeking = 1\n", "gcs.speking"),
+    ("[gcs]\nspeaking = 'loud'\n", "gcs.speaking"),
+    ("[proxemics]\npersonal = nan\n", "proxemics.personal"),
+    ("colour = 3\n", "colour"),
+    ("personal_limit_m = 5.0\n", "personal_limit_m < social_limit_m"),
+    ("priority = ['speaking', 'juggling']\n", "priority"),
+    ("eam_decay = 1.5\n", "eam_decay"),
+    ("[gcs\n", "not valid TOML"),
+])
+def test_a_bad_profile_file_is_refused_naming_the_key(tmp_path, text, named):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"bad\.toml") as err:
+        load_profile_toml(path)
+    assert named in str(err.value)
+
+
+def test_another_profile_is_refused_unless_allowed(lab_toml):
+    lab = load_profile_toml(lab_toml)
+    assert check_profile(lab, None, False) is lab
+    with pytest.raises(ValueError, match="--allow-profile-mismatch"):
+        check_profile(lab, PAPER, False)
+    assert check_profile(lab, PAPER, True) is PAPER
+
+
+# -- the scene file ------------------------------------------------------------------------
+def test_a_scene_file_is_refused_with_every_bad_line_numbered(tmp_path):
+    good = Scene((Person(1, 1.0, 0.0, "speaking"),)).to_json()
+    bad = json.loads(good)
+    bad["persons"][0]["activity"] = "juggling"
+    path = tmp_path / "scenes.jsonl"
+    path.write_text("\n".join([good, json.dumps(bad), "", good, "{not json"]) + "\n")
+    with pytest.raises(SceneFileError) as err:
+        load_scene_file(path)
+    message = str(err.value)
+    assert "2 bad line(s)" in message and "line 2: persons[0].activity" in message and "line 5" in message
+
+
+def test_the_split_is_by_content_seeded_and_stable(scene_file):
+    scenes = load_scene_file(scene_file).scenes
+    train, test = split_indices(scenes)
+    assert sorted(train + test) == list(range(len(scenes))) and train and test
+    assert 0.1 < len(test) / len(scenes) < 0.3  # about test_fraction 0.2
+    assert split_indices(scenes) == (train, test)
+    assert split_indices(scenes, split_seed=1) != (train, test)
+    # a scene's side depends on its content alone: dropping the others, or moving it in time, keeps it
+    moved = Scene(scenes[test[0]].persons, scenes[test[0]].object, t=99.0, gaze="object")
+    assert split_indices([scenes[train[0]], moved, scenes[train[1]]]) == ([0, 2], [1])
+
+
+def test_a_run_config_pins_the_file_content(tmp_path, scene_file):
+    copy = tmp_path / "copy.jsonl"
+    copy.write_bytes(scene_file.read_bytes())
+    spec = scene_file_spec(copy)
+    assert len(load_part(spec, "train")) + len(load_part(spec, "test")) == len(load_scene_file(copy).scenes)
+    copy.write_text(copy.read_text().splitlines()[0] + "\n" + copy.read_text())
+    with pytest.raises(SceneFileError, match="has changed since"):
+        load_part(spec, "train")
+
+
+def test_the_env_draws_the_train_part_labelled_under_the_profile(scene_file, lab_toml):
+    lab = load_profile_toml(lab_toml)
+    spec = scene_file_spec(scene_file)
+    env = GazeEnv("file", scene_file=spec, profile=lab.to_dict())
+    train = load_part(spec, "train")
+    assert [t.scene for t in env.trials] == train
+    assert [t.goal for t in env.trials] == [ground_truth(s, lab) for s in train]
+    assert {t.source for t in env.trials} == {"file"}
+    with pytest.raises(ValueError, match="scene_file"):
+        GazeEnv("sim", scene_file=spec)
+
+
+# -- end to end through the command line ---------------------------------------------------
+def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_file, lab_toml):
+    run_dir = tmp_path / "run"
+    result = runner.invoke(app, ["train", "--episodes", "400", "--scenes", str(scene_file), "--profile", str(lab_toml),
+                                 "--out", str(run_dir)])
+    assert result.exit_code == 0, result.output
+    record = json.loads((run_dir / "run.json").read_text())
+    assert record["config"]["scenes"] == "file"
+    assert record["config"]["env"]["scene_file"]["sha256"] == load_scene_file(scene_file).sha256
+    assert record["config"]["env"]["profile"]["name"] == "lab"
+    n_test = len(load_part(record["config"]["env"]["scene_file"], "test"))
+    assert record["evaluation"]["overall"]["episodes"] == 20 * n_test
+    csv = (run_dir / "episodes.csv").read_text().splitlines()
+    assert csv[0].startswith("episode,epsilon,steps,success,first_correct") and len(csv) == 401
+
+    policy_path = tmp_path / "policy.npz"
+    result = runner.invoke(app, ["export", str(run_dir), "--out", str(policy_path)])
+    assert result.exit_code == 0, result.output
+    policy = MLPPolicy.load(policy_path)
+    assert same_tables(profile_of(policy), load_profile_toml(lab_toml))
+    assert policy.meta["scenes"]["sha256"] == record["config"]["env"]["scene_file"]["sha256"]
+
+    result = runner.invoke(app, ["evaluate", str(policy_path), "--scenes", str(scene_file), "--heldout", "0",
+                                 "--iterations", "2", "--out", str(tmp_path / "e.json")])
+    assert result.exit_code == 0, result.output
+    scored = json.loads((tmp_path / "e.json").read_text())
+    assert scored["overall"]["episodes"] == 2 * n_test and scored["profile"] == "lab"
+
+    stream = tmp_path / "stream.jsonl"
+    write_jsonl(load_part(record["config"]["env"]["scene_file"], "test"), stream)
+    sink = tmp_path / "decisions.jsonl"
+    result = runner.invoke(app, ["run", "--policy", str(policy_path), "--source", str(stream), "--lockstep",
+                                 "--sink", str(sink)])
+    assert result.exit_code == 0, result.output
+    assert len(sink.read_text().splitlines()) == n_test
+    refused = runner.invoke(app, ["run", "--policy", str(policy_path), "--source", str(stream), "--lockstep",
+                                  "--profile", "paper"])
+    assert refused.exit_code == 2 and "--allow-profile-mismatch" in refused.output
+
+
+def test_the_runtime_encodes_with_the_policys_profile(lab_toml):
+    """Same weights, other tables: the runtime's observation (hence Q) follows the policy's profile."""
+    from rlbam.observation import OBS_DIM
+    from rlbam.runtime.loop import RuntimeConfig, run
+
+    lab = load_profile_toml(lab_toml)
+    rng = np.random.default_rng(0)
+    weights = [rng.normal(size=(OBS_DIM, 8))]
+    scene = Scene((Person(1, 1.0, 0.0, "speaking"),))  # 1.0 m: personal for the paper, social for the lab
+
+    class One:
+        def frames(self):
+            yield scene
+
+        def close(self):
+            pass
+
+    class Keep:
+        def __init__(self):
+            self.out = []
+
+        def write(self, d):
+            self.out.append(d)
+
+        def close(self):
+            pass
+
+    q = {}
+    for name, prof in (("paper", PAPER), ("lab", lab)):
+        policy = MLPPolicy(weights, [np.zeros(8)], meta=env_settings(prof))
+        sink = Keep()
+        run(policy, One(), sink, RuntimeConfig(lockstep=True))
+        q[name] = sink.out[0].margin
+    assert q["paper"] != q["lab"]
