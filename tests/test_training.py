@@ -139,7 +139,7 @@ def test_save_run_writes_checkpoint_record_and_done(tmp_path):
     result = train(TrainConfig(method="dql", mode="hab", seed=0, episodes=60, scenes="test"))
     training.evaluate_run(result, iterations=1)
     out = save_run(result, tmp_path / "run")
-    assert sorted(p.name for p in out.iterdir()) == ["DONE", "agent.npz", "run.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["DONE", "agent.npz", "episodes.csv", "run.json"]
     assert is_complete(out)
     record = load_record(out)
     assert record["format"] == "rlbam-run/1" and record["name"] == "dql-hab-0"
