@@ -13,6 +13,7 @@ from rlbam.cli.common import (
     _TEST_FRACTION_OPTION,
     _fail,
     _profile_option,
+    _require_kind,
     _scenes_option,
     app,
     console,
@@ -154,3 +155,36 @@ def report_command(
     console.print(f"report: {html} (and {md.name})")
 
 
+
+
+@app.command("plot")
+def plot_command(
+    target: Path = typer.Argument(..., metavar="RUN_OR_STUDY", help="A training run directory (rlbam train --out), its run.json, a study directory or one of its runs/*.json."),
+    out: Path | None = typer.Option(None, "--out", help="PNG to write (default: RUN/learning_curves.png, or STUDY/figures/learning_curves.png)."),
+) -> None:
+    """Draw learning curves: first decision correct, steps per episode and epsilon over training (trailing mean of 100 episodes; a study's: mean ± 1 SD over seeds per method x mode)."""
+    from rlbam.study.figures import learning_curves
+
+    kind = _require_kind(target, "run-or-study", ("run", "study", "run-record"), "RUN_OR_STUDY")
+    try:
+        if kind.kind == "study":
+            from rlbam.study.runner import load_study
+
+            _, _, runs = load_study(target)
+            default = target / "figures" / "learning_curves.png"
+            title = None
+        else:
+            record_path = target / "run.json" if kind.kind == "run" else target
+            runs = [json.loads(record_path.read_text())]
+            default = (target if kind.kind == "run" else target.parent) / (
+                "learning_curves.png" if kind.kind == "run" else f"{target.stem}.learning_curves.png")
+            title = f"Learning curves of {runs[0].get('name') or target.stem} (trailing mean of 100 episodes)"
+    except (OSError, ValueError) as exc:
+        _fail(f"RUN_OR_STUDY: cannot read {target} ({exc})")
+    if not runs:
+        _fail(f"RUN_OR_STUDY: {target} holds no finished runs yet")
+    try:
+        written = learning_curves(runs, out or default, title=title)
+    except OSError as exc:
+        _fail(f"--out: cannot write {out or default} ({exc.strerror or exc})")
+    console.print(f"wrote {written} ({len(runs)} run{'s' if len(runs) != 1 else ''})")

@@ -20,7 +20,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import PercentFormatter
+from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam import paper
 from rlbam.study import stats
@@ -74,8 +74,16 @@ def _mode_legend(ax, extra: Sequence[Any] = (), below: float = -0.17) -> None:
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, below), ncol=len(handles), frameon=False)
 
 
-def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None) -> None:
-    """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar."""
+PAPER_MARKER = {"marker": "D", "s": 30, "facecolor": "white", "edgecolor": "#222222", "linewidth": 1.1, "zorder": 5}
+
+
+def _paper_handle(label: str = "paper's mean (Table II)") -> Line2D:
+    return Line2D([], [], marker="D", linestyle="none", markerfacecolor="white", markeredgecolor="#222222", label=label)
+
+
+def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None) -> bool:
+    """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar, and the
+    paper's Table II mean as a white diamond on each bar that has one. True when any was drawn."""
     methods = _methods(groups)
     width = 0.38
     tops, entries = [], []
@@ -86,12 +94,20 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
             entries.append((x, method, mode, st))
             if st["n"]:
                 tops.append(st["mean"] + (st["sd"] or 0.0))
+            pv = stats._paper_ii(method, mode, key)
+            if pv is not None and method in methods:
+                tops.append(pv)
     top = max(tops) if tops else 1.0
     if ylim is None:
         ylim = (0.0, top * 1.18 if top > 0 else 1.0)
     ax.set_ylim(*ylim)
     span = ylim[1] - ylim[0]
+    any_paper = False
     for x, method, mode, st in entries:
+        pv = stats._paper_ii(method, mode, key)
+        if pv is not None:
+            ax.scatter([x], [min(pv, ylim[1])], **PAPER_MARKER)
+            any_paper = True
         if not st["n"]:
             ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=9, color="#555555")
             continue
@@ -100,8 +116,12 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         if st["sd"]:
             ax.errorbar(x, st["mean"], yerr=st["sd"], fmt="none", ecolor="#222222", elinewidth=1.1, capsize=4, zorder=3)
         value = st["mean"] * (100 if percent else 1)
-        ax.text(x, min(st["mean"] + (st["sd"] or 0.0), ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
-                ha="center", va="bottom", fontsize=8.5, zorder=4)
+        # above the error bar and, when it is close, above the paper's diamond too
+        label_y = st["mean"] + (st["sd"] or 0.0)
+        if pv is not None and abs(pv - label_y) < 0.06 * span:
+            label_y = max(label_y, pv + 0.025 * span)
+        ax.text(x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
+                ha="center", va="bottom", fontsize=8.5, zorder=6)
     ax.set_xticks(range(len(methods)))
     ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
     ax.set_xlim(-0.6, len(methods) - 0.4)
@@ -109,6 +129,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
     ax.grid(axis="y", color="#dddddd", linewidth=0.8, zorder=0)
     ax.set_axisbelow(True)
+    return any_paper
 
 
 def _n_text(groups) -> str:
@@ -127,9 +148,9 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = _new(8.0, 5.0)
-        _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
+        has_paper = _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
         rb = stats._baseline_overall(baselines, "rule-based")
-        extra = []
+        extra = [_paper_handle()] if has_paper else []
         if rb and stats._num(rb.get("success_rate")) is not None:
             ax.axhline(rb["success_rate"], color="#333333", linestyle=":", linewidth=1.4, zorder=5)
             extra.append(Line2D([], [], color="#333333", linestyle=":", linewidth=1.4,
@@ -145,10 +166,10 @@ def fig3_steps(runs: Runs, path: str | Path) -> Path:
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = _new(8.0, 5.0)
-        _bars(ax, groups, "avg_steps", fmt="{:.2f}")
+        has_paper = _bars(ax, groups, "avg_steps", fmt="{:.2f}")
         ax.set_ylabel("Average steps to goal (decisions, successful episodes)")
         ax.set_title(f"Fig. 3  Average steps to goal (mean ± 1 SD, {_n_text(groups)})")
-        _mode_legend(ax)
+        _mode_legend(ax, [_paper_handle()] if has_paper else [])
         return _save(fig, path)
 
 
@@ -160,11 +181,12 @@ def fig4_confidence(runs: Runs, path: str | Path) -> Path:
               ("certainty", "Action certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15), "{:.3f}"))
     with rc_context(STYLE):
         fig, axes = _new(15.0, 4.8, ncols=3)
+        has_paper = False
         for ax, (key, title, ylabel, ylim, fmt) in zip(axes, panels):
-            _bars(ax, groups, key, fmt=fmt, ylim=ylim)
-            ax.set_title(title)
+            has_paper |= _bars(ax, groups, key, fmt=fmt, ylim=ylim)
+            ax.set_title(title + ("" if stats._paper_ii("dql", "eps", key) is not None else " (no paper value)"))
             ax.set_ylabel(ylabel)
-        _mode_legend(axes[1], below=-0.2)
+        _mode_legend(axes[1], [_paper_handle()] if has_paper else [], below=-0.2)
         fig.suptitle(f"Fig. 4  Decision confidence on the test episodes (mean ± 1 SD, {_n_text(groups)})")
         return _save(fig, path)
 
@@ -195,16 +217,32 @@ def epsilon_curves(runs: Runs) -> dict[tuple[str, str], dict[str, Any]]:
     return out
 
 
+EPS_FLOOR_EPISODE = 1000  # Fig. 5's lower row starts here: by then EPS has decayed to its floor
+
+
 def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
-    """Fig. 5: epsilon over training episodes, mean line +- 1 SD band, one panel per method."""
+    """Fig. 5: epsilon over training episodes, mean line +- 1 SD band, one column per method.
+
+    The upper row is the whole run on a log axis (the decay, as the paper draws it); there
+    EPS and HAB coincide once EPS reaches its floor. The lower row zooms into the rest of
+    training on a linear axis fitted to it, where HAB's resets lift its mean above EPS's floor.
+    """
     groups = stats.group_runs(runs)
     curves = epsilon_curves(runs)
     methods = _methods(groups)
     blocks = sorted({c["block"] for c in curves.values()})
     runs_n: set[int] = set()
+    tail_top = 0.0
+    for c in curves.values():
+        late = c["episode"] > EPS_FLOOR_EPISODE
+        if late.any():
+            tail_top = max(tail_top, float(np.max((c["mean"] + c["sd"])[late])))
     with rc_context(STYLE):
-        fig, axes = _new(5.0 * len(methods), 4.6, ncols=len(methods), sharey=True)
-        for ax, method in zip(axes, methods):
+        fig = Figure(figsize=(5.0 * len(methods), 7.4), dpi=DPI, layout="constrained")
+        FigureCanvasAgg(fig)
+        grid = fig.subplots(2, len(methods), squeeze=False, sharey="row", height_ratios=[1.0, 0.9])
+        for col, method in enumerate(methods):
+            top, bottom = grid[0][col], grid[1][col]
             drawn = False
             for mode, style in (("eps", "--"), ("hab", "-")):
                 c = curves.get((method, mode))
@@ -212,19 +250,30 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
                     continue
                 lo = np.clip(c["mean"] - c["sd"], 0.005, None)
                 hi = np.clip(c["mean"] + c["sd"], None, 1.0)
-                ax.fill_between(c["episode"], lo, hi, color=shade(method, mode), alpha=0.35 if mode == "hab" else 0.25,
-                                linewidth=0)
-                ax.plot(c["episode"], c["mean"], style, color=color(method), linewidth=1.6 if mode == "hab" else 1.3)
+                for ax in (top, bottom):
+                    ax.fill_between(c["episode"], lo, hi, color=shade(method, mode),
+                                    alpha=0.35 if mode == "hab" else 0.25, linewidth=0)
+                    ax.plot(c["episode"], c["mean"], style, color=color(method),
+                            linewidth=1.6 if mode == "hab" else 1.3)
                 drawn = True
                 runs_n.add(c["runs"])
-            ax.set_yscale("log")
-            ax.set_ylim(0.005, 1.3)
-            ax.set_title(stats.METHOD_LONG_NAMES.get(method, method.upper()))
-            ax.set_xlabel("Training episode")
-            ax.grid(color="#e3e3e3", linewidth=0.7)
+            top.set_yscale("log")
+            top.set_ylim(0.005, 1.3)
+            top.set_title(stats.METHOD_LONG_NAMES.get(method, method.upper()))
+            length = max((c["length"] for (m, _), c in curves.items() if m == method), default=0)
+            if length > EPS_FLOOR_EPISODE:
+                bottom.set_xlim(EPS_FLOOR_EPISODE, length)
+                bottom.set_ylim(0.0, max(tail_top * 1.15, 0.03))
+                bottom.set_title(f"after episode {EPS_FLOOR_EPISODE:,} (linear scale)", fontsize=10)
+            else:
+                bottom.set_visible(False)
+            bottom.set_xlabel("Training episode")
+            for ax in (top, bottom):
+                ax.grid(color="#e3e3e3", linewidth=0.7)
             if not drawn:
-                ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", color="#555555")
-        axes[0].set_ylabel("ε, exploration rate (log scale)")
+                top.text(0.5, 0.5, "no runs", transform=top.transAxes, ha="center", color="#555555")
+        grid[0][0].set_ylabel("ε, exploration rate (log scale)")
+        grid[1][0].set_ylabel("ε (linear)")
         note = f"; block means of {blocks[-1]} episodes" if blocks and blocks[-1] > 1 else ""
         if not runs_n:
             over = "no runs"
@@ -266,15 +315,18 @@ def fig6_resets(runs: Runs, path: str | Path) -> Path:
                 ax.scatter(i + jitter, vs, s=36, color=shade(m, "hab"), edgecolor=color(m), linewidth=1.1, zorder=3)
                 mean = float(np.mean(values[m]))
                 ax.hlines(mean + shift, i - 0.28, i + 0.28, color=color(m), linewidth=2.6, zorder=4)
-                ax.text(i + 0.31, mean + shift, f"mean {mean:,.1f}", va="center", fontsize=9, zorder=5)
             else:
                 ax.text(i, np.sqrt(ax.get_ylim()[0] * ax.get_ylim()[1]), "no HAB runs", ha="center", color="#555555")
             if m in paper.TABLE_III_RESETS:
                 ax.scatter([i - 0.36], [paper.TABLE_III_RESETS[m][0] + shift], marker="D", s=34, facecolor="white",
                            edgecolor="#444444", linewidth=1.1, zorder=4)
         ax.set_xticks(range(len(methods)))
-        ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
-        ax.set_xlim(-0.6, len(methods) - 0.1)
+        # the numbers go under the axis, where no point or marker can sit on them
+        ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) + "\n"
+                            + (f"mean {np.mean(values[m]):,.1f}" if values[m] else "no HAB runs")
+                            + (f"\npaper {paper.TABLE_III_RESETS[m][0]:,.1f}" if m in paper.TABLE_III_RESETS else "")
+                            for m in methods])
+        ax.set_xlim(-0.6, len(methods) - 0.4)
         ylabel = "Reset episodes per run" + (" + 1" if shift else "") + " (log scale)"
         ax.set_ylabel(ylabel)
         ax.grid(axis="y", which="major", color="#dddddd", linewidth=0.8)
@@ -347,6 +399,115 @@ def fig7_transfer(runs: Runs, path: str | Path) -> Path:
         return _save(fig, path)
 
 
+LEARNING_WINDOW = 100  # episodes in the trailing mean of a learning curve (the training bar's "recent")
+LEARNING_PANELS = (
+    ("first_correct", "First decision is the goal (share of the last 100 episodes)", "share", (0.0, 1.05)),
+    ("steps", "Steps per episode (mean of the last 100, log scale)", "steps", None),
+    ("epsilons", "Exploration rate ε at the episode's start (log scale)", "ε", (0.005, 1.3)),
+)
+
+
+def _trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Mean of the last ``window`` values at each index (fewer at the start)."""
+    c = np.concatenate([[0.0], np.cumsum(x, dtype=float)])
+    idx = np.arange(1, x.size + 1)
+    lo = np.maximum(0, idx - window)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def run_series(run: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """A run's per-episode series for learning curves: first decision correct (success in one
+    step), steps, epsilon; from a study's run file or a training run's record."""
+    episodes = run.get("episodes") if isinstance(run.get("episodes"), Mapping) else None
+    get = (lambda k: list((episodes or {}).get("epsilon" if k == "epsilons" else k) or [])) if episodes \
+        else (lambda k: stats.training_series(run, k))
+    success = np.asarray(get("success"), dtype=bool)
+    steps = np.asarray(get("steps"), dtype=float)
+    n = min(success.size, steps.size)
+    out = {"first_correct": (success[:n] & (steps[:n] == 1)).astype(float), "steps": steps[:n],
+           "epsilons": np.asarray(get("epsilons"), dtype=float)}
+    return {k: v for k, v in out.items() if v.size}
+
+
+def learning_curve_data(runs: Runs, window: int = LEARNING_WINDOW) -> dict[tuple[str, str], dict[str, Any]]:
+    """Per (method, mode) and series: episode, mean and SD over seeds of the trailing mean."""
+    groups: dict[tuple[str, str], list[dict[str, np.ndarray]]] = {}
+    for run in runs:
+        method = run.get("method") or (run.get("config") or {}).get("method")
+        mode = run.get("mode") or (run.get("config") or {}).get("mode")
+        groups.setdefault((method, mode), []).append(run_series(run))
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for key, series in groups.items():
+        curves: dict[str, Any] = {"runs": len(series)}
+        for name, *_ in LEARNING_PANELS:
+            rows = [s[name] for s in series if name in s]
+            if not rows:
+                continue
+            length = min(r.size for r in rows)
+            mat = np.vstack([r[:length] if name == "epsilons" else _trailing_mean(r[:length], window) for r in rows])
+            block = max(1, int(np.ceil(length / MAX_POINTS)))
+            sd = mat.std(axis=0, ddof=1) if mat.shape[0] > 1 else np.zeros(length)
+            curves[name] = {"episode": _block_means(np.arange(1, length + 1, dtype=float), block),
+                            "mean": _block_means(mat.mean(axis=0), block), "sd": _block_means(sd, block),
+                            "n": mat.shape[0]}
+        out[key] = curves
+    return out
+
+
+def learning_curves(runs: Runs, path: str | Path, title: str | None = None) -> Path:
+    """Learning curves per method x mode: one row per method, one column per series (first
+    decision correct, steps, epsilon), EPS dashed and HAB solid, mean +- 1 SD over seeds."""
+    data = learning_curve_data(list(runs))
+    methods = [m for m in (*stats.METHODS, *sorted({m for m, _ in data if m not in stats.METHODS})) if any(k[0] == m for k in data)]
+    rows = max(1, len(methods))
+    with rc_context(STYLE):
+        fig = Figure(figsize=(14.0, 2.9 * rows + 1.0), dpi=DPI, layout="constrained")
+        FigureCanvasAgg(fig)
+        grid = fig.subplots(rows, len(LEARNING_PANELS), squeeze=False, sharex=True)
+        if not methods:
+            grid[0][0].text(0.5, 0.5, "no runs with per-episode series", transform=grid[0][0].transAxes, ha="center")
+        seeds: set[int] = set()
+        for r, method in enumerate(methods):
+            for c, (name, panel_title, ylabel, ylim) in enumerate(LEARNING_PANELS):
+                ax = grid[r][c]
+                for mode, style in (("eps", "--"), ("hab", "-")):
+                    curve = data.get((method, mode), {}).get(name)
+                    if curve is None:
+                        continue
+                    lo, hi = curve["mean"] - curve["sd"], curve["mean"] + curve["sd"]
+                    if name != "first_correct":
+                        lo = np.clip(lo, 0.005 if name == "epsilons" else 1.0, None)
+                    ax.fill_between(curve["episode"], lo, hi, color=shade(method, mode), alpha=0.3, linewidth=0)
+                    ax.plot(curve["episode"], curve["mean"], style, color=color(method), linewidth=1.4)
+                    seeds.add(curve["n"])
+                if name != "first_correct":
+                    ax.set_yscale("log")
+                if name == "steps":  # plain numbers on the log axis (1, 2, 5, 10), not 10^0
+                    ax.yaxis.set_major_formatter(ScalarFormatter())
+                    ax.yaxis.set_minor_formatter(NullFormatter())
+                if ylim is not None:
+                    ax.set_ylim(*ylim)
+                if name == "first_correct":
+                    ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
+                ax.grid(color="#e3e3e3", linewidth=0.7)
+                if r == 0:
+                    ax.set_title(panel_title, fontsize=10.5)
+                if c == 0:
+                    ax.set_ylabel(f"{stats.METHOD_NAMES.get(method, method.upper())}\n{ylabel}")
+                else:
+                    ax.set_ylabel(ylabel)
+                if r == rows - 1:
+                    ax.set_xlabel("Training episode")
+        over = (f"mean over {_seeds(min(seeds))}, band ± 1 SD" if len(seeds) == 1 and min(seeds) > 1
+                else "one run" if seeds == {1} else f"mean over {min(seeds)}-{max(seeds)} seeds, band ± 1 SD" if seeds else "no runs")
+        fig.suptitle(title or f"Learning curves (trailing mean of {LEARNING_WINDOW} episodes; {over})")
+        handles = [Line2D([], [], color="#444444", linestyle="--", linewidth=1.3, label="EPS (epsilon decay)"),
+                   Line2D([], [], color="#444444", linestyle="-", linewidth=1.4, label="HAB (habituation)"),
+                   Patch(facecolor="#cccccc", label="± 1 SD over seeds")]
+        fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
+        return _save(fig, path)
+
+
 FIGURES = {
     "fig2_success": fig2_success,
     "fig3_steps": fig3_steps,
@@ -354,6 +515,7 @@ FIGURES = {
     "fig5_epsilon": fig5_epsilon,
     "fig6_resets": fig6_resets,
     "fig7_transfer": fig7_transfer,
+    "learning_curves": learning_curves,
 }
 
 

@@ -148,7 +148,9 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
     n_runs = sum(len(v) for v in groups.values())
     train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
     tests = sorted({int(v) for r in runs if (v := stats._num((r.get("metrics") or {}).get("episodes"))) is not None})
-    wall = [v for r in runs if (v := stats.training_value(r, "wall_time_s")) is not None]
+    # the runs keep their wall time under "timing" (older records: under "training")
+    wall = [v for r in runs if (v := stats._num((r.get("timing") or {}).get("wall_time_s"))
+                                 or stats.training_value(r, "wall_time_s")) is not None]
     version = code_version()
     code = f"rlbam {version['version']}"
     if version["commit"]:
@@ -163,7 +165,9 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
                  f"seed{'s' if len(seeds) != 1 else ''})"],
         ["Training episodes per run", ", ".join(str(t) for t in train) or DASH],
         ["Test episodes per run", ", ".join(str(t) for t in tests) or DASH],
-        ["Training wall time", f"{sum(wall) / 3600:.2f} h in total, {sum(wall) / len(wall) / 60:.1f} min per run" if wall else DASH],
+        ["Training wall time", (f"{sum(wall) / 3600:.2f} h in total, {sum(wall) / len(wall) / 60:.1f} min per run"
+                                if sum(wall) >= 600 else f"{sum(wall):.1f} s in total, {sum(wall) / len(wall):.1f} s per run")
+                               if wall else DASH],
         ["Code", code],
     ]
     doc.add(Heading(2, "1. Study"), Table(["", "value"], rows))
@@ -320,6 +324,9 @@ def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> Non
         "fig5_epsilon": "Fig. 5: epsilon during training, mean ±1 SD over seeds.",
         "fig6_resets": "Fig. 6: habituation reset episodes per HAB run (log scale), seeds and mean, paper's mean.",
         "fig7_transfer": "Fig. 7: transfer-score ranking with t-based 95 % confidence intervals.",
+        "learning_curves": "Learning curves per method and mode (not in the paper): share of episodes whose first "
+                           "decision is the goal, steps per episode and epsilon, trailing mean of 100 episodes, "
+                           "mean ±1 SD over seeds.",
     }
     doc.add(Heading(2, "8. Figures"))
     for name, path in figs.items():
