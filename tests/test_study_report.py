@@ -90,7 +90,7 @@ def _is_png(path, min_bytes=5000):
 def test_every_figure_is_a_valid_png(written):
     out = written[0]
     assert set(figures.FIGURES) == {"fig2_success", "fig3_steps", "fig4_confidence", "fig5_epsilon", "fig6_resets",
-                                    "fig7_transfer"}
+                                    "fig7_transfer", "learning_curves"}
     for name in figures.FIGURES:
         assert _is_png(out / "figures" / f"{name}.png"), name
 

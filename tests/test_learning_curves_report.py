@@ -1,0 +1,87 @@
+"""Seeing it learn: learning curves, `rlbam plot`, the report's wall time and paper markers,
+and plain text when the output is not a terminal."""
+
+import re
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from typer.testing import CliRunner
+
+from rlbam.cli import app
+from rlbam.study import figures, report, stats
+from rlbam.training import TrainConfig, train_and_save
+from test_study_report import BASELINES, CONFIG, synthetic_study
+
+runner = CliRunner()
+BOX_DRAWING = re.compile("[\u2500-\u257f]")
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _run(method, mode, seed, success, steps):
+    return {"method": method, "mode": mode, "seed": seed,
+            "training": {"success": success, "steps": steps, "epsilons": [1.0] * len(steps)}}
+
+
+def test_learning_curves_are_trailing_means_over_seeds():
+    # seed 0: the first decision is right from episode 3 on; seed 1: never (two steps each)
+    a = _run("dql", "eps", 0, [False, True, True, True], [50, 3, 1, 1])
+    b = _run("dql", "eps", 1, [True] * 4, [2, 2, 2, 2])
+    data = figures.learning_curve_data([a, b], window=2)
+    first = data[("dql", "eps")]["first_correct"]
+    # trailing means (window 2) per seed: a = 0, 0, .5, 1; b = 0, 0, 0, 0; mean over seeds
+    assert first["mean"].tolist() == pytest.approx([0.0, 0.0, 0.25, 0.5])
+    assert first["sd"].tolist() == pytest.approx([0.0, 0.0, np.std([0.5, 0], ddof=1), np.std([1, 0], ddof=1)])
+    steps = data[("dql", "eps")]["steps"]
+    assert steps["mean"].tolist() == pytest.approx([26.0, 14.25, 2.0, 1.5])
+
+
+def test_a_training_runs_record_gives_the_same_series():
+    record = {"config": {"method": "vql", "mode": "hab"},
+              "episodes": {"success": [True, True], "steps": [1, 4], "epsilon": [1.0, 0.5]}}
+    series = figures.run_series(record)
+    assert series["first_correct"].tolist() == [1.0, 0.0] and series["epsilons"].tolist() == [1.0, 0.5]
+    assert set(figures.learning_curve_data([{**record, "method": "vql", "mode": "hab"}])) == {("vql", "hab")}
+
+
+def test_plot_draws_a_run_and_a_study(tmp_path):
+    run_dir = tmp_path / "run"
+    train_and_save(TrainConfig(method="vql", episodes=120), run_dir, evaluate=False)
+    result = runner.invoke(app, ["plot", str(run_dir)])
+    assert result.exit_code == 0, result.output
+    assert (run_dir / "learning_curves.png").read_bytes()[:8] == PNG
+    csv = (run_dir / "episodes.csv").read_text().splitlines()
+    assert len(csv) == 121 and csv[0].split(",")[:5] == ["episode", "epsilon", "steps", "success", "first_correct"]
+    result = runner.invoke(app, ["plot", str(run_dir / "agent.npz")])
+    assert result.exit_code == 2 and "run directory it belongs to" in " ".join(result.output.split())
+
+
+def test_the_report_reads_wall_time_from_timing_and_has_learning_curves(tmp_path):
+    runs = synthetic_study(seeds=3, episodes=200)
+    for r in runs:  # as the runner stores them: wall time under "timing"
+        r["training"].pop("wall_time_s")
+        r["timing"] = {"wall_time_s": 12.0}
+    md, _ = report.write_report(tmp_path, runs, BASELINES, CONFIG)
+    text = md.read_text()
+    assert re.search(r"\| Training wall time \| 216\.0 s in total, 12\.0 s per run \|", text)
+    assert "learning_curves.png" in text and (tmp_path / "figures" / "learning_curves.png").is_file()
+
+
+@pytest.mark.parametrize("key, has_paper", [("success_rate", True), ("avg_steps", True), ("confidence", True),
+                                            ("q_margin", True), ("certainty", False)])
+def test_bars_mark_the_papers_value_where_it_has_one(key, has_paper):
+    groups = stats.group_runs(synthetic_study(seeds=2, episodes=10))
+    ax = Figure().subplots()
+    assert figures._bars(ax, groups, key, fmt="{:.2f}") is has_paper
+    diamonds = [c for c in ax.collections if len(c.get_offsets()) == 1 and len(c.get_facecolor())
+                and c.get_facecolor()[0][:3].tolist() == [1, 1, 1]]
+    assert len(diamonds) == (6 if has_paper else 0)
+
+
+def test_plain_text_when_not_a_terminal(tmp_path):
+    result = runner.invoke(app, ["baselines", "--iterations", "1", "--heldout", "0", "--out", str(tmp_path / "b.json")])
+    assert result.exit_code == 0, result.output
+    assert not BOX_DRAWING.search(result.output)
+    assert "| policy" in result.output
+    # long lines stay whole: the table title and the notes are not wrapped at 80 columns
+    assert any(len(line) > 100 for line in result.output.splitlines())
