@@ -85,3 +85,16 @@ def test_plain_text_when_not_a_terminal(tmp_path):
     assert "| policy" in result.output
     # long lines stay whole: the table title and the notes are not wrapped at 80 columns
     assert any(len(line) > 100 for line in result.output.splitlines())
+
+
+def test_the_training_bar_sees_first_decisions_and_steps_of_recent_episodes():
+    from rlbam.training import RECENT, train
+
+    seen = []
+    result = train(TrainConfig(method="dql", episodes=RECENT + 30), progress=seen.append)
+    last = seen[-1]
+    success = np.asarray(result.episodes["success"][-RECENT:])
+    steps = np.asarray(result.episodes["steps"][-RECENT:])
+    assert last.recent_first_correct == pytest.approx(np.mean(success & (steps == 1)))
+    assert last.recent_steps == pytest.approx(steps.mean())
+    assert last.recent_first_correct < last.recent_success or last.recent_success == 1.0

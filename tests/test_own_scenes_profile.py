@@ -203,3 +203,34 @@ def test_the_runtime_encodes_with_the_policys_profile(lab_toml):
         run(policy, One(), sink, RuntimeConfig(lockstep=True))
         q[name] = sink.out[0].margin
     assert q["paper"] != q["lab"]
+
+
+def test_a_study_with_own_scenes_and_profile_records_them_and_exports_them(tmp_path, scene_file, lab_toml):
+    out = tmp_path / "study"
+    result = runner.invoke(app, ["study", "--scale", "quick", "--methods", "dql", "--modes", "eps", "--seeds", "0",
+                                 "--episodes", "60", "--scenes", str(scene_file), "--profile", str(lab_toml),
+                                 "--out", str(out), "--workers", "1", "--no-report"])
+    assert result.exit_code == 0, result.output
+    (run_file,) = (out / "runs").glob("*.json")
+    stored = json.loads(run_file.read_text())
+    env = stored["config"]["train"]["env"]
+    assert env["scene_file"]["sha256"] == load_scene_file(scene_file).sha256 and env["profile"]["name"] == "lab"
+    assert run_file.with_suffix(".csv").is_file()
+    assert json.loads((out / "baselines.json").read_text())["policies"]["rule-based"]["profile"] == "lab"
+    # another scene file gives other run hashes: nothing made from other scenes is reused
+    other = tmp_path / "other.jsonl"
+    other.write_text("\n".join(scene_file.read_text().splitlines()[:-1]) + "\n")
+    from rlbam.study.grid import build_config
+    from rlbam.user_scenes import scene_file_spec as spec_of
+
+    hashes = []
+    for f in (scene_file, other):
+        config = build_config("quick", methods=("dql",), modes=("eps",), seeds=(0,), episodes=60)
+        config.scenes, config.env = "file", {"scene_file": spec_of(f), **env_settings(load_profile_toml(lab_toml))}
+        hashes.append(config.specs()[0].hash)
+    assert hashes[0] == run_file.stem.rsplit("-", 1)[1] and hashes[0] != hashes[1]
+    # the study's agent exports with the study's profile
+    (agent,) = (out / "agents").glob("*.npz")
+    result = runner.invoke(app, ["export", str(agent), "--out", str(tmp_path / "p.npz")])
+    assert result.exit_code == 0, result.output
+    assert profile_of(MLPPolicy.load(tmp_path / "p.npz")).name == "lab"

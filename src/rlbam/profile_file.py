@@ -93,7 +93,8 @@ def profile_of(policy: Any) -> SaliencyProfile:
 
 
 def check_profile(policy_profile: SaliencyProfile, given: SaliencyProfile | None, allow_mismatch: bool,
-                  option: str = "--profile") -> SaliencyProfile:
+                  option: str = "--profile",
+                  hint: str = "leave --profile out to use the policy's, or pass --allow-profile-mismatch") -> SaliencyProfile:
     """The profile to run a policy with: its own, or ``given`` if it has the same tables or the
     user said so (``allow_mismatch``). A policy scored with other tables than it learnt is wrong
     silently, so a difference is an error by default."""
@@ -103,4 +104,4 @@ def check_profile(policy_profile: SaliencyProfile, given: SaliencyProfile | None
         return given
     raise ValueError(f"{option}: {given.name!r} differs from the profile the policy was trained with "
                      f"({policy_profile.name!r}, digest {profile_digest(policy_profile)} vs {profile_digest(given)}); "
-                     "leave --profile out to use the policy's, or pass --allow-profile-mismatch")
+                     f"{hint}")

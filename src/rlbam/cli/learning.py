@@ -28,6 +28,10 @@ def baselines(
     seed: int = typer.Option(0, help="Seed of the initial gazes and of the random policy."),
     heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames to score as well (those with somebody in them); 0 skips."),
     out: Path = typer.Option(Path("out/baselines.json"), help="Where to write the results as JSON."),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP),
+    scenes: str = typer.Option("test", "--scenes", metavar="test|FILE.jsonl", help="Scored scenes: the 51 test states, or the held-out test part of your own scene file (see rlbam train --scenes)."),
+    test_fraction: float = _TEST_FRACTION_OPTION,
+    split_seed: int = _SPLIT_SEED_OPTION,
 ) -> None:
     """Score the random policy and the rule-based controller on the test states, beside the paper's figures."""
     from rich.progress import Progress
@@ -35,10 +39,20 @@ def baselines(
     from rlbam.evaluation import baselines as run_baselines
     from rlbam.atomic_io import write_json
 
+    prof = _profile_option(profile)
+    scene_file = None
+    if scenes != "test":
+        source, env = _scenes_option(scenes, test_fraction, split_seed)
+        if source != "file":
+            _fail(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
+        scene_file = env["scene_file"]
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("episodes", total=None)
-        result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n))
-    table = _table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
+        result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n),
+                               profile=prof, scene_file=scene_file)
+    scored = result["policies"]["rule-based"].get("scenes", "test states")
+    table = _table(title=f"Baselines on the {'51 test states' if scored == 'test states' else scored} x {iterations} "
+                         f"iterations (seed {seed}, profile {prof.name})")
     cols = ["policy", "first gaze", "paper", "success", "stuck", "steps"]
     if heldout:
         cols.append("fresh scenes")
@@ -328,7 +342,8 @@ def export_command(
         if train_config is not None and given is not None:
             from rlbam.profile_file import check_profile
 
-            check_profile(profile_of_env(train_config.get("env")), given, False, "--profile")
+            check_profile(profile_of_env(train_config.get("env")), given, False, "--profile",
+                          hint="leave --profile out: the run's own profile is exported")
         meta = run_meta(train_config, given)
         console.print(f"wrote {export_numpy(agent, out, meta)} (profile {meta['profile']['name']})")
         if onnx is not None:

@@ -20,6 +20,7 @@ from rlbam.cli.common import (
     _fail,
     _option_message,
     _perception_noise,
+    _profile_option,
     app,
     console,
 )
@@ -72,6 +73,7 @@ def simulate_command(
     activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
     orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
     list_scenarios: bool = typer.Option(False, "--list", help="List the scenarios with their descriptions, and exit."),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help="Saliency profile of the EAM decay and the ideal follower's gaze. " + _PROFILE_HELP),
 ) -> None:
     """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
     from rlbam.runtime.sources import perceive_stream
@@ -94,8 +96,9 @@ def simulate_command(
         noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
     except ValueError as exc:
         _fail(str(exc))
+    prof = _profile_option(profile)
     try:
-        frames = simulate(scenario, seconds, seed, n_persons=persons)
+        frames = simulate(scenario, seconds, seed, n_persons=persons, profile=prof)
     except ValueError as exc:
         _fail(_option_message(str(exc), _SIMULATE_OPTIONS))
     # The noise has its own generator (seeded from --seed) so the scenario is the same with or
