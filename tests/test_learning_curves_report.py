@@ -85,6 +85,9 @@ def test_plain_text_when_not_a_terminal(tmp_path):
     assert "| policy" in result.output
     # long lines stay whole: the table title and the notes are not wrapped at 80 columns
     assert any(len(line) > 100 for line in result.output.splitlines())
+    result = runner.invoke(app, ["train", "--episodes", "30", "--no-evaluate", "--out", str(tmp_path / "run")])
+    assert result.exit_code == 0, result.output
+    assert not BOX_DRAWING.search(result.output) and "30/30" in result.output  # the bar: a percentage
 
 
 def test_the_training_bar_sees_first_decisions_and_steps_of_recent_episodes():

@@ -46,6 +46,13 @@ def _table(*args, **kwargs) -> Table:
     return Table(*args, **kwargs)
 
 
+def _bar(**kwargs):
+    """A progress bar column; in plain output a percentage instead (no box-drawing bar in a log)."""
+    from rich.progress import BarColumn, TextColumn
+
+    return TextColumn("{task.percentage:>3.0f}%") if plain_output() else BarColumn(**kwargs)
+
+
 console = make_console()
 
 

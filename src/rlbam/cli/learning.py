@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from rlbam.cli.common import (
+    _bar,
     _table,
     _PROFILE_HELP,
     _SCENES_HELP,
@@ -115,7 +116,7 @@ def train_command(
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
 ) -> None:
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from rlbam import training
     from rlbam.agents.dql import DQLConfig
@@ -150,7 +151,7 @@ def train_command(
         _fail(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
 
     columns = (
-        TextColumn("[bold]{task.description}"), BarColumn(bar_width=8), MofNCompleteColumn(),
+        TextColumn("[bold]{task.description}"), _bar(bar_width=8), MofNCompleteColumn(),
         TextColumn("{task.fields[rate]:.0f} ep/s"), TextColumn("eps {task.fields[epsilon]:.3f}"),
         TextColumn("resets {task.fields[resets]}"), TextColumn("first {task.fields[first]:.0%}"),
         TextColumn("steps {task.fields[steps]:.1f}"), TimeElapsedColumn(),

@@ -9,6 +9,7 @@ from typing import Any, NoReturn
 import typer
 
 from rlbam.cli.common import (
+    _bar,
     _table,
     make_console,
     _ACTIVITY_CONFUSION_OPTION,
@@ -312,7 +313,7 @@ def validate_command(
     Writes report.md, a self-contained report.html, validation.json and fig8.png to --out.
     """
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from rlbam import validation as v
     from rlbam.runtime.decision import OversightConfig
@@ -377,7 +378,7 @@ def validate_command(
     run_profile = profile_of(gaze_policy)
     # drawing and running the trials, then each gap setting but "all sources" (the run itself)
     reruns = 0 if no_gap else len(v.gap_settings(config.noise)) - 1
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    columns = (TextColumn("[bold]{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task("validation trials", total=config.n_trials * (2 + reruns))
         done = v.validate(gaze_policy, config, gap=not no_gap, profile=run_profile,

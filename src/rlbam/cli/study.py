@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from rlbam.cli.common import (
+    _bar,
     _PROFILE_HELP,
     _SPLIT_SEED_OPTION,
     _TEST_FRACTION_OPTION,
@@ -100,7 +101,7 @@ def study_command(
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Part of every run's config (and hash); the baselines are scored with it too."),
 ) -> None:
     """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rlbam.atomic_io import write_json
     from rlbam.evaluation import baselines as run_baselines
@@ -117,7 +118,7 @@ def study_command(
     n = len(config.methods) * len(config.modes) * len(config.seeds)
     console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
                   f"{config.episodes:,} episodes each, into {study_dir}")
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+    columns = (TextColumn("{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:
         task = bar.add_task("runs", total=n)
