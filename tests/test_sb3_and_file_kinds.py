@@ -42,7 +42,11 @@ def test_export_from_sb3_keeps_argmax_and_q(sb3_model, tmp_path):
     with torch.no_grad():
         q_sb3 = model.q_net(torch.as_tensor(obs)).numpy()
     q = policy.q_values(obs)
-    assert np.abs(q - q_sb3).max() < 1e-5
+    assert np.abs(q - q_sb3).max() < 1e-5  # SB3's float32 forward pass: its rounding
+    with torch.no_grad():  # the same Linear/ReLU stack in float64: the same numbers
+        q64 = model.q_net.q_net.double()(torch.as_tensor(obs, dtype=torch.float64)).numpy()
+    model.q_net.q_net.float()
+    assert np.abs(q - q64).max() < 1e-9
     assert (q.argmax(axis=1) == model.predict(obs, deterministic=True)[0]).all()
     assert profile_of(policy).name == "paper" and policy.meta["source"] == "stable-baselines3 DQN"
 

@@ -190,7 +190,10 @@ def train_command(
     table.add_row("peak memory", f"{timing['peak_memory_mb']:.0f} MB")
     table.add_row("training success (last 100)", f"{t['recent_success_rate']:.1%}")
     table.add_row("mean steps per episode", f"{t['mean_steps']:.2f}")
-    table.add_row("habituation resets (episodes)", f"{t['reset_episodes']} (test states {t['reset_episodes_test']}, fresh scenes {t['reset_episodes_sim']})")
+    table.add_row("habituation resets (episodes)", f"{t['reset_episodes']} (on the scene file's train part)" if source == "file"
+                  else f"{t['reset_episodes']} (test states {t['reset_episodes_test']}, fresh scenes {t['reset_episodes_sim']})")
+    table.add_row("first decision correct (last 100)",
+                  f"{sum(ok and n == 1 for ok, n in zip(result.episodes['success'][-100:], result.episodes['steps'][-100:])) / max(1, min(100, t['episodes'])):.1%}")
     table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
     if result.evaluation is not None:
         o = result.evaluation["overall"]
