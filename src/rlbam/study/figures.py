@@ -105,8 +105,8 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
     any_paper = False
     for x, method, mode, st in entries:
         pv = stats._paper_ii(method, mode, key)
-        if pv is not None:
-            ax.scatter([x], [min(pv, ylim[1])], **PAPER_MARKER)
+        if pv is not None:  # at the bar's right edge: clear of the value written above the bar's centre
+            ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER)
             any_paper = True
         if not st["n"]:
             ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=9, color="#555555")
@@ -116,10 +116,10 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         if st["sd"]:
             ax.errorbar(x, st["mean"], yerr=st["sd"], fmt="none", ecolor="#222222", elinewidth=1.1, capsize=4, zorder=3)
         value = st["mean"] * (100 if percent else 1)
-        # above the error bar and, when it is close, above the paper's diamond too
+        # above the error bar; should the paper's diamond sit where the text would, above it
         label_y = st["mean"] + (st["sd"] or 0.0)
-        if pv is not None and abs(pv - label_y) < 0.06 * span:
-            label_y = max(label_y, pv + 0.025 * span)
+        if pv is not None and label_y - 0.02 * span <= pv <= label_y + 0.07 * span:
+            label_y = pv + 0.02 * span
         ax.text(x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
                 ha="center", va="bottom", fontsize=8.5, zorder=6)
     ax.set_xticks(range(len(methods)))
