@@ -1,4 +1,5 @@
-"""The packaged 51 test states (SPEC 4): counts, labels, coverage, and the expected targets."""
+"""The hand-built stress set (51 states of exact ties and hard cases): counts, labels, coverage,
+the expected targets, and the hard cases it keeps. The drawn default set: tests/test_data_draw.py."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from rlbam.data import DECIDERS, PERSON_BUCKETS, TestState, TestStateError, load
 from rlbam.saliency import PAPER, deciding_factor, ground_truth, object_saliency, ranking, reward_core
 from rlbam.scene import ACTIVITIES, ENVIRONMENT, OBJECT, TARGETS
 
-STATES = load_test_states()
+STATES = load_test_states(name="stress")
 IDS = [s.id for s in STATES]
 
 
@@ -34,8 +35,11 @@ def test_exactly_51_states_with_unique_ids():
     assert all(s.id.startswith(f"s{i:02d}-") for i, s in enumerate(STATES, start=1))
 
 
-def test_default_load_is_cached():
-    assert load_test_states() is STATES
+def test_named_loads_are_cached():
+    assert load_test_states(name="stress") is STATES
+    assert load_test_states() is load_test_states(name="test")
+    with pytest.raises(ValueError, match="unknown set 'nope'"):
+        load_test_states(name="nope")
 
 
 @pytest.mark.parametrize("state", STATES, ids=IDS)
@@ -193,7 +197,7 @@ def test_rule_based_accuracy():
 def _document():
     from importlib import resources
 
-    return json.loads(resources.files("rlbam.data").joinpath("test_states.json").read_text())
+    return json.loads(resources.files("rlbam.data").joinpath("stress_states.json").read_text())
 
 
 def test_custom_path_loads(tmp_path):

@@ -110,7 +110,7 @@ def test_whole_training_runs_agree_across_backends():
     from rlbam.training import TrainConfig, train
 
     runs = [
-        train(TrainConfig(method="dql", mode="hab", seed=2, episodes=250, scenes="test",
+        train(TrainConfig(method="dql", mode="hab", seed=2, episodes=250, protocol="seen", scenes="test",
                           agent=DQLConfig(dtype="float64", backend=backend)))
         for backend in ("numpy", "torch")
     ]
@@ -287,7 +287,7 @@ def test_short_training_beats_chance_by_far(test_env):
     """A few hundred episodes on the 51 test states: greedy first-gaze accuracy far above 12.5 %."""
     from rlbam.training import TrainConfig, train
 
-    result = train(TrainConfig(method="dql", mode="eps", seed=0, episodes=300, scenes="test"))
+    result = train(TrainConfig(method="dql", mode="eps", seed=0, episodes=300, protocol="seen", scenes="test"))
     episodes = run_test_episodes(result.agent, iterations=2, seed=0, env=test_env)
     accuracy = np.mean([e.first_action == e.goal for e in episodes])
     assert accuracy > 0.8, accuracy

@@ -100,4 +100,4 @@ def test_export_refuses_what_it_cannot_export(tmp_path):
     result = runner.invoke(app, ["export", str(vql_dir), "--out", str(tmp_path / "p.npz")])
     assert result.exit_code == 2 and "only DQL" in result.output
     result = runner.invoke(app, ["evaluate", str(tmp_path / "nothing")])
-    assert result.exit_code == 2 and "neither a run directory nor a checkpoint" in result.output
+    assert result.exit_code == 2 and "neither a run directory nor a checkpoint" in " ".join(result.output.split())

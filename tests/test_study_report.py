@@ -68,7 +68,8 @@ def synthetic_study(seeds=9, episodes=400, configs=None, rng_seed=0):
             runs.append({"method": method, "mode": mode, "seed": seed, "metrics": metrics, "generalisation": gen,
                          "training": {"episodes": 10000, "reset_episodes": r, "reset_episodes_test": r // 2,
                                       "reset_episodes_fresh": r - r // 2, "total_resets": r, "epsilons": eps,
-                                      "steps": [2] * episodes, "success": [True] * episodes, "wall_time_s": 30.0}})
+                                      "steps": [2] * episodes, "success": [True] * episodes, "mean_steps": 2.0,
+                                      "wall_time_s": 30.0}})
     return runs
 
 
@@ -134,8 +135,8 @@ def test_html_embeds_every_figure_and_every_table(written):
     out, _, _, md_text, html_text = written
     assert html_text.count("data:image/png;base64,") == len(figures.FIGURES)
     assert 'src="figures/' not in html_text  # self-contained
-    for caption in ("Table II (the paper's metrics)", "Table II, continued", "Table III", "Table IV", "Table V",
-                    "Baselines", "Claims"):
+    for caption in ("Table II (the paper's metrics; protocol held-out)", "Table II, continued", "Table III", "Table IV",
+                    "Table V", "Baselines", "Stress set (protocol held-out)", "Claims"):
         assert f"<caption>{html.escape(caption)}" in html_text, caption
     n_md_tables = len(re.findall(r"^\|( --- \|)+$", md_text, flags=re.M))
     assert html_text.count("<table>") == n_md_tables >= 8
@@ -211,3 +212,33 @@ def test_report_on_degenerate_run_sets(tmp_path):
 def test_code_version_names_the_package():
     info = report.code_version()
     assert info["version"] and (info["commit"] is None or re.fullmatch(r"[0-9a-f]{40}", info["commit"]))
+
+
+def test_two_protocols_give_a_sensitivity_section_that_names_what_flips(tmp_path):
+    held = synthetic_study(seeds=4, rng_seed=1)
+    seen = []
+    for run in synthetic_study(seeds=4, rng_seed=2):
+        run = {**run, "protocol": "seen", "metrics": dict(run["metrics"])}
+        if run["method"] == "dql":  # under seen the test states are memorised: DQL succeeds always
+            run["metrics"]["success_rate"] = 1.0
+        else:  # and the tabular learners look far better
+            run["metrics"]["first_gaze_accuracy"] = 0.99
+        seen.append(run)
+    for run in held:
+        if run["method"] == "dql":
+            run["metrics"]["success_rate"] = 0.9
+    config = {"protocol": ["held-out", "seen"]}
+    md, _ = report.write_report(tmp_path, held + seen, BASELINES, config)
+    text = md.read_text()
+    assert "## 10. Protocol sensitivity" in text and "Sections 2 to 9 are for protocol held-out" in text
+    data = json.loads((tmp_path / "statistics.json").read_text())
+    assert data["protocol"] == "held-out" and set(data["protocols"]) == {"held-out", "seen"}
+    sens = data["sensitivity"]
+    verdicts = {c["id"]: c["verdicts"] for c in sens["claims"]}
+    assert verdicts[1] == {"held-out": "does not hold", "seen": "holds"} and 1 in sens["flipped"]
+    rows = {(r["label"], r["metric"]): r for r in sens["table_ii"]}
+    assert rows[("VQL-EPS", "first_gaze_accuracy")]["changes"] is True
+    assert rows[("VQL-EPS", "confidence")]["changes"] is False
+    # the main tables are the held-out runs' alone
+    t2 = {r["label"]: r for r in data["table_ii"]["rows"]}
+    assert t2["DQL-EPS"]["values"]["success_rate"]["mean"] == 0.9

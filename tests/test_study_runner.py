@@ -112,3 +112,27 @@ def test_scales_toml_and_flags_compose(tmp_path):
     bad.write_text("[trainer]\nx = 1\n")
     with pytest.raises(ValueError, match="unknown table"):
         load_toml(bad)
+
+
+def test_the_protocol_is_a_recorded_setting_of_every_run(reference, tmp_path):
+    held = StudyConfig(**TINY).specs()
+    both = StudyConfig(**{**TINY, "protocol": ("held-out", "seen")}).specs()
+    assert len(both) == 2 * len(held)
+    by_protocol = {p: [s for s in both if s.protocol == p] for p in ("held-out", "seen")}
+    assert [s.hash for s in by_protocol["held-out"]] == [s.hash for s in held]  # adding a protocol reuses runs
+    assert not {s.hash for s in held} & {s.hash for s in by_protocol["seen"]}
+    assert {s.config["train"]["protocol"] for s in both} == {"held-out", "seen"}
+    assert all(s.name.endswith("-" + s.protocol) for s in both)
+    out, results = reference
+    for r in results:  # every stored run says how it was trained and how it was scored
+        assert r["protocol"] == "held-out" and r["config"]["train"]["scenes"] == "sim"
+        assert r["config"]["train"]["pool_seed"] == r["seed"]
+        assert r["stress"]["overall"]["episodes"] == 51 and r["training"]["test_scene_episodes"] == 0
+        assert r["training"]["stress_in_pool"] == ["s01-empty-room"]
+    with pytest.raises(ValueError, match="protocol: must be a non-empty list of held-out, seen"):
+        StudyConfig(**{**TINY, "protocol": ("mix",)})
+    toml = tmp_path / "s.toml"
+    toml.write_text('[study]\nprotocol = ["held-out", "seen"]\n[mol]\nweights = [1, 0, 0, 0, 0, 0]\n')
+    config = build_config("quick", toml)
+    assert config.protocol == ("held-out", "seen")
+    assert {tuple(s.config["train"]["agent"]["weights"]) for s in config.specs() if s.method == "mol"} == {(1.0, 0, 0, 0, 0, 0)}

@@ -60,7 +60,7 @@ def make_run(method, mode, seed, values, episodes=200):
             "training": {"episodes": 10000, "reset_episodes": resets, "reset_episodes_test": resets // 2,
                          "reset_episodes_fresh": resets - resets // 2, "total_resets": resets + resets // 3,
                          "epsilons": eps.tolist(), "steps": [2] * episodes, "success": [True] * episodes,
-                         "wall_time_s": 60.0}}
+                         "mean_steps": 2.0, "wall_time_s": 60.0}}
 
 
 def make_study(profile=PROFILE, seeds=9, rng_seed=0, overrides=None, configs=None):

@@ -50,7 +50,7 @@ def test_config_seed_and_mode_win():
 @pytest.mark.parametrize("method, agent_class", [("dql", DQLAgent), ("vql", VQLAgent), ("mol", MOLAgent)])
 @pytest.mark.parametrize("mode", ["eps", "hab"])
 def test_every_method_and_mode_trains(method, agent_class, mode):
-    result = train(TrainConfig(method=method, mode=mode, seed=1, episodes=40, scenes="mix"))
+    result = train(TrainConfig(method=method, mode=mode, seed=1, episodes=40, protocol="seen", scenes="mix"))
     assert isinstance(result.agent, agent_class)
     ep = result.episodes
     assert all(len(v) == 40 for v in ep.values())
@@ -72,19 +72,19 @@ def test_every_method_and_mode_trains(method, agent_class, mode):
 def test_mol_trains_on_the_vector_reward_env():
     env = training.make_env(TrainConfig(method="mol"))
     assert isinstance(env, GazeMOEnv)
-    result = train(TrainConfig(method="mol", seed=0, episodes=20, scenes="test"))
+    result = train(TrainConfig(method="mol", seed=0, episodes=20, protocol="seen", scenes="test"))
     assert len(result.agent) > 0  # the vector table filled
     assert result.agent.vector_q(env.reset(seed=0)[0]).shape == (8, 6)
 
 
 def test_test_scene_flags_follow_the_source():
-    on_test = train(TrainConfig(method="vql", episodes=30, scenes="test"))
+    on_test = train(TrainConfig(method="vql", episodes=30, protocol="seen", scenes="test"))
     on_sim = train(TrainConfig(method="vql", episodes=30, scenes="sim"))
     assert all(on_test.episodes["test_scene"]) and not any(on_sim.episodes["test_scene"])
 
 
 def test_max_steps_stops_there():
-    result = train(TrainConfig(method="dql", episodes=10_000, max_steps=300, scenes="test"))
+    result = train(TrainConfig(method="dql", episodes=10_000, max_steps=300, protocol="seen", scenes="test"))
     assert result.totals["steps"] == 300 and result.agent.steps == 300
     assert result.totals["episodes"] < 300
 
@@ -98,7 +98,7 @@ def test_truncation_is_not_terminal_for_the_learner(monkeypatch):
         return original(self, obs, action, reward, next_obs, terminated)
 
     monkeypatch.setattr(VQLAgent, "observe", spy)
-    result = train(TrainConfig(method="vql", episodes=60, scenes="test", env={"t_max": 3}))
+    result = train(TrainConfig(method="vql", episodes=60, protocol="seen", scenes="test", env={"t_max": 3}))
     assert sum(seen) == sum(result.episodes["success"])  # terminated only on success
     assert any(n == 3 and not s for n, s in zip(result.episodes["steps"], result.episodes["success"]))
 
@@ -106,11 +106,11 @@ def test_truncation_is_not_terminal_for_the_learner(monkeypatch):
 # -- determinism -------------------------------------------------------------------------------
 @pytest.mark.parametrize("method", ["dql", "vql", "mol"])
 def test_same_config_same_record(method):
-    config = TrainConfig(method=method, mode="hab", seed=3, episodes=150, scenes="mix")
+    config = TrainConfig(method=method, mode="hab", seed=3, episodes=150, protocol="seen", scenes="mix")
     a, b = train(config).record(), train(config).record()
     assert a["timing"]["wall_time_s"] > 0
     assert deterministic(a) == deterministic(b)
-    c = train(TrainConfig(method=method, mode="hab", seed=4, episodes=150, scenes="mix")).record()
+    c = train(TrainConfig(method=method, mode="hab", seed=4, episodes=150, protocol="seen", scenes="mix")).record()
     assert deterministic(a) != deterministic(c)
 
 
@@ -118,10 +118,10 @@ def test_batched_runs_equal_single_runs():
     """train_many trains numpy DQL runs in lockstep; each equals the same run trained alone,
     whatever its mode, length and the other runs in the batch."""
     configs = [
-        TrainConfig(method="dql", mode="hab", seed=0, episodes=220, scenes="mix"),
-        TrainConfig(method="dql", mode="eps", seed=1, episodes=150, scenes="mix"),
-        TrainConfig(method="vql", mode="hab", seed=0, episodes=50, scenes="mix"),  # not batched
-        TrainConfig(method="dql", mode="hab", seed=2, episodes=10_000, max_steps=700, scenes="test"),
+        TrainConfig(method="dql", mode="hab", seed=0, episodes=220, protocol="seen", scenes="mix"),
+        TrainConfig(method="dql", mode="eps", seed=1, episodes=150, protocol="seen", scenes="mix"),
+        TrainConfig(method="vql", mode="hab", seed=0, episodes=50, protocol="seen", scenes="mix"),  # not batched
+        TrainConfig(method="dql", mode="hab", seed=2, episodes=10_000, max_steps=700, protocol="seen", scenes="test"),
     ]
     batched = train_many(configs)
     assert [r.config for r in batched] == configs
@@ -136,7 +136,7 @@ def test_batched_runs_equal_single_runs():
 
 # -- saving ------------------------------------------------------------------------------------
 def test_save_run_writes_checkpoint_record_and_done(tmp_path):
-    result = train(TrainConfig(method="dql", mode="hab", seed=0, episodes=60, scenes="test"))
+    result = train(TrainConfig(method="dql", mode="hab", seed=0, episodes=60, protocol="seen", scenes="test"))
     training.evaluate_run(result, iterations=1)
     out = save_run(result, tmp_path / "run")
     assert sorted(p.name for p in out.iterdir()) == ["DONE", "agent.npz", "run.json"]
@@ -154,7 +154,7 @@ def test_save_run_writes_checkpoint_record_and_done(tmp_path):
 
 def test_interrupted_run_leaves_nothing_that_looks_complete(tmp_path):
     out = tmp_path / "run"
-    config = TrainConfig(method="dql", mode="hab", seed=0, episodes=80, scenes="test")
+    config = TrainConfig(method="dql", mode="hab", seed=0, episodes=80, protocol="seen", scenes="test")
     training.train_and_save(config, out, evaluate=False)  # a complete earlier run in the folder
     assert is_complete(out)
 
@@ -174,7 +174,7 @@ def test_interrupted_run_leaves_nothing_that_looks_complete(tmp_path):
 
 
 def test_failure_while_saving_leaves_no_done(tmp_path, monkeypatch):
-    result = train(TrainConfig(method="vql", episodes=20, scenes="test"))
+    result = train(TrainConfig(method="vql", episodes=20, protocol="seen", scenes="test"))
 
     def broken(path, data):
         raise OSError(28, "No space left on device")
@@ -190,7 +190,7 @@ def test_failure_while_saving_leaves_no_done(tmp_path, monkeypatch):
 def test_cli_train_writes_the_run(tmp_path):
     out = tmp_path / "dql-hab-0"
     result = runner.invoke(app, ["train", "--method", "dql", "--mode", "hab", "--seed", "0",
-                                 "--episodes", "60", "--scenes", "test", "--out", str(out)])
+                                 "--episodes", "60", "--protocol", "seen", "--scenes", "test", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert is_complete(out)
     record = load_record(out)

@@ -1,6 +1,7 @@
 """Scoring a gaze policy on the 51 test states x 20 iterations (SPEC 5).
 
-Every test episode is one trial with a random initial gaze; the policy acts greedily. The
+The states are those of a named test set (docs/design.md#test-sets): ``test``, drawn from the
+simulator (the default, the headline), or ``stress``, the hand-built hard cases. Every test episode is one trial with a random initial gaze; the policy acts greedily. The
 headline is first-gaze accuracy (the first decision is the goal: the sense of the paper's
 baselines and of its 448-trial accuracy); success rate (goal reached within T_max) and stuck
 episodes (truncated) are reported beside it, overall and per category.
@@ -18,7 +19,7 @@ import numpy as np
 
 from rlbam.agents.policy import Policy
 from rlbam.confidence import decision_confidence
-from rlbam.data import load_test_states
+from rlbam.data import DEFAULT_SET, check_set, load_test_states
 from rlbam.envs.gaze import GazeEnv
 from rlbam.scene import TARGETS
 
@@ -87,12 +88,16 @@ def run_test_episodes(
     seed: int = 0,
     env: GazeEnv | None = None,
     progress: Callable[[int], None] | None = None,
+    test_set: str = DEFAULT_SET,
 ) -> list[Episode]:
-    """Run ``iterations`` passes over the test states; the same seed gives the same episodes."""
+    """Run ``iterations`` passes over the states of ``test_set``; the same seed gives the same episodes.
+
+    A given ``env`` must hold the states of ``test_set`` (e.g. a noisy ``GazeEnv("test", noise=...)``).
+    """
     if iterations < 1:
         raise ValueError(f"iterations: must be >= 1 (got {iterations!r})")
-    states = load_test_states()
-    env = env if env is not None else GazeEnv("test")
+    states = load_test_states(name=check_set(test_set))
+    env = env if env is not None else GazeEnv(test_set)
     env.reset(seed=seed)  # seeds the initial gazes; each pass then walks the states in order
     episodes: list[Episode] = []
     for _ in range(iterations):
@@ -177,11 +182,12 @@ TRANSFER_WEIGHTS = {"success_rate": 0.4, "efficiency": 0.3, "confidence": 0.2, "
 
 
 @lru_cache(maxsize=16)
-def random_return(iterations: int = ITERATIONS, seed: int = 0) -> float:
+def random_return(iterations: int = ITERATIONS, seed: int = 0, test_set: str = DEFAULT_SET) -> float:
     """Total return of the random policy on the same test episodes (same initial gazes)."""
     from rlbam.agents.baselines import RandomPolicy
 
-    return float(sum(e.ret for e in run_test_episodes(RandomPolicy(seed), iterations=iterations, seed=seed)))
+    episodes = run_test_episodes(RandomPolicy(seed), iterations=iterations, seed=seed, test_set=test_set)
+    return float(sum(e.ret for e in episodes))
 
 
 def normalised_reward(episodes: list[Episode], random_total: float, optimal_total: float = 0.0) -> float:
@@ -210,18 +216,25 @@ def evaluate(
     heldout: int = 0,
     env: GazeEnv | None = None,
     progress: Callable[[int], None] | None = None,
+    test_set: str = DEFAULT_SET,
+    stress: bool = False,
 ) -> dict[str, Any]:
-    """Score a greedy policy on the test states (and, with ``heldout`` > 0, on fresh scenes).
+    """Score a greedy policy on a test set (and, with ``heldout`` > 0, on fresh scenes).
 
     Returns the overall metrics (with normalised reward and transfer score), per person
     bucket, per deciding factor and per state; ``generalisation`` holds the same overall
-    metrics on held-out simulator scenes with at least one person.
+    metrics on held-out simulator scenes with at least one person; with ``stress``, ``stress``
+    holds the same summary on the hand-built stress set (``iterations`` passes too).
     """
-    episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env, progress=progress)
-    out = {"policy": policy.name, "iterations": iterations, "seed": seed, **summarize(episodes)}
+    episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env, progress=progress,
+                                 test_set=test_set)
+    out = {"policy": policy.name, "test_set": test_set, "iterations": iterations, "seed": seed, **summarize(episodes)}
     overall = out["overall"]
-    overall["normalised_reward"] = normalised_reward(episodes, random_return(iterations, seed))
+    overall["normalised_reward"] = normalised_reward(episodes, random_return(iterations, seed, test_set))
     overall["transfer_score"] = transfer_score(overall)
+    if stress:
+        hard = run_test_episodes(policy, iterations=iterations, seed=seed, progress=progress, test_set="stress")
+        out["stress"] = summarize(hard)
     if heldout:
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
         from rlbam.data import PERSON_BUCKETS
@@ -233,27 +246,35 @@ def evaluate(
 def baselines(
     *, iterations: int = ITERATIONS, seed: int = 0, heldout: int = 1020, progress: Callable[[int], None] | None = None
 ) -> dict[str, Any]:
-    """Score the random policy and the rule-based controller; list the rule-based misses.
+    """Score the random policy and both rule-based controllers; list the controllers' misses.
 
-    Both are also scored on ``heldout`` fresh simulator frames (those with somebody in them).
-    The paper's figures (random 12.5 %, rule-based 94.2 %) are quoted beside ours.
+    Each is scored on the test set, on the stress set and on ``heldout`` fresh simulator frames
+    (those with somebody in them). The paper's figures (random 12.5 %, rule-based 94.2 %) are
+    quoted beside ours.
     """
     from rlbam import paper
-    from rlbam.agents.baselines import RandomPolicy, RuleBasedController
+    from rlbam.agents.baselines import RandomPolicy, RuleBasedController, SOnlyController
 
     results = {}
-    for policy in (RandomPolicy(seed), RuleBasedController()):
-        results[policy.name] = evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress)
-    misses = [
-        {"state": name, "decided_by": row["decided_by"], "goal": row["goal"], "chose": row["first_choice"]}
-        for name, row in results["rule-based"]["per_state"].items()
-        if row["first_gaze_accuracy"] < 1.0
-    ]
+    for policy in (RandomPolicy(seed), RuleBasedController(), SOnlyController()):
+        results[policy.name] = evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress,
+                                        stress=True)
+    misses = {
+        name: {
+            test_set: [
+                {"state": state, "decided_by": row["decided_by"], "goal": row["goal"], "chose": row["first_choice"]}
+                for state, row in (results[name] if test_set == DEFAULT_SET else results[name]["stress"])["per_state"].items()
+                if row["first_gaze_accuracy"] < 1.0
+            ]
+            for test_set in (DEFAULT_SET, "stress")
+        }
+        for name in ("rule-based", "rule-based-s")
+    }
     return {
         "iterations": iterations,
         "seed": seed,
         "heldout_frames": heldout,
         "policies": results,
-        "rule_based_misses": misses,
+        "controller_misses": misses,
         "paper": {"random": paper.RANDOM_ACCURACY, "rule-based": paper.RULE_BASED_ACCURACY},
     }

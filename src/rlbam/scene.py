@@ -193,6 +193,14 @@ class Scene:
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), separators=(",", ":"))
 
+    @property
+    def content(self) -> tuple:
+        """What makes two scenes the same situation: the persons (slot, position, orientation,
+        activity, memory) and the object. Time and the current gaze are left out; held-out
+        checks compare scenes by this (docs/design.md#study-protocols)."""
+        persons = tuple((p.slot, p.x, p.y, p.theta_deg, p.activity, p.eam) for p in self.persons)
+        return persons, None if self.object is None else (self.object.x, self.object.y)
+
     @classmethod
     def from_dict(cls, data: Any) -> Scene:
         return parse_scene(data)

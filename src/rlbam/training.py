@@ -48,10 +48,15 @@ from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, limit_threads
 from rlbam.agents.mol import MOLAgent, MOLConfig
 from rlbam.agents.vql import VQLAgent, VQLConfig
 from rlbam.atomic_io import atomic_write_text
+from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
+from rlbam.envs.gaze import check_held_out, states_in_pool
 from rlbam.exploration import MODES, ExplorationConfig, make_exploration
 
 METHODS: tuple[str, ...] = ("dql", "vql", "mol")
+#: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
+#: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix.
+PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim",), "seen": ("mix", "test", "stress", "sim")}
 AGENTS: dict[str, tuple[type, type]] = {
     "dql": (DQLAgent, DQLConfig),
     "vql": (VQLAgent, VQLConfig),
@@ -77,8 +82,13 @@ class TrainConfig:
         seed: the run's seed: the env's scene and gaze draws and the agent's seed
             (``agent.seed`` is always set to it).
         episodes: training episodes (paper: 10,000).
-        scenes: scene source of the training env (``"mix"``: half test states, half
-            simulator frames; see :class:`~rlbam.envs.GazeEnv`).
+        protocol: ``"held-out"`` (the default: simulator scenes only, and no state of the test
+            set is a training scene, checked when the env is made) or ``"seen"`` (the earlier
+            mix of test states and simulator frames, for comparison).
+        scenes: scene source of the training env (default: the protocol's, ``"sim"`` or
+            ``"mix"``; see :class:`~rlbam.envs.GazeEnv`).
+        pool_seed: seed of the simulator scene pool (default: the run seed, so every seed
+            draws its own scenes, as independent replications do).
         max_steps: stop after this many env steps even if episodes remain (``None``: no
             limit; benchmarks use it to train for a fixed number of steps).
         agent: the method's config (:class:`DQLConfig`, :class:`VQLConfig` or
@@ -92,7 +102,9 @@ class TrainConfig:
     mode: str = "eps"
     seed: int = 0
     episodes: int = 10_000
-    scenes: str = "mix"
+    protocol: str = "held-out"
+    scenes: str | None = None
+    pool_seed: int | None = None
     max_steps: int | None = None
     agent: Any = None
     exploration: ExplorationConfig | None = None
@@ -103,19 +115,32 @@ class TrainConfig:
             raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {self.method!r})")
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
-        for name, lo in (("seed", 0), ("episodes", 1)):
+        if self.pool_seed is None:
+            self.pool_seed = self.seed
+        for name, lo, hi in (("seed", 0, RUN_SEED_LIMIT), ("pool_seed", 0, RUN_SEED_LIMIT), ("episodes", 1, None)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo or (hi and value >= hi):
+                bound = f" and < {hi:,}" if hi else ""
+                raise ValueError(f"{name}: must be an integer >= {lo}{bound} (got {value!r})")
             setattr(self, name, int(value))
         if self.max_steps is not None:
             if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
                 raise ValueError(f"max_steps: must be an integer >= 1 or None (got {self.max_steps!r})")
             self.max_steps = int(self.max_steps)
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol: must be one of {', '.join(PROTOCOLS)} (got {self.protocol!r})")
+        allowed = PROTOCOLS[self.protocol]
+        if self.scenes is None:
+            self.scenes = allowed[0]
         if self.scenes not in SOURCES:
             raise ValueError(f"scenes: must be one of {', '.join(SOURCES)} (got {self.scenes!r})")
+        if self.scenes not in allowed:
+            raise ValueError(f"scenes: protocol {self.protocol!r} trains on {' or '.join(allowed)} "
+                             f"(got {self.scenes!r}); use protocol 'seen' to train on test states")
         if not isinstance(self.env, dict):
             raise ValueError(f"env: must be a dict of env keyword arguments (got {self.env!r})")
+        if "sim_seed" in self.env:
+            raise ValueError("env.sim_seed: set the pool's seed with pool_seed (default: the run seed)")
         try:
             json.dumps(self.env)
         except (TypeError, ValueError):
@@ -148,7 +173,7 @@ class TrainConfig:
         """The config as plain JSON data (tuples as lists), what the run record holds."""
         return json.loads(json.dumps({
             "method": self.method, "mode": self.mode, "seed": self.seed, "episodes": self.episodes,
-            "scenes": self.scenes, "max_steps": self.max_steps, "agent": asdict(self.agent),
+            "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed, "max_steps": self.max_steps, "agent": asdict(self.agent),
             "exploration": asdict(self.exploration), "env": self.env,
         }))
 
@@ -219,13 +244,18 @@ def make_agent(config: TrainConfig) -> Any:
 
 
 def make_env(config: TrainConfig) -> GazeEnv:
-    """The run's env: GazeMOEnv for MOL, GazeEnv otherwise, with ``config.env``'s arguments.
+    """The run's env: GazeMOEnv for MOL, GazeEnv otherwise, with ``config.env``'s arguments and
+    the run's own simulator pool (``pool_seed``).
 
-    The scene pools (2,000 simulator frames analysed) are built once per process and shared
-    by every env that asks for the same pool (see ``rlbam.envs.gaze``).
+    Under the ``held-out`` protocol the pool is checked to hold no test state (raises if it
+    does). The scene pools (2,000 simulator frames analysed) are built once per process and
+    shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
     env_class = GazeMOEnv if config.method == "mol" else GazeEnv
-    return env_class(config.scenes, **config.env)
+    env = env_class(config.scenes, sim_seed=config.pool_seed, **config.env)
+    if config.protocol == "held-out":
+        check_held_out(env.trials)
+    return env
 
 
 class _Run:
@@ -316,6 +346,9 @@ class _Run:
             "total_resets": int(resets.sum()),
             "test_scene_episodes": int(test.sum()),
             "final_epsilon": float(self.exploration.epsilon),
+            # hand-built stress states that are also training scenes (the empty room without
+            # an object is in every pool): docs/design.md#study-protocols
+            "stress_in_pool": states_in_pool(self.env.trials, "stress"),
         }
         if isinstance(agent, DQLAgent):
             totals["gradient_steps"] = agent.updates
@@ -442,16 +475,18 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
 # evaluation and saving
 # ------------------------------------------------------------------------------------------
 def evaluate_run(result: TrainResult, iterations: int = 20, seed: int | None = None) -> dict[str, Any]:
-    """Score the trained agent greedily on the 51 test states (SPEC 5); stored in the result.
+    """Score the trained agent greedily on the 51 test states and the stress set; stored in the result.
 
     A copy of the agent is scored, so the agent (and its checkpoint) stay as training left them.
     """
     from rlbam.evaluation import evaluate
 
     agent = copy.deepcopy(result.agent)
-    summary = evaluate(agent, iterations=iterations, seed=result.config.seed if seed is None else seed)
+    summary = evaluate(agent, iterations=iterations, seed=result.config.seed if seed is None else seed, stress=True)
+    stress = summary["stress"]
     result.evaluation = {"iterations": iterations, "seed": summary["seed"], "overall": summary["overall"],
-                         "by_persons": summary["by_persons"], "by_decided_by": summary["by_decided_by"]}
+                         "by_persons": summary["by_persons"], "by_decided_by": summary["by_decided_by"],
+                         "stress": {"overall": stress["overall"], "by_decided_by": stress["by_decided_by"]}}
     return result.evaluation
 
 

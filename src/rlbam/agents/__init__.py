@@ -1,6 +1,6 @@
 """Gaze policies: the learners (DQL, VQL, MOL) and the baselines (random, rule-based)."""
 
-from rlbam.agents.baselines import RandomPolicy, RuleBasedController
+from rlbam.agents.baselines import RandomPolicy, RuleBasedController, SOnlyController
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig
 from rlbam.agents.mol import MOLAgent, MOLConfig
 from rlbam.agents.policy import Policy
@@ -10,4 +10,4 @@ __all__ = [
     "DQLAgent",
     "DQLBatch",
     "DQLConfig",
-    "MOLAgent", "MOLConfig", "Policy", "RandomPolicy", "RuleBasedController", "VQLAgent", "VQLConfig"]
+    "MOLAgent", "MOLConfig", "Policy", "RandomPolicy", "RuleBasedController", "SOnlyController", "VQLAgent", "VQLConfig"]

@@ -1,18 +1,25 @@
-"""The paper's two non-learning baselines (Sec. V; SPEC 4).
+"""The paper's non-learning baselines (Sec. V; docs/design.md#rule-based-controllers).
 
 * :class:`RandomPolicy`: uniform over the eight gaze targets (chance level 12.5 %).
-* :class:`RuleBasedController`: Eq. 4's S = F + P(d) per present person (no orientation, no
-  elicited-attention memory), the object by its joint-attention value, the environment at its
-  constant; argmax, ties to the lower slot. It reads the same observation a learner does, so
-  under perception noise it sees what the robot perceives.
+* :class:`RuleBasedController` (``rule-based``): the paper's "deterministic weighted saliency
+  function" that "cannot handle ... temporal reasoning": elicited attention without its memory
+  term, F + P(d) + O(theta) per present person, the object by its joint-attention value, the
+  environment at its constant; the ground truth's tie rules (earlier cue in Table I, then the
+  nearer target, then the lower slot); immediate.
+* :class:`SOnlyController` (``rule-based-s``): Eq. 4's S = F + P(d) alone (no orientation, no
+  memory), argmax with ties to the lower slot: the project's first controller, kept for
+  comparison.
+
+Both controllers read the same observation a learner does, so under perception noise they see
+what the robot perceives.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from rlbam.observation import ACT, OBJECT_OFFSET, SLOT_DIM, ZONE
-from rlbam.saliency import PAPER, ZONES, SaliencyProfile
+from rlbam.observation import ACT, D_MAX, DIST, OBJECT_OFFSET, ORIENT, SLOT_DIM, ZONE
+from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
 
 _PASSIVE = ACTIVITIES.index("passive")
@@ -28,13 +35,18 @@ class RandomPolicy:
         return int(self.rng.integers(N_ACTIONS))
 
 
-class RuleBasedController:
-    name = "rule-based"
+class SOnlyController:
+    """Eq. 4's S = F + P(d) per person, the object's joint attention, the environment; ties to
+    the lower slot (``rule-based-s``)."""
+
+    name = "rule-based-s"
+    use_orientation = False
 
     def __init__(self, profile: SaliencyProfile = PAPER) -> None:
         self.profile = profile
         self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
         self._p = np.array([profile.proxemics[z] for z in ZONES])
+        self._o = np.array([profile.orientation[o] for o in ORIENTATION_LEVELS])
 
     def scores(self, obs: np.ndarray) -> np.ndarray:
         """The controller's weighted saliency of each action (empty slot: -inf)."""
@@ -42,8 +54,11 @@ class RuleBasedController:
         present = slots[:, 0] > 0.5
         act = slots[:, ACT].argmax(axis=1)
         p = self._p[slots[:, ZONE].argmax(axis=1)]
+        person = self._f[act] + p
+        if self.use_orientation:
+            person = person + self._o[slots[:, ORIENT].argmax(axis=1)]
         scores = np.full(N_ACTIONS, -np.inf)
-        scores[:MAX_PERSONS] = np.where(present, self._f[act] + p, -np.inf)
+        scores[:MAX_PERSONS] = np.where(present, person, -np.inf)
         if obs[OBJECT_OFFSET] > 0.5:
             watching = present & (act == _PASSIVE)
             scores[OBJECT] = float(np.sum(p[watching] + self.profile.joint_attention_bonus))
@@ -52,3 +67,29 @@ class RuleBasedController:
 
     def act(self, obs: np.ndarray) -> int:
         return int(np.argmax(self.scores(obs)))  # argmax takes the first: ties to the lower slot
+
+
+class RuleBasedController(SOnlyController):
+    """The paper's rule-based controller: EA without the memory term, F + P(d) + O(theta), with
+    the ground truth's tie rules (``rule-based``)."""
+
+    name = "rule-based"
+    use_orientation = True
+
+    def act(self, obs: np.ndarray) -> int:
+        scores = self.scores(obs)
+        slots = obs[:OBJECT_OFFSET].reshape(MAX_PERSONS, SLOT_DIM)
+        act = slots[:, ACT].argmax(axis=1)
+        prio = self.profile.cue_priority
+        rest = prio("environment")  # every cue outside Table I's order ranks here
+        keys = []
+        for a in np.flatnonzero(np.isfinite(scores)):
+            if a < MAX_PERSONS:
+                cue, distance = prio(ACTIVITIES[act[a]]), float(slots[a, DIST]) * D_MAX
+            elif a == OBJECT:
+                cue, distance = prio("passive"), float(obs[OBJECT_OFFSET + 2]) * D_MAX
+            else:
+                cue, distance = rest, np.inf
+            # the same order as rlbam.saliency's ground truth: EA, cue priority, distance, slot
+            keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
+        return min(keys)[3]

@@ -22,7 +22,12 @@ def baselines(
     heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames to score as well (those with somebody in them); 0 skips."),
     out: Path = typer.Option(Path("out/baselines.json"), help="Where to write the results as JSON."),
 ) -> None:
-    """Score the random policy and the rule-based controller on the test states, beside the paper's figures."""
+    """Score the random policy and both rule-based controllers on the test and stress sets, beside the paper's figures.
+
+    rule-based is the paper's controller (elicited attention without its memory term, the ground
+    truth's tie rules); rule-based-s is Eq. 4's S alone, ties to the lower slot
+    (docs/design.md#rule-based-controllers).
+    """
     from rich.progress import Progress
 
     from rlbam.evaluation import baselines as run_baselines
@@ -31,42 +36,41 @@ def baselines(
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("episodes", total=None)
         result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n))
-    table = Table(title=f"Baselines on the 51 test states x {iterations} iterations (seed {seed})")
-    cols = ["policy", "first gaze", "paper", "success", "stuck", "steps"]
+    table = Table(title=f"Baselines, 51 states x {iterations} iterations (seed {seed}): first-gaze accuracy")
+    cols = ["policy", "test set", "paper", "test success", "test stuck", "stress set"]
     if heldout:
         cols.append("fresh scenes")
     for col in cols:
         table.add_column(col, justify="left" if col == "policy" else "right")
     for name, res in result["policies"].items():
-        o = res["overall"]
-        steps = "-" if o["avg_steps"] is None else f"{o['avg_steps']:.2f}"
-        row = [name, f"{o['first_gaze_accuracy']:.1%}", f"{result['paper'][name]:.1%}",
-               f"{o['success_rate']:.1%}", str(o["stuck"]), steps]
+        o, s = res["overall"], res["stress"]["overall"]
+        quoted = result["paper"].get(name.removesuffix("-s"))
+        row = [name, f"{o['first_gaze_accuracy']:.1%}", "-" if quoted is None else f"{quoted:.1%}",
+               f"{o['success_rate']:.1%}", str(o["stuck"]), f"{s['first_gaze_accuracy']:.1%}"]
         if heldout:
             g = res["generalisation"]
             row.append(f"{g['first_gaze_accuracy']:.1%} of {g['episodes']}")
         table.add_row(*row)
     console.print(table)
     console.print("first gaze = the first decision is the goal (the paper's sense); success = goal within "
-                  "50 steps; fresh scenes = held-out simulator frames with somebody present, first gaze.")
-    by = Table(title="First-gaze accuracy per category")
-    by.add_column("category")
+                  "50 steps; test set = drawn from the simulator; stress set = the hand-built hard cases; "
+                  "fresh scenes = held-out simulator frames with somebody present.")
+    by = Table(title="Stress set: first-gaze accuracy per deciding factor")
+    by.add_column("decided by")
     for name in result["policies"]:
         by.add_column(name, justify="right")
-    rnd, rule = (result["policies"][k] for k in ("random", "rule-based"))
-    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
-        for cat in rule[group]:
-            by.add_row(label + cat, f"{rnd[group][cat]['first_gaze_accuracy']:.1%}",
-                       f"{rule[group][cat]['first_gaze_accuracy']:.1%}")
+    policies = list(result["policies"].values())
+    for cat in policies[0]["stress"]["by_decided_by"]:
+        by.add_row(cat, *(f"{p['stress']['by_decided_by'][cat]['first_gaze_accuracy']:.1%}" for p in policies))
     console.print(by)
-    misses = result["rule_based_misses"]
-    miss = Table(title=f"The {len(misses)} states the rule-based controller misses "
-                 "(it ignores orientation and memory, and breaks ties to the lower slot)")
-    for col in ("state", "decided by", "goal", "chose"):
-        miss.add_column(col)
-    for m in misses:
-        miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
-    console.print(miss)
+    for name, sets in result["controller_misses"].items():
+        for test_set, misses in sets.items():
+            miss = Table(title=f"{name}: the {len(misses)} {test_set}-set states it misses")
+            for col in ("state", "decided by", "goal", "chose"):
+                miss.add_column(col)
+            for m in misses:
+                miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
+            console.print(miss)
     console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
                   "where they differ from the paper's, that is a finding.")
     write_json(out, result)
@@ -75,7 +79,7 @@ def baselines(
 
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
-                  "scenes": "--scenes", "backend": "--backend"}
+                  "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend"}
 
 
 @app.command("train")
@@ -85,7 +89,9 @@ def train_command(
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
-    scenes: str = typer.Option("mix", "--scenes", help="Training scenes: mix (half the 51 test states, half simulator frames), test, sim."),
+    protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a test state, checked) or seen (the earlier mix of test states and simulator frames, for comparison); docs/design.md#study-protocols."),
+    scenes: str | None = typer.Option(None, "--scenes", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen."),
+    pool_seed: int | None = typer.Option(None, "--pool-seed", help="Seed of the simulator scene pool (default: --seed, so every seed draws its own scenes)."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
     evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states x 20 iterations and store the scores in run.json."),
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
@@ -106,8 +112,8 @@ def train_command(
         if backend != "numpy":
             _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     try:
-        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=scenes,
-                                      agent=agent_config)
+        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, protocol=protocol,
+                                      scenes=scenes, pool_seed=pool_seed, agent=agent_config)
     except ValueError as exc:
         _fail(_option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
@@ -150,6 +156,8 @@ def train_command(
         o = result.evaluation["overall"]
         table.add_row("first-gaze accuracy (51 test states x 20)", f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
+        s = result.evaluation["stress"]["overall"]
+        table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
     console.print(table)
     console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.DONE_FILE}")
 
@@ -174,6 +182,7 @@ def evaluate_command(
     iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states (paper: 20 = 1,020 episodes)."),
     seed: int = typer.Option(0, help="Seed of the initial gazes (and of the held-out scenes)."),
     heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames never trained on, for generalisation (those with somebody present); 0 skips."),
+    stress: bool = typer.Option(True, "--stress/--no-stress", help="Also score the hand-built stress set (exact ties, memory, orientation; docs/design.md#test-sets)."),
     out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
 ) -> None:
     """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
@@ -187,28 +196,35 @@ def evaluate_command(
     except (FileNotFoundError, ValueError) as exc:
         _fail(str(exc))
     with console.status(f"evaluating {agent.name} on {51 * iterations} test episodes and {heldout} fresh scenes"):
-        result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout)
+        result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout, stress=stress)
     table = Table(title=f"{agent.name.upper()} from {checkpoint} (51 test states x {iterations}, greedy)")
     table.add_column("metric")
     table.add_column("test states", justify="right")
     if heldout:
         table.add_column("fresh scenes", justify="right")
     gen = result.get("generalisation") or {}
+    if stress:
+        table.add_column("stress states", justify="right")
+    hard = (result.get("stress") or {}).get("overall", {})
     for key, label, pattern in _EVAL_ROWS:
         row = [label, _fmt(result["overall"].get(key), pattern)]
         if heldout:
             row.append(_fmt(gen.get(key), pattern))
+        if stress:
+            row.append(_fmt(hard.get(key), pattern))
         table.add_row(*row)
     console.print(table)
-    by = Table(title="First-gaze accuracy per category (test states)")
-    by.add_column("category")
-    by.add_column("first gaze", justify="right")
-    by.add_column("stuck", justify="right")
-    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
-        for cat, rates in result[group].items():
-            by.add_row(label + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
-    console.print(by)
-    result.pop("per_state", None)
+    blocks = [("test states", result)] + ([("stress states", result["stress"])] if stress else [])
+    for name, block in blocks:
+        by = Table(title=f"First-gaze accuracy per category ({name})")
+        by.add_column("category")
+        by.add_column("first gaze", justify="right")
+        by.add_column("stuck", justify="right")
+        for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+            for cat, rates in block[group].items():
+                by.add_row(label + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
+        console.print(by)
+        block.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
     write_json(target, result)
     console.print(f"wrote {target}")

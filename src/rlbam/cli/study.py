@@ -53,6 +53,7 @@ def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
 def study_command(
     scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
     config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
+    protocol: str | None = typer.Option(None, "--protocol", help="Comma-separated study protocols, each the whole grid: held-out (the default: training on simulator scenes only, never on a test state) and/or seen (half the training episodes are the test states, for comparison). With both, the report adds a protocol sensitivity section (docs/design.md#study-protocols)."),
     methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
     modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab."),
     seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-8, 0,1,2."),
@@ -63,7 +64,11 @@ def study_command(
     address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
 ) -> None:
-    """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
+    """Run the 54-run ablation (methods x modes x seeds, per protocol), its baselines, statistics, figures and report; resumable.
+
+    Each run trains on its own simulator scene pool (seeded by its seed) and is scored on the 51
+    test states drawn from the simulator, on the hand-built stress set and on fresh scenes.
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rlbam.atomic_io import write_json
@@ -72,14 +77,15 @@ def study_command(
     from rlbam.study.runner import BASELINES_FILE, run_study
 
     try:
-        config = build_config(scale, config_file, methods=_parse_list(methods),
+        config = build_config(scale, config_file, protocol=_parse_list(protocol), methods=_parse_list(methods),
                               modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes)
     except (ValueError, OSError) as exc:
         _fail(str(exc))
     study_dir = out or Path("studies") / scale
-    n = len(config.methods) * len(config.modes) * len(config.seeds)
-    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
-                  f"{config.episodes:,} episodes each, into {study_dir}")
+    n = len(config.specs())
+    protocols = f" x protocol {', '.join(config.protocol)}"
+    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds"
+                  f"{protocols}), {config.episodes:,} episodes each, into {study_dir}")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:

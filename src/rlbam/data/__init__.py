@@ -1,6 +1,8 @@
-"""The paper's 51 test states (SPEC 4), shipped as ``test_states.json``.
+"""The test sets: 51 fixed scenes each, with the gaze target each must elicit.
 
-Each state is a fixed scene with the gaze target it must elicit and labels of what it tests::
+Two sets ship (docs/design.md#test-sets): ``test``, the default, 51 frames drawn from the
+simulator's scenarios by :mod:`rlbam.data.draw` (``test_states.json``), and ``stress``, the
+hand-built set of exact ties and hard cases (``stress_states.json``). Each state is a fixed scene with the gaze target it must elicit and labels of what it tests::
 
     {"id": "s20-two-priority-entering-speaking", "category": "2 persons / priority tie",
      "persons": "2", "object": "none", "decided_by": "priority", "expected": "person5",
@@ -28,7 +30,9 @@ from rlbam.scene import TARGETS, Scene, SceneError, parse_scene
 PERSON_BUCKETS: tuple[str, ...] = ("nobody", "1", "2", "3", "4-6")
 DECIDERS: tuple[str, ...] = ("ea", "priority", "eam", "orientation", "distance")
 OBJECT_STATES: tuple[str, ...] = ("none", "unattended", "attended")
-DEFAULT_FILE = "test_states.json"
+#: The named test sets and their files.
+TEST_SETS: dict[str, str] = {"test": "test_states.json", "stress": "stress_states.json"}
+DEFAULT_SET = "test"
 
 _FIELDS = ("id", "category", "persons", "object", "decided_by", "expected", "note", "scene")
 
@@ -173,22 +177,33 @@ def _read(text: str, source: str) -> tuple[TestState, ...]:
     return parse_test_states(data)
 
 
-@functools.lru_cache(maxsize=1)
-def _load_default() -> tuple[TestState, ...]:
-    text = resources.files(__name__).joinpath(DEFAULT_FILE).read_text(encoding="utf-8")
-    return _read(text, DEFAULT_FILE)
+@functools.lru_cache(maxsize=len(TEST_SETS))
+def _load_named(name: str) -> tuple[TestState, ...]:
+    file = TEST_SETS[name]
+    text = resources.files(__name__).joinpath(file).read_text(encoding="utf-8")
+    return _read(text, file)
 
 
-def load_test_states(path: str | Path | None = None) -> tuple[TestState, ...]:
-    """The test states of ``path`` (default: the packaged 51 states, read once and cached)."""
+def check_set(name: str) -> str:
+    """``name`` if it names a packaged test set; else a ValueError naming the choices."""
+    if name not in TEST_SETS:
+        raise ValueError(f"test set: unknown set {name!r}; expected one of {', '.join(TEST_SETS)}")
+    return name
+
+
+def load_test_states(path: str | Path | None = None, *, name: str = DEFAULT_SET) -> tuple[TestState, ...]:
+    """The states of a file ``path``, or of the packaged set ``name`` (read once and cached)."""
     if path is None:
-        return _load_default()
+        return _load_named(check_set(name))
     path = Path(path)
     return _read(path.read_text(encoding="utf-8"), str(path))
 
 
 __all__ = [
     "DECIDERS",
+    "DEFAULT_SET",
+    "TEST_SETS",
+    "check_set",
     "OBJECT_STATES",
     "PERSON_BUCKETS",
     "TestState",

@@ -9,9 +9,10 @@ Scalar reward: ``r = (EA(a) - EA(goal)) / ea_scale - mis_gaze_penalty * [a != go
 success and negative otherwise. The multi-objective variant returns SPEC 4's six objectives
 as a vector in [-1, 0]^6 and declares ``reward_space`` (MO-Gymnasium's convention).
 
-Scenes come from the 51 test states (``"test"``), simulator frames (``"sim"``), a mix of
-both (``"mix"``, the training default), fresh held-out frames never used in training
-(``"heldout"``), or scenes you give. A :class:`~rlbam.perception.PerceptionNoise` turns the
+Scenes come from the 51 test states (``"test"``; the hand-built ``"stress"`` set), simulator
+frames (``"sim"``, what the ``held-out`` protocol trains on), a mix of test states and
+simulator frames (``"mix"``, the ``seen`` protocol), fresh frames never used in training
+(``"heldout"``, for generalisation), or scenes you give (docs/design.md#study-protocols). A :class:`~rlbam.perception.PerceptionNoise` turns the
 true scene into what the robot perceives; reward and goal always come from the true scene.
 """
 
@@ -27,12 +28,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rlbam.data import TEST_SETS, load_test_states
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
 from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
 from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
 
-SOURCES = ("test", "sim", "mix", "heldout")
+SOURCES = ("test", "stress", "sim", "mix", "heldout")
 OBJECTIVES: tuple[str, ...] = (
     "task_success",
     "proximity",
@@ -57,7 +59,7 @@ class Trial:
     proxemics: np.ndarray  # (8,) P(d) of each target; object from its own distance
     social: np.ndarray  # (8,) F of each target; NaN for an empty slot
     base_obs: np.ndarray  # the observation without the gaze one-hot
-    source: str = "given"  # "test" (one of the 51 test states), "sim", "heldout" or "given"
+    source: str = "given"  # "test" / "stress" (a state of that set), "sim", "heldout" or "given"
 
     @classmethod
     def of(cls, scene: Scene, profile: SaliencyProfile = PAPER, source: str = "given") -> Trial:
@@ -94,16 +96,14 @@ def _pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile)
     return _build_pool(source, sim_frames, sim_seed, profile)
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=64)  # a worker trains up to 9 seeds in lockstep, each with its own pool
 def _cached_pool(source: str, sim_frames: int, sim_seed: int, profile_name: str) -> tuple[Trial, ...]:
     return _build_pool(source, sim_frames, sim_seed, PROFILES[profile_name])
 
 
 def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
-    if source == "test":
-        from rlbam.data import load_test_states
-
-        return tuple(Trial.of(s.scene, profile, "test") for s in load_test_states())
+    if source in TEST_SETS:
+        return tuple(Trial.of(s.scene, profile, source) for s in load_test_states(name=source))
     from rlbam.simulator import sample_frames
 
     seed = HELDOUT_SIM_SEED + sim_seed if source == "heldout" else sim_seed
@@ -111,6 +111,21 @@ def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyPr
     if source == "heldout":  # generalisation is scored on scenes with somebody in them
         frames = [f for f in frames if f.persons]
     return tuple(Trial.of(f, profile, source) for f in frames)
+
+
+def states_in_pool(trials: Sequence[Trial], name: str = "test") -> list[str]:
+    """Ids of the states of test set ``name`` whose scene is also one of ``trials``
+    (same persons and object; time and gaze aside: docs/design.md#study-protocols)."""
+    pool = {t.scene.content for t in trials}
+    return [s.id for s in load_test_states(name=name) if s.scene.content in pool]
+
+
+def check_held_out(trials: Sequence[Trial]) -> None:
+    """Raise when a training pool holds a state of the default test set (the held-out protocol)."""
+    found = states_in_pool(trials, "test")
+    if found:
+        raise ValueError(f"held-out protocol: the training pool holds test state(s) {', '.join(found)}; "
+                         "no test state may be a training scene")
 
 
 def _angle_between(a: float, b: float) -> float:
@@ -121,8 +136,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
     """Choose where to look; success when the gaze lands on the elicited-attention target.
 
     Args:
-        scenes: ``"test"``, ``"sim"``, ``"mix"``, ``"heldout"``, a :class:`Scene`, or a
-            sequence of scenes.
+        scenes: ``"test"``, ``"stress"``, ``"sim"``, ``"mix"``, ``"heldout"``, a
+            :class:`Scene`, or a sequence of scenes.
         mix_fraction: share of test states among the scenes of ``"mix"``.
         sim_frames: how many simulator frames the ``"sim"``/``"mix"``/``"heldout"`` pools hold.
         sim_seed: seed of the simulator pool (the held-out pool has its own).
@@ -182,8 +197,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
                 raise ValueError(f"scenes: unknown source {scenes!r}; expected one of {', '.join(SOURCES)}")
             test: list[Trial] = []
             sim: list[Trial] = []
-            if scenes in ("test", "mix"):
-                test = list(_pool("test", 0, 0, self.profile))
+            if scenes in ("test", "stress", "mix"):
+                test = list(_pool("stress" if scenes == "stress" else "test", 0, 0, self.profile))
             if scenes in ("sim", "mix", "heldout"):
                 if not (isinstance(sim_frames, int) and sim_frames >= 1):
                     raise ValueError(f"sim_frames: must be a positive integer (got {sim_frames!r})")

@@ -1,4 +1,4 @@
-"""The study's grid: methods x modes x seeds, its scales, and its TOML config file.
+"""The study's grid: protocols x methods x modes x seeds, its scales, and its TOML config file.
 
 ``StudyConfig`` holds everything a study depends on; every run of the grid is a
 :class:`~rlbam.study.store.RunSpec` whose config (training + evaluation + rlbam version) is
@@ -7,19 +7,20 @@ hashed, so a changed setting never reuses a result made under another.
 A TOML file may set any of these (all optional; the command-line flags win)::
 
     [study]
+    protocol = ["held-out"]  # or ["held-out", "seen"]: docs/design.md#study-protocols
     methods = ["dql", "vql", "mol"]
     modes = ["eps", "hab"]
     seeds = [0, 1, 2, 3, 4, 5, 6, 7, 8]
     episodes = 10000
     iterations = 20        # passes over the 51 test states at evaluation
     heldout = 1020         # fresh simulator frames for generalisation (0: skip)
-    scenes = "mix"
 
     [env]                  # GazeEnv keyword arguments (mix_fraction, sim_frames, t_max, ...)
     [exploration]          # ExplorationConfig: tau, decay, minimum, literal, ...
     [dql]                  # DQLConfig: learning_rate, buffer_size, batch_size, ...
     [vql]                  # VQLConfig: alpha, gamma, ...
-    [mol]                  # MOLConfig: alpha, weights, ...
+    [mol]                  # MOLConfig: alpha, weights (six, one per objective:
+                           # docs/design.md#mols-objectives), ...
 """
 
 from __future__ import annotations
@@ -34,20 +35,25 @@ from rlbam.study.store import RunSpec
 
 METHODS: tuple[str, ...] = ("dql", "vql", "mol")
 MODES: tuple[str, ...] = ("eps", "hab")
+PROTOCOLS: tuple[str, ...] = ("held-out", "seen")  # the keys of rlbam.training.PROTOCOLS
 SECTIONS: tuple[str, ...] = ("env", "exploration", "dql", "vql", "mol")
 
 
 @dataclass
 class StudyConfig:
-    """The 3 methods x 2 modes x 9 seeds ablation of the paper, and what shapes each run."""
+    """The 3 methods x 2 modes x 9 seeds ablation of the paper, and what shapes each run.
 
+    ``protocol`` lists the study protocols to run (each one the whole grid); the first is the
+    report's main protocol.
+    """
+
+    protocol: tuple[str, ...] = ("held-out",)
     methods: tuple[str, ...] = METHODS
     modes: tuple[str, ...] = MODES
     seeds: tuple[int, ...] = tuple(range(9))
     episodes: int = 10_000
     iterations: int = 20
     heldout: int = 1020
-    scenes: str = "mix"
     env: dict[str, Any] = field(default_factory=dict)
     exploration: dict[str, Any] = field(default_factory=dict)
     dql: dict[str, Any] = field(default_factory=dict)
@@ -55,10 +61,13 @@ class StudyConfig:
     mol: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if isinstance(self.protocol, str):
+            self.protocol = (self.protocol,)
+        self.protocol = tuple(self.protocol)
         self.methods = tuple(self.methods)
         self.modes = tuple(self.modes)
         self.seeds = tuple(int(s) for s in self.seeds)
-        for name, allowed in (("methods", METHODS), ("modes", MODES)):
+        for name, allowed in (("protocol", PROTOCOLS), ("methods", METHODS), ("modes", MODES)):
             values = getattr(self, name)
             bad = [v for v in values if v not in allowed]
             if bad or not values:
@@ -76,7 +85,7 @@ class StudyConfig:
                 raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
 
     # -- the grid ---------------------------------------------------------------------------
-    def train_config(self, method: str, mode: str, seed: int) -> Any:
+    def train_config(self, method: str, mode: str, seed: int, protocol: str = "held-out") -> Any:
         from rlbam.training import TrainConfig
 
         return TrainConfig(
@@ -84,7 +93,7 @@ class StudyConfig:
             mode=mode,
             seed=seed,
             episodes=self.episodes,
-            scenes=self.scenes,
+            protocol=protocol,
             agent=dict(getattr(self, method)) or None,
             exploration=dict(self.exploration) or None,
             env=dict(self.env),
@@ -94,17 +103,18 @@ class StudyConfig:
         """Every run of the grid, DQL first (the longest runs start first)."""
         out = []
         for method in self.methods:
-            for mode in self.modes:
-                for seed in self.seeds:
-                    train = self.train_config(method, mode, seed).to_dict()
-                    config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
-                              "rlbam": __version__}
-                    out.append(RunSpec(method, mode, seed, config))
+            for protocol in self.protocol:
+                for mode in self.modes:
+                    for seed in self.seeds:
+                        train = self.train_config(method, mode, seed, protocol).to_dict()
+                        config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
+                                  "stress": True, "rlbam": __version__}
+                        out.append(RunSpec(method, mode, seed, config, protocol))
         return out
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
-        for key in ("methods", "modes", "seeds"):
+        for key in ("protocol", "methods", "modes", "seeds"):
             data[key] = list(data[key])
         return data
 

@@ -21,7 +21,7 @@ from typing import Any
 import rlbam
 from rlbam import paper
 from rlbam.atomic_io import atomic_write_text, write_json
-from rlbam.study import figures, stats
+from rlbam.study import figures, protocols, stats
 
 DASH = "—"
 
@@ -138,14 +138,15 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
 
 
 def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str]) -> None:
-    groups = stats.group_runs(runs)
+    groups = stats.group_runs(runs)  # every protocol together: methods, modes and seeds present
     methods = sorted({m for m, _ in groups}, key=lambda m: (stats.METHODS + (m,)).index(m))
     modes = sorted({mode for _, mode in groups}, key=lambda m: (stats.MODES + (m,)).index(m))
     seeds = sorted({s for by_seed in groups.values() for s in by_seed}, key=stats._seed_key)
     grid_methods = list(dict.fromkeys(list(stats.METHODS) + methods))
     grid_modes = list(dict.fromkeys(list(stats.MODES) + modes))
     expected = len(grid_methods) * len(grid_modes) * len(seeds)
-    n_runs = sum(len(v) for v in groups.values())
+    n_runs = len(runs)
+    expected *= max(1, len(protocols.split(runs)))
     train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
     tests = sorted({int(v) for r in runs if (v := stats._num((r.get("metrics") or {}).get("episodes"))) is not None})
     wall = [v for r in runs if (v := stats.training_value(r, "wall_time_s")) is not None]
@@ -155,12 +156,14 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         code += f", commit {version['commit'][:12]}" + (" (working tree with uncommitted changes)" if version["dirty"] else "")
     else:
         code += " (no git commit found)"
+    by_protocol = protocols.split(runs)
     rows = [
+        ["Protocols", "; ".join(f"{protocols.PROTOCOL_NAMES.get(p, p)}: {len(rs)} runs" for p, rs in by_protocol.items()) or DASH],
         ["Methods", ", ".join(f"{stats.METHOD_LONG_NAMES.get(m, m)} ({stats.METHOD_NAMES.get(m, m)})" for m in methods) or DASH],
         ["Modes", ", ".join(stats.MODE_NAMES.get(m, m) for m in modes) or DASH],
         ["Seeds", ", ".join(str(s) for s in seeds) or DASH],
         ["Runs", f"{n_runs} of {expected} ({len(grid_methods)} methods x {len(grid_modes)} modes x {len(seeds)} "
-                 f"seed{'s' if len(seeds) != 1 else ''})"],
+                 f"seed{'s' if len(seeds) != 1 else ''}" + (f" x {len(by_protocol)} protocols" if len(by_protocol) > 1 else "") + ")"],
         ["Training episodes per run", ", ".join(str(t) for t in train) or DASH],
         ["Test episodes per run", ", ".join(str(t) for t in tests) or DASH],
         ["Training wall time", f"{sum(wall) / 3600:.2f} h in total, {sum(wall) / len(wall) / 60:.1f} min per run" if wall else DASH],
@@ -178,28 +181,36 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         doc.add(Para("No study configuration was given."))
 
 
-def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]]) -> None:
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str) -> None:
     counts = sorted({int(r["metrics"]["episodes"]) for r in runs if r.get("metrics", {}).get("episodes")})
     episodes = " or ".join(f"{n:,}" for n in counts) or "the"
     doc.add(Heading(2, "2. Table II: results per method and mode"),
             Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean (over 1,020 test "
-                 f"episodes per run). Our numbers are on the {episodes} greedy test episodes of each run."))
+                 f"episodes per run). Our numbers are on the {episodes} greedy test episodes of each run, protocol "
+                 f"{protocol}. The paper does not say whether its step figures are test or training episode "
+                 "lengths: *Avg steps* is ours on the test episodes (successful ones), *Training episode length* "
+                 "the mean over all training episodes of the run."))
     keys = list(stats.PAPER_TABLE_II_KEYS)
     headers = ["Configuration", "n"]
     for k in keys:
         headers += [stats.METRICS[k], "paper"]
+        if k == "avg_steps":
+            headers.append(stats.TRAINING_METRICS["train_mean_steps"])
     rows = []
     for row in t2["rows"]:
         cells = [row["label"], str(row["n"])]
         for k in keys:
             v = row["values"][k]
             cells += [_ms(v, stats.DECIMALS[k]), _paper(v["paper"], stats.DECIMALS[k])]
+            if k == "avg_steps":
+                cells.append(_ms(row["values"]["train_mean_steps"], 2))
         rows.append(cells)
-    doc.add(Table(headers, rows, "Table II (the paper's metrics)"))
+    doc.add(Table(headers, rows, f"Table II (the paper's metrics; protocol {protocol})"))
     others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS]
     rows = [[row["label"], str(row["n"])] + [_ms(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
     doc.add(Table(["Configuration", "n"] + [stats.METRICS[k] for k in others], rows,
-                  "Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes)"))
+                  f"Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes; "
+                  f"protocol {protocol})"))
     notes = [f"{row['label']}: {row['note']}" for row in t2["rows"] if row["note"]]
     if notes:
         doc.add(Bullets(notes))
@@ -271,15 +282,64 @@ def _table_v_section(doc: Doc, t5: Mapping[str, Any]) -> None:
 
 def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
     doc.add(Heading(2, "6. Baselines"),
-            Para("The paper's baselines (random 12.5 %, rule-based controller 94.2 %) are in the first-gaze sense "
-                 "(SPEC 5): the first decision is the goal. Success rate (goal within 50 steps) and stuck "
-                 "episodes are shown beside it."))
+            Para("The paper's baselines (random 12.5 %, rule-based controller 94.2 %) are in the first-gaze sense: "
+                 "the first decision is the goal. *rule-based* is the paper's controller, elicited attention "
+                 "without its memory term (F + P(d) + O(θ), the ground truth's tie rules); *rule-based-s* is Eq. 4's "
+                 "S = F + P(d) alone with ties to the lower slot (docs/design.md#rule-based-controllers). Success "
+                 "rate (goal within 50 steps) and stuck episodes on the test set, and first-gaze accuracy on the "
+                 "stress set, are shown beside it. Baselines do not train, so they are the same under every protocol."))
     rows = []
     for r in bt["rows"]:
         rows.append([r["policy"], fmt_pct(r["first_gaze_accuracy"]), fmt_pct(r["paper"]), fmt_pct(r["success_rate"]),
-                     _f(r["stuck"]), _f(r["episodes"]), _f(r["avg_steps"], 2), r["note"] or ""])
+                     _f(r["stuck"]), _f(r["episodes"]), _f(r["avg_steps"], 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
+                     r["note"] or ""])
     doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
-                   "note"], rows, "Baselines"))
+                   "Stress set first gaze", "note"], rows, "Baselines"))
+
+
+def _stress_section(doc: Doc, st: Mapping[str, Any], protocol: str) -> None:
+    counts = ", ".join(f"{f} {n}" for f, n in (st.get("states") or {}).items())
+    doc.add(Heading(2, "6b. The stress set, per deciding factor"),
+            Para("First-gaze accuracy on the hand-built stress set (51 states of exact ties and hard cases, "
+                 "docs/design.md#test-sets), by what decides each state's target: *ea* a plain argmax, *priority* and "
+                 "*distance* an exact EA tie broken by that rule, *eam* and *orientation* a target that S = F + P(d) "
+                 "alone would miss. Learners: mean ± SD over seeds, protocol " + protocol + "; baselines: one "
+                 "evaluation each." + (f" States per factor: {counts}." if counts else "")))
+    headers = ["Policy", "n"] + ["overall" if f == "overall" else f"decided by {f}" for f in st["factors"]]
+    rows = [[r["label"], str(r["n"])] + [_ms(r["values"][f], 3) for f in st["factors"]] for r in st["rows"]]
+    doc.add(Table(headers, rows, f"Stress set (protocol {protocol})"))
+
+
+def _mol_section(doc: Doc, config: Any) -> None:
+    weights = ((config or {}).get("mol") or {}).get("weights") if isinstance(config, Mapping) else None
+    from rlbam.envs.gaze import OBJECTIVES
+
+    shown = weights if weights is not None else [round(1 / len(OBJECTIVES), 4)] * len(OBJECTIVES)
+    doc.add(Heading(2, "6c. MOL's objectives are ours"),
+            Para("The paper names MOL's six objectives and gives no formula, weight or scalarisation; the formulas and "
+                 "the weights are this project's choice (docs/design.md#mols-objectives), settable in a study config "
+                 "(`[mol] weights = [...]`). This study's weights: " + ", ".join(
+                     f"{name.replace('_', ' ')} {w}" for name, w in zip(OBJECTIVES, shown))
+                 + (" (the default: equal)." if weights is None else ".")))
+
+
+def _sensitivity_section(doc: Doc, sens: Mapping[str, Any]) -> None:
+    ps = sens["protocols"]
+    doc.add(Heading(2, "10. Protocol sensitivity"),
+            Para("The same grid under each protocol (docs/design.md#study-protocols): every Table II mean and every "
+                 "claim verdict side by side. A mean *changes* when the protocols' means differ by more than their "
+                 "two SDs added; a claim *flips* when its verdict differs. "
+                 + (f"Flipped claims: {', '.join(f'({i})' for i in sens['flipped'])}." if sens["flipped"]
+                    else "No claim flips.")))
+    rows = [[str(c["id"]), c["claim"]] + [c["verdicts"].get(p, DASH) for p in ps] + ["**yes**" if c["flips"] else "no"]
+            for c in sens["claims"]]
+    doc.add(Table(["#", "Claim"] + ps + ["flips"], rows, "Claim verdicts per protocol"))
+    rows = []
+    for r in sens["table_ii"]:
+        digits = stats.DECIMALS.get(r["metric"], 3)
+        rows.append([r["label"], r["name"]] + [_ms(r["values"].get(p, {}), digits) for p in ps]
+                    + [DASH if r["changes"] is None else ("**yes**" if r["changes"] else "no")])
+    doc.add(Table(["Configuration", "Metric"] + ps + ["changes"], rows, "Table II means per protocol"))
 
 
 RULES = [
@@ -419,35 +479,56 @@ def render_html(doc: Doc, title: str) -> str:
 
 
 def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None, config: Any,
-          summary: Mapping[str, Any], figs: Mapping[str, Path]) -> Doc:
+          summaries: Mapping[str, Mapping[str, Any]], figs: Mapping[str, Path]) -> Doc:
+    """The report: sections 2-9 for the main protocol (the first), section 10 comparing protocols."""
+    main = next(iter(summaries))
+    summary = summaries[main]
+    main_runs = protocols.split(runs).get(main, [])
     doc = Doc()
     doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
-                 "Every number is computed from the runs, except those marked *paper*, quoted from the paper."))
+                 "Every number is computed from the runs, except those marked *paper*, quoted from the paper. "
+                 f"Sections 2 to 9 are for protocol {protocols.PROTOCOL_NAMES.get(main, main)}"
+                 + (", section 10 compares the protocols." if len(summaries) > 1 else ".")))
     _config_section(doc, runs, config, summary["issues"])
-    _table_ii_section(doc, summary["table_ii"], runs)
+    _table_ii_section(doc, summary["table_ii"], main_runs, main)
     _table_iii_section(doc, summary["table_iii"])
     _table_iv_section(doc, summary["table_iv"])
     _table_v_section(doc, summary["table_v"])
     _baselines_section(doc, summary["baselines"])
+    _stress_section(doc, summary["stress"], main)
+    _mol_section(doc, config)
     _claims_section(doc, summary["claims"])
     _figures_section(doc, figs, study_dir)
     _differences_section(doc, summary["differences"])
+    if len(summaries) > 1:
+        _sensitivity_section(doc, protocols.sensitivity(summaries))
     return doc
 
 
 def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None,
                  config: Any = None) -> tuple[Path, Path]:
-    """Write ``report.md``, ``report.html``, ``statistics.json`` and ``figures/`` into ``study_dir``."""
+    """Write ``report.md``, ``report.html``, ``statistics.json`` and ``figures/`` into ``study_dir``.
+
+    Runs are split by protocol (the config's order first); tables and figures are those of the
+    main protocol, ``statistics.json`` holds every protocol's summary and their comparison.
+    """
     study_dir = Path(study_dir)
     study_dir.mkdir(parents=True, exist_ok=True)
     runs = list(runs)
-    summary = stats.summary(runs, baselines)
-    figs = figures.make_all(runs, study_dir / "figures", baselines)
-    doc = build(study_dir, runs, baselines, config, summary, figs)
+    order = tuple((config or {}).get("protocol") or ()) if isinstance(config, Mapping) else ()
+    by_protocol = protocols.split(runs, order) or {(order or (protocols.DEFAULT_PROTOCOL,))[0]: []}
+    summaries = {p: stats.summary(rs, baselines) for p, rs in by_protocol.items()}
+    main = next(iter(summaries))
+    figs = figures.make_all(by_protocol[main], study_dir / "figures", baselines)
+    doc = build(study_dir, runs, baselines, config, summaries, figs)
     title = "RLBAM ablation study: report"
     md_path = atomic_write_text(study_dir / "report.md", render_markdown(doc, title))
     html_path = atomic_write_text(study_dir / "report.html", render_html(doc, title))
+    extra: dict[str, Any] = {"protocol": main}
+    if len(summaries) > 1:
+        extra["protocols"] = summaries
+        extra["sensitivity"] = protocols.sensitivity(summaries)
     write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
                                                          "table_iii_resets": paper.TABLE_III_RESETS},
-                                               **summary})
+                                               **summaries[main], **extra})
     return md_path, html_path

@@ -1,6 +1,7 @@
 """Running a study: the grid's pending runs on local worker processes or a Ray cluster.
 
-Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
+Every run is trained under its protocol (docs/design.md#study-protocols) and scored on the test
+set, the stress set and fresh held-out scenes. Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
 share in lockstep with stacked weights (``training.train_many``, identical to training each run
 alone); every VQL and MOL run is a job of its own. A job trains, evaluates (51 test states x
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
@@ -66,7 +67,8 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     for spec, result in zip(specs, results):
         iterations, heldout = spec.config["iterations"], spec.config["heldout"]
         t0 = time.perf_counter()
-        scored = evaluate(result.agent, iterations=iterations, seed=spec.seed, heldout=heldout)
+        scored = evaluate(result.agent, iterations=iterations, seed=spec.seed, heldout=heldout,
+                          stress=spec.config.get("stress", False))
         eval_s = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             checkpoint = result.agent.save(Path(tmp) / "agent.npz").read_bytes()
@@ -76,10 +78,15 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
             "by_persons": scored["by_persons"],
             "by_decided_by": scored["by_decided_by"],
             "generalisation": scored.get("generalisation"),
+            "stress": None if "stress" not in scored else {
+                k: scored["stress"][k] for k in ("overall", "by_persons", "by_decided_by")},
             "training": {
                 "episodes": totals["episodes"],
                 "steps_total": totals["steps"],
+                "mean_steps": totals["mean_steps"],
                 "success_rate": totals["success_rate"],
+                "test_scene_episodes": totals["test_scene_episodes"],
+                "stress_in_pool": totals["stress_in_pool"],
                 "reset_episodes": totals["reset_episodes"],
                 "reset_episodes_test": totals["reset_episodes_test"],
                 "reset_episodes_fresh": totals["reset_episodes_sim"],

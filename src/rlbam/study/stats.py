@@ -108,15 +108,20 @@ METRICS: dict[str, str] = {
     "normalised_reward": "Normalised reward",
     "gen_first_gaze_accuracy": "Generalisation first-gaze accuracy",
 }
+#: Table II also shows these, taken from training: the paper does not say whether its step
+#: figures are test or training episode lengths, so both are shown. Not in Table IV's family.
+TRAINING_METRICS: dict[str, str] = {"train_mean_steps": "Training episode length"}
 #: Where a metric lives in a run result: (section, key).
 METRIC_SOURCES = {key: ("metrics", key) for key in METRICS}
 METRIC_SOURCES["gen_first_gaze_accuracy"] = ("generalisation", "first_gaze_accuracy")
+METRIC_SOURCES["train_mean_steps"] = ("training", "mean_steps")
 #: Metrics where lower is better.
 LOWER_IS_BETTER = frozenset({"avg_steps"})
 #: Decimals for display.
 DECIMALS = {
     "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "confidence": 3, "q_margin": 2,
     "certainty": 3, "transfer_score": 3, "normalised_reward": 3, "gen_first_gaze_accuracy": 3,
+    "train_mean_steps": 2,
 }
 #: Our metric key -> the key of ``paper.TABLE_II``.
 PAPER_TABLE_II_KEYS = {
@@ -326,7 +331,7 @@ def table_ii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for method, mode in configs_in(groups):
         by_seed = groups.get((method, mode), {})
         values = {}
-        for key in METRICS:
+        for key in {**METRICS, **TRAINING_METRICS}:
             entry = describe(series(by_seed, key).values())
             entry["paper"] = _paper_ii(method, mode, key)
             values[key] = entry
@@ -335,14 +340,14 @@ def table_ii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             notes.append("no runs")
         elif len(by_seed) == 1:
             notes.append("one run: SD undefined")
-        undefined = [METRICS[k] for k, v in values.items() if by_seed and v["n"] < len(by_seed)]
+        undefined = [METRICS.get(k) or TRAINING_METRICS[k] for k, v in values.items() if by_seed and v["n"] < len(by_seed)]
         if undefined:
             notes.append("undefined in some runs: " + ", ".join(undefined))
         rows.append({
             "method": method, "mode": mode, "label": label(method, mode), "n": len(by_seed),
             "seeds": list(by_seed), "values": values, "note": "; ".join(notes) or None,
         })
-    return {"metrics": [{"key": k, "name": v} for k, v in METRICS.items()], "rows": rows}
+    return {"metrics": [{"key": k, "name": v} for k, v in {**METRICS, **TRAINING_METRICS}.items()], "rows": rows}
 
 
 # ----------------------------------------------------------------------------- Table III
@@ -554,20 +559,68 @@ def table_v(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- baselines
 
 
+#: The baselines' names, and the paper's first-gaze figure each is compared with.
+BASELINES: dict[str, float | None] = {"random": paper.RANDOM_ACCURACY, "rule-based": paper.RULE_BASED_ACCURACY,
+                                      "rule-based-s": None}
+
+
+def _baseline_block(baselines: Mapping[str, Any] | None, name: str, block: str) -> dict[str, Any] | None:
+    """A baseline's ``stress`` (or other) summary block, None when absent."""
+    policies = (baselines or {}).get("policies", baselines or {})
+    entry = policies.get(name) if isinstance(policies, Mapping) else None
+    found = entry.get(block) if isinstance(entry, Mapping) else None
+    return dict(found) if isinstance(found, Mapping) else None
+
+
 def baselines_table(baselines: Mapping[str, Any] | None) -> dict[str, Any]:
-    """Random and rule-based scores beside the paper's 12.5 % and 94.2 % (first-gaze sense)."""
+    """Random and both rule-based controllers beside the paper's 12.5 % and 94.2 % (first-gaze
+    sense), on the test set and on the stress set."""
     rows = []
-    for name, quoted in (("random", paper.RANDOM_ACCURACY), ("rule-based", paper.RULE_BASED_ACCURACY)):
+    for name, quoted in BASELINES.items():
         overall = _baseline_overall(baselines, name)
+        if overall is None and name == "rule-based-s":
+            continue  # results made before the second controller existed
         row = {"policy": name, "paper": quoted, "note": None}
         for key in ("first_gaze_accuracy", "success_rate", "avg_steps", "transfer_score"):
             row[key] = _num(overall.get(key)) if overall else None
         row["stuck"] = overall.get("stuck") if overall else None
         row["episodes"] = overall.get("episodes") if overall else None
+        stress = (_baseline_block(baselines, name, "stress") or {}).get("overall") or {}
+        row["stress_first_gaze_accuracy"] = _num(stress.get("first_gaze_accuracy"))
         if overall is None:
             row["note"] = "no baseline results"
         rows.append(row)
     return {"rows": rows}
+
+
+def stress_table(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """First-gaze accuracy on the stress set per deciding factor: every configuration (mean +- SD
+    over seeds) and the baselines (one evaluation each)."""
+    from rlbam.data import DECIDERS, load_test_states
+
+    groups = group_runs(runs)
+    factors = ["overall", *DECIDERS]
+
+    def value(block: Mapping[str, Any] | None, factor: str) -> float | None:
+        if not isinstance(block, Mapping):
+            return None
+        rates = block.get("overall") if factor == "overall" else (block.get("by_decided_by") or {}).get(factor)
+        return _num(rates.get("first_gaze_accuracy")) if isinstance(rates, Mapping) else None
+
+    rows = []
+    for method, mode in configs_in(groups):
+        by_seed = groups.get((method, mode), {})
+        if not by_seed:
+            continue
+        rows.append({"label": label(method, mode), "n": len(by_seed),
+                     "values": {f: describe(value(r.get("stress"), f) for r in by_seed.values()) for f in factors}})
+    for name in BASELINES:
+        block = _baseline_block(baselines, name, "stress")
+        if block is not None:
+            rows.append({"label": name, "n": 1, "values": {f: describe([value(block, f)]) for f in factors}})
+    states = load_test_states(name="stress")
+    counts = {f: sum(s.decided_by == f for s in states) for f in DECIDERS}
+    return {"factors": factors, "states": counts, "rows": rows}
 
 
 # ----------------------------------------------------------------------------- claims
@@ -1026,6 +1079,7 @@ def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | No
         "issues": check_runs(runs),
         **tables,
         "baselines": baselines_table(baselines),
+        "stress": stress_table(runs, baselines),
         "claims": claims(runs, baselines, tables=tables),
         "differences": differences(runs, baselines, tables=tables),
     }

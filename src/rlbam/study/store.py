@@ -31,12 +31,13 @@ def content_hash(config: dict[str, Any]) -> str:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One cell of the grid: a method, a mode, a seed, and everything else that shapes it."""
+    """One cell of the grid: a method, a mode, a seed, a protocol, and everything else that shapes it."""
 
     method: str
     mode: str
     seed: int
     config: dict[str, Any]  # the full, resolved run config (training + evaluation)
+    protocol: str = "held-out"  # also inside config["train"], hence in the hash
 
     @property
     def hash(self) -> str:
@@ -44,7 +45,7 @@ class RunSpec:
 
     @property
     def name(self) -> str:
-        return f"{self.method}-{self.mode}-s{self.seed}"
+        return f"{self.method}-{self.mode}-s{self.seed}-{self.protocol}"
 
     @property
     def filename(self) -> str:
@@ -82,8 +83,9 @@ class StudyStore:
             "method": spec.method,
             "mode": spec.mode,
             "seed": spec.seed,
+            "protocol": spec.protocol,
             "config": spec.config,
-            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "config")},
+            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "protocol", "config")},
         }
         return write_json(self.path(spec), record)
 
