@@ -1,9 +1,10 @@
 """Wall time, CPU time and peak memory of the whole paper-scale study, from an empty directory.
 
-    python benchmarks/study_wall.py [--scale paper] [--workers N] [--out DIR]
+    python benchmarks/study_wall.py [--scale paper] [--protocol held-out[,seen]] [--workers N] [--out DIR]
 
-Target (issue 4): all 54 runs (3 methods x 2 modes x 9 seeds, 10,000 episodes each, 51 x 20
-test episodes) in under 2 minutes on a 2-core machine. The paper: about 45 minutes per run,
+Target (issues 4 and 8): all 54 runs of the default study (3 methods x 2 modes x 9 seeds, protocol
+held-out, 10,000 episodes each, 51 x 20 test episodes and 51 x 20 stress episodes) in at most
+60 s on a 2-core machine. The paper: about 45 minutes per run,
 40.5 hours in all. Baselines, statistics, figures and the report are timed separately.
 """
 
@@ -22,7 +23,7 @@ from rlbam.study.report import write_report
 from rlbam.study.runner import default_workers, run_study
 
 PAPER_HOURS = 40.5
-TARGET_S = 120.0
+TARGET_S = 60.0
 
 
 def cpu_seconds() -> float:
@@ -35,17 +36,19 @@ def cpu_seconds() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", default="paper", help="study scale (default: paper)")
+    parser.add_argument("--protocol", default=None, help="comma-separated protocols (default: the scale's, held-out)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     parser.add_argument("--out", type=Path, default=None, help="an empty study directory (default: a fresh temp dir, kept for its report)")
     args = parser.parse_args()
 
-    config = build_config(args.scale)
+    protocol = tuple(p.strip() for p in args.protocol.split(",")) if args.protocol else None
+    config = build_config(args.scale, protocol=protocol)
     workers = args.workers or default_workers()
     out = args.out or Path(tempfile.mkdtemp(prefix="rlbam-study-"))
     if any(out.glob("runs/*.json")):
         raise SystemExit(f"{out} already holds runs: the benchmark starts from an empty directory")
-    runs = len(config.methods) * len(config.modes) * len(config.seeds)
-    print(f"study_wall: {runs} runs, {config.episodes:,} episodes each, {workers} workers, "
+    runs = len(config.specs())
+    print(f"study_wall: {runs} runs (protocol {', '.join(config.protocol)}), {config.episodes:,} episodes each, {workers} workers, "
           f"python {platform.python_version()}, {platform.machine()}, into {out}")
 
     wall0, cpu0 = time.perf_counter(), cpu_seconds()
@@ -60,12 +63,12 @@ def main() -> None:
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     per_run = [r["timing"]["peak_memory_mb"] for r in results]
     print(f"runs finished          {len(results)} of {runs}")
-    print(f"wall time, runs        {wall_runs:8.1f} s   (target < {TARGET_S:.0f} s: {'MET' if wall_runs < TARGET_S else 'NOT MET'})")
+    print(f"wall time, runs        {wall_runs:8.1f} s   (target <= {TARGET_S:.0f} s: {'MET' if wall_runs <= TARGET_S else 'NOT MET'})")
     print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average)")
     print(f"wall time, report      {wall_report:8.1f} s   (baselines, statistics, figures, report)")
     print(f"peak memory            driver {me:.0f} MB, largest worker {kids:.0f} MB, "
           f"largest run record {max(per_run):.0f} MB (per-process peak, shared by batched runs)")
-    print(f"paper                  {PAPER_HOURS} h for 54 runs -> ratio {PAPER_HOURS * 3600 / wall_runs:,.0f}x")
+    print(f"paper                  {PAPER_HOURS} h for 54 runs -> ratio {PAPER_HOURS * 3600 / wall_runs * 54 / runs:,.0f}x per run")
     print(f"report                 {out / 'report.html'}")
 
 

@@ -70,3 +70,48 @@ def test_generalisation_is_scored_on_fresh_scenes_with_somebody_present():
     assert 0 < gen["episodes"] <= 200
     assert "nobody" not in gen["by_persons"]
     assert sum(v["episodes"] for v in gen["by_persons"].values()) == gen["episodes"]
+
+
+def test_recurring_observations_reuse_their_q_values_and_change_no_number():
+    """play() computes each distinct observation's Q once per episode; a readable reference that
+    asks every step gives the same episodes, on the stress set where many episodes are stuck."""
+    from rlbam.evaluation import play
+
+    class Counting:
+        name = "stuck-ish"
+
+        def __init__(self):
+            self.calls, self.rng = 0, np.random.default_rng(3)
+            self.w = np.random.default_rng(0).normal(size=(131, 8))
+
+        def q_values(self, obs):
+            self.calls += 1
+            return obs @ self.w
+
+        def greedy(self, q):
+            return int(np.argmax(q))
+
+        def act(self, obs):
+            return self.greedy(self.q_values(obs))
+
+    def reference(policy, env, obs):
+        first, ret, steps, stats = -1, 0.0, 0, []
+        while True:
+            q = np.asarray(policy.q_values(obs), dtype=np.float64)
+            action = policy.greedy(q)
+            stats.append(decision_confidence(q, action))
+            first = action if first < 0 else first
+            obs, reward, terminated, truncated, _ = env.step(action)
+            ret, steps = ret + reward, steps + 1
+            if terminated or truncated:
+                return first, bool(terminated), steps, ret, stats
+
+    fast, slow = Counting(), Counting()
+    env_a, env_b = GazeEnv("stress"), GazeEnv("stress")
+    env_a.reset(seed=1), env_b.reset(seed=1)
+    decisions = 0
+    for k in range(51):
+        a, b = reference(slow, env_b, env_b.reset(options={"index": k})[0]), play(fast, env_a, env_a.reset(options={"index": k})[0])
+        assert a == b
+        decisions += a[2]
+    assert slow.calls == decisions and fast.calls < decisions / 3

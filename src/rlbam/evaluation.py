@@ -55,14 +55,24 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int,
     greedy = getattr(policy, "greedy", None)
     first, ret, steps = -1, 0.0, 0
     stats: list[tuple[float, float, float]] = []
+    # The scene is fixed within an episode, so an observation recurs whenever the gaze does (a
+    # stuck policy cycles for up to 50 steps): its Q-values are computed once per episode.
+    seen: dict[bytes, np.ndarray] = {}
+    scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
     while True:
         if q_values is None:
             action = int(policy.act(obs))
         else:
             # one Q evaluation per decision: the action (greedy, as act would choose) and its confidence
-            q = np.asarray(q_values(obs), dtype=np.float64)
+            key = obs.tobytes()
+            q = seen.get(key)
+            if q is None:
+                q = seen[key] = np.asarray(q_values(obs), dtype=np.float64)
             action = int(greedy(q)) if greedy is not None else int(policy.act(obs))
-            stats.append(decision_confidence(q, action))
+            conf = scored.get((key, action))
+            if conf is None:
+                conf = scored[key, action] = decision_confidence(q, action)
+            stats.append(conf)
         if first < 0:
             first = action
         obs, reward, terminated, truncated, _ = env.step(action)
