@@ -115,3 +115,17 @@ def test_scene_content_ignores_time_and_gaze():
     b = Scene((Person(slot=1, x=1.0, y=0.0, activity="idle"),), obj, gaze="environment", t=0.0)
     c = Scene((Person(slot=1, x=1.0, y=0.0, activity="speaking"),), obj)
     assert a.content == b.content != c.content
+
+
+def test_held_out_runs_are_deterministic_per_seed():
+    from rlbam.training import train
+
+    def record(seed):
+        r = train(TrainConfig(method="vql", mode="hab", seed=seed, episodes=80)).record()
+        r.pop("timing")
+        return r
+
+    a, b, c = record(5), record(5), record(6)
+    assert a == b and a != c
+    assert a["config"]["protocol"] == "held-out" and a["config"]["pool_seed"] == 5
+    assert a["totals"]["test_scene_episodes"] == 0

@@ -216,7 +216,7 @@ def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[st
         doc.add(Bullets(notes))
 
 
-def _table_iii_section(doc: Doc, t3: Mapping[str, Any]) -> None:
+def _table_iii_section(doc: Doc, t3: Mapping[str, Any], protocol: str) -> None:
     doc.add(Heading(2, "3. Table III: habituation resets (HAB runs)"),
             Para("Reset episodes per run: training episodes in which at least one habituation reset happened; "
                  "split by episodes on test states and on fresh simulator scenes; total resets counts every "
@@ -235,10 +235,10 @@ def _table_iii_section(doc: Doc, t3: Mapping[str, Any]) -> None:
         ])
     doc.add(Table(["Method", "HAB runs", "Reset episodes / run", "paper", "Ratio to DQL", "paper",
                    "Share of episodes", "paper", "on test states", "on fresh scenes", "Total resets / run", "note"],
-                  rows, "Table III"))
+                  rows, f"Table III (protocol {protocol})"))
 
 
-def _table_iv_section(doc: Doc, t4: Mapping[str, Any]) -> None:
+def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
     doc.add(Heading(2, "4. Table IV: HAB vs EPS within each method (paired by seed)"),
             Para(f"Paired t-test (scipy.stats.ttest_rel); signed statistics are EPS − HAB, the paper's orientation "
                  f"(t > 0: EPS higher). d: Cohen's d with the pooled SD, labelled N/S/M/L at |d| 0.2/0.5/0.8; d_z: "
@@ -259,10 +259,10 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any]) -> None:
             "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"], r["power_note"]])),
         ])
     doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "paper p", "d", "paper d",
-                   "d_z", "seeds for 80 % power", "note"], rows, "Table IV"))
+                   "d_z", "seeds for 80 % power", "note"], rows, f"Table IV (protocol {protocol})"))
 
 
-def _table_v_section(doc: Doc, t5: Mapping[str, Any]) -> None:
+def _table_v_section(doc: Doc, t5: Mapping[str, Any], protocol: str) -> None:
     doc.add(Heading(2, "5. Table V: one-way ANOVA across methods within each mode"),
             Para("scipy.stats.f_oneway across DQL, VQL and MOL, per metric and mode; *paper*: the paper's Table V."))
     rows = []
@@ -277,7 +277,7 @@ def _table_v_section(doc: Doc, t5: Mapping[str, Any]) -> None:
                 notes.append(f"{stats.MODE_NAMES[mode]}: {e['note']}")
         rows.append(cells + ["; ".join(notes)])
     doc.add(Table(["Metric", "EPS F", "EPS p", "paper F", "paper p", "HAB F", "HAB p", "paper F", "paper p", "note"],
-                  rows, "Table V"))
+                  rows, f"Table V (protocol {protocol})"))
 
 
 def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
@@ -359,12 +359,13 @@ RULES = [
 ]
 
 
-def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]]) -> None:
+def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
     counts = {v: sum(c["verdict"] == v for c in cl) for v in (stats.HOLDS, stats.NOT_SIGNIFICANT, stats.FAILS, stats.NOT_TESTABLE)}
     doc.add(Heading(2, "7. The paper's claims, tested"),
             Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + "."),
             Table(["#", "Claim", "Source", "Verdict", "Rule"],
-                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", c["rule"]] for c in cl], "Claims"))
+                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", c["rule"]] for c in cl],
+                  f"Claims (protocol {protocol})"))
     for c in cl:
         items = [f"{p['evidence']} — *{p['verdict']}*" if p["verdict"] not in (c["verdict"],) or len(c["parts"]) > 1
                  else p["evidence"] for p in c["parts"]]
@@ -491,13 +492,13 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
                  + (", section 10 compares the protocols." if len(summaries) > 1 else ".")))
     _config_section(doc, runs, config, summary["issues"])
     _table_ii_section(doc, summary["table_ii"], main_runs, main)
-    _table_iii_section(doc, summary["table_iii"])
-    _table_iv_section(doc, summary["table_iv"])
-    _table_v_section(doc, summary["table_v"])
+    _table_iii_section(doc, summary["table_iii"], main)
+    _table_iv_section(doc, summary["table_iv"], main)
+    _table_v_section(doc, summary["table_v"], main)
     _baselines_section(doc, summary["baselines"])
     _stress_section(doc, summary["stress"], main)
     _mol_section(doc, config)
-    _claims_section(doc, summary["claims"])
+    _claims_section(doc, summary["claims"], main)
     _figures_section(doc, figs, study_dir)
     _differences_section(doc, summary["differences"])
     if len(summaries) > 1:
