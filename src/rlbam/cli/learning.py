@@ -5,12 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-
 from rlbam.cli.common import (
     _bar,
     _table,
     _PROFILE_HELP,
-    _SCENES_HELP,
     _SPLIT_SEED_OPTION,
     _TEST_FRACTION_OPTION,
     _fail,
@@ -34,7 +32,12 @@ def baselines(
     test_fraction: float = _TEST_FRACTION_OPTION,
     split_seed: int = _SPLIT_SEED_OPTION,
 ) -> None:
-    """Score the random policy and the rule-based controller on the test states, beside the paper's figures."""
+    """Score the random policy and both rule-based controllers on the test and stress sets, beside the paper's figures.
+
+    rule-based is the paper's controller (elicited attention without its memory term, the ground
+    truth's tie rules); rule-based-s is Eq. 4's S alone, ties to the lower slot
+    (docs/design.md#rule-based-controllers).
+    """
     from rich.progress import Progress
 
     from rlbam.evaluation import baselines as run_baselines
@@ -51,44 +54,43 @@ def baselines(
         task = bar.add_task("episodes", total=None)
         result = run_baselines(iterations=iterations, seed=seed, heldout=heldout, progress=lambda n: bar.advance(task, n),
                                profile=prof, scene_file=scene_file)
-    scored = result["policies"]["rule-based"].get("scenes", "test states")
-    table = _table(title=f"Baselines on the {'51 test states' if scored == 'test states' else scored} x {iterations} "
-                         f"iterations (seed {seed}, profile {prof.name})")
-    cols = ["policy", "first gaze", "paper", "success", "stuck", "steps"]
+    scored = result["policies"]["random"].get("scenes", "test states")
+    where = "51 states" if scored == "test states" else scored
+    table = _table(title=f"Baselines, {where} x {iterations} iterations (seed {seed}, profile {prof.name}): first-gaze accuracy")
+    cols = ["policy", "test set", "paper", "test success", "test stuck", "stress set"]
     if heldout:
         cols.append("fresh scenes")
     for col in cols:
         table.add_column(col, justify="left" if col == "policy" else "right")
     for name, res in result["policies"].items():
-        o = res["overall"]
-        steps = "-" if o["avg_steps"] is None else f"{o['avg_steps']:.2f}"
-        row = [name, f"{o['first_gaze_accuracy']:.1%}", f"{result['paper'][name]:.1%}",
-               f"{o['success_rate']:.1%}", str(o["stuck"]), steps]
+        o, s = res["overall"], res["stress"]["overall"]
+        quoted = result["paper"].get(name.removesuffix("-s"))
+        row = [name, f"{o['first_gaze_accuracy']:.1%}", "-" if quoted is None else f"{quoted:.1%}",
+               f"{o['success_rate']:.1%}", str(o["stuck"]), f"{s['first_gaze_accuracy']:.1%}"]
         if heldout:
             g = res["generalisation"]
             row.append(f"{g['first_gaze_accuracy']:.1%} of {g['episodes']}")
         table.add_row(*row)
     console.print(table)
     console.print("first gaze = the first decision is the goal (the paper's sense); success = goal within "
-                  "50 steps; fresh scenes = held-out simulator frames with somebody present, first gaze.")
-    by = _table(title="First-gaze accuracy per category")
-    by.add_column("category")
+                  "50 steps; test set = drawn from the simulator; stress set = the hand-built hard cases; "
+                  "fresh scenes = held-out simulator frames with somebody present.")
+    by = _table(title="Stress set: first-gaze accuracy per deciding factor")
+    by.add_column("decided by")
     for name in result["policies"]:
         by.add_column(name, justify="right")
-    rnd, rule = (result["policies"][k] for k in ("random", "rule-based"))
-    for group, label in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
-        for cat in rule[group]:
-            by.add_row(label + cat, f"{rnd[group][cat]['first_gaze_accuracy']:.1%}",
-                       f"{rule[group][cat]['first_gaze_accuracy']:.1%}")
+    policies = list(result["policies"].values())
+    for cat in policies[0]["stress"]["by_decided_by"]:
+        by.add_row(cat, *(f"{p['stress']['by_decided_by'][cat]['first_gaze_accuracy']:.1%}" for p in policies))
     console.print(by)
-    misses = result["rule_based_misses"]
-    miss = _table(title=f"The {len(misses)} states the rule-based controller misses "
-                 "(it ignores orientation and memory, and breaks ties to the lower slot)")
-    for col in ("state", "decided by", "goal", "chose"):
-        miss.add_column(col)
-    for m in misses:
-        miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
-    console.print(miss)
+    for name, sets in result["controller_misses"].items():
+        for test_set, misses in sets.items():
+            miss = _table(title=f"{name}: the {len(misses)} {test_set}-set states it misses")
+            for col in ("state", "decided by", "goal", "chose"):
+                miss.add_column(col)
+            for m in misses:
+                miss.add_row(m["state"], m["decided_by"], m["goal"], m["chose"])
+            console.print(miss)
     console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
                   "where they differ from the paper's, that is a finding.")
     write_json(out, result)
@@ -97,7 +99,7 @@ def baselines(
 
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
-                  "scenes": "--scenes", "backend": "--backend"}
+                  "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend"}
 
 
 @app.command("train")
@@ -107,12 +109,14 @@ def train_command(
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
-    scenes: str = typer.Option("mix", "--scenes", metavar="SOURCE|FILE.jsonl", help=_SCENES_HELP),
+    protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a test state, checked) or seen (the earlier mix of test states and simulator frames, for comparison); docs/design.md#study-protocols."),
+    scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
     test_fraction: float = _TEST_FRACTION_OPTION,
     split_seed: int = _SPLIT_SEED_OPTION,
     profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Stored in run.json and in the exported policy."),
+    pool_seed: int | None = typer.Option(None, "--pool-seed", help="Seed of the simulator scene pool (default: --seed, so every seed draws its own scenes)."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
-    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states (with --scenes FILE: its held-out test part) x 20 iterations and store the scores in run.json."),
+    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states (with --scenes FILE: its held-out test part) and the stress set x 20 iterations and store the scores in run.json."),
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
 ) -> None:
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
@@ -123,7 +127,10 @@ def train_command(
     from rlbam.profile_file import env_settings
 
     prof = _profile_option(profile)
-    source, env = _scenes_option(scenes, test_fraction, split_seed)
+    env: dict = {}
+    source = scenes
+    if scenes is not None:
+        source, env = _scenes_option(scenes, test_fraction, split_seed)
     if source != "file" and (test_fraction != 0.2 or split_seed != 0):
         _fail(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
     env.update(env_settings(prof))
@@ -138,8 +145,8 @@ def train_command(
         if backend != "numpy":
             _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     try:
-        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, scenes=source,
-                                      agent=agent_config, env=env)
+        config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, protocol=protocol,
+                                      scenes=source, pool_seed=pool_seed, agent=agent_config, env=env)
     except ValueError as exc:
         _fail(_option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
@@ -197,8 +204,12 @@ def train_command(
     table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
     if result.evaluation is not None:
         o = result.evaluation["overall"]
-        table.add_row(f"first-gaze accuracy ({result.evaluation['scenes']} x 20)", f"{o['first_gaze_accuracy']:.1%}")
+        scored = result.evaluation["scenes"]
+        table.add_row(f"first-gaze accuracy ({'51 test states' if scored == 'test states' else scored} x 20)",
+                      f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
+        s = result.evaluation["stress"]["overall"]
+        table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
     console.print(table)
     console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.EPISODES_CSV}, "
                   f"{out / training.DONE_FILE}")
@@ -227,6 +238,7 @@ def evaluate_command(
     scenes: str | None = typer.Option(None, "--scenes", metavar="test|FILE.jsonl", help="Scored scenes (default: the run's own: its scene file's held-out test part, else the 51 test states). A FILE.jsonl the run was trained on is scored on its test part; any other file on all its scenes."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="Saliency profile (default: the one the run or policy was trained with; another one is refused unless --allow-profile-mismatch)."),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="Score with --profile even though the run was trained with another."),
+    stress: bool = typer.Option(True, "--stress/--no-stress", help="Also score the hand-built stress set (exact ties, memory, orientation; docs/design.md#test-sets)."),
     out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
 ) -> None:
     """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
@@ -280,7 +292,7 @@ def evaluate_command(
     with console.status(f"evaluating {name} ({iterations} passes, {heldout} fresh scenes)"):
         try:
             result = evaluate_for(agent, profile=prof, scene_file=scene_file, scene_part=part, iterations=iterations,
-                                  seed=seed, heldout=heldout)
+                                  seed=seed, heldout=heldout, stress=stress)
         except ValueError as exc:
             _fail(str(exc))
     label = result["scenes"]
@@ -290,21 +302,28 @@ def evaluate_command(
     if heldout:
         table.add_column("fresh scenes", justify="right")
     gen = result.get("generalisation") or {}
+    if stress:
+        table.add_column("stress states", justify="right")
+    hard = (result.get("stress") or {}).get("overall", {})
     for key, label_, pattern in _EVAL_ROWS:
         row = [label_, _fmt(result["overall"].get(key), pattern)]
         if heldout:
             row.append(_fmt(gen.get(key), pattern))
+        if stress:
+            row.append(_fmt(hard.get(key), pattern))
         table.add_row(*row)
     console.print(table)
-    by = _table(title=f"First-gaze accuracy per category ({label})")
-    by.add_column("category")
-    by.add_column("first gaze", justify="right")
-    by.add_column("stuck", justify="right")
-    for group, glabel in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
-        for cat, rates in result[group].items():
-            by.add_row(glabel + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
-    console.print(by)
-    result.pop("per_state", None)
+    blocks = [(label, result)] + ([("stress states", result["stress"])] if stress else [])
+    for name_, block in blocks:
+        by = _table(title=f"First-gaze accuracy per category ({name_})")
+        by.add_column("category")
+        by.add_column("first gaze", justify="right")
+        by.add_column("stuck", justify="right")
+        for group, glabel in (("by_persons", "persons: "), ("by_decided_by", "decided by: ")):
+            for cat, rates in block[group].items():
+                by.add_row(glabel + cat, f"{rates['first_gaze_accuracy']:.1%}", str(rates["stuck"]))
+        console.print(by)
+        block.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
     write_json(target, result)
     console.print(f"wrote {target}")

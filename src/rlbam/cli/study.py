@@ -63,7 +63,7 @@ def _own_scenes_and_profile(config, scenes: str | None, test_fraction: float, sp
     from rlbam.profile_file import env_settings
 
     source = scenes if scenes is not None else config.scenes
-    if source != "file" or "scene_file" not in config.env:
+    if source is not None and (source != "file" or "scene_file" not in config.env):
         name, env = _scenes_option(source, test_fraction, split_seed)
         config.scenes = name
         config.env = {k: v for k, v in config.env.items() if k != "scene_file"} | env
@@ -86,6 +86,7 @@ def _profile_option_data(data):
 def study_command(
     scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
     config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
+    protocol: str | None = typer.Option(None, "--protocol", help="Comma-separated study protocols, each the whole grid: held-out (the default: training on simulator scenes only, never on a test state) and/or seen (half the training episodes are the test states, for comparison). With both, the report adds a protocol sensitivity section (docs/design.md#study-protocols)."),
     methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
     modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab."),
     seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-8, 0,1,2."),
@@ -95,12 +96,18 @@ def study_command(
     backend: str = typer.Option("local", "--backend", help="local (worker processes on this machine) or ray (a Ray cluster; pip install -e '.[ray]')."),
     address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
-    scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes of every run: mix (default), test, sim, or a FILE.jsonl of your own (its train part trained on, its held-out test part scored; the file's content hash is part of every run's config)."),
+    scenes: str | None = typer.Option(None, "--scenes", metavar="FILE.jsonl", help="Train every run on a FILE.jsonl of your own scenes (its train part trained on, its held-out test part scored; the file's content hash is part of every run's config). Default: each protocol's scenes."),
     test_fraction: float = _TEST_FRACTION_OPTION,
     split_seed: int = _SPLIT_SEED_OPTION,
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Part of every run's config (and hash); the baselines are scored with it too."),
 ) -> None:
-    """Run the 54-run ablation (methods x modes x seeds), its baselines, statistics, figures and report; resumable."""
+    """Run the 54-run ablation (methods x modes x seeds, per protocol), its baselines, statistics, figures and report; resumable.
+
+    Each run trains on its own simulator scene pool (seeded by its seed) and is scored on the 51
+    test states drawn from the simulator, on the hand-built stress set and on fresh scenes.
+    With --scenes FILE.jsonl every run trains on the file's train part and is scored on its
+    held-out test part instead; --profile scores every scene with your own tables.
+    """
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rlbam.atomic_io import write_json
@@ -109,15 +116,16 @@ def study_command(
     from rlbam.study.runner import BASELINES_FILE, run_study
 
     try:
-        config = build_config(scale, config_file, methods=_parse_list(methods),
+        config = build_config(scale, config_file, protocol=_parse_list(protocol), methods=_parse_list(methods),
                               modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes)
     except (ValueError, OSError) as exc:
         _fail(str(exc))
     _own_scenes_and_profile(config, scenes, test_fraction, split_seed, profile)
     study_dir = out or Path("studies") / scale
-    n = len(config.methods) * len(config.modes) * len(config.seeds)
-    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds), "
-                  f"{config.episodes:,} episodes each, into {study_dir}")
+    n = len(config.specs())
+    protocols = f" x protocol {', '.join(config.protocol)}"
+    console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds"
+                  f"{protocols}), {config.episodes:,} episodes each, into {study_dir}")
     columns = (TextColumn("{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:
@@ -171,9 +179,15 @@ def plot_command(
         if kind.kind == "study":
             from rlbam.study.runner import load_study
 
-            _, _, runs = load_study(target)
+            from rlbam.study import protocols
+
+            config, _, runs = load_study(target)
+            by_protocol = protocols.split(runs, config.protocol)  # one protocol's runs per figure: the main one
+            main = next(iter(by_protocol), None)
+            runs = by_protocol.get(main, [])
             default = target / "figures" / "learning_curves.png"
-            title = None
+            title = None if len(by_protocol) < 2 else (
+                f"Learning curves, protocol {main} (trailing mean of 100 episodes; mean ± 1 SD over seeds)")
         else:
             record_path = target / "run.json" if kind.kind == "run" else target
             runs = [json.loads(record_path.read_text())]
