@@ -234,3 +234,20 @@ def test_a_study_with_own_scenes_and_profile_records_them_and_exports_them(tmp_p
     result = runner.invoke(app, ["export", str(agent), "--out", str(tmp_path / "p.npz")])
     assert result.exit_code == 0, result.output
     assert profile_of(MLPPolicy.load(tmp_path / "p.npz")).name == "lab"
+
+
+def test_ros_and_validate_refuse_another_profile_unless_told(tmp_path, lab_toml):
+    from rlbam.observation import OBS_DIM
+
+    lab = load_profile_toml(lab_toml)
+    path = tmp_path / "lab_policy.npz"
+    MLPPolicy([np.zeros((OBS_DIM, 8))], [np.zeros(8)], meta=env_settings(lab)).save(path)
+    for command in (["ros", "--policy", str(path), "--profile", "paper"],
+                    ["validate", "--policy", str(path), "--profile", "paper", "--no-gap"]):
+        result = runner.invoke(app, command)
+        assert result.exit_code == 2 and "--allow-profile-mismatch" in " ".join(result.output.split()), command
+    # told to: the node is handed a copy of the policy that carries the given profile
+    result = runner.invoke(app, ["ros", "--policy", str(path), "--profile", "paper", "--allow-profile-mismatch"])
+    assert "running with " in result.output
+    copy = Path(result.output.split("running with ", 1)[1].split(":", 1)[0])
+    assert same_tables(profile_of(MLPPolicy.load(copy)), PAPER)

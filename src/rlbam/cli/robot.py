@@ -218,7 +218,8 @@ def ros_command(
     base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
     rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),
     disable_attention_manager: bool = typer.Option(False, "--disable-attention-manager", help="First set ARI's attention manager to DISABLED (/attention_manager/set_policy), so that it does not compete for the head."),
-    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="Check that the policy was trained with this saliency profile (the node always runs with the profile stored in the policy file)."),
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP + " The node runs with the profile stored in the policy file it is given."),
+    allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP + " The node is given a copy of the policy file that carries --profile (written to the temp folder)."),
 ) -> None:
     """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
 
@@ -231,8 +232,19 @@ def ros_command(
 
     if not policy.is_file():
         _fail(f"--policy: no such file: {policy}")
-    _load_policy(policy, _fail, profile)  # the right kind of file, and the profile it carries
-    argv = ["--policy", str(policy.resolve())]
+    checked = _load_policy(policy, _fail, profile, allow_profile_mismatch)  # the right kind, and its profile
+    node_policy = policy.resolve()
+    if allow_profile_mismatch and profile is not None:
+        import tempfile
+
+        from rlbam.profile_file import profile_digest, profile_of
+
+        # the node reads its profile from the policy file: give it one that carries --profile
+        chosen = profile_of(checked)
+        node_policy = Path(tempfile.gettempdir()) / f"{policy.stem}.profile-{profile_digest(chosen)}.npz"
+        checked.save(node_policy)
+        print(f"running with {node_policy}: {policy.name}'s weights with profile {chosen.name!r}", file=sys.stderr)
+    argv = ["--policy", str(node_policy)]
     for option, value, default in (("--tracked-topic", tracked_topic, "/humans/bodies/tracked"),
                                    ("--base-frame", base_frame, "base_link"), ("--rate", rate, 30.0)):
         if value != default:  # left out, a ROS parameter (_base_frame:=...) can still set it
