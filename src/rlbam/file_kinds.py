@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-POLICY_FORMAT = "rlbam-mlp-policy/1"  # rlbam.policy_file.FORMAT (not imported: this module stays below it)
-RUN_RECORD_FORMAT = "rlbam-run/1"
+from rlbam.policy_file import FORMAT as POLICY_FORMAT
+from rlbam.study.store import RUN_FORMAT as RUN_RECORD_FORMAT  # a run's run.json and a study's run files
 
 KINDS: dict[str, str] = {
     "missing": "does not exist",
