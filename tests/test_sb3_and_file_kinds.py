@@ -43,6 +43,9 @@ def test_export_from_sb3_keeps_argmax_and_q(sb3_model, tmp_path):
         q_sb3 = model.q_net(torch.as_tensor(obs)).numpy()
     q = policy.q_values(obs)
     assert np.abs(q - q_sb3).max() < 1e-5  # SB3's float32 forward pass: its rounding
+    with torch.no_grad():  # one observation at a time, as the robot decides
+        q_one = np.stack([model.q_net(torch.as_tensor(o[None]))[0].numpy() for o in obs])
+    assert np.abs(q - q_one).max() < 1e-5
     with torch.no_grad():  # the same Linear/ReLU stack in float64: the same numbers
         q64 = model.q_net.q_net.double()(torch.as_tensor(obs, dtype=torch.float64)).numpy()
     model.q_net.q_net.float()
