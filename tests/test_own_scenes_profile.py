@@ -251,3 +251,17 @@ def test_ros_and_validate_refuse_another_profile_unless_told(tmp_path, lab_toml)
     assert "running with " in result.output
     copy = Path(result.output.split("running with ", 1)[1].split(":", 1)[0])
     assert same_tables(profile_of(MLPPolicy.load(copy)), PAPER)
+
+
+def test_a_profile_object_or_file_in_python_travels_as_its_data(lab_toml):
+    from rlbam.saliency import SaliencyProfile
+    from rlbam.training import TrainConfig, train
+
+    lab = load_profile_toml(lab_toml)
+    for given in (lab, str(lab_toml), lab.to_dict()):
+        config = TrainConfig(episodes=5, env={"profile": given})
+        assert config.to_dict()["env"]["profile"] == json.loads(json.dumps(lab.to_dict()))
+    assert "profile" not in TrainConfig(env={"profile": SaliencyProfile()}).env  # the paper's adds nothing
+    assert train(TrainConfig(episodes=5, env={"profile": lab})).totals["episodes"] == 5
+    with pytest.raises(ValueError, match=r"env\.profile\.gcs\.speking"):
+        TrainConfig(env={"profile": {"gcs": {"speking": 1}}})

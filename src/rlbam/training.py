@@ -142,6 +142,14 @@ class TrainConfig:
             raise ValueError(f"env: must be a dict of env keyword arguments (got {self.env!r})")
         if "sim_seed" in self.env:
             raise ValueError("env.sim_seed: set the pool's seed with pool_seed (default: the run seed)")
+        if "profile" in self.env:  # a profile object or a TOML file travels as its data (docs/design.md#own-saliency-profile)
+            from rlbam.profile_file import env_settings, resolve_profile
+
+            try:
+                profile = resolve_profile(self.env["profile"])
+            except ValueError as exc:
+                raise ValueError(f"env.{exc}" if str(exc).startswith("profile") else f"env.profile: {exc}") from None
+            self.env = {**{k: v for k, v in self.env.items() if k != "profile"}, **env_settings(profile)}
         try:
             json.dumps(self.env)
         except (TypeError, ValueError):
