@@ -65,7 +65,12 @@ class Decision:
     confidence: float | None
     margin: float | None
     oversight: bool
-    source: str  # "policy", or why the policy was not asked: "empty", "stale"
+    #: "policy" (the policy's choice), "hold" (the policy prefers ``proposal`` but the gaze
+    #: stability rule keeps the current target), or why the policy was not asked: "empty",
+    #: "stale" (docs/design.md#gaze-stability).
+    source: str
+    #: The policy's own choice (its Q argmax); None when it was not asked.
+    proposal: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -90,6 +95,16 @@ def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig
     return (d * math.cos(a), d * math.sin(a), config.environment_height_m)
 
 
+#: Why a decision was made, in the order statistics list them.
+DECISION_SOURCES: tuple[str, ...] = ("policy", "hold", "empty", "stale")
+#: The decision record, one schema for ``rlbam run`` and the ROS node: :meth:`Decision.to_dict`'s
+#: fields, then what only the ROS node knows (its tick count, the ROS time stamp, the robot frame
+#: of ``look_at``, the ROS id of a person target and the id -> slot table).
+DECISION_FIELDS: tuple[str, ...] = ("t", "target", "action", "look_at", "confidence", "margin", "oversight",
+                                    "source", "proposal")
+ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids")
+
+
 class GazeDecider:
     """Turns a perceived scene into a :class:`Decision` with an exported policy.
 
@@ -111,16 +126,24 @@ class GazeDecider:
         self.look_at = look_at
         self.gaze = ENVIRONMENT
 
-    def decide(self, scene: Scene) -> Decision:
+    def q_values(self, scene: Scene) -> np.ndarray:
+        """The policy's Q-values on ``scene`` with the current gaze (as in training)."""
         obs = encode_scene(scene, self.profile)
         obs[GAZE_OFFSET + self.gaze] = 1.0
-        q = np.asarray(self.policy.q_values(obs))
-        action = int(np.argmax(q))
+        return np.asarray(self.policy.q_values(obs))
+
+    def decide(self, scene: Scene) -> Decision:
+        q = self.q_values(scene)
+        return self.commit(scene, q, int(np.argmax(q)))
+
+    def commit(self, scene: Scene, q: np.ndarray, action: int) -> Decision:
+        """The decision to look at ``action`` (the policy's argmax of ``q``, or a held target)."""
+        proposal = int(np.argmax(q))
         confidence, margin = confidence_and_margin(q, action)
         flagged = self.oversight.flags(confidence, margin)
         self.gaze = action
         return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
-                        confidence, margin, flagged, "policy")
+                        confidence, margin, flagged, "policy" if action == proposal else "hold", TARGETS[proposal])
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""

@@ -29,13 +29,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rlbam.runtime.decision import Decision, GazeDecider, OversightConfig, QPolicy
+from rlbam.runtime.core import CoreConfig, DecisionCore
+from rlbam.runtime.decision import DECISION_SOURCES, Decision, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
+from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 from rlbam.scene import Scene
 
-#: Why the policy was not asked (``Decision.source``), besides ``policy`` itself.
-DECISION_SOURCES: tuple[str, ...] = ("policy", "empty", "stale")
 KEEP_SKIPPED = 10
 
 
@@ -63,6 +63,9 @@ class RuntimeConfig:
     max_ticks: int | None = None
     #: Fixed rate: stop after this many seconds of the loop's clock; None: no limit.
     duration_s: float | None = None
+    #: The dwell / hysteresis rule and the per-person cue filter (docs/design.md#gaze-stability).
+    stability: StabilityConfig = field(default_factory=StabilityConfig)
+    cue_filter: CueFilterConfig = field(default_factory=CueFilterConfig)
 
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
@@ -90,9 +93,15 @@ class RuntimeConfig:
     def oversight(self) -> OversightConfig:
         return OversightConfig(self.min_confidence, self.min_margin)
 
+    @property
+    def core(self) -> CoreConfig:
+        """The decision core's rules (lockstep: never stale)."""
+        return CoreConfig(None if self.lockstep else self.stale_after_s, self.scan_period_s, self.scan_amplitude_deg,
+                          self.min_confidence, self.min_margin, self.stability, self.cue_filter)
+
     def scan_azimuth_deg(self, t: float) -> float:
         """The scanning gaze's azimuth at time ``t`` (seconds): a sinusoidal sweep."""
-        return self.scan_amplitude_deg * math.sin(2.0 * math.pi * t / self.scan_period_s)
+        return self.core.scan_azimuth_deg(t)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -117,6 +126,7 @@ class RunStats:
     skipped_frames: int = 0  # bad frames (logged)
     dropped_frames: int = 0  # good frames superseded by a newer one before a tick took them
     oversight_flags: int = 0
+    switches: int = 0  # decisions whose target differs from the previous one's
     deadline_misses: int = 0
     slots_skipped: int = 0  # tick slots given up after misses (no catching up)
     elapsed_s: float = 0.0
@@ -143,6 +153,7 @@ class RunStats:
             "skipped_frames": self.skipped_frames,
             "dropped_frames": self.dropped_frames,
             "oversight_flags": self.oversight_flags,
+            "switches": self.switches,
             "latency_ms": self.latency_ms,
             "deadline_misses": self.deadline_misses,
             "slots_skipped": self.slots_skipped,
@@ -156,7 +167,7 @@ class RunStats:
 class _Runner:
     def __init__(self, policy: QPolicy, source: Source, sink: Sink, config: RuntimeConfig,
                  log: RunLog | None, clock: Callable[[], float], sleep: Callable[[float], None]) -> None:
-        self.decider = GazeDecider(policy, oversight=config.oversight)
+        self.core = DecisionCore(policy, config.core)
         self.source, self.sink, self.config, self.log = source, sink, config, log
         self.clock, self.sleep = clock, sleep
         self.stats = RunStats()
@@ -169,12 +180,12 @@ class _Runner:
         if self.log is not None:
             self.log.skipped(frame, tick)
 
-    def decide(self, scene: Scene, scan_t: float) -> tuple[Decision, float | None]:
-        if not scene.persons:
-            return self.decider.fallback(scene.t, "empty", self.config.scan_azimuth_deg(scan_t), scene), None
-        start = time.perf_counter()
-        decision = self.decider.decide(scene)
-        latency = time.perf_counter() - start
+    def decide(self, scene: Scene | None, clock_s: float, age_s: float | None, fresh: bool,
+               t: float | None = None) -> tuple[Decision, float | None]:
+        decision, latency = self.core.step(scene, clock_s=clock_s, age_s=age_s, fresh=fresh, t=t)
+        self.stats.switches = self.core.switches
+        if latency is None:
+            return decision, None
         self.stats.latencies_s.append(latency)
         return decision, latency * 1000.0
 
@@ -198,7 +209,7 @@ class _Runner:
                 self.skipped(item, None)
                 continue
             self.stats.frames += 1
-            decision, latency = self.decide(item, item.t)
+            decision, latency = self.decide(item, item.t, 0.0, True)
             if not self.emit(decision, latency, self.clock()):
                 break
 
@@ -224,12 +235,9 @@ class _Runner:
                 stats.frames += 1
                 last, arrived = scene, now
             elapsed = now - t0
-            if last is None or now - arrived > cfg.stale_after_s:
-                t = elapsed if last is None else last.t + (now - arrived)
-                decision = self.decider.fallback(t, "stale", cfg.scan_azimuth_deg(elapsed))
-                latency = None
-            else:  # the newest scene (again, until a newer one comes); empty -> scanning
-                decision, latency = self.decide(last, elapsed)
+            # the newest scene (again, until a newer one comes); the core scans when it is
+            # stale or empty
+            decision, latency = self.decide(last, elapsed, None if last is None else now - arrived, scene is not None)
             go_on = self.emit(decision, latency, now)
             deadline = scheduled + period
             end = clock()
