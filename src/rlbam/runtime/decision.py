@@ -99,10 +99,11 @@ def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig
 DECISION_SOURCES: tuple[str, ...] = ("policy", "hold", "empty", "stale")
 #: The decision record, one schema for ``rlbam run`` and the ROS node: :meth:`Decision.to_dict`'s
 #: fields, then what only the ROS node knows (its tick count, the ROS time stamp, the robot frame
-#: of ``look_at``, the ROS id of a person target and the id -> slot table).
+#: of ``look_at``, the ROS id of a person target, the id -> slot table and the age of the
+#: perception in seconds).
 DECISION_FIELDS: tuple[str, ...] = ("t", "target", "action", "look_at", "confidence", "margin", "oversight",
                                     "source", "proposal")
-ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids")
+ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids", "age_s")
 
 
 class GazeDecider:

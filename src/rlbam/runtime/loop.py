@@ -145,6 +145,24 @@ class RunStats:
     def jitter_ms(self) -> dict[str, float | None]:
         return _summary(self.jitters_s)
 
+    def count(self, decision: Decision) -> None:
+        """Count one decision (by source, and whether it is flagged for oversight)."""
+        self.decisions[decision.source] = self.decisions.get(decision.source, 0) + 1
+        self.oversight_flags += bool(decision.oversight)
+        self.ticks += 1
+
+    def summary_line(self, elapsed_s: float) -> str:
+        """One line for a log: decisions by source, oversight share, switches per minute,
+        decision latency p50/p99, frames received and dropped."""
+        lat = self.latency_ms
+        by_source = ", ".join(f"{k} {v}" for k, v in self.decisions.items())
+        share = self.oversight_flags / self.ticks if self.ticks else 0.0
+        per_min = self.switches / (elapsed_s / 60.0) if elapsed_s > 0 else 0.0
+        ms = "-" if lat["p50"] is None else f"{lat['p50']:.3f} / {lat['p99']:.3f} ms"
+        return (f"{self.ticks} decisions ({by_source}); oversight {share:.1%}; {self.switches} switches "
+                f"({per_min:.1f}/min); latency p50/p99 {ms}; frames {self.frames} received, "
+                f"{self.dropped_frames} dropped, {self.skipped_frames} skipped")
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "ticks": self.ticks,
@@ -195,9 +213,7 @@ class _Runner:
         self.sink.write(decision)
         if self.log is not None:
             self.log.decision(stats.ticks, now - self.t0, decision, latency_ms)
-        stats.decisions[decision.source] = stats.decisions.get(decision.source, 0) + 1
-        stats.oversight_flags += bool(decision.oversight)
-        stats.ticks += 1
+        stats.count(decision)
         if getattr(self.sink, "broken", False):
             stats.sink_closed = True
             return False

@@ -5,6 +5,15 @@ from it with ``--system-site-packages``), not with a separate dev Python::
 
     python -m rlbam.runtime.ros_bridge --policy policy.npz [--tracked-topic /humans/bodies/tracked]
         [--base-frame base_link] [--rate 30] [--disable-attention-manager] ...
+    rlbam ros --policy policy.npz ...            # the same, from either install
+    roslaunch rlbam gaze.launch policy:=$PWD/policy.npz   # ROS_PACKAGE_PATH=<checkout>
+
+Every tick goes through the decision core that ``rlbam run`` uses
+(:class:`rlbam.runtime.core.DecisionCore`: staleness, the per-person cue filter, the fallback
+rule, the policy, gaze stability, oversight; ``docs/design.md#gaze-stability``): perception is
+stale when no tracked-ids message came for ``--stale-s`` (0.5 s, as ``rlbam run``). Statistics
+(decisions by source, oversight share, switches per minute, latency p50/p99, frames dropped) go
+to rosout every ``--stats-period-s`` and at shutdown.
 
 Subscribes (REP-155)
     ``<tracked-topic>`` (``hri_msgs/IdsList``): ``/humans/bodies/tracked`` (default) or
@@ -28,8 +37,10 @@ Publishes
     gaze_manager turns eyes and head to, once per tick; ``/rlbam/decision``
     (``std_msgs/String``): the decision as JSON (target, the ROS id of a person target,
     confidence, margin, oversight flag, look_at, source, the id -> slot table);
-    ``/rlbam/scene`` (``std_msgs/String``): the scene the decision was made on, in rlbam's
-    scene JSON (SPEC 2), ``gaze`` being where the robot looked before this decision.
+    ``/rlbam/scene`` (``std_msgs/String``): the perceived scene of the tick (before the cue
+    filter), in rlbam's scene JSON (``gaze`` being where the robot looked before this
+    decision): the stream ``rlbam run --lockstep`` replays into the same decisions;
+    ``/rlbam/markers`` (``visualization_msgs/MarkerArray``, see :mod:`rlbam.runtime.markers`).
 
 ARI's attention manager
     PAL's ``attention_manager`` node also publishes gaze targets (at start-up it runs the
@@ -66,6 +77,7 @@ SYSTEM_PYTHON = "/usr/bin/python3"
 #: on the command line, or ``<param name="base_frame">`` in a launch file). An option given
 #: on the command line wins over the parameter; the parameter wins over the default.
 PARAM_DEFAULTS: dict[str, Any] = {
+    "policy": "",
     "tracked_topic": "/humans/bodies/tracked",
     "frame_prefix": "",  # "": body_ for bodies, person_ for persons
     "base_frame": "base_link",
@@ -78,10 +90,25 @@ PARAM_DEFAULTS: dict[str, Any] = {
     "look_at_topic": "/look_at",
     "decision_topic": "/rlbam/decision",
     "scene_topic": "/rlbam/scene",
+    "markers_topic": "/rlbam/markers",
     "min_confidence": 0.60,
     "min_margin": 1.5,
-    "stale_s": 0.0,
+    "stale_s": 0.5,
+    "scan_period_s": 6.0,
+    "scan_amplitude_deg": 30.0,
+    "steady": True,
+    "dwell_s": 1.5,
+    "confirm_ticks": 8,
+    "switch_margin": 0.0,
+    "cut_window_s": 1.0,
+    "confirm_frames": 2,
+    "smoothing": 0.35,
+    "coast_frames": 4,
     "look_at_deadband": 0.0,
+    "stats_period_s": 10.0,
+    "disable_attention_manager": False,
+    "bundled_msgs": False,
+    "exit_after": 0.0,
 }
 
 
@@ -95,12 +122,17 @@ def ros_python() -> str:
     return str(candidate) if candidate.exists() else SYSTEM_PYTHON
 
 
+#: Debian's ROS 1 packages the node, the launch file and bag2jsonl need (as .ci/run installs them).
+ROS_APT_PACKAGES = ("ros-core python3-rospy ros-std-msgs ros-geometry-msgs python3-genpy python3-tf2-ros "
+                    "python3-numpy python3-venv ros-visualization-msgs python3-visualization-msgs python3-rosbag "
+                    "python3-roslaunch rospack-tools")
+
+
 def setup_commands(repo: str = ".") -> list[str]:
     """The shell commands that make the ROS venv (Debian's ROS 1 packages, numpy from Debian)."""
     venv = shlex.quote(str(ros_venv()))
     return [
-        "sudo apt-get update && sudo apt-get install -y ros-core python3-rospy ros-std-msgs "
-        "ros-geometry-msgs python3-genpy python3-tf2-ros python3-numpy python3-venv",
+        f"sudo apt-get update && sudo apt-get install -y {ROS_APT_PACKAGES}",
         f"/usr/bin/python3 -m venv --system-site-packages {venv}",
         f"{venv}/bin/python -m pip install --no-deps -e {shlex.quote(repo)}",
     ]
@@ -111,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m rlbam.runtime.ros_bridge",
         description="ROS 1 gaze bridge: ROS4HRI (REP-155) perception -> rlbam policy -> /look_at (ARI's gaze manager).",
     )
-    p.add_argument("--policy", required=True, help="exported policy (.npz, rlbam-mlp-policy/1)")
+    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1); or the private parameter ~policy")
     p.add_argument("--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked "
                    "(default) or /humans/persons/tracked")
     p.add_argument("--frame-prefix", help="TF frame of an id = prefix + id (default: body_ for bodies, person_ for persons)")
@@ -127,18 +159,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene-topic", help="default /rlbam/scene (std_msgs/String, scene JSON)")
     p.add_argument("--min-confidence", type=float, help="flag a decision for oversight below this softmax confidence (default 0.60)")
     p.add_argument("--min-margin", type=float, help="flag a decision for oversight below this Q-margin (default 1.5)")
-    p.add_argument("--stale-s", type=float, help="no tracked-ids message for this long -> scanning gaze, source 'stale' (default 0: off)")
+    p.add_argument("--markers-topic", help="default /rlbam/markers (visualization_msgs/MarkerArray, for RViz)")
+    p.add_argument("--stale-s", type=float, help="no tracked-ids message for this long -> scanning gaze, source 'stale' "
+                   "(default 0.5, as rlbam run; 0: never stale)")
+    p.add_argument("--scan-period-s", type=float, help="scanning gaze: seconds per left-right sweep (default 6)")
+    p.add_argument("--scan-amplitude-deg", type=float, help="scanning gaze: azimuth amplitude in degrees (default 30)")
+    p.add_argument("--steady", type=_bool, metavar="true|false",
+                   help="gaze stability and cue filter on (default true; false: the raw policy, every tick; "
+                        "docs/design.md#gaze-stability)")
+    p.add_argument("--dwell-s", type=float, help="seconds on a target before an ordinary challenger may take over (default 1.5)")
+    p.add_argument("--confirm-ticks", type=int, help="a challenger must be the policy's choice this many ticks in a row (default 8)")
+    p.add_argument("--switch-margin", type=float, help="a challenger this much better in Q wins at once (default 0: off)")
+    p.add_argument("--cut-window-s", type=float, help="a person entering or starting to speak cuts the dwell within this many seconds (default 1.0)")
+    p.add_argument("--confirm-frames", type=int, help="cue filter: a new activity counts once this many frames in a row report it (default 2)")
+    p.add_argument("--smoothing", type=float, help="cue filter: weight of the newest position/orientation in its moving average (default 0.35; 1: none)")
+    p.add_argument("--coast-frames", type=int, help="cue filter: a person missing from at most this many frames is kept (default 4)")
     p.add_argument("--look-at-deadband", type=float, help="skip /look_at when the target is unchanged and moved less than this many metres (default 0: every tick)")
-    p.add_argument("--disable-attention-manager", action="store_true",
+    p.add_argument("--stats-period-s", type=float, help="statistics to rosout every this many seconds, and at shutdown (default 10; 0: at shutdown only)")
+    p.add_argument("--disable-attention-manager", action="store_const", const=True,
                    help=f"call {ATTENTION_MANAGER_SERVICE} with policy DISABLED before starting (ARI)")
     p.add_argument("--attention-manager-service", default=ATTENTION_MANAGER_SERVICE, help=argparse.SUPPRESS)
     p.add_argument("--attention-manager-timeout", type=float, default=3.0,
                    help="seconds to wait for the attention manager's service (default 3)")
-    p.add_argument("--bundled-msgs", action="store_true",
+    p.add_argument("--bundled-msgs", action="store_const", const=True,
                    help="use rlbam's bundled hri_msgs definitions even if hri_msgs is installed")
-    p.add_argument("--node-name", default="rlbam_gaze", help="ROS node name (default rlbam_gaze)")
-    p.add_argument("--exit-after", type=float, default=0.0, help="shut down after this many seconds (default 0: run until stopped)")
+    p.add_argument("--node-name", default="rlbam_gaze", help="ROS node name (default rlbam_gaze; a launch file's name wins)")
+    p.add_argument("--exit-after", type=float, help="shut down after this many seconds (default 0: run until stopped)")
     return p
+
+
+def _bool(text: str) -> bool:
+    value = str(text).strip().lower()
+    if value in ("1", "true", "yes", "on"):
+        return True
+    if value in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"must be true or false (got {text!r})")
 
 
 def resolve_options(args: argparse.Namespace, get_param=None) -> dict[str, Any]:
@@ -148,10 +204,43 @@ def resolve_options(args: argparse.Namespace, get_param=None) -> dict[str, Any]:
         value = getattr(args, name, None)
         if value is None:
             value = get_param(f"~{name}", default) if get_param is not None else default
-        out[name] = type(default)(value) if isinstance(default, float) else value
+        try:
+            if isinstance(default, bool):
+                value = value if isinstance(value, bool) else _bool(value)
+            elif isinstance(default, (int, float)):
+                value = type(default)(value)
+        except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
+            raise ValueError(f"{name}: must be a {type(default).__name__} (got {value!r}; {exc})") from None
+        out[name] = value
     if not out["frame_prefix"]:
         out["frame_prefix"] = "person_" if "/persons/" in out["tracked_topic"] else "body_"
     return out
+
+
+def core_config(options: dict[str, Any]):
+    """The decision core's rules from the node's options (raises ValueError naming the option)."""
+    import math
+
+    from rlbam.runtime.core import CoreConfig
+    from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
+
+    o = options
+    names = {"min_dwell_s": "dwell_s", "position_alpha": "smoothing", "stale_after_s": "stale_s",
+             "scan_period_s": "scan_period_s", "scan_amplitude_deg": "scan_amplitude_deg"}
+    try:
+        if o["steady"]:
+            stability = StabilityConfig(min_dwell_s=o["dwell_s"], confirm_ticks=o["confirm_ticks"],
+                                        switch_margin=o["switch_margin"] if o["switch_margin"] > 0 else math.inf,
+                                        cut_window_s=o["cut_window_s"])
+            cue_filter = CueFilterConfig(confirm_frames=o["confirm_frames"], position_alpha=o["smoothing"],
+                                         coast_frames=o["coast_frames"])
+        else:
+            stability, cue_filter = OFF, NO_FILTER
+        return CoreConfig(o["stale_s"] if o["stale_s"] > 0 else None, o["scan_period_s"], o["scan_amplitude_deg"],
+                          o["min_confidence"], o["min_margin"], stability, cue_filter)
+    except ValueError as exc:
+        field, _, rest = str(exc).partition(":")
+        raise ValueError(f"{names.get(field, field)}:{rest}") from None
 
 
 def not_ros_python_message(argv: list[str]) -> str:
@@ -230,13 +319,17 @@ class RosBridge:
         from geometry_msgs.msg import PointStamped
         from std_msgs.msg import Bool, String
 
-        from rlbam.runtime.decision import GazeDecider, OversightConfig
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        from rlbam.runtime.core import DecisionCore
+        from rlbam.runtime.loop import RunStats
         from rlbam.runtime.ros_scene import SceneTracker, TrackerConfig
         from rlbam.runtime.sinks import dumps
 
         self.rospy, self.tf2_ros = rospy, tf2_ros
         self.dumps = dumps  # the runtime's JSON writer (NaN-safe, compact)
         self.Bool, self.String, self.PointStamped = Bool, String, PointStamped
+        self.Marker, self.MarkerArray = Marker, MarkerArray
         self.hri = hri
         self.o = options
         self.base_frame = options["base_frame"]
@@ -252,11 +345,11 @@ class RosBridge:
             ),
             log=rospy.logwarn,
         )
-        self.decider = GazeDecider(
-            policy, oversight=OversightConfig(min_confidence=options["min_confidence"], min_margin=options["min_margin"])
-        )
+        self.core = DecisionCore(policy, core_config(options))
+        self.stats = RunStats()
         self.t0 = rospy.get_time()
         self.last_tracked: float | None = None
+        self.tracked_since_tick = 0  # tracked-ids messages since the last tick (more than 1: dropped)
         self.tick_count = 0
         self.last_look_at: tuple[str, tuple[float, float, float]] | None = None
         self.cue_subs: dict[str, dict[str, Any]] = {}  # track id -> {"voice": (cue_id, sub), ..., "match": [subs]}
@@ -265,6 +358,7 @@ class RosBridge:
         self.pub_look_at = rospy.Publisher(options["look_at_topic"], PointStamped, queue_size=10)
         self.pub_decision = rospy.Publisher(options["decision_topic"], String, queue_size=10)
         self.pub_scene = rospy.Publisher(options["scene_topic"], String, queue_size=10)
+        self.pub_markers = rospy.Publisher(options["markers_topic"], MarkerArray, queue_size=2)
         self.sub_tracked = rospy.Subscriber(options["tracked_topic"], hri.IdsList, self._on_tracked, queue_size=10)
         self.timer = None
 
@@ -273,12 +367,23 @@ class RosBridge:
 
     def start(self) -> None:
         self.timer = self.rospy.Timer(self.rospy.Duration(1.0 / self.o["rate"]), self._tick)
+        if self.o["stats_period_s"] > 0:
+            self.rospy.Timer(self.rospy.Duration(self.o["stats_period_s"]),
+                             lambda event: None if self.rospy.is_shutdown() else self.log_stats("stats"))
+        self.rospy.on_shutdown(lambda: self.log_stats("final stats"))
+
+    def log_stats(self, what: str) -> None:
+        with self.lock:
+            line = self.stats.summary_line(self.now())
+        self.rospy.loginfo(f"rlbam: {what}: {line}")
 
     # ------------------------------------------------------------------ callbacks
     def _on_tracked(self, msg) -> None:
         with self.lock:
             now = self.now()
             self.last_tracked = now
+            self.tracked_since_tick += 1
+            self.stats.frames += 1
             update = self.tracker.set_tracked(msg.ids, now)
             for i in update.new:
                 self.rospy.loginfo(f"rlbam: tracked id {i!r} -> slot {self.tracker.slot_of(i)} (entering)")
@@ -376,14 +481,18 @@ class RosBridge:
                 tr = self._lookup(self.o["object_frame"])
                 if tr is not None:
                     self.tracker.set_object(tr.transform.translation.x, tr.transform.translation.y)
-            scene = self.tracker.tick(now, gaze=TARGETS[self.decider.gaze], t=round(now, 6))
-            stale_s = self.o["stale_s"]
-            if stale_s > 0 and self.last_tracked is not None and now - self.last_tracked > stale_s:
-                decision = self.decider.fallback(scene.t, "stale", scene=scene)
-            elif not scene.persons and scene.object is None:
-                decision = self.decider.fallback(scene.t, "empty", scene=scene)
-            else:
-                decision = self.decider.decide(scene)
+            scene = self.tracker.tick(now, gaze=TARGETS[self.core.gaze], t=round(now, 6))
+            # rounded as recorded, so that a replay of /rlbam/scene gives the same decisions
+            age = None if self.last_tracked is None else round(max(0.0, now - self.last_tracked), 6)
+            decision, latency = self.core.step(scene, clock_s=scene.t, age_s=age, t=scene.t)
+            stats = self.stats
+            stats.count(decision)
+            stats.switches = self.core.switches
+            stats.dropped_frames += max(0, self.tracked_since_tick - 1)
+            self.tracked_since_tick = 0
+            if latency is not None:
+                stats.latencies_s.append(latency)
+            seen = self.core.filtered if decision.source in ("policy", "hold", "empty") else scene
             self._sync_subscriptions()
             slots = self.tracker.slots()
             self.tick_count += 1
@@ -397,9 +506,12 @@ class RosBridge:
             "frame_id": self.base_frame,
             "target_id": by_slot.get(decision.action + 1) if decision.action < 6 else None,
             "ids": slots,
+            "age_s": age,
         })
         self.pub_scene.publish(self.String(data=scene.to_json()))
         self.pub_decision.publish(self.String(data=self.dumps(out)))
+        if self.pub_markers.get_num_connections() > 0:
+            self.pub_markers.publish(self._markers(seen or scene, decision, slots, stamp))
         point = decision.look_at
         deadband = self.o["look_at_deadband"]
         if deadband > 0 and self.last_look_at is not None and self.last_look_at[0] == decision.target \
@@ -411,6 +523,39 @@ class RosBridge:
         msg.header.frame_id = self.base_frame
         msg.point.x, msg.point.y, msg.point.z = point
         self.pub_look_at.publish(msg)
+
+
+    def _markers(self, scene, decision, slots, stamp):
+        from rlbam.runtime.markers import markers
+
+        array = self.MarkerArray()
+        for spec in markers(scene, decision, slots):
+            m = self.Marker()
+            m.header.frame_id = self.base_frame
+            m.header.stamp = stamp
+            m.ns, m.id, m.type, m.action = spec["ns"], spec["id"], spec["type"], spec["action"]
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = spec["position"]
+            m.pose.orientation.w = 1.0
+            m.scale.x, m.scale.y, m.scale.z = spec["scale"]
+            m.color.r, m.color.g, m.color.b, m.color.a = spec["colour"]
+            m.text = spec["text"]
+            for x, y, z in spec["points"]:
+                p = type(m.pose.position)()
+                p.x, p.y, p.z = x, y, z
+                m.points.append(p)
+            array.markers.append(m)
+        return array
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr, flush=True)
+    return 2
+
+
+def _option_name(message: str) -> str:
+    """``dwell_s: must be ...`` -> ``--dwell-s: must be ...`` (the command line's spelling)."""
+    name, sep, rest = message.partition(":")
+    return f"--{name.replace('_', '-')}{sep}{rest}" if sep else message
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -427,24 +572,26 @@ def main(argv: list[str] | None = None) -> int:
     from rlbam.policy_file import MLPPolicy
     from rlbam.runtime import hri_msgs
 
-    try:
-        policy = MLPPolicy.load(args.policy)
-    except (OSError, ValueError, KeyError) as exc:
-        print(f"error: --policy: cannot load {args.policy}: {exc}", file=sys.stderr)
-        return 2
-    if policy.obs_dim != OBS_DIM:
-        print(f"error: --policy: {args.policy} takes {policy.obs_dim} inputs, rlbam's observation has {OBS_DIM}", file=sys.stderr)
-        return 2
     rospy.init_node(args.node_name, argv=["ros_bridge", *argv])
-    options = resolve_options(args, rospy.get_param)
-    if options["rate"] <= 0:
-        print(f"error: --rate: must be > 0 (got {options['rate']})", file=sys.stderr)
-        return 2
-    hri = hri_msgs.load(prefer_installed=not args.bundled_msgs)
-    if args.disable_attention_manager:
+    try:
+        options = resolve_options(args, rospy.get_param)
+        if options["rate"] <= 0:
+            raise ValueError(f"rate: must be > 0 (got {options['rate']})")
+        core_config(options)
+    except ValueError as exc:
+        return _fail(_option_name(str(exc)))
+    if not options["policy"]:
+        return _fail("--policy: required (or the private parameter ~policy, e.g. roslaunch rlbam gaze.launch policy:=...)")
+    try:
+        policy = MLPPolicy.load(options["policy"])
+    except (OSError, ValueError, KeyError) as exc:
+        return _fail(f"--policy: cannot load {options['policy']}: {exc}")
+    if policy.obs_dim != OBS_DIM:
+        return _fail(f"--policy: {options['policy']} takes {policy.obs_dim} inputs, rlbam's observation has {OBS_DIM}")
+    hri = hri_msgs.load(prefer_installed=not options["bundled_msgs"])
+    if options["disable_attention_manager"]:
         done, message = disable_attention_manager(args.attention_manager_service, args.attention_manager_timeout)
-        (rospy.loginfo if done else rospy.logwarn)(message)
-        print(f"rlbam: {message}", file=sys.stderr, flush=True)
+        (rospy.loginfo if done else rospy.logwarn)(message)  # once: rospy writes it to the screen and rosout
     else:
         try:
             import rosgraph
@@ -457,12 +604,12 @@ def main(argv: list[str] | None = None) -> int:
                           "(or pass --disable-attention-manager), or it will compete for the head")
     bridge = RosBridge(policy, options, hri)
     rospy.loginfo(
-        f"rlbam: policy {args.policy} ({policy.meta.get('source', policy.name)}); tracking {options['tracked_topic']} "
+        f"rlbam: policy {options['policy']} ({policy.meta.get('source', policy.name)}); tracking {options['tracked_topic']} "
         f"(TF {options['frame_prefix']}<id> in {options['base_frame']}); hri_msgs from {hri.source}; "
         f"{options['rate']:g} Hz -> {options['look_at_topic']}, {options['decision_topic']}, {options['scene_topic']}"
     )
-    if args.exit_after > 0:
-        rospy.Timer(rospy.Duration(args.exit_after), lambda event: rospy.signal_shutdown("--exit-after"), oneshot=True)
+    if options["exit_after"] > 0:
+        rospy.Timer(rospy.Duration(options["exit_after"]), lambda event: rospy.signal_shutdown("--exit-after"), oneshot=True)
     bridge.start()
     rospy.spin()
     return 0
