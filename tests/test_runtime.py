@@ -241,8 +241,9 @@ def test_fuzz_10000_frames_through_rlbam_run_lockstep(tmp_path, policy_file):
     stream, sink, log = tmp_path / "fuzz.jsonl", tmp_path / "decisions.jsonl", tmp_path / "run.log.jsonl"
     stream.write_bytes(data)
     started = time.perf_counter()
+    # --no-steady: every good frame straight to the policy (no coasting of persons, no hold)
     result = runner.invoke(app, ["run", "--policy", str(policy_file), "--source", str(stream), "--sink", str(sink),
-                                 "--lockstep", "--log", str(log)])
+                                 "--lockstep", "--log", str(log), "--no-steady"])
     elapsed = time.perf_counter() - started
     assert result.exit_code == 0, result.output
     assert elapsed < 20, elapsed
@@ -268,7 +269,8 @@ def test_fuzz_10000_frames_through_rlbam_run_lockstep(tmp_path, policy_file):
     stats = events[-1]
     assert stats["event"] == "stats"
     assert stats["skipped_frames"] == len(bad) and stats["frames"] == len(good) and stats["ticks"] == len(good)
-    assert stats["decisions"] == {"policy": sum(1 for *_, n in good if n), "empty": sum(1 for *_, n in good if not n), "stale": 0}
+    assert stats["decisions"] == {"policy": sum(1 for *_, n in good if n), "hold": 0,
+                                  "empty": sum(1 for *_, n in good if not n), "stale": 0}
     assert "frames skipped (bad)" in result.output and str(len(bad)) in result.output
     print(f"\nfuzz: {len(good) + len(bad)} lines, {len(good)} good -> {len(decisions)} decisions, "
           f"{len(bad)} bad -> {len(skipped)} logged; by kind: "
@@ -287,7 +289,7 @@ def test_stale_perception_falls_back_to_a_moving_scan():
     sources = [d.source for d in sink.decisions]
     # the frame is fresh for 0.5 s (ticks 0..15 at 30 Hz), then stale from tick 16 on
     assert sources == ["policy"] * 16 + ["stale"] * 44
-    assert stats.decisions == {"policy": 16, "empty": 0, "stale": 44} and stats.ticks == 60
+    assert stats.decisions == {"policy": 16, "hold": 0, "empty": 0, "stale": 44} and stats.ticks == 60
     assert all(d.target == "person2" for d in sink.decisions[:16])
     stale = sink.decisions[16:]
     assert all(d.target == "environment" and d.action == 7 and d.confidence is None and not d.oversight for d in stale)
@@ -319,7 +321,7 @@ def test_empty_scene_falls_back_to_scanning_and_the_policy_is_not_asked():
     frames = [Scene(t=k * PERIOD, object=None) for k in range(10)]
     sink = ListSink()
     stats = run(FixedQ(np.zeros(8), on_call=fail), ReplaySource(frames), sink, RuntimeConfig(lockstep=True))
-    assert stats.decisions == {"policy": 0, "empty": 10, "stale": 0}
+    assert stats.decisions == {"policy": 0, "hold": 0, "empty": 10, "stale": 0}
     assert all(d.target == "environment" and d.source == "empty" and d.confidence is None for d in sink.decisions)
     assert len({d.look_at for d in sink.decisions}) == 10  # the scan moves with the frame time
     assert not stats.latencies_s  # no policy decision, no latency sample
@@ -503,7 +505,7 @@ def test_jsonl_sink_writes_strict_json_one_flushed_line_per_decision():
     sink.write(decider.decide(scene))
     sink.write(decider.fallback(1.0, "stale", 10.0))
     first, second = (json.loads(line) for line in buffer.getvalue().splitlines())
-    assert set(first) == {"t", "target", "action", "look_at", "confidence", "margin", "oversight", "source"}
+    assert set(first) == {"t", "target", "action", "look_at", "confidence", "margin", "oversight", "source", "proposal"}
     assert first["confidence"] is None or math.isfinite(first["confidence"])  # NaN is written as null
     assert second["source"] == "stale" and second["target"] == "environment"
 

@@ -2,14 +2,21 @@
 
 Each module holds the commands of one stage and registers them on the one ``app``:
 ``scenes`` (saliency, simulate, render), ``learning`` (baselines, train, evaluate, export),
-``study`` (study, report), ``robot`` (run, ros, validate); ``common`` holds what they share.
+``study`` (study, report), ``robot`` (run, ros, bag2jsonl, validate); ``common`` holds what
+they share. Where typer is not installed (the ROS venv), ``app`` is
+:func:`rlbam.cli.ros_only.main`: ``rlbam ros`` and ``rlbam bag2jsonl`` only.
 """
 
-# Imported in pipeline order, which is the order `rlbam --help` lists the commands in.
-from rlbam.cli import scenes  # noqa: F401, I001  (each import registers its commands)
-from rlbam.cli import learning  # noqa: F401
-from rlbam.cli import study  # noqa: F401
-from rlbam.cli import robot  # noqa: F401
-from rlbam.cli.common import app
+import importlib.util
+
+if importlib.util.find_spec("typer") is None:  # the ROS venv: `rlbam ros` and `rlbam bag2jsonl` only
+    from rlbam.cli.ros_only import main as app
+else:
+    # Imported in pipeline order, which is the order `rlbam --help` lists the commands in.
+    from rlbam.cli import scenes  # noqa: F401, I001  (each import registers its commands)
+    from rlbam.cli import learning  # noqa: F401
+    from rlbam.cli import study  # noqa: F401
+    from rlbam.cli import robot  # noqa: F401
+    from rlbam.cli.common import app
 
 __all__ = ["app"]

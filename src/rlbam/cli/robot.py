@@ -34,6 +34,13 @@ _RUN_OPTIONS = {
     "scan_period_s": "--scan-period",
     "scan_amplitude_deg": "--scan-amplitude",
     "duration_s": "--seconds",
+    "min_dwell_s": "--dwell",
+    "confirm_ticks": "--confirm-ticks",
+    "switch_margin": "--switch-margin",
+    "cut_window_s": "--cut-window",
+    "confirm_frames": "--confirm-frames",
+    "position_alpha": "--smoothing",
+    "coast_frames": "--coast-frames",
 }
 _SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
 _stderr = Console(stderr=True)
@@ -69,8 +76,11 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     d = stats.decisions
     table.add_row("ticks (decisions)", str(stats.ticks))
     table.add_row("  from the policy", str(d.get("policy", 0)))
+    table.add_row("  held by the stability rule", str(d.get("hold", 0)))
     table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
     table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    minutes = (stats.ticks / config.rate_hz if config.lockstep else stats.elapsed_s) / 60.0
+    table.add_row("target switches", f"{stats.switches} ({stats.switches / minutes:.1f}/min)" if minutes > 0 else str(stats.switches))
     table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
     table.add_row("frames received", str(stats.frames))
     table.add_row("frames skipped (bad)", str(stats.skipped_frames))
@@ -104,6 +114,14 @@ def run_command(
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    steady: bool = typer.Option(True, "--steady/--no-steady", help="Gaze stability (dwell / hysteresis) and the per-person cue filter (docs/design.md#gaze-stability); --no-steady: the raw policy every tick."),
+    dwell: float = typer.Option(1.5, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
+    confirm_ticks: int = typer.Option(8, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
+    switch_margin: float = typer.Option(0.0, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
+    cut_window: float = typer.Option(1.0, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
+    confirm_frames: int = typer.Option(2, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
+    smoothing: float = typer.Option(0.35, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
+    coast_frames: int = typer.Option(4, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -113,19 +131,26 @@ def run_command(
 ) -> None:
     """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
 
-    Every tick takes the newest perceived scene and asks the policy for a target. A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin) and source: "policy", or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window). The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
 
     Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
     """
+    import math
+
     from rlbam.runtime.loop import RuntimeConfig, run
     from rlbam.runtime.sinks import JsonlSink, RunLog
     from rlbam.runtime.sources import JsonlSource, SimulatorSource
+    from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
 
     try:
+        stability = StabilityConfig(min_dwell_s=dwell, confirm_ticks=confirm_ticks, cut_window_s=cut_window,
+                                    switch_margin=switch_margin if switch_margin > 0 else math.inf)
+        cue_filter = CueFilterConfig(confirm_frames=confirm_frames, position_alpha=smoothing, coast_frames=coast_frames)
         config = RuntimeConfig(rate_hz=rate, stale_after_s=stale_after, min_confidence=min_confidence,
                                min_margin=min_margin, scan_period_s=scan_period,
                                scan_amplitude_deg=scan_amplitude, lockstep=lockstep,
-                               duration_s=None if lockstep else seconds)
+                               duration_s=None if lockstep else seconds,
+                               stability=stability if steady else OFF, cue_filter=cue_filter if steady else NO_FILTER)
     except ValueError as exc:
         _run_fail(_option_message(str(exc), _RUN_OPTIONS))
     is_sim = source.startswith("sim:")
@@ -213,6 +238,23 @@ def ros_command(
         raise typer.Exit(code=2)
     raise typer.Exit(code=ros_bridge.main(argv))
 
+
+
+@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def bag2jsonl_command(ctx: typer.Context) -> None:
+    """A recorded ROS 1 bag -> scene JSON lines (for run, train and validate) and the node's decisions -> trials (validate --trials).
+
+    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on. Needs Debian's python3-rosbag, so it runs under the ROS Python; from another Python this prints the exact command. python -m rlbam.runtime.ros_bag --help (under the ROS Python) lists every option.
+    """
+    import importlib.util
+    import sys
+
+    from rlbam.runtime import ros_bag
+
+    if importlib.util.find_spec("rosbag") is None:
+        print(ros_bag.not_ros_python_message(list(ctx.args)), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_bag.main(list(ctx.args)))
 
 
 _VALIDATE_NOISE_NOTE = "validate's default: {value:g} (our Kinect-like level); 0 turns the source off. --policy only."

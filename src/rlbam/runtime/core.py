@@ -33,7 +33,7 @@ from typing import Any
 from rlbam.runtime.decision import Decision, GazeDecider, LookAtConfig, OversightConfig, QPolicy
 from rlbam.runtime.stability import CueFilter, CueFilterConfig, GazeHold, StabilityConfig
 from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.scene import ENVIRONMENT, Scene
+from rlbam.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class DecisionCore:
 
     def _fallback(self, t: float, why: str, clock_s: float, scene: Scene | None) -> Decision:
         self.filter.reset()
-        self.hold.reset(ENVIRONMENT)  # scanning is no target to dwell on
+        self.hold.reset()  # scanning is no target to dwell on
         return self.decider.fallback(t, why, self.config.scan_azimuth_deg(clock_s), scene)
 
     def step(self, scene: Scene | None, *, clock_s: float, age_s: float | None = 0.0,

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rlbam.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, OBJECT, Person, Scene, wrap_deg
+from rlbam.scene import ACTIVITIES, MAX_PERSONS, OBJECT, Person, Scene, wrap_deg
 
 
 def _check_int(name: str, value: object, low: int) -> None:
@@ -169,14 +169,15 @@ class GazeHold:
     """The dwell / hysteresis rule on top of the policy's choice (one per decision stream)."""
 
     config: StabilityConfig = field(default_factory=StabilityConfig)
-    held: int = ENVIRONMENT
+    held: int | None = None  # the target looked at; None: none (scanning, or the start)
     since: float = -math.inf  # when the gaze moved to ``held``
     challenger: int | None = None
     count: int = 0
     _activity: dict[int, str] = field(default_factory=dict)
     _onset: dict[int, float] = field(default_factory=dict)  # slot -> when its cut cue began
 
-    def reset(self, held: int = ENVIRONMENT, t: float = -math.inf) -> None:
+    def reset(self, held: int | None = None, t: float = -math.inf) -> None:
+        """Forget the target (after a fallback: scanning is no target to dwell on)."""
         self.held, self.since, self.challenger, self.count = held, t, None, 0
         self._activity.clear()
         self._onset.clear()
@@ -210,7 +211,7 @@ class GazeHold:
         """The target to look at now, given the policy's ``proposal`` (its argmax of ``q``)."""
         c = self.config
         held = self.held
-        if not c.enabled or proposal == held or not self._present(scene, held):
+        if not c.enabled or held is None or proposal == held or not self._present(scene, held):
             return self._move(proposal, t)
         if proposal < MAX_PERSONS and t - self._onset.get(proposal + 1, -math.inf) <= c.cut_window_s \
                 and not self._has_cut_cue(scene, held):

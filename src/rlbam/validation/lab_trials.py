@@ -122,6 +122,18 @@ def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = O
                        bool(flag), None, line, scene)
 
 
+def _unwrap_echo(text: str) -> str:
+    """``data: "{...}"`` (``rostopic echo /rlbam/decision``) -> the JSON record it quotes."""
+    stripped = text.strip()
+    if stripped.startswith('data: "') and stripped.endswith('"'):
+        try:
+            inner = json.loads(stripped[len("data: "):])
+        except json.JSONDecodeError:
+            return text
+        return inner if isinstance(inner, str) else text
+    return text
+
+
 def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
                       oversight: OversightConfig = OversightConfig()) -> list[TrialResult]:
     """A lab's logged trials: one JSON object per line, blank lines ignored.
@@ -130,8 +142,11 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
     be null for a fallback without Q-values) and ``truth`` (the annotated ground-truth target),
     optionally ``oversight`` (computed from the thresholds when absent), ``category`` (else
     from the scene's person count, else "Unspecified") and ``scene`` (rlbam's scene JSON). The
-    runtime's decision fields (``t``, ``action``, ``look_at``, ``source``) and ``id``/``note``
-    are accepted; any other field is an error (a typo must not pass silently).
+    decision record's fields (``rlbam run``'s and the ROS node's: ``t``, ``action``,
+    ``look_at``, ``source``, ``proposal``, ``tick``, ``stamp``, ``frame_id``, ``target_id``,
+    ``ids``, ``age_s``) and ``id``/``note`` are accepted; any other field is an error (a typo
+    must not pass silently). Lines as ``rostopic echo /rlbam/decision`` prints them
+    (``data: "<json>"``, ``---`` between messages) are read as the JSON they quote.
 
     Malformed lines: by default the whole file is rejected with a :class:`TrialsFileError`
     listing every one (line number, field, reason), because scoring a robot on a silently
@@ -146,10 +161,10 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
         except UnicodeDecodeError as exc:
             raise TrialsFileError(path, [TrialProblem(0, "file", str(exc)[:60], "not UTF-8 text")]) from None
     for number, text in enumerate(lines, start=1):
-        if not text.strip():
+        if not text.strip() or text.strip() == "---":  # "---": rostopic echo's message separator
             continue
         try:
-            data = json.loads(text)
+            data = json.loads(_unwrap_echo(text))
         except json.JSONDecodeError as exc:
             problems.append(TrialProblem(number, "line", text.strip()[:60], f"not valid JSON ({exc.msg} at column {exc.colno})"))
             continue

@@ -11,7 +11,8 @@ import numpy as np
 
 from rlbam.observation import D_MAX, OBJECT_OFFSET, OBS_DIM, SLOT_DIM
 from rlbam.perception import PerceptionNoise
-from rlbam.runtime.decision import GazeDecider, OversightConfig, QPolicy
+from rlbam.runtime.core import CoreConfig, DecisionCore
+from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS, OversightConfig, QPolicy
 from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile, ground_truth
 from rlbam.scene import (
     ACTIVITIES,
@@ -62,10 +63,12 @@ INITIAL_GAZES = ("random", "environment")
 HIGH_CONFIDENCE = 0.70
 AMBIGUOUS_BAND = (0.40, 0.60)
 
-#: Fields a logged trial may have (JSON lines); the runtime's Decision fields are accepted as
-#: they are, so that a decision log line plus ``truth`` is a trial.
+#: Fields a logged trial may have (JSON lines); the decision record's fields (``rlbam run``'s
+#: and the ROS node's, one schema: rlbam.runtime.decision.DECISION_FIELDS and ROBOT_FIELDS) are
+#: accepted as they are, so that a decision record plus ``truth`` is a trial.
 TRIAL_REQUIRED = ("target", "confidence", "margin", "truth")
-TRIAL_OPTIONAL = ("oversight", "category", "scene", "t", "action", "look_at", "source", "id", "note")
+TRIAL_OPTIONAL = tuple(k for k in dict.fromkeys(("oversight", "category", "scene", *DECISION_FIELDS, *ROBOT_FIELDS,
+                                                 "id", "note")) if k not in TRIAL_REQUIRED)
 
 
 
@@ -269,17 +272,19 @@ def draw_trials(config: ValidationConfig = ValidationConfig(), *, profile: Salie
 
 def run_trials(policy: QPolicy, trials: Sequence[Trial], config: ValidationConfig = ValidationConfig(), *,
                profile: SaliencyProfile = PAPER, progress: Callable[[int], None] | None = None) -> list[TrialResult]:
-    """One decision per trial on its perceived scene, by a fresh :class:`GazeDecider` whose
-    current gaze is the trial's initial gaze; scored against the true scene's ground truth."""
+    """One decision per trial on its perceived scene, by a fresh decision core
+    (:meth:`~rlbam.runtime.core.DecisionCore.decide_once`) whose current gaze is the trial's
+    initial gaze; scored against the true scene's ground truth."""
     dim = getattr(policy, "obs_dim", OBS_DIM)
     if dim != OBS_DIM:
         raise ValueError(f"policy: takes {dim} inputs; the observation has {OBS_DIM}")
     oversight = config.oversight
     results = []
+    # single decisions on independent trials: the core without a stream's rules, and the policy
+    # asked even in an empty room, as the paper scores it (docs/design.md#gaze-stability)
+    single = CoreConfig(min_confidence=oversight.min_confidence, min_margin=oversight.min_margin, scan_when_empty=False)
     for trial in trials:
-        decider = GazeDecider(policy, profile=profile, oversight=oversight)
-        decider.gaze = trial.initial_gaze
-        d = decider.decide(trial.perceived_scene)
+        d = DecisionCore(policy, single, profile=profile).decide_once(trial.perceived_scene, trial.initial_gaze)
         results.append(TrialResult(trial.index, trial.category, trial.truth_target, d.target, d.confidence, d.margin,
                                    d.oversight, TARGETS[trial.initial_gaze], None, trial.perceived_scene))
         if progress is not None:
