@@ -1,9 +1,12 @@
 """The ROS 1 bridge end to end: a real roscore on loopback, the node, a scripted ROS4HRI scene.
 
-ROS in (IdsList, is_speaking, Gesture, Expression, TF) -> the scene the bridge built (checked
-against the script) -> its decisions (checked against the numpy GazeDecider run here on the
-same scenes with the same policy file) -> /look_at (checked against the decisions and the TF
-positions).
+The node is started with ``roslaunch rlbam gaze.launch`` (the checkout on ROS_PACKAGE_PATH,
+no catkin build) while ``rosbag record`` records the run. ROS in (IdsList, is_speaking,
+Gesture, Expression, TF) -> the scene the bridge built (checked against the script) -> its
+decisions (checked tick for tick against rlbam's DecisionCore replaying the published scene
+stream with the same policy file: one decision core for run and ROS) -> /look_at and the RViz
+markers (checked against the decisions and the TF positions); perception dies -> stale; the
+statistics in rosout; the bag -> scene JSON lines and scored trials (rlbam bag2jsonl).
 
 Needs Debian's ROS 1 (ros-core, python3-rospy, python3-tf2-ros, ...): skipped without it,
 except with RLBAM_REQUIRE_ROS=1 (CI), where a missing ROS fails. The node and the script run
@@ -31,10 +34,11 @@ import pytest
 
 from rlbam.observation import OBS_DIM, SLOT_DIM
 from rlbam.policy_file import MLPPolicy
-from rlbam.runtime.decision import GazeDecider
+from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS
 from rlbam.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene, target_index
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / "src"
 HEAD_HEIGHT = 1.6
 
 # The scripted scene: positions in base_link, orientation as theta (0 = facing the robot).
@@ -55,6 +59,9 @@ PHASES = [
      "gesture": {"cleo": 6}, "expression": {"fdan": '"happy"'}},
     {"name": "dan_leaves", "duration": 1.0, "tracked": ["anna", "ben", "cleo"], "speaking": {"vben": False},
      "gesture": {"cleo": 6}, "expression": {}},
+    # the perception publishers stop: the node must go stale (0.5 s), not stare at the last target
+    {"name": "perception_dies", "duration": 1.2, "silent": True, "tracked": [], "speaking": {}, "gesture": {},
+     "expression": {}},
 ]
 
 SCRIPT = textwrap.dedent(
@@ -73,8 +80,17 @@ SCRIPT = textwrap.dedent(
     cfg = json.load(open(sys.argv[1]))
     rospy.init_node("rlbam_scripted_scene", disable_signals=True)
     hri = hri_msgs.load(prefer_installed=False)
-    got = {"scenes": [], "decisions": [], "look_at": [], "marks": {}, "md5": hri_msgs.md5sums(hri)}
+    from visualization_msgs.msg import MarkerArray
+
+    got = {"scenes": [], "decisions": [], "look_at": [], "marks": {}, "md5": hri_msgs.md5sums(hri), "markers": []}
+
+    def on_markers(m):
+        got["markers"].append([[k.ns, k.id, k.type, k.action, [k.color.r, k.color.g, k.color.b], k.text,
+                                [k.pose.position.x, k.pose.position.y, k.pose.position.z], len(k.points),
+                                k.header.frame_id] for k in m.markers])
+
     subs = [
+        rospy.Subscriber("/rlbam/markers", MarkerArray, on_markers, queue_size=1000),
         rospy.Subscriber("/rlbam/scene", String, lambda m: got["scenes"].append(m.data), queue_size=1000),
         rospy.Subscriber("/rlbam/decision", String, lambda m: got["decisions"].append(m.data), queue_size=1000),
         rospy.Subscriber("/look_at", PointStamped, lambda m: got["look_at"].append(
@@ -120,6 +136,9 @@ SCRIPT = textwrap.dedent(
         for voice, state in phase["speaking"].items():
             speaking[voice].publish(Bool(data=state))
         while time.monotonic() < end:
+            if phase.get("silent"):  # perception died: nothing is published
+                time.sleep(0.1)
+                continue
             msg = hri.IdsList(ids=phase["tracked"])
             msg.header.stamp = rospy.Time.now()
             tracked.publish(msg)
@@ -282,7 +301,10 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
         "tracked_topic": "/humans/persons/tracked", "frame_prefix": "person_",
         "people": PEOPLE, "phases": PHASES, "ready_timeout_s": 30.0,
     }))
-    logs = {name: open(tmp_path / f"{name}.log", "w+") for name in ("roscore", "bridge")}
+    env["ROS_PACKAGE_PATH"] = str(REPO)  # the checkout is the ROS package: no catkin build
+    env["RLBAM_ROS_PYTHON"] = ros_python  # what scripts/gaze_node runs the node with
+    bag = tmp_path / "scene.bag"
+    logs = {name: open(tmp_path / f"{name}.log", "w+") for name in ("roscore", "bridge", "rosbag")}
     procs: list[subprocess.Popen] = []
     started = time.monotonic()
     try:
@@ -290,11 +312,16 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         procs.append(core)
         _wait_for_master(master, core, timeout=30.0)
+        recorder = subprocess.Popen(
+            ["rosbag", "record", "--quiet", "-O", str(bag), "--regex", "/humans/.*|/tf|/tf_static|/rlbam/decision|/rlbam/scene"],
+            env=env, stdout=logs["rosbag"], stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        procs.append(recorder)
+        # the node as a robot engineer starts it: roslaunch, the package found through ROS_PACKAGE_PATH
         bridge = subprocess.Popen(
-            [ros_python, "-m", "rlbam.runtime.ros_bridge", "--policy", str(policy_path),
-             "--tracked-topic", "/humans/persons/tracked", "--base-frame", "base_link", "--rate", "30",
-             "--entering-s", str(ENTERING_S), "--leaving-s", str(LEAVING_S), "--bundled-msgs",
-             "--disable-attention-manager", "--attention-manager-timeout", "0.5", "--exit-after", "60"],
+            ["roslaunch", "--wait", "rlbam", "gaze.launch", f"policy:={policy_path}",
+             "tracked_topic:=/humans/persons/tracked", "base_frame:=base_link", "rate:=30",
+             f"entering_s:={ENTERING_S}", f"leaving_s:={LEAVING_S}", "bundled_msgs:=true",
+             "disable_attention_manager:=true", "exit_after:=60", "stats_period_s:=1"],
             env=env, stdout=logs["bridge"], stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         procs.append(bridge)
         scripted = subprocess.Popen([ros_python, str(script), str(config)], env=env, stdout=subprocess.PIPE,
@@ -307,10 +334,12 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
             out, err = scripted.communicate(timeout=5)
             pytest.fail(f"the scripted scene did not finish in 60 s; stderr:\n{err[-3000:]}")
         assert bridge.poll() is None, f"the bridge died:\n{_tail(logs['bridge'])}"
+        _stop(recorder)  # SIGINT: rosbag closes the bag
+        _stop(bridge)  # SIGINT: roslaunch stops the node, which logs its final statistics
     finally:
         for proc in reversed(procs):
             _stop(proc)
-        bridge_log = _tail(logs["bridge"], 20000)
+        bridge_log = _tail(logs["bridge"], 200000)
         for f in logs.values():
             f.close()
     elapsed = time.monotonic() - started
@@ -334,27 +363,34 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     ticks = [d["tick"] for d in decisions]
     assert ticks == sorted(ticks)
 
-    # --- every decision is what the numpy decider gives on the published scene (same policy file)
+    # --- one decision core: the published scene stream, replayed through rlbam's DecisionCore
+    # with the node's options, gives the node's decisions tick for tick (issue 9's shared core)
+    from rlbam.runtime.core import DecisionCore
+    from rlbam.runtime.ros_bridge import build_parser, core_config, resolve_options
+
     policy = MLPPolicy.load(policy_path)
-    paired = 0
-    for d in decisions:
-        scene = scenes.get(d["t"])
-        if scene is None:
-            continue
-        paired += 1
-        decider = GazeDecider(policy)
-        decider.gaze = target_index(scene.gaze)
-        if d["source"] == "policy":
-            ref = decider.decide(scene)
+    core = DecisionCore(policy, core_config(resolve_options(build_parser().parse_args(["--policy", "p"]))))
+    by_tick = {d["tick"]: d for d in decisions}
+    first_tick = min(by_tick)
+    assert by_tick[first_tick]["source"] == "stale"  # before any perception: a known starting state
+    replayed = 0
+    # the script stops listening at its end, so the very last ticks may lack their scene
+    last_tick = max(d["tick"] for d in decisions if d["t"] in scenes)
+    for tick in range(first_tick, last_tick + 1):
+        d = by_tick.get(tick)
+        assert d is not None and d["t"] in scenes, f"tick {tick}: the decision or its scene was not received"
+        ref, _ = core.step(scenes[d["t"]], clock_s=d["t"], age_s=d["age_s"], t=d["t"])
+        assert (d["target"], d["action"], d["source"], d["oversight"], d["proposal"]) == \
+            (ref.target, ref.action, ref.source, ref.oversight, ref.proposal), (tick, d, ref)
+        if ref.confidence is not None:
             assert d["confidence"] == pytest.approx(ref.confidence, abs=1e-6)
             assert d["margin"] == pytest.approx(ref.margin, abs=1e-5)
-        else:
-            assert d["source"] == "empty" and not scene.persons
-            ref = decider.fallback(scene.t, "empty", scene=scene)
-        assert (d["target"], d["action"], d["oversight"]) == (ref.target, ref.action, ref.oversight), (d, scene)
         assert d["look_at"] == pytest.approx(ref.look_at, abs=1e-3)
         assert d["frame_id"] == "base_link"
-    assert paired >= 0.9 * len(decisions)
+        assert set(d) <= set(DECISION_FIELDS + ROBOT_FIELDS)
+        replayed += 1
+    assert replayed >= len(decisions) - 5
+    assert {d["source"] for d in decisions} >= {"policy", "stale"}
 
     # --- the scene's gaze is the previous tick's decision
     by_tick = {d["tick"]: d for d in decisions}
@@ -381,14 +417,6 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
             assert person.x == pytest.approx(p["x"], abs=0.01) and person.y == pytest.approx(p["y"], abs=0.01)
             assert math.cos(math.radians(person.theta_deg - p["theta"])) == pytest.approx(1.0, abs=1e-4)
     assert abs(steady[0].person(3).theta_deg) == pytest.approx(180.0, abs=0.1)
-
-    # --- every policy decision follows the known rule (float near-ties aside)
-    for d in decisions:
-        if d["source"] == "policy" and d["t"] in scenes:
-            q = rule_q(scenes[d["t"]])
-            best = sorted(q, reverse=True)
-            if best[0] - best[1] > 1e-3:
-                assert d["action"] == q.index(best[0]), (d, scenes[d["t"]])
 
     # --- once the memories of 'entering' have faded, the known policy looks at the speaker,
     # where TF says he is, and the oversight flag is off
@@ -439,7 +467,85 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
             if person is not None:
                 assert look[1] == pytest.approx((person.x, person.y, HEAD_HEIGHT), abs=0.01)
     assert matched >= 0.9 * len(decisions)
-    assert elapsed < 45, f"the ROS test took {elapsed:.1f} s"
+
+    # --- perception dies: within the staleness limit (0.5 s, on by default) the node scans
+    dead = decisions[got["marks"]["perception_dies"]:got["marks"]["end"]]
+    assert dead and dead[-1]["source"] == "stale" and dead[-1]["target"] == "environment"
+    went_stale = next(i for i, d in enumerate(dead) if d["source"] == "stale")
+    assert dead[went_stale]["age_s"] == pytest.approx(0.5, abs=0.1)
+    assert all(d["source"] == "stale" for d in dead[went_stale:])
+
+    # --- RViz: every tracked person by slot with cue and EA, the target highlighted, the
+    # proxemic rings, the look-at point
+    assert got["markers"], "no MarkerArray on /rlbam/markers"
+    settled_marks = [m for m in got["markers"] if any(k[0] == "labels" and "<- gaze" in k[5] and "(ben)" in k[5] and "speaking" in k[5] for k in m)]
+    assert settled_marks, "the chosen target was never highlighted"
+    m = settled_marks[-1]
+    assert m[0][3] == 3  # DELETEALL first: people who left disappear
+    persons = {k[1]: k for k in m if k[0] == "persons"}
+    labels = {k[1]: k[5] for k in m if k[0] == "labels"}
+    assert set(persons) == set(labels) and set(persons) >= {1, 2, 3}
+    assert "slot 2 (ben)" in labels[2] and "speaking" in labels[2] and "EA " in labels[2]
+    assert persons[2][4] != persons[1][4]  # the target's colour differs
+    assert persons[2][6][:2] == pytest.approx([2.0, -0.8], abs=0.05)
+    rings = [k for k in m if k[0] == "proxemics"]
+    assert len(rings) == 2 and all(k[7] > 10 for k in rings)
+    look = [k for k in m if k[0] == "look_at"]
+    assert len(look) == 1 and look[0][6] == pytest.approx([2.0, -0.8, HEAD_HEIGHT], abs=0.05)
+    assert {k[8] for k in m if k[3] == 0} == {"base_link"}
+
+    # --- statistics to rosout (periodic and final), the attention-manager warning once
+    assert "rlbam: stats:" in bridge_log and "rlbam: final stats:" in bridge_log
+    final = bridge_log[bridge_log.index("rlbam: final stats:"):].splitlines()[0]
+    for what in ("decisions (policy", "hold", "stale", "oversight", "switches", "/min", "latency p50/p99", "dropped"):
+        assert what in final, final
+    assert bridge_log.count("/attention_manager/set_policy is not available") == 1
+
+    # --- the bag round trip: ROS4HRI topics + TF -> scene JSON lines; decisions -> trials that score
+    assert bag.is_file(), f"no bag; rosbag:\n{(tmp_path / 'rosbag.log').read_text()[-3000:]}"
+    scenes_out, trials_out = tmp_path / "bag.scenes.jsonl", tmp_path / "bag.trials.jsonl"
+    conv = subprocess.run([ros_python, "-m", "rlbam.runtime.ros_bag", str(bag), "--scenes", str(scenes_out),
+                           "--trials", str(trials_out), "--tracked-topic", "/humans/persons/tracked",
+                           "--entering-s", str(ENTERING_S), "--leaving-s", str(LEAVING_S)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert conv.returncode == 0, conv.stderr[-3000:]
+    from rlbam.scene import read_jsonl
+
+    bag_scenes = list(read_jsonl(scenes_out))
+    assert len(bag_scenes) >= 60
+    bag_steady = [sc for sc in bag_scenes if _scene_activities(sc) == expected]
+    assert len(bag_steady) >= 15, [_scene_activities(sc) for sc in bag_scenes[::10]]
+    for sc in bag_steady:
+        for slot, p in enumerate(PEOPLE, 1):
+            assert (sc.person(slot).x, sc.person(slot).y) == pytest.approx((p["x"], p["y"]), abs=0.01)
+    assert any(sc.person(4) is not None and sc.person(4).activity == "leaving" for sc in bag_scenes)
+    trials = [json.loads(line) for line in trials_out.read_text().splitlines()]
+    assert len(trials) >= 0.9 * len(decisions) and sum("truth" in tr for tr in trials) >= 0.9 * len(trials)
+    scored = tmp_path / "scored.jsonl"
+    scored.write_text("".join(json.dumps(tr) + "\n" for tr in trials if "truth" in tr))
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+
+    result = CliRunner().invoke(app, ["validate", "--trials", str(scored), "--out", str(tmp_path / "validation")])
+    assert result.exit_code == 0, result.output
+    report = json.loads((tmp_path / "validation" / "validation.json").read_text())
+    assert report["analysis"]["n"] == sum("truth" in tr for tr in trials)
+    # the truth is the EA argmax of the scene the node decided on (the known test policy is not
+    # EA: it ignores proxemics, so its score here says nothing; that it is scored does)
+    from rlbam.saliency import ground_truth
+    from rlbam.scene import TARGETS
+
+    for tr in trials:
+        if "truth" in tr:
+            assert tr["truth"] == TARGETS[ground_truth(Scene.from_dict(tr["scene"]))] and tr["scene"]["t"] == tr["t"]
+    # the scenes replay through rlbam run (the same decision core) like any perception stream
+    result = CliRunner().invoke(app, ["run", "--policy", str(policy_path), "--source", str(scenes_out), "--lockstep",
+                                      "--sink", str(tmp_path / "replayed.jsonl")])
+    assert result.exit_code == 0, result.output
+    assert len((tmp_path / "replayed.jsonl").read_text().splitlines()) == len(bag_scenes)
+    elapsed = time.monotonic() - started
+    assert elapsed < 90, f"the ROS test took {elapsed:.1f} s"
 
 
 FAKE_SRV = textwrap.dedent(

@@ -80,6 +80,7 @@ class _BagScenes:
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(3600.0), debug=False)
         self.match: dict[str, dict[str, str]] = {"voice": {}, "body": {}, "face": {}}  # cue id -> track id
         self.t0: float | None = None  # time of the first tracked-ids message
+        self.speaking: dict[str, bool] = {}  # voice id -> its last is_speaking
 
     def _track_of(self, feature: str, cue_id: str) -> str:
         return self.match[feature].get(cue_id, cue_id)
@@ -96,17 +97,19 @@ class _BagScenes:
             if self.t0 is None:
                 self.t0 = t
             tr.set_tracked(msg.ids, t - self.t0)
+        elif m := _MATCH.match(topic):
+            if msg.data.strip():
+                self.match[m.group(2)][msg.data.strip()] = m.group(1)
+        elif m := _VOICE.match(topic):
+            # a state (latched on the robot): kept per voice and applied to its track every tick,
+            # as the node's subscription receives it once the track exists
+            self.speaking[m.group(1)] = bool(msg.data)
         elif self.t0 is None:
             return
-        elif m := _VOICE.match(topic):
-            tr.set_speaking(self._track_of("voice", m.group(1)), msg.data, t - self.t0)
         elif m := _GESTURE.match(topic):
             tr.set_gesture(self._track_of("body", m.group(1)), msg.gesture, t - self.t0)
         elif m := _EXPRESSION.match(topic):
             tr.set_expression(self._track_of("face", m.group(1)), msg.expression, t - self.t0)
-        elif m := _MATCH.match(topic):
-            if msg.data.strip():
-                self.match[m.group(2)][msg.data.strip()] = m.group(1)
 
     def _lookup(self, frame: str):
         tf2 = self.tf2_ros
@@ -118,6 +121,8 @@ class _BagScenes:
     def scene(self, t: float) -> Scene:
         now = t - (self.t0 or 0.0)
         tr = self.tracker
+        for voice, state in self.speaking.items():
+            tr.set_speaking(self._track_of("voice", voice), state, now)
         for track_id in tr.live_ids():
             found = self._lookup(self.prefix + track_id)
             if found is not None:
