@@ -173,8 +173,10 @@ def _ros_python() -> str:
 
 
 def _why_no_ros(python: str) -> str | None:
-    if shutil.which("roscore") is None:
-        return "roscore is not on PATH (apt-get install ros-core)"
+    for tool, package in (("roscore", "ros-core"), ("roslaunch", "python3-roslaunch"), ("rosbag", "python3-rosbag"),
+                          ("rospack", "rospack-tools")):
+        if shutil.which(tool) is None:
+            return f"{tool} is not on PATH (apt-get install {package})"
     if not Path(python).exists():
         return f"{python} does not exist"
     try:
