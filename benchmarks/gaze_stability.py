@@ -25,6 +25,7 @@ same table. No timing is measured.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 from dataclasses import dataclass, replace
@@ -92,7 +93,6 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     if args.policy is None:
-        from rlbam.export import export_policy  # noqa: F401 - fails early if export is unavailable
         from typer.testing import CliRunner
 
         from rlbam.cli import app
@@ -126,10 +126,12 @@ def main(argv: list[str] | None = None) -> int:
             "  dwell 3.0 s": replace(defaults, stability=replace(s, min_dwell_s=3.0)),
             "  confirm 1 tick": replace(defaults, stability=replace(s, confirm_ticks=1)),
             "  confirm 3 ticks": replace(defaults, stability=replace(s, confirm_ticks=3)),
-            "  confirm 12 ticks": replace(defaults, stability=replace(s, confirm_ticks=12)),
+            "  confirm 8 ticks": replace(defaults, stability=replace(s, confirm_ticks=8)),
+            "  confirm 16 ticks": replace(defaults, stability=replace(s, confirm_ticks=16)),
             "  cut window 0.3 s": replace(defaults, stability=replace(s, cut_window_s=0.3)),
             "  no cut cues": replace(defaults, stability=replace(s, cut_cues=())),
-            "  switch margin 5": replace(defaults, stability=replace(s, switch_margin=5.0)),
+            "  no switch margin": replace(defaults, stability=replace(s, switch_margin=math.inf)),
+            "  switch margin 8": replace(defaults, stability=replace(s, switch_margin=8.0)),
             "  confirm 1 frame": replace(defaults, cue_filter=replace(f, confirm_frames=1)),
             "  confirm 3 frames": replace(defaults, cue_filter=replace(f, confirm_frames=3)),
             "  alpha 1 (no smoothing)": replace(defaults, cue_filter=replace(f, position_alpha=1.0)),

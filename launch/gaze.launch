@@ -25,8 +25,8 @@
   <arg name="scan_amplitude_deg" default="30.0" doc="scanning gaze: azimuth amplitude in degrees"/>
   <arg name="steady" default="true" doc="gaze stability and cue filter on (docs/design.md#gaze-stability); false: the raw policy"/>
   <arg name="dwell_s" default="1.5" doc="seconds on a target before an ordinary challenger may take over"/>
-  <arg name="confirm_ticks" default="8" doc="a challenger must be the policy's choice this many ticks in a row"/>
-  <arg name="switch_margin" default="0.0" doc="a challenger this much better in Q wins at once (0: off)"/>
+  <arg name="confirm_ticks" default="12" doc="a challenger must be the policy's choice this many ticks in a row"/>
+  <arg name="switch_margin" default="5.0" doc="a challenger this much better in Q wins at once (0: off)"/>
   <arg name="cut_window_s" default="1.0" doc="a person entering or starting to speak cuts the dwell within this many seconds"/>
   <arg name="confirm_frames" default="2" doc="cue filter: a new activity counts once this many frames in a row report it"/>
   <arg name="smoothing" default="0.35" doc="cue filter: weight of the newest position/orientation in its moving average (1: none)"/>

@@ -95,20 +95,20 @@ def _q(best: int, value: float = 5.0) -> np.ndarray:
 
 
 def test_hold_needs_the_dwell_and_k_ticks_in_a_row():
-    hold = GazeHold(StabilityConfig(min_dwell_s=1.0, confirm_ticks=3, cut_cues=()))
+    hold = GazeHold(StabilityConfig(min_dwell_s=1.0, confirm_ticks=3, switch_margin=math.inf, cut_cues=()))
     scene = Scene(persons=(person(1), person(2)))
     assert hold.choose(_q(0), 0, scene, 0.0) == 0  # the first target is taken at once
     # person2 wins from t=0.1 on, but the dwell on person1 lasts until t=1.0
     chosen = [hold.choose(_q(1), 1, scene, t) for t in (0.1, 0.5, 0.9, 1.0, 1.1)]
     assert chosen == [0, 0, 0, 1, 1]
     # an interrupted challenge starts counting again
-    hold = GazeHold(StabilityConfig(min_dwell_s=0.0, confirm_ticks=3, cut_cues=()))
+    hold = GazeHold(StabilityConfig(min_dwell_s=0.0, confirm_ticks=3, switch_margin=math.inf, cut_cues=()))
     hold.choose(_q(0), 0, scene, 0.0)
     assert [hold.choose(_q(p), p, scene, 1 + i * DT) for i, p in enumerate([1, 1, 0, 1, 1, 1])] == [0, 0, 0, 0, 0, 1]
 
 
 def test_a_person_starting_to_speak_cuts_the_dwell_once():
-    hold = GazeHold(StabilityConfig(min_dwell_s=5.0, confirm_ticks=10))
+    hold = GazeHold(StabilityConfig(min_dwell_s=5.0, confirm_ticks=10, switch_margin=math.inf))
     idle = Scene(persons=(person(1), person(2)))
     speaks = Scene(persons=(person(1), person(2, activity="speaking")))
     hold.observe(idle, 0.0)
@@ -121,7 +121,7 @@ def test_a_person_starting_to_speak_cuts_the_dwell_once():
 
 
 def test_a_top_cue_does_not_cut_away_from_another_top_cue():
-    hold = GazeHold(StabilityConfig(min_dwell_s=5.0, confirm_ticks=10))
+    hold = GazeHold(StabilityConfig(min_dwell_s=5.0, confirm_ticks=10, switch_margin=math.inf))
     one = Scene(persons=(person(1, activity="speaking"), person(2)))
     both = Scene(persons=(person(1, activity="speaking"), person(2, activity="speaking")))
     hold.observe(one, 0.0)
@@ -257,4 +257,6 @@ def test_node_options_map_onto_the_core_and_name_the_option():
     params = {"~steady": "false", "~confirm_ticks": "4"}
     got = resolve_options(build_parser().parse_args([]), lambda name, default: params.get(name, default))
     assert got["steady"] is False and got["confirm_ticks"] == 4
-    assert math.isinf(config.stability.switch_margin)
+    assert config.stability.switch_margin == 5.0
+    no_margin = core_config(resolve_options(build_parser().parse_args(["--policy", "p", "--switch-margin", "0"])))
+    assert math.isinf(no_margin.stability.switch_margin)  # 0: off

@@ -98,8 +98,8 @@ PARAM_DEFAULTS: dict[str, Any] = {
     "scan_amplitude_deg": 30.0,
     "steady": True,
     "dwell_s": 1.5,
-    "confirm_ticks": 8,
-    "switch_margin": 0.0,
+    "confirm_ticks": 12,
+    "switch_margin": 5.0,
     "cut_window_s": 1.0,
     "confirm_frames": 2,
     "smoothing": 0.35,
@@ -168,8 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="gaze stability and cue filter on (default true; false: the raw policy, every tick; "
                         "docs/design.md#gaze-stability)")
     p.add_argument("--dwell-s", type=float, help="seconds on a target before an ordinary challenger may take over (default 1.5)")
-    p.add_argument("--confirm-ticks", type=int, help="a challenger must be the policy's choice this many ticks in a row (default 8)")
-    p.add_argument("--switch-margin", type=float, help="a challenger this much better in Q wins at once (default 0: off)")
+    p.add_argument("--confirm-ticks", type=int, help="a challenger must be the policy's choice this many ticks in a row (default 12)")
+    p.add_argument("--switch-margin", type=float, help="a challenger this much better in Q wins at once (default 5; 0: off)")
     p.add_argument("--cut-window-s", type=float, help="a person entering or starting to speak cuts the dwell within this many seconds (default 1.0)")
     p.add_argument("--confirm-frames", type=int, help="cue filter: a new activity counts once this many frames in a row report it (default 2)")
     p.add_argument("--smoothing", type=float, help="cue filter: weight of the newest position/orientation in its moving average (default 0.35; 1: none)")

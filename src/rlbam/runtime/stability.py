@@ -137,10 +137,10 @@ class StabilityConfig:
     #: Seconds on a target before an ordinary challenger may take over.
     min_dwell_s: float = 1.5
     #: A challenger must be the policy's choice this many ticks in a row (1: at once).
-    confirm_ticks: int = 8
+    confirm_ticks: int = 12
     #: A challenger this much better in Q than the current target wins at once, dwell or not
     #: (inf: never).
-    switch_margin: float = math.inf
+    switch_margin: float = 5.0
     #: Cues that cut the dwell when they begin: the paper's highest-ranked (Table I).
     cut_cues: tuple[str, ...] = ("entering", "speaking")
     #: A cut cue that began at most this long ago still cuts.
