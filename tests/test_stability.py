@@ -260,3 +260,27 @@ def test_node_options_map_onto_the_core_and_name_the_option():
     assert config.stability.switch_margin == 5.0
     no_margin = core_config(resolve_options(build_parser().parse_args(["--policy", "p", "--switch-margin", "0"])))
     assert math.isinf(no_margin.stability.switch_margin)  # 0: off
+
+
+def test_rlbam_without_typer_offers_the_ros_commands_and_says_where_the_rest_run(capsys):
+    from rlbam.cli.ros_only import app
+
+    assert app(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "ros" in out and "bag2jsonl" in out and "dev install" in out
+    assert app(["train"]) == 2
+    assert "'train' is not available here" in capsys.readouterr().err
+
+
+def test_bag2jsonl_from_a_python_without_rosbag_prints_the_command():
+    import importlib.util
+
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+
+    if importlib.util.find_spec("rosbag") is not None:
+        pytest.skip("this Python has rosbag: bag2jsonl runs here")
+    result = CliRunner().invoke(app, ["bag2jsonl", "robot.bag", "--rate", "30"])
+    assert result.exit_code == 2
+    assert "-m rlbam.runtime.ros_bag robot.bag --rate 30" in result.output

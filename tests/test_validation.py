@@ -388,3 +388,24 @@ def test_cli_validate_policy(tmp_path):
     assert data["config"]["noise"] == {"miss_rate": 0.03, "distance_sigma_m": 0.15, "activity_confusion": 0.05,
                                        "orientation_sigma_deg": 0.0}
     assert len((out / "trials.jsonl").read_text().splitlines()) == 448
+
+
+def test_ros_decision_records_plus_truth_are_trials(tmp_path):
+    """A /rlbam/decision message (the decision record of run and the ROS node) plus "truth" is a
+    trial, as a JSON line and as `rostopic echo` prints it."""
+    from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS
+
+    record = {"t": 2.5, "target": "person2", "action": 1, "look_at": [2.0, -0.8, 1.6], "confidence": 0.8, "margin": 2.0,
+              "oversight": False, "source": "hold", "proposal": "person1", "tick": 75, "stamp": 1797302785.9,
+              "frame_id": "base_link", "target_id": "ben", "ids": {"anna": 1, "ben": 2}, "age_s": 0.03}
+    assert set(record) == set(DECISION_FIELDS + ROBOT_FIELDS)
+    line = json.dumps({**record, "truth": "person2"})
+    rs = v.load_trials_jsonl(write_lines(tmp_path / "ros.jsonl", [line]))
+    assert [(r.target, r.truth, r.oversight) for r in rs] == [("person2", "person2", False)]
+    # rostopic echo /rlbam/decision: data: "<json>" and --- between messages
+    echoed = ["data: " + json.dumps(line), "---", "data: " + json.dumps(json.dumps({**record, "truth": "person1"})), "---"]
+    rs = v.load_trials_jsonl(write_lines(tmp_path / "echo.txt", echoed))
+    assert [(r.target, r.truth, r.line) for r in rs] == [("person2", "person2", 1), ("person2", "person1", 3)]
+    # a typo still fails, naming the field
+    with pytest.raises(v.TrialsFileError, match="targt_id"):
+        v.load_trials_jsonl(write_lines(tmp_path / "typo.jsonl", [json.dumps({**record, "targt_id": "x", "truth": "person2"})]))
