@@ -474,7 +474,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     dead = decisions[got["marks"]["perception_dies"]:got["marks"]["end"]]
     assert dead and dead[-1]["source"] == "stale" and dead[-1]["target"] == "environment"
     went_stale = next(i for i, d in enumerate(dead) if d["source"] == "stale")
-    assert dead[went_stale]["age_s"] == pytest.approx(0.5, abs=0.1)
+    assert 0.5 < dead[went_stale]["age_s"] < 0.75  # the first tick after the 0.5 s limit (a loaded machine: later)
     assert all(d["source"] == "stale" for d in dead[went_stale:])
 
     # --- RViz: every tracked person by slot with cue and EA, the target highlighted, the

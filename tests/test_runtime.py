@@ -505,7 +505,9 @@ def test_jsonl_sink_writes_strict_json_one_flushed_line_per_decision():
     sink.write(decider.decide(scene))
     sink.write(decider.fallback(1.0, "stale", 10.0))
     first, second = (json.loads(line) for line in buffer.getvalue().splitlines())
-    assert set(first) == {"t", "target", "action", "look_at", "confidence", "margin", "oversight", "source", "proposal"}
+    from rlbam.runtime.decision import DECISION_FIELDS
+
+    assert tuple(first) == DECISION_FIELDS  # the decision record's schema, shared with the ROS node
     assert first["confidence"] is None or math.isfinite(first["confidence"])  # NaN is written as null
     assert second["source"] == "stale" and second["target"] == "environment"
 

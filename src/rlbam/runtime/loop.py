@@ -4,7 +4,9 @@ Two modes:
 
 * **fixed rate** (the robot): a tick every ``1 / rate_hz`` seconds, scheduled against
   deadlines (tick k at ``start + k * period``). Each tick takes the newest perceived scene
-  and decides. A tick that finishes after the next tick's scheduled time is a *deadline
+  and decides through the decision core that the ROS node shares
+  (:class:`~rlbam.runtime.core.DecisionCore`: staleness, the cue filter, the fallback rule,
+  the policy, gaze stability, oversight). A tick that finishes after the next tick's scheduled time is a *deadline
   miss*: the loop skips to the next slot still ahead instead of catching up with a burst.
   Between frames the last scene is decided on again (the policy's gaze moves step by step,
   as in training); when no frame has arrived for ``stale_after_s`` the perception is
@@ -117,7 +119,8 @@ def _summary(samples: array, scale: float = 1000.0) -> dict[str, float | None]:
 
 @dataclass
 class RunStats:
-    """What a run did. Latency is the time of ``GazeDecider.decide`` alone (policy decisions);
+    """What a run did. Latency is the time of the decision core's policy step alone (the
+    policy's Q-values, the stability rule, the oversight flag; not the fallbacks);
     jitter is each tick's actual start minus its scheduled time (fixed rate only)."""
 
     ticks: int = 0
