@@ -242,7 +242,7 @@ def ros_command(
 
 @app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def bag2jsonl_command(ctx: typer.Context) -> None:
-    """A recorded ROS 1 bag -> scene JSON lines (for run, train and validate) and the node's decisions -> trials (validate --trials).
+    """A recorded ROS 1 bag -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
 
     BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on. Needs Debian's python3-rosbag, so it runs under the ROS Python; from another Python this prints the exact command. python -m rlbam.runtime.ros_bag --help (under the ROS Python) lists every option.
     """

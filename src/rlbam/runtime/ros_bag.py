@@ -11,8 +11,8 @@ Scenes
     ``/humans/persons/<id>/{voice,body,face}_id``) and TF (``/tf``, ``/tf_static``) are played,
     in bag time, into the same :class:`~rlbam.runtime.ros_scene.SceneTracker` the ROS node
     uses, and a scene is written every ``1 / rate`` seconds of bag time from the first
-    tracked-ids message to the last message: the scene JSON lines that ``rlbam run``,
-    ``rlbam train --scenes`` and ``rlbam validate`` read.
+    tracked-ids message to the last message: the scene JSON lines ``rlbam simulate`` writes and
+    ``rlbam run --source FILE.jsonl`` replays (through the same decision core as the node).
 
 Trials
     Each decision record on ``--decision-topic`` (``/rlbam/decision``) becomes a line of
@@ -55,12 +55,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base-frame", default="base_link", help="the robot frame (default base_link)")
     p.add_argument("--object-frame", default="", help="TF frame of the object of joint attention (default: none)")
     p.add_argument("--rate", type=float, default=30.0, help="scenes per second of bag time (default 30)")
-    p.add_argument("--entering-s", type=float, default=TrackerConfig.entering_s)
-    p.add_argument("--leaving-s", type=float, default=TrackerConfig.leaving_s)
-    p.add_argument("--cue-timeout-s", type=float, default=TrackerConfig.cue_timeout_s)
-    p.add_argument("--leaving-speed", type=float, default=TrackerConfig.leaving_speed_mps)
-    p.add_argument("--decision-topic", default="/rlbam/decision")
-    p.add_argument("--scene-topic", default="/rlbam/scene")
+    p.add_argument("--entering-s", type=float, default=TrackerConfig.entering_s,
+                   help="as the node's: a newly tracked id is 'entering' this long (default 2.0)")
+    p.add_argument("--leaving-s", type=float, default=TrackerConfig.leaving_s,
+                   help="as the node's: a lost id stays, 'leaving', this long (default 1.0)")
+    p.add_argument("--cue-timeout-s", type=float, default=TrackerConfig.cue_timeout_s,
+                   help="as the node's: a gesture or expression holds this long (default 1.0)")
+    p.add_argument("--leaving-speed", type=float, default=TrackerConfig.leaving_speed_mps,
+                   help="as the node's: moving away faster than this (m/s) is 'leaving' (default 0.3)")
+    p.add_argument("--decision-topic", default="/rlbam/decision", help="the node's decision records (default /rlbam/decision)")
+    p.add_argument("--scene-topic", default="/rlbam/scene", help="the scenes the node decided on (default /rlbam/scene)")
     return p
 
 
