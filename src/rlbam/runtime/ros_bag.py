@@ -224,6 +224,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --rate: must be > 0 (got {args.rate})", file=sys.stderr)
         return 2
     try:
+        TrackerConfig(entering_s=args.entering_s, leaving_s=args.leaving_s, cue_timeout_s=args.cue_timeout_s,
+                      leaving_speed_mps=args.leaving_speed, rate_hz=args.rate)
+    except ValueError as exc:
+        name, _, rest = str(exc).partition(":")
+        option = {"leaving_speed_mps": "leaving_speed", "rate_hz": "rate"}.get(name, name)
+        print(f"error: --{option.replace('_', '-')}:{rest}", file=sys.stderr)
+        return 2
+    try:
         convert(args)
     except OSError as exc:
         print(f"error: {exc}", file=sys.stderr)
