@@ -572,14 +572,22 @@ def main(argv: list[str] | None = None) -> int:
     from rlbam.policy_file import MLPPolicy
     from rlbam.runtime import hri_msgs
 
-    rospy.init_node(args.node_name, argv=["ros_bridge", *argv])
-    try:
-        options = resolve_options(args, rospy.get_param)
+    def checked(get_param=None) -> dict[str, Any]:
+        options = resolve_options(args, get_param)
         if options["rate"] <= 0:
             raise ValueError(f"rate: must be > 0 (got {options['rate']})")
         core_config(options)
+        return options
+
+    try:
+        checked()  # the command line alone, before waiting for a master
     except ValueError as exc:
         return _fail(_option_name(str(exc)))
+    rospy.init_node(args.node_name, argv=["ros_bridge", *argv])
+    try:
+        options = checked(rospy.get_param)
+    except ValueError as exc:
+        return _fail(_option_name(str(exc)) + " (a command-line option or the node's private parameter)")
     if not options["policy"]:
         return _fail("--policy: required (or the private parameter ~policy, e.g. roslaunch rlbam gaze.launch policy:=...)")
     try:
