@@ -42,12 +42,14 @@ def test_a_changed_config_gets_new_hashes_and_never_reuses_results(tmp_path):
     assert store.stale(b) == [store.path(a[0])] or a[0].hash == b[0].hash
 
 
-def test_jobs_batch_dql_per_worker_and_run_the_rest_alone():
+def test_jobs_batch_dql_per_worker_and_group_the_rest_by_scene_pool():
     specs = StudyConfig(**{**TINY, "seeds": (0, 1, 2)}).specs()
     jobs = plan_jobs(specs, 2)
     dql_jobs = [j for j in jobs if j[0].method == "dql"]
     assert len(dql_jobs) == 2 and sum(map(len, dql_jobs)) == 6
-    assert all(len(j) == 1 for j in jobs if j[0].method != "dql")
+    rest = [j for j in jobs if j[0].method != "dql"]
+    assert len(rest) == 3 and all(len(j) == 4 and len({s.seed for s in j}) == 1 for j in rest)
+    assert sorted(s.name for j in jobs for s in j) == sorted(s.name for s in specs)
 
 
 def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(reference, tmp_path):

@@ -3,7 +3,7 @@
 Every run is trained under its protocol (docs/design.md#study-protocols) and scored on the test
 set, the stress set and fresh held-out scenes. Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
 share in lockstep with stacked weights (``training.train_many``, identical to training each run
-alone); every VQL and MOL run is a job of its own. A job trains, evaluates (51 test states x
+alone); the VQL and MOL runs that share a scene pool (a seed) make one job. A job trains, evaluates (51 test states x
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
@@ -50,10 +50,15 @@ class StudyProgress:
 
 
 def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
-    """DQL runs dealt round-robin into ``workers`` lockstep groups; every other run alone."""
+    """DQL runs dealt round-robin into ``workers`` lockstep groups; the other runs grouped by
+    their scene pool's seed, so that a worker builds each pool once for all the runs it serves."""
     dql = [s for s in specs if s.method == "dql"]
     groups = [dql[i::workers] for i in range(max(1, workers))]
-    return [g for g in groups if g] + [[s] for s in specs if s.method != "dql"]
+    by_pool: dict[Any, list[RunSpec]] = {}
+    for s in specs:
+        if s.method != "dql":
+            by_pool.setdefault(s.config["train"].get("pool_seed", s.seed), []).append(s)
+    return [g for g in groups if g] + list(by_pool.values())
 
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
