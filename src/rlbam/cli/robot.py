@@ -216,7 +216,7 @@ def ros_command(
 ) -> None:
     """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
 
-    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision as JSON on /rlbam/decision and the scene on /rlbam/scene. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
+    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision record as JSON on /rlbam/decision, the scene on /rlbam/scene and RViz markers on /rlbam/markers. Each tick goes through the decision core of rlbam run (stale after 0.5 s without perception, the cue filter, gaze stability, oversight; docs/design.md#gaze-stability); statistics go to rosout every 10 s and at shutdown. Also: roslaunch rlbam gaze.launch policy:=... with ROS_PACKAGE_PATH at the checkout. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
     """
     import importlib.util
     import sys
