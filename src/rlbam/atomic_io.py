@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-import json
+import io
 import os
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from rlbam import jsonio
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -31,5 +33,14 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode())
 
 
-def write_json(path: str | Path, data: Any) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+def write_json(path: str | Path, data: Any, *, nonfinite: str = "error") -> Path:
+    """``data`` as strict JSON (never a bare NaN: see :func:`rlbam.jsonio.dumps`), atomically."""
+    return atomic_write_text(path, jsonio.dumps(data, nonfinite=nonfinite, indent=2, sort_keys=False) + "\n")
+
+
+def atomic_savefig(figure: Any, path: str | Path, **options: Any) -> Path:
+    """A matplotlib figure saved atomically: a killed report never leaves half a PNG."""
+    path = Path(path)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=path.suffix.lstrip(".") or "png", **options)
+    return atomic_write_bytes(path, buffer.getvalue())

@@ -10,12 +10,12 @@ Both come from the same weights; the numpy file's argmax is the torch network's,
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rlbam import npz_file
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.policy_file import MLPPolicy
@@ -25,13 +25,13 @@ AGENT_CLASSES = ("dql", "vql", "mol")
 
 def checkpoint_kind(path: str | Path) -> str:
     """Which learner wrote an agent checkpoint (its ``meta`` record says)."""
-    with np.load(Path(path), allow_pickle=False) as data:
+    with npz_file.open_npz(path) as data:
         if "meta" not in data.files:
-            raise ValueError(f"{path}: not an rlbam agent checkpoint (no meta record)")
-        meta = json.loads(str(data["meta"][()]))
+            raise npz_file.NpzFileError(path, "meta", "missing: not an rlbam agent checkpoint")
+        meta = npz_file.meta(data, path)
     kind = meta.get("agent")
     if kind not in AGENT_CLASSES:
-        raise ValueError(f"{path}: agent: unknown learner {kind!r}; expected one of {', '.join(AGENT_CLASSES)}")
+        raise npz_file.NpzFileError(path, "meta.agent", f"unknown learner {kind!r}; expected one of {', '.join(AGENT_CLASSES)}")
     return kind
 
 

@@ -9,13 +9,13 @@ that is wrong.
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rlbam import jsonio, npz_file
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.scene import TARGETS
 
@@ -34,6 +34,16 @@ class MLPPolicy:
     def __post_init__(self) -> None:
         if len(self.weights) != len(self.biases) or not self.weights:
             raise ValueError("policy: need as many biases as weight matrices, at least one layer")
+        for kind, arrays in (("W", self.weights), ("b", self.biases)):
+            for i, a in enumerate(arrays):
+                a = np.asarray(a)
+                if a.dtype.kind not in "biuf":  # complex, strings, objects: not weights
+                    raise ValueError(f"policy: {kind}{i}: must hold real numbers (got {a.dtype})")
+                # a NaN weight makes every Q NaN, and argmax then answers person1 forever
+                with np.errstate(over="ignore"):
+                    finite = np.isfinite(a.astype(np.float32) if a.dtype.kind == "f" else a).all()
+                if not finite:
+                    raise ValueError(f"policy: {kind}{i}: holds NaN or infinite values (or values beyond float32)")
         # Stored as float32 (what training computes), run in float64: the forward pass is then
         # within float32 rounding of torch's (|dQ| < 1e-5 on Q of tens) at negligible cost.
         self.weights = [np.ascontiguousarray(w, dtype=np.float32).astype(np.float64) for w in self.weights]
@@ -71,22 +81,29 @@ class MLPPolicy:
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"W{i}"], arrays[f"b{i}"] = w.astype(np.float32), b.astype(np.float32)
         meta = {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta}
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         return atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> MLPPolicy:
-        with np.load(path, allow_pickle=False) as data:
-            if "meta" not in data:
-                raise ValueError(f"{path}: not an rlbam policy file (no meta record)")
-            meta = json.loads(bytes(data["meta"]).decode())
+        """The policy in ``path``; a damaged file is one :class:`~rlbam.npz_file.NpzFileError`
+        naming the file and the part (docs/design.md#damaged-policy-files)."""
+        with npz_file.open_npz(path) as data:
+            if "meta" not in data.files:
+                raise npz_file.NpzFileError(path, "meta", "missing: not an rlbam policy file")
+            meta = npz_file.meta(data, path)
             if meta.get("format") != FORMAT:
-                raise ValueError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+                raise npz_file.NpzFileError(path, "meta.format", f"{meta.get('format')!r}, expected {FORMAT!r}")
             if meta.get("targets") != list(TARGETS):
-                raise ValueError(f"{path}: targets {meta.get('targets')!r} differ from {list(TARGETS)!r}")
+                raise npz_file.NpzFileError(path, "meta.targets", f"{meta.get('targets')!r} differ from {list(TARGETS)!r}")
             n = sum(1 for k in data.files if k.startswith("W"))
-            weights = [data[f"W{i}"] for i in range(n)]
-            biases = [data[f"b{i}"] for i in range(n)]
-        return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
+            if n == 0:
+                raise npz_file.NpzFileError(path, "W0", "missing array (no layers)")
+            weights = [npz_file.array(data, f"W{i}", path) for i in range(n)]
+            biases = [npz_file.array(data, f"b{i}", path) for i in range(n)]
+        try:
+            return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
+        except ValueError as exc:
+            raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None

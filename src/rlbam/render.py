@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrow, Polygon
 
+from rlbam.atomic_io import atomic_savefig
 from rlbam.saliency import PAPER, SaliencyProfile, ranking
 from rlbam.scene import ENVIRONMENT, OBJECT, TARGETS, Scene
 
@@ -189,5 +190,4 @@ def render_scene(
 
     n = len(scene.persons)
     ax.set_title(title if title is not None else f"t = {scene.t:.2f} s   {n} person{'s' if n != 1 else ''}   target: {TARGETS[best.action]}", fontsize=11)
-    fig.savefig(path, format="png")
-    return path
+    return atomic_savefig(fig, path)

@@ -17,13 +17,13 @@ elicited-attention memory. Loading never guesses: every malformed field raises
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
 
 #: Activities a person can show. ``passive`` = looking at the object (joint attention).
@@ -191,7 +191,7 @@ class Scene:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), separators=(",", ":"))
+        return jsonio.dumps(self.to_dict(), separators=(",", ":"))
 
     @classmethod
     def from_dict(cls, data: Any) -> Scene:
@@ -287,17 +287,35 @@ def parse_scene(data: Any) -> Scene:
     return Scene(persons=tuple(persons), object=obj, gaze=gaze, t=t)
 
 
-def parse_scene_json(text: str) -> Scene:
+def parse_scene_json(text: str | bytes) -> Scene:
+    """A scene from JSON text, read strictly (docs/design.md#strict-json): duplicate keys,
+    NaN, huge numbers, deep nesting and bad UTF-8 are :class:`SceneError` s too."""
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneError("scene", text.strip()[:80], f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+        data = jsonio.loads(text)
+    except jsonio.JsonError as exc:
+        raise SceneError("scene" if exc.field == "document" else exc.field,
+                         MISSING if exc.value is None else exc.value, exc.reason) from None
     return parse_scene(data)
 
 
+class SceneFileError(SceneError):
+    """A :class:`SceneError` of a file: the message starts with the file's name."""
+
+    def __init__(self, path: str | Path, error: SceneError) -> None:
+        super().__init__(error.field, error.value, error.reason, error.line)
+        self.path = str(path)
+        self.args = (f"{path}: {error}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
 def load_scene(path: str | Path) -> Scene:
-    """Read one scene from a JSON file."""
-    return parse_scene_json(Path(path).read_text())
+    """Read one scene from a JSON file; an error names the file."""
+    try:
+        return parse_scene_json(Path(path).read_bytes())
+    except SceneError as exc:
+        raise SceneFileError(path, exc) from None
 
 
 def iter_jsonl(lines: Iterable[str]) -> Iterator[Scene | SceneError]:
@@ -317,11 +335,16 @@ def iter_jsonl(lines: Iterable[str]) -> Iterator[Scene | SceneError]:
 def read_jsonl(path: str | Path) -> list[Scene]:
     """Read a whole JSON-lines file; the first malformed line raises (with its number)."""
     scenes = []
-    with open(path) as handle:
-        for item in iter_jsonl(handle):
-            if isinstance(item, SceneError):
-                raise item
-            scenes.append(item)
+    with open(path, "rb") as handle:  # split on \n only (docs/design.md#strict-json)
+        for number, line in enumerate(jsonio.read_lines(handle), start=1):
+            if isinstance(line, jsonio.OverlongLine):
+                raise SceneFileError(path, SceneError("scene", MISSING, line.reason, number))
+            if not line.strip():
+                continue
+            try:
+                scenes.append(parse_scene_json(line))
+            except SceneError as exc:
+                raise SceneFileError(path, exc.at_line(number)) from None
     return scenes
 
 

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import copy
 import io
-import json
 import math
 import os
 import sys
@@ -52,6 +51,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.policy import greedy_random_ties
+from rlbam import jsonio, npz_file
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.scene import N_ACTIONS
@@ -999,7 +999,7 @@ class DQLAgent:
                         meta[f"{key}/{sub}"] = arr
             else:
                 meta[key] = value
-        arrays["meta"] = np.array(json.dumps(meta))
+        arrays["meta"] = np.array(jsonio.dumps(meta))
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         return atomic_write_bytes(path, buffer.getvalue())
@@ -1007,12 +1007,12 @@ class DQLAgent:
     @classmethod
     def load(cls, path: str | Path, backend: str | None = None) -> DQLAgent:
         """An agent restored from :meth:`save`'s file (optionally on another backend)."""
-        with np.load(Path(path), allow_pickle=False) as data:
+        with npz_file.open_npz(path) as data:
             if "meta" not in data.files:
-                raise ValueError(f"{path}: not an rlbam agent checkpoint (no meta record)")
-            meta = json.loads(str(data["meta"][()]))
+                raise npz_file.NpzFileError(path, "meta", "missing: not an rlbam agent checkpoint")
+            meta = npz_file.meta(data, path)
             if meta.get("agent") != cls.name:
-                raise ValueError(f"{path}: agent: the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
+                raise npz_file.NpzFileError(path, "meta.agent", f"the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
             state: dict[str, Any] = {}
             for key, value in meta.items():
                 if "/" in key:
@@ -1023,13 +1023,19 @@ class DQLAgent:
             for key in data.files:
                 if key == "meta":
                     continue
+                if "/" not in key:
+                    raise npz_file.NpzFileError(path, key, "unknown array (expected group/name)")
                 outer, sub = key.split("/", 1)
-                state.setdefault(outer, {})[sub] = data[key]
-        config = DQLConfig(**state["config"])
-        if backend is not None:
-            config = DQLConfig(**{**asdict(config), "backend": backend})
+                state.setdefault(outer, {})[sub] = npz_file.array(data, key, path)
+        with npz_file.part(path, "meta.config"):
+            if not isinstance(state.get("config"), dict):
+                raise TypeError(f"must be an object (got {state.get('config')!r})")
+            config = DQLConfig(**state["config"])
+            if backend is not None:
+                config = DQLConfig(**{**asdict(config), "backend": backend})
         agent = cls(config)
-        agent.load_state_dict(state)
+        with npz_file.part(path, "state"):
+            agent.load_state_dict(state)
         return agent
 
     def __repr__(self) -> str:

@@ -17,7 +17,6 @@ equally likely, so no target is favoured by its position in ``TARGETS``.
 from __future__ import annotations
 
 import io
-import json
 import math
 from dataclasses import asdict
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam import jsonio, npz_file
 from rlbam.agents.policy import greedy_random_ties
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import GAZE_OFFSET, scene_key
@@ -151,7 +151,7 @@ class TabularAgent:
     def save(self, path: str | Path) -> Path:
         """Write the agent to ``path`` (npz, exactly that name), atomically: temp file + os.replace."""
         state = self.state_dict()
-        meta = json.dumps({"agent": state["agent"], "config": state["config"], "rng": state["rng"]})
+        meta = jsonio.dumps({"agent": state["agent"], "config": state["config"], "rng": state["rng"]})
         buffer = io.BytesIO()  # a file object: np.savez adds no ".npz"
         np.savez(buffer, keys=state["keys"], q=state["q"], meta=np.array(meta))
         return atomic_write_bytes(path, buffer.getvalue())
@@ -159,11 +159,17 @@ class TabularAgent:
     @classmethod
     def load(cls, path: str | Path) -> TabularAgent:
         """An agent restored from :meth:`save`'s file; it continues exactly as the saved one would."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"][()]))
-            state = {**meta, "keys": data["keys"], "q": data["q"]}
-        agent = cls(cls.config_class(**meta["config"]))
-        agent.load_state_dict(state)
+        with npz_file.open_npz(path) as data:
+            meta = npz_file.meta(data, path)
+            state = {**meta, "keys": npz_file.array(data, "keys", path, kinds="U"), "q": npz_file.array(data, "q", path)}
+        if meta.get("agent") != cls.name:
+            raise npz_file.NpzFileError(path, "meta.agent", f"the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
+        with npz_file.part(path, "meta.config"):
+            if not isinstance(meta.get("config"), dict):
+                raise TypeError(f"must be an object (got {meta.get('config')!r})")
+            agent = cls(cls.config_class(**meta["config"]))
+        with npz_file.part(path, "state"):
+            agent.load_state_dict(state)
         return agent
 
     def __repr__(self) -> str:

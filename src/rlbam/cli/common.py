@@ -6,6 +6,7 @@ from typing import NoReturn
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 app = typer.Typer(
     help="rlbam: teach a social robot where to look (RLBAM: reinforcement learning with habituation).",
@@ -17,8 +18,18 @@ console = Console()
 
 
 def _fail(message: str) -> NoReturn:
-    console.print(f"[red]error:[/red] {message}")
+    # the message may quote a user's file ("[/b]" ...): escaped, never read as markup
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False)
     raise typer.Exit(code=2)
+
+
+def out_error(option: str, path: object, exc: OSError) -> str:
+    """One line naming the output option that failed and why (docs/design.md#output-errors)."""
+    reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    where = getattr(exc, "filename", None)
+    if where is not None and str(where) != str(path):
+        reason = f"{reason}: {where}"
+    return f"{option}: cannot write {path} ({reason})"
 
 
 _NOISE_OPTIONS = {

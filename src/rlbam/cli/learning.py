@@ -12,6 +12,7 @@ from rlbam.cli.common import (
     _option_message,
     app,
     console,
+    out_error,
 )
 
 
@@ -69,7 +70,10 @@ def baselines(
     console.print(miss)
     console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
                   "where they differ from the paper's, that is a finding.")
-    write_json(out, result)
+    try:
+        write_json(out, result)
+    except OSError as exc:
+        _fail(out_error("--out", out, exc))
     console.print(f"wrote {out}")
 
 
@@ -210,7 +214,10 @@ def evaluate_command(
     console.print(by)
     result.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
-    write_json(target, result)
+    try:
+        write_json(target, result)
+    except OSError as exc:
+        _fail(out_error("--out", target, exc))
     console.print(f"wrote {target}")
 
 
@@ -225,10 +232,19 @@ def export_command(
 
     try:
         agent = load_checkpoint(resolve_checkpoint(run))
-        console.print(f"wrote {export_numpy(agent, out)}")
-        if onnx is not None:
-            console.print(f"wrote {export_onnx(agent, onnx)}")
     except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    try:
+        try:
+            console.print(f"wrote {export_numpy(agent, out)}")
+        except OSError as exc:
+            _fail(out_error("--out", out, exc))
+        if onnx is not None:
+            try:
+                console.print(f"wrote {export_onnx(agent, onnx)}")
+            except OSError as exc:
+                _fail(out_error("--onnx", onnx, exc))
+    except ValueError as exc:
         _fail(str(exc))
     except ImportError as exc:
         _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")

@@ -8,6 +8,7 @@ from typing import Any, NoReturn
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from rlbam.cli.common import (
@@ -19,6 +20,7 @@ from rlbam.cli.common import (
     _SEED_OPTION,
     _fail,
     _option_message,
+    out_error,
     _perception_noise,
     _with_default,
     app,
@@ -41,7 +43,7 @@ _stderr = Console(stderr=True)
 
 def _run_fail(message: str) -> NoReturn:
     # `run` writes decisions to stdout, so its errors go to stderr.
-    _stderr.print(f"[red]error:[/red] {message}")
+    _stderr.print(f"[red]error:[/red] {escape(message)}", highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -71,10 +73,18 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     table.add_row("  from the policy", str(d.get("policy", 0)))
     table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
     table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    if d.get("invalid_q", 0):
+        table.add_row("  non-finite Q-values -> scanning, flagged", str(d["invalid_q"]))
     table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
     table.add_row("frames received", str(stats.frames))
     table.add_row("frames skipped (bad)", str(stats.skipped_frames))
     table.add_row("frames dropped (superseded)", str(stats.dropped_frames))
+    if stats.gaps_shortened:
+        table.add_row("replay pauses shortened", f"{stats.gaps_shortened} (longer than --max-gap)")
+    for what, lost, error in (("decision lines lost (--sink)", stats.sink_lost, stats.sink_error),
+                              ("log lines lost (--log)", stats.log_lost, stats.log_error)):
+        if lost:
+            table.add_row(what, f"{lost} ({error})")
     table.add_row("decision latency p50 / p99 / max", ms(stats.latency_ms) + " ms")
     if not config.lockstep:
         table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
@@ -104,6 +114,8 @@ def run_command(
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    max_gap: float = typer.Option(10.0, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
+    max_line_bytes: int = typer.Option(1 << 20, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -151,17 +163,20 @@ def run_command(
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
         try:
-            src = JsonlSource(source, follow=follow)
+            src = JsonlSource(source, follow=follow, max_line_bytes=max_line_bytes, max_gap_s=max_gap)
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
+        except ValueError as exc:
+            _run_fail(_option_message(str(exc), {"max_line_bytes": "--max-line-bytes", "max_gap_s": "--max-gap"}))
     try:
         out = JsonlSink(sink)
     except OSError as exc:
-        _run_fail(f"--sink: cannot write {sink} ({exc.strerror or exc})")
+        _run_fail(out_error("--sink", sink, exc))
     try:
         run_log = RunLog(log) if log is not None else None
     except OSError as exc:
-        _run_fail(f"--log: cannot write {log} ({exc.strerror or exc})")
+        out.close()
+        _run_fail(out_error("--log", log, exc))
     try:
         stats = run(gaze_policy, src, out, config, run_log)
     finally:
@@ -169,7 +184,7 @@ def run_command(
         out.close()
         if run_log is not None:
             run_log.close()
-    if out.broken and sink == "-":
+    if (out.broken or out.lost) and sink == "-":
         try:  # the reader of stdout went away: keep Python's exit flush from complaining
             import os
             import sys
@@ -311,7 +326,7 @@ def validate_command(
         except OSError as exc:
             _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
-            console.print(f"[yellow]warning:[/yellow] {message}")
+            console.print(f"[yellow]warning:[/yellow] {escape(message)}")
         if not results:
             _fail(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)

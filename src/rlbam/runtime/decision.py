@@ -65,7 +65,7 @@ class Decision:
     confidence: float | None
     margin: float | None
     oversight: bool
-    source: str  # "policy", or why the policy was not asked: "empty", "stale"
+    source: str  # "policy", or why the policy was not asked: "empty", "stale"; "invalid_q": its Q was not finite
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -115,12 +115,21 @@ class GazeDecider:
         obs = encode_scene(scene, self.profile)
         obs[GAZE_OFFSET + self.gaze] = 1.0
         q = np.asarray(self.policy.q_values(obs))
+        if q.shape != (len(TARGETS),) or not np.isrealobj(q) or not np.isfinite(q).all():
+            return self.invalid_q(scene)
         action = int(np.argmax(q))
         confidence, margin = confidence_and_margin(q, action)
         flagged = self.oversight.flags(confidence, margin)
         self.gaze = action
         return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
                         confidence, margin, flagged, "policy")
+
+    def invalid_q(self, scene: Scene) -> Decision:
+        """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze, flagged for a human
+        (docs/design.md#non-finite-q-values)."""
+        self.gaze = ENVIRONMENT
+        return Decision(scene.t, "environment", ENVIRONMENT, look_at_point(Scene(), ENVIRONMENT, self.look_at),
+                        None, None, True, "invalid_q")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""

@@ -35,6 +35,7 @@ from rlbam.runtime.sources import SkippedFrame, Source
 from rlbam.scene import Scene
 
 #: Why the policy was not asked (``Decision.source``), besides ``policy`` itself.
+#: (``invalid_q``, a policy whose Q-values were not finite, is counted only when it happens.)
 DECISION_SOURCES: tuple[str, ...] = ("policy", "empty", "stale")
 KEEP_SKIPPED = 10
 
@@ -122,6 +123,12 @@ class RunStats:
     elapsed_s: float = 0.0
     interrupted: bool = False  # stopped by Ctrl-C
     sink_closed: bool = False  # stopped because the decision stream's reader went away
+    #: Lines that could not be written (docs/design.md#the-runtime-never-dies-of-its-outputs).
+    sink_lost: int = 0
+    log_lost: int = 0
+    sink_error: str | None = None
+    log_error: str | None = None
+    gaps_shortened: int = 0  # replay pauses longer than the limit, shortened (logged)
     #: The first bad frames (at most ``KEEP_SKIPPED``), for a summary; the log has them all.
     first_skipped: list[SkippedFrame] = field(default_factory=list, repr=False)
     latencies_s: array = field(default_factory=lambda: array("d"), repr=False)
@@ -150,6 +157,11 @@ class RunStats:
             "elapsed_s": self.elapsed_s,
             "interrupted": self.interrupted,
             "sink_closed": self.sink_closed,
+            "sink_lost": self.sink_lost,
+            "log_lost": self.log_lost,
+            "sink_error": self.sink_error,
+            "log_error": self.log_error,
+            "gaps_shortened": self.gaps_shortened,
         }
 
 
@@ -168,6 +180,14 @@ class _Runner:
             self.stats.first_skipped.append(frame)
         if self.log is not None:
             self.log.skipped(frame, tick)
+
+    def gaps(self) -> None:
+        """Log the replay pauses the source shortened (a source without them has no take_gaps)."""
+        take = getattr(self.source, "take_gaps", None)
+        for gap in take() if take is not None else ():
+            self.stats.gaps_shortened += 1
+            if self.log is not None:
+                self.log.gap(gap, self.stats.ticks)
 
     def decide(self, scene: Scene, scan_t: float) -> tuple[Decision, float | None]:
         if not scene.persons:
@@ -220,6 +240,7 @@ class _Runner:
             scene, skipped = self.source.poll(now)
             for frame in skipped:
                 self.skipped(frame, stats.ticks)
+            self.gaps()
             if scene is not None:
                 stats.frames += 1
                 last, arrived = scene, now
@@ -273,4 +294,8 @@ def run(
     stats.elapsed_s = clock() - runner.t0
     if log is not None:
         log.stats(stats.to_dict())
+    # what the outputs lost, the stats record included (it is the last line of the log)
+    stats.sink_lost, stats.sink_error = int(getattr(sink, "lost", 0)), getattr(sink, "error", None)
+    if log is not None:
+        stats.log_lost, stats.log_error = int(getattr(log, "lost", 0)), getattr(log, "error", None)
     return stats

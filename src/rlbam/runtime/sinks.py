@@ -9,39 +9,43 @@
   (the :class:`~rlbam.runtime.loop.RunStats` at the end).
 
 Output is strict JSON: a NaN or infinite number is written as ``null``. Numpy only.
+
+Neither writer ever stops the robot (docs/design.md#the-runtime-never-dies-of-its-outputs): a
+write that fails (a full disk, an I/O error, a closed pipe) loses that line, is counted in
+``lost``, and is reported once (``warn``); the decisions go on. Only a decision stream whose
+reader went away (a closed pipe on the decision sink) sets ``broken``, and the loop ends.
 """
 
 from __future__ import annotations
 
-import json
-import math
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+from rlbam import jsonio
 from rlbam.runtime.decision import Decision
 from rlbam.runtime.sources import SkippedFrame
 
 
-def _clean(value: Any) -> Any:
-    """Replace non-finite floats (not JSON) by None, recursively."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    return value
-
-
 def dumps(record: dict[str, Any]) -> str:
-    return json.dumps(_clean(record), separators=(",", ":"), allow_nan=False)
+    return jsonio.dumps(record, nonfinite="null", separators=(",", ":"))
+
+
+def _warn_stderr(message: str) -> None:
+    try:
+        print(f"warning: {message}", file=sys.stderr, flush=True)
+    except (OSError, ValueError):  # stderr itself is gone: nothing left to tell
+        pass
 
 
 class _LineWriter:
     """A text stream or a path (``-`` = stdout) written one flushed line at a time."""
 
-    def __init__(self, stream_or_path: str | Path | IO[str]) -> None:
+    def __init__(self, stream_or_path: str | Path | IO[str], *, warn: Callable[[str], None] | None = _warn_stderr,
+                 what: str = "output") -> None:
+        self._fd: int | None = None
         if isinstance(stream_or_path, (str, Path)):
             if str(stream_or_path) == "-":
                 self._stream: IO[str] = sys.stdout
@@ -50,7 +54,9 @@ class _LineWriter:
             else:
                 path = Path(stream_or_path)
                 path.parent.mkdir(parents=True, exist_ok=True)
-                self._stream = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+                # unbuffered: a failed write loses its own line and nothing is held back
+                self._stream = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+                self._fd = self._stream.fileno()
                 self._owned = True
                 self.name = str(path)
         else:
@@ -60,26 +66,53 @@ class _LineWriter:
         self.lines = 0
         #: The reader went away (a closed pipe): nothing more can be written.
         self.broken = False
+        #: Records not written (failed writes, and every record after the reader went away).
+        self.lost = 0
+        #: The first write error, reported once through ``warn``.
+        self.error: str | None = None
+        self.what = what
+        self._warn = warn
+
+    def _failed(self, exc: BaseException) -> None:
+        self.lost += 1
+        if self.error is None:
+            self.error = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+            if self._warn is not None:
+                self._warn(f"{self.what} {self.name}: cannot write ({self.error}); the run goes on, "
+                           "lost lines are counted in the stats")
 
     def write_record(self, record: dict[str, Any]) -> None:
         if self.broken:
+            self.lost += 1
             return
+        line = dumps(record) + "\n"
         try:
-            self._stream.write(dumps(record) + "\n")
-            self._stream.flush()
-        except (BrokenPipeError, ValueError):  # ValueError: the stream was closed
+            if self._fd is not None:
+                data = line.encode()
+                while data:
+                    data = data[os.write(self._fd, data):]
+            else:
+                self._stream.write(line)
+                self._stream.flush()
+        except (BrokenPipeError, ValueError) as exc:  # ValueError: the stream was closed
             self.broken = True
+            self._failed(exc)
+            return
+        except OSError as exc:  # a full disk, an I/O error: this line is lost, the next may pass
+            self._failed(exc)
             return
         self.lines += 1
 
     def close(self) -> None:
-        if self._owned:
-            self._stream.close()
-        elif not self.broken:
-            try:
+        try:
+            if self._owned:
+                self._stream.close()
+            elif not self.broken:
                 self._stream.flush()
-            except (BrokenPipeError, ValueError):
-                self.broken = True
+        except (BrokenPipeError, ValueError):
+            self.broken = True
+        except OSError:
+            pass
 
     def __enter__(self) -> _LineWriter:
         return self
@@ -91,12 +124,20 @@ class _LineWriter:
 class JsonlSink(_LineWriter):
     """One decision per line, flushed: ``{"t": ..., "target": "person2", "action": 1, ...}``."""
 
+    def __init__(self, stream_or_path: str | Path | IO[str], *, warn: Callable[[str], None] | None = _warn_stderr) -> None:
+        super().__init__(stream_or_path, warn=warn, what="decision sink")
+
     def write(self, decision: Decision) -> None:
         self.write_record(decision.to_dict())
 
 
 class RunLog(_LineWriter):
-    """The run log (JSON lines): every decision and every skipped frame, with the run's stats."""
+    """The run log (JSON lines): every decision and every skipped frame, with the run's stats.
+
+    A log that fails never stops the run, not even a closed pipe (the gaze matters more)."""
+
+    def __init__(self, stream_or_path: str | Path | IO[str], *, warn: Callable[[str], None] | None = _warn_stderr) -> None:
+        super().__init__(stream_or_path, warn=warn, what="run log")
 
     def start(self, config: dict[str, Any], **about: Any) -> None:
         self.write_record({"event": "start", "config": config, **about})
@@ -108,6 +149,9 @@ class RunLog(_LineWriter):
 
     def skipped(self, frame: SkippedFrame, tick: int | None = None) -> None:
         self.write_record({"event": "skipped", "tick": tick, **frame.to_dict()})
+
+    def gap(self, gap: Any, tick: int | None = None) -> None:
+        self.write_record({"event": "gap", "tick": tick, **gap.to_dict()})
 
     def stats(self, stats: dict[str, Any]) -> None:
         self.write_record({"event": "stats", **stats})

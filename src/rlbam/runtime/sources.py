@@ -17,6 +17,7 @@ Numpy only (the robot has nothing else).
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 import sys
@@ -29,6 +30,7 @@ from typing import IO, Any, Protocol
 
 import numpy as np
 
+from rlbam import jsonio
 from rlbam.perception import NOISE_FREE, PerceptionNoise
 from rlbam.scene import MISSING, Scene, SceneError, parse_scene_json
 from rlbam.simulator import RATE_HZ, simulate
@@ -36,6 +38,9 @@ from rlbam.simulator import RATE_HZ, simulate
 #: Replay releases a frame this much before its time, so float rounding of the tick schedule
 #: (k * period) against the frame time (k / rate) never holds a frame back by one tick.
 _EPS_S = 1e-6
+#: Replay: a pause between two frames longer than this is shortened to it (and logged), so one
+#: frame stamped t = 1e9 cannot stall a replay for 30 years (docs/design.md#replay-gaps).
+MAX_GAP_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -59,12 +64,28 @@ def show_value(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def parse_line(raw: bytes | str, line: int | None) -> Scene | SkippedFrame | None:
+@dataclass(frozen=True)
+class ReplayGap:
+    """A pause in a replayed stream longer than the limit, shortened to it."""
+
+    t_before: float  # the frame time before the pause
+    t_after: float  # the first frame time after it
+    replayed_s: float  # how long the replay waits instead
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_before": self.t_before, "t_after": self.t_after, "gap_s": self.t_after - self.t_before,
+                "replayed_s": self.replayed_s}
+
+
+def parse_line(raw: bytes | str | jsonio.OverlongLine, line: int | None) -> Scene | SkippedFrame | None:
     """One line of a JSON-lines stream: a scene, a skipped frame, or None for a blank line.
 
     Never raises: invalid UTF-8, invalid JSON, a number too long to read, nesting too deep,
-    and every field error of :func:`rlbam.scene.parse_scene` become a :class:`SkippedFrame`.
+    a line over the length cap, and every field error of :func:`rlbam.scene.parse_scene`
+    become a :class:`SkippedFrame`.
     """
+    if isinstance(raw, jsonio.OverlongLine):
+        return SkippedFrame(line, "scene", show_value(MISSING), raw.reason)
     if isinstance(raw, bytes):
         try:
             text = raw.decode("utf-8")
@@ -82,7 +103,7 @@ def parse_line(raw: bytes | str, line: int | None) -> Scene | SkippedFrame | Non
         return SkippedFrame(line, "scene", show_value(text.strip()), f"cannot read: {type(exc).__name__}: {exc}")
 
 
-def parse_lines(lines: Iterable[bytes | str]) -> Iterator[Scene | SkippedFrame]:
+def parse_lines(lines: Iterable[bytes | str | jsonio.OverlongLine]) -> Iterator[Scene | SkippedFrame]:
     """Parse a JSON-lines stream (blank lines skipped silently; line numbers count them)."""
     for number, raw in enumerate(lines, start=1):
         item = parse_line(raw, number)
@@ -113,11 +134,20 @@ class ReplaySource:
     reaches ``t_i - t_0`` (start = the first poll, t_0 = the first frame's ``t``).
 
     A frame whose ``t`` is not ahead of the replay (out of order, repeated) is released at
-    once. ``frames()`` gives every item in order, ignoring time (lockstep).
+    once. A pause longer than ``max_gap_s`` between two frames is shortened to ``max_gap_s``
+    (each one kept for :meth:`take_gaps`). ``frames()`` gives every item in order, ignoring
+    time (lockstep).
     """
 
-    def __init__(self, items: Iterable[Scene | SkippedFrame], name: str = "replay") -> None:
+    def __init__(self, items: Iterable[Scene | SkippedFrame], name: str = "replay", max_gap_s: float = MAX_GAP_S) -> None:
+        if isinstance(max_gap_s, bool) or not isinstance(max_gap_s, (int, float)) or not max_gap_s > 0 \
+                or not math.isfinite(max_gap_s):
+            raise ValueError(f"max_gap_s: must be a finite number > 0 (got {max_gap_s!r})")
         self.name = name
+        self.max_gap_s = float(max_gap_s)
+        self._last_t: float | None = None
+        self._gaps: list[ReplayGap] = []
+        self.gaps_shortened = 0
         self._items = iter(items)
         self._pending: Scene | None = None
         self._start: float | None = None
@@ -145,6 +175,12 @@ class ReplaySource:
                 self._pending = item
                 if self._t0 is None:
                     self._t0 = item.t
+                elif self._last_t is not None and item.t - self._last_t > self.max_gap_s:
+                    # the replay clock skips the excess: the frame comes max_gap_s after the last
+                    self._t0 += item.t - self._last_t - self.max_gap_s
+                    self.gaps_shortened += 1
+                    self._gaps.append(ReplayGap(self._last_t, item.t, self.max_gap_s))
+                self._last_t = max(item.t, self._last_t) if self._last_t is not None else item.t
             assert self._t0 is not None
             if self._pending.t - self._t0 > elapsed + _EPS_S:
                 break
@@ -152,6 +188,11 @@ class ReplaySource:
                 self.dropped += 1
             newest, self._pending = self._pending, None
         return newest, skipped
+
+    def take_gaps(self) -> list[ReplayGap]:
+        """The pauses shortened since the last call (for the run log)."""
+        gaps, self._gaps = self._gaps, []
+        return gaps
 
     def frames(self) -> Iterator[Scene | SkippedFrame]:
         if self._pending is not None:
@@ -242,7 +283,8 @@ class JsonlSource:
       recorded (see :class:`ReplaySource`).
 
     ``frames()`` (lockstep) reads the stream in order in the calling thread, every frame.
-    Lines are split on ``\\n`` only and decoded as UTF-8; any bad line is a
+    Lines are split on ``\\n`` only and decoded as UTF-8; a line longer than
+    ``max_line_bytes`` is read past without being held in memory; any bad line is a
     :class:`SkippedFrame`, never an exception.
     """
 
@@ -253,7 +295,14 @@ class JsonlSource:
         live: bool | None = None,
         follow: bool = False,
         poll_interval_s: float = 0.02,
+        max_line_bytes: int = jsonio.MAX_LINE_BYTES,
+        max_gap_s: float = MAX_GAP_S,
     ) -> None:
+        if isinstance(max_line_bytes, bool) or not isinstance(max_line_bytes, int) or max_line_bytes < 1:
+            raise ValueError(f"max_line_bytes: must be an integer >= 1 (got {max_line_bytes!r})")
+        ReplaySource((), max_gap_s=max_gap_s)  # checks max_gap_s, naming it
+        self.max_line_bytes = max_line_bytes
+        self.max_gap_s = max_gap_s
         self.name: str
         if isinstance(path_or_stdin, (str, Path)):
             if str(path_or_stdin) == "-":
@@ -282,22 +331,35 @@ class JsonlSource:
         self._iterating = False
 
     # -- reading --------------------------------------------------------------------------
-    def _raw_lines(self) -> Iterator[bytes]:
-        """Lines as bytes, split on b"\\n"; with ``follow``, wait for more at end of file."""
+    def _raw_lines(self) -> Iterator[bytes | jsonio.OverlongLine]:
+        """Lines as bytes, split on b"\\n", capped; with ``follow``, wait for more at end of file."""
+        cap = self.max_line_bytes
         if not self.follow:
-            yield from self._handle
+            yield from jsonio.read_lines(self._handle, cap)
             return
         partial = b""
+        overlong = 0  # > 0: inside a line over the cap, this many bytes read past
         while not self._stop.is_set():
-            chunk = self._handle.readline()
+            chunk = self._handle.readline(cap + 1)
             if not chunk:
                 time.sleep(self.poll_interval_s)
                 continue
-            partial += chunk
-            if partial.endswith(b"\n"):
-                yield partial
-                partial = b""
-        if partial:
+            ended = chunk.endswith(b"\n")
+            if overlong:
+                overlong += len(chunk)
+            elif len(partial) + len(chunk) - ended > cap:
+                overlong, partial = len(partial) + len(chunk), b""
+            else:
+                partial += chunk
+            if ended:
+                if overlong:
+                    yield jsonio.OverlongLine(overlong, cap)
+                else:
+                    yield partial
+                partial, overlong = b"", 0
+        if overlong:
+            yield jsonio.OverlongLine(overlong, cap)
+        elif partial:
             yield partial
 
     def frames(self) -> Iterator[Scene | SkippedFrame]:
@@ -339,7 +401,7 @@ class JsonlSource:
                 self._thread = threading.Thread(target=self._reader, name=f"rlbam-source {self.name}", daemon=True)
                 self._thread.start()
         elif self._replay is None:
-            self._replay = ReplaySource(parse_lines(self._raw_lines()), self.name)
+            self._replay = ReplaySource(parse_lines(self._raw_lines()), self.name, self.max_gap_s)
 
     def poll(self, now: float) -> tuple[Scene | None, list[SkippedFrame]]:
         self.start()
@@ -351,6 +413,14 @@ class JsonlSource:
             scene, self._newest = self._newest, None
             skipped, self._skipped = self._skipped, []
         return scene, skipped
+
+    def take_gaps(self) -> list[ReplayGap]:
+        """Replay: the pauses shortened since the last call (live streams have none)."""
+        return self._replay.take_gaps() if self._replay is not None else []
+
+    @property
+    def gaps_shortened(self) -> int:
+        return self._replay.gaps_shortened if self._replay is not None else 0
 
     @property
     def exhausted(self) -> bool:

@@ -23,6 +23,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import PercentFormatter
 
 from rlbam import paper
+from rlbam.atomic_io import atomic_savefig
 from rlbam.study import stats
 
 COLORS = {"dql": "#1f77b4", "vql": "#ff7f0e", "mol": "#2ca02c"}
@@ -58,9 +59,7 @@ def _new(width: float, height: float, ncols: int = 1, sharey: bool = False) -> t
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight")
-    return path
+    return atomic_savefig(fig, path, dpi=DPI, bbox_inches="tight")  # a kill leaves the old figure or the new
 
 
 def _methods(groups) -> list[str]:

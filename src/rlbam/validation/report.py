@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from rlbam import paper
-from rlbam.atomic_io import atomic_write_text, write_json
+from rlbam.atomic_io import atomic_savefig, atomic_write_text, write_json
 from rlbam.runtime.decision import QPolicy
 from rlbam.saliency import PAPER, SaliencyProfile
 from rlbam.study.report import fmt_p, fmt_pct
@@ -67,9 +67,7 @@ def draw_confusion(conf: Mapping[str, Any], path: str | Path, title: str | None 
         ax.set_title(title or f"Fig. 8: confusion matrix, {total} trials, accuracy {acc}")
         bar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
         bar.set_label("share of the row (recall)")
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight")
+        path = atomic_savefig(fig, path, dpi=DPI, bbox_inches="tight")
     return path
 
 
@@ -308,7 +306,7 @@ def write_validation_report(out_dir: str | Path, analysis: Mapping[str, Any], ga
         "paper": {"table_vi": paper.TABLE_VI, "table_vii": paper.TABLE_VII, "table_vii_macro": paper.TABLE_VII_MACRO,
                   "confidence": paper.VALIDATION_CONFIDENCE, "sim_to_real_gap": paper.SIM_TO_REAL_GAP,
                   "consistency": paper_consistency()},
-    })
+    }, nonfinite="null")  # an undefined figure (e.g. precision of a class never chosen) is null
     return md, html
 
 
