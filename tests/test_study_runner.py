@@ -19,8 +19,9 @@ TINY = dict(methods=("dql", "vql", "mol"), modes=("eps", "hab"), seeds=(0,), epi
 
 
 def comparable(results):
-    """Run results without what legitimately differs between invocations (timing)."""
-    return {r["hash"]: {k: v for k, v in r.items() if k != "timing"} for r in results}
+    """Run results without what legitimately differs between invocations (timing, hence the
+    hash that covers it)."""
+    return {r["hash"]: {k: v for k, v in r.items() if k not in ("timing", "results_hash")} for r in results}
 
 
 @pytest.fixture(scope="module")

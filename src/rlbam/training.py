@@ -47,6 +47,7 @@ import numpy as np
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, limit_threads
 from rlbam.agents.mol import MOLAgent, MOLConfig
 from rlbam.agents.vql import VQLAgent, VQLConfig
+from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
 from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.exploration import MODES, ExplorationConfig, make_exploration
@@ -463,7 +464,7 @@ def is_complete(out_dir: str | Path) -> bool:
 
 def _write_record(path: Path, record: dict[str, Any]) -> None:
     """The run record as compact JSON (one line: ~0.4 MB per 10,000 episodes), atomically."""
-    atomic_write_text(path, json.dumps(record, separators=(",", ":")) + "\n")
+    atomic_write_text(path, jsonio.dumps(record, separators=(",", ":")) + "\n")
 
 
 def save_run(result: TrainResult, out_dir: str | Path) -> Path:
@@ -506,7 +507,7 @@ def load_record(out_dir: str | Path) -> dict[str, Any]:
     out = Path(out_dir)
     if not is_complete(out):
         raise FileNotFoundError(f"out: {out} holds no complete run (no {DONE_FILE} marker)")
-    return json.loads((out / RECORD_FILE).read_text())
+    return jsonio.load(out / RECORD_FILE)
 
 
 def load_agent(out_dir: str | Path) -> Any:

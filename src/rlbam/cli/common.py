@@ -19,7 +19,7 @@ console = Console()
 
 def _fail(message: str) -> NoReturn:
     # the message may quote a user's file ("[/b]" ...): escaped, never read as markup
-    console.print(f"[red]error:[/red] {escape(message)}", highlight=False)
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # one line, never wrapped
     raise typer.Exit(code=2)
 
 

@@ -43,7 +43,7 @@ _stderr = Console(stderr=True)
 
 def _run_fail(message: str) -> NoReturn:
     # `run` writes decisions to stdout, so its errors go to stderr.
-    _stderr.print(f"[red]error:[/red] {escape(message)}", highlight=False)
+    _stderr.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 

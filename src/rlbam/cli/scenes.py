@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
@@ -31,6 +30,7 @@ def saliency(
     profile: str = typer.Option("paper", help="Saliency profile (the EA tables); 'paper' is the paper's."),
 ) -> None:
     """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
+    from rlbam import jsonio
     from rlbam.saliency import deciding_factor, get_profile, ranking
     from rlbam.scene import SceneError, load_scene
 
@@ -41,7 +41,7 @@ def saliency(
         _fail(str(exc))
     ranked = ranking(scene, prof)
     if as_json:
-        print(json.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
+        print(jsonio.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
         return
     table = Table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
     for col in ("rank", "target", "cue", "F", "P(d)", "O(θ)", "EAM", "EA"):
@@ -126,21 +126,23 @@ def render_command(
     from rlbam.saliency import get_profile, ground_truth
     from rlbam.scene import TARGETS, SceneError, parse_scene_json
 
+    from rlbam import jsonio
+
     try:
         prof = get_profile(profile)
-        text = scene_path.read_text()
+        text = scene_path.read_bytes()
     except (ValueError, OSError) as exc:
         _fail(str(exc))
     is_stream = frame is not None or scene_path.suffix.lower() in (".jsonl", ".ndjson")
     if not is_stream:
         try:
-            json.loads(text)
-        except json.JSONDecodeError:
-            is_stream = sum(1 for line in text.splitlines() if line.strip()) > 1
+            jsonio.loads(text)
+        except jsonio.JsonError:
+            is_stream = sum(1 for line in jsonio.split_lines(text) if line.strip()) > 1
     try:
         if is_stream:
             index = frame or 0
-            lines = [(number, line) for number, line in enumerate(text.splitlines(), 1) if line.strip()]
+            lines = [(number, line) for number, line in enumerate(jsonio.split_lines(text), 1) if line.strip()]
             if index >= len(lines):
                 _fail(f"--frame: {index} is out of range; {scene_path} holds {len(lines)} frame(s) (0..{len(lines) - 1})")
             number, line = lines[index]

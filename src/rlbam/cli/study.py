@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from rlbam.cli.common import (
     _fail,
     app,
     console,
+    out_error,
 )
+
+
+def _warn(message: str) -> None:
+    console.print(f"[yellow]warning:[/yellow] {escape(message)}", highlight=False)
 
 
 def _parse_list(text: str | None) -> tuple[str, ...] | None:
@@ -43,9 +48,20 @@ def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
     from rlbam.study.report import write_report
     from rlbam.study.runner import BASELINES_FILE, load_study
 
-    config, _, runs = load_study(study_dir)
+    from rlbam import jsonio
+
+    config, _, runs = load_study(study_dir, warn=_warn)
     baselines_path = study_dir / BASELINES_FILE
-    base = json.loads(baselines_path.read_text())["policies"] if baselines_path.exists() else None
+    base = None
+    if baselines_path.exists():
+        try:
+            data = jsonio.load(baselines_path)
+            base = data["policies"] if isinstance(data, dict) and isinstance(data.get("policies"), dict) else None
+        except (OSError, ValueError) as exc:
+            _warn(f"{baselines_path}: {exc}; the report goes without the baselines")
+        else:
+            if base is None:
+                _warn(f"{baselines_path}: no policies object; the report goes without the baselines")
     return write_report(study_dir, runs, base, config.to_dict())
 
 
@@ -90,15 +106,25 @@ def study_command(
                        description=f"runs: {p.done} done ({p.skipped} from before), {p.running} running, {p.left} left")
 
         try:
-            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show)
+            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show, warn=_warn)
         except (ValueError, RuntimeError) as exc:
             _fail(str(exc))
-    with console.status("baselines"):
-        base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
-        write_json(study_dir / BASELINES_FILE, base)
+        except OSError as exc:
+            _fail(out_error("--out", study_dir, exc))
+        except KeyboardInterrupt as exc:
+            bar.stop()
+            console.print(f"study: stopped ({exc or 'interrupted'}); the finished runs are kept, the same command resumes")
+            raise typer.Exit(code=130) from None
+    try:
+        with console.status("baselines"):
+            base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
+            write_json(study_dir / BASELINES_FILE, base)
+        if report:
+            with console.status("statistics, figures, report"):
+                md, html = _write_study_report(study_dir)
+    except OSError as exc:
+        _fail(out_error("--out", study_dir, exc))
     if report:
-        with console.status("statistics, figures, report"):
-            md, html = _write_study_report(study_dir)
         console.print(f"report: {html} (and {md.name})")
 
 
@@ -111,6 +137,8 @@ def report_command(
         md, html = _write_study_report(study_dir)
     except (FileNotFoundError, ValueError) as exc:
         _fail(str(exc))
+    except OSError as exc:
+        _fail(out_error("STUDY_DIR", study_dir, exc))
     console.print(f"report: {html} (and {md.name})")
 
 

@@ -17,12 +17,12 @@ saliency profile). A malformed entry raises :class:`TestStateError` naming the s
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from rlbam import jsonio
 from rlbam.scene import TARGETS, Scene, SceneError, parse_scene
 
 PERSON_BUCKETS: tuple[str, ...] = ("nobody", "1", "2", "3", "4-6")
@@ -167,9 +167,9 @@ def parse_test_states(data: Any) -> tuple[TestState, ...]:
 
 def _read(text: str, source: str) -> tuple[TestState, ...]:
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise TestStateError(None, source, f"not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        data = jsonio.loads(text)
+    except jsonio.JsonError as exc:
+        raise TestStateError(None, source, str(exc)) from None
     return parse_test_states(data)
 
 

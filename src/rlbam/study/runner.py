@@ -6,6 +6,8 @@ alone); every VQL and MOL run is a job of its own. A job trains, evaluates (51 t
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
+One study writes a directory at a time (a lock), leftovers of a killed write are removed on
+resume, damaged run files are named and recomputed, and SIGINT/SIGTERM stop the workers too.
 
 Every run depends only on its own config and seed, so the local and Ray backends give the same
 numbers.
@@ -25,7 +27,9 @@ from typing import Any
 
 from rlbam.agents.dql import THREAD_VARS
 from rlbam.atomic_io import atomic_write_bytes, write_json
+from rlbam import jsonio
 from rlbam.study.grid import StudyConfig
+from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
 from rlbam.study.store import RunSpec, StudyStore
 
 BACKENDS = ("local", "ray")
@@ -145,8 +149,30 @@ def run_study(
     backend: str = "local",
     address: str | None = None,
     progress: Callable[[StudyProgress], None] | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every pending run of ``config`` into ``study_dir``; return all the study's results."""
+    """Run every pending run of ``config`` into ``study_dir``; return all the study's results.
+
+    Holds the directory's lock throughout (a second study there raises
+    :class:`~rlbam.study.lock.StudyLockedError`); SIGINT and SIGTERM raise
+    :class:`~rlbam.study.lock.StudyInterrupted` after the workers are stopped. ``warn`` hears
+    of every damaged run file (it is recomputed)."""
+    with study_lock(study_dir), signals_interrupt():
+        remove_stale_parts(study_dir)
+        return _run_study_locked(config, study_dir, workers=workers, backend=backend, address=address,
+                                 progress=progress, warn=warn)
+
+
+def _run_study_locked(
+    config: StudyConfig,
+    study_dir: str | Path,
+    *,
+    workers: int | None,
+    backend: str,
+    address: str | None,
+    progress: Callable[[StudyProgress], None] | None,
+    warn: Callable[[str], None] | None,
+) -> list[dict[str, Any]]:
     if backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {backend!r})")
     workers = workers or default_workers()
@@ -157,6 +183,7 @@ def run_study(
     specs = config.specs()
     write_json(study_dir / STUDY_FILE, {"config": config.to_dict(), "runs": [s.filename for s in specs]})
     pending = store.pending(specs)
+    _report_problems(store, warn, "recomputed")
     skipped = len(specs) - len(pending)
     start = time.perf_counter()
     done = skipped
@@ -198,13 +225,34 @@ def run_study(
         finally:
             if backend == "local":
                 # on success wait for the workers to exit (so their CPU time is accounted);
-                # on an interrupt drop what is queued and leave at once
+                # on an interrupt drop what is queued, stop the running workers and leave at once
+                if not finished_cleanly:
+                    _stop_workers(executor)
                 executor.shutdown(wait=finished_cleanly, cancel_futures=not finished_cleanly)
             else:
                 executor.shutdown()
     running = 0
     report()
     return store.results(specs)
+
+
+def _stop_workers(executor: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes (Python 3.11's pool has no public way to)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=5)
+
+
+def _report_problems(store: StudyStore, warn: Callable[[str], None] | None, what: str) -> None:
+    for path, reason in sorted(store.problems.items()):
+        if warn is not None:
+            warn(f"{path}: {reason}; {what}")
 
 
 def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
@@ -218,15 +266,26 @@ def checkpoint_path(store: StudyStore, spec: RunSpec) -> Path:
     return store.root / "agents" / spec.filename.replace(".json", ".npz")
 
 
-def load_study(study_dir: str | Path) -> tuple[StudyConfig, list[RunSpec], list[dict[str, Any]]]:
-    """The config, the grid and the finished results of a study directory (stored data only)."""
-    import json
-
+def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
+               ) -> tuple[StudyConfig, list[RunSpec], list[dict[str, Any]]]:
+    """The config, the grid and the finished results of a study directory (stored data only);
+    a damaged run file is left out and named to ``warn``. A bad ``study.json`` is a ValueError."""
     study_dir = Path(study_dir)
+    path = study_dir / STUDY_FILE
     try:
-        data = json.loads((study_dir / STUDY_FILE).read_text())
-    except FileNotFoundError:
+        data = jsonio.load(path)
+    except (FileNotFoundError, NotADirectoryError):
         raise FileNotFoundError(f"study: {study_dir} holds no {STUDY_FILE}; is it a study directory?") from None
-    config = StudyConfig.from_dict(data["config"])
+    except OSError as exc:
+        raise ValueError(f"study: cannot read {path} ({exc.strerror or exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+        raise ValueError(f"study: {path} is not a study record (no config object); re-run rlbam study to rewrite it")
+    try:
+        config = StudyConfig.from_dict(data["config"])
+    except (TypeError, KeyError) as exc:
+        raise ValueError(f"study: {path}: config: {exc}") from None
     specs = config.specs()
-    return config, specs, StudyStore(study_dir).results(specs)
+    store = StudyStore(study_dir)
+    results = store.results(specs)
+    _report_problems(store, warn, "left out (rlbam study on this directory recomputes it)")
+    return config, specs, results

@@ -6,7 +6,10 @@ that config's content hash, so
 * a killed study leaves either a complete run file or none (never half of one),
 * re-running the same command skips the finished runs and redoes only the others,
 * a changed config gets a new hash, hence a new file name: results made under another
-  config are never reused (they stay on disk, ignored, and ``stale()`` lists them).
+  config are never reused (they stay on disk, ignored, and ``stale()`` lists them),
+* a run file also carries ``results_hash``, the hash of everything else in it: an edited,
+  truncated or otherwise damaged run file is never used; it is named in ``problems`` and its
+  run is recomputed (docs/design.md#the-study-store-checks-what-it-reads).
 """
 
 from __future__ import annotations
@@ -18,15 +21,25 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rlbam import jsonio
 from rlbam.atomic_io import write_json
 
 RUN_FORMAT = "rlbam-run/1"
+#: The field of a run file holding the hash of the rest of it.
+RESULTS_HASH = "results_hash"
 
 
 def content_hash(config: dict[str, Any]) -> str:
     """A stable hash of a JSON-able config (key order does not matter)."""
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def results_hash(record: dict[str, Any]) -> str:
+    """The hash of a whole run record but its own ``results_hash`` (what was read back is
+    what was written: JSON floats round-trip exactly)."""
+    text = jsonio.dumps({k: v for k, v in record.items() if k != RESULTS_HASH}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -57,20 +70,37 @@ class StudyStore:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.runs_dir = self.root / "runs"
+        #: Run files found damaged (path -> why); their runs count as not done.
+        self.problems: dict[Path, str] = {}
 
     def path(self, spec: RunSpec) -> Path:
         return self.runs_dir / spec.filename
 
     def load(self, spec: RunSpec) -> dict[str, Any] | None:
-        """The stored result of ``spec``, or None when it is missing, unreadable or of another config."""
+        """The stored result of ``spec``, or None when there is none or it cannot be trusted
+        (unreadable, not a run object, another config, results that do not match their hash;
+        each such file is recorded in :attr:`problems`)."""
         path = self.path(spec)
         try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
+            data = jsonio.load(path)
+        except FileNotFoundError:
             return None
-        if data.get("format") != RUN_FORMAT or data.get("hash") != spec.hash:
-            return None
+        except (OSError, jsonio.JsonError) as exc:
+            return self._problem(path, getattr(exc, "strerror", None) or str(exc).removeprefix(f"{path}: "))
+        if not isinstance(data, dict):
+            return self._problem(path, f"not a run record (a JSON {type(data).__name__})")
+        if data.get("format") != RUN_FORMAT:
+            return self._problem(path, f"format {data.get('format')!r}, expected {RUN_FORMAT!r}")
+        if data.get("hash") != spec.hash:
+            return self._problem(path, "its config does not match its name (edited)")
+        if data.get(RESULTS_HASH) != results_hash(data):
+            return self._problem(path, "its results do not match their hash (edited or damaged)")
+        self.problems.pop(path, None)
         return data
+
+    def _problem(self, path: Path, reason: str) -> None:
+        self.problems[path] = reason
+        return None
 
     def is_done(self, spec: RunSpec) -> bool:
         return self.load(spec) is not None
@@ -83,8 +113,11 @@ class StudyStore:
             "mode": spec.mode,
             "seed": spec.seed,
             "config": spec.config,
-            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "config")},
+            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "config", RESULTS_HASH)},
         }
+        # through JSON and back first: the hash is of exactly what a reader will see
+        record = jsonio.loads(jsonio.dumps(record))
+        record[RESULTS_HASH] = results_hash(record)
         return write_json(self.path(spec), record)
 
     def pending(self, specs: Iterable[RunSpec]) -> list[RunSpec]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Iterable, Sequence
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 
+from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
 from rlbam.runtime.decision import OversightConfig
 from rlbam.scene import (
@@ -140,18 +140,18 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
     """
     problems: list[TrialProblem] = []
     results: list[TrialResult] = []
-    with open(path, encoding="utf-8", errors="strict") as handle:
-        try:
-            lines = handle.read().splitlines()
-        except UnicodeDecodeError as exc:
-            raise TrialsFileError(path, [TrialProblem(0, "file", str(exc)[:60], "not UTF-8 text")]) from None
-    for number, text in enumerate(lines, start=1):
-        if not text.strip():
+    with open(path, "rb") as handle:
+        data_bytes = handle.read()
+    # \n is the only line separator (a U+2028 in a note is text, not a line break), and each
+    # line is decoded alone: one bad byte spoils its own line only (docs/design.md#strict-json)
+    for number, raw in enumerate(jsonio.split_lines(data_bytes), start=1):
+        if not raw.strip():
             continue
         try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            problems.append(TrialProblem(number, "line", text.strip()[:60], f"not valid JSON ({exc.msg} at column {exc.colno})"))
+            data = jsonio.loads(raw)
+        except jsonio.JsonError as exc:
+            field = "line" if exc.field == "document" else exc.field
+            problems.append(TrialProblem(number, field, exc.value, exc.reason))
             continue
         try:
             results.append(parse_trial(data, number, len(results), oversight))
@@ -166,4 +166,4 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
 
 def write_trials_jsonl(results: Iterable[TrialResult], path: str | Path) -> Path:
     """Scored trials in the format :func:`load_trials_jsonl` reads (with the perceived scene)."""
-    return atomic_write_text(path, "".join(json.dumps(r.to_dict(), separators=(",", ":")) + "\n" for r in results))
+    return atomic_write_text(path, "".join(jsonio.dumps(r.to_dict(), separators=(",", ":")) + "\n" for r in results))
