@@ -245,7 +245,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
                          style="dim" if paper_from is not None and i >= paper_from else None,
                          overflow="fold")
         for row in rows:
-            t.add_row(*row)
+            t.add_row(*(escape(str(cell)) for cell in row))  # cells may quote a lab's file
         console.print(t)
 
     table("Table VI: accuracy by state category (Wilson 95 % CI), beside the paper's", v.TABLE_VI_HEADERS,
@@ -258,7 +258,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
           v.oversight_rows(analysis))
     notes = analysis["notes"] + analysis["table_vii"]["notes"] + analysis["confidence"]["notes"] + analysis["oversight"]["notes"]
     for note in notes:
-        console.print(f"[yellow]note:[/yellow] {note}")
+        console.print(f"[yellow]note:[/yellow] {escape(note)}")
     if gap is not None:
         table(f"Sim-to-real gap: the same {gap['n']} true trials through each perception setting", v.GAP_HEADERS[:-1],
               v.gap_rows(gap, details=False))
