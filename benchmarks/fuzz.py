@@ -812,6 +812,45 @@ def area_policy(rng: random.Random, tmp: Path, bar) -> Row:
                 else:
                     cleanly_refused(row, result, f"{command} {path.name}")
             bar.advance(task)
+    # a policy whose Q-values go bad at run time (NaN, inf, complex, a wrong shape)
+    from rlbam.runtime.loop import RuntimeConfig, run
+    from rlbam.runtime.sinks import JsonlSink
+    from rlbam.runtime.sources import JsonlSource
+
+    class Flaky:
+        def __init__(self) -> None:
+            self.inner, self.calls = random_policy(2), 0
+
+        def q_values(self, obs):
+            self.calls += 1
+            q = self.inner.q_values(obs)
+            kind = self.calls % 5
+            if kind == 1:
+                q[self.calls % 8] = np.nan
+            elif kind == 2:
+                q[0] = np.inf
+            elif kind == 3:
+                q = q.astype(complex)
+            elif kind == 4:
+                q = q[:5]
+            return q
+
+    row.tried += 1
+    buffer = io.StringIO()
+    try:
+        with bounded(60), JsonlSource(source) as src:
+            stats = run(Flaky(), src, JsonlSink(buffer), RuntimeConfig(lockstep=True))
+        decisions = [json.loads(line) for line in buffer.getvalue().splitlines()]
+        invalid = [d for d in decisions if d["source"] == "invalid_q"]
+        if len(invalid) != 4 * len(decisions) // 5 or not all(d["oversight"] is True for d in invalid):
+            row.bad(f"non-finite Q at run time: {len(invalid)} fallbacks of {len(decisions)}, flagged: "
+                    f"{all(d['oversight'] for d in invalid)}")
+        if stats.decisions.get("invalid_q") != len(invalid):
+            row.bad("non-finite Q at run time: not counted in the stats")
+    except Hang as exc:
+        row.hang(f"non-finite Q: {exc}")
+    except Exception as exc:  # noqa: BLE001
+        row.traceback(f"non-finite Q at run time: {type(exc).__name__}: {exc}")
     return row
 
 

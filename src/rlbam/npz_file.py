@@ -40,6 +40,8 @@ def _reason(exc: BaseException) -> str:
         return f"damaged archive ({exc})"
     if isinstance(exc, KeyError):
         return f"missing {exc}"
+    if isinstance(exc, ValueError) and "pickle" in str(exc):  # np.load's guess for unknown bytes
+        return "not an .npz file (neither a zip archive nor a .npy array)"
     text = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
     return text if len(text) <= 160 else text[:157] + "..."
 

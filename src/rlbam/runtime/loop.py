@@ -93,7 +93,10 @@ class RuntimeConfig:
 
     def scan_azimuth_deg(self, t: float) -> float:
         """The scanning gaze's azimuth at time ``t`` (seconds): a sinusoidal sweep."""
-        return self.scan_amplitude_deg * math.sin(2.0 * math.pi * t / self.scan_period_s)
+        angle = 2.0 * math.pi * t / self.scan_period_s
+        if not math.isfinite(angle):  # a frame stamped near 1e308: the sweep's phase, not inf
+            angle = 2.0 * math.pi * math.fmod(t, self.scan_period_s) / self.scan_period_s
+        return self.scan_amplitude_deg * math.sin(angle)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
