@@ -71,7 +71,7 @@ def baselines(
     console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
                   "where they differ from the paper's, that is a finding.")
     try:
-        write_json(out, result)
+        write_json(out, result, nonfinite="null")
     except OSError as exc:
         _fail(out_error("--out", out, exc))
     console.print(f"wrote {out}")
@@ -215,7 +215,7 @@ def evaluate_command(
     result.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
     try:
-        write_json(target, result)
+        write_json(target, result, nonfinite="null")
     except OSError as exc:
         _fail(out_error("--out", target, exc))
     console.print(f"wrote {target}")

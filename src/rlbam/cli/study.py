@@ -118,7 +118,7 @@ def study_command(
     try:
         with console.status("baselines"):
             base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout)
-            write_json(study_dir / BASELINES_FILE, base)
+            write_json(study_dir / BASELINES_FILE, base, nonfinite="null")
         if report:
             with console.status("statistics, figures, report"):
                 md, html = _write_study_report(study_dir)

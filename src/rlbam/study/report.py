@@ -449,5 +449,5 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     html_path = atomic_write_text(study_dir / "report.html", render_html(doc, title))
     write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
                                                          "table_iii_resets": paper.TABLE_III_RESETS},
-                                               **summary})
+                                               **summary}, nonfinite="null")  # an undefined statistic is null
     return md_path, html_path

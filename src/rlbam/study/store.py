@@ -115,8 +115,9 @@ class StudyStore:
             "config": spec.config,
             **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "config", RESULTS_HASH)},
         }
-        # through JSON and back first: the hash is of exactly what a reader will see
-        record = jsonio.loads(jsonio.dumps(record))
+        # through JSON and back first: the hash is of exactly what a reader will see (an
+        # undefined figure, NaN, is null: docs/design.md#strict-json)
+        record = jsonio.loads(jsonio.dumps(record, nonfinite="null"))
         record[RESULTS_HASH] = results_hash(record)
         return write_json(self.path(spec), record)
 
