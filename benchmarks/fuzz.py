@@ -80,6 +80,7 @@ class Row:
     tracebacks: int = 0
     hangs: int = 0
     wrong: int = 0
+    lost: int = 0  # results lost, or corrupt results used without a word
     notes: list[str] = field(default_factory=list)
 
     def note(self, kind: str, what: str) -> None:
@@ -97,6 +98,10 @@ class Row:
     def bad(self, what: str) -> None:
         self.wrong += 1
         self.note("wrong", what)
+
+    def lose(self, what: str) -> None:
+        self.lost += 1
+        self.note("lost or corrupt result used", what)
 
 
 class Hang(Exception):
@@ -918,10 +923,10 @@ def area_store(rng: random.Random, tmp: Path, bar) -> Row:
         try:
             _, _, runs = load_study(out)
         except Exception as exc:  # noqa: BLE001
-            row.bad(f"{what}: cannot load the study: {exc}")
+            row.lose(f"{what}: cannot load the study: {exc}")
             return
         if _comparable(runs) != reference:
-            row.bad(f"{what}: {len(runs)} runs, not the uninterrupted study's 6 with the same numbers")
+            row.lose(f"{what}: {len(runs)} runs, not the uninterrupted study's 6 with the same numbers")
         leftovers = [p for p in out.rglob("*.part")]
         if leftovers:
             row.bad(f"{what}: temp files left: {leftovers[:3]}")
@@ -946,7 +951,7 @@ def area_store(rng: random.Random, tmp: Path, bar) -> Row:
         for f in (killed / "runs").glob("*.json") if (killed / "runs").exists() else ():
             ok, data = strict_json(f.read_bytes())
             if not ok or not isinstance(data, dict) or "results_hash" not in data:
-                row.bad(f"kill at {moment}: a half-written run file {f.name}")
+                row.lose(f"kill at {moment}: a half-written run file {f.name}")
         bar.advance(task)
     # a kill in the middle of an atomic write leaves temp files: the resume removes them
     for sub in ("runs", "agents"):
@@ -960,7 +965,7 @@ def area_store(rng: random.Random, tmp: Path, bar) -> Row:
         for png in (killed / "figures").glob("*.png"):
             data = png.read_bytes()
             if not (data.startswith(b"\x89PNG") and data.rstrip().endswith(b"IEND\xaeB`\x82")):
-                row.bad(f"a figure is not a whole PNG: {png}")
+                row.lose(f"a figure is not a whole PNG: {png}")
     bar.advance(task)
 
     # corruption of a stored run: named, never used, recomputed
@@ -999,20 +1004,20 @@ def area_store(rng: random.Random, tmp: Path, bar) -> Row:
             if result.exit_code != 0:
                 row.bad(f"report with a {kind} run file: exit {result.exit_code}: {result.output[-200:]}")
             elif victim.name not in result.output.replace("\n", ""):
-                row.bad(f"report used or hid a {kind} run file: {result.output[-300:]}")
+                row.lose(f"report used or hid a {kind} run file: {result.output[-300:]}")
             else:
                 stats = json.loads((corrupt / "statistics.json").read_text())
                 if "0.123" in json.dumps(stats):
-                    row.bad(f"report used the {kind} value")
+                    row.lose(f"report used the {kind} value")
         warned: list[str] = []
         row.tried += 1
         try:
             with bounded(600):
                 again = _comparable(run_study(config, corrupt, workers=2, warn=warned.append))
             if not any(victim.name in w for w in warned):
-                row.bad(f"study did not name the {kind} run file")
+                row.lose(f"study did not name the {kind} run file")
             if again != reference:
-                row.bad(f"study with a {kind} run file: results differ from the reference")
+                row.lose(f"study with a {kind} run file: results differ from the reference")
         except Hang as exc:
             row.hang(f"study with a {kind} run file: {exc}")
         except Exception as exc:  # noqa: BLE001
@@ -1247,11 +1252,11 @@ def main(argv: list[str] | None = None) -> int:
             if not stat.S_ISCHR(os.stat("/dev/full").st_mode):  # an output must never replace a device
                 rows[-1].bad("/dev/full is no longer a device: an output path replaced it")
                 break
-    print("| area | tried | tracebacks | hangs | wrong acceptances / data problems |")
-    print("|---|---|---|---|---|")
+    print("| area | tried | tracebacks | hangs | wrong acceptances / data problems | lost or silently used corrupt results |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r.area} | {r.tried:,} | {r.tracebacks} | {r.hangs} | {r.wrong} |")
-    total = sum(r.tracebacks + r.hangs + r.wrong for r in rows)
+        print(f"| {r.area} | {r.tried:,} | {r.tracebacks} | {r.hangs} | {r.wrong} | {r.lost} |")
+    total = sum(r.tracebacks + r.hangs + r.wrong + r.lost for r in rows)
     print(f"\n{sum(r.tried for r in rows):,} inputs in {time.monotonic() - start:.0f} s (seed {args.seed}); "
           f"{'nothing went wrong' if total == 0 else f'{total} problems'}.")
     for r in rows:
