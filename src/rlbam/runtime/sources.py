@@ -64,6 +64,12 @@ def show_value(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def _check_max_gap(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"max_gap_s: must be a finite number > 0 (got {value!r})")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class ReplayGap:
     """A pause in a replayed stream longer than the limit, shortened to it."""
@@ -140,11 +146,8 @@ class ReplaySource:
     """
 
     def __init__(self, items: Iterable[Scene | SkippedFrame], name: str = "replay", max_gap_s: float = MAX_GAP_S) -> None:
-        if isinstance(max_gap_s, bool) or not isinstance(max_gap_s, (int, float)) or not max_gap_s > 0 \
-                or not math.isfinite(max_gap_s):
-            raise ValueError(f"max_gap_s: must be a finite number > 0 (got {max_gap_s!r})")
         self.name = name
-        self.max_gap_s = float(max_gap_s)
+        self.max_gap_s = _check_max_gap(max_gap_s)
         self._last_t: float | None = None
         self._gaps: list[ReplayGap] = []
         self.gaps_shortened = 0
@@ -300,9 +303,8 @@ class JsonlSource:
     ) -> None:
         if isinstance(max_line_bytes, bool) or not isinstance(max_line_bytes, int) or max_line_bytes < 1:
             raise ValueError(f"max_line_bytes: must be an integer >= 1 (got {max_line_bytes!r})")
-        ReplaySource((), max_gap_s=max_gap_s)  # checks max_gap_s, naming it
         self.max_line_bytes = max_line_bytes
-        self.max_gap_s = max_gap_s
+        self.max_gap_s = _check_max_gap(max_gap_s)
         self.name: str
         if isinstance(path_or_stdin, (str, Path)):
             if str(path_or_stdin) == "-":
