@@ -402,3 +402,22 @@ def test_output_errors_are_one_line_naming_the_option(tmp_path, args, option):
 def test_atomic_writes_write_into_a_device_instead_of_replacing_it():
     atomic_write_text("/dev/null", "x")
     assert os.stat("/dev/null").st_mode & 0o170000 == 0o020000
+
+
+def test_following_a_growing_file_reads_past_an_overlong_line_too(tmp_path):
+    import time
+
+    good = json.dumps(SCENE).encode()
+    path = tmp_path / "growing.jsonl"
+    path.write_bytes(good + b"\n" + b"y" * 3000 + b"\n" + good + b"\n")
+    frames, skipped = 0, []
+    with JsonlSource(path, follow=True, max_line_bytes=1000, poll_interval_s=0.005) as source:
+        for _ in range(2000):  # until the reader thread has seen the three lines (bounded)
+            scene, bad = source.poll(0.0)
+            frames += scene is not None
+            skipped += bad
+            if frames + source.dropped == 2 and skipped:
+                break
+            time.sleep(0.005)
+    assert frames + source.dropped == 2 and [s.line for s in skipped] == [2]
+    assert "longer than 1000 bytes" in skipped[0].reason

@@ -45,10 +45,9 @@ def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
 
 
 def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
+    from rlbam import jsonio
     from rlbam.study.report import write_report
     from rlbam.study.runner import BASELINES_FILE, load_study
-
-    from rlbam import jsonio
 
     config, _, runs = load_study(study_dir, warn=_warn)
     baselines_path = study_dir / BASELINES_FILE

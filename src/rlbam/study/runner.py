@@ -25,9 +25,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from rlbam import jsonio
 from rlbam.agents.dql import THREAD_VARS
 from rlbam.atomic_io import atomic_write_bytes, write_json
-from rlbam import jsonio
 from rlbam.study.grid import StudyConfig
 from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
 from rlbam.study.store import RunSpec, StudyStore
