@@ -294,7 +294,7 @@ def parse_scene_json(text: str | bytes) -> Scene:
         data = jsonio.loads(text)
     except jsonio.JsonError as exc:
         raise SceneError("scene" if exc.field == "document" else exc.field,
-                         MISSING if exc.value is None else exc.value, exc.reason) from None
+                         text[:60] if exc.value is None else exc.value, exc.reason) from None
     return parse_scene(data)
 
 
