@@ -1168,7 +1168,8 @@ def area_paths(rng: random.Random, tmp: Path, bar) -> Row:
     stream = tmp / "stream.jsonl"
     stream.write_text("".join(s.to_json() + "\n" for s in simulate("single_entry", 1.0, seed=0)))
     run = ["run", "--policy", str(policy), "--source", str(stream), "--lockstep"]
-    cases: list[tuple[list[str], str | None]] = [  # args, the option the error must name (None: goes on)
+    # args, the option the error must name (None: goes on with a warning; "": must succeed)
+    cases: list[tuple[list[str], str | None]] = [
         (["study", "--scale", "quick", "--seeds", "0", "--episodes", "5", "--out", str(a_file)], "--out"),
         (["study", "--scale", "quick", "--seeds", "0", "--episodes", "5", "--out", str(a_file / "sub")], "--out"),
         (["export", str(ckpt), "--out", str(a_dir)], "--out"),
@@ -1192,12 +1193,17 @@ def area_paths(rng: random.Random, tmp: Path, bar) -> Row:
         (run + ["--sink", str(tmp / "d.jsonl"), "--log", str(a_file / "log.jsonl")], "--log"),
         (run + ["--sink", "/dev/full"], None),
         (run + ["--sink", str(tmp / "d.jsonl"), "--log", "/dev/full"], None),
+        (["simulate", "--scenario", "single_entry", "--seconds", "1", "--out", str(tmp / "[/b].jsonl")], ""),
+        (["render", str(scene), "--out", str(tmp / "[red]x[/blue].png")], ""),
     ]
     task = bar.add_task("output paths", total=len(cases))
     for args, option in cases:
         result = cli(row, args, 300)
         if result is not None:
-            if option is None:
+            if option == "":  # a path that looks like terminal markup: written, and said so
+                if result.exit_code != 0:
+                    row.bad(f"rlbam {' '.join(args)}: exit {result.exit_code}: {result.output[-200:]}")
+            elif option is None:
                 if result.exit_code != 0 or "warning:" not in result.output:
                     row.bad(f"rlbam {' '.join(args[-2:])}: exit {result.exit_code}, no warning: {result.output[-200:]}")
             else:

@@ -399,6 +399,12 @@ def test_output_errors_are_one_line_naming_the_option(tmp_path, args, option):
     assert os.stat("/dev/full").st_mode & 0o170000 == 0o020000  # never replaced by a file
 
 
+def test_a_path_that_reads_as_terminal_markup_is_just_a_path(tmp_path):
+    out = tmp_path / "[/b].jsonl"
+    result = runner.invoke(app, ["simulate", "--scenario", "single_entry", "--seconds", "1", "--out", str(out)])
+    assert result.exit_code == 0 and out.is_file() and "[/b].jsonl" in result.output.replace("\n", "")
+
+
 def test_atomic_writes_write_into_a_device_instead_of_replacing_it():
     atomic_write_text("/dev/null", "x")
     assert os.stat("/dev/null").st_mode & 0o170000 == 0o020000

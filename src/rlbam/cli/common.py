@@ -6,6 +6,7 @@ from typing import NoReturn
 
 import typer
 from rich.console import Console
+from rich.errors import MarkupError
 from rich.markup import escape
 
 app = typer.Typer(
@@ -14,7 +15,20 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
+
+
+class SafeConsole(Console):
+    """A console on which a user's text cannot crash a command: messages quote paths and file
+    contents, and one that reads as broken markup (``[/b]``) is printed as plain text instead."""
+
+    def print(self, *objects, **options) -> None:  # type: ignore[override]
+        try:
+            super().print(*objects, **options)
+        except MarkupError:
+            super().print(*objects, **{**options, "markup": False})
+
+
+console = SafeConsole()
 
 
 def _fail(message: str) -> NoReturn:

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
@@ -18,6 +17,7 @@ from rlbam.cli.common import (
     _ORIENTATION_SIGMA_OPTION,
     _PERSONS_OPTION,
     _SEED_OPTION,
+    SafeConsole,
     _fail,
     _option_message,
     out_error,
@@ -38,7 +38,7 @@ _RUN_OPTIONS = {
     "duration_s": "--seconds",
 }
 _SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
-_stderr = Console(stderr=True)
+_stderr = SafeConsole(stderr=True)
 
 
 def _run_fail(message: str) -> NoReturn:
