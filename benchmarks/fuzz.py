@@ -1191,6 +1191,8 @@ def area_paths(rng: random.Random, tmp: Path, bar) -> Row:
         (run + ["--sink", str(a_file / "d.jsonl")], "--sink"),
         (run + ["--sink", str(tmp / "d.jsonl"), "--log", str(a_dir)], "--log"),
         (run + ["--sink", str(tmp / "d.jsonl"), "--log", str(a_file / "log.jsonl")], "--log"),
+        (run + ["--sink", str(stream)], "--sink"),
+        (run + ["--sink", str(tmp / "d.jsonl"), "--log", str(stream)], "--log"),
         (run + ["--sink", "/dev/full"], None),
         (run + ["--sink", str(tmp / "d.jsonl"), "--log", "/dev/full"], None),
         (["simulate", "--scenario", "single_entry", "--seconds", "1", "--out", str(tmp / "[/b].jsonl")], ""),

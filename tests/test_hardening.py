@@ -383,6 +383,7 @@ def test_trials_keep_u2028_lines_whole_and_skip_only_the_bad_byte_line(tmp_path)
     (["simulate", "--scenario", "single_entry", "--seconds", "1", "--out", "{file}/x.jsonl"], "--out"),
     (["run", "--policy", "{policy}", "--source", "sim:single_entry", "--lockstep", "--sink", "{dir}"], "--sink"),
     (["run", "--policy", "{policy}", "--source", "sim:single_entry", "--lockstep", "--log", "{file}/log"], "--log"),
+    (["run", "--policy", "{policy}", "--source", "{file}", "--lockstep", "--sink", "{file}"], "--sink"),
     (["study", "--scale", "quick", "--seeds", "0", "--out", "{file}"], "--out"),
     (["report", "{file}"], "study"),
 ])

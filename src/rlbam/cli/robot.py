@@ -61,6 +61,15 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
     return policy
 
 
+def _same_file(a: object, b: object) -> bool:
+    import os
+
+    try:
+        return b is not None and os.path.samefile(str(a), str(b))
+    except OSError:  # one of them does not exist (yet): not the same file
+        return False
+
+
 def _print_run_stats(stats, config, log: Path | None) -> None:
     def ms(summary: dict) -> str:
         return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
@@ -152,6 +161,9 @@ def run_command(
             _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
+    for option, target in (("--sink", sink), ("--log", log)):
+        if target is not None and str(target) != "-" and _same_file(target, source if not is_sim else None):
+            _run_fail(f"{option}: {target} is the --source file; writing it would destroy the input")
     gaze_policy = _load_policy(policy, _run_fail)
     if is_sim:
         try:
