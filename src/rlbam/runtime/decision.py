@@ -66,8 +66,9 @@ class Decision:
     margin: float | None
     oversight: bool
     #: "policy" (the policy's choice), "hold" (the policy prefers ``proposal`` but the gaze
-    #: stability rule keeps the current target), or why the policy was not asked: "empty",
-    #: "stale" (docs/design.md#gaze-stability).
+    #: stability rule keeps the current target), why the policy was not asked: "empty",
+    #: "stale" (docs/design.md#gaze-stability), or "invalid_q": its Q-values were not finite
+    #: (docs/design.md#non-finite-q-values).
     source: str
     #: The policy's own choice (its Q argmax); None when it was not asked.
     proposal: str | None = None
@@ -106,6 +107,11 @@ DECISION_FIELDS: tuple[str, ...] = ("t", "target", "action", "look_at", "confide
 ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids", "age_s")
 
 
+def usable_q(q: np.ndarray) -> bool:
+    """Q-values a decision can rest on: one real, finite value per target."""
+    return q.shape == (len(TARGETS),) and np.isrealobj(q) and bool(np.isfinite(q).all())
+
+
 class GazeDecider:
     """Turns a perceived scene into a :class:`Decision` with an exported policy.
 
@@ -135,6 +141,8 @@ class GazeDecider:
 
     def decide(self, scene: Scene) -> Decision:
         q = self.q_values(scene)
+        if not usable_q(q):
+            return self.invalid_q(scene)
         return self.commit(scene, q, int(np.argmax(q)))
 
     def commit(self, scene: Scene, q: np.ndarray, action: int) -> Decision:
@@ -145,6 +153,13 @@ class GazeDecider:
         self.gaze = action
         return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
                         confidence, margin, flagged, "policy" if action == proposal else "hold", TARGETS[proposal])
+
+    def invalid_q(self, scene: Scene) -> Decision:
+        """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze, flagged for a human
+        (docs/design.md#non-finite-q-values)."""
+        self.gaze = ENVIRONMENT
+        return Decision(scene.t, "environment", ENVIRONMENT, look_at_point(Scene(), ENVIRONMENT, self.look_at),
+                        None, None, True, "invalid_q")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""
