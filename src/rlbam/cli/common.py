@@ -7,6 +7,8 @@ from typing import NoReturn
 import typer
 from rich import box
 from rich.console import Console
+from rich.errors import MarkupError
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(
@@ -15,6 +17,17 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+class SafeConsole(Console):
+    """A console on which a user's text cannot crash a command: messages quote paths and file
+    contents, and one that reads as broken markup (``[/b]``) is printed as plain text instead."""
+
+    def print(self, *objects, **options) -> None:  # type: ignore[override]
+        try:
+            super().print(*objects, **options)
+        except MarkupError:
+            super().print(*objects, **{**options, "markup": False})
 
 
 def plain_output(stream=None) -> bool:
@@ -31,12 +44,12 @@ def plain_output(stream=None) -> bool:
 def make_console(stderr: bool = False) -> Console:
     """A terminal gets rich's tables and colours; anything else plain text: ASCII tables
     (Markdown pipes), no colour, no wrapping of long lines (a log reader's viewer wraps them,
-    and never mid-word)."""
+    and never mid-word). Either way a :class:`SafeConsole`."""
     import sys
 
     if plain_output(sys.stderr if stderr else sys.stdout):
-        return Console(stderr=stderr, width=1000, soft_wrap=True, no_color=True, highlight=False, emoji=False)
-    return Console(stderr=stderr)
+        return SafeConsole(stderr=stderr, width=1000, soft_wrap=True, no_color=True, highlight=False, emoji=False)
+    return SafeConsole(stderr=stderr)
 
 
 def _table(*args, **kwargs) -> Table:
@@ -57,8 +70,18 @@ console = make_console()
 
 
 def _fail(message: str) -> NoReturn:
-    console.print(f"[red]error:[/red] {message}")
+    # the message may quote a user's file ("[/b]" ...): escaped, never read as markup
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # one line, never wrapped
     raise typer.Exit(code=2)
+
+
+def out_error(option: str, path: object, exc: OSError) -> str:
+    """One line naming the output option that failed and why (docs/design.md#output-errors)."""
+    reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    where = getattr(exc, "filename", None)
+    if where is not None and str(where) != str(path):
+        reason = f"{reason}: {where}"
+    return f"{option}: cannot write {path} ({reason})"
 
 
 _NOISE_OPTIONS = {

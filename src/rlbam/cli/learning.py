@@ -18,6 +18,7 @@ from rlbam.cli.common import (
     _scenes_option,
     app,
     console,
+    out_error,
 )
 
 
@@ -93,7 +94,10 @@ def baselines(
             console.print(miss)
     console.print("Paper: random 12.5 %, rule-based 94.2 %. The numbers above are computed here; "
                   "where they differ from the paper's, that is a finding.")
-    write_json(out, result)
+    try:
+        write_json(out, result, nonfinite="null")
+    except OSError as exc:
+        _fail(out_error("--out", out, exc))
     console.print(f"wrote {out}")
 
 
@@ -325,7 +329,10 @@ def evaluate_command(
         console.print(by)
         block.pop("per_state", None)
     target = out or (run / "evaluation.json" if run.is_dir() else checkpoint.with_suffix(".evaluation.json"))
-    write_json(target, result)
+    try:
+        write_json(target, result, nonfinite="null")
+    except OSError as exc:
+        _fail(out_error("--out", target, exc))
     console.print(f"wrote {target}")
 
 
@@ -352,26 +359,35 @@ def export_command(
             except ImportError as exc:
                 _fail(f"--from-sb3: {exc.name or 'stable_baselines3'} is not installed (pip install stable-baselines3)")
             policy.meta.update(run_meta(None, given))
-            console.print(f"wrote {policy.save(out)} (from {from_sb3}, profile {(given or profile_of_env(None)).name})")
-            if onnx is not None:
-                console.print(f"wrote {export_onnx(policy, onnx)}")
-            return
-        if run is None:
-            _fail("RUN: give a DQL run directory or checkpoint (or --from-sb3 MODEL.zip)")
-        _require_kind(run, "agent", ("run", "checkpoint"), "RUN")
-        checkpoint = resolve_checkpoint(run)
-        agent = load_checkpoint(checkpoint)
-        train_config = train_config_of(checkpoint)
-        if train_config is not None and given is not None:
-            from rlbam.profile_file import check_profile
+            agent, meta, what = policy, None, f"from {from_sb3}, profile {(given or profile_of_env(None)).name}"
+        else:
+            if run is None:
+                _fail("RUN: give a DQL run directory or checkpoint (or --from-sb3 MODEL.zip)")
+            _require_kind(run, "agent", ("run", "checkpoint"), "RUN")
+            checkpoint = resolve_checkpoint(run)
+            agent = load_checkpoint(checkpoint)
+            train_config = train_config_of(checkpoint)
+            if train_config is not None and given is not None:
+                from rlbam.profile_file import check_profile
 
-            check_profile(profile_of_env(train_config.get("env")), given, False, "--profile",
-                          hint="leave --profile out: the run's own profile is exported")
-        meta = run_meta(train_config, given)
-        console.print(f"wrote {export_numpy(agent, out, meta)} (profile {meta['profile']['name']})")
-        if onnx is not None:
-            console.print(f"wrote {export_onnx(agent, onnx)}")
+                check_profile(profile_of_env(train_config.get("env")), given, False, "--profile",
+                              hint="leave --profile out: the run's own profile is exported")
+            meta = run_meta(train_config, given)
+            what = f"profile {meta['profile']['name']}"
     except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    try:
+        try:
+            written = agent.save(out) if meta is None else export_numpy(agent, out, meta)
+            console.print(f"wrote {written} ({what})")
+        except OSError as exc:
+            _fail(out_error("--out", out, exc))
+        if onnx is not None:
+            try:
+                console.print(f"wrote {export_onnx(agent, onnx)}")
+            except OSError as exc:
+                _fail(out_error("--onnx", onnx, exc))
+    except ValueError as exc:
         _fail(str(exc))
     except ImportError as exc:
         _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
