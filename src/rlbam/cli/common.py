@@ -191,6 +191,8 @@ def _require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail
     from rlbam.file_kinds import advice
 
     kind = _kind(path)
-    if kind.kind not in allowed:
+    # an unrecognised file (damaged, truncated, foreign) is left to the loader, whose error names
+    # the file and the part that is wrong; the advice is for rlbam's other kinds of file
+    if kind.kind not in allowed and kind.kind != "other":
         (fail or _fail)(f"{option}: {advice(path, kind, wanted)}")
     return kind
