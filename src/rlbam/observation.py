@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
-from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, Scene
+from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, Person, Scene
 
 D_MAX = 8.0  # metres; Kinect-range scenes lie inside, farther persons clip to 1.0
 EAM_HIGH = 50.0  # SPEC 4: EAM levels 0, < 50, >= 50
@@ -50,20 +50,28 @@ def eam_level(eam: float) -> int:
     return 1 if eam < EAM_HIGH else 2
 
 
+def encode_person(person: Person, row: np.ndarray, profile: SaliencyProfile = PAPER) -> None:
+    """Write one person's ``SLOT_DIM`` values into ``row`` (zeros on entry); shared by the
+    observation vector and the crowd tokens (rlbam.tokens)."""
+    d = person.distance
+    row[0] = 1.0
+    row[ACT][ACTIVITIES.index(person.activity)] = 1.0
+    row[DIST] = min(d / D_MAX, 1.0)
+    row[ZONE][ZONES.index(profile.zone(d))] = 1.0
+    row[THETA] = abs(person.theta_deg) / 180.0
+    row[ORIENT][ORIENTATION_LEVELS.index(profile.orientation_level(person.theta_deg))] = 1.0
+    row[EAM] = min(person.eam / profile.gcs_max, 1.0)
+    row[EAMLVL][eam_level(person.eam)] = 1.0
+
+
 def encode_scene(scene: Scene, profile: SaliencyProfile = PAPER) -> np.ndarray:
     """The observation of a scene without its gaze part (the gaze one-hot is left at 0)."""
     obs = np.zeros(OBS_DIM, dtype=np.float32)
     for person in scene.persons:
-        row = obs[(person.slot - 1) * SLOT_DIM : person.slot * SLOT_DIM]
-        d = person.distance
-        row[0] = 1.0
-        row[ACT][ACTIVITIES.index(person.activity)] = 1.0
-        row[DIST] = min(d / D_MAX, 1.0)
-        row[ZONE][ZONES.index(profile.zone(d))] = 1.0
-        row[THETA] = abs(person.theta_deg) / 180.0
-        row[ORIENT][ORIENTATION_LEVELS.index(profile.orientation_level(person.theta_deg))] = 1.0
-        row[EAM] = min(person.eam / profile.gcs_max, 1.0)
-        row[EAMLVL][eam_level(person.eam)] = 1.0
+        if person.slot > MAX_PERSONS:  # a crowd scene: the set network's tokens take it (rlbam.tokens)
+            raise ValueError(f"persons: slot {person.slot} does not fit the {MAX_PERSONS}-slot observation "
+                             "(docs/design.md#crowds-beyond-six)")
+        encode_person(person, obs[(person.slot - 1) * SLOT_DIM : person.slot * SLOT_DIM], profile)
     if scene.object is not None:
         attending = sum(1 for p in scene.persons if p.activity == "passive")
         obs[OBJECT_OFFSET] = 1.0

@@ -124,7 +124,8 @@ class PerceptionNoise:
             if self.orientation_sigma_deg > 0.0:
                 theta = _wrap_deg(theta + rng.normal(0.0, self.orientation_sigma_deg))
             perceived.append(replace(person, x=float(x), y=float(y), activity=activity, theta_deg=float(theta)))
-        return Scene(persons=tuple(perceived), object=scene.object, gaze=scene.gaze, t=scene.t)
+        return Scene(persons=tuple(perceived), object=scene.object, gaze=scene.gaze, t=scene.t,
+                     max_persons=scene.max_persons)
 
 
 NOISE_FREE = PerceptionNoise()

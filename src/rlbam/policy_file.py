@@ -90,3 +90,128 @@ class MLPPolicy:
             weights = [data[f"W{i}"] for i in range(n)]
             biases = [data[f"b{i}"] for i in range(n)]
         return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
+
+
+# ------------------------------------------------------------------------------------------
+# the set network (docs/design.md#crowds-beyond-six)
+# ------------------------------------------------------------------------------------------
+SET_FORMAT = "rlbam-set-policy/1"
+SET_PARAM_NAMES: tuple[str, ...] = ("phi_W1", "phi_b1", "phi_W2", "phi_b2", "rho_W1", "rho_b1", "rho_W2", "rho_b2")
+
+
+@dataclass
+class SetPolicy:
+    """The permutation-invariant set Q-network in numpy: the robot's forward of
+    :class:`rlbam.agents.set_q.SetQAgent`, for scenes of up to ``max_persons`` persons.
+
+    ``q_values`` takes a flat token observation of any token count (N + 2 for the N-slot
+    scenes it was trained on, 8 for the paper's) and gives one Q per target, ``-inf`` at
+    absent ones; ``encode`` makes that observation from a scene and the current gaze.
+    """
+
+    params: dict[str, np.ndarray]
+    max_persons: int
+    meta: dict[str, Any] = field(default_factory=dict)
+    name: str = "set-numpy"
+
+    def __post_init__(self) -> None:
+        from rlbam.tokens import TOKEN_DIM
+
+        missing = [k for k in SET_PARAM_NAMES if k not in self.params]
+        if missing:
+            raise ValueError(f"policy: the set network lacks {', '.join(missing)}")
+        if isinstance(self.max_persons, bool) or not isinstance(self.max_persons, int) or self.max_persons < 1:
+            raise ValueError(f"policy: max_persons must be an integer >= 1 (got {self.max_persons!r})")
+        # float32 as trained, run in float64 (as MLPPolicy)
+        p = {k: np.ascontiguousarray(self.params[k], dtype=np.float32).astype(np.float64) for k in SET_PARAM_NAMES}
+        for k, v in p.items():
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"policy: {k} holds non-finite values")
+        e2 = p["phi_W2"].shape[1]
+        expect = {"phi_W1": (TOKEN_DIM, p["phi_W1"].shape[1]), "phi_b1": (p["phi_W1"].shape[1],),
+                  "phi_W2": (p["phi_W1"].shape[1], e2), "phi_b2": (e2,),
+                  "rho_W1": (3 * e2, p["rho_W1"].shape[1]), "rho_b1": (p["rho_W1"].shape[1],),
+                  "rho_W2": (p["rho_W1"].shape[1], 1), "rho_b2": (1,)}
+        for k, shape in expect.items():
+            if p[k].shape != shape:
+                raise ValueError(f"policy: {k} has shape {p[k].shape}, expected {shape}")
+        self.params = p
+        self._rho_e = p["rho_W1"][:e2]  # rho's first layer split: token, max-pool and mean-pool parts
+        self._rho_max = p["rho_W1"][e2:2 * e2]
+        self._rho_mean = p["rho_W1"][2 * e2:]
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        from rlbam.scene import targets
+
+        return targets(self.max_persons)
+
+    def encode(self, scene: Any, gaze: int, profile: Any = None) -> np.ndarray:
+        """The flat token observation of ``scene`` (padded to ``max_persons``) gazing at ``gaze``."""
+        from rlbam.saliency import PAPER
+        from rlbam.tokens import encode_flat
+
+        return encode_flat(scene, self.max_persons, gaze, PAPER if profile is None else profile)
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values of one flat token observation (T,), or of a batch (n, T * D) -> (n, T)."""
+        from rlbam.tokens import as_tokens, present_mask
+
+        x = np.asarray(obs, dtype=np.float64)
+        single = x.ndim == 1
+        tokens = as_tokens(x.reshape(1, -1) if single else x)
+        p = self.params
+        mask = present_mask(tokens)
+        e = np.maximum(tokens @ p["phi_W1"] + p["phi_b1"], 0.0)
+        e = np.maximum(e @ p["phi_W2"] + p["phi_b2"], 0.0)
+        e *= mask[..., None]
+        count = np.maximum(mask.sum(axis=1, keepdims=True), 1)
+        context = e.max(axis=1) @ self._rho_max + (e.sum(axis=1) / count) @ self._rho_mean  # (n, head)
+        h = np.maximum(e @ self._rho_e + context[:, None, :] + p["rho_b1"], 0.0)
+        q = (h @ p["rho_W2"])[..., 0] + p["rho_b2"][0]
+        q[~mask] = -np.inf
+        return q[0] if single else q
+
+    def greedy(self, q: np.ndarray) -> int:
+        return int(np.argmax(q))  # as on the robot: the first of equal Q-values
+
+    def act(self, obs: np.ndarray) -> int:
+        return self.greedy(self.q_values(obs))
+
+    def save(self, path: str | Path) -> Path:
+        arrays = {k: v.astype(np.float32) for k, v in self.params.items()}
+        meta = {"format": SET_FORMAT, "targets": list(self.targets), "max_persons": self.max_persons, **self.meta}
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        return atomic_write_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> SetPolicy:
+        meta, arrays = _read_policy_file(path)
+        if meta.get("format") != SET_FORMAT:
+            raise ValueError(f"{path}: format {meta.get('format')!r}, expected {SET_FORMAT!r}")
+        n = meta.get("max_persons")
+        policy = cls({k: arrays[k] for k in SET_PARAM_NAMES if k in arrays}, n,
+                     {k: v for k, v in meta.items() if k not in ("format", "targets", "max_persons")})
+        if meta.get("targets") != list(policy.targets):
+            raise ValueError(f"{path}: targets {meta.get('targets')!r} differ from {list(policy.targets)!r}")
+        return policy
+
+
+def _read_policy_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    with np.load(path, allow_pickle=False) as data:
+        if "meta" not in data:
+            raise ValueError(f"{path}: not an rlbam policy file (no meta record)")
+        meta = json.loads(bytes(data["meta"]).decode())
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+    return meta, arrays
+
+
+def load_policy(path: str | Path) -> MLPPolicy | SetPolicy:
+    """The policy file at ``path``, of either kind: the paper's MLP (``rlbam-mlp-policy/1``) or
+    the set network (``rlbam-set-policy/1``), told apart by the format its meta record names."""
+    meta, _ = _read_policy_file(path)
+    if meta.get("format") == SET_FORMAT:
+        return SetPolicy.load(path)
+    return MLPPolicy.load(path)

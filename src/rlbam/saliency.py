@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from rlbam.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, OBJECT, TARGETS, Person, Scene
+from rlbam.scene import ACTIVITIES, Person, Scene
 
 ZONES: tuple[str, ...] = ("personal", "social", "public")
 ORIENTATION_LEVELS: tuple[str, ...] = ("facing", "turned", "away")
@@ -200,26 +200,28 @@ def reward_core(person: Person, profile: SaliencyProfile = PAPER) -> float:
 
 def object_saliency(scene: Scene, profile: SaliencyProfile = PAPER) -> TargetSaliency:
     """Joint attention: P(d) + bonus for every present person looking at the object."""
+    obj_action = scene.object_action  # OBJECT for the paper's six slots
     if scene.object is None:
-        return TargetSaliency("object", OBJECT, 0.0, present=False)
+        return TargetSaliency("object", obj_action, 0.0, present=False)
     watchers = [p for p in scene.persons if p.activity == "passive"]
     value = sum((profile.proxemics_value(p.distance) + profile.joint_attention_bonus for p in watchers), 0.0)
     return TargetSaliency(
-        "object", OBJECT, value, attending=len(watchers), distance=scene.object.distance, cue="passive"
+        "object", obj_action, value, attending=len(watchers), distance=scene.object.distance, cue="passive"
     )
 
 
 def saliencies(scene: Scene, profile: SaliencyProfile = PAPER) -> list[TargetSaliency]:
-    """EA of all eight targets in action order (an empty slot: EA 0, not present)."""
+    """EA of all targets in action order (an empty slot: EA 0, not present): eight for the
+    paper's scenes, N + 2 for a crowd scene of N slots (docs/design.md#crowds-beyond-six)."""
     out: list[TargetSaliency] = []
-    for slot in range(1, MAX_PERSONS + 1):
+    for slot in range(1, scene.max_persons + 1):
         person = scene.person(slot)
         if person is None:
-            out.append(TargetSaliency(TARGETS[slot - 1], slot - 1, 0.0, present=False))
+            out.append(TargetSaliency(f"person{slot}", slot - 1, 0.0, present=False))
         else:
             out.append(person_saliency(person, profile))
     out.append(object_saliency(scene, profile))
-    out.append(TargetSaliency("environment", ENVIRONMENT, profile.environment, cue="environment"))
+    out.append(TargetSaliency("environment", scene.environment_action, profile.environment, cue="environment"))
     return out
 
 
@@ -248,7 +250,7 @@ def ground_truth(scene: Scene, profile: SaliencyProfile = PAPER) -> int:
 
 
 def ea_vector(scene: Scene, profile: SaliencyProfile = PAPER) -> list[float]:
-    """EA of each of the eight actions (0 for an empty slot or an absent object)."""
+    """EA of each action (0 for an empty slot or an absent object)."""
     return [s.ea for s in saliencies(scene, profile)]
 
 
@@ -281,7 +283,7 @@ def _argmax_with(scene: Scene, profile: SaliencyProfile, *, use_o: bool, use_eam
     cands = []
     for s in ranking(scene, profile):
         ea = s.ea
-        if s.action < OBJECT:
+        if s.action < scene.object_action:
             ea = s.f + s.p + (s.o if use_o else 0.0) + (s.eam if use_eam else 0.0)
         cands.append((-round(ea, 9), s.action))
     return min(cands)[1]

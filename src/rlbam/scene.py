@@ -1,5 +1,9 @@
 """The social scene: persons in slots 1..6, their cues and proxemics, the object, the gaze.
 
+A scene holds at most ``max_persons`` persons (default :data:`MAX_PERSONS`, the paper's six);
+a crowd scene is one built or parsed with a larger ``max_persons`` (docs/design.md#crowds-beyond-six).
+Its targets are then ``person1..personN``, ``object`` (action N) and ``environment`` (N + 1).
+
 A scene is one perceived frame (SPEC 2). The same JSON format is the runtime's perception
 input, the test-state file and the simulator's output::
 
@@ -17,6 +21,7 @@ elicited-attention memory. Loading never guesses: every malformed field raises
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Iterable, Iterator
@@ -46,6 +51,23 @@ TARGETS: tuple[str, ...] = tuple(f"person{i}" for i in range(1, MAX_PERSONS + 1)
 OBJECT = MAX_PERSONS  # action index of the object
 ENVIRONMENT = MAX_PERSONS + 1  # action index of the environment
 N_ACTIONS = len(TARGETS)
+#: The crowd extension's default N: the largest cast of the ``crowd`` scenario and the set
+#: network's default capacity (docs/design.md#crowds-beyond-six).
+CROWD_MAX_PERSONS = 12
+
+
+@functools.lru_cache(maxsize=None)
+def targets(max_persons: int = MAX_PERSONS) -> tuple[str, ...]:
+    """The gaze targets of a scene of ``max_persons`` slots, in action order:
+    ``person1..personN``, ``object``, ``environment`` (``targets(6)`` is :data:`TARGETS`)."""
+    return tuple(f"person{i}" for i in range(1, max_persons + 1)) + ("object", "environment")
+
+
+def check_max_persons(value: Any, name: str = "max_persons") -> int:
+    """A scene capacity: an integer >= 1 (ValueError naming ``name`` otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name}: must be an integer >= 1 (got {value!r})")
+    return value
 
 _PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
 _SCENE_FIELDS = ("t", "persons", "object", "gaze")
@@ -86,12 +108,14 @@ def wrap_deg(angle: float) -> float:
     return (angle + 180.0) % 360.0 - 180.0
 
 
-def target_index(name: str) -> int:
-    """Action index of a target name (``person3`` -> 2, ``object`` -> 6)."""
+def target_index(name: str, max_persons: int = MAX_PERSONS) -> int:
+    """Action index of a target name (``person3`` -> 2, ``object`` -> 6; with ``max_persons``
+    N, ``object`` -> N)."""
+    names = targets(max_persons)
     try:
-        return TARGETS.index(name)
+        return names.index(name)
     except ValueError:
-        raise SceneError("gaze", name, f"must be one of {', '.join(TARGETS)}") from None
+        raise SceneError("gaze", name, f"must be one of {', '.join(names)}") from None
 
 
 class _Located:
@@ -122,7 +146,8 @@ class Person(_Located):
     def __post_init__(self) -> None:
         # Scenes built in code get the same guarantees as parsed ones (parsing names the
         # JSON path; this names the attribute).
-        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or not 1 <= self.slot <= MAX_PERSONS:
+        # The upper bound is the scene's capacity, checked by Scene (docs/design.md#crowds-beyond-six).
+        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or self.slot < 1:
             raise SceneError("slot", self.slot, "must be an integer 1..6")
         if self.activity not in ACTIVITIES:
             raise SceneError("activity", self.activity, f"unknown activity; expected one of {', '.join(ACTIVITIES)}")
@@ -134,7 +159,7 @@ class Person(_Located):
 
     @property
     def target(self) -> str:
-        return TARGETS[self.slot - 1]
+        return f"person{self.slot}"
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -162,16 +187,23 @@ class Scene:
     object: SceneObject | None = None
     gaze: str = "environment"
     t: float = 0.0
+    #: How many person slots the scene has (the paper: 6; a crowd scene: N).
+    max_persons: int = MAX_PERSONS
     _by_slot: dict[int, Person] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        n = check_max_persons(self.max_persons)
         persons = tuple(sorted(self.persons, key=lambda p: p.slot))
-        if len(persons) > MAX_PERSONS:
-            raise SceneError("persons", f"{len(persons)} persons", f"at most {MAX_PERSONS} persons (slots 1..6)")
+        if len(persons) > n:
+            raise SceneError("persons", f"{len(persons)} persons", f"at most {n} persons (slots 1..{n})")
+        for p in persons:
+            if p.slot > n:
+                raise SceneError("slot", p.slot, f"must be an integer 1..{n}")
         if len({p.slot for p in persons}) != len(persons):
             raise SceneError("persons", [p.slot for p in persons], "duplicate slot")
-        if self.gaze not in TARGETS:
-            raise SceneError("gaze", self.gaze, f"must be one of {', '.join(TARGETS)}")
+        names = targets(n)
+        if self.gaze not in names:
+            raise SceneError("gaze", self.gaze, f"must be one of {', '.join(names)}")
         object.__setattr__(self, "persons", persons)
         object.__setattr__(self, "_by_slot", {p.slot: p for p in persons})
 
@@ -179,8 +211,27 @@ class Scene:
         return self._by_slot.get(slot)
 
     @property
+    def targets(self) -> tuple[str, ...]:
+        """This scene's gaze targets in action order (:func:`targets` of its capacity)."""
+        return targets(self.max_persons)
+
+    @property
+    def object_action(self) -> int:
+        return self.max_persons
+
+    @property
+    def environment_action(self) -> int:
+        return self.max_persons + 1
+
+    @property
     def gaze_index(self) -> int:
-        return target_index(self.gaze)
+        return target_index(self.gaze, self.max_persons)
+
+    def with_capacity(self, max_persons: int) -> Scene:
+        """The same scene with ``max_persons`` slots (raises if a person does not fit)."""
+        if max_persons == self.max_persons:
+            return self
+        return Scene(self.persons, self.object, self.gaze, self.t, max_persons)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -202,12 +253,12 @@ class Scene:
         return persons, None if self.object is None else (self.object.x, self.object.y)
 
     @classmethod
-    def from_dict(cls, data: Any) -> Scene:
-        return parse_scene(data)
+    def from_dict(cls, data: Any, max_persons: int = MAX_PERSONS) -> Scene:
+        return parse_scene(data, max_persons)
 
     @classmethod
-    def from_json(cls, text: str) -> Scene:
-        return parse_scene_json(text)
+    def from_json(cls, text: str, max_persons: int = MAX_PERSONS) -> Scene:
+        return parse_scene_json(text, max_persons)
 
 
 # ---------------------------------------------------------------------------- validation
@@ -233,7 +284,7 @@ def _check_keys(data: dict[str, Any], allowed: Iterable[str], path: str) -> None
             raise SceneError(f"{prefix}{key}", data[key], f"unknown field; expected {', '.join(allowed)}")
 
 
-def _parse_person(data: Any, i: int) -> Person:
+def _parse_person(data: Any, i: int, max_persons: int = MAX_PERSONS) -> Person:
     path = f"persons[{i}]"
     if not isinstance(data, dict):
         raise SceneError(path, data, "must be an object")
@@ -242,9 +293,9 @@ def _parse_person(data: Any, i: int) -> Person:
     if slot is MISSING:
         raise SceneError(f"{path}.slot", MISSING, "required field is missing")
     if isinstance(slot, bool) or not isinstance(slot, int):
-        raise SceneError(f"{path}.slot", slot, "must be an integer 1..6")
-    if not 1 <= slot <= MAX_PERSONS:
-        raise SceneError(f"{path}.slot", slot, "must be an integer 1..6")
+        raise SceneError(f"{path}.slot", slot, f"must be an integer 1..{max_persons}")
+    if not 1 <= slot <= max_persons:
+        raise SceneError(f"{path}.slot", slot, f"must be an integer 1..{max_persons}")
     activity = data.get("activity", MISSING)
     if activity is MISSING:
         raise SceneError(f"{path}.activity", MISSING, "required field is missing")
@@ -261,8 +312,10 @@ def _parse_person(data: Any, i: int) -> Person:
     return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=wrap_deg(theta), eam=eam)
 
 
-def parse_scene(data: Any) -> Scene:
-    """Validate a decoded JSON document and build a :class:`Scene`."""
+def parse_scene(data: Any, max_persons: int = MAX_PERSONS) -> Scene:
+    """Validate a decoded JSON document and build a :class:`Scene` of ``max_persons`` slots
+    (default the paper's six; a crowd reader passes its N)."""
+    max_persons = check_max_persons(max_persons)
     if not isinstance(data, dict):
         raise SceneError("scene", data, "must be a JSON object")
     _check_keys(data, _SCENE_FIELDS, "")
@@ -272,12 +325,12 @@ def parse_scene(data: Any) -> Scene:
         raise SceneError("persons", MISSING, "required field is missing (use [] for an empty room)")
     if not isinstance(raw_persons, list):
         raise SceneError("persons", raw_persons, "must be a list")
-    if len(raw_persons) > MAX_PERSONS:
-        raise SceneError("persons", f"{len(raw_persons)} persons", f"at most {MAX_PERSONS} persons (slots 1..6)")
+    if len(raw_persons) > max_persons:
+        raise SceneError("persons", f"{len(raw_persons)} persons", f"at most {max_persons} persons (slots 1..{max_persons})")
     persons: list[Person] = []
     seen: dict[int, int] = {}
     for i, raw in enumerate(raw_persons):
-        person = _parse_person(raw, i)
+        person = _parse_person(raw, i, max_persons)
         if person.slot in seen:
             raise SceneError(f"persons[{i}].slot", person.slot, f"duplicate slot (also persons[{seen[person.slot]}])")
         seen[person.slot] = i
@@ -290,25 +343,26 @@ def parse_scene(data: Any) -> Scene:
         _check_keys(raw_object, ("x", "y"), "object")
         obj = SceneObject(_number(raw_object, "x", "object.x"), _number(raw_object, "y", "object.y"))
     gaze = data.get("gaze", "environment")
-    if not isinstance(gaze, str) or gaze not in TARGETS:
-        raise SceneError("gaze", gaze, f"must be one of {', '.join(TARGETS)}")
-    return Scene(persons=tuple(persons), object=obj, gaze=gaze, t=t)
+    names = targets(max_persons)
+    if not isinstance(gaze, str) or gaze not in names:
+        raise SceneError("gaze", gaze, f"must be one of {', '.join(names)}")
+    return Scene(persons=tuple(persons), object=obj, gaze=gaze, t=t, max_persons=max_persons)
 
 
-def parse_scene_json(text: str) -> Scene:
+def parse_scene_json(text: str, max_persons: int = MAX_PERSONS) -> Scene:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise SceneError("scene", text.strip()[:80], f"not valid JSON ({exc.msg} at column {exc.colno})") from None
-    return parse_scene(data)
+    return parse_scene(data, max_persons)
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, max_persons: int = MAX_PERSONS) -> Scene:
     """Read one scene from a JSON file."""
-    return parse_scene_json(Path(path).read_text())
+    return parse_scene_json(Path(path).read_text(), max_persons)
 
 
-def iter_jsonl(lines: Iterable[str]) -> Iterator[Scene | SceneError]:
+def iter_jsonl(lines: Iterable[str], max_persons: int = MAX_PERSONS) -> Iterator[Scene | SceneError]:
     """Parse a JSON-lines stream, yielding a scene or the error of each non-blank line.
 
     Errors are yielded, not raised, so that a stream with one bad frame goes on.
@@ -317,16 +371,16 @@ def iter_jsonl(lines: Iterable[str]) -> Iterator[Scene | SceneError]:
         if not line.strip():
             continue
         try:
-            yield parse_scene_json(line)
+            yield parse_scene_json(line, max_persons)
         except SceneError as exc:
             yield exc.at_line(number)
 
 
-def read_jsonl(path: str | Path) -> list[Scene]:
+def read_jsonl(path: str | Path, max_persons: int = MAX_PERSONS) -> list[Scene]:
     """Read a whole JSON-lines file; the first malformed line raises (with its number)."""
     scenes = []
     with open(path) as handle:
-        for item in iter_jsonl(handle):
+        for item in iter_jsonl(handle, max_persons):
             if isinstance(item, SceneError):
                 raise item
             scenes.append(item)

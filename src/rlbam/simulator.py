@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlbam.saliency import PAPER, SaliencyProfile, ground_truth, update_eam
-from rlbam.scene import ACTIVITIES, MAX_PERSONS, TARGETS, Person, Scene, SceneObject
+from rlbam.scene import ACTIVITIES, CROWD_MAX_PERSONS, MAX_PERSONS, Person, Scene, SceneObject, check_max_persons
 
 #: The paper's validation protocol, one scenario per stage (Sec. VI.C).
 SCENARIOS: dict[str, str] = {
@@ -34,6 +34,14 @@ SCENARIOS: dict[str, str] = {
     "departure_reentry": "a person leaves beyond sensor range, is gone a while, then re-enters; others stay",
     "multiparty": "one to six persons, several talking at once, competing cues, turning, late arrivals",
 }
+#: Beyond the paper (docs/design.md#crowds-beyond-six): more persons than the Kinect tracks.
+#: Kept out of SCENARIOS so that the paper's scene pools (sample_frames) stay as they are.
+CROWD_SCENARIOS: dict[str, str] = {
+    "crowd": f"{MAX_PERSONS + 1} to {CROWD_MAX_PERSONS} persons in two to four conversation groups, "
+             "cross-talk, arrivals, departures, sometimes an object some of them watch",
+}
+#: The smallest cast of the crowd scenario: one more than the paper's six.
+CROWD_MIN_PERSONS = MAX_PERSONS + 1
 
 RATE_HZ = 30.0
 #: The Kinect reports persons up to this distance; farther away a person is not in the scene.
@@ -396,6 +404,43 @@ def _multiparty(rng: np.random.Generator, seconds: float, n_persons: int | None)
     return _Cast([c.script for c in chors], obj)
 
 
+def _crowd(rng: np.random.Generator, seconds: float, n_persons: int | None) -> _Cast:
+    """Two to four conversation groups around spots in the room (the grouping a hierarchical
+    attention would use, Sec. VII); within a group people take turns and talk over each other."""
+    n = n_persons if n_persons is not None else int(rng.integers(CROWD_MIN_PERSONS, CROWD_MAX_PERSONS + 1))
+    obj = _place_object(rng) if rng.random() < 0.4 else None
+    room = _Room(rng, obj)
+    cues = {"speaking": 0.3, "gesturing": 0.2, "expression": 0.15, "idle": 0.25, "passive": 0.1}
+    n_groups = int(rng.integers(2, 5))
+    group = [int(g) for g in rng.integers(n_groups, size=n)]
+    present = max(1, int(rng.integers(n // 2, n + 1)))  # most are there from the start
+    chors = []
+    for pid in range(n):
+        if pid < present:
+            chors.append(_standing(rng, room, pid))
+        else:
+            chors.append(_enter(rng, room, pid, rng.uniform(0.5, 4.0)))
+    arrived = max(c.t for c in chors)
+    for c in chors:
+        _perform(c, rng, seconds, cues, obj)
+    for g in range(n_groups):  # turn-taking and overlapping speech inside each group
+        members = [pid for pid in range(n) if group[pid] == g]
+        if len(members) < 2:
+            continue
+        t = arrived + rng.uniform(0.0, 2.0)
+        while t < seconds:
+            k = min(len(members), int(rng.integers(1, 3)))
+            dur = rng.uniform(1.0, 3.0)
+            for pid in rng.choice(members, size=k, replace=False):
+                chors[int(pid)].script.segments.append(Segment(t, t + dur, "speaking"))
+            t += dur + rng.uniform(1.0, 4.0)
+    if rng.random() < 0.4:  # someone leaves the crowd mid-stream
+        c = chors[int(rng.integers(n))]
+        a_out = math.degrees(math.atan2(c.y, c.x))
+        c.walk_to(EXIT_RADIUS_M * math.cos(math.radians(a_out)), EXIT_RADIUS_M * math.sin(math.radians(a_out)), "leaving")
+    return _Cast([c.script for c in chors], obj)
+
+
 _BUILDERS = {
     "empty_room": _empty_room,
     "single_entry": _single_entry,
@@ -403,8 +448,9 @@ _BUILDERS = {
     "active_engagement": _active_engagement,
     "departure_reentry": _departure_reentry,
     "multiparty": _multiparty,
+    "crowd": _crowd,
 }
-assert tuple(_BUILDERS) == tuple(SCENARIOS)
+assert tuple(_BUILDERS) == tuple(SCENARIOS) + tuple(CROWD_SCENARIOS)
 
 
 # -------------------------------------------------------------------------------- frames
@@ -413,8 +459,10 @@ assert tuple(_BUILDERS) == tuple(SCENARIOS)
 class _Stream:
     """A cast compiled to per-frame arrays (pose, activity, presence, slot, EAM)."""
 
-    def __init__(self, cast: _Cast, n_frames: int, rate_hz: float, profile: SaliencyProfile):
+    def __init__(self, cast: _Cast, n_frames: int, rate_hz: float, profile: SaliencyProfile,
+                 max_persons: int = MAX_PERSONS):
         self.obj, self.n_frames, self.rate_hz, self.profile = cast.obj, n_frames, rate_hz, profile
+        self.max_persons = max_persons
         n = len(cast.scripts)
         times = np.arange(n_frames) / rate_hz
         self.x = np.zeros((n, n_frames))
@@ -455,7 +503,7 @@ class _Stream:
             for i in range(n):
                 if self.present[i, f] and current[i] == 0:
                     used = set(current)
-                    current[i] = min(s for s in range(1, MAX_PERSONS + 1) if s not in used)
+                    current[i] = min(s for s in range(1, self.max_persons + 1) if s not in used)
             slot[:, f:f_next] = np.array(current)[:, None]
         return slot
 
@@ -492,7 +540,7 @@ class _Stream:
             for i in range(self.present.shape[0])
             if self.present[i, f]
         )
-        return Scene(persons=persons, object=self.obj, gaze=gaze, t=f / self.rate_hz)
+        return Scene(persons=persons, object=self.obj, gaze=gaze, t=f / self.rate_hz, max_persons=self.max_persons)
 
     def scenes(self, frames: Iterable[int]) -> list[Scene]:
         """The scenes of the given frames, each gazing where an ideal follower would: at the
@@ -501,7 +549,8 @@ class _Stream:
         for f in frames:
             gaze = "environment"
             if f > 0:
-                gaze = TARGETS[ground_truth(self._scene(f - 1, "environment"), self.profile)]
+                previous = self._scene(f - 1, "environment")
+                gaze = previous.targets[ground_truth(previous, self.profile)]
             out.append(self._scene(f, gaze))
         return out
 
@@ -511,33 +560,48 @@ class _Stream:
         for f in range(self.n_frames):
             scene = self._scene(f, gaze)
             out.append(scene)
-            gaze = TARGETS[ground_truth(scene, self.profile)]
+            gaze = scene.targets[ground_truth(scene, self.profile)]
         return out
 
 
 # ----------------------------------------------------------------------------------- API
 
 
-def _check_args(scenario: str, seconds: float, seed: int, n_persons: int | None, rate_hz: float) -> None:
-    if scenario not in SCENARIOS:
-        raise ValueError(f"scenario: unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)}")
+def _check_args(scenario: str, seconds: float, seed: int, n_persons: int | None, rate_hz: float,
+                max_persons: int | None = None) -> None:
+    if scenario not in SCENARIOS and scenario not in CROWD_SCENARIOS:
+        raise ValueError(f"scenario: unknown scenario {scenario!r}; valid: {', '.join([*SCENARIOS, *CROWD_SCENARIOS])}")
     for name, value in (("seconds", seconds), ("rate_hz", rate_hz)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+    if max_persons is not None:
+        check_max_persons(max_persons)
+        if scenario != "crowd":
+            raise ValueError(f"max_persons: only the crowd scenario takes a capacity (got {max_persons!r} for {scenario!r})")
+        if max_persons < CROWD_MIN_PERSONS:
+            raise ValueError(f"max_persons: the crowd scenario needs at least {CROWD_MIN_PERSONS} slots (got {max_persons!r})")
     if n_persons is not None:
-        if scenario != "multiparty":
-            raise ValueError(f"n_persons: only the multiparty scenario takes a person count (got {n_persons!r} for {scenario!r})")
-        if isinstance(n_persons, bool) or not isinstance(n_persons, (int, np.integer)) or not 1 <= n_persons <= MAX_PERSONS:
-            raise ValueError(f"n_persons: must be an integer 1..{MAX_PERSONS} (got {n_persons!r})")
+        if scenario not in ("multiparty", "crowd"):
+            raise ValueError(f"n_persons: only the multiparty and crowd scenarios take a person count (got {n_persons!r} for {scenario!r})")
+        lo, hi = (1, MAX_PERSONS) if scenario == "multiparty" else (CROWD_MIN_PERSONS, max_persons or CROWD_MAX_PERSONS)
+        if isinstance(n_persons, bool) or not isinstance(n_persons, (int, np.integer)) or not lo <= n_persons <= hi:
+            raise ValueError(f"n_persons: must be an integer {lo}..{hi} for {scenario} (got {n_persons!r})")
 
 
-def _stream(scenario: str, seconds: float, seed: int, n_persons: int | None, profile: SaliencyProfile, rate_hz: float) -> _Stream:
+def _stream(scenario: str, seconds: float, seed: int, n_persons: int | None, profile: SaliencyProfile, rate_hz: float,
+            max_persons: int | None = None) -> _Stream:
     rng = np.random.default_rng(seed)
+    if scenario == "crowd":
+        capacity = max_persons or CROWD_MAX_PERSONS
+        if n_persons is None:  # 7..N persons (the builder's default range is 7..12)
+            n_persons = int(rng.integers(CROWD_MIN_PERSONS, capacity + 1))
+    else:
+        capacity = MAX_PERSONS
     cast = _BUILDERS[scenario](rng, float(seconds), None if n_persons is None else int(n_persons))
     n_frames = int(math.floor(seconds * rate_hz + 1e-9))
-    return _Stream(cast, n_frames, rate_hz, profile)
+    return _Stream(cast, n_frames, rate_hz, profile, capacity)
 
 
 def simulate(
@@ -548,15 +612,17 @@ def simulate(
     n_persons: int | None = None,
     profile: SaliencyProfile = PAPER,
     rate_hz: float = RATE_HZ,
+    max_persons: int | None = None,
 ) -> list[Scene]:
     """A seeded stream of ``seconds * rate_hz`` frames of one scenario (``t`` = frame / rate).
 
     Every frame carries each present person's elicited-attention memory and, as its gaze, the
     ground-truth target of the frame before (an ideal follower). ``n_persons`` (1..6) is the
-    multiparty cast size (default: random 2..6); other scenarios take none.
+    multiparty cast size (default: random 2..6); for ``crowd`` it is 7..N (default random),
+    N = ``max_persons`` (default 12), the slots of its scenes; other scenarios take none.
     """
-    _check_args(scenario, seconds, seed, n_persons, rate_hz)
-    return _stream(scenario, seconds, seed, n_persons, profile, rate_hz).all_scenes()
+    _check_args(scenario, seconds, seed, n_persons, rate_hz, max_persons)
+    return _stream(scenario, seconds, seed, n_persons, profile, rate_hz, max_persons).all_scenes()
 
 
 def sample_frames(n: int, seed: int, *, profile: SaliencyProfile = PAPER, per_stream: int = 10) -> list[Scene]:
@@ -583,5 +649,32 @@ def sample_frames(n: int, seed: int, *, profile: SaliencyProfile = PAPER, per_st
         k = min(per_stream, n - len(out), stream.n_frames)
         frames = np.sort(rng.choice(stream.n_frames, size=k, replace=False))
         out.extend(stream.scenes(int(f) for f in frames))
+    order = rng.permutation(len(out))
+    return [out[int(i)] for i in order]
+
+
+def sample_crowd_frames(n: int, seed: int, *, max_persons: int = CROWD_MAX_PERSONS,
+                        profile: SaliencyProfile = PAPER, per_stream: int = 10) -> list[Scene]:
+    """``n`` scenes of the ``crowd`` scenario (7..``max_persons`` persons cast, N slots each),
+    drawn as :func:`sample_frames` draws: short random streams (4-14 s), ``per_stream`` frames
+    each, shuffled, deterministic for a seed. Only frames with more than six persons present
+    are kept (the scenes the paper's network cannot take; docs/design.md#crowds-beyond-six).
+    """
+    for name, value, lo in (("n", n, 0), ("per_stream", per_stream, 1), ("seed", seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+            raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+    _check_args("crowd", 1.0, 0, None, RATE_HZ, max_persons)
+    rng = np.random.default_rng([seed, 0xC20D])
+    out: list[Scene] = []
+    while len(out) < n:
+        seconds = float(rng.uniform(4.0, 14.0))
+        n_persons = int(rng.integers(CROWD_MIN_PERSONS, max_persons + 1))
+        stream = _stream("crowd", seconds, int(rng.integers(2**63)), n_persons, profile, RATE_HZ, max_persons)
+        frames = [f for f in range(stream.n_frames) if int(stream.present[:, f].sum()) > MAX_PERSONS]
+        if not frames:
+            continue
+        k = min(per_stream, n - len(out), len(frames))
+        picked = np.sort(rng.choice(frames, size=k, replace=False))
+        out.extend(stream.scenes(int(f) for f in picked))
     order = rng.permutation(len(out))
     return [out[int(i)] for i in order]

@@ -46,6 +46,7 @@ import numpy as np
 
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, limit_threads
 from rlbam.agents.mol import MOLAgent, MOLConfig
+from rlbam.agents.set_q import SetQAgent, SetQConfig
 from rlbam.agents.vql import VQLAgent, VQLConfig
 from rlbam.atomic_io import atomic_write_text
 from rlbam.data.draw import RUN_SEED_LIMIT
@@ -53,7 +54,8 @@ from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import check_held_out, states_in_pool
 from rlbam.exploration import MODES, ExplorationConfig, make_exploration
 
-METHODS: tuple[str, ...] = ("dql", "vql", "mol")
+#: ``set`` is the crowd extension's set network (docs/design.md#crowds-beyond-six), not in the study.
+METHODS: tuple[str, ...] = ("dql", "vql", "mol", "set")
 #: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
 #: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix.
 PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim",), "seen": ("mix", "test", "stress", "sim")}
@@ -61,6 +63,7 @@ AGENTS: dict[str, tuple[type, type]] = {
     "dql": (DQLAgent, DQLConfig),
     "vql": (VQLAgent, VQLConfig),
     "mol": (MOLAgent, MOLConfig),
+    "set": (SetQAgent, SetQConfig),
 }
 RECORD_FORMAT = "rlbam-run/1"
 RECORD_FILE = "run.json"
@@ -77,7 +80,9 @@ class TrainConfig:
     """One training run.
 
     Attributes:
-        method: ``"dql"``, ``"vql"`` or ``"mol"``.
+        method: ``"dql"``, ``"vql"``, ``"mol"`` or ``"set"`` (the set network on scenes of up to
+            N persons, trained on :class:`~rlbam.envs.crowd.CrowdGazeEnv`; N is its agent
+            config's ``max_persons``: docs/design.md#crowds-beyond-six).
         mode: exploration mode, ``"eps"`` (epsilon decay) or ``"hab"`` (habituation).
         seed: the run's seed: the env's scene and gaze draws and the agent's seed
             (``agent.seed`` is always set to it).
@@ -251,8 +256,14 @@ def make_env(config: TrainConfig) -> GazeEnv:
     does). The scene pools (2,000 simulator frames analysed) are built once per process and
     shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
-    env_class = GazeMOEnv if config.method == "mol" else GazeEnv
-    env = env_class(config.scenes, sim_seed=config.pool_seed, **config.env)
+    if config.method == "set":  # token observations of N-slot scenes, N from the agent's config
+        from rlbam.envs.crowd import CrowdGazeEnv
+
+        env: GazeEnv = CrowdGazeEnv(config.scenes, max_persons=config.agent.max_persons, sim_seed=config.pool_seed,
+                                    **config.env)
+    else:
+        env_class = GazeMOEnv if config.method == "mol" else GazeEnv
+        env = env_class(config.scenes, sim_seed=config.pool_seed, **config.env)
     if config.protocol == "held-out":
         check_held_out(env.trials)
     return env
@@ -350,7 +361,7 @@ class _Run:
             # an object is in every pool): docs/design.md#study-protocols
             "stress_in_pool": states_in_pool(self.env.trials, "stress"),
         }
-        if isinstance(agent, DQLAgent):
+        if isinstance(agent, (DQLAgent, SetQAgent)):
             totals["gradient_steps"] = agent.updates
         timing = {
             "wall_time_s": wall,
@@ -481,6 +492,12 @@ def evaluate_run(result: TrainResult, iterations: int = 20, seed: int | None = N
     """
     from rlbam.evaluation import evaluate
 
+    if result.config.method == "set":
+        from rlbam.crowd_evaluation import evaluate_set_run
+
+        result.evaluation = evaluate_set_run(result.agent, iterations=iterations,
+                                             seed=result.config.seed if seed is None else seed)
+        return result.evaluation
     agent = copy.deepcopy(result.agent)
     summary = evaluate(agent, iterations=iterations, seed=result.config.seed if seed is None else seed, stress=True)
     stress = summary["stress"]

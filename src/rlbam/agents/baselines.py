@@ -93,3 +93,64 @@ class RuleBasedController(SOnlyController):
             # the same order as rlbam.saliency's ground truth: EA, cue priority, distance, slot
             keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
         return min(keys)[3]
+
+
+class CrowdRuleBasedController:
+    """The paper's rule-based controller (:class:`RuleBasedController`) reading token
+    observations (:mod:`rlbam.tokens`) instead of the 131-vector, so that it scores scenes of
+    any number of persons (docs/design.md#crowds-beyond-six): F + P(d) + O(theta) per present
+    person, the object's joint attention, the environment's constant; the ground truth's tie
+    rules with the slot order given by the token order. On the paper's 8 targets it chooses
+    what :class:`RuleBasedController` chooses (a test checks it on the test sets)."""
+
+    name = "rule-based"
+
+    def __init__(self, profile: SaliencyProfile = PAPER) -> None:
+        from rlbam import tokens as tk
+
+        self.profile = profile
+        self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
+        self._p = np.array([profile.proxemics[z] for z in ZONES])
+        self._o = np.array([profile.orientation[o] for o in ORIENTATION_LEVELS])
+
+        def at(part: slice | int) -> slice | int:  # an observation-slot index -> its token index
+            if isinstance(part, slice):
+                return slice(tk.PERSON.start + part.start - 1, tk.PERSON.start + part.stop - 1)
+            return tk.PERSON.start + part - 1
+
+        self._act, self._zone, self._orient, self._dist = at(ACT), at(ZONE), at(ORIENT), at(DIST)
+        self._tk = tk
+
+    def scores(self, obs: np.ndarray) -> np.ndarray:
+        """The controller's weighted saliency of each target (absent: -inf)."""
+        tk = self._tk
+        tokens = tk.as_tokens(obs)
+        present = tk.present_mask(tokens)
+        person = (tokens[:, tk.KIND_PERSON] > 0.5) & present
+        act = tokens[:, self._act].argmax(axis=1)
+        p = self._p[tokens[:, self._zone].argmax(axis=1)]
+        scores = np.where(person, self._f[act] + p + self._o[tokens[:, self._orient].argmax(axis=1)], -np.inf)
+        obj, env = len(tokens) - 2, len(tokens) - 1
+        if present[obj]:
+            watching = person & (act == _PASSIVE)
+            scores[obj] = float(np.sum(p[watching] + self.profile.joint_attention_bonus))
+        scores[env] = self.profile.environment
+        return scores
+
+    def act(self, obs: np.ndarray) -> int:
+        tk = self._tk
+        scores = self.scores(obs)
+        tokens = tk.as_tokens(obs)
+        act = tokens[:, self._act].argmax(axis=1)
+        prio = self.profile.cue_priority
+        obj = len(tokens) - 2
+        keys = []
+        for a in np.flatnonzero(np.isfinite(scores)):
+            if a < obj:
+                cue, distance = prio(ACTIVITIES[act[a]]), float(tokens[a, self._dist]) * D_MAX
+            elif a == obj:
+                cue, distance = prio("passive"), float(tokens[a, tk.OBJECT_DIST]) * D_MAX
+            else:
+                cue, distance = prio("environment"), np.inf
+            keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
+        return min(keys)[3]

@@ -688,11 +688,12 @@ class _Replay:
 
     _FIELDS = ("obs", "next_obs", "scal")
 
-    def __init__(self, capacity: int, R: int, dtype: np.dtype) -> None:
+    def __init__(self, capacity: int, R: int, dtype: np.dtype, dim: int = OBS_DIM) -> None:
         self.capacity = capacity
         self.R = R
-        self.obs = np.zeros((R, capacity, OBS_DIM), dtype=dtype)  # lazily paged in by the OS
-        self.next_obs = np.zeros((R, capacity, OBS_DIM), dtype=dtype)
+        # dim: the observation's length (the set learner stores flat token observations)
+        self.obs = np.zeros((R, capacity, dim), dtype=dtype)  # lazily paged in by the OS
+        self.next_obs = np.zeros((R, capacity, dim), dtype=dtype)
         self.scal = np.zeros((R, capacity, 3), dtype=dtype)
         self.pos = 0
         self.size = 0

@@ -19,7 +19,7 @@ true scene into what the robot perceives; reward and goal always come from the t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -32,7 +32,7 @@ from rlbam.data import TEST_SETS, load_test_states
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
 from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
-from rlbam.scene import ENVIRONMENT, N_ACTIONS, OBJECT, TARGETS, Scene, target_index
+from rlbam.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index
 
 SOURCES = ("test", "stress", "sim", "mix", "heldout")
 OBJECTIVES: tuple[str, ...] = (
@@ -62,19 +62,23 @@ class Trial:
     source: str = "given"  # "test" / "stress" (a state of that set), "sim", "heldout" or "given"
 
     @classmethod
-    def of(cls, scene: Scene, profile: SaliencyProfile = PAPER, source: str = "given") -> Trial:
+    def of(cls, scene: Scene, profile: SaliencyProfile = PAPER, source: str = "given",
+           encode: Callable[[Scene, SaliencyProfile], np.ndarray] = encode_scene) -> Trial:
+        """The trial of a scene; ``encode`` makes its base observation (the crowd env's tokens,
+        docs/design.md#crowds-beyond-six). A crowd scene of N slots has N + 2 actions."""
         sal = saliencies(scene, profile)  # one pass: the goal, EA, P and F all come from it
-        azimuth = np.zeros(N_ACTIONS)
-        prox = np.zeros(N_ACTIONS)
-        social = np.full(N_ACTIONS, np.nan)
+        n_actions, obj, env = len(sal), scene.object_action, scene.environment_action  # 8, 6, 7: the paper's
+        azimuth = np.zeros(n_actions)
+        prox = np.zeros(n_actions)
+        social = np.full(n_actions, np.nan)
         for p in scene.persons:
             s = sal[p.slot - 1]
             azimuth[s.action], prox[s.action], social[s.action] = p.azimuth_deg, s.p, s.f
         if scene.object is not None:
-            azimuth[OBJECT] = scene.object.azimuth_deg
-            prox[OBJECT] = profile.proxemics_value(scene.object.distance)
-        social[OBJECT] = 0.0 if scene.object is not None else np.nan
-        social[ENVIRONMENT] = 0.0
+            azimuth[obj] = scene.object.azimuth_deg
+            prox[obj] = profile.proxemics_value(scene.object.distance)
+        social[obj] = 0.0 if scene.object is not None else np.nan
+        social[env] = 0.0
         return cls(
             scene=scene,
             goal=best(sal, profile).action,
@@ -82,7 +86,7 @@ class Trial:
             azimuth=azimuth,
             proxemics=prox,
             social=social,
-            base_obs=encode_scene(scene, profile),
+            base_obs=encode(scene, profile),
             source=source,
         )
 
