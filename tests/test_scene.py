@@ -184,8 +184,11 @@ def test_every_valid_scene_loads_and_round_trips(doc):
 def test_scenes_built_in_code_are_checked_too():
     from rlbam.scene import Person
 
+    with pytest.raises(SceneError) as info:  # a seventh slot: only in a scene told it has more
+        Scene((Person(slot=9, x=1.0, y=0.0, activity="idle"),))
+    assert info.value.field == "slot"
     with pytest.raises(SceneError) as info:
-        Person(slot=9, x=1.0, y=0.0, activity="idle")
+        Person(slot=0, x=1.0, y=0.0, activity="idle")
     assert info.value.field == "slot"
     with pytest.raises(SceneError, match="activity"):
         Person(slot=1, x=1.0, y=0.0, activity="juggling")

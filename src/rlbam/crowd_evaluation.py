@@ -26,7 +26,8 @@ from rlbam.agents.baselines import CrowdRuleBasedController, RuleBasedController
 from rlbam.agents.policy import Policy
 from rlbam.envs.crowd import CrowdGazeEnv
 from rlbam.envs.gaze import GazeEnv
-from rlbam.evaluation import ITERATIONS, Episode, _episode, _grouped, _rates, run_test_episodes, summarize
+from rlbam.data import DECIDERS, PERSON_BUCKETS
+from rlbam.evaluation import ITERATIONS, Episode, _episode, _rates, run_test_episodes
 from rlbam.scene import MAX_PERSONS
 
 HELDOUT_SCENES = 1000
@@ -40,6 +41,19 @@ def _finite_rates(episodes: list[Episode]) -> dict[str, Any]:
     margins = [e.margin for e in episodes if e.margin is not None and math.isfinite(e.margin)]
     rates["q_margin"] = float(np.mean(margins)) if margins else None
     return rates
+
+
+def _grouped(episodes: list[Episode], key: Callable[[Episode], str], order: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    groups: dict[str, list[Episode]] = {}
+    for e in episodes:
+        groups.setdefault(key(e), []).append(e)
+    return {name: _finite_rates(groups[name]) for name in order if name in groups}
+
+
+def summarize(episodes: list[Episode]) -> dict[str, Any]:
+    """Overall, per person bucket and per deciding factor (as rlbam.evaluation.summarize)."""
+    return {"overall": _finite_rates(episodes), "by_persons": _grouped(episodes, lambda e: e.persons, PERSON_BUCKETS),
+            "by_decided_by": _grouped(episodes, lambda e: e.decided_by, DECIDERS)}
 
 
 def run_scene_episodes(policy: Policy, env: GazeEnv, *, seed: int = 0,
@@ -78,10 +92,7 @@ def paper_scene_scores(policy: Policy, *, crowd: bool, iterations: int = ITERATI
     for name in ("test", "stress"):
         episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env(name), progress=progress,
                                      test_set=name)
-        summary = summarize(episodes)
-        summary["overall"] = _finite_rates(episodes)
-        summary.pop("per_state")
-        out[name] = summary
+        out[name] = summarize(episodes)
     if scenes:
         held = run_scene_episodes(policy, env("heldout", sim_frames=scenes, sim_seed=seed), seed=seed, progress=progress)
         out["heldout"] = _by_count(held)

@@ -20,7 +20,7 @@ from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.policy_file import MLPPolicy
 
-AGENT_CLASSES = ("dql", "vql", "mol")
+AGENT_CLASSES = ("dql", "vql", "mol", "set")
 
 
 def checkpoint_kind(path: str | Path) -> str:
@@ -56,15 +56,17 @@ def resolve_checkpoint(run: str | Path) -> Path:
     return run
 
 
-def to_policy(agent: Any) -> MLPPolicy:
+def to_policy(agent: Any) -> Any:
+    """The agent's network as a policy file object: an MLPPolicy (DQL) or a SetPolicy (set)."""
     if not hasattr(agent, "to_policy"):
-        raise ValueError(f"agent: only DQL exports to a network policy (got {getattr(agent, 'name', agent)!r}); "
+        raise ValueError(f"agent: only DQL and the set network export to a network policy (got {getattr(agent, 'name', agent)!r}); "
                          "tabular Q-tables have no weights to run on the robot")
     return agent.to_policy()
 
 
 def export_numpy(agent: Any, path: str | Path) -> Path:
-    """The DQL network as an ``rlbam-mlp-policy/1`` file (numpy only)."""
+    """The DQL network as an ``rlbam-mlp-policy/1`` file, the set network as ``rlbam-set-policy/1``
+    (numpy only; docs/design.md#crowds-beyond-six)."""
     return to_policy(agent).save(path)
 
 
@@ -93,6 +95,8 @@ def export_onnx(agent_or_policy: Any, path: str | Path) -> Path:
     import torch
 
     policy = agent_or_policy if isinstance(agent_or_policy, MLPPolicy) else to_policy(agent_or_policy)
+    if not isinstance(policy, MLPPolicy):
+        raise ValueError("--onnx: only the paper's MLP exports to ONNX; the set network runs from its numpy file")
     net = torch_network(policy)
     buffer = io.BytesIO()
     with warnings.catch_warnings():

@@ -130,15 +130,14 @@ class SetPolicy:
         e2 = p["phi_W2"].shape[1]
         expect = {"phi_W1": (TOKEN_DIM, p["phi_W1"].shape[1]), "phi_b1": (p["phi_W1"].shape[1],),
                   "phi_W2": (p["phi_W1"].shape[1], e2), "phi_b2": (e2,),
-                  "rho_W1": (3 * e2, p["rho_W1"].shape[1]), "rho_b1": (p["rho_W1"].shape[1],),
+                  "rho_W1": (4 * e2, p["rho_W1"].shape[1]), "rho_b1": (p["rho_W1"].shape[1],),
                   "rho_W2": (p["rho_W1"].shape[1], 1), "rho_b2": (1,)}
         for k, shape in expect.items():
             if p[k].shape != shape:
                 raise ValueError(f"policy: {k} has shape {p[k].shape}, expected {shape}")
         self.params = p
-        self._rho_e = p["rho_W1"][:e2]  # rho's first layer split: token, max-pool and mean-pool parts
-        self._rho_max = p["rho_W1"][e2:2 * e2]
-        self._rho_mean = p["rho_W1"][2 * e2:]
+        # rho's first layer split: the token's part and the max-, mean- and sum-pool parts
+        self._rho_e, self._rho_max, self._rho_mean, self._rho_sum = (p["rho_W1"][k * e2:(k + 1) * e2] for k in range(4))
 
     @property
     def targets(self) -> tuple[str, ...]:
@@ -155,6 +154,7 @@ class SetPolicy:
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q-values of one flat token observation (T,), or of a batch (n, T * D) -> (n, T)."""
+        from rlbam.scene import MAX_PERSONS
         from rlbam.tokens import as_tokens, present_mask
 
         x = np.asarray(obs, dtype=np.float64)
@@ -166,7 +166,8 @@ class SetPolicy:
         e = np.maximum(e @ p["phi_W2"] + p["phi_b2"], 0.0)
         e *= mask[..., None]
         count = np.maximum(mask.sum(axis=1, keepdims=True), 1)
-        context = e.max(axis=1) @ self._rho_max + (e.sum(axis=1) / count) @ self._rho_mean  # (n, head)
+        total = e.sum(axis=1)
+        context = e.max(axis=1) @ self._rho_max + (total / count) @ self._rho_mean + (total / MAX_PERSONS) @ self._rho_sum
         h = np.maximum(e @ self._rho_e + context[:, None, :] + p["rho_b1"], 0.0)
         q = (h @ p["rho_W2"])[..., 0] + p["rho_b2"][0]
         q[~mask] = -np.inf

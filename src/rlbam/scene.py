@@ -54,6 +54,8 @@ N_ACTIONS = len(TARGETS)
 #: The crowd extension's default N: the largest cast of the ``crowd`` scenario and the set
 #: network's default capacity (docs/design.md#crowds-beyond-six).
 CROWD_MAX_PERSONS = 12
+#: No scene has more slots than this (a bound on memory, far beyond any tracker's crowd).
+SLOT_LIMIT = 64
 
 
 @functools.lru_cache(maxsize=None)
@@ -64,9 +66,9 @@ def targets(max_persons: int = MAX_PERSONS) -> tuple[str, ...]:
 
 
 def check_max_persons(value: Any, name: str = "max_persons") -> int:
-    """A scene capacity: an integer >= 1 (ValueError naming ``name`` otherwise)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name}: must be an integer >= 1 (got {value!r})")
+    """A scene capacity: an integer 1..SLOT_LIMIT (ValueError naming ``name`` otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= SLOT_LIMIT:
+        raise ValueError(f"{name}: must be an integer 1..{SLOT_LIMIT} (got {value!r})")
     return value
 
 _PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
@@ -146,9 +148,10 @@ class Person(_Located):
     def __post_init__(self) -> None:
         # Scenes built in code get the same guarantees as parsed ones (parsing names the
         # JSON path; this names the attribute).
-        # The upper bound is the scene's capacity, checked by Scene (docs/design.md#crowds-beyond-six).
-        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or self.slot < 1:
-            raise SceneError("slot", self.slot, "must be an integer 1..6")
+        # The scene's capacity (6 unless told otherwise) is checked by Scene; here only the
+        # bound of every capacity (docs/design.md#crowds-beyond-six).
+        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or not 1 <= self.slot <= SLOT_LIMIT:
+            raise SceneError("slot", self.slot, "must be an integer 1..6 (1..N in a scene of N slots)")
         if self.activity not in ACTIVITIES:
             raise SceneError("activity", self.activity, f"unknown activity; expected one of {', '.join(ACTIVITIES)}")
         for name in ("x", "y", "theta_deg", "eam"):

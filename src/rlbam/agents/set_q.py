@@ -5,8 +5,8 @@ a seventh; "graph-based state representations that scale linearly with participa
 Here every gaze target is a token (:mod:`rlbam.tokens`) and one network scores each:
 
     e_i = phi(x_i)                               per token, shared weights (D -> 64 -> 64, ReLU)
-    c   = [max_j e_j, mean_j e_j]                over the present tokens only
-    Q_i = rho([e_i, c])                          per token, shared weights (192 -> 64 -> 1)
+    c   = [max_j e_j, mean_j e_j, sum_j e_j / 6] over the present tokens only
+    Q_i = rho([e_i, c])                          per token, shared weights (256 -> 64 -> 1)
 
 and ``Q_i = -inf`` for an absent target (an empty slot, no object). Swapping two persons' slots
 swaps their Q-values and nothing else; the same weights act on a scene of any count up to N
@@ -34,11 +34,9 @@ from rlbam.agents.dql import _Replay, _check_number, _is_int, limit_threads
 from rlbam.agents.policy import greedy_random_ties
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
-from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS
+from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
 
-#: The largest N a set network is built for (its replay stores N + 2 tokens per observation).
-MAX_CAPACITY = 64
 
 
 @dataclass
@@ -50,15 +48,15 @@ class SetQConfig:
         embed: widths of the per-token encoder phi (64, 64).
         head: width of the per-token Q head rho (64).
         learning_rate, gamma, target_every_episodes, buffer_size, batch_size, warmup_steps,
-        train_every, huber_delta: as :class:`~rlbam.agents.dql.DQLConfig` (learning rate 0.001:
-        the pooled context makes larger steps less stable than the MLP's 0.0016).
+        train_every, huber_delta: as :class:`~rlbam.agents.dql.DQLConfig`, with its values (the
+        paper's learning rate 0.0016 and gamma 0.988; Adam is PyTorch's fused CPU kernel).
         seed: seeds the initial weights, replay sampling, exploration draws and ties.
     """
 
     max_persons: int = CROWD_MAX_PERSONS
     embed: tuple[int, int] = (64, 64)
     head: int = 64
-    learning_rate: float = 0.001
+    learning_rate: float = 0.0016
     gamma: float = 0.988
     target_every_episodes: int = 10
     buffer_size: int = 10_000
@@ -70,8 +68,8 @@ class SetQConfig:
 
     def __post_init__(self) -> None:
         n = self.max_persons
-        if not _is_int(n) or not MAX_PERSONS <= n <= MAX_CAPACITY:
-            raise ValueError(f"max_persons: must be an integer {MAX_PERSONS}..{MAX_CAPACITY} (got {n!r})")
+        if not _is_int(n) or not MAX_PERSONS <= n <= SLOT_LIMIT:
+            raise ValueError(f"max_persons: must be an integer {MAX_PERSONS}..{SLOT_LIMIT} (got {n!r})")
         self.max_persons = int(n)
         try:
             embed = tuple(self.embed)
@@ -98,7 +96,7 @@ class SetQConfig:
 def initial_params(config: SetQConfig) -> dict[str, np.ndarray]:
     """Initial weights of ``config.seed``: PyTorch's ``nn.Linear`` law, drawn with numpy."""
     e1, e2 = config.embed
-    shapes = [(TOKEN_DIM, e1), (e1,), (e1, e2), (e2,), (3 * e2, config.head), (config.head,), (config.head, 1), (1,)]
+    shapes = [(TOKEN_DIM, e1), (e1,), (e1, e2), (e2,), (4 * e2, config.head), (config.head,), (config.head, 1), (1,)]
     rng = np.random.default_rng([config.seed, 0x5E7])
     out: dict[str, np.ndarray] = {}
     for k, (name, shape) in enumerate(zip(SET_PARAM_NAMES, shapes)):
@@ -119,7 +117,7 @@ def _network(config: SetQConfig) -> Any:
             super().__init__()
             e1, e2 = config.embed
             self.phi = nn.Sequential(nn.Linear(TOKEN_DIM, e1), nn.ReLU(), nn.Linear(e1, e2), nn.ReLU())
-            self.rho = nn.Sequential(nn.Linear(3 * e2, config.head), nn.ReLU(), nn.Linear(config.head, 1))
+            self.rho = nn.Sequential(nn.Linear(4 * e2, config.head), nn.ReLU(), nn.Linear(config.head, 1))
 
         def forward(self, tokens: torch.Tensor) -> torch.Tensor:
             """tokens (B, T, D) -> Q (B, T), -inf at absent targets."""
@@ -127,8 +125,11 @@ def _network(config: SetQConfig) -> Any:
             m = mask.unsqueeze(-1).to(tokens.dtype)
             e = self.phi(tokens) * m  # ReLU features >= 0, so 0 at absent tokens leaves the max alone
             pooled_max = e.max(dim=1).values
-            pooled_mean = e.sum(dim=1) / m.sum(dim=1).clamp(min=1.0)
-            context = torch.cat([pooled_max, pooled_mean], dim=-1).unsqueeze(1).expand(-1, e.shape[1], -1)
+            pooled_sum = e.sum(dim=1)
+            pooled_mean = pooled_sum / m.sum(dim=1).clamp(min=1.0)
+            # the sum (scaled by the paper's six) counts: how many watch the object, how many talk
+            context = torch.cat([pooled_max, pooled_mean, pooled_sum / MAX_PERSONS], dim=-1)
+            context = context.unsqueeze(1).expand(-1, e.shape[1], -1)
             q = self.rho(torch.cat([e, context], dim=-1)).squeeze(-1)
             return q.masked_fill(~mask, float("-inf"))
 
@@ -153,7 +154,8 @@ class SetQAgent:
         self.target_net = _network(self.config)
         self._load(self.net, initial_params(self.config))
         self.target_net.load_state_dict(self.net.state_dict())
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.learning_rate)
+        # fused: one kernel for the eight tensors (about 5x faster than the default here)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.learning_rate, fused=True)
         self.replay = _Replay(self.config.buffer_size, 1, np.dtype("float32"), dim=self.config.obs_dim)
         self.rng = np.random.default_rng([self.config.seed, 0x5E70])
         self.steps = 0
@@ -189,7 +191,7 @@ class SetQAgent:
         """Q-values of many flat token observations (n, T * D) -> (n, T); -inf at absent targets.
         T may be any token count (a scene of fewer slots than N, e.g. the paper's 8 targets)."""
         tokens = as_tokens(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        with self.torch.no_grad():
+        with self.torch.inference_mode():
             return self.net(self.torch.from_numpy(np.ascontiguousarray(tokens))).numpy().astype(np.float64)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:

@@ -79,12 +79,13 @@ def baselines(
 
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
-                  "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend"}
+                  "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend",
+                  "max_persons": "--max-persons"}
 
 
 @app.command("train")
 def train_command(
-    method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning) or mol (multi-objective Q-table over six objectives)."),
+    method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning), mol (multi-objective Q-table over six objectives) or set (the permutation-invariant set Q-network for scenes of up to --max-persons persons, trained on the paper's simulator scenes and 7..N-person crowds; docs/design.md#crowds-beyond-six)."),
     mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode) or hab (habituation, Algorithm 1 with SPEC 6's corrections)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
@@ -93,6 +94,7 @@ def train_command(
     scenes: str | None = typer.Option(None, "--scenes", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen."),
     pool_seed: int | None = typer.Option(None, "--pool-seed", help="Seed of the simulator scene pool (default: --seed, so every seed draws its own scenes)."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
+    max_persons: int | None = typer.Option(None, "--max-persons", help="set only: N, the most persons a scene may hold (6..64; default 12)."),
     evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states x 20 iterations and store the scores in run.json."),
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
 ) -> None:
@@ -102,9 +104,20 @@ def train_command(
     from rlbam import training
     from rlbam.agents.dql import DQLConfig
 
+    if max_persons is not None and method != "set":
+        _fail(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
     if method == "dql":
         try:
             agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
+        except ValueError as exc:
+            _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+    elif method == "set":
+        from rlbam.agents.set_q import SetQConfig
+
+        if backend != "numpy":
+            _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+        try:
+            agent_config = SetQConfig() if max_persons is None else SetQConfig(max_persons=max_persons)
         except ValueError as exc:
             _fail(_option_message(str(exc), _TRAIN_OPTIONS))
     else:
@@ -158,6 +171,10 @@ def train_command(
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
         s = result.evaluation["stress"]["overall"]
         table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
+        crowd = result.evaluation.get("crowd")
+        if crowd is not None:
+            table.add_row(f"first-gaze accuracy ({crowd['scenes']} held-out crowd scenes, 7+ persons)",
+                          f"{crowd['overall']['first_gaze_accuracy']:.1%}")
     console.print(table)
     console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.DONE_FILE}")
 
@@ -195,6 +212,8 @@ def evaluate_command(
         agent = load_checkpoint(checkpoint)
     except (FileNotFoundError, ValueError) as exc:
         _fail(str(exc))
+    if agent.name == "set":
+        _fail(f"RUN: {checkpoint} is a set-network run; score it with rlbam crowd {run} (crowds and the paper's scenes)")
     with console.status(f"evaluating {agent.name} on {51 * iterations} test episodes and {heldout} fresh scenes"):
         result = evaluate(agent, iterations=iterations, seed=seed, heldout=heldout, stress=stress)
     table = Table(title=f"{agent.name.upper()} from {checkpoint} (51 test states x {iterations}, greedy)")
@@ -249,3 +268,68 @@ def export_command(
     except ImportError as exc:
         _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
 
+
+
+@app.command("crowd")
+def crowd_command(
+    run: Path = typer.Argument(..., metavar="RUN", help="A set-network run directory (rlbam train --method set --out) or its agent checkpoint."),
+    mlp: Path | None = typer.Option(None, "--mlp", metavar="RUN", help="A DQL run (the paper's MLP) to score beside it on the paper's 1-6 person scenes."),
+    iterations: int = typer.Option(20, min=1, help="Passes over the 51 test states and the 51 stress states (paper: 20)."),
+    scenes: int = typer.Option(1000, min=1, help="Held-out scenes of each kind: crowd scenes (7..N persons) and the paper's simulator frames (1-6 persons)."),
+    seed: int = typer.Option(0, help="Seed of the initial gazes and of the held-out scenes (their seed spaces are disjoint from every training pool's)."),
+    out: Path | None = typer.Option(None, "--out", help="Where to write the scores as JSON (default: RUN/crowd.json, or beside the checkpoint)."),
+) -> None:
+    """Score the set network: first-gaze accuracy on held-out 7..N-person crowds beside the paper's rule-based controller, and on the paper's 1-6 person scenes beside the MLP (docs/design.md#crowds-beyond-six)."""
+    from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rlbam.atomic_io import write_json
+    from rlbam.crowd_evaluation import compare
+    from rlbam.export import load_checkpoint, resolve_checkpoint
+
+    try:
+        checkpoint = resolve_checkpoint(run)
+        agent = load_checkpoint(checkpoint)
+        mlp_agent = load_checkpoint(resolve_checkpoint(mlp)) if mlp is not None else None
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    if agent.name != "set":
+        _fail(f"RUN: {checkpoint} is a {agent.name} run, not a set-network run (rlbam train --method set)")
+    if mlp_agent is not None and mlp_agent.name != "dql":
+        _fail(f"--mlp: {mlp} is a {mlp_agent.name} run, not a DQL run")
+    total = 2 * scenes + (3 if mlp_agent is not None else 2) * (2 * 51 * iterations + scenes)
+    with Progress(TextColumn("episodes"), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("episodes", total=total)
+        result = compare(agent, mlp_agent, iterations=iterations, scenes=scenes, seed=seed,
+                         progress=lambda k: bar.advance(task, k))
+    n = result["max_persons"]
+    crowds = result["crowds"]
+    table = Table(title=f"Held-out crowds (7..{n} persons present, {scenes} scenes, seed {seed}): first-gaze accuracy")
+    for col in ("persons", "scenes", "set network", "rule-based"):
+        table.add_column(col, justify="right")
+    for count, rates in crowds["set"]["by_persons"].items():
+        table.add_row(count, str(rates["episodes"]), f"{rates['first_gaze_accuracy']:.1%}",
+                      f"{crowds['rule-based']['by_persons'][count]['first_gaze_accuracy']:.1%}")
+    table.add_row("all", str(crowds["set"]["overall"]["episodes"]), f"{crowds['set']['overall']['first_gaze_accuracy']:.1%}",
+                  f"{crowds['rule-based']['overall']['first_gaze_accuracy']:.1%}", style="bold")
+    console.print(table)
+    paper = result["paper_scenes"]
+    names = [k for k in ("set", "mlp", "rule-based") if k in paper]
+    labels = {"set": "set network", "mlp": "MLP (DQL)", "rule-based": "rule-based"}
+    table = Table(title="The paper's scenes (1-6 persons): first-gaze accuracy")
+    table.add_column("scenes")
+    for name in names:
+        table.add_column(labels[name], justify="right")
+    table.add_row(f"51 test states x {iterations}", *(f"{paper[k]['test']['overall']['first_gaze_accuracy']:.1%}" for k in names))
+    table.add_row(f"51 stress states x {iterations}", *(f"{paper[k]['stress']['overall']['first_gaze_accuracy']:.1%}" for k in names))
+    held = {k: paper[k]["heldout"] for k in names}
+    for count in held["set"]["by_persons"]:
+        table.add_row(f"held-out frames, {count} person{'s' if count != '1' else ''}",
+                      *(f"{held[k]['by_persons'][count]['first_gaze_accuracy']:.1%}" for k in names))
+    table.add_row(f"held-out frames, all ({held['set']['overall']['episodes']})",
+                  *(f"{held[k]['overall']['first_gaze_accuracy']:.1%}" for k in names), style="bold")
+    console.print(table)
+    console.print("first gaze = the first decision is the goal; every policy sees the same scenes with the same "
+                  "initial gazes; the MLP cannot take a scene of more than six persons.")
+    target = out or (run / "crowd.json" if run.is_dir() else checkpoint.with_suffix(".crowd.json"))
+    write_json(target, result)
+    console.print(f"wrote {target}")

@@ -35,7 +35,8 @@ _RUN_OPTIONS = {
     "scan_amplitude_deg": "--scan-amplitude",
     "duration_s": "--seconds",
 }
-_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons",
+                       "max_persons": "--policy"}
 _stderr = Console(stderr=True)
 
 
@@ -46,15 +47,16 @@ def _run_fail(message: str) -> NoReturn:
 
 
 def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
-    """The exported policy file, or an error naming --policy (a bad file in any way is an option error)."""
+    """The exported policy file (the paper's MLP or the set network, docs/design.md#crowds-beyond-six),
+    or an error naming --policy (a bad file in any way is an option error)."""
     from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.policy_file import MLPPolicy, load_policy
 
     try:
-        policy = MLPPolicy.load(path)
+        policy = load_policy(path)
     except Exception as exc:  # noqa: BLE001
         fail(f"--policy: cannot load {path} ({getattr(exc, 'strerror', None) or exc})")
-    if policy.obs_dim != OBS_DIM:
+    if isinstance(policy, MLPPolicy) and policy.obs_dim != OBS_DIM:
         fail(f"--policy: {path} takes {policy.obs_dim} inputs; the observation has {OBS_DIM}")
     return policy
 
@@ -141,17 +143,24 @@ def run_command(
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
     gaze_policy = _load_policy(policy, _run_fail)
+    from rlbam.scene import MAX_PERSONS
+
+    max_persons = int(getattr(gaze_policy, "max_persons", MAX_PERSONS))  # a set network's N
+    if source == "sim:crowd" and max_persons <= MAX_PERSONS:
+        _run_fail(f"--source: sim:crowd has more than {MAX_PERSONS} persons; {policy} takes at most {max_persons} "
+                  "(export a set-network run: docs/design.md#crowds-beyond-six)")
     if is_sim:
         try:
             noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
-            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons)
+            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons,
+                                  max_persons=max_persons if source == "sim:crowd" else None)
         except ValueError as exc:
             _run_fail(_option_message(str(exc), _SIM_SOURCE_OPTIONS))
     else:
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
         try:
-            src = JsonlSource(source, follow=follow)
+            src = JsonlSource(source, follow=follow, max_persons=max_persons)
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
     try:

@@ -16,7 +16,7 @@ import numpy as np
 from rlbam.confidence import confidence_and_margin
 from rlbam.observation import GAZE_OFFSET, encode_scene
 from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.scene import ENVIRONMENT, OBJECT, TARGETS, Scene
+from rlbam.scene import MAX_PERSONS, TARGETS, Scene
 
 
 class QPolicy(Protocol):
@@ -73,17 +73,20 @@ class Decision:
         return out
 
 
-def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0) -> tuple[float, float, float]:
+def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0,
+                  max_persons: int = MAX_PERSONS) -> tuple[float, float, float]:
     """The point in the robot frame that gazing at ``action`` means.
 
     A person's face, the object's top, or, for the environment (and an empty slot), a point
-    ``environment_distance_m`` ahead at ``azimuth_deg`` (the scanning gaze).
+    ``environment_distance_m`` ahead at ``azimuth_deg`` (the scanning gaze). ``max_persons``:
+    the policy's N, so that the object is action N (docs/design.md#crowds-beyond-six).
     """
-    if action < OBJECT:
+    obj = max_persons  # OBJECT for the paper's six slots
+    if action < obj:
         person = scene.person(action + 1)
         if person is not None:
             return (person.x, person.y, config.head_height_m)
-    elif action == OBJECT and scene.object is not None:
+    elif action == obj and scene.object is not None:
         return (scene.object.x, scene.object.y, config.object_height_m)
     a = math.radians(azimuth_deg)
     d = config.environment_distance_m
@@ -109,21 +112,31 @@ class GazeDecider:
         self.profile = profile
         self.oversight = oversight
         self.look_at = look_at
-        self.gaze = ENVIRONMENT
+        # A policy with its own encoder (the set network, docs/design.md#crowds-beyond-six)
+        # reads scenes of up to its N persons and names N + 2 targets; the MLP the paper's 8.
+        self._encode = getattr(policy, "encode", None)
+        self.targets: tuple[str, ...] = tuple(getattr(policy, "targets", TARGETS))
+        self.max_persons = len(self.targets) - 2
+        self.environment = len(self.targets) - 1
+        self.gaze = self.environment
 
     def decide(self, scene: Scene) -> Decision:
-        obs = encode_scene(scene, self.profile)
-        obs[GAZE_OFFSET + self.gaze] = 1.0
+        if self._encode is not None:
+            obs = self._encode(scene, self.gaze, self.profile)
+        else:
+            obs = encode_scene(scene, self.profile)
+            obs[GAZE_OFFSET + self.gaze] = 1.0
         q = np.asarray(self.policy.q_values(obs))
         action = int(np.argmax(q))
         confidence, margin = confidence_and_margin(q, action)
         flagged = self.oversight.flags(confidence, margin)
         self.gaze = action
-        return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
+        return Decision(scene.t, self.targets[action], action,
+                        look_at_point(scene, action, self.look_at, max_persons=self.max_persons),
                         confidence, margin, flagged, "policy")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""
-        self.gaze = ENVIRONMENT
-        point = look_at_point(scene or Scene(), ENVIRONMENT, self.look_at, scan_azimuth_deg)
-        return Decision(t, "environment", ENVIRONMENT, point, None, None, False, why)
+        self.gaze = self.environment
+        point = look_at_point(scene or Scene(), self.environment, self.look_at, scan_azimuth_deg, self.max_persons)
+        return Decision(t, "environment", self.environment, point, None, None, False, why)

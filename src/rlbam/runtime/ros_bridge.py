@@ -251,6 +251,7 @@ class RosBridge:
                 rate_hz=options["rate"],
             ),
             log=rospy.logwarn,
+            max_persons=policy_max_persons(policy),  # a set-network policy tracks up to its N ids
         )
         self.decider = GazeDecider(
             policy, oversight=OversightConfig(min_confidence=options["min_confidence"], min_margin=options["min_margin"])
@@ -413,6 +414,13 @@ class RosBridge:
         self.pub_look_at.publish(msg)
 
 
+def policy_max_persons(policy: Any) -> int:
+    """The persons a policy takes: a set network's N, the paper's six otherwise."""
+    from rlbam.scene import MAX_PERSONS
+
+    return int(getattr(policy, "max_persons", MAX_PERSONS))
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -424,15 +432,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(ros_args)
 
     from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.policy_file import MLPPolicy, load_policy
     from rlbam.runtime import hri_msgs
 
     try:
-        policy = MLPPolicy.load(args.policy)
+        policy = load_policy(args.policy)  # the paper's MLP or the set network (crowds beyond six)
     except (OSError, ValueError, KeyError) as exc:
         print(f"error: --policy: cannot load {args.policy}: {exc}", file=sys.stderr)
         return 2
-    if policy.obs_dim != OBS_DIM:
+    if isinstance(policy, MLPPolicy) and policy.obs_dim != OBS_DIM:
         print(f"error: --policy: {args.policy} takes {policy.obs_dim} inputs, rlbam's observation has {OBS_DIM}", file=sys.stderr)
         return 2
     rospy.init_node(args.node_name, argv=["ros_bridge", *argv])

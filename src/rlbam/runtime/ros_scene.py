@@ -6,8 +6,9 @@ it feeds it what arrives on the ``/humans/...`` topics and the TF frames, and ca
 lives here, in plain Python, so that it is unit-tested without ROS.
 
 Slots
-    A tracked id (a body id, or a person id) keeps its slot 1..6 for as long as it is tracked.
-    A new id takes the lowest free slot. With all six slots taken, further ids are ignored
+    A tracked id (a body id, or a person id) keeps its slot 1..6 for as long as it is tracked
+    (1..N with a set-network policy of N persons: ``max_persons``, docs/design.md#crowds-beyond-six).
+    A new id takes the lowest free slot. With all slots taken, further ids are ignored
     (and reported once, through the ``log`` callback) until a slot frees; then the next
     tracked-ids message gives them the lowest free one.
 
@@ -49,7 +50,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from rlbam.saliency import PAPER, SaliencyProfile, update_eam
-from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject, wrap_deg
+from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject, check_max_persons, wrap_deg
 
 #: hri_msgs/Gesture constants (ROS4HRI hri_msgs 0.9, ROS 1).
 GESTURE_OTHER = 0
@@ -179,8 +180,10 @@ class SceneTracker:
         config: TrackerConfig = TrackerConfig(),
         profile: SaliencyProfile = PAPER,
         log: Callable[[str], None] | None = None,
+        max_persons: int = MAX_PERSONS,
     ) -> None:
         self.config = config
+        self.max_persons = check_max_persons(max_persons)  # the slots: the policy's N
         self.profile = profile
         self.log = log or (lambda message: None)
         self.decay = profile.eam_decay ** (PAPER_RATE_HZ / config.rate_hz)
@@ -218,12 +221,12 @@ class SceneTracker:
             if i in self._tracks:
                 continue
             used = {t.slot for t in self._tracks.values()}
-            free = [s for s in range(1, MAX_PERSONS + 1) if s not in used]
+            free = [s for s in range(1, self.max_persons + 1) if s not in used]
             if not free:
                 ignored.append(i)
                 if i not in self._ignored:
                     self._ignored.add(i)
-                    self.log(f"ignoring tracked id {i!r}: all {MAX_PERSONS} slots are taken "
+                    self.log(f"ignoring tracked id {i!r}: all {self.max_persons} slots are taken "
                              f"({', '.join(self._slot_list())})")
                 continue
             self._tracks[i] = _Track(id=i, slot=free[0], first_seen=now)
@@ -347,4 +350,5 @@ class SceneTracker:
             x, y, theta = track.pose
             persons.append(Person(slot=track.slot, x=x, y=y, activity=activity, theta_deg=theta, eam=track.eam))
         self.ticks += 1
-        return Scene(persons=tuple(persons), object=self._object, gaze=gaze, t=now if t is None else t)
+        return Scene(persons=tuple(persons), object=self._object, gaze=gaze, t=now if t is None else t,
+                     max_persons=self.max_persons)

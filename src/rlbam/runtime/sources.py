@@ -30,7 +30,7 @@ from typing import IO, Any, Protocol
 import numpy as np
 
 from rlbam.perception import NOISE_FREE, PerceptionNoise
-from rlbam.scene import MISSING, Scene, SceneError, parse_scene_json
+from rlbam.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
 from rlbam.simulator import RATE_HZ, simulate
 
 #: Replay releases a frame this much before its time, so float rounding of the tick schedule
@@ -59,8 +59,9 @@ def show_value(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def parse_line(raw: bytes | str, line: int | None) -> Scene | SkippedFrame | None:
+def parse_line(raw: bytes | str, line: int | None, max_persons: int = MAX_PERSONS) -> Scene | SkippedFrame | None:
     """One line of a JSON-lines stream: a scene, a skipped frame, or None for a blank line.
+    ``max_persons``: the persons a scene may hold (the policy's N; docs/design.md#crowds-beyond-six).
 
     Never raises: invalid UTF-8, invalid JSON, a number too long to read, nesting too deep,
     and every field error of :func:`rlbam.scene.parse_scene` become a :class:`SkippedFrame`.
@@ -75,17 +76,17 @@ def parse_line(raw: bytes | str, line: int | None) -> Scene | SkippedFrame | Non
     if not text.strip():
         return None
     try:
-        return parse_scene_json(text)
+        return parse_scene_json(text, max_persons)
     except SceneError as exc:
         return SkippedFrame(line, exc.field, show_value(exc.value), exc.reason)
     except (ValueError, RecursionError, TypeError, OverflowError) as exc:  # e.g. a 5000-digit number
         return SkippedFrame(line, "scene", show_value(text.strip()), f"cannot read: {type(exc).__name__}: {exc}")
 
 
-def parse_lines(lines: Iterable[bytes | str]) -> Iterator[Scene | SkippedFrame]:
+def parse_lines(lines: Iterable[bytes | str], max_persons: int = MAX_PERSONS) -> Iterator[Scene | SkippedFrame]:
     """Parse a JSON-lines stream (blank lines skipped silently; line numbers count them)."""
     for number, raw in enumerate(lines, start=1):
-        item = parse_line(raw, number)
+        item = parse_line(raw, number, max_persons)
         if item is not None:
             yield item
 
@@ -193,10 +194,11 @@ def simulated_perception(
     seed: int,
     noise: PerceptionNoise = NOISE_FREE,
     n_persons: int | None = None,
+    max_persons: int | None = None,
 ) -> list[Scene]:
     """A simulated scenario through the perception model. Raises ``ValueError`` naming the
-    argument (``scenario: ...``, ``n_persons: ...``)."""
-    return perceive_stream(simulate(scenario, seconds, seed, n_persons=n_persons), noise, seed)
+    argument (``scenario: ...``, ``n_persons: ...``). ``max_persons``: the crowd scenario's N."""
+    return perceive_stream(simulate(scenario, seconds, seed, n_persons=n_persons, max_persons=max_persons), noise, seed)
 
 
 class SimulatorSource(ReplaySource):
@@ -209,9 +211,10 @@ class SimulatorSource(ReplaySource):
         seed: int = 0,
         noise: PerceptionNoise = NOISE_FREE,
         n_persons: int | None = None,
+        max_persons: int | None = None,
     ) -> None:
         self.scenario = scenario
-        self.scenes = simulated_perception(scenario, seconds, seed, noise, n_persons)
+        self.scenes = simulated_perception(scenario, seconds, seed, noise, n_persons, max_persons)
         persons = "" if n_persons is None else f", {n_persons} persons"
         super().__init__(self.scenes, f"sim:{scenario} ({seconds:g} s, seed {seed}{persons}, noise: {noise.describe()})")
 
@@ -253,8 +256,10 @@ class JsonlSource:
         live: bool | None = None,
         follow: bool = False,
         poll_interval_s: float = 0.02,
+        max_persons: int = MAX_PERSONS,
     ) -> None:
         self.name: str
+        self.max_persons = max_persons  # persons a frame may hold: the policy's N
         if isinstance(path_or_stdin, (str, Path)):
             if str(path_or_stdin) == "-":
                 self._handle: IO[bytes] = sys.stdin.buffer
@@ -306,14 +311,14 @@ class JsonlSource:
             raise RuntimeError(f"{self.name}: already read with poll(); use one way of reading")
         self._iterating = True
         try:
-            yield from parse_lines(self._raw_lines())
+            yield from parse_lines(self._raw_lines(), self.max_persons)
         except OSError as exc:  # the stream went away: that is its end, not a crash
             yield SkippedFrame(None, "scene", show_value(self.name), f"read error, stream ends: {exc}")
         self._eof = True
 
     def _reader(self) -> None:
         try:
-            for item in parse_lines(self._raw_lines()):
+            for item in parse_lines(self._raw_lines(), self.max_persons):
                 with self._lock:
                     if isinstance(item, SkippedFrame):
                         self._skipped.append(item)
@@ -339,7 +344,7 @@ class JsonlSource:
                 self._thread = threading.Thread(target=self._reader, name=f"rlbam-source {self.name}", daemon=True)
                 self._thread.start()
         elif self._replay is None:
-            self._replay = ReplaySource(parse_lines(self._raw_lines()), self.name)
+            self._replay = ReplaySource(parse_lines(self._raw_lines(), self.max_persons), self.name)
 
     def poll(self, now: float) -> tuple[Scene | None, list[SkippedFrame]]:
         self.start()
