@@ -6,6 +6,11 @@ Two measurements, numpy only (what the robot has):
    131-128-64-8 forward pass, softmax confidence, Q-margin, oversight flag, look-at point)
    on simulated scenes, timed with ``time.perf_counter`` around ``decide`` alone, the
    process pinned to one core. Target: p99 < 0.1 ms, i.e. < 0.3 % of the budget.
+1b. **The set network's decision latency** with 12 persons in every scene (crowds beyond six,
+   docs/design.md#crowds-beyond-six): the same ``GazeDecider.decide`` with a
+   :class:`~rlbam.policy_file.SetPolicy` of N = 12 (encode 14 tokens, the per-token encoder,
+   pooling and head, confidence, margin, look-at). Target: p99 far inside the 33.3 ms budget
+   (under 1 ms, i.e. < 3 %).
 2. **Loop jitter** at 30 Hz for ~10 s with the other core kept busy by a spinning process
    pinned to it: each tick's actual start minus its scheduled time, deadline misses, and the
    decision latency inside the paced loop (caches are cold after 33 ms of sleep). Target:
@@ -13,9 +18,11 @@ Two measurements, numpy only (what the robot has):
    default scheduling (as ``rlbam run`` starts), then with real-time priority SCHED_FIFO
    (as ``chrt -f 10 rlbam run ...`` would start it on the robot).
 
-    python benchmarks/runtime_latency.py [--seconds 10] [--decisions 20000] [--policy POLICY.npz] [--no-realtime]
+    python benchmarks/runtime_latency.py [--seconds 10] [--decisions 20000] [--policy POLICY.npz]
+        [--set-policy SET.npz] [--no-realtime]
 
-Without ``--policy`` it uses an MLP of the exported DQL's shape with seeded random weights
+Without ``--policy`` it uses an MLP of the exported DQL's shape with seeded random weights, and
+without ``--set-policy`` a set network of the default shape with seeded random weights
 (latency does not depend on the weights' values).
 """
 
@@ -31,15 +38,17 @@ import time
 import numpy as np
 
 from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy
+from rlbam.policy_file import MLPPolicy, SetPolicy
 from rlbam.runtime.decision import GazeDecider
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sinks import JsonlSink
 from rlbam.runtime.sources import SimulatorSource
-from rlbam.simulator import SCENARIOS
+from rlbam.simulator import SCENARIOS, simulate
 
 BUDGET_MS = 1000.0 / 30.0
 LATENCY_TARGET_MS = 0.1
+SET_LATENCY_TARGET_MS = 1.0
+CROWD = 12
 JITTER_TARGET_MS = 5.0
 BUSY_LOOP = "while True: pass"
 
@@ -49,6 +58,22 @@ def random_policy(seed: int = 0) -> MLPPolicy:
     sizes = [OBS_DIM, 128, 64, 8]
     return MLPPolicy([rng.normal(0.0, 0.3, (a, b)) for a, b in zip(sizes, sizes[1:])],
                      [rng.normal(0.0, 0.1, b) for b in sizes[1:]])
+
+
+def random_set_policy(seed: int = 0) -> SetPolicy:
+    from rlbam.agents.set_q import SetQConfig, initial_params
+
+    return SetPolicy(initial_params(SetQConfig(seed=seed, max_persons=CROWD)), max_persons=CROWD)
+
+
+def crowd_scenes(n: int, persons: int = CROWD) -> list:
+    """Frames of the crowd scenario with exactly ``persons`` present."""
+    out: list = []
+    seed = 0
+    while len(out) < n:
+        out.extend(s for s in simulate("crowd", 10.0, seed, n_persons=persons) if len(s.persons) == persons)
+        seed += 1
+    return out[:n]
 
 
 def cores() -> list[int]:
@@ -83,8 +108,8 @@ def pct(values_ms: np.ndarray) -> tuple[float, float, float, float]:
     return float(p50), float(p99), float(values_ms.max()), float(values_ms.mean())
 
 
-def bench_latency(policy, n: int) -> np.ndarray:
-    scenes = scenes_with_people(min(n, 5000))
+def bench_latency(policy, n: int, scenes: list | None = None) -> np.ndarray:
+    scenes = scenes if scenes is not None else scenes_with_people(min(n, 5000))
     decider = GazeDecider(policy)
     for scene in scenes[:500]:  # warm up
         decider.decide(scene)
@@ -109,6 +134,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="length of the 30 Hz loop run (default 10)")
     parser.add_argument("--decisions", type=int, default=20000, help="decisions timed in the latency run (default 20000)")
     parser.add_argument("--policy", default=None, help="an exported policy .npz (default: random weights, DQL shape)")
+    parser.add_argument("--set-policy", default=None, help="an exported set-network policy .npz (default: random weights, N = 12)")
     parser.add_argument("--no-realtime", action="store_true", help="skip the second loop run under SCHED_FIFO")
     args = parser.parse_args()
 
@@ -129,6 +155,18 @@ def main() -> None:
     print(f"1. decision latency, one core, {len(lat)} decisions (GazeDecider.decide, perf_counter around it)")
     print(f"   p50 {p50:.4f} ms   p99 {p99:.4f} ms   max {worst:.4f} ms   mean {mean:.4f} ms")
     print(f"   target p99 < {LATENCY_TARGET_MS} ms: {'MET' if p99 < LATENCY_TARGET_MS else 'NOT MET'}"
+          f"   p99 / 33.3 ms budget = {p99 / BUDGET_MS:.2%} (budget / p99 = {BUDGET_MS / p99:,.0f}x)")
+
+    set_policy = SetPolicy.load(args.set_policy) if args.set_policy else random_set_policy()
+    if set_policy.max_persons < CROWD:
+        parser.error(f"--set-policy: {args.set_policy} takes {set_policy.max_persons} persons; this run needs {CROWD}")
+    lat = bench_latency(set_policy, args.decisions, crowd_scenes(min(args.decisions, 3000)))
+    p50, p99, worst, mean = pct(lat)
+    print()
+    print(f"1b. set network, {CROWD} persons in every scene ({args.set_policy or 'random weights'}, N = "
+          f"{set_policy.max_persons}, {set_policy.max_persons + 2} tokens), one core, {len(lat)} decisions")
+    print(f"   p50 {p50:.4f} ms   p99 {p99:.4f} ms   max {worst:.4f} ms   mean {mean:.4f} ms")
+    print(f"   target p99 < {SET_LATENCY_TARGET_MS} ms: {'MET' if p99 < SET_LATENCY_TARGET_MS else 'NOT MET'}"
           f"   p99 / 33.3 ms budget = {p99 / BUDGET_MS:.2%} (budget / p99 = {BUDGET_MS / p99:,.0f}x)")
 
     busy = None

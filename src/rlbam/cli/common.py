@@ -31,7 +31,7 @@ _SIMULATE_OPTIONS = {"scenario": "--scenario", "seconds": "--seconds", "seed": "
 
 # Options that `simulate` and `run` share: declared once, so both explain them alike.
 _SEED_OPTION = typer.Option(0, help="Seed of the scenario and of the perception noise: the same seed gives the same stream.")
-_PERSONS_OPTION = typer.Option(None, "--persons", help="multiparty only: how many persons, 1..6 (default: random 2..6).")
+_PERSONS_OPTION = typer.Option(None, "--persons", help="multiparty: how many persons, 1..6 (default: random 2..6); crowd: 7..12 (default: random).")
 _MISS_RATE_OPTION = typer.Option(0.0, "--miss-rate", help="Perception noise: probability that a present person is not detected in a frame, 0..1.")
 _DISTANCE_SIGMA_OPTION = typer.Option(0.0, "--distance-sigma", help="Perception noise: SD (metres) of Gaussian noise on a person's distance (bearing kept).")
 _ACTIVITY_CONFUSION_OPTION = typer.Option(0.0, "--activity-confusion", help="Perception noise: probability that a person's social cue is read as another one, 0..1.")

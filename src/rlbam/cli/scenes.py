@@ -29,6 +29,7 @@ def saliency(
     scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (SPEC 2)."),
     as_json: bool = typer.Option(False, "--json", help='Print {"target": ..., "ranking": [...]} instead of a table.'),
     profile: str = typer.Option("paper", help="Saliency profile (the EA tables); 'paper' is the paper's."),
+    max_persons: int = typer.Option(6, "--max-persons", help="Person slots the scene may use: 6 (the paper's) or more for a crowd scene (docs/design.md#crowds-beyond-six)."),
 ) -> None:
     """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
     from rlbam.saliency import deciding_factor, get_profile, ranking
@@ -36,9 +37,9 @@ def saliency(
 
     try:
         prof = get_profile(profile)
-        scene = load_scene(scene_path)
+        scene = load_scene(scene_path, max_persons)
     except (SceneError, ValueError, OSError) as exc:
-        _fail(str(exc))
+        _fail(_option_message(str(exc), {"max_persons": "--max-persons"}))
     ranked = ranking(scene, prof)
     if as_json:
         print(json.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
@@ -47,7 +48,8 @@ def saliency(
     for col in ("rank", "target", "cue", "F", "P(d)", "O(θ)", "EAM", "EA"):
         table.add_column(col, justify="right" if col not in ("target", "cue") else "left")
     for i, r in enumerate(ranked, 1):
-        cue = r.cue if r.action < 6 else (f"{r.attending} attending" if r.action == 6 else "")
+        obj = scene.object_action
+        cue = r.cue if r.action < obj else (f"{r.attending} attending" if r.action == obj else "")
         style = "bold green" if i == 1 else None
         table.add_row(str(i), r.target, cue, f"{r.f:g}", f"{r.p:g}", f"{r.o:g}", f"{r.eam:.1f}", f"{r.ea:.1f}", style=style)
     console.print(table)
@@ -59,7 +61,7 @@ def saliency(
 def simulate_command(
     scenario: str | None = typer.Option(
         None, "--scenario", "-s", help="Scenario to stream: empty_room, single_entry, passive_object, "
-        "active_engagement, departure_reentry or multiparty (see --list)."
+        "active_engagement, departure_reentry, multiparty, or crowd (7-12 persons, beyond the paper; see --list)."
     ),
     seconds: float = typer.Option(10.0, help="Length of the stream in seconds (30 frames per second)."),
     seed: int = _SEED_OPTION,
@@ -74,13 +76,13 @@ def simulate_command(
     """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
     from rlbam.runtime.sources import perceive_stream
     from rlbam.scene import write_jsonl
-    from rlbam.simulator import SCENARIOS, simulate
+    from rlbam.simulator import CROWD_SCENARIOS, SCENARIOS, simulate
 
     if list_scenarios:
-        table = Table(title="Scenarios (the paper's validation protocol, Sec. VI.C)")
+        table = Table(title="Scenarios (the paper's validation protocol, Sec. VI.C; crowd: beyond six persons)")
         table.add_column("scenario")
         table.add_column("what happens")
-        for name, description in SCENARIOS.items():
+        for name, description in {**SCENARIOS, **CROWD_SCENARIOS}.items():
             table.add_row(name, description)
         console.print(table)
         return
