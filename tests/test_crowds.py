@@ -279,3 +279,27 @@ def test_rlbam_run_uses_the_set_policy_on_a_crowd_and_refuses_a_crowd_to_the_mlp
     done = runner.invoke(app, ["run", "--policy", str(mlp), "--source", "sim:crowd", "--lockstep"])
     assert done.exit_code == 2 and "--source" in done.output and done.exception is not None
     assert isinstance(done.exception, SystemExit)
+
+
+def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tmp_path):
+    from rlbam.training import load_agent, load_record, train_and_save
+
+    config = TrainConfig(method="set", mode="eps", seed=1, episodes=30, agent=SMALL,
+                         env={"sim_frames": 40, "crowd_frames": 40})
+    train_and_save(config, tmp_path / "set")
+    record = load_record(tmp_path / "set")
+    crowd = record["evaluation"]["crowd"]
+    assert crowd["overall"]["episodes"] == crowd["scenes"] == 200
+    assert set(crowd["by_persons"]) <= {str(n) for n in range(7, 13)}
+    assert isinstance(load_agent(tmp_path / "set"), SetQAgent)
+    runner = CliRunner()
+    done = runner.invoke(app, ["crowd", str(tmp_path / "set"), "--iterations", "1", "--scenes", "30"])
+    assert done.exit_code == 0, done.output
+    result = json.loads((tmp_path / "set" / "crowd.json").read_text())
+    assert set(result["crowds"]) == {"set", "rule-based"} and result["crowds"]["set"]["overall"]["episodes"] == 30
+    assert "mlp" not in result["paper_scenes"]
+    done = runner.invoke(app, ["export", str(tmp_path / "set"), "--out", str(tmp_path / "set.npz")])
+    assert done.exit_code == 0, done.output
+    assert isinstance(load_policy(tmp_path / "set.npz"), SetPolicy)
+    done = runner.invoke(app, ["evaluate", str(tmp_path / "set")])
+    assert done.exit_code == 2 and "rlbam crowd" in done.output

@@ -106,6 +106,12 @@ def initial_params(config: SetQConfig) -> dict[str, np.ndarray]:
     return out
 
 
+def _torch() -> Any:
+    import torch  # the reference learner's one heavy import, made only when an agent is built
+
+    return torch
+
+
 def _network(config: SetQConfig) -> Any:
     import torch
     from torch import nn
@@ -148,7 +154,6 @@ class SetQAgent:
         if not isinstance(self.config, SetQConfig):
             raise TypeError(f"config: expected SetQConfig (got {type(self.config).__name__})")
         limit_threads(1)
-        self.torch = torch
         torch.manual_seed(self.config.seed)  # nothing draws from it; no default may depend on what ran before
         self.net = _network(self.config)
         self.target_net = _network(self.config)
@@ -168,7 +173,8 @@ class SetQAgent:
         return [net.phi[0], net.phi[2], net.rho[0], net.rho[2]]
 
     def _load(self, net: Any, params: dict[str, np.ndarray]) -> None:
-        torch = self.torch
+        import torch
+
         with torch.no_grad():
             for k, layer in enumerate(self._linears(net)):
                 w, b = SET_PARAM_NAMES[2 * k], SET_PARAM_NAMES[2 * k + 1]
@@ -191,8 +197,8 @@ class SetQAgent:
         """Q-values of many flat token observations (n, T * D) -> (n, T); -inf at absent targets.
         T may be any token count (a scene of fewer slots than N, e.g. the paper's 8 targets)."""
         tokens = as_tokens(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        with self.torch.inference_mode():
-            return self.net(self.torch.from_numpy(np.ascontiguousarray(tokens))).numpy().astype(np.float64)
+        with _torch().inference_mode():
+            return self.net(_torch().from_numpy(np.ascontiguousarray(tokens))).numpy().astype(np.float64)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(obs, .) for every target of one flat token observation (float64; -inf: absent)."""
@@ -225,7 +231,7 @@ class SetQAgent:
         return False
 
     def _update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
-        torch = self.torch
+        import torch
         import torch.nn.functional as F
 
         cfg = self.config
@@ -308,7 +314,8 @@ class SetQAgent:
         config = meta["config"]
         config["embed"] = tuple(config["embed"])
         agent = cls(SetQConfig(**config))
-        torch = agent.torch
+        import torch
+
         agent._load(agent.net, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("params/")})
         agent._load(agent.target_net, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("target/")})
         t = int(meta["adam_t"])

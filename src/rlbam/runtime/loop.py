@@ -4,7 +4,9 @@ Two modes:
 
 * **fixed rate** (the robot): a tick every ``1 / rate_hz`` seconds, scheduled against
   deadlines (tick k at ``start + k * period``). Each tick takes the newest perceived scene
-  and decides. A tick that finishes after the next tick's scheduled time is a *deadline
+  and decides through the decision core that the ROS node shares
+  (:class:`~rlbam.runtime.core.DecisionCore`: staleness, the cue filter, the fallback rule,
+  the policy, gaze stability, oversight). A tick that finishes after the next tick's scheduled time is a *deadline
   miss*: the loop skips to the next slot still ahead instead of catching up with a burst.
   Between frames the last scene is decided on again (the policy's gaze moves step by step,
   as in training); when no frame has arrived for ``stale_after_s`` the perception is
@@ -29,13 +31,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rlbam.runtime.decision import Decision, GazeDecider, OversightConfig, QPolicy
+from rlbam.runtime.core import CoreConfig, DecisionCore
+from rlbam.runtime.decision import DECISION_SOURCES, Decision, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
+from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 from rlbam.scene import Scene
 
-#: Why the policy was not asked (``Decision.source``), besides ``policy`` itself.
-DECISION_SOURCES: tuple[str, ...] = ("policy", "empty", "stale")
 KEEP_SKIPPED = 10
 
 
@@ -63,6 +65,9 @@ class RuntimeConfig:
     max_ticks: int | None = None
     #: Fixed rate: stop after this many seconds of the loop's clock; None: no limit.
     duration_s: float | None = None
+    #: The dwell / hysteresis rule and the per-person cue filter (docs/design.md#gaze-stability).
+    stability: StabilityConfig = field(default_factory=StabilityConfig)
+    cue_filter: CueFilterConfig = field(default_factory=CueFilterConfig)
 
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
@@ -90,9 +95,15 @@ class RuntimeConfig:
     def oversight(self) -> OversightConfig:
         return OversightConfig(self.min_confidence, self.min_margin)
 
+    @property
+    def core(self) -> CoreConfig:
+        """The decision core's rules (lockstep: never stale)."""
+        return CoreConfig(None if self.lockstep else self.stale_after_s, self.scan_period_s, self.scan_amplitude_deg,
+                          self.min_confidence, self.min_margin, self.stability, self.cue_filter)
+
     def scan_azimuth_deg(self, t: float) -> float:
         """The scanning gaze's azimuth at time ``t`` (seconds): a sinusoidal sweep."""
-        return self.scan_amplitude_deg * math.sin(2.0 * math.pi * t / self.scan_period_s)
+        return self.core.scan_azimuth_deg(t)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -108,7 +119,8 @@ def _summary(samples: array, scale: float = 1000.0) -> dict[str, float | None]:
 
 @dataclass
 class RunStats:
-    """What a run did. Latency is the time of ``GazeDecider.decide`` alone (policy decisions);
+    """What a run did. Latency is the time of the decision core's policy step alone (the
+    policy's Q-values, the stability rule, the oversight flag; not the fallbacks);
     jitter is each tick's actual start minus its scheduled time (fixed rate only)."""
 
     ticks: int = 0
@@ -117,6 +129,7 @@ class RunStats:
     skipped_frames: int = 0  # bad frames (logged)
     dropped_frames: int = 0  # good frames superseded by a newer one before a tick took them
     oversight_flags: int = 0
+    switches: int = 0  # decisions whose target differs from the previous one's
     deadline_misses: int = 0
     slots_skipped: int = 0  # tick slots given up after misses (no catching up)
     elapsed_s: float = 0.0
@@ -135,6 +148,24 @@ class RunStats:
     def jitter_ms(self) -> dict[str, float | None]:
         return _summary(self.jitters_s)
 
+    def count(self, decision: Decision) -> None:
+        """Count one decision (by source, and whether it is flagged for oversight)."""
+        self.decisions[decision.source] = self.decisions.get(decision.source, 0) + 1
+        self.oversight_flags += bool(decision.oversight)
+        self.ticks += 1
+
+    def summary_line(self, elapsed_s: float) -> str:
+        """One line for a log: decisions by source, oversight share, switches per minute,
+        decision latency p50/p99, frames received and dropped."""
+        lat = self.latency_ms
+        by_source = ", ".join(f"{k} {v}" for k, v in self.decisions.items())
+        share = self.oversight_flags / self.ticks if self.ticks else 0.0
+        per_min = self.switches / (elapsed_s / 60.0) if elapsed_s > 0 else 0.0
+        ms = "-" if lat["p50"] is None else f"{lat['p50']:.3f} / {lat['p99']:.3f} ms"
+        return (f"{self.ticks} decisions ({by_source}); oversight {share:.1%}; {self.switches} switches "
+                f"({per_min:.1f}/min); latency p50/p99 {ms}; frames {self.frames} received, "
+                f"{self.dropped_frames} dropped, {self.skipped_frames} skipped")
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "ticks": self.ticks,
@@ -143,6 +174,7 @@ class RunStats:
             "skipped_frames": self.skipped_frames,
             "dropped_frames": self.dropped_frames,
             "oversight_flags": self.oversight_flags,
+            "switches": self.switches,
             "latency_ms": self.latency_ms,
             "deadline_misses": self.deadline_misses,
             "slots_skipped": self.slots_skipped,
@@ -156,7 +188,7 @@ class RunStats:
 class _Runner:
     def __init__(self, policy: QPolicy, source: Source, sink: Sink, config: RuntimeConfig,
                  log: RunLog | None, clock: Callable[[], float], sleep: Callable[[float], None]) -> None:
-        self.decider = GazeDecider(policy, oversight=config.oversight)
+        self.core = DecisionCore(policy, config.core)
         self.source, self.sink, self.config, self.log = source, sink, config, log
         self.clock, self.sleep = clock, sleep
         self.stats = RunStats()
@@ -169,12 +201,12 @@ class _Runner:
         if self.log is not None:
             self.log.skipped(frame, tick)
 
-    def decide(self, scene: Scene, scan_t: float) -> tuple[Decision, float | None]:
-        if not scene.persons:
-            return self.decider.fallback(scene.t, "empty", self.config.scan_azimuth_deg(scan_t), scene), None
-        start = time.perf_counter()
-        decision = self.decider.decide(scene)
-        latency = time.perf_counter() - start
+    def decide(self, scene: Scene | None, clock_s: float, age_s: float | None, fresh: bool,
+               t: float | None = None) -> tuple[Decision, float | None]:
+        decision, latency = self.core.step(scene, clock_s=clock_s, age_s=age_s, fresh=fresh, t=t)
+        self.stats.switches = self.core.switches
+        if latency is None:
+            return decision, None
         self.stats.latencies_s.append(latency)
         return decision, latency * 1000.0
 
@@ -184,9 +216,7 @@ class _Runner:
         self.sink.write(decision)
         if self.log is not None:
             self.log.decision(stats.ticks, now - self.t0, decision, latency_ms)
-        stats.decisions[decision.source] = stats.decisions.get(decision.source, 0) + 1
-        stats.oversight_flags += bool(decision.oversight)
-        stats.ticks += 1
+        stats.count(decision)
         if getattr(self.sink, "broken", False):
             stats.sink_closed = True
             return False
@@ -198,7 +228,7 @@ class _Runner:
                 self.skipped(item, None)
                 continue
             self.stats.frames += 1
-            decision, latency = self.decide(item, item.t)
+            decision, latency = self.decide(item, item.t, 0.0, True)
             if not self.emit(decision, latency, self.clock()):
                 break
 
@@ -224,12 +254,9 @@ class _Runner:
                 stats.frames += 1
                 last, arrived = scene, now
             elapsed = now - t0
-            if last is None or now - arrived > cfg.stale_after_s:
-                t = elapsed if last is None else last.t + (now - arrived)
-                decision = self.decider.fallback(t, "stale", cfg.scan_azimuth_deg(elapsed))
-                latency = None
-            else:  # the newest scene (again, until a newer one comes); empty -> scanning
-                decision, latency = self.decide(last, elapsed)
+            # the newest scene (again, until a newer one comes); the core scans when it is
+            # stale or empty
+            decision, latency = self.decide(last, elapsed, None if last is None else now - arrived, scene is not None)
             go_on = self.emit(decision, latency, now)
             deadline = scheduled + period
             end = clock()
