@@ -468,8 +468,6 @@ class RosBridge:
             return None
 
     def _tick(self, event=None) -> None:
-        from rlbam.scene import TARGETS
-
         rospy = self.rospy
         with self.lock:
             now = self.now()
@@ -482,7 +480,8 @@ class RosBridge:
                 tr = self._lookup(self.o["object_frame"])
                 if tr is not None:
                     self.tracker.set_object(tr.transform.translation.x, tr.transform.translation.y)
-            scene = self.tracker.tick(now, gaze=TARGETS[self.core.gaze], t=round(now, 6))
+            # the decider's targets: the paper's eight, or N + 2 for a set policy
+            scene = self.tracker.tick(now, gaze=self.core.decider.targets[self.core.gaze], t=round(now, 6))
             # rounded as recorded, so that a replay of /rlbam/scene gives the same decisions
             age = None if self.last_tracked is None else round(max(0.0, now - self.last_tracked), 6)
             decision, latency = self.core.step(scene, clock_s=scene.t, age_s=age, t=scene.t)
@@ -505,7 +504,7 @@ class RosBridge:
             "tick": tick,
             "stamp": stamp.to_sec(),
             "frame_id": self.base_frame,
-            "target_id": by_slot.get(decision.action + 1) if decision.action < 6 else None,
+            "target_id": by_slot.get(decision.action + 1) if decision.action < self.tracker.max_persons else None,
             "ids": slots,
             "age_s": age,
         })
