@@ -103,7 +103,7 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
 
 @app.command("run")
 def run_command(
-    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (an MLP's weights, rlbam-mlp-policy/1), run with numpy alone."),
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy, run with numpy alone: the paper's MLP (rlbam-mlp-policy/1) or the set network (rlbam-set-policy/1, up to its N persons per scene; docs/design.md#crowds-beyond-six)."),
     source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
     sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
     rate: float = typer.Option(30.0, "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
@@ -217,7 +217,7 @@ def run_command(
 @app.command("ros", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def ros_command(
     ctx: typer.Context,
-    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (rlbam-mlp-policy/1)."),
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy: rlbam-mlp-policy/1, or rlbam-set-policy/1 (the set network; the tracker then gives up to its N ids a slot: docs/design.md#crowds-beyond-six)."),
     tracked_topic: str = typer.Option("/humans/bodies/tracked", "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
     base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
     rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),

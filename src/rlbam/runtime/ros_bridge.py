@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m rlbam.runtime.ros_bridge",
         description="ROS 1 gaze bridge: ROS4HRI (REP-155) perception -> rlbam policy -> /look_at (ARI's gaze manager).",
     )
-    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1); or the private parameter ~policy")
+    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1, or rlbam-set-policy/1 for up to its N tracked ids); or the private parameter ~policy")
     p.add_argument("--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked "
                    "(default) or /humans/persons/tracked")
     p.add_argument("--frame-prefix", help="TF frame of an id = prefix + id (default: body_ for bodies, person_ for persons)")
