@@ -11,13 +11,15 @@
   comparison.
 
 Both controllers read the same observation a learner does, so under perception noise they see
-what the robot perceives.
+what the robot perceives. :class:`CrowdRuleBasedController` is the paper's controller reading
+the set network's tokens, for scenes of more than six persons (docs/design.md#crowds-beyond-six).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from rlbam import tokens as tk
 from rlbam.observation import ACT, D_MAX, DIST, OBJECT_OFFSET, ORIENT, SLOT_DIM, ZONE
 from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
@@ -106,8 +108,6 @@ class CrowdRuleBasedController:
     name = "rule-based"
 
     def __init__(self, profile: SaliencyProfile = PAPER) -> None:
-        from rlbam import tokens as tk
-
         self.profile = profile
         self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
         self._p = np.array([profile.proxemics[z] for z in ZONES])
@@ -119,11 +119,9 @@ class CrowdRuleBasedController:
             return tk.PERSON.start + part - 1
 
         self._act, self._zone, self._orient, self._dist = at(ACT), at(ZONE), at(ORIENT), at(DIST)
-        self._tk = tk
 
     def scores(self, obs: np.ndarray) -> np.ndarray:
         """The controller's weighted saliency of each target (absent: -inf)."""
-        tk = self._tk
         tokens = tk.as_tokens(obs)
         present = tk.present_mask(tokens)
         person = (tokens[:, tk.KIND_PERSON] > 0.5) & present
@@ -138,7 +136,6 @@ class CrowdRuleBasedController:
         return scores
 
     def act(self, obs: np.ndarray) -> int:
-        tk = self._tk
         scores = self.scores(obs)
         tokens = tk.as_tokens(obs)
         act = tokens[:, self._act].argmax(axis=1)
