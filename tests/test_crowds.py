@@ -303,3 +303,26 @@ def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tm
     assert isinstance(load_policy(tmp_path / "set.npz"), SetPolicy)
     done = runner.invoke(app, ["evaluate", str(tmp_path / "set")])
     assert done.exit_code == 2 and "rlbam crowd" in done.output
+
+
+def test_decider_accepts_minus_infinity_only_at_absent_targets():
+    policy = SetQAgent(SetQConfig(seed=0, **SMALL)).to_policy()
+    decider = GazeDecider(policy)
+    scene = crowd_scene(8, obj=False)
+    q = decider.q_values(scene)
+    assert np.isneginf(q[8:13]).all() and decider.usable(q, scene)  # empty slots 9..12, no object
+    bad = q.copy()
+    bad[3] = -np.inf  # a present person
+    assert not decider.usable(bad, scene)
+    bad = q.copy()
+    bad[10] = 0.0  # an empty slot with a value
+    assert not decider.usable(bad, scene)
+
+    class Broken:
+        targets, encode = policy.targets, policy.encode
+
+        def q_values(self, obs):
+            return np.full(14, np.nan)
+
+    d = GazeDecider(Broken()).decide(scene)
+    assert d.source == "invalid_q" and d.target == "environment" and d.action == 13 and d.oversight

@@ -9,13 +9,13 @@ that is wrong.
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rlbam import jsonio, npz_file
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.scene import TARGETS
 
@@ -34,6 +34,16 @@ class MLPPolicy:
     def __post_init__(self) -> None:
         if len(self.weights) != len(self.biases) or not self.weights:
             raise ValueError("policy: need as many biases as weight matrices, at least one layer")
+        for kind, arrays in (("W", self.weights), ("b", self.biases)):
+            for i, a in enumerate(arrays):
+                a = np.asarray(a)
+                if a.dtype.kind not in "biuf":  # complex, strings, objects: not weights
+                    raise ValueError(f"policy: {kind}{i}: must hold real numbers (got {a.dtype})")
+                # a NaN weight makes every Q NaN, and argmax then answers person1 forever
+                with np.errstate(over="ignore"):
+                    finite = np.isfinite(a.astype(np.float32) if a.dtype.kind == "f" else a).all()
+                if not finite:
+                    raise ValueError(f"policy: {kind}{i}: holds NaN or infinite values (or values beyond float32)")
         # Stored as float32 (what training computes), run in float64: the forward pass is then
         # within float32 rounding of torch's (|dQ| < 1e-5 on Q of tens) at negligible cost.
         self.weights = [np.ascontiguousarray(w, dtype=np.float32).astype(np.float64) for w in self.weights]
@@ -71,25 +81,33 @@ class MLPPolicy:
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"W{i}"], arrays[f"b{i}"] = w.astype(np.float32), b.astype(np.float32)
         meta = {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta}
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         return atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> MLPPolicy:
-        with np.load(path, allow_pickle=False) as data:
-            if "meta" not in data:
-                raise ValueError(f"{path}: not an rlbam policy file (no meta record)")
-            meta = json.loads(bytes(data["meta"]).decode())
+        """The policy in ``path``; a damaged file is one :class:`~rlbam.npz_file.NpzFileError`
+        naming the file and the part (docs/design.md#damaged-policy-files)."""
+        with npz_file.open_npz(path) as data:
+            if "meta" not in data.files:
+                raise npz_file.NpzFileError(path, "meta", "missing: not an rlbam policy file")
+            meta = npz_file.meta(data, path)
             if meta.get("format") != FORMAT:
-                raise ValueError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+                raise npz_file.NpzFileError(path, "meta.format", f"{meta.get('format')!r}, expected {FORMAT!r}")
             if meta.get("targets") != list(TARGETS):
-                raise ValueError(f"{path}: targets {meta.get('targets')!r} differ from {list(TARGETS)!r}")
+                raise npz_file.NpzFileError(path, "meta.targets", f"{meta.get('targets')!r} differ from {list(TARGETS)!r}")
             n = sum(1 for k in data.files if k.startswith("W"))
-            weights = [data[f"W{i}"] for i in range(n)]
-            biases = [data[f"b{i}"] for i in range(n)]
-        return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
+            if n == 0:
+                raise npz_file.NpzFileError(path, "W0", "missing array (no layers)")
+            weights = [npz_file.array(data, f"W{i}", path) for i in range(n)]
+            biases = [npz_file.array(data, f"b{i}", path) for i in range(n)]
+        try:
+            return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
+        except ValueError as exc:
+            raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
+
 
 
 # ------------------------------------------------------------------------------------------
@@ -182,37 +200,33 @@ class SetPolicy:
     def save(self, path: str | Path) -> Path:
         arrays = {k: v.astype(np.float32) for k, v in self.params.items()}
         meta = {"format": SET_FORMAT, "targets": list(self.targets), "max_persons": self.max_persons, **self.meta}
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         return atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> SetPolicy:
-        meta, arrays = _read_policy_file(path)
-        if meta.get("format") != SET_FORMAT:
-            raise ValueError(f"{path}: format {meta.get('format')!r}, expected {SET_FORMAT!r}")
-        n = meta.get("max_persons")
-        policy = cls({k: arrays[k] for k in SET_PARAM_NAMES if k in arrays}, n,
-                     {k: v for k, v in meta.items() if k not in ("format", "targets", "max_persons")})
+        """The set policy in ``path``; a damaged file is one :class:`~rlbam.npz_file.NpzFileError`
+        naming the file and the part, as for the MLP (docs/design.md#damaged-policy-files)."""
+        with npz_file.open_npz(path) as data:
+            meta = npz_file.meta(data, path)
+            if meta.get("format") != SET_FORMAT:
+                raise npz_file.NpzFileError(path, "meta.format", f"{meta.get('format')!r}, expected {SET_FORMAT!r}")
+            params = {k: npz_file.array(data, k, path) for k in SET_PARAM_NAMES}
+        try:
+            policy = cls(params, meta.get("max_persons"),
+                         {k: v for k, v in meta.items() if k not in ("format", "targets", "max_persons")})
+        except ValueError as exc:
+            raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
         if meta.get("targets") != list(policy.targets):
-            raise ValueError(f"{path}: targets {meta.get('targets')!r} differ from {list(policy.targets)!r}")
+            raise npz_file.NpzFileError(path, "meta.targets", f"{meta.get('targets')!r} differ from {list(policy.targets)!r}")
         return policy
-
-
-def _read_policy_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    with np.load(path, allow_pickle=False) as data:
-        if "meta" not in data:
-            raise ValueError(f"{path}: not an rlbam policy file (no meta record)")
-        meta = json.loads(bytes(data["meta"]).decode())
-        arrays = {k: data[k] for k in data.files if k != "meta"}
-    return meta, arrays
 
 
 def load_policy(path: str | Path) -> MLPPolicy | SetPolicy:
     """The policy file at ``path``, of either kind: the paper's MLP (``rlbam-mlp-policy/1``) or
     the set network (``rlbam-set-policy/1``), told apart by the format its meta record names."""
-    meta, _ = _read_policy_file(path)
-    if meta.get("format") == SET_FORMAT:
-        return SetPolicy.load(path)
-    return MLPPolicy.load(path)
+    with npz_file.open_npz(path) as data:
+        kind = npz_file.meta(data, path).get("format")
+    return SetPolicy.load(path) if kind == SET_FORMAT else MLPPolicy.load(path)

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import typer
-from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from rlbam.cli.common import (
@@ -17,8 +17,10 @@ from rlbam.cli.common import (
     _ORIENTATION_SIGMA_OPTION,
     _PERSONS_OPTION,
     _SEED_OPTION,
+    SafeConsole,
     _fail,
     _option_message,
+    out_error,
     _perception_noise,
     _with_default,
     app,
@@ -44,12 +46,12 @@ _RUN_OPTIONS = {
 }
 _SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons",
                        "max_persons": "--policy"}
-_stderr = Console(stderr=True)
+_stderr = SafeConsole(stderr=True)
 
 
 def _run_fail(message: str) -> NoReturn:
     # `run` writes decisions to stdout, so its errors go to stderr.
-    _stderr.print(f"[red]error:[/red] {message}")
+    _stderr.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -68,6 +70,15 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
     return policy
 
 
+def _same_file(a: object, b: object) -> bool:
+    import os
+
+    try:
+        return b is not None and os.path.samefile(str(a), str(b))
+    except OSError:  # one of them does not exist (yet): not the same file
+        return False
+
+
 def _print_run_stats(stats, config, log: Path | None) -> None:
     def ms(summary: dict) -> str:
         return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
@@ -81,12 +92,20 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     table.add_row("  held by the stability rule", str(d.get("hold", 0)))
     table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
     table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    if d.get("invalid_q", 0):
+        table.add_row("  non-finite Q-values -> scanning, flagged", str(d["invalid_q"]))
     minutes = (stats.ticks / config.rate_hz if config.lockstep else stats.elapsed_s) / 60.0
     table.add_row("target switches", f"{stats.switches} ({stats.switches / minutes:.1f}/min)" if minutes > 0 else str(stats.switches))
     table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
     table.add_row("frames received", str(stats.frames))
     table.add_row("frames skipped (bad)", str(stats.skipped_frames))
     table.add_row("frames dropped (superseded)", str(stats.dropped_frames))
+    if stats.gaps_shortened:
+        table.add_row("replay pauses shortened", f"{stats.gaps_shortened} (longer than --max-gap)")
+    for what, lost, error in (("decision lines lost (--sink)", stats.sink_lost, stats.sink_error),
+                              ("log lines lost (--log)", stats.log_lost, stats.log_error)):
+        if lost:
+            table.add_row(what, f"{lost} ({error})")
     table.add_row("decision latency p50 / p99 / max", ms(stats.latency_ms) + " ms")
     if not config.lockstep:
         table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
@@ -124,6 +143,8 @@ def run_command(
     confirm_frames: int = typer.Option(2, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
     smoothing: float = typer.Option(0.35, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
     coast_frames: int = typer.Option(4, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
+    max_gap: float = typer.Option(10.0, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
+    max_line_bytes: int = typer.Option(1 << 20, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -167,6 +188,9 @@ def run_command(
             _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
+    for option, target in (("--sink", sink), ("--log", log)):
+        if target is not None and str(target) != "-" and _same_file(target, source if not is_sim else None):
+            _run_fail(f"{option}: {target} is the --source file; writing it would destroy the input")
     gaze_policy = _load_policy(policy, _run_fail)
     from rlbam.scene import MAX_PERSONS
 
@@ -185,17 +209,21 @@ def run_command(
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
         try:
-            src = JsonlSource(source, follow=follow, max_persons=max_persons)
+            src = JsonlSource(source, follow=follow, max_line_bytes=max_line_bytes, max_gap_s=max_gap,
+                              max_persons=max_persons)
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
+        except ValueError as exc:
+            _run_fail(_option_message(str(exc), {"max_line_bytes": "--max-line-bytes", "max_gap_s": "--max-gap"}))
     try:
         out = JsonlSink(sink)
     except OSError as exc:
-        _run_fail(f"--sink: cannot write {sink} ({exc.strerror or exc})")
+        _run_fail(out_error("--sink", sink, exc))
     try:
         run_log = RunLog(log) if log is not None else None
     except OSError as exc:
-        _run_fail(f"--log: cannot write {log} ({exc.strerror or exc})")
+        out.close()
+        _run_fail(out_error("--log", log, exc))
     try:
         stats = run(gaze_policy, src, out, config, run_log)
     finally:
@@ -203,7 +231,7 @@ def run_command(
         out.close()
         if run_log is not None:
             run_log.close()
-    if out.broken and sink == "-":
+    if (out.broken or out.lost) and sink == "-":
         try:  # the reader of stdout went away: keep Python's exit flush from complaining
             import os
             import sys
@@ -281,7 +309,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
                          style="dim" if paper_from is not None and i >= paper_from else None,
                          overflow="fold")
         for row in rows:
-            t.add_row(*row)
+            t.add_row(*(escape(str(cell)) for cell in row))  # cells may quote a lab's file
         console.print(t)
 
     table("Table VI: accuracy by state category (Wilson 95 % CI), beside the paper's", v.TABLE_VI_HEADERS,
@@ -294,7 +322,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
           v.oversight_rows(analysis))
     notes = analysis["notes"] + analysis["table_vii"]["notes"] + analysis["confidence"]["notes"] + analysis["oversight"]["notes"]
     for note in notes:
-        console.print(f"[yellow]note:[/yellow] {note}")
+        console.print(f"[yellow]note:[/yellow] {escape(note)}")
     if gap is not None:
         table(f"Sim-to-real gap: the same {gap['n']} true trials through each perception setting", v.GAP_HEADERS[:-1],
               v.gap_rows(gap, details=False))
@@ -362,7 +390,7 @@ def validate_command(
         except OSError as exc:
             _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
-            console.print(f"[yellow]warning:[/yellow] {message}")
+            console.print(f"[yellow]warning:[/yellow] {escape(message)}")
         if not results:
             _fail(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)

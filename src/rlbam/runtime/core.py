@@ -71,7 +71,10 @@ class CoreConfig:
 
     def scan_azimuth_deg(self, t: float) -> float:
         """The scanning gaze's azimuth at time ``t`` (seconds): a sinusoidal sweep."""
-        return self.scan_amplitude_deg * math.sin(2.0 * math.pi * t / self.scan_period_s)
+        angle = 2.0 * math.pi * t / self.scan_period_s
+        if not math.isfinite(angle):  # a frame stamped near 1e308: the sweep's phase, not inf
+            angle = 2.0 * math.pi * math.fmod(t, self.scan_period_s) / self.scan_period_s
+        return self.scan_amplitude_deg * math.sin(angle)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -133,10 +136,13 @@ class DecisionCore:
             else:
                 start = self.timer()
                 q = self.decider.q_values(seen)
-                proposal = int(q.argmax())
-                self.hold.observe(seen, clock_s)
-                action = self.hold.choose(q, proposal, seen, clock_s)
-                decision = self.decider.commit(seen, q, action)
+                if not self.decider.usable(q, seen):  # NaN, infinite, wrong shape: scan, flagged for a human
+                    decision = self.decider.invalid_q(seen)
+                else:
+                    proposal = int(q.argmax())
+                    self.hold.observe(seen, clock_s)
+                    action = self.hold.choose(q, proposal, seen, clock_s)
+                    decision = self.decider.commit(seen, q, action)
                 if stamp != seen.t:
                     decision = replace(decision, t=stamp)
                 latency = self.timer() - start

@@ -66,8 +66,9 @@ class Decision:
     margin: float | None
     oversight: bool
     #: "policy" (the policy's choice), "hold" (the policy prefers ``proposal`` but the gaze
-    #: stability rule keeps the current target), or why the policy was not asked: "empty",
-    #: "stale" (docs/design.md#gaze-stability).
+    #: stability rule keeps the current target), why the policy was not asked: "empty",
+    #: "stale" (docs/design.md#gaze-stability), or "invalid_q": its Q-values were not finite
+    #: (docs/design.md#non-finite-q-values).
     source: str
     #: The policy's own choice (its Q argmax); None when it was not asked.
     proposal: str | None = None
@@ -109,6 +110,18 @@ DECISION_FIELDS: tuple[str, ...] = ("t", "target", "action", "look_at", "confide
 ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids", "age_s")
 
 
+def usable_q(q: np.ndarray, absent: np.ndarray | None = None) -> bool:
+    """Q-values a decision can rest on: one real, finite value per target. ``absent`` (a
+    masked policy, the set network: docs/design.md#crowds-beyond-six) marks the targets whose
+    Q must be -inf instead; then there is one value per target of the policy (N + 2)."""
+    n = len(TARGETS) if absent is None else len(absent)
+    if q.shape != (n,) or not np.isrealobj(q):
+        return False
+    if absent is None:
+        return bool(np.isfinite(q).all())
+    return bool(np.where(absent, np.isneginf(q), np.isfinite(q)).all())
+
+
 class GazeDecider:
     """Turns a perceived scene into a :class:`Decision` with an exported policy.
 
@@ -145,8 +158,20 @@ class GazeDecider:
             obs[GAZE_OFFSET + self.gaze] = 1.0
         return np.asarray(self.policy.q_values(obs))
 
+    def usable(self, q: np.ndarray, scene: Scene) -> bool:
+        """:func:`usable_q` for this policy: a set network's absent targets are -inf."""
+        if self._encode is None:
+            return usable_q(q)
+        absent = np.ones(len(self.targets), dtype=bool)
+        absent[[p.slot - 1 for p in scene.persons]] = False
+        absent[self.max_persons] = scene.object is None
+        absent[self.environment] = False
+        return usable_q(q, absent)
+
     def decide(self, scene: Scene) -> Decision:
         q = self.q_values(scene)
+        if not self.usable(q, scene):
+            return self.invalid_q(scene)
         return self.commit(scene, q, int(np.argmax(q)))
 
     def commit(self, scene: Scene, q: np.ndarray, action: int) -> Decision:
@@ -159,6 +184,14 @@ class GazeDecider:
                         look_at_point(scene, action, self.look_at, max_persons=self.max_persons),
                         confidence, margin, flagged, "policy" if action == proposal else "hold",
                         self.targets[proposal])
+
+    def invalid_q(self, scene: Scene) -> Decision:
+        """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze, flagged for a human
+        (docs/design.md#non-finite-q-values)."""
+        self.gaze = self.environment
+        return Decision(scene.t, "environment", self.environment,
+                        look_at_point(Scene(), self.environment, self.look_at, max_persons=self.max_persons),
+                        None, None, True, "invalid_q")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""

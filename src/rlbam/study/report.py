@@ -531,5 +531,5 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
         extra["sensitivity"] = protocols.sensitivity(summaries)
     write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
                                                          "table_iii_resets": paper.TABLE_III_RESETS},
-                                               **summaries[main], **extra})
+                                               **summaries[main], **extra}, nonfinite="null")  # an undefined statistic is null
     return md_path, html_path
