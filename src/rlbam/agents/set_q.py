@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import io
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ import numpy as np
 
 from rlbam.agents.dql import _Replay, _check_number, _is_int, limit_threads
 from rlbam.agents.policy import greedy_random_ties
+from rlbam import jsonio, npz_file
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
@@ -294,7 +294,7 @@ class SetQAgent:
                 arrays[f"{kind}/{name}"] = value  # torch layout (Linear's weight is [out, in])
         meta = {"agent": self.name, "config": asdict(self.config), "steps": self.steps, "episodes": self.episodes,
                 "updates": self.updates, "adam_t": adam["adam_t"], "rng": self.rng.bit_generator.state}
-        arrays["meta"] = np.array(json.dumps(meta))
+        arrays["meta"] = np.array(jsonio.dumps(meta))
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
         path = Path(path)
@@ -304,16 +304,14 @@ class SetQAgent:
     @classmethod
     def load(cls, path: str | Path) -> SetQAgent:
         """An agent restored from :meth:`save`'s file (the replay buffer starts empty)."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            if "meta" not in data.files:
-                raise ValueError(f"{path}: not an rlbam agent checkpoint (no meta record)")
-            meta = json.loads(str(data["meta"][()]))
+        with npz_file.open_npz(path) as data:  # a damaged file names itself and the part
+            meta = npz_file.meta(data, path)
             if meta.get("agent") != cls.name:
-                raise ValueError(f"{path}: agent: the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
-            arrays = {k: data[k] for k in data.files if k != "meta"}
-        config = meta["config"]
-        config["embed"] = tuple(config["embed"])
-        agent = cls(SetQConfig(**config))
+                raise npz_file.NpzFileError(path, "meta.agent", f"the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
+            arrays = {k: npz_file.array(data, k, path) for k in data.files if k != "meta"}
+        with npz_file.part(path, "meta.config"):
+            config = SetQConfig(**meta["config"])
+        agent = cls(config)
         import torch
 
         agent._load(agent.net, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("params/")})
