@@ -40,7 +40,7 @@ from rlbam.tokens import GAZED, TOKEN_DIM, encode_tokens, n_tokens
 
 CROWD_SOURCES: tuple[str, ...] = ("sim", "crowd", "heldout", "crowd-heldout", "test", "stress")
 #: Held-out crowd scenes: seeds from here on (above every training and held-out pool seed).
-CROWD_HELDOUT_SEED = 3_000_017
+CROWD_HELDOUT_SEED = 4_000_037  # apart from the test set draw's seed too (rlbam.data.draw.TEST_SET_SEED)
 assert CROWD_HELDOUT_SEED > HELDOUT_SIM_SEED + RUN_SEED_LIMIT
 
 
