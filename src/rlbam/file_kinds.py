@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from rlbam.policy_file import FORMAT as POLICY_FORMAT
+from rlbam.policy_file import SET_FORMAT
 from rlbam.study.store import RUN_FORMAT as RUN_RECORD_FORMAT  # a run's run.json and a study's run files
 
 KINDS: dict[str, str] = {
@@ -24,7 +25,7 @@ KINDS: dict[str, str] = {
     "incomplete-run": "a training run directory whose training did not finish (no DONE marker)",
     "study": "a study directory (rlbam study --out)",
     "checkpoint": "a training checkpoint (an agent's state, rlbam train's agent.npz or a study's agents/*.npz)",
-    "policy": f"an exported policy file ({POLICY_FORMAT}, what rlbam run / ros / validate take)",
+    "policy": f"an exported policy file ({POLICY_FORMAT} or {SET_FORMAT}, what rlbam run / ros / validate take)",
     "onnx": "an ONNX model (rlbam export --onnx)",
     "sb3": "a Stable-Baselines3 model (.zip)",
     "run-record": "a run record (run.json, or a study's runs/*.json)",
@@ -60,8 +61,8 @@ def _npz_kind(path: Path) -> FileKind:
         return FileKind("other", "its meta record is not JSON")
     if not isinstance(meta, dict):
         return FileKind("other")
-    if meta.get("format") == POLICY_FORMAT:
-        return FileKind("policy")
+    if meta.get("format") in (POLICY_FORMAT, SET_FORMAT):
+        return FileKind("policy", "the set network" if meta.get("format") == SET_FORMAT else "")
     if "agent" in meta:
         return FileKind("checkpoint", f"learner {meta['agent']}")
     return FileKind("other")

@@ -11,13 +11,15 @@
   comparison.
 
 Both controllers read the same observation a learner does, so under perception noise they see
-what the robot perceives.
+what the robot perceives. :class:`CrowdRuleBasedController` is the paper's controller reading
+the set network's tokens, for scenes of more than six persons (docs/design.md#crowds-beyond-six).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from rlbam import tokens as tk
 from rlbam.observation import ACT, D_MAX, DIST, OBJECT_OFFSET, ORIENT, SLOT_DIM, ZONE
 from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
@@ -91,5 +93,61 @@ class RuleBasedController(SOnlyController):
             else:
                 cue, distance = rest, np.inf
             # the same order as rlbam.saliency's ground truth: EA, cue priority, distance, slot
+            keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
+        return min(keys)[3]
+
+
+class CrowdRuleBasedController:
+    """The paper's rule-based controller (:class:`RuleBasedController`) reading token
+    observations (:mod:`rlbam.tokens`) instead of the 131-vector, so that it scores scenes of
+    any number of persons (docs/design.md#crowds-beyond-six): F + P(d) + O(theta) per present
+    person, the object's joint attention, the environment's constant; the ground truth's tie
+    rules with the slot order given by the token order. On the paper's 8 targets it chooses
+    what :class:`RuleBasedController` chooses (a test checks it on the test sets)."""
+
+    name = "rule-based"
+
+    def __init__(self, profile: SaliencyProfile = PAPER) -> None:
+        self.profile = profile
+        self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
+        self._p = np.array([profile.proxemics[z] for z in ZONES])
+        self._o = np.array([profile.orientation[o] for o in ORIENTATION_LEVELS])
+
+        def at(part: slice | int) -> slice | int:  # an observation-slot index -> its token index
+            if isinstance(part, slice):
+                return slice(tk.PERSON.start + part.start - 1, tk.PERSON.start + part.stop - 1)
+            return tk.PERSON.start + part - 1
+
+        self._act, self._zone, self._orient, self._dist = at(ACT), at(ZONE), at(ORIENT), at(DIST)
+
+    def scores(self, obs: np.ndarray) -> np.ndarray:
+        """The controller's weighted saliency of each target (absent: -inf)."""
+        tokens = tk.as_tokens(obs)
+        present = tk.present_mask(tokens)
+        person = (tokens[:, tk.KIND_PERSON] > 0.5) & present
+        act = tokens[:, self._act].argmax(axis=1)
+        p = self._p[tokens[:, self._zone].argmax(axis=1)]
+        scores = np.where(person, self._f[act] + p + self._o[tokens[:, self._orient].argmax(axis=1)], -np.inf)
+        obj, env = len(tokens) - 2, len(tokens) - 1
+        if present[obj]:
+            watching = person & (act == _PASSIVE)
+            scores[obj] = float(np.sum(p[watching] + self.profile.joint_attention_bonus))
+        scores[env] = self.profile.environment
+        return scores
+
+    def act(self, obs: np.ndarray) -> int:
+        scores = self.scores(obs)
+        tokens = tk.as_tokens(obs)
+        act = tokens[:, self._act].argmax(axis=1)
+        prio = self.profile.cue_priority
+        obj = len(tokens) - 2
+        keys = []
+        for a in np.flatnonzero(np.isfinite(scores)):
+            if a < obj:
+                cue, distance = prio(ACTIVITIES[act[a]]), float(tokens[a, self._dist]) * D_MAX
+            elif a == obj:
+                cue, distance = prio("passive"), float(tokens[a, tk.OBJECT_DIST]) * D_MAX
+            else:
+                cue, distance = prio("environment"), np.inf
             keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
         return min(keys)[3]

@@ -30,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from rlbam.runtime.decision import Decision, GazeDecider, LookAtConfig, OversightConfig, QPolicy, usable_q
+from rlbam.runtime.decision import Decision, GazeDecider, LookAtConfig, OversightConfig, QPolicy
 from rlbam.runtime.stability import CueFilter, CueFilterConfig, GazeHold, StabilityConfig
 from rlbam.saliency import PAPER, SaliencyProfile
 from rlbam.scene import Scene
@@ -136,7 +136,7 @@ class DecisionCore:
             else:
                 start = self.timer()
                 q = self.decider.q_values(seen)
-                if not usable_q(q):  # NaN, infinite, wrong shape: scan, flagged for a human
+                if not self.decider.usable(q, seen):  # NaN, infinite, wrong shape: scan, flagged for a human
                     decision = self.decider.invalid_q(seen)
                 else:
                     proposal = int(q.argmax())

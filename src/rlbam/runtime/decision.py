@@ -16,7 +16,7 @@ import numpy as np
 from rlbam.confidence import confidence_and_margin
 from rlbam.observation import GAZE_OFFSET, encode_scene
 from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.scene import ENVIRONMENT, OBJECT, TARGETS, Scene
+from rlbam.scene import MAX_PERSONS, TARGETS, Scene
 
 
 class QPolicy(Protocol):
@@ -79,17 +79,20 @@ class Decision:
         return out
 
 
-def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0) -> tuple[float, float, float]:
+def look_at_point(scene: Scene, action: int, config: LookAtConfig = LookAtConfig(), azimuth_deg: float = 0.0,
+                  max_persons: int = MAX_PERSONS) -> tuple[float, float, float]:
     """The point in the robot frame that gazing at ``action`` means.
 
     A person's face, the object's top, or, for the environment (and an empty slot), a point
-    ``environment_distance_m`` ahead at ``azimuth_deg`` (the scanning gaze).
+    ``environment_distance_m`` ahead at ``azimuth_deg`` (the scanning gaze). ``max_persons``:
+    the policy's N, so that the object is action N (docs/design.md#crowds-beyond-six).
     """
-    if action < OBJECT:
+    obj = max_persons  # OBJECT for the paper's six slots
+    if action < obj:
         person = scene.person(action + 1)
         if person is not None:
             return (person.x, person.y, config.head_height_m)
-    elif action == OBJECT and scene.object is not None:
+    elif action == obj and scene.object is not None:
         return (scene.object.x, scene.object.y, config.object_height_m)
     a = math.radians(azimuth_deg)
     d = config.environment_distance_m
@@ -107,9 +110,16 @@ DECISION_FIELDS: tuple[str, ...] = ("t", "target", "action", "look_at", "confide
 ROBOT_FIELDS: tuple[str, ...] = ("tick", "stamp", "frame_id", "target_id", "ids", "age_s")
 
 
-def usable_q(q: np.ndarray) -> bool:
-    """Q-values a decision can rest on: one real, finite value per target."""
-    return q.shape == (len(TARGETS),) and np.isrealobj(q) and bool(np.isfinite(q).all())
+def usable_q(q: np.ndarray, absent: np.ndarray | None = None) -> bool:
+    """Q-values a decision can rest on: one real, finite value per target. ``absent`` (a
+    masked policy, the set network: docs/design.md#crowds-beyond-six) marks the targets whose
+    Q must be -inf instead; then there is one value per target of the policy (N + 2)."""
+    n = len(TARGETS) if absent is None else len(absent)
+    if q.shape != (n,) or not np.isrealobj(q):
+        return False
+    if absent is None:
+        return bool(np.isfinite(q).all())
+    return bool(np.where(absent, np.isneginf(q), np.isfinite(q)).all())
 
 
 class GazeDecider:
@@ -131,17 +141,36 @@ class GazeDecider:
         self.profile = profile
         self.oversight = oversight
         self.look_at = look_at
-        self.gaze = ENVIRONMENT
+        # A policy with its own encoder (the set network, docs/design.md#crowds-beyond-six)
+        # reads scenes of up to its N persons and names N + 2 targets; the MLP the paper's 8.
+        self._encode = getattr(policy, "encode", None)
+        self.targets: tuple[str, ...] = tuple(getattr(policy, "targets", TARGETS))
+        self.max_persons = len(self.targets) - 2
+        self.environment = len(self.targets) - 1
+        self.gaze = self.environment
 
     def q_values(self, scene: Scene) -> np.ndarray:
         """The policy's Q-values on ``scene`` with the current gaze (as in training)."""
-        obs = encode_scene(scene, self.profile)
-        obs[GAZE_OFFSET + self.gaze] = 1.0
+        if self._encode is not None:
+            obs = self._encode(scene, self.gaze, self.profile)
+        else:
+            obs = encode_scene(scene, self.profile)
+            obs[GAZE_OFFSET + self.gaze] = 1.0
         return np.asarray(self.policy.q_values(obs))
+
+    def usable(self, q: np.ndarray, scene: Scene) -> bool:
+        """:func:`usable_q` for this policy: a set network's absent targets are -inf."""
+        if self._encode is None:
+            return usable_q(q)
+        absent = np.ones(len(self.targets), dtype=bool)
+        absent[[p.slot - 1 for p in scene.persons]] = False
+        absent[self.max_persons] = scene.object is None
+        absent[self.environment] = False
+        return usable_q(q, absent)
 
     def decide(self, scene: Scene) -> Decision:
         q = self.q_values(scene)
-        if not usable_q(q):
+        if not self.usable(q, scene):
             return self.invalid_q(scene)
         return self.commit(scene, q, int(np.argmax(q)))
 
@@ -151,18 +180,21 @@ class GazeDecider:
         confidence, margin = confidence_and_margin(q, action)
         flagged = self.oversight.flags(confidence, margin)
         self.gaze = action
-        return Decision(scene.t, TARGETS[action], action, look_at_point(scene, action, self.look_at),
-                        confidence, margin, flagged, "policy" if action == proposal else "hold", TARGETS[proposal])
+        return Decision(scene.t, self.targets[action], action,
+                        look_at_point(scene, action, self.look_at, max_persons=self.max_persons),
+                        confidence, margin, flagged, "policy" if action == proposal else "hold",
+                        self.targets[proposal])
 
     def invalid_q(self, scene: Scene) -> Decision:
         """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze, flagged for a human
         (docs/design.md#non-finite-q-values)."""
-        self.gaze = ENVIRONMENT
-        return Decision(scene.t, "environment", ENVIRONMENT, look_at_point(Scene(), ENVIRONMENT, self.look_at),
+        self.gaze = self.environment
+        return Decision(scene.t, "environment", self.environment,
+                        look_at_point(Scene(), self.environment, self.look_at, max_persons=self.max_persons),
                         None, None, True, "invalid_q")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:
         """The environment/scanning gaze when there is nobody to look at or no fresh perception."""
-        self.gaze = ENVIRONMENT
-        point = look_at_point(scene or Scene(), ENVIRONMENT, self.look_at, scan_azimuth_deg)
-        return Decision(t, "environment", ENVIRONMENT, point, None, None, False, why)
+        self.gaze = self.environment
+        point = look_at_point(scene or Scene(), self.environment, self.look_at, scan_azimuth_deg, self.max_persons)
+        return Decision(t, "environment", self.environment, point, None, None, False, why)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rlbam.scene import ACTIVITIES, MAX_PERSONS, OBJECT, Person, Scene, wrap_deg
+from rlbam.scene import ACTIVITIES, Person, Scene, wrap_deg
 
 
 def _check_int(name: str, value: object, low: int) -> None:
@@ -197,14 +197,15 @@ class GazeHold:
         self._activity = now
 
     def _present(self, scene: Scene, action: int) -> bool:
-        if action < OBJECT:
+        obj = scene.object_action  # OBJECT, or N in a crowd scene (docs/design.md#crowds-beyond-six)
+        if action < obj:
             return scene.person(action + 1) is not None
-        if action == OBJECT:
+        if action == obj:
             return scene.object is not None
         return True
 
     def _has_cut_cue(self, scene: Scene, action: int) -> bool:
-        person = scene.person(action + 1) if action < MAX_PERSONS else None
+        person = scene.person(action + 1) if action < scene.max_persons else None
         return person is not None and person.activity in self.config.cut_cues
 
     def choose(self, q: np.ndarray, proposal: int, scene: Scene, t: float) -> int:
@@ -213,7 +214,7 @@ class GazeHold:
         held = self.held
         if not c.enabled or held is None or proposal == held or not self._present(scene, held):
             return self._move(proposal, t)
-        if proposal < MAX_PERSONS and t - self._onset.get(proposal + 1, -math.inf) <= c.cut_window_s \
+        if proposal < scene.max_persons and t - self._onset.get(proposal + 1, -math.inf) <= c.cut_window_s \
                 and not self._has_cut_cue(scene, held):
             # a person entering or starting to speak cuts the dwell on a lower-ranked target
             # (between two top cues the ordinary rule decides), once per onset
