@@ -139,7 +139,12 @@ def train_command(
         source, env = _scenes_option(scenes, test_fraction, split_seed)
     if source != "file" and (test_fraction != 0.2 or split_seed != 0):
         _fail(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
+    if source == "file" and method == "set":
+        _fail(f"--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
+              f"sources; docs/design.md#crowds-beyond-six)")
     env.update(env_settings(prof))
+    if method == "set" and "profile" in env:  # the crowd evaluation scores with the paper's tables only
+        _fail(f"--profile: an own profile trains dql, vql or mol (got --method set with --profile {profile})")
 
     if max_persons is not None and method != "set":
         _fail(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
@@ -221,7 +226,7 @@ def train_command(
     table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
     if result.evaluation is not None:
         o = result.evaluation["overall"]
-        scored = result.evaluation["scenes"]
+        scored = result.evaluation.get("scenes", "test states")
         table.add_row(f"first-gaze accuracy ({'51 test states' if scored == 'test states' else scored} x 20)",
                       f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
