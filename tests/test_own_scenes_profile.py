@@ -265,3 +265,9 @@ def test_a_profile_object_or_file_in_python_travels_as_its_data(lab_toml):
     assert train(TrainConfig(episodes=5, env={"profile": lab})).totals["episodes"] == 5
     with pytest.raises(ValueError, match=r"env\.profile\.gcs\.speking"):
         TrainConfig(env={"profile": {"gcs": {"speking": 1}}})
+
+
+def test_the_set_network_refuses_own_scenes_and_profile_by_name(tmp_path, scene_file, lab_toml):
+    for extra, option in ((["--scenes", str(scene_file)], "--scenes"), (["--profile", str(lab_toml)], "--profile")):
+        result = runner.invoke(app, ["train", "--method", "set", "--episodes", "5", "--out", str(tmp_path / "r"), *extra])
+        assert result.exit_code == 2 and result.output.startswith(f"error: {option}:"), result.output
