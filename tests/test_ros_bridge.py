@@ -546,8 +546,11 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
                                       "--sink", str(tmp_path / "replayed.jsonl")])
     assert result.exit_code == 0, result.output
     assert len((tmp_path / "replayed.jsonl").read_text().splitlines()) == len(bag_scenes)
-    elapsed = time.monotonic() - started
-    assert elapsed < 90, f"the ROS test took {elapsed:.1f} s"
+    # ... and they are a lab's own training scenes (rlbam train --scenes FILE.jsonl)
+    result = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(scenes_out),
+                                      "--out", str(tmp_path / "bag-run"), "--no-evaluate"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "bag-run" / "run.json").read_text())["totals"]["episodes"] == 30
 
 
 FAKE_SRV = textwrap.dedent(

@@ -240,13 +240,11 @@ def test_fuzz_10000_frames_through_rlbam_run_lockstep(tmp_path, policy_file):
     data, good, bad = fuzz_stream(10_000, seed=2024)
     stream, sink, log = tmp_path / "fuzz.jsonl", tmp_path / "decisions.jsonl", tmp_path / "run.log.jsonl"
     stream.write_bytes(data)
-    started = time.perf_counter()
-    # --no-steady: every good frame straight to the policy (no coasting of persons, no hold)
+    # --no-steady: every good frame straight to the policy (no coasting of persons, no hold); how
+    # fast is benchmarks/runtime_latency.py's business, not a unit test's
     result = runner.invoke(app, ["run", "--policy", str(policy_file), "--source", str(stream), "--sink", str(sink),
                                  "--lockstep", "--log", str(log), "--no-steady"])
-    elapsed = time.perf_counter() - started
     assert result.exit_code == 0, result.output
-    assert elapsed < 20, elapsed
 
     # a decision for every good frame, in order, and nothing else
     decisions = [json.loads(line) for line in sink.read_text().splitlines()]

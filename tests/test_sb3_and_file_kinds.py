@@ -21,9 +21,13 @@ runner = CliRunner()
 def sb3_model(tmp_path_factory):
     sb3 = pytest.importorskip("stable_baselines3")
     env = gym.make("rlbam/Gaze-v0", scenes="mix")
+    from stable_baselines3.common.logger import configure
+
     model = sb3.DQN("MlpPolicy", env, learning_starts=200, seed=0, device="cpu", verbose=0)
+    folder = tmp_path_factory.mktemp("sb3")
+    model.set_logger(configure(str(folder / "log"), []))  # not a fresh SB3-* folder in /tmp per run
     model.learn(1500)
-    path = tmp_path_factory.mktemp("sb3") / "model.zip"
+    path = folder / "model.zip"
     model.save(path)
     return model, env, path
 
