@@ -272,7 +272,7 @@ def test_fuzz_10000_frames_through_rlbam_run_lockstep(tmp_path, policy_file):
     assert "frames skipped (bad)" in result.output and str(len(bad)) in result.output
     print(f"\nfuzz: {len(good) + len(bad)} lines, {len(good)} good -> {len(decisions)} decisions, "
           f"{len(bad)} bad -> {len(skipped)} logged; by kind: "
-          + ", ".join(f"{k} {sum(1 for *_, kk in bad if kk == k)}" for k in BAD_KINDS) + f"; {elapsed:.1f} s")
+          + ", ".join(f"{k} {sum(1 for *_, kk in bad if kk == k)}" for k in BAD_KINDS))
 
 
 # ------------------------------------------------------------------------------- fallbacks
