@@ -207,7 +207,7 @@ def test_cli_train_writes_the_run(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [(["--method", "ppo"], "--method (method): must be one of dql, vql, mol (got 'ppo')"),
-     (["--mode", "greedy"], "--mode (mode): must be one of eps, hab (got 'greedy')"),
+     (["--mode", "greedy"], "--mode (mode): must be one of eps, hab, ahab (got 'greedy')"),
      (["--episodes", "0"], "--episodes (episodes): must be an integer >= 1 (got 0)"),
      (["--backend", "jax"], "--backend (backend): must be one of numpy, torch (got 'jax')"),
      (["--method", "vql", "--backend", "torch"], "--backend: applies to --method dql only")],

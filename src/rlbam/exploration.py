@@ -1,4 +1,5 @@
-"""Exploration schedules: epsilon decay (EPS) and the bio-inspired habituation mechanism (HAB).
+"""Exploration schedules: epsilon decay (EPS), the bio-inspired habituation mechanism (HAB) and
+adaptive habituation (AHAB, the paper's future work).
 
 Both are independent of any learner. The training loop asks for :attr:`Exploration.epsilon`
 before every action and reports what happened::
@@ -40,19 +41,47 @@ fires (and is counted) on every step past tau; in the corrected version the firs
 episode is the only one (the later ones would change nothing: epsilon is already 1.0 and
 eps_prev is kept).
 
+**AHAB** (paper, Sec. VI.B and VII: "making it adaptive"; docs/design.md#adaptive-habituation)
+is HAB -- habituation, dishabituation and spontaneous recovery exactly as above, lines 9-17 --
+with the threshold of line 9 following the learner's own task instead of a constant:
+
+* tau starts at the paper's value (``tau``, 10; Algorithm 1, line 1);
+* after every episode that reaches the goal *without* a dishabituation reset, its length
+  joins a window of the last ``window`` such episodes (the habituated policy's own successes;
+  an episode rescued by a reset is as long as its random walk, not as the task);
+* once the window is full, tau for the next episode is
+  ``clamp(ceil(multiplier x percentile_q(window)), tau_min, tau_max)``, the q-th percentile
+  taken as an observed length (numpy's ``method="higher"``), so the same episodes always give
+  the same tau.
+
+A learner whose successful episodes are short (DQL: 2-3 steps) keeps tau at ``tau_min`` (the
+paper's 10); one whose successful episodes legitimately take longer (MOL) sees tau rise, up to
+``tau_max``, below the env's truncation (``t_max`` 50) so that a stuck episode is still caught.
+Successes are censored at tau (a longer episode has already been reset), so the multiplier
+above 1 is what lets tau climb while successes crowd against it; it stops where the q-th
+percentile sits below tau / multiplier.
+
 Records (SPEC 5): :attr:`~Exploration.epsilons` (epsilon at the start of each episode),
 :attr:`~Exploration.resets_per_episode`, :attr:`~Exploration.reset_episodes` (episodes with
-at least one reset -- the paper's "resets per run", Table III) and
-:attr:`~Exploration.total_resets`.
+at least one reset -- the paper's "resets per run", Table III),
+:attr:`~Exploration.total_resets` and :attr:`~Exploration.thresholds` (tau in force in each
+episode).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from typing import Any
 
-MODES: tuple[str, ...] = ("eps", "hab")
+import numpy as np
+
+MODES: tuple[str, ...] = ("eps", "hab", "ahab")
+#: The settings only adaptive habituation reads (left out of other modes' run configs, so
+#: adding them changed no EPS or HAB run's config hash).
+ADAPTIVE_FIELDS: tuple[str, ...] = ("tau_min", "tau_max", "percentile", "multiplier", "window")
 #: Dishabituation restores full exploration (Algorithm 1, line 10).
 DISHABITUATION_EPSILON = 1.0
 
@@ -62,12 +91,22 @@ class ExplorationConfig:
     """How the exploration rate evolves (SPEC 1 and 6; defaults are the paper's).
 
     Attributes:
-        mode: ``"eps"`` (epsilon decay) or ``"hab"`` (habituation, Algorithm 1).
+        mode: ``"eps"`` (epsilon decay), ``"hab"`` (habituation, Algorithm 1) or ``"ahab"``
+            (adaptive habituation: Algorithm 1 with an adaptive tau).
         start: epsilon of the first episode.
         minimum: the floor epsilon never decays below (epsilon_min).
         decay: multiplicative decay per episode (delta).
         tau: habituation threshold in steps per episode; dishabituation when ``steps > tau``.
+            Under ``ahab`` the threshold of the first episodes (until the window is full).
         literal: follow Algorithm 1's pseudo-code exactly instead of SPEC 6's corrections.
+        tau_min: ``ahab``: the lowest tau (default: the paper's 10).
+        tau_max: ``ahab``: the highest tau (default 40: the paper's suggested 30-50, below the
+            env's truncation at 50 steps so a stuck episode is still reset).
+        percentile: ``ahab``: the percentile (0-100] of the window's lengths tau follows.
+        multiplier: ``ahab``: tau = multiplier x that percentile (>= 1: tau never sits below
+            the lengths it follows).
+        window: ``ahab``: how many recent successful, reset-free episodes the percentile is
+            taken over (tau adapts once the window is full).
     """
 
     mode: str = "eps"
@@ -76,6 +115,11 @@ class ExplorationConfig:
     decay: float = 0.995
     tau: int = 10
     literal: bool = False
+    tau_min: int = 10
+    tau_max: int = 40
+    percentile: float = 95.0
+    multiplier: float = 1.5
+    window: int = 100
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -95,6 +139,32 @@ class ExplorationConfig:
             raise ValueError(f"tau: must be an integer >= 0 (got {self.tau!r})")
         if not isinstance(self.literal, bool):
             raise ValueError(f"literal: must be True or False (got {self.literal!r})")
+        for name, lo in (("tau_min", 0), ("tau_max", 0), ("window", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+        for name in ("percentile", "multiplier"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name}: must be a finite number (got {value!r})")
+            setattr(self, name, float(value))
+        if not 0.0 < self.percentile <= 100.0:
+            raise ValueError(f"percentile: must be in (0, 100] (got {self.percentile!r})")
+        if self.multiplier < 1.0:
+            raise ValueError(f"multiplier: must be >= 1 (got {self.multiplier!r})")
+        if self.tau_max < self.tau_min:
+            raise ValueError(f"tau_max: must be >= tau_min={self.tau_min!r} (got {self.tau_max!r})")
+        if self.mode == "ahab" and not self.tau_min <= self.tau <= self.tau_max:
+            raise ValueError(f"tau: the starting threshold of ahab must be in [tau_min={self.tau_min!r}, "
+                             f"tau_max={self.tau_max!r}] (got {self.tau!r})")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain data; the adaptive ones only under ``ahab`` (see ADAPTIVE_FIELDS)."""
+        data = asdict(self)
+        if self.mode != "ahab":
+            for name in ADAPTIVE_FIELDS:
+                data.pop(name)
+        return data
 
 
 class Exploration:
@@ -112,6 +182,8 @@ class Exploration:
         self.epsilons: list[float] = []
         #: Dishabituation resets fired in each episode (0 for every EPS episode).
         self.resets_per_episode: list[int] = []
+        #: The threshold tau in force in each episode begun (EPS: the unused ``config.tau``).
+        self.thresholds: list[int] = []
         self._in_episode = False
         self._steps = 0
         self._resets = 0  # resets in the current episode
@@ -135,9 +207,8 @@ class Exploration:
     def threshold(self) -> int:
         """The habituation threshold tau for the current episode.
 
-        A fixed ``config.tau`` here. This is the one place a subclass would adapt it (the
-        paper's future work: an adaptive threshold, e.g. from recent episode lengths); it is
-        read on every step, so it may change between episodes.
+        A fixed ``config.tau`` here; :class:`AdaptiveHabituation` adapts it between episodes
+        (it is read on every step, and never changes within an episode).
         """
         return self.config.tau
 
@@ -150,6 +221,7 @@ class Exploration:
         self._steps = 0
         self._resets = 0
         self.epsilons.append(self.epsilon)
+        self.thresholds.append(self.threshold())
 
     def after_step(self, steps: int, goal_reached: bool) -> None:
         """Report an env step: ``steps`` taken so far in this episode, and whether it hit the goal.
@@ -170,6 +242,7 @@ class Exploration:
         if not self._in_episode:
             raise RuntimeError("end_episode: no episode in progress (call begin_episode first)")
         self.epsilon = self._next_epsilon(bool(goal_reached), self._resets > 0)
+        self._adapt(bool(goal_reached), self._resets > 0)
         self.resets_per_episode.append(self._resets)
         self._in_episode = False
 
@@ -184,6 +257,9 @@ class Exploration:
     def _next_epsilon(self, goal_reached: bool, reset_occurred: bool) -> float:
         return self._habituate(self.epsilon)
 
+    def _adapt(self, goal_reached: bool, reset_occurred: bool) -> None:
+        """After an episode: update whatever the threshold depends on (nothing here)."""
+
     # -- checkpointing ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume, as plain JSON-serialisable Python."""
@@ -192,6 +268,7 @@ class Exploration:
             "epsilon": self.epsilon,
             "epsilons": list(self.epsilons),
             "resets_per_episode": list(self.resets_per_episode),
+            "thresholds": list(self.thresholds),
             "in_episode": self._in_episode,
             "steps": self._steps,
             "resets": self._resets,
@@ -205,6 +282,8 @@ class Exploration:
         self.epsilon = float(state["epsilon"])
         self.epsilons = [float(e) for e in state["epsilons"]]
         self.resets_per_episode = [int(n) for n in state["resets_per_episode"]]
+        # older checkpoints hold no thresholds: every episode ran at the fixed tau
+        self.thresholds = [int(t) for t in state.get("thresholds", [self.config.tau] * len(self.epsilons))]
         if len(self.epsilons) != len(self.resets_per_episode) + int(bool(state["in_episode"])):
             raise ValueError("epsilons: one entry per episode begun expected, inconsistent with resets_per_episode")
         self._in_episode = bool(state["in_episode"])
@@ -241,10 +320,12 @@ class Habituation(Exploration):
     Corrected per SPEC 6 unless ``config.literal``; see the module docstring.
     """
 
+    MODE = "hab"
+
     def __init__(self, config: ExplorationConfig | None = None) -> None:
-        config = config or ExplorationConfig(mode="hab")
-        if config.mode != "hab":
-            raise ValueError(f"mode: Habituation needs mode 'hab' (got {config.mode!r}); use make_exploration")
+        config = config or ExplorationConfig(mode=self.MODE)
+        if config.mode != self.MODE:
+            raise ValueError(f"mode: {type(self).__name__} needs mode {self.MODE!r} (got {config.mode!r}); use make_exploration")
         super().__init__(config)
         #: epsilon saved at dishabituation, restored by spontaneous recovery (Algorithm 1, line 1).
         self.eps_prev: float = DISHABITUATION_EPSILON
@@ -281,20 +362,76 @@ class Habituation(Exploration):
         self.eps_prev = float(state["eps_prev"])
 
 
+class AdaptiveHabituation(Habituation):
+    """AHAB: :class:`Habituation` whose threshold tau follows the learner's successful episodes.
+
+    Dishabituation (line 9-11), spontaneous recovery (line 15) and habituation (line 17) are
+    HAB's; only tau differs (module docstring; docs/design.md#adaptive-habituation).
+    """
+
+    MODE = "ahab"
+
+    def __init__(self, config: ExplorationConfig | None = None) -> None:
+        super().__init__(config)
+        #: tau for the current (or next) episode; the paper's tau until the window is full.
+        self.tau: int = self.config.tau
+        #: lengths of the last ``window`` episodes that reached the goal without a reset.
+        self.lengths: deque[int] = deque(maxlen=self.config.window)
+
+    def threshold(self) -> int:
+        return self.tau
+
+    def _adapt(self, goal_reached: bool, reset_occurred: bool) -> None:
+        if not goal_reached or reset_occurred:
+            return  # only the habituated policy's own successes measure its task
+        self.lengths.append(self._steps)
+        if len(self.lengths) == self.config.window:
+            self.tau = adaptive_threshold(self.lengths, self.config)
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["tau"] = self.tau
+        state["lengths"] = list(self.lengths)
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.tau = int(state["tau"])
+        self.lengths = deque((int(n) for n in state["lengths"]), maxlen=self.config.window)
+
+
+def adaptive_threshold(lengths: Iterable[int], config: ExplorationConfig) -> int:
+    """AHAB's rule: clamp(ceil(multiplier x q-th percentile of ``lengths``), tau_min, tau_max)."""
+    values = np.asarray(list(lengths), dtype=float)
+    if values.size == 0:
+        return config.tau
+    # method="higher": the percentile is one of the observed lengths (no interpolation)
+    level = float(np.percentile(values, config.percentile, method="higher"))
+    # round first so that e.g. 1.5 x 10 is 15 exactly, never ceil(15.000000000000002) = 16
+    tau = math.ceil(round(config.multiplier * level, 9))
+    return int(min(config.tau_max, max(config.tau_min, tau)))
+
+
 def make_exploration(config: ExplorationConfig | None = None) -> Exploration:
-    """The schedule of ``config.mode``: :class:`EpsilonDecay` or :class:`Habituation`."""
+    """The schedule of ``config.mode``: :class:`EpsilonDecay`, :class:`Habituation` or
+    :class:`AdaptiveHabituation`."""
     config = config or ExplorationConfig()
     if config.mode == "hab":
         return Habituation(config)
+    if config.mode == "ahab":
+        return AdaptiveHabituation(config)
     return EpsilonDecay(config)
 
 
 __all__ = [
+    "ADAPTIVE_FIELDS",
     "DISHABITUATION_EPSILON",
     "MODES",
+    "AdaptiveHabituation",
     "EpsilonDecay",
     "Exploration",
     "ExplorationConfig",
     "Habituation",
+    "adaptive_threshold",
     "make_exploration",
 ]

@@ -78,7 +78,8 @@ class TrainConfig:
 
     Attributes:
         method: ``"dql"``, ``"vql"`` or ``"mol"``.
-        mode: exploration mode, ``"eps"`` (epsilon decay) or ``"hab"`` (habituation).
+        mode: exploration mode, ``"eps"`` (epsilon decay), ``"hab"`` (habituation) or ``"ahab"``
+            (adaptive habituation, docs/design.md#adaptive-habituation).
         seed: the run's seed: the env's scene and gaze draws and the agent's seed
             (``agent.seed`` is always set to it).
         episodes: training episodes (paper: 10,000).
@@ -174,7 +175,7 @@ class TrainConfig:
         return json.loads(json.dumps({
             "method": self.method, "mode": self.mode, "seed": self.seed, "episodes": self.episodes,
             "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed, "max_steps": self.max_steps, "agent": asdict(self.agent),
-            "exploration": asdict(self.exploration), "env": self.env,
+            "exploration": self.exploration.to_dict(), "env": self.env,
         }))
 
     @classmethod
@@ -222,7 +223,7 @@ class TrainResult:
             "episodes": self.episodes,
             # the schedule's end state; its per-episode lists are "episodes" epsilon and resets
             "exploration": {k: v for k, v in self.exploration.state_dict().items()
-                            if k not in ("epsilons", "resets_per_episode")},
+                            if k not in ("epsilons", "resets_per_episode", "thresholds")},
             "timing": self.timing,
         }
         if self.evaluation is not None:
@@ -267,7 +268,7 @@ class _Run:
         self.env = make_env(config)
         self.vector = config.method == "mol"
         self.exploration = make_exploration(config.exploration)
-        self.records: dict[str, list] = {k: [] for k in ("epsilon", "steps", "success", "resets", "test_scene", "return")}
+        self.records: dict[str, list] = {k: [] for k in ("epsilon", "tau", "steps", "success", "resets", "test_scene", "return")}
         self.total_steps = 0
         self.obs: np.ndarray | None = None
         self._ep_steps = 0
@@ -308,6 +309,7 @@ class _Run:
         expl.end_episode(goal_reached=terminated)
         rec = self.records
         rec["epsilon"].append(expl.epsilons[-1])  # epsilon at the start of the episode
+        rec["tau"].append(expl.thresholds[-1])  # the habituation threshold in force
         rec["steps"].append(self._ep_steps)
         rec["success"].append(bool(terminated))
         resets = expl.resets_per_episode[-1]
@@ -346,6 +348,7 @@ class _Run:
             "total_resets": int(resets.sum()),
             "test_scene_episodes": int(test.sum()),
             "final_epsilon": float(self.exploration.epsilon),
+            "final_tau": int(self.exploration.threshold()),  # AHAB's adapted tau; else the fixed one
             # hand-built stress states that are also training scenes (the empty room without
             # an object is in every pool): docs/design.md#study-protocols
             "stress_in_pool": states_in_pool(self.env.trials, "stress"),

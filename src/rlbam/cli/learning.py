@@ -85,7 +85,7 @@ _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "epi
 @app.command("train")
 def train_command(
     method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning) or mol (multi-objective Q-table over six objectives)."),
-    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode) or hab (habituation, Algorithm 1 with SPEC 6's corrections)."),
+    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode), hab (habituation, Algorithm 1 with SPEC 6's corrections) or ahab (adaptive habituation: tau follows the run's successful episode lengths, docs/design.md#adaptive-habituation)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),

@@ -92,6 +92,8 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
                 "reset_episodes_fresh": totals["reset_episodes_sim"],
                 "total_resets": totals["total_resets"],
                 "epsilons": episodes["epsilon"],
+                # AHAB's tau per episode (docs/design.md#adaptive-habituation); fixed otherwise
+                "thresholds": episodes["tau"] if spec.mode == "ahab" else None,
                 "steps": episodes["steps"],
                 "success": episodes["success"],
             },
