@@ -39,6 +39,16 @@ def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
     return tuple(seeds)
 
 
+def _parse_ints(text: str | None, option: str) -> tuple[int, ...] | None:
+    """``10,30,50`` -> (10, 30, 50); None stays None (not given)."""
+    if text is None:
+        return None
+    try:
+        return tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        _fail(f"{option}: expected comma-separated integers, e.g. 10,30,50 (got {text!r})")
+
+
 def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
     from rlbam.study.report import write_report
     from rlbam.study.runner import BASELINES_FILE, load_study
@@ -55,7 +65,9 @@ def study_command(
     config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
     protocol: str | None = typer.Option(None, "--protocol", help="Comma-separated study protocols, each the whole grid: held-out (the default: training on simulator scenes only, never on a test state) and/or seen (half the training episodes are the test states, for comparison). With both, the report adds a protocol sensitivity section (docs/design.md#study-protocols)."),
     methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
-    modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab."),
+    modes: str | None = typer.Option(None, "--modes", help="Comma-separated subset of eps,hab,ahab (default eps,hab: the paper's 54 runs). ahab is adaptive habituation, tau following each run's successful episode lengths (3 x 3 x 9 = 81 runs; docs/design.md#adaptive-habituation)."),
+    tau: str | None = typer.Option(None, "--tau", help="A tau sweep beside the grid: comma-separated fixed habituation thresholds, e.g. 10,30,50 (the paper's suggestion for MOL), each trained as HAB for every seed of --sweep-methods; tau 10 is the grid's own HAB run. The report compares them with AHAB."),
+    sweep_methods: str | None = typer.Option(None, "--sweep-methods", help="Methods of the tau sweep (default: mol)."),
     seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-8, 0,1,2."),
     episodes: int | None = typer.Option(None, "--episodes", help="Training episodes per run (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Study directory (default: studies/SCALE). Re-running the same command there resumes: finished runs are kept, only the others run."),
@@ -64,7 +76,7 @@ def study_command(
     address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
 ) -> None:
-    """Run the 54-run ablation (methods x modes x seeds, per protocol), its baselines, statistics, figures and report; resumable.
+    """Run the 54-run ablation (methods x modes x seeds, per protocol; 81 with --modes eps,hab,ahab; plus any --tau sweep), its baselines, statistics, figures and report; resumable.
 
     Each run trains on its own simulator scene pool (seeded by its seed) and is scored on the 51
     test states drawn from the simulator, on the hand-built stress set and on fresh scenes.
@@ -78,14 +90,17 @@ def study_command(
 
     try:
         config = build_config(scale, config_file, protocol=_parse_list(protocol), methods=_parse_list(methods),
-                              modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes)
+                              modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes,
+                              tau_sweep=_parse_ints(tau, "--tau"), sweep_methods=_parse_list(sweep_methods))
     except (ValueError, OSError) as exc:
         _fail(str(exc))
     study_dir = out or Path("studies") / scale
     n = len(config.specs())
     protocols = f" x protocol {', '.join(config.protocol)}"
+    sweep = (f" + tau sweep {', '.join(map(str, config.sweep_taus()))} for {', '.join(config.sweep_methods)}"
+             if config.sweep_taus() else "")
     console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds"
-                  f"{protocols}), {config.episodes:,} episodes each, into {study_dir}")
+                  f"{protocols}{sweep}), {config.episodes:,} episodes each, into {study_dir}")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:

@@ -9,8 +9,10 @@ A TOML file may set any of these (all optional; the command-line flags win)::
     [study]
     protocol = ["held-out"]  # or ["held-out", "seen"]: docs/design.md#study-protocols
     methods = ["dql", "vql", "mol"]
-    modes = ["eps", "hab"]
+    modes = ["eps", "hab"]  # or ["eps", "hab", "ahab"]: docs/design.md#adaptive-habituation
     seeds = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    tau_sweep = [10, 30, 50]  # fixed-tau HAB runs beside the grid (default none)
+    sweep_methods = ["mol"]    # which methods the tau sweep trains
     episodes = 10000
     iterations = 20        # passes over the 51 test states at evaluation
     heldout = 1020         # fresh simulator frames for generalisation (0: skip)
@@ -31,10 +33,12 @@ from pathlib import Path
 from typing import Any
 
 from rlbam import __version__
+from rlbam.exploration import MODES
 from rlbam.study.store import RunSpec
 
 METHODS: tuple[str, ...] = ("dql", "vql", "mol")
-MODES: tuple[str, ...] = ("eps", "hab")
+#: The paper's two modes, the default grid (54 runs); MODES adds ``ahab``.
+PAPER_MODES: tuple[str, ...] = ("eps", "hab")
 PROTOCOLS: tuple[str, ...] = ("held-out", "seen")  # the keys of rlbam.training.PROTOCOLS
 SECTIONS: tuple[str, ...] = ("env", "exploration", "dql", "vql", "mol")
 
@@ -44,13 +48,20 @@ class StudyConfig:
     """The 3 methods x 2 modes x 9 seeds ablation of the paper, and what shapes each run.
 
     ``protocol`` lists the study protocols to run (each one the whole grid); the first is the
-    report's main protocol.
+    report's main protocol. ``modes`` may add ``ahab`` (3 x 3 x 9 = 81 runs).
+
+    ``tau_sweep`` adds fixed-threshold HAB runs of ``sweep_methods`` (the paper's "30-50 steps"
+    for MOL, docs/design.md#adaptive-habituation): one per tau, seed and method, under the main
+    protocol, named ``mol-hab-tau30-s0-...``. A tau equal to the grid's own (``exploration.tau``,
+    10) is the grid's HAB run when ``hab`` is among the modes, so it is not trained twice.
     """
 
     protocol: tuple[str, ...] = ("held-out",)
     methods: tuple[str, ...] = METHODS
-    modes: tuple[str, ...] = MODES
+    modes: tuple[str, ...] = PAPER_MODES
     seeds: tuple[int, ...] = tuple(range(9))
+    tau_sweep: tuple[int, ...] = ()
+    sweep_methods: tuple[str, ...] = ("mol",)
     episodes: int = 10_000
     iterations: int = 20
     heldout: int = 1020
@@ -67,7 +78,10 @@ class StudyConfig:
         self.methods = tuple(self.methods)
         self.modes = tuple(self.modes)
         self.seeds = tuple(int(s) for s in self.seeds)
-        for name, allowed in (("protocol", PROTOCOLS), ("methods", METHODS), ("modes", MODES)):
+        self.tau_sweep = tuple(self.tau_sweep)
+        self.sweep_methods = tuple(self.sweep_methods)
+        for name, allowed in (("protocol", PROTOCOLS), ("methods", METHODS), ("modes", MODES),
+                              ("sweep_methods", METHODS)):
             values = getattr(self, name)
             bad = [v for v in values if v not in allowed]
             if bad or not values:
@@ -76,6 +90,9 @@ class StudyConfig:
                 raise ValueError(f"{name}: lists a value twice (got {list(values)!r})")
         if not self.seeds or any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: must be distinct integers >= 0 (got {list(self.seeds)!r})")
+        if (any(isinstance(t, bool) or not isinstance(t, int) or t < 0 for t in self.tau_sweep)
+                or len(set(self.tau_sweep)) != len(self.tau_sweep)):
+            raise ValueError(f"tau_sweep: must be distinct integers >= 0 (got {list(self.tau_sweep)!r})")
         for name, lo in (("episodes", 1), ("iterations", 1), ("heldout", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
@@ -85,9 +102,13 @@ class StudyConfig:
                 raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
 
     # -- the grid ---------------------------------------------------------------------------
-    def train_config(self, method: str, mode: str, seed: int, protocol: str = "held-out") -> Any:
+    def train_config(self, method: str, mode: str, seed: int, protocol: str = "held-out",
+                     tau: int | None = None) -> Any:
         from rlbam.training import TrainConfig
 
+        exploration = dict(self.exploration)
+        if tau is not None:
+            exploration["tau"] = tau
         return TrainConfig(
             method=method,
             mode=mode,
@@ -95,26 +116,40 @@ class StudyConfig:
             episodes=self.episodes,
             protocol=protocol,
             agent=dict(getattr(self, method)) or None,
-            exploration=dict(self.exploration) or None,
+            exploration=exploration or None,
             env=dict(self.env),
         )
 
+    def sweep_taus(self) -> tuple[int, ...]:
+        """The tau sweep's values that need runs of their own (the grid's tau is its HAB runs)."""
+        grid_tau = int(self.exploration.get("tau", 10))
+        return tuple(t for t in self.tau_sweep if not ("hab" in self.modes and t == grid_tau))
+
+    def _spec(self, method: str, mode: str, seed: int, protocol: str, tau: int | None = None) -> RunSpec:
+        train = self.train_config(method, mode, seed, protocol, tau).to_dict()
+        config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
+                  "stress": True, "rlbam": __version__}
+        return RunSpec(method, mode, seed, config, protocol, "" if tau is None else f"tau{tau}")
+
     def specs(self) -> list[RunSpec]:
-        """Every run of the grid, DQL first (the longest runs start first)."""
+        """Every run of the grid, DQL first (the longest runs start first), then the tau sweep's."""
         out = []
         for method in self.methods:
             for protocol in self.protocol:
                 for mode in self.modes:
                     for seed in self.seeds:
-                        train = self.train_config(method, mode, seed, protocol).to_dict()
-                        config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
-                                  "stress": True, "rlbam": __version__}
-                        out.append(RunSpec(method, mode, seed, config, protocol))
+                        out.append(self._spec(method, mode, seed, protocol))
+        for method in self.sweep_methods:
+            if method not in self.methods:
+                continue
+            for tau in self.sweep_taus():
+                for seed in self.seeds:
+                    out.append(self._spec(method, "hab", seed, self.protocol[0], tau))
         return out
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
-        for key in ("protocol", "methods", "modes", "seeds"):
+        for key in ("protocol", "methods", "modes", "seeds", "tau_sweep", "sweep_methods"):
             data[key] = list(data[key])
         return data
 

@@ -21,7 +21,7 @@ from typing import Any
 import rlbam
 from rlbam import paper
 from rlbam.atomic_io import atomic_write_text, write_json
-from rlbam.study import figures, protocols, stats
+from rlbam.study import adaptive, adaptive_figures, figures, protocols, stats
 
 DASH = "—"
 
@@ -342,6 +342,70 @@ def _sensitivity_section(doc: Doc, sens: Mapping[str, Any]) -> None:
     doc.add(Table(["Configuration", "Metric"] + ps + ["changes"], rows, "Table II means per protocol"))
 
 
+def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: int,
+                      figs: Mapping[str, Path], study_dir: Path) -> None:
+    """AHAB vs EPS and HAB, the tau sweep, and the paper's question (rlbam.study.adaptive)."""
+    settings = ad.get("settings") or {}
+    rule = (f"tau = clamp(ceil({_f(settings.get('multiplier'), 2)} x the {_f(settings.get('percentile'), 0)}th percentile "
+            f"of the last {settings.get('window')} reset-free successful training episodes' lengths), "
+            f"{settings.get('tau_min')}, {settings.get('tau_max')}), starting at {settings.get('tau')}"
+            if settings else "no AHAB runs")
+    doc.add(Heading(2, f"{number}. Adaptive habituation and MOL's threshold"),
+            Para("The paper's open question (Sec. VI.B, VII): the fixed threshold tau = 10 resets MOL as if stuck; "
+                 "\"increasing it substantially, perhaps to 30-50 steps, or making it adaptive could potentially "
+                 f"salvage the approach\". AHAB (docs/design.md#adaptive-habituation) is HAB with {rule}. "
+                 + (f"The tau sweep adds {ad['sweep_runs']} HAB runs at fixed thresholds. " if ad["sweep_runs"] else "")
+                 + f"Protocol {protocol}; every number is computed from the runs."))
+    keys = adaptive.TABLE_KEYS
+    rows = []
+    for r in ad["configurations"]:
+        tau = r["tau"]
+        if r["mode"] == "ahab":
+            tau_text = f"adaptive: mean {_ms(tau['mean'], 1)}, final {_ms(tau['final'], 1)}, max {_ms(tau['max'], 1)}"
+        else:
+            tau_text = DASH if tau["fixed"] is None else str(tau["fixed"])
+        rows.append([r["label"], str(r["n"]), tau_text] + [_ms(r["values"][k], adaptive.DECIMALS[k]) for k in keys])
+    doc.add(Table(["Configuration", "n", "tau"] + [adaptive.KEYS[k] for k in keys], rows,
+                  f"Configurations, mean ± SD over seeds (protocol {protocol})"))
+    for title, table in (("AHAB vs EPS and HAB", ad["ahab_tests"]), ("Tau sweep vs EPS and HAB", ad["sweep_tests"])):
+        if not table["rows"]:
+            continue
+        rows = []
+        for r in table["rows"]:
+            d = adaptive.DECIMALS.get(r["metric"], 3)
+            rows.append([r["candidate"], r["reference"], r["name"], str(r["n_pairs"]),
+                         _ms({"mean": r["mean_cand"], "sd": r["sd_cand"]}, d), _ms({"mean": r["mean_ref"], "sd": r["sd_ref"]}, d),
+                         _f(r["t"], 2), fmt_p(r["p"]), fmt_p(r["p_holm"]),
+                         f"{_f(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH, _f(r["seeds_for_80_power"]),
+                         "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"],
+                                                 r["power_note"]]))])
+        doc.add(Table(["Candidate", "Reference", "Metric", "pairs", "candidate", "reference", "t", "p", "p (Holm)", "d",
+                       "seeds for 80 % power", "note"], rows,
+                      f"{title}: paired by seed, signed as reference − candidate, Holm over these "
+                      f"{table['family_size']} tests (protocol {protocol})"))
+    qs = ad["questions"]
+    if qs:
+        doc.add(Table(["#", "Question", "Verdict", "Rule"], [[q["id"], q["claim"], f"**{q['verdict']}**", q["rule"]] for q in qs],
+                      f"The paper's question, answered (protocol {protocol})"))
+        for q in qs:
+            doc.add(Para(f"**({q['id']}) {q['claim']}: {q['verdict']}.** {q['context']}."),
+                    Bullets([f"{p['evidence']} — *{p['verdict']}*" for p in q["parts"]] or ["no data"]))
+        doc.add(Para("Verdict rules: a *better* part holds when the difference is in its direction and Holm p < 0.05, "
+                     "does not hold when significant the other way, else is not significant; a *not significantly "
+                     "worse* part holds unless the candidate is significantly worse (Holm p < 0.05). Parts combine as "
+                     "in section 7."))
+    for name, path in figs.items():
+        rel = Path(path).resolve().relative_to(study_dir.resolve()).as_posix() if Path(path).resolve().is_relative_to(
+            study_dir.resolve()) else str(path)
+        doc.add(Image(Path(path), rel, ADAPTIVE_CAPTIONS.get(name, name)))
+
+
+ADAPTIVE_CAPTIONS = {
+    "fig_adaptive_tau": "AHAB's threshold tau during training, mean ±1 SD over seeds per method (block-averaged).",
+    "fig_adaptive_resets": "Reset episodes per run of each habituation configuration (log scale): seeds and mean.",
+}
+
+
 RULES = [
     "**holds**: a directional claim whose difference is in the claimed direction and significant (Holm-adjusted "
     "p < 0.05 for the HAB-vs-EPS claims of Table IV, plain p < 0.05 otherwise), or a threshold claim whose "
@@ -480,7 +544,8 @@ def render_html(doc: Doc, title: str) -> str:
 
 
 def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None, config: Any,
-          summaries: Mapping[str, Mapping[str, Any]], figs: Mapping[str, Path]) -> Doc:
+          summaries: Mapping[str, Mapping[str, Any]], figs: Mapping[str, Path],
+          adaptive_summary: Mapping[str, Any] | None = None, adaptive_figs: Mapping[str, Path] | None = None) -> Doc:
     """The report: sections 2-9 for the main protocol (the first), section 10 comparing protocols."""
     main = next(iter(summaries))
     summary = summaries[main]
@@ -503,6 +568,8 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     _differences_section(doc, summary["differences"])
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))
+    if adaptive_summary:
+        _adaptive_section(doc, adaptive_summary, main, 10 + (len(summaries) > 1), adaptive_figs or {}, study_dir)
     return doc
 
 
@@ -515,13 +582,18 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     """
     study_dir = Path(study_dir)
     study_dir.mkdir(parents=True, exist_ok=True)
-    runs = list(runs)
+    # the tau sweep's runs (docs/design.md#adaptive-habituation) stay out of the paper's tables
+    runs, sweep = adaptive.split_sweep(runs)
     order = tuple((config or {}).get("protocol") or ()) if isinstance(config, Mapping) else ()
     by_protocol = protocols.split(runs, order) or {(order or (protocols.DEFAULT_PROTOCOL,))[0]: []}
     summaries = {p: stats.summary(rs, baselines) for p, rs in by_protocol.items()}
     main = next(iter(summaries))
     figs = figures.make_all(by_protocol[main], study_dir / "figures", baselines)
-    doc = build(study_dir, runs, baselines, config, summaries, figs)
+    main_sweep = protocols.split(sweep).get(main, [])
+    adaptive_summary = adaptive.summary(list(by_protocol[main]) + main_sweep)
+    adaptive_figs = (adaptive_figures.make_all(list(by_protocol[main]) + main_sweep, study_dir / "figures")
+                     if adaptive_summary else {})
+    doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs)
     title = "RLBAM ablation study: report"
     md_path = atomic_write_text(study_dir / "report.md", render_markdown(doc, title))
     html_path = atomic_write_text(study_dir / "report.html", render_html(doc, title))
@@ -529,6 +601,8 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     if len(summaries) > 1:
         extra["protocols"] = summaries
         extra["sensitivity"] = protocols.sensitivity(summaries)
+    if adaptive_summary:
+        extra["adaptive"] = adaptive_summary
     write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
                                                          "table_iii_resets": paper.TABLE_III_RESETS},
                                                **summaries[main], **extra})

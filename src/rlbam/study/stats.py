@@ -94,7 +94,7 @@ METHODS = ("dql", "vql", "mol")
 MODES = ("eps", "hab")
 METHOD_NAMES = {"dql": "DQL", "vql": "VQL", "mol": "MOL"}
 METHOD_LONG_NAMES = {"dql": "Deep Q-Learning", "vql": "Vanilla Q-Learning", "mol": "Multi-Objective QL"}
-MODE_NAMES = {"eps": "EPS", "hab": "HAB"}
+MODE_NAMES = {"eps": "EPS", "hab": "HAB", "ahab": "AHAB"}
 
 #: Metric keys in display order, with display names.
 METRICS: dict[str, str] = {

@@ -38,6 +38,9 @@ class RunSpec:
     seed: int
     config: dict[str, Any]  # the full, resolved run config (training + evaluation)
     protocol: str = "held-out"  # also inside config["train"], hence in the hash
+    #: a run outside the main grid, e.g. ``tau30`` of the tau sweep (its setting is in config,
+    #: hence in the hash); "" for the grid's runs
+    variant: str = ""
 
     @property
     def hash(self) -> str:
@@ -45,7 +48,8 @@ class RunSpec:
 
     @property
     def name(self) -> str:
-        return f"{self.method}-{self.mode}-s{self.seed}-{self.protocol}"
+        variant = f"-{self.variant}" if self.variant else ""
+        return f"{self.method}-{self.mode}{variant}-s{self.seed}-{self.protocol}"
 
     @property
     def filename(self) -> str:
@@ -84,8 +88,9 @@ class StudyStore:
             "mode": spec.mode,
             "seed": spec.seed,
             "protocol": spec.protocol,
+            **({"variant": spec.variant} if spec.variant else {}),
             "config": spec.config,
-            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "protocol", "config")},
+            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "protocol", "variant", "config")},
         }
         return write_json(self.path(spec), record)
 
