@@ -1,16 +1,24 @@
 """Wall time, CPU time and peak memory of the whole paper-scale study, from an empty directory.
 
     python benchmarks/study_wall.py [--scale paper] [--protocol held-out[,seen]] [--workers N] [--out DIR]
+    python benchmarks/study_wall.py --modes eps,hab,ahab --tau 10,30,50      # the AHAB study + tau sweep
+    python benchmarks/study_wall.py --ahab                                   # both, back to back, and their ratio
 
 Target (issues 4 and 8): all 54 runs of the default study (3 methods x 2 modes x 9 seeds, protocol
 held-out, 10,000 episodes each, 51 x 20 test episodes and 51 x 20 stress episodes) in at most
 60 s on a 2-core machine. The paper: about 45 minutes per run,
 40.5 hours in all. Baselines, statistics, figures and the report are timed separately.
+
+Target (issue 13, docs/design.md#adaptive-habituation): the 81-run AHAB study (--modes
+eps,hab,ahab) plus MOL's tau sweep (--tau 10,30,50: 18 more runs) within 2x the 54-run study's
+wall time. ``--ahab`` times the two back to back, each from an empty directory, and prints the
+load average beside them (the ratio is what to read on a shared machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import resource
 import tempfile
@@ -24,6 +32,9 @@ from rlbam.study.runner import default_workers, run_study
 
 PAPER_HOURS = 40.5
 TARGET_S = 60.0
+AHAB_MODES = ("eps", "hab", "ahab")
+AHAB_TAUS = (10, 30, 50)
+AHAB_RATIO = 2.0  # the AHAB study + sweep within 2x the 54-run study's wall time
 
 
 def cpu_seconds() -> float:
@@ -33,43 +44,74 @@ def cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
+    """Run ``config`` from an empty directory and write its report; wall and CPU times."""
+    out = out or Path(tempfile.mkdtemp(prefix="rlbam-study-"))
+    if any(out.glob("runs/*.json")):
+        raise SystemExit(f"{out} already holds runs: the benchmark starts from an empty directory")
+    runs = len(config.specs())
+    sweep = f", tau sweep {','.join(map(str, config.sweep_taus()))}" if config.sweep_taus() else ""
+    print(f"study_wall: {runs} runs (protocol {', '.join(config.protocol)}, modes {','.join(config.modes)}{sweep}), "
+          f"{config.episodes:,} episodes each, {workers} workers, python {platform.python_version()}, "
+          f"{platform.machine()}, into {out}")
+    load0 = os.getloadavg()
+    wall0, cpu0 = time.perf_counter(), cpu_seconds()
+    results = run_study(config, out, workers=workers)
+    wall_runs, cpu_runs = time.perf_counter() - wall0, cpu_seconds() - cpu0
+    load1 = os.getloadavg()
+    t1 = time.perf_counter()
+    base = baselines(iterations=config.iterations, heldout=config.heldout)["policies"]
+    write_report(out, results, base, config.to_dict())
+    wall_report = time.perf_counter() - t1
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    per_run = [r["timing"]["peak_memory_mb"] for r in results]
+    print(f"runs finished          {len(results)} of {runs}")
+    print(f"wall time, runs        {wall_runs:8.1f} s")
+    print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average)")
+    print(f"wall time, report      {wall_report:8.1f} s   (baselines, statistics, figures, report)")
+    print(f"load average           {load0[0]:.2f} at the start, {load1[0]:.2f} at the end (1-minute; "
+          f"{os.cpu_count()} cores)")
+    print(f"peak memory            driver {me:.0f} MB, largest worker {kids:.0f} MB, "
+          f"largest run record {max(per_run):.0f} MB (per-process peak, shared by batched runs)")
+    print(f"paper                  {PAPER_HOURS} h for 54 runs -> ratio {PAPER_HOURS * 3600 / wall_runs * 54 / runs:,.0f}x per run")
+    print(f"report                 {out / 'report.html'}")
+    return {"runs": runs, "wall": wall_runs, "cpu": cpu_runs, "report": wall_report}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", default="paper", help="study scale (default: paper)")
     parser.add_argument("--protocol", default=None, help="comma-separated protocols (default: the scale's, held-out)")
+    parser.add_argument("--modes", default=None, help="comma-separated modes (default: eps,hab; eps,hab,ahab for AHAB)")
+    parser.add_argument("--tau", default=None, help="a tau sweep beside the grid, e.g. 10,30,50 (default: none)")
+    parser.add_argument("--ahab", action="store_true",
+                        help="time the default study, then the AHAB study + tau sweep (eps,hab,ahab; 10,30,50), back to back")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     parser.add_argument("--out", type=Path, default=None, help="an empty study directory (default: a fresh temp dir, kept for its report)")
     args = parser.parse_args()
 
     protocol = tuple(p.strip() for p in args.protocol.split(",")) if args.protocol else None
-    config = build_config(args.scale, protocol=protocol)
+    modes = tuple(m.strip() for m in args.modes.split(",")) if args.modes else None
+    taus = tuple(int(t) for t in args.tau.split(",")) if args.tau else None
     workers = args.workers or default_workers()
-    out = args.out or Path(tempfile.mkdtemp(prefix="rlbam-study-"))
-    if any(out.glob("runs/*.json")):
-        raise SystemExit(f"{out} already holds runs: the benchmark starts from an empty directory")
-    runs = len(config.specs())
-    print(f"study_wall: {runs} runs (protocol {', '.join(config.protocol)}), {config.episodes:,} episodes each, {workers} workers, "
-          f"python {platform.python_version()}, {platform.machine()}, into {out}")
-
-    wall0, cpu0 = time.perf_counter(), cpu_seconds()
-    results = run_study(config, out, workers=workers)
-    wall_runs, cpu_runs = time.perf_counter() - wall0, cpu_seconds() - cpu0
-    t1 = time.perf_counter()
-    base = baselines(iterations=config.iterations, heldout=config.heldout)["policies"]
-    write_report(out, results, base, config.to_dict())
-    wall_report = time.perf_counter() - t1
-
-    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    per_run = [r["timing"]["peak_memory_mb"] for r in results]
-    print(f"runs finished          {len(results)} of {runs}")
-    print(f"wall time, runs        {wall_runs:8.1f} s   (target <= {TARGET_S:.0f} s: {'MET' if wall_runs <= TARGET_S else 'NOT MET'})")
-    print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average)")
-    print(f"wall time, report      {wall_report:8.1f} s   (baselines, statistics, figures, report)")
-    print(f"peak memory            driver {me:.0f} MB, largest worker {kids:.0f} MB, "
-          f"largest run record {max(per_run):.0f} MB (per-process peak, shared by batched runs)")
-    print(f"paper                  {PAPER_HOURS} h for 54 runs -> ratio {PAPER_HOURS * 3600 / wall_runs * 54 / runs:,.0f}x per run")
-    print(f"report                 {out / 'report.html'}")
+    if not args.ahab:
+        config = build_config(args.scale, protocol=protocol, modes=modes, tau_sweep=taus)
+        t = timed_study(config, workers, args.out)
+        if config.modes == tuple(build_config(args.scale).modes) and not config.sweep_taus():
+            print(f"target                 <= {TARGET_S:.0f} s: {'MET' if t['wall'] <= TARGET_S else 'NOT MET'}")
+        return
+    if args.out is not None:
+        raise SystemExit("--out: not with --ahab (two studies, each into a fresh temp dir)")
+    plain = timed_study(build_config(args.scale, protocol=protocol), workers, None)
+    print()
+    ahab = timed_study(build_config(args.scale, protocol=protocol, modes=AHAB_MODES, tau_sweep=AHAB_TAUS), workers, None)
+    ratio, cpu_ratio = ahab["wall"] / plain["wall"], ahab["cpu"] / plain["cpu"]
+    print()
+    print(f"AHAB + sweep vs default  {ahab['runs']} runs in {ahab['wall']:.1f} s wall / {ahab['cpu']:.1f} s CPU, against "
+          f"{plain['runs']} runs in {plain['wall']:.1f} s / {plain['cpu']:.1f} s")
+    print(f"ratio                    wall {ratio:.2f}x, CPU {cpu_ratio:.2f}x (target <= {AHAB_RATIO:.0f}x wall: "
+          f"{'MET' if ratio <= AHAB_RATIO else 'NOT MET'})")
 
 
 if __name__ == "__main__":
