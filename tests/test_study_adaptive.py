@@ -211,3 +211,18 @@ def test_report_section_keeps_sweep_runs_out_of_the_papers_tables(tmp_path):
     # the paper's Table IV stays HAB vs EPS only
     assert {r["method"] for r in data["table_iv"]["rows"]} >= {"mol"}
     assert "AHAB" not in json.dumps(data["table_iv"])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--tau", "10,thirty"], "--tau: expected comma-separated integers"),
+    (["--tau", "30,30"], "tau_sweep: must be distinct integers"),
+    (["--modes", "eps,ahab,greedy"], "modes: must be a non-empty list of eps, hab, ahab"),
+])
+def test_cli_study_errors_name_the_option(tmp_path, args, message):
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+
+    result = CliRunner().invoke(app, ["study", "--scale", "quick", "--out", str(tmp_path), *args])
+    assert result.exit_code != 0 and message in result.output
+    assert "Traceback" not in result.output and not list(tmp_path.iterdir())

@@ -554,7 +554,9 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
                  "Every number is computed from the runs, except those marked *paper*, quoted from the paper. "
                  f"Sections 2 to 9 are for protocol {protocols.PROTOCOL_NAMES.get(main, main)}"
-                 + (", section 10 compares the protocols." if len(summaries) > 1 else ".")))
+                 + (", section 10 compares the protocols." if len(summaries) > 1 else ".")
+                 + (f" Section {10 + (len(summaries) > 1)} is on adaptive habituation and MOL's threshold."
+                    if adaptive_summary else "")))
     _config_section(doc, runs, config, summary["issues"])
     _table_ii_section(doc, summary["table_ii"], main_runs, main)
     _table_iii_section(doc, summary["table_iii"], main)
