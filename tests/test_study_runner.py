@@ -19,8 +19,9 @@ TINY = dict(methods=("dql", "vql", "mol"), modes=("eps", "hab"), seeds=(0,), epi
 
 
 def comparable(results):
-    """Run results without what legitimately differs between invocations (timing)."""
-    return {r["hash"]: {k: v for k, v in r.items() if k != "timing"} for r in results}
+    """Run results without what legitimately differs between invocations (timing, hence the
+    hash that covers it)."""
+    return {r["hash"]: {k: v for k, v in r.items() if k not in ("timing", "results_hash")} for r in results}
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +43,14 @@ def test_a_changed_config_gets_new_hashes_and_never_reuses_results(tmp_path):
     assert store.stale(b) == [store.path(a[0])] or a[0].hash == b[0].hash
 
 
-def test_jobs_batch_dql_per_worker_and_run_the_rest_alone():
+def test_jobs_batch_dql_per_worker_and_group_the_rest_by_scene_pool():
     specs = StudyConfig(**{**TINY, "seeds": (0, 1, 2)}).specs()
     jobs = plan_jobs(specs, 2)
     dql_jobs = [j for j in jobs if j[0].method == "dql"]
     assert len(dql_jobs) == 2 and sum(map(len, dql_jobs)) == 6
-    assert all(len(j) == 1 for j in jobs if j[0].method != "dql")
+    rest = [j for j in jobs if j[0].method != "dql"]
+    assert len(rest) == 3 and all(len(j) == 4 and len({s.seed for s in j}) == 1 for j in rest)
+    assert sorted(s.name for j in jobs for s in j) == sorted(s.name for s in specs)
 
 
 def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(reference, tmp_path):

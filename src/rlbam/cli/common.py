@@ -6,6 +6,8 @@ from typing import NoReturn
 
 import typer
 from rich.console import Console
+from rich.errors import MarkupError
+from rich.markup import escape
 
 app = typer.Typer(
     help="rlbam: teach a social robot where to look (RLBAM: reinforcement learning with habituation).",
@@ -13,12 +15,35 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
+
+
+class SafeConsole(Console):
+    """A console on which a user's text cannot crash a command: messages quote paths and file
+    contents, and one that reads as broken markup (``[/b]``) is printed as plain text instead."""
+
+    def print(self, *objects, **options) -> None:  # type: ignore[override]
+        try:
+            super().print(*objects, **options)
+        except MarkupError:
+            super().print(*objects, **{**options, "markup": False})
+
+
+console = SafeConsole()
 
 
 def _fail(message: str) -> NoReturn:
-    console.print(f"[red]error:[/red] {message}")
+    # the message may quote a user's file ("[/b]" ...): escaped, never read as markup
+    console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # one line, never wrapped
     raise typer.Exit(code=2)
+
+
+def out_error(option: str, path: object, exc: OSError) -> str:
+    """One line naming the output option that failed and why (docs/design.md#output-errors)."""
+    reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    where = getattr(exc, "filename", None)
+    if where is not None and str(where) != str(path):
+        reason = f"{reason}: {where}"
+    return f"{option}: cannot write {path} ({reason})"
 
 
 _NOISE_OPTIONS = {

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import typer
-from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from rlbam.cli.common import (
@@ -17,8 +17,10 @@ from rlbam.cli.common import (
     _ORIENTATION_SIGMA_OPTION,
     _PERSONS_OPTION,
     _SEED_OPTION,
+    SafeConsole,
     _fail,
     _option_message,
+    out_error,
     _perception_noise,
     _with_default,
     app,
@@ -34,14 +36,21 @@ _RUN_OPTIONS = {
     "scan_period_s": "--scan-period",
     "scan_amplitude_deg": "--scan-amplitude",
     "duration_s": "--seconds",
+    "min_dwell_s": "--dwell",
+    "confirm_ticks": "--confirm-ticks",
+    "switch_margin": "--switch-margin",
+    "cut_window_s": "--cut-window",
+    "confirm_frames": "--confirm-frames",
+    "position_alpha": "--smoothing",
+    "coast_frames": "--coast-frames",
 }
 _SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
-_stderr = Console(stderr=True)
+_stderr = SafeConsole(stderr=True)
 
 
 def _run_fail(message: str) -> NoReturn:
     # `run` writes decisions to stdout, so its errors go to stderr.
-    _stderr.print(f"[red]error:[/red] {message}")
+    _stderr.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -59,6 +68,15 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
     return policy
 
 
+def _same_file(a: object, b: object) -> bool:
+    import os
+
+    try:
+        return b is not None and os.path.samefile(str(a), str(b))
+    except OSError:  # one of them does not exist (yet): not the same file
+        return False
+
+
 def _print_run_stats(stats, config, log: Path | None) -> None:
     def ms(summary: dict) -> str:
         return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
@@ -69,12 +87,23 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     d = stats.decisions
     table.add_row("ticks (decisions)", str(stats.ticks))
     table.add_row("  from the policy", str(d.get("policy", 0)))
+    table.add_row("  held by the stability rule", str(d.get("hold", 0)))
     table.add_row("  empty scene -> scanning", str(d.get("empty", 0)))
     table.add_row("  stale perception -> scanning", str(d.get("stale", 0)))
+    if d.get("invalid_q", 0):
+        table.add_row("  non-finite Q-values -> scanning, flagged", str(d["invalid_q"]))
+    minutes = (stats.ticks / config.rate_hz if config.lockstep else stats.elapsed_s) / 60.0
+    table.add_row("target switches", f"{stats.switches} ({stats.switches / minutes:.1f}/min)" if minutes > 0 else str(stats.switches))
     table.add_row("oversight flags", f"{stats.oversight_flags} (confidence < {config.min_confidence:g} or margin < {config.min_margin:g})")
     table.add_row("frames received", str(stats.frames))
     table.add_row("frames skipped (bad)", str(stats.skipped_frames))
     table.add_row("frames dropped (superseded)", str(stats.dropped_frames))
+    if stats.gaps_shortened:
+        table.add_row("replay pauses shortened", f"{stats.gaps_shortened} (longer than --max-gap)")
+    for what, lost, error in (("decision lines lost (--sink)", stats.sink_lost, stats.sink_error),
+                              ("log lines lost (--log)", stats.log_lost, stats.log_error)):
+        if lost:
+            table.add_row(what, f"{lost} ({error})")
     table.add_row("decision latency p50 / p99 / max", ms(stats.latency_ms) + " ms")
     if not config.lockstep:
         table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
@@ -104,6 +133,16 @@ def run_command(
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
+    steady: bool = typer.Option(True, "--steady/--no-steady", help="Gaze stability (dwell / hysteresis) and the per-person cue filter (docs/design.md#gaze-stability); --no-steady: the raw policy every tick."),
+    dwell: float = typer.Option(1.5, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
+    confirm_ticks: int = typer.Option(12, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
+    switch_margin: float = typer.Option(5.0, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
+    cut_window: float = typer.Option(1.0, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
+    confirm_frames: int = typer.Option(2, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
+    smoothing: float = typer.Option(0.35, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
+    coast_frames: int = typer.Option(4, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
+    max_gap: float = typer.Option(10.0, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
+    max_line_bytes: int = typer.Option(1 << 20, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -113,19 +152,26 @@ def run_command(
 ) -> None:
     """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
 
-    Every tick takes the newest perceived scene and asks the policy for a target. A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin) and source: "policy", or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window). The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
 
     Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
     """
+    import math
+
     from rlbam.runtime.loop import RuntimeConfig, run
     from rlbam.runtime.sinks import JsonlSink, RunLog
     from rlbam.runtime.sources import JsonlSource, SimulatorSource
+    from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
 
     try:
+        stability = StabilityConfig(min_dwell_s=dwell, confirm_ticks=confirm_ticks, cut_window_s=cut_window,
+                                    switch_margin=switch_margin if switch_margin > 0 else math.inf)
+        cue_filter = CueFilterConfig(confirm_frames=confirm_frames, position_alpha=smoothing, coast_frames=coast_frames)
         config = RuntimeConfig(rate_hz=rate, stale_after_s=stale_after, min_confidence=min_confidence,
                                min_margin=min_margin, scan_period_s=scan_period,
                                scan_amplitude_deg=scan_amplitude, lockstep=lockstep,
-                               duration_s=None if lockstep else seconds)
+                               duration_s=None if lockstep else seconds,
+                               stability=stability if steady else OFF, cue_filter=cue_filter if steady else NO_FILTER)
     except ValueError as exc:
         _run_fail(_option_message(str(exc), _RUN_OPTIONS))
     is_sim = source.startswith("sim:")
@@ -140,6 +186,9 @@ def run_command(
             _run_fail(f"--seconds: with --lockstep it only sets the length of a sim: stream (got --seconds {seconds:g} with --source {source})")
     if follow and (is_sim or source == "-"):
         _run_fail(f"--follow: applies to a .jsonl file source only (got --source {source})")
+    for option, target in (("--sink", sink), ("--log", log)):
+        if target is not None and str(target) != "-" and _same_file(target, source if not is_sim else None):
+            _run_fail(f"{option}: {target} is the --source file; writing it would destroy the input")
     gaze_policy = _load_policy(policy, _run_fail)
     if is_sim:
         try:
@@ -151,17 +200,20 @@ def run_command(
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
         try:
-            src = JsonlSource(source, follow=follow)
+            src = JsonlSource(source, follow=follow, max_line_bytes=max_line_bytes, max_gap_s=max_gap)
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
+        except ValueError as exc:
+            _run_fail(_option_message(str(exc), {"max_line_bytes": "--max-line-bytes", "max_gap_s": "--max-gap"}))
     try:
         out = JsonlSink(sink)
     except OSError as exc:
-        _run_fail(f"--sink: cannot write {sink} ({exc.strerror or exc})")
+        _run_fail(out_error("--sink", sink, exc))
     try:
         run_log = RunLog(log) if log is not None else None
     except OSError as exc:
-        _run_fail(f"--log: cannot write {log} ({exc.strerror or exc})")
+        out.close()
+        _run_fail(out_error("--log", log, exc))
     try:
         stats = run(gaze_policy, src, out, config, run_log)
     finally:
@@ -169,7 +221,7 @@ def run_command(
         out.close()
         if run_log is not None:
             run_log.close()
-    if out.broken and sink == "-":
+    if (out.broken or out.lost) and sink == "-":
         try:  # the reader of stdout went away: keep Python's exit flush from complaining
             import os
             import sys
@@ -191,7 +243,7 @@ def ros_command(
 ) -> None:
     """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
 
-    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision as JSON on /rlbam/decision and the scene on /rlbam/scene. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
+    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision record as JSON on /rlbam/decision, the scene on /rlbam/scene and RViz markers on /rlbam/markers. Each tick goes through the decision core of rlbam run (stale after 0.5 s without perception, the cue filter, gaze stability, oversight; docs/design.md#gaze-stability); statistics go to rosout every 10 s and at shutdown. Also: roslaunch rlbam gaze.launch policy:=... with ROS_PACKAGE_PATH at the checkout. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
     """
     import importlib.util
     import sys
@@ -215,6 +267,23 @@ def ros_command(
 
 
 
+@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def bag2jsonl_command(ctx: typer.Context) -> None:
+    """A recorded ROS 1 bag -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
+
+    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on. Needs Debian's python3-rosbag, so it runs under the ROS Python; from another Python this prints the exact command. python -m rlbam.runtime.ros_bag --help (under the ROS Python) lists every option.
+    """
+    import importlib.util
+    import sys
+
+    from rlbam.runtime import ros_bag
+
+    if importlib.util.find_spec("rosbag") is None:
+        print(ros_bag.not_ros_python_message(list(ctx.args)), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_bag.main(list(ctx.args)))
+
+
 _VALIDATE_NOISE_NOTE = "validate's default: {value:g} (our Kinect-like level); 0 turns the source off. --policy only."
 _VALIDATE_OPTIONS = {"min_confidence": "--min-confidence", "min_margin": "--min-margin", "initial_gaze": "--initial-gaze",
                      "seed": "--seed"}
@@ -230,7 +299,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
                          style="dim" if paper_from is not None and i >= paper_from else None,
                          overflow="fold")
         for row in rows:
-            t.add_row(*row)
+            t.add_row(*(escape(str(cell)) for cell in row))  # cells may quote a lab's file
         console.print(t)
 
     table("Table VI: accuracy by state category (Wilson 95 % CI), beside the paper's", v.TABLE_VI_HEADERS,
@@ -243,7 +312,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
           v.oversight_rows(analysis))
     notes = analysis["notes"] + analysis["table_vii"]["notes"] + analysis["confidence"]["notes"] + analysis["oversight"]["notes"]
     for note in notes:
-        console.print(f"[yellow]note:[/yellow] {note}")
+        console.print(f"[yellow]note:[/yellow] {escape(note)}")
     if gap is not None:
         table(f"Sim-to-real gap: the same {gap['n']} true trials through each perception setting", v.GAP_HEADERS[:-1],
               v.gap_rows(gap, details=False))
@@ -311,7 +380,7 @@ def validate_command(
         except OSError as exc:
             _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
-            console.print(f"[yellow]warning:[/yellow] {message}")
+            console.print(f"[yellow]warning:[/yellow] {escape(message)}")
         if not results:
             _fail(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Iterable, Sequence
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 
+from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
 from rlbam.runtime.decision import OversightConfig
 from rlbam.scene import (
@@ -122,6 +122,18 @@ def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = O
                        bool(flag), None, line, scene)
 
 
+def _unwrap_echo(text: str) -> str:
+    """``data: "{...}"`` (``rostopic echo /rlbam/decision``) -> the JSON record it quotes."""
+    stripped = text.strip()
+    if stripped.startswith('data: "') and stripped.endswith('"'):
+        try:
+            inner = jsonio.loads(stripped[len("data: "):])
+        except jsonio.JsonError:
+            return text
+        return inner if isinstance(inner, str) else text
+    return text
+
+
 def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
                       oversight: OversightConfig = OversightConfig()) -> list[TrialResult]:
     """A lab's logged trials: one JSON object per line, blank lines ignored.
@@ -130,8 +142,11 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
     be null for a fallback without Q-values) and ``truth`` (the annotated ground-truth target),
     optionally ``oversight`` (computed from the thresholds when absent), ``category`` (else
     from the scene's person count, else "Unspecified") and ``scene`` (rlbam's scene JSON). The
-    runtime's decision fields (``t``, ``action``, ``look_at``, ``source``) and ``id``/``note``
-    are accepted; any other field is an error (a typo must not pass silently).
+    decision record's fields (``rlbam run``'s and the ROS node's: ``t``, ``action``,
+    ``look_at``, ``source``, ``proposal``, ``tick``, ``stamp``, ``frame_id``, ``target_id``,
+    ``ids``, ``age_s``) and ``id``/``note`` are accepted; any other field is an error (a typo
+    must not pass silently). Lines as ``rostopic echo /rlbam/decision`` prints them
+    (``data: "<json>"``, ``---`` between messages) are read as the JSON they quote.
 
     Malformed lines: by default the whole file is rejected with a :class:`TrialsFileError`
     listing every one (line number, field, reason), because scoring a robot on a silently
@@ -140,18 +155,18 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
     """
     problems: list[TrialProblem] = []
     results: list[TrialResult] = []
-    with open(path, encoding="utf-8", errors="strict") as handle:
-        try:
-            lines = handle.read().splitlines()
-        except UnicodeDecodeError as exc:
-            raise TrialsFileError(path, [TrialProblem(0, "file", str(exc)[:60], "not UTF-8 text")]) from None
-    for number, text in enumerate(lines, start=1):
-        if not text.strip():
+    with open(path, "rb") as handle:
+        data_bytes = handle.read()
+    # \n is the only line separator (a U+2028 in a note is text, not a line break), and each
+    # line is decoded alone: one bad byte spoils its own line only (docs/design.md#strict-json)
+    for number, raw in enumerate(jsonio.split_lines(data_bytes), start=1):
+        if not raw.strip() or raw.strip() == b"---":  # "---": rostopic echo's message separator
             continue
         try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            problems.append(TrialProblem(number, "line", text.strip()[:60], f"not valid JSON ({exc.msg} at column {exc.colno})"))
+            data = jsonio.loads(_unwrap_echo(jsonio.decode_utf8(raw, line=number)))
+        except jsonio.JsonError as exc:
+            field = "line" if exc.field == "document" else exc.field
+            problems.append(TrialProblem(number, field, exc.value, exc.reason))
             continue
         try:
             results.append(parse_trial(data, number, len(results), oversight))
@@ -166,4 +181,4 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
 
 def write_trials_jsonl(results: Iterable[TrialResult], path: str | Path) -> Path:
     """Scored trials in the format :func:`load_trials_jsonl` reads (with the perceived scene)."""
-    return atomic_write_text(path, "".join(json.dumps(r.to_dict(), separators=(",", ":")) + "\n" for r in results))
+    return atomic_write_text(path, "".join(jsonio.dumps(r.to_dict(), separators=(",", ":")) + "\n" for r in results))
