@@ -107,3 +107,126 @@ class MLPPolicy:
             return cls(weights, biases, {k: v for k, v in meta.items() if k not in ("format", "targets", "obs_dim")})
         except ValueError as exc:
             raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
+
+
+
+# ------------------------------------------------------------------------------------------
+# the set network (docs/design.md#crowds-beyond-six)
+# ------------------------------------------------------------------------------------------
+SET_FORMAT = "rlbam-set-policy/1"
+SET_PARAM_NAMES: tuple[str, ...] = ("phi_W1", "phi_b1", "phi_W2", "phi_b2", "rho_W1", "rho_b1", "rho_W2", "rho_b2")
+
+
+@dataclass
+class SetPolicy:
+    """The permutation-invariant set Q-network in numpy: the robot's forward of
+    :class:`rlbam.agents.set_q.SetQAgent`, for scenes of up to ``max_persons`` persons.
+
+    ``q_values`` takes a flat token observation of any token count (N + 2 for the N-slot
+    scenes it was trained on, 8 for the paper's) and gives one Q per target, ``-inf`` at
+    absent ones; ``encode`` makes that observation from a scene and the current gaze.
+    """
+
+    params: dict[str, np.ndarray]
+    max_persons: int
+    meta: dict[str, Any] = field(default_factory=dict)
+    name: str = "set-numpy"
+
+    def __post_init__(self) -> None:
+        from rlbam.tokens import TOKEN_DIM
+
+        missing = [k for k in SET_PARAM_NAMES if k not in self.params]
+        if missing:
+            raise ValueError(f"policy: the set network lacks {', '.join(missing)}")
+        if isinstance(self.max_persons, bool) or not isinstance(self.max_persons, int) or self.max_persons < 1:
+            raise ValueError(f"policy: max_persons must be an integer >= 1 (got {self.max_persons!r})")
+        # float32 as trained, run in float64 (as MLPPolicy)
+        p = {k: np.ascontiguousarray(self.params[k], dtype=np.float32).astype(np.float64) for k in SET_PARAM_NAMES}
+        for k, v in p.items():
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"policy: {k} holds non-finite values")
+        e2 = p["phi_W2"].shape[1]
+        expect = {"phi_W1": (TOKEN_DIM, p["phi_W1"].shape[1]), "phi_b1": (p["phi_W1"].shape[1],),
+                  "phi_W2": (p["phi_W1"].shape[1], e2), "phi_b2": (e2,),
+                  "rho_W1": (4 * e2, p["rho_W1"].shape[1]), "rho_b1": (p["rho_W1"].shape[1],),
+                  "rho_W2": (p["rho_W1"].shape[1], 1), "rho_b2": (1,)}
+        for k, shape in expect.items():
+            if p[k].shape != shape:
+                raise ValueError(f"policy: {k} has shape {p[k].shape}, expected {shape}")
+        self.params = p
+        # rho's first layer split: the token's part and the max-, mean- and sum-pool parts
+        self._rho_e, self._rho_max, self._rho_mean, self._rho_sum = (p["rho_W1"][k * e2:(k + 1) * e2] for k in range(4))
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        from rlbam.scene import targets
+
+        return targets(self.max_persons)
+
+    def encode(self, scene: Any, gaze: int, profile: Any = None) -> np.ndarray:
+        """The flat token observation of ``scene`` (padded to ``max_persons``) gazing at ``gaze``."""
+        from rlbam.saliency import PAPER
+        from rlbam.tokens import encode_flat
+
+        return encode_flat(scene, self.max_persons, gaze, PAPER if profile is None else profile)
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values of one flat token observation (T,), or of a batch (n, T * D) -> (n, T)."""
+        from rlbam.scene import MAX_PERSONS
+        from rlbam.tokens import as_tokens, present_mask
+
+        x = np.asarray(obs, dtype=np.float64)
+        single = x.ndim == 1
+        tokens = as_tokens(x.reshape(1, -1) if single else x)
+        p = self.params
+        mask = present_mask(tokens)
+        e = np.maximum(tokens @ p["phi_W1"] + p["phi_b1"], 0.0)
+        e = np.maximum(e @ p["phi_W2"] + p["phi_b2"], 0.0)
+        e *= mask[..., None]
+        count = np.maximum(mask.sum(axis=1, keepdims=True), 1)
+        total = e.sum(axis=1)
+        context = e.max(axis=1) @ self._rho_max + (total / count) @ self._rho_mean + (total / MAX_PERSONS) @ self._rho_sum
+        h = np.maximum(e @ self._rho_e + context[:, None, :] + p["rho_b1"], 0.0)
+        q = (h @ p["rho_W2"])[..., 0] + p["rho_b2"][0]
+        q[~mask] = -np.inf
+        return q[0] if single else q
+
+    def greedy(self, q: np.ndarray) -> int:
+        return int(np.argmax(q))  # as on the robot: the first of equal Q-values
+
+    def act(self, obs: np.ndarray) -> int:
+        return self.greedy(self.q_values(obs))
+
+    def save(self, path: str | Path) -> Path:
+        arrays = {k: v.astype(np.float32) for k, v in self.params.items()}
+        meta = {"format": SET_FORMAT, "targets": list(self.targets), "max_persons": self.max_persons, **self.meta}
+        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        return atomic_write_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> SetPolicy:
+        """The set policy in ``path``; a damaged file is one :class:`~rlbam.npz_file.NpzFileError`
+        naming the file and the part, as for the MLP (docs/design.md#damaged-policy-files)."""
+        with npz_file.open_npz(path) as data:
+            meta = npz_file.meta(data, path)
+            if meta.get("format") != SET_FORMAT:
+                raise npz_file.NpzFileError(path, "meta.format", f"{meta.get('format')!r}, expected {SET_FORMAT!r}")
+            params = {k: npz_file.array(data, k, path) for k in SET_PARAM_NAMES}
+        try:
+            policy = cls(params, meta.get("max_persons"),
+                         {k: v for k, v in meta.items() if k not in ("format", "targets", "max_persons")})
+        except ValueError as exc:
+            raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
+        if meta.get("targets") != list(policy.targets):
+            raise npz_file.NpzFileError(path, "meta.targets", f"{meta.get('targets')!r} differ from {list(policy.targets)!r}")
+        return policy
+
+
+def load_policy(path: str | Path) -> MLPPolicy | SetPolicy:
+    """The policy file at ``path``, of either kind: the paper's MLP (``rlbam-mlp-policy/1``) or
+    the set network (``rlbam-set-policy/1``), told apart by the format its meta record names."""
+    with npz_file.open_npz(path) as data:
+        kind = npz_file.meta(data, path).get("format")
+    return SetPolicy.load(path) if kind == SET_FORMAT else MLPPolicy.load(path)

@@ -44,7 +44,8 @@ _RUN_OPTIONS = {
     "position_alpha": "--smoothing",
     "coast_frames": "--coast-frames",
 }
-_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+_SIM_SOURCE_OPTIONS = {"scenario": "--source", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons",
+                       "max_persons": "--policy"}
 _stderr = SafeConsole(stderr=True)
 
 
@@ -55,15 +56,16 @@ def _run_fail(message: str) -> NoReturn:
 
 
 def _load_policy(path: Path, fail: Callable[[str], NoReturn]) -> Any:
-    """The exported policy file, or an error naming --policy (a bad file in any way is an option error)."""
+    """The exported policy file (the paper's MLP or the set network, docs/design.md#crowds-beyond-six),
+    or an error naming --policy (a bad file in any way is an option error)."""
     from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.policy_file import MLPPolicy, load_policy
 
     try:
-        policy = MLPPolicy.load(path)
+        policy = load_policy(path)
     except Exception as exc:  # noqa: BLE001
         fail(f"--policy: cannot load {path} ({getattr(exc, 'strerror', None) or exc})")
-    if policy.obs_dim != OBS_DIM:
+    if isinstance(policy, MLPPolicy) and policy.obs_dim != OBS_DIM:
         fail(f"--policy: {path} takes {policy.obs_dim} inputs; the observation has {OBS_DIM}")
     return policy
 
@@ -120,7 +122,7 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
 
 @app.command("run")
 def run_command(
-    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (an MLP's weights, rlbam-mlp-policy/1), run with numpy alone."),
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy, run with numpy alone: the paper's MLP (rlbam-mlp-policy/1) or the set network (rlbam-set-policy/1, up to its N persons per scene; docs/design.md#crowds-beyond-six)."),
     source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
     sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
     rate: float = typer.Option(30.0, "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
@@ -190,17 +192,25 @@ def run_command(
         if target is not None and str(target) != "-" and _same_file(target, source if not is_sim else None):
             _run_fail(f"{option}: {target} is the --source file; writing it would destroy the input")
     gaze_policy = _load_policy(policy, _run_fail)
+    from rlbam.scene import MAX_PERSONS
+
+    max_persons = int(getattr(gaze_policy, "max_persons", MAX_PERSONS))  # a set network's N
+    if source == "sim:crowd" and max_persons <= MAX_PERSONS:
+        _run_fail(f"--source: sim:crowd has more than {MAX_PERSONS} persons; {policy} takes at most {max_persons} "
+                  "(export a set-network run: docs/design.md#crowds-beyond-six)")
     if is_sim:
         try:
             noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
-            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons)
+            src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons,
+                                  max_persons=max_persons if source == "sim:crowd" else None)
         except ValueError as exc:
             _run_fail(_option_message(str(exc), _SIM_SOURCE_OPTIONS))
     else:
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
         try:
-            src = JsonlSource(source, follow=follow, max_line_bytes=max_line_bytes, max_gap_s=max_gap)
+            src = JsonlSource(source, follow=follow, max_line_bytes=max_line_bytes, max_gap_s=max_gap,
+                              max_persons=max_persons)
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
         except ValueError as exc:
@@ -235,7 +245,7 @@ def run_command(
 @app.command("ros", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def ros_command(
     ctx: typer.Context,
-    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy (rlbam-mlp-policy/1)."),
+    policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy: rlbam-mlp-policy/1, or rlbam-set-policy/1 (the set network; the tracker then gives up to its N ids a slot: docs/design.md#crowds-beyond-six)."),
     tracked_topic: str = typer.Option("/humans/bodies/tracked", "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
     base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
     rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),

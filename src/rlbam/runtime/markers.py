@@ -20,7 +20,7 @@ from typing import Any
 
 from rlbam.runtime.decision import Decision
 from rlbam.saliency import PAPER, SaliencyProfile, person_saliency
-from rlbam.scene import MAX_PERSONS, Scene
+from rlbam.scene import Scene
 
 # visualization_msgs/Marker constants
 CYLINDER, SPHERE, LINE_STRIP, TEXT_VIEW_FACING = 3, 2, 4, 9
@@ -43,7 +43,8 @@ def markers(scene: Scene, decision: Decision, ids: dict[str, int] | None = None,
     by_slot = {slot: i for i, slot in (ids or {}).items()}
     out: list[dict[str, Any]] = [{"ns": "", "id": 0, "type": SPHERE, "action": DELETEALL, "position": (0.0, 0.0, 0.0),
                                   "scale": (1.0, 1.0, 1.0), "colour": GREY, "text": "", "points": []}]
-    target_slot = decision.action + 1 if decision.action < MAX_PERSONS and decision.source in ("policy", "hold") else None
+    # the object is action scene.max_persons (MAX_PERSONS for the paper's scenes; N for a crowd)
+    target_slot = decision.action + 1 if decision.action < scene.max_persons and decision.source in ("policy", "hold") else None
     for p in scene.persons:
         chosen = p.slot == target_slot
         out.append(_marker("persons", p.slot, CYLINDER, (p.x, p.y, head_height_m / 2), (0.4, 0.4, head_height_m),

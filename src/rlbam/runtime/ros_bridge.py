@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m rlbam.runtime.ros_bridge",
         description="ROS 1 gaze bridge: ROS4HRI (REP-155) perception -> rlbam policy -> /look_at (ARI's gaze manager).",
     )
-    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1); or the private parameter ~policy")
+    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1, or rlbam-set-policy/1 for up to its N tracked ids); or the private parameter ~policy")
     p.add_argument("--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked "
                    "(default) or /humans/persons/tracked")
     p.add_argument("--frame-prefix", help="TF frame of an id = prefix + id (default: body_ for bodies, person_ for persons)")
@@ -344,6 +344,7 @@ class RosBridge:
                 rate_hz=options["rate"],
             ),
             log=rospy.logwarn,
+            max_persons=policy_max_persons(policy),  # a set-network policy tracks up to its N ids
         )
         self.core = DecisionCore(policy, core_config(options))
         self.stats = RunStats()
@@ -467,8 +468,6 @@ class RosBridge:
             return None
 
     def _tick(self, event=None) -> None:
-        from rlbam.scene import TARGETS
-
         rospy = self.rospy
         with self.lock:
             now = self.now()
@@ -481,7 +480,8 @@ class RosBridge:
                 tr = self._lookup(self.o["object_frame"])
                 if tr is not None:
                     self.tracker.set_object(tr.transform.translation.x, tr.transform.translation.y)
-            scene = self.tracker.tick(now, gaze=TARGETS[self.core.gaze], t=round(now, 6))
+            # the decider's targets: the paper's eight, or N + 2 for a set policy
+            scene = self.tracker.tick(now, gaze=self.core.decider.targets[self.core.gaze], t=round(now, 6))
             # rounded as recorded, so that a replay of /rlbam/scene gives the same decisions
             age = None if self.last_tracked is None else round(max(0.0, now - self.last_tracked), 6)
             decision, latency = self.core.step(scene, clock_s=scene.t, age_s=age, t=scene.t)
@@ -504,7 +504,7 @@ class RosBridge:
             "tick": tick,
             "stamp": stamp.to_sec(),
             "frame_id": self.base_frame,
-            "target_id": by_slot.get(decision.action + 1) if decision.action < 6 else None,
+            "target_id": by_slot.get(decision.action + 1) if decision.action < self.tracker.max_persons else None,
             "ids": slots,
             "age_s": age,
         })
@@ -558,6 +558,13 @@ def _option_name(message: str) -> str:
     return f"--{name.replace('_', '-')}{sep}{rest}" if sep else message
 
 
+def policy_max_persons(policy: Any) -> int:
+    """The persons a policy takes: a set network's N, the paper's six otherwise."""
+    from rlbam.scene import MAX_PERSONS
+
+    return int(getattr(policy, "max_persons", MAX_PERSONS))
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -569,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(ros_args)
 
     from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.policy_file import MLPPolicy, load_policy
     from rlbam.runtime import hri_msgs
 
     def checked(get_param=None) -> dict[str, Any]:
@@ -591,10 +598,10 @@ def main(argv: list[str] | None = None) -> int:
     if not options["policy"]:
         return _fail("--policy: required (or the private parameter ~policy, e.g. roslaunch rlbam gaze.launch policy:=...)")
     try:
-        policy = MLPPolicy.load(options["policy"])
+        policy = load_policy(options["policy"])  # the paper's MLP or the set network (crowds beyond six)
     except (OSError, ValueError, KeyError) as exc:
         return _fail(f"--policy: cannot load {options['policy']}: {exc}")
-    if policy.obs_dim != OBS_DIM:
+    if isinstance(policy, MLPPolicy) and policy.obs_dim != OBS_DIM:
         return _fail(f"--policy: {options['policy']} takes {policy.obs_dim} inputs, rlbam's observation has {OBS_DIM}")
     hri = hri_msgs.load(prefer_installed=not options["bundled_msgs"])
     if options["disable_attention_manager"]:
