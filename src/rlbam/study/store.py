@@ -51,6 +51,9 @@ class RunSpec:
     seed: int
     config: dict[str, Any]  # the full, resolved run config (training + evaluation)
     protocol: str = "held-out"  # also inside config["train"], hence in the hash
+    #: a run outside the main grid, e.g. ``tau30`` of the tau sweep (its setting is in config,
+    #: hence in the hash); "" for the grid's runs
+    variant: str = ""
 
     @property
     def hash(self) -> str:
@@ -58,7 +61,8 @@ class RunSpec:
 
     @property
     def name(self) -> str:
-        return f"{self.method}-{self.mode}-s{self.seed}-{self.protocol}"
+        variant = f"-{self.variant}" if self.variant else ""
+        return f"{self.method}-{self.mode}{variant}-s{self.seed}-{self.protocol}"
 
     @property
     def filename(self) -> str:
@@ -114,8 +118,10 @@ class StudyStore:
             "mode": spec.mode,
             "seed": spec.seed,
             "protocol": spec.protocol,
+            **({"variant": spec.variant} if spec.variant else {}),
             "config": spec.config,
-            **{k: v for k, v in result.items() if k not in ("method", "mode", "seed", "protocol", "config", RESULTS_HASH)},
+            **{k: v for k, v in result.items()
+               if k not in ("method", "mode", "seed", "protocol", "variant", "config", RESULTS_HASH)},
         }
         # through JSON and back first: the hash is of exactly what a reader will see (an
         # undefined figure, NaN, is null: docs/design.md#strict-json)
