@@ -130,7 +130,64 @@ class SaliencyProfile:
 
 
 PAPER = SaliencyProfile()
-PROFILES: dict[str, SaliencyProfile] = {"paper": PAPER}
+
+# -- culture-specific profiles (docs/design.md#culture-specific-profiles) ------------------
+# The paper's tables encode Western gaze norms (its Sec. VII). These two follow the contact /
+# non-contact distinction of cross-cultural proxemics; each changes the zone limits and the
+# facing term O(facing) only, the rest is the paper's. Their numbers are our choices: the cited
+# studies give qualitative directions, not EA values.
+
+LOW_CONTACT = SaliencyProfile(
+    name="low-contact",
+    personal_limit_m=1.5,
+    social_limit_m=4.0,
+    orientation={"facing": 15.0, "turned": 10.0, "away": 0.0},
+)
+"""Non-contact (low-contact) norms: a wider personal zone and a weaker facing term.
+
+* Personal zone to 1.5 m, social to 4.0 m (paper 1.2 / 3.6 m): people of non-contact cultures
+  keep larger interpersonal distances (E. T. Hall, *The Hidden Dimension*, 1966; O. M. Watson,
+  *Proxemic Behavior: A Cross-Cultural Study*, 1970; A. Sorokowska et al., "Preferred
+  interpersonal distances: a global comparison", J. Cross-Cultural Psychology 48(4), 2017, found
+  preferred distances to vary widely across 42 countries), so a person at 1.3 m is already close
+  and claims the robot's attention as the paper's personal zone does.
+* O(facing) 15 (paper 30): sustained direct gaze is less expected and may read as confrontational.
+  Watson found non-contact cultures less direct in body orientation and gaze; H. Akechi et al.,
+  "Attention to eye contact in the West and East: autonomic responses and evaluative ratings",
+  PLoS ONE 8(3), 2013, found East Asian participants to rate a direct gaze as angrier, less
+  approachable and more unpleasant than Western participants did; A. McCarthy et al., "Cultural
+  display rules drive eye gaze during thinking", J. Cross-Cultural Psychology 37(6), 2006, found
+  Japanese participants to avert their gaze more. Facing the robot is then a weaker bid for its
+  gaze than a social cue.
+"""
+
+HIGH_CONTACT = SaliencyProfile(
+    name="high-contact",
+    personal_limit_m=0.9,
+    social_limit_m=3.0,
+    orientation={"facing": 45.0, "turned": 10.0, "away": 0.0},
+)
+"""Contact (high-contact) norms: a narrower personal zone and a stronger facing term.
+
+* Personal zone to 0.9 m, social to 3.0 m (paper 1.2 / 3.6 m): people of contact cultures stand
+  closer as a matter of course (Hall 1966; Watson 1970; the spread of preferred distances in
+  Sorokowska et al. 2017), so a person at 1.0 m is at an ordinary conversational distance, not
+  an intrusion that outranks every cue.
+* O(facing) 45 (paper 30): Watson found contact cultures to face each other more directly and
+  to look at each other more; a person facing the robot expects their gaze to be met, so facing
+  weighs more against the social cues.
+"""
+
+PROFILES: dict[str, SaliencyProfile] = {"paper": PAPER, "low-contact": LOW_CONTACT, "high-contact": HIGH_CONTACT}
+
+#: One line per named profile: what it is and what it changes (help texts, reports, `--list`).
+PROFILE_NOTES: dict[str, str] = {
+    "paper": "the paper's tables (Western gaze norms): personal < 1.2 m, social < 3.6 m, O(facing) 30",
+    "low-contact": "non-contact cultures: wider personal zone (< 1.5 m, social < 4.0 m), weaker facing term "
+                   "O(facing) 15 (direct gaze less expected; Hall 1966, Watson 1970, Akechi et al. 2013)",
+    "high-contact": "contact cultures: narrower personal zone (< 0.9 m, social < 3.0 m), stronger facing term "
+                    "O(facing) 45 (closer distances, more direct orientation and gaze; Hall 1966, Watson 1970)",
+}
 
 # The tables a profile's data may hold, and the keys each must have (docs/design.md#own-saliency-profile).
 _TABLE_KEYS: dict[str, tuple[str, ...]] = {"gcs": ACTIVITIES, "proxemics": ZONES, "orientation": ORIENTATION_LEVELS}

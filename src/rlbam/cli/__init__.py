@@ -2,7 +2,7 @@
 
 Each module holds the commands of one stage and registers them on the one ``app``:
 ``scenes`` (saliency, simulate, render), ``learning`` (baselines, train, evaluate, export),
-``study`` (study, report), ``robot`` (run, ros, bag2jsonl, validate); ``common`` holds what
+``study`` (study, report), ``profiles`` (profiles), ``robot`` (run, ros, bag2jsonl, validate); ``common`` holds what
 they share. Where typer is not installed (the ROS venv), ``app`` is
 :func:`rlbam.cli.ros_only.main`: ``rlbam ros`` and ``rlbam bag2jsonl`` only.
 """
@@ -16,6 +16,7 @@ else:
     from rlbam.cli import scenes  # noqa: F401, I001  (each import registers its commands)
     from rlbam.cli import learning  # noqa: F401
     from rlbam.cli import study  # noqa: F401
+    from rlbam.cli import profiles  # noqa: F401
     from rlbam.cli import robot  # noqa: F401
     from rlbam.cli.common import app
 

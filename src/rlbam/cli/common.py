@@ -135,8 +135,9 @@ def _with_default(option, default, note: str):
 
 
 # -- own scenes, own profile, file kinds (docs/design.md#own-scenes, #own-saliency-profile) ----
-_PROFILE_HELP = ("Saliency profile: paper (the paper's tables) or a TOML file of your own "
-                 "(every table of the EA model; see examples/profile.toml).")
+_PROFILE_HELP = ("Saliency profile: paper (the paper's tables), low-contact or high-contact (culture-specific "
+                 "gaze norms: docs/design.md#culture-specific-profiles; rlbam profiles --list) or a TOML file of "
+                 "your own (every table of the EA model; see examples/profile.toml).")
 _SCENES_HELP = ("Training scenes: mix (half the 51 test states, half simulator frames), test, sim, or a "
                 "FILE.jsonl of your own scenes (scene JSON per line; its train part is trained on, its held-out "
                 "test part scored; see --test-fraction, --split-seed).")
