@@ -237,12 +237,12 @@ def term_changes(scene: Scene, a: SaliencyProfile, b: SaliencyProfile) -> list[s
 
 def pick_examples(profiles: Sequence[SaliencyProfile], sets: Mapping[str, Sequence[tuple[str, Scene]]],
                   n: int) -> list[dict[str, Any]]:
-    """Up to ``n`` scenes whose ground truths differ, taken in turn from each pair of profiles
-    (the first profile's pairs first) and each scene set, so that the examples vary."""
+    """Up to ``n`` scenes whose ground truths differ, taken in turn from each scene set and, within
+    it, each pair of profiles (the first profile's pairs first), so that the examples vary."""
     scene_of = {label: scene for scenes in sets.values() for label, scene in scenes}
     queues: list[list[dict[str, Any]]] = []
-    for a, b in pairs(profiles):
-        for set_name, scenes in sets.items():
+    for set_name, scenes in sets.items():
+        for a, b in pairs(profiles):
             queue = []
             for label, scene in scenes:
                 ga, gb = ground_truth(scene, a), ground_truth(scene, b)
