@@ -163,6 +163,17 @@ def test_the_example_study_config_loads():
     assert config.study_config(PAPER).env.get("profile") is None  # the paper's runs hash as a plain study's
 
 
+def test_a_profile_file_beside_the_config_takes_part_under_its_name(tmp_path):
+    (tmp_path / "lab.toml").write_text('name = "lab"\npersonal_limit_m = 0.8\n')
+    path = tmp_path / "cmp.toml"
+    path.write_text('[profiles]\nnames = ["paper", "lab.toml"]\n[study]\nseeds = [4]\nepisodes = 50\n')
+    config = load_config(path, episodes=60)
+    lab = config.resolved()[1]
+    assert lab.name == "lab" and lab.personal_limit_m == 0.8
+    assert config.seeds == (4,) and config.episodes == 60  # the flag wins over the file
+    assert config.study_config(lab).env["profile"]["personal_limit_m"] == 0.8
+
+
 @pytest.mark.parametrize("text, named", [
     ('[study]\nmethods = ["vql"]\n', "study.methods"),
     ('[profiles]\nnames = ["paper", "mid-contact"]\n', "mid-contact"),

@@ -180,14 +180,22 @@ HIGH_CONTACT = SaliencyProfile(
 
 PROFILES: dict[str, SaliencyProfile] = {"paper": PAPER, "low-contact": LOW_CONTACT, "high-contact": HIGH_CONTACT}
 
-#: One line per named profile: what it is and what it changes (help texts, reports, `--list`).
+#: Why each named profile is as it is, in one line (help texts, reports, ``rlbam profiles --list``);
+#: its numbers are in the profile itself (:func:`profile_summary`).
 PROFILE_NOTES: dict[str, str] = {
-    "paper": "the paper's tables (Western gaze norms): personal < 1.2 m, social < 3.6 m, O(facing) 30",
-    "low-contact": "non-contact cultures: wider personal zone (< 1.5 m, social < 4.0 m), weaker facing term "
-                   "O(facing) 15 (direct gaze less expected; Hall 1966, Watson 1970, Akechi et al. 2013)",
-    "high-contact": "contact cultures: narrower personal zone (< 0.9 m, social < 3.0 m), stronger facing term "
-                    "O(facing) 45 (closer distances, more direct orientation and gaze; Hall 1966, Watson 1970)",
+    "paper": "the paper's tables (Western gaze norms)",
+    "low-contact": "non-contact cultures: larger interpersonal distances, sustained direct gaze less expected "
+                   "(Hall 1966; Watson 1970; Sorokowska et al. 2017; Akechi et al. 2013; McCarthy et al. 2006)",
+    "high-contact": "contact cultures: closer distances, more direct orientation and gaze "
+                    "(Hall 1966; Watson 1970; Sorokowska et al. 2017)",
 }
+
+
+def profile_summary(profile: SaliencyProfile) -> str:
+    """The zone limits and orientation values of a profile, in one line."""
+    o = profile.orientation
+    return (f"personal < {profile.personal_limit_m:g} m, social < {profile.social_limit_m:g} m, "
+            f"O facing / turned / away {o['facing']:g} / {o['turned']:g} / {o['away']:g}")
 
 # The tables a profile's data may hold, and the keys each must have (docs/design.md#own-saliency-profile).
 _TABLE_KEYS: dict[str, tuple[str, ...]] = {"gcs": ACTIVITIES, "proxemics": ZONES, "orientation": ORIENTATION_LEVELS}

@@ -13,7 +13,7 @@ from rlbam.cli.study import _parse_list, _parse_seeds, _warn
 
 @app.command("profiles")
 def profiles_command(
-    config_file: Path | None = typer.Option(None, "--config", metavar="PROFILES.toml", help="A TOML file of the comparison (see examples/profiles_study.toml): [profiles] names, scenario_scenes, examples; [study] modes, seeds, episodes, iterations, heldout; [env], [exploration], [dql]. Flags win over it."),
+    config_file: Path | None = typer.Option(None, "--config", metavar="PROFILES.toml", help="A TOML file of the comparison (see examples/profiles_study.toml): its profiles table (names, scenario_scenes, examples), its study table (modes, seeds, episodes, iterations, heldout) and env, exploration and dql tables as in a study config. Flags win over it."),
     profiles: str | None = typer.Option(None, "--profiles", help="Comma-separated profiles to compare, at least two: named ones (paper, low-contact, high-contact) or profile .toml files. Default: paper,low-contact,high-contact."),
     modes: str | None = typer.Option(None, "--modes", help="Comma-separated DQL exploration modes to train under each profile (eps, hab). Default: hab."),
     seeds: str | None = typer.Option(None, "--seeds", help="Seeds as a range or list: 0-2, 0,1,2. Default: 0-2."),
@@ -28,16 +28,13 @@ def profiles_command(
 ) -> None:
     """Train and score DQL under each saliency profile and compare them: where the ground truths differ, and how every learned policy scores under every profile's ground truth.
 
-    Each profile gets its own study directory (OUT/PROFILE, as `rlbam study` writes it, resumable);
-    the report lists the share of test states, stress states and fresh scenes per simulator scenario
-    whose elicited-attention target changes between each pair of profiles, the cross-profile matrix
-    (mean ± SD over seeds) and example scenes drawn with rlbam render.
+    Each profile gets its own study directory (OUT/PROFILE, as `rlbam study` writes it, resumable). The report lists the share of test states, stress states and fresh scenes per simulator scenario whose elicited-attention target changes between each pair of profiles, the cross-profile matrix (mean ± SD over seeds) and example scenes drawn with rlbam render (docs/design.md#culture-specific-profiles).
     """
-    from rlbam.saliency import PROFILE_NOTES, PROFILES
+    from rlbam.saliency import PROFILE_NOTES, PROFILES, profile_summary
 
     if list_only:
-        for name in PROFILES:
-            console.print(f"{name}: {PROFILE_NOTES.get(name, '')}", highlight=False)
+        for name, prof in PROFILES.items():
+            console.print(f"{name}: {profile_summary(prof)}; {PROFILE_NOTES.get(name, '')}", highlight=False)
         return
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

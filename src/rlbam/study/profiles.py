@@ -42,8 +42,8 @@ from typing import Any
 
 from rlbam.envs.gaze import GazeEnv
 from rlbam.observation import encode_scene
-from rlbam.profile_file import env_settings, resolve_profile
-from rlbam.saliency import PROFILE_NOTES, SaliencyProfile, get_profile, ground_truth
+from rlbam.profile_file import env_settings, resolve_profile, same_tables
+from rlbam.saliency import PROFILE_NOTES, PROFILES, SaliencyProfile, get_profile, ground_truth
 from rlbam.scene import TARGETS, Scene
 from rlbam.study.grid import StudyConfig
 
@@ -393,6 +393,12 @@ def run_profiles(config: ProfilesStudyConfig, out_dir: str | Path, *, workers: i
     return results
 
 
+def _note(profile: SaliencyProfile) -> str | None:
+    """A named profile's note; none for a profile file, even one that took a registered name."""
+    named = PROFILES.get(profile.name)
+    return PROFILE_NOTES.get(profile.name) if named is not None and same_tables(named, profile) else None
+
+
 def compare(config: ProfilesStudyConfig, out_dir: str | Path,
             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The comparison of the stored studies: disagreement rates, the cross matrix, examples."""
@@ -404,8 +410,7 @@ def compare(config: ProfilesStudyConfig, out_dir: str | Path,
     data = {
         "format": FORMAT,
         "config": config.to_dict(),
-        "profiles": {p.name: {"tables": p.to_dict(), "note": PROFILE_NOTES.get(p.name), "dir": slug(p.name)}
-                     for p in profiles},
+        "profiles": {p.name: {"tables": p.to_dict(), "note": _note(p), "dir": slug(p.name)} for p in profiles},
         "sets": {name: len(scenes) for name, scenes in sets.items()},
         "disagreement": disagreement(profiles, sets),
         **cross_matrix(config, out_dir, progress),
