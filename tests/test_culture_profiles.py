@@ -215,6 +215,13 @@ def test_the_comparison_runs_end_to_end_and_reports_the_differences(tmp_path):
         assert data["matrix"]["hab"]["fresh.first_gaze_accuracy"][name][name]["mean"] == \
             run["generalisation"]["first_gaze_accuracy"]
     assert len(data["runs"]) == 9
+    # the policies' disagreement is counted from their first choices, seed for seed
+    own = {r["trained"]: r for r in data["runs"] if r["trained"] == r["scored"]}
+    ca, cb = own["paper"]["test"]["first_choices"], own["high-contact"]["test"]["first_choices"]
+    assert len(ca) == 51
+    share = sum(x != y for x, y in zip(ca, cb)) / 51
+    assert data["policy_disagreement"]["hab"]["paper|high-contact"]["test"]["mean"] == share
+    assert "policies differ" in (out / "report.md").read_text()
     # the report lists the differences and embeds one PNG per example
     md = (out / "report.md").read_text()
     assert "paper vs high-contact" in md and ", ".join(differ) in md

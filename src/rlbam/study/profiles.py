@@ -322,8 +322,11 @@ def cross_scores(policy: Any, observe: SaliencyProfile, score: SaliencyProfile, 
     out: dict[str, dict[str, float]] = {}
     for name in ("test", "stress"):
         env = CrossProfileEnv([s.scene for s in load_test_states(name=name)], observe=observe, profile=score)
-        overall = summarize(run_test_episodes(policy, iterations=iterations, seed=seed, env=env, test_set=name))["overall"]
-        out[name] = {"first_gaze_accuracy": overall["first_gaze_accuracy"], "success_rate": overall["success_rate"]}
+        summary = summarize(run_test_episodes(policy, iterations=iterations, seed=seed, env=env, test_set=name))
+        overall = summary["overall"]
+        out[name] = {"first_gaze_accuracy": overall["first_gaze_accuracy"], "success_rate": overall["success_rate"],
+                     # the policy's usual first choice per state (it sees its own encoding whatever the goal)
+                     "first_choices": [row["first_choice"] for row in summary["per_state"].values()]}
     if heldout:
         fresh = [t.scene for t in GazeEnv("heldout", sim_frames=heldout, sim_seed=seed, profile=observe).trials]
         env = CrossProfileEnv(fresh, observe=observe, profile=score)
@@ -371,7 +374,32 @@ def cross_matrix(config: ProfilesStudyConfig, out_dir: Path,
                         and set_name in r)
                     for scored in profiles}
             matrix.setdefault(mode, {})[key] = table
-    return {"runs": rows, "matrix": matrix}
+    return {"runs": rows, "matrix": matrix, "policy_disagreement": policy_disagreement(rows, profiles, config.modes)}
+
+
+def policy_disagreement(rows: Sequence[Mapping[str, Any]], profiles: Sequence[SaliencyProfile],
+                        modes: Sequence[str]) -> dict[str, Any]:
+    """Per mode and pair of profiles: the share of test states (and stress states) on which the
+    policies trained under the two, seed for seed, usually look first at different targets
+    (mean, SD over the seeds both have)."""
+    from rlbam.study import stats
+
+    own = {(r["mode"], r["trained"], r["seed"]): r for r in rows if r["trained"] == r["scored"]}
+    out: dict[str, Any] = {}
+    for mode in modes:
+        for a, b in pairs(profiles):
+            entry = {}
+            for set_name in ("test", "stress"):
+                shares = []
+                for (m, trained, seed), ra in own.items():
+                    rb = own.get((mode, b.name, seed))
+                    if m != mode or trained != a.name or rb is None:
+                        continue
+                    ca, cb = ra[set_name]["first_choices"], rb[set_name]["first_choices"]
+                    shares.append(sum(x != y for x, y in zip(ca, cb)) / len(ca))
+                entry[set_name] = stats.describe(shares)
+            out.setdefault(mode, {})[f"{a.name}|{b.name}"] = {"a": a.name, "b": b.name, **entry}
+    return out
 
 
 # ------------------------------------------------------------------------------ running
@@ -489,6 +517,20 @@ def build_doc(data: Mapping[str, Any], out_dir: Path) -> Any:
             caption = f"DQL-{mode.upper()}: {metric.replace('_', ' ')} on the {_SET_NAMES[set_name]}"
             rows = [[f"trained under {a}"] + [_pct_ms(table[a][b]) for b in names] for a in names]
             doc.add(Table(["", *[f"scored under {b}" for b in names]], rows, caption))
+
+    if data.get("policy_disagreement"):
+        doc.add(Para("Where the learned policies differ: the share of states on which the policies trained under "
+                     "two profiles (seed for seed) usually look first at different targets, beside the share whose "
+                     "ground truth differs. Mean ± SD over seeds."))
+        rows = []
+        for mode, entries in data["policy_disagreement"].items():
+            for key, e in entries.items():
+                truth = data["disagreement"]
+                rows.append([f"DQL-{mode.upper()}", f"{e['a']} vs {e['b']}", _pct_ms(e["test"]),
+                             fmt_pct(truth.get("test", {}).get(key, {}).get("share")), _pct_ms(e["stress"]),
+                             fmt_pct(truth.get("stress", {}).get(key, {}).get("share"))])
+        doc.add(Table(["policies", "profiles", "test states: policies differ", "ground truths differ",
+                       "stress set: policies differ", "ground truths differ"], rows))
 
     doc.add(Heading(2, "4. Example scenes"))
     if not data["examples"]:
