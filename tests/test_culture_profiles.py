@@ -221,6 +221,7 @@ def test_the_comparison_runs_end_to_end_and_reports_the_differences(tmp_path):
     assert len(ca) == 51
     share = sum(x != y for x, y in zip(ca, cb)) / 51
     assert data["policy_disagreement"]["hab"]["paper|high-contact"]["test"]["mean"] == share
+    assert data["policy_disagreement"]["hab"]["paper|paper"]["test"]["n"] == 0  # one seed: no pair of seeds
     assert "policies differ" in (out / "report.md").read_text()
     # the report lists the differences and embeds one PNG per example
     md = (out / "report.md").read_text()

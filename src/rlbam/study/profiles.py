@@ -381,7 +381,8 @@ def policy_disagreement(rows: Sequence[Mapping[str, Any]], profiles: Sequence[Sa
                         modes: Sequence[str]) -> dict[str, Any]:
     """Per mode and pair of profiles: the share of test states (and stress states) on which the
     policies trained under the two, seed for seed, usually look first at different targets
-    (mean, SD over the seeds both have)."""
+    (mean, SD over the seeds both have); and, as a yardstick, between two seeds of one profile
+    (``A|A``: mean, SD over the pairs of seeds)."""
     from rlbam.study import stats
 
     own = {(r["mode"], r["trained"], r["seed"]): r for r in rows if r["trained"] == r["scored"]}
@@ -399,6 +400,17 @@ def policy_disagreement(rows: Sequence[Mapping[str, Any]], profiles: Sequence[Sa
                     shares.append(sum(x != y for x, y in zip(ca, cb)) / len(ca))
                 entry[set_name] = stats.describe(shares)
             out.setdefault(mode, {})[f"{a.name}|{b.name}"] = {"a": a.name, "b": b.name, **entry}
+        for a in profiles:  # the yardstick: two seeds of one profile differ this much by chance
+            entry = {}
+            for set_name in ("test", "stress"):
+                seeds = sorted(seed for (m, trained, seed) in own if m == mode and trained == a.name)
+                shares = []
+                for i, j in combinations(seeds, 2):
+                    ca = own[mode, a.name, i][set_name]["first_choices"]
+                    cb = own[mode, a.name, j][set_name]["first_choices"]
+                    shares.append(sum(x != y for x, y in zip(ca, cb)) / len(ca))
+                entry[set_name] = stats.describe(shares)
+            out.setdefault(mode, {})[f"{a.name}|{a.name}"] = {"a": a.name, "b": a.name, "seeds": True, **entry}
     return out
 
 
@@ -521,11 +533,16 @@ def build_doc(data: Mapping[str, Any], out_dir: Path) -> Any:
     if data.get("policy_disagreement"):
         doc.add(Para("Where the learned policies differ: the share of states on which the policies trained under "
                      "two profiles (seed for seed) usually look first at different targets, beside the share whose "
-                     "ground truth differs. Mean ± SD over seeds."))
+                     "ground truth differs; and, as a yardstick, between two seeds of one profile. Mean ± SD over "
+                     "seeds (over pairs of seeds for the yardstick)."))
         rows = []
         for mode, entries in data["policy_disagreement"].items():
             for key, e in entries.items():
                 truth = data["disagreement"]
+                if e.get("seeds"):  # two seeds of one profile: the ground truths are the same
+                    rows.append([f"DQL-{mode.upper()}", f"{e['a']}, seed vs seed", _pct_ms(e["test"]), "0.0 %",
+                                 _pct_ms(e["stress"]), "0.0 %"])
+                    continue
                 rows.append([f"DQL-{mode.upper()}", f"{e['a']} vs {e['b']}", _pct_ms(e["test"]),
                              fmt_pct(truth.get("test", {}).get(key, {}).get("share")), _pct_ms(e["stress"]),
                              fmt_pct(truth.get("stress", {}).get(key, {}).get("share"))])
