@@ -50,16 +50,34 @@ class Episode:
         return self.first_action == self.goal
 
 
-def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:
-    """Play one episode from ``obs`` greedily: first action, success, steps, return, confidences."""
+class DecisionCache:
+    """Q-values and confidences of observations already seen by one fixed policy.
+
+    An observation recurs whenever a scene and a gaze do: within an episode (a stuck policy
+    cycles for up to 50 steps) and across the 20 passes over the same 51 states. Evaluation's
+    policy does not change, so each distinct observation's Q-values (and each decision's
+    confidence) are computed once per evaluation; the numbers are the same as computing them
+    every step.
+    """
+
+    def __init__(self) -> None:
+        self.q: dict[bytes, np.ndarray] = {}
+        self.scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
+
+
+def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | None = None,
+         ) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:
+    """Play one episode from ``obs`` greedily: first action, success, steps, return, confidences.
+
+    ``cache`` may be shared by every episode of one evaluation of one policy (default: this
+    episode's own).
+    """
     q_values = getattr(policy, "q_values", None)
     greedy = getattr(policy, "greedy", None)
     first, ret, steps = -1, 0.0, 0
     stats: list[tuple[float, float, float]] = []
-    # The scene is fixed within an episode, so an observation recurs whenever the gaze does (a
-    # stuck policy cycles for up to 50 steps): its Q-values are computed once per episode.
-    seen: dict[bytes, np.ndarray] = {}
-    scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
+    cache = cache if cache is not None else DecisionCache()
+    seen, scored = cache.q, cache.scored
     while True:
         if q_values is None:
             action = int(policy.act(obs))
@@ -83,9 +101,10 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray) -> tuple[int, bool, int,
             return first, bool(terminated), steps, ret, stats
 
 
-def _episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy) -> Episode:
+def _episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy,
+             cache: DecisionCache | None = None) -> Episode:
     goal, initial = env.goal, env.gaze
-    first, success, steps, ret, stats = play(policy, env, obs)
+    first, success, steps, ret, stats = play(policy, env, obs, cache)
     conf = margin = cert = None
     if stats:
         conf, margin, cert = (float(np.mean(col)) for col in zip(*stats))
@@ -111,10 +130,11 @@ def run_test_episodes(
     env = env if env is not None else GazeEnv(test_set)
     env.reset(seed=seed)  # seeds the initial gazes; each pass then walks the states in order
     episodes: list[Episode] = []
+    cache = DecisionCache()
     for _ in range(iterations):
         for k, state in enumerate(states):
             obs, _ = env.reset(options={"index": k})
-            episodes.append(_episode(state.id, state.persons, state.decided_by, env, obs, policy))
+            episodes.append(_episode(state.id, state.persons, state.decided_by, env, obs, policy, cache))
             if progress is not None:
                 progress(1)
     return episodes
@@ -130,10 +150,11 @@ def run_heldout_episodes(
     env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed, profile=profile)
     env.reset(seed=seed)
     episodes = []
+    cache = DecisionCache()
     for k, trial in enumerate(env.trials):
         obs, _ = env.reset(options={"index": k})
         label = f"heldout-{k}"
-        episodes.append(_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy))
+        episodes.append(_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy, cache))
         if progress is not None:
             progress(1)
     return episodes
