@@ -19,7 +19,7 @@ IDS = [s.id for s in STATES]
 
 
 def rule_based(state: TestState) -> int:
-    """The rule-based controller (SPEC 4): S = F + P(d) per person, the object's joint-attention
+    """The rule-based controller (docs/design.md#tabular-key): S = F + P(d) per person, the object's joint-attention
     value, the environment at 5; argmax, ties to the lower slot (lower action index)."""
     scene = state.scene
     scores = [(reward_core(p), p.slot - 1) for p in scene.persons]

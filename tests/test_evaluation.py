@@ -1,4 +1,4 @@
-"""SPEC 5's metrics: confidence, margin, certainty, normalised reward, transfer, generalisation."""
+"""The metrics of docs/design.md#metrics: confidence, margin, certainty, normalised reward, transfer, generalisation."""
 
 import math
 

@@ -57,7 +57,7 @@ def test_minimum_floor_reached_at_computed_episode():
     assert min(expl.epsilons) == 0.01 and expl.epsilons[-1] == 0.01
 
 
-# -- HAB, corrected (SPEC 6) -----------------------------------------------------------------
+# -- HAB, corrected (docs/design.md#habituation) -----------------------------------------------------------------
 def test_hab_without_reset_is_normal_decay():
     expl = hab()
     run_episode(expl, 10, goal=True)
@@ -143,7 +143,7 @@ def test_literal_overwrites_eps_prev_every_step_past_tau():
     assert (expl.eps_prev, expl.epsilon) == (1.0, 1.0)
     expl.after_step(13, goal_reached=True)
     expl.end_episode(goal_reached=True)
-    assert expl.epsilon == 1.0  # "spontaneous recovery" restores 1.0: the flaw SPEC 6 fixes
+    assert expl.epsilon == 1.0  # "spontaneous recovery" restores 1.0: the flaw docs/design.md#habituation fixes
     assert expl.resets_per_episode == [2]
 
 

@@ -1,4 +1,4 @@
-"""Perception noise (SPEC 3): what a Kinect would report, each source settable, zero = identity."""
+"""Perception noise (docs/design.md#perception-noise): what a Kinect would report, each source settable, zero = identity."""
 
 from __future__ import annotations
 

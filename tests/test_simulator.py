@@ -1,4 +1,4 @@
-"""The scenario simulator (SPEC 3): seeded, valid, Kinect-like slots, EAM through time."""
+"""The scenario simulator (docs/design.md#the-simulator): seeded, valid, Kinect-like slots, EAM through time."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""How sure a Q-function is of its choice: softmax confidence, Q-margin, action certainty (SPEC 5).
+"""How sure a Q-function is of its choice: softmax confidence, Q-margin, action certainty (docs/design.md#metrics).
 
 One definition for evaluation, validation and the robot runtime (numpy only). Softmax at
 temperature 1 on the reward's scale; the normaliser is an exactly rounded sum (``math.fsum``),

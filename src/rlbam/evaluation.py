@@ -1,4 +1,4 @@
-"""Scoring a gaze policy on the 51 test states x 20 iterations (SPEC 5).
+"""Scoring a gaze policy on the 51 test states x 20 iterations (docs/design.md#metrics).
 
 The states are those of a named test set (docs/design.md#test-sets): ``test``, drawn from the
 simulator (the default, the headline), or ``stress``, the hand-built hard cases. Every test episode is one trial with a random initial gaze; the policy acts greedily. The
@@ -224,7 +224,7 @@ def random_return(iterations: int = ITERATIONS, seed: int = 0, test_set: str = D
 
 
 def normalised_reward(episodes: list[Episode], random_total: float, optimal_total: float = 0.0) -> float:
-    """(return - random's) / (optimal - random's), clipped to [0, 1] (SPEC 5).
+    """(return - random's) / (optimal - random's), clipped to [0, 1] (docs/design.md#metrics).
 
     The optimal return of a trial is 0: the first decision lands on the goal.
     """

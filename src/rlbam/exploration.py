@@ -15,7 +15,7 @@ before every action and reports what happened::
             break
     exploration.end_episode(goal_reached=terminated)
 
-**EPS** (SPEC 6): ``epsilon <- max(minimum, epsilon * decay)`` after every episode.
+**EPS** (docs/design.md#habituation): ``epsilon <- max(minimum, epsilon * decay)`` after every episode.
 
 **HAB** (paper, Algorithm 1), in the paper's words:
 
@@ -26,7 +26,7 @@ before every action and reports what happened::
 * *spontaneous recovery* -- after an episode that reached the goal following a
   dishabituation, epsilon returns to the value saved before the reset (eps_prev).
 
-Algorithm 1 taken literally has two flaws that SPEC 6 corrects (``literal=False``, the
+Algorithm 1 taken literally has two flaws that docs/design.md#habituation corrects (``literal=False``, the
 default):
 
 (a) line 10 overwrites eps_prev on *every* step past tau, so from the second such step on
@@ -61,7 +61,7 @@ Successes are censored at tau (a longer episode has already been reset), so the 
 above 1 is what lets tau climb while successes crowd against it; it stops where the q-th
 percentile sits below tau / multiplier.
 
-Records (SPEC 5): :attr:`~Exploration.epsilons` (epsilon at the start of each episode),
+Records (docs/design.md#metrics): :attr:`~Exploration.epsilons` (epsilon at the start of each episode),
 :attr:`~Exploration.resets_per_episode`, :attr:`~Exploration.reset_episodes` (episodes with
 at least one reset -- the paper's "resets per run", Table III),
 :attr:`~Exploration.total_resets` and :attr:`~Exploration.thresholds` (tau in force in each
@@ -88,7 +88,7 @@ DISHABITUATION_EPSILON = 1.0
 
 @dataclass
 class ExplorationConfig:
-    """How the exploration rate evolves (SPEC 1 and 6; defaults are the paper's).
+    """How the exploration rate evolves (Algorithm 1; docs/design.md#habituation; defaults are the paper's).
 
     Attributes:
         mode: ``"eps"`` (epsilon decay), ``"hab"`` (habituation, Algorithm 1) or ``"ahab"``
@@ -98,7 +98,7 @@ class ExplorationConfig:
         decay: multiplicative decay per episode (delta).
         tau: habituation threshold in steps per episode; dishabituation when ``steps > tau``.
             Under ``ahab`` the threshold of the first episodes (until the window is full).
-        literal: follow Algorithm 1's pseudo-code exactly instead of SPEC 6's corrections.
+        literal: follow Algorithm 1's pseudo-code exactly instead of the corrections of docs/design.md#habituation.
         tau_min: ``ahab``: the lowest tau (default: the paper's 10).
         tau_max: ``ahab``: the highest tau (default 40: the paper's suggested 30-50, below the
             env's truncation at 50 steps so a stuck episode is still reset).
@@ -317,7 +317,7 @@ class EpsilonDecay(Exploration):
 class Habituation(Exploration):
     """HAB: habituation, dishabituation and spontaneous recovery (paper, Algorithm 1).
 
-    Corrected per SPEC 6 unless ``config.literal``; see the module docstring.
+    Corrected per docs/design.md#habituation unless ``config.literal``; see the module docstring.
     """
 
     MODE = "hab"

@@ -1,4 +1,4 @@
-"""What the agent sees: the observation vector of a scene, and the tabular key of SPEC 4.
+"""What the agent sees: the observation vector of a scene, and the tabular key (docs/design.md#tabular-key).
 
 Numpy only: the environments, the learners and the robot runtime all encode scenes here.
 
@@ -28,7 +28,7 @@ from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, Person, Scene
 
 D_MAX = 8.0  # metres; Kinect-range scenes lie inside, farther persons clip to 1.0
-EAM_HIGH = 50.0  # SPEC 4: EAM levels 0, < 50, >= 50
+EAM_HIGH = 50.0  # docs/design.md#tabular-key: EAM levels 0, < 50, >= 50
 EAM_NONE = 1.0  # below one point of EA a faded memory counts as none
 
 SLOT_DIM = 20
@@ -87,7 +87,7 @@ def with_gaze(base: np.ndarray, gaze: int) -> np.ndarray:
 
 
 def scene_key(obs: np.ndarray) -> int:
-    """The discretised scene of SPEC 4 (everything but the gaze), as one integer.
+    """The discretised scene of docs/design.md#tabular-key (everything but the gaze), as one integer.
 
     Per slot: activity, zone, orientation level, EAM level and the rank of its distance
     among the present persons (ties share a rank); then the object flag (none / unattended /
@@ -115,6 +115,6 @@ def scene_key(obs: np.ndarray) -> int:
 
 
 def tabular_key(obs: np.ndarray) -> int:
-    """SPEC 4's discretised state: the scene key and the current gaze target."""
+    """The discretised state of docs/design.md#tabular-key: the scene key and the current gaze target."""
     gaze = int(obs[GAZE_OFFSET:].argmax())
     return scene_key(obs) * N_ACTIONS + gaze

@@ -1,11 +1,11 @@
 """The paper's reported numbers, for putting beside ours. Never used to compute anything.
 
-Each value is quoted from the paper (Tables II-V; Sections V-VI) or SPEC 8.
+Each value is quoted from the paper (Tables II-V; Sections V-VI) as the paper prints them.
 """
 
 from typing import Any
 
-#: Baselines (paper Sec. V): first-gaze sense, see SPEC 5.
+#: Baselines (paper Sec. V): first-gaze sense, see docs/design.md#metrics.
 RANDOM_ACCURACY = 0.125
 RULE_BASED_ACCURACY = 0.942
 

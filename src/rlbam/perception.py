@@ -1,4 +1,4 @@
-"""Perception noise: what a Kinect would report of a true scene (SPEC 3).
+"""Perception noise: what a Kinect would report of a true scene (docs/design.md#perception-noise).
 
 The paper attributes about 2.5 of the 4.9 points lost from simulation to the real robot to
 "sensor noise and perception errors" (Sec. VI.C). This model makes those errors explicit and

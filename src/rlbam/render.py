@@ -32,7 +32,7 @@ _ZONE_FILL = {"personal": "#FCE3D6", "social": "#FDF2E6", "public": "#FFFFFF"}
 _TARGET_COLOUR = "#C0392B"
 _GAZE_COLOUR = "#1F4E9C"
 _OBJECT_COLOUR = "#7B4F2C"
-_AHEAD_M = 2.5  # where the environment (and an empty slot) is drawn: straight ahead (SPEC 4)
+_AHEAD_M = 2.5  # where the environment (and an empty slot) is drawn: straight ahead (docs/design.md#observation)
 
 
 def _position(scene: Scene, target: int) -> tuple[float, float] | None:

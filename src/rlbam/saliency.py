@@ -9,7 +9,7 @@ EA = F + P(d) + O(theta) + EAM for a person, where
 
 The object's saliency is joint attention: P(d) + bonus for every person looking at it
 (activity ``passive``). The environment is worth a constant. The ground-truth target is the
-EA argmax with SPEC 2's tie rules. All numbers live in one :class:`SaliencyProfile` so that a
+EA argmax with the tie rules (docs/design.md#tie-rules). All numbers live in one :class:`SaliencyProfile` so that a
 lab can swap the paper's tables for its own (e.g. another culture's gaze norms).
 """
 
@@ -33,7 +33,7 @@ def _frozen(mapping: Mapping[str, float]) -> Mapping[str, float]:
 
 @dataclass(frozen=True)
 class SaliencyProfile:
-    """Every table of the EA model. The default is the paper's (SPEC 1-2)."""
+    """Every table of the EA model. The default is the paper's (Table I, Eq. 3-4; docs/design.md#the-scene)."""
 
     name: str = "paper"
     #: Gaze Control Score F per activity (paper Table I; idle and passive are ours).
@@ -361,18 +361,18 @@ def ranking(scene: Scene, profile: SaliencyProfile = PAPER) -> list[TargetSalien
     """Candidate targets (present persons, the object if any, the environment), best first.
 
     Ties go to the cue earlier in Table I's priority order, then the nearer target, then the
-    lower slot (SPEC 2).
+    lower slot (docs/design.md#tie-rules).
     """
     return sorted((s for s in saliencies(scene, profile) if s.present), key=lambda s: _tie_key(s, profile))
 
 
 def best(sal: list[TargetSaliency], profile: SaliencyProfile = PAPER) -> TargetSaliency:
-    """The ground-truth target among already computed :func:`saliencies` (SPEC 2's ties)."""
+    """The ground-truth target among already computed :func:`saliencies` (the tie rules of docs/design.md#tie-rules)."""
     return min((s for s in sal if s.present), key=lambda s: _tie_key(s, profile))
 
 
 def ground_truth(scene: Scene, profile: SaliencyProfile = PAPER) -> int:
-    """Action index of the elicited-attention target (the EA argmax with SPEC 2's ties)."""
+    """Action index of the elicited-attention target (the EA argmax with the tie rules of docs/design.md#tie-rules)."""
     return ranking(scene, profile)[0].action
 
 

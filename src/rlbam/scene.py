@@ -4,7 +4,7 @@ A scene holds at most ``max_persons`` persons (default :data:`MAX_PERSONS`, the 
 a crowd scene is one built or parsed with a larger ``max_persons`` (docs/design.md#crowds-beyond-six).
 Its targets are then ``person1..personN``, ``object`` (action N) and ``environment`` (N + 1).
 
-A scene is one perceived frame (SPEC 2). The same JSON format is the runtime's perception
+A scene is one perceived frame (docs/design.md#the-scene). The same JSON format is the runtime's perception
 input, the test-state file and the simulator's output::
 
     {"t": 1.5,

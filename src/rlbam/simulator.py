@@ -1,4 +1,4 @@
-"""Scenario simulator: seeded 30 Hz streams of social scenes (stands in for IsaacSim, SPEC 3).
+"""Scenario simulator: seeded 30 Hz streams of social scenes (stands in for IsaacSim, docs/design.md#the-simulator).
 
 The paper pre-trains in IsaacSim on "person entry, interaction activities such as hand-waving
 and speech, and multiparty conversations" and validates on the ARI robot through a protocol of
@@ -277,7 +277,7 @@ def _perform(
     """Alternate social cues (1-4 s each) with idle pauses until ``until``, turning at times.
 
     ``passive`` (looking at the object, joint attention) is dropped when there is no object:
-    passive persons occur only with an object (SPEC 4).
+    passive persons occur only with an object (docs/design.md#the-scene).
     """
     names = [a for a in cues if a != "passive" or obj is not None]
     weights = np.array([cues[a] for a in names], dtype=float)

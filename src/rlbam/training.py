@@ -16,7 +16,7 @@ The loop is the common layer (SB3-style); each learner is a thin piece with the 
 DQL and VQL train on :class:`~rlbam.envs.GazeEnv` (scalar reward), MOL on
 :class:`~rlbam.envs.GazeMOEnv` (six-objective vector reward). Every episode records epsilon
 (at its start), steps, success, habituation resets, whether its scene was one of the 51 test
-states or a fresh simulator frame (SPEC 5's reset split) and its return on the scalar reward
+states or a fresh simulator frame (the reset split of docs/design.md#metrics) and its return on the scalar reward
 (for MOL too, computed beside the vector reward, so that curves compare across methods).
 
 :func:`train_many` runs several configs; numpy-backend DQL runs that differ only in seed and

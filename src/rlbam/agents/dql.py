@@ -7,7 +7,7 @@ once the replay buffer holds ``warmup_steps`` transitions. The TD target of Eq. 
 
     y = r + gamma * max_a' Q_target(s', a')      (y = r when the step terminated),
 
-bootstraps through a truncation (it is not terminal, SPEC 4).
+bootstraps through a truncation (it is not terminal, docs/design.md#the-trial-and-its-reward).
 
 Two interchangeable backends compute the same thing (``DQLConfig.backend``):
 

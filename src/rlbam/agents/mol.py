@@ -1,4 +1,4 @@
-"""MOL: multi-objective tabular Q-learning with a vector Q-table over SPEC 4's six objectives.
+"""MOL: multi-objective tabular Q-learning with a vector Q-table over the six objectives of docs/design.md#mols-objectives.
 
 The objectives (``rlbam.envs.gaze.OBJECTIVES``): task success, proximity to target, gaze
 direction alignment, social appropriateness, movement smoothness, energy efficiency. The

@@ -23,7 +23,7 @@ class Policy(Protocol):
 
 
 def greedy_random_ties(q: np.ndarray, rng: np.random.Generator) -> int:
-    """argmax of ``q`` with ties broken uniformly at random (SPEC 4: never towards index 0).
+    """argmax of ``q`` with ties broken uniformly at random (docs/design.md#tabular-key: never towards index 0).
 
     The generator is drawn from only when there is a tie.
     """

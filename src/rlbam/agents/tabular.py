@@ -1,6 +1,6 @@
 """What the tabular learners (VQL, MOL) share: the state key, the table, ties, rng, checkpoints.
 
-The table maps SPEC 4's discretised state, ``tabular_key(obs) = scene_key(obs) * 8 + gaze``,
+The table maps the discretised state of docs/design.md#tabular-key, ``tabular_key(obs) = scene_key(obs) * 8 + gaze``,
 to a row of Q-values (a missing key reads as ``init_q``). Keys are Python ints: the mixed
 radix of ``scene_key`` exceeds 64 bits for some scenes, so checkpoints store them as decimal
 strings.
@@ -10,7 +10,7 @@ only the gaze one-hot (the last 8 entries of the observation) changes, so the sc
 keyed by its bytes in a cache and ``scene_key`` runs once per distinct scene.
 
 Ties between equal Q-values break uniformly at random with the agent's own seeded
-generator, never towards the lowest index (SPEC 4): on a fresh table every action is
+generator, never towards the lowest index (docs/design.md#tabular-key): on a fresh table every action is
 equally likely, so no target is favoured by its position in ``TARGETS``.
 """
 
@@ -69,7 +69,7 @@ class TabularAgent:
 
     # -- keys and rows ---------------------------------------------------------------------
     def key(self, obs: np.ndarray) -> int:
-        """SPEC 4's tabular key of ``obs`` (equal to ``features.tabular_key(obs)``), cached by scene."""
+        """The tabular key (docs/design.md#tabular-key) of ``obs`` (equal to ``features.tabular_key(obs)``), cached by scene."""
         obs = np.asarray(obs, dtype=np.float32)
         scene_bytes = obs[:GAZE_OFFSET].tobytes()
         skey = self._scene_keys.get(scene_bytes)

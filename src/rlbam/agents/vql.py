@@ -1,9 +1,9 @@
-"""VQL: tabular Q-learning on SPEC 4's discretised state (paper, Eq. 1; alpha 0.1, gamma 0.988).
+"""VQL: tabular Q-learning on the discretised state of docs/design.md#tabular-key (paper, Eq. 1; alpha 0.1, gamma 0.988).
 
     Q(s, a) <- Q(s, a) + alpha [r + gamma max_a' Q(s', a') - Q(s, a)]
 
 with no bootstrap term when the step terminated (success). A truncation is not terminal:
-the update bootstraps through it (SPEC 4).
+the update bootstraps through it (docs/design.md#the-trial-and-its-reward).
 """
 
 from __future__ import annotations

@@ -110,7 +110,7 @@ _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "epi
 @app.command("train")
 def train_command(
     method: str = typer.Option("dql", "--method", help="Learner: dql (deep Q-learning, MLP 128-64 with replay and a target network), vql (tabular Q-learning), mol (multi-objective Q-table over six objectives) or set (the permutation-invariant set Q-network for scenes of up to --max-persons persons, trained on the paper's simulator scenes and 7..N-person crowds; docs/design.md#crowds-beyond-six)."),
-    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode), hab (habituation, Algorithm 1 with SPEC 6's corrections) or ahab (adaptive habituation: tau follows the run's successful episode lengths, docs/design.md#adaptive-habituation)."),
+    mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode), hab (habituation, Algorithm 1 with the corrections of docs/design.md#habituation) or ahab (adaptive habituation: tau follows the run's successful episode lengths, docs/design.md#adaptive-habituation)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
@@ -267,7 +267,7 @@ def evaluate_command(
     stress: bool = typer.Option(True, "--stress/--no-stress", help="Also score the hand-built stress set (exact ties, memory, orientation; docs/design.md#test-sets)."),
     out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
 ) -> None:
-    """Score a trained agent greedily (SPEC 5): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
+    """Score a trained agent greedily (docs/design.md#metrics): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
     from rlbam.atomic_io import write_json
     from rlbam.evaluation import evaluate_for
     from rlbam.export import load_checkpoint, resolve_checkpoint, train_config_of

@@ -27,7 +27,7 @@ from rlbam.cli.common import (
 
 @app.command()
 def saliency(
-    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (SPEC 2)."),
+    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (docs/design.md#the-scene)."),
     as_json: bool = typer.Option(False, "--json", help='Print {"target": ..., "ranking": [...]} instead of a table.'),
     profile: str = typer.Option("paper", metavar="paper|FILE.toml", help=_PROFILE_HELP),
     max_persons: int = typer.Option(6, "--max-persons", help="Person slots the scene may use: 6 (the paper's) or more for a crowd scene (docs/design.md#crowds-beyond-six)."),
@@ -68,7 +68,7 @@ def simulate_command(
     ),
     seconds: float = typer.Option(10.0, help="Length of the stream in seconds (30 frames per second)."),
     seed: int = _SEED_OPTION,
-    out: Path | None = typer.Option(None, "--out", "-o", help="Where to write the stream: JSON lines, one scene (SPEC 2) per frame."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="Where to write the stream: JSON lines, one scene (docs/design.md#the-scene) per frame."),
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
     distance_sigma: float = _DISTANCE_SIGMA_OPTION,
@@ -122,7 +122,7 @@ def simulate_command(
 
 @app.command("render")
 def render_command(
-    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene (JSON, SPEC 2) or a stream (JSON lines, one scene per line)."),
+    scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene (JSON, docs/design.md#the-scene) or a stream (JSON lines, one scene per line)."),
     out: Path | None = typer.Option(None, "--out", "-o", help="PNG to write (default: the input's name with .png)."),
     frame: int | None = typer.Option(None, "--frame", min=0, help="For a JSON-lines stream: the frame to draw, 0 = the first (default 0)."),
     title: str | None = typer.Option(None, help="Title above the room (default: time, persons and target)."),

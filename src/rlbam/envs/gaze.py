@@ -1,4 +1,4 @@
-"""The gaze trial as Gymnasium environments: ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` (SPEC 4).
+"""The gaze trial as Gymnasium environments: ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` (docs/design.md#the-trial-and-its-reward).
 
 One episode is one trial: a scene held fixed and the robot's gaze at a random initial target.
 Each step the agent picks one of eight gaze targets (keeping the current one is a choice too).
@@ -6,7 +6,7 @@ The episode terminates with success when the chosen target is the elicited-atten
 truth and is truncated after ``t_max`` steps (a failure that learners bootstrap through).
 
 Scalar reward: ``r = (EA(a) - EA(goal)) / ea_scale - mis_gaze_penalty * [a != goal]``, 0 on
-success and negative otherwise. The multi-objective variant returns SPEC 4's six objectives
+success and negative otherwise. The multi-objective variant returns the six objectives of docs/design.md#mols-objectives
 as a vector in [-1, 0]^6 and declares ``reward_space`` (MO-Gymnasium's convention).
 
 Scenes come from the 51 test states (``"test"``; the hand-built ``"stress"`` set), simulator
@@ -148,7 +148,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         sim_seed: seed of the simulator pool (the held-out pool has its own).
         noise: a :class:`PerceptionNoise` (or its dict); none by default.
         t_max: steps before truncation (paper: 50).
-        mis_gaze_penalty, ea_scale: the reward's constants (SPEC 4).
+        mis_gaze_penalty, ea_scale: the reward's constants (docs/design.md#the-trial-and-its-reward).
         profile: the saliency profile (name, object or its ``to_dict()`` data).
         scene_file: with ``scenes="file"``: the recorded scene file
             (:func:`rlbam.user_scenes.scene_file_spec`); the env draws from its train part.
@@ -301,14 +301,14 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
 
 
 def scalar_reward(trial: Trial, a: int, ea_scale: float = 100.0, penalty: float = 3.0) -> float:
-    """SPEC 4: (EA(a) - EA(goal)) / ea_scale - penalty * [a != goal]; 0 on success."""
+    """docs/design.md#the-trial-and-its-reward: (EA(a) - EA(goal)) / ea_scale - penalty * [a != goal]; 0 on success."""
     if a == trial.goal:
         return 0.0
     return (trial.ea[a] - trial.ea[trial.goal]) / ea_scale - penalty
 
 
 def objective_rewards(trial: Trial, previous: int, a: int, profile: SaliencyProfile = PAPER) -> np.ndarray:
-    """SPEC 4's six objectives, each in [-1, 0], all 0 on a step that stays on the goal."""
+    """The six objectives of docs/design.md#mols-objectives, each in [-1, 0], all 0 on a step that stays on the goal."""
     g = trial.goal
     out = np.zeros(N_OBJECTIVES, dtype=np.float32)
     p_max, f_max = profile.proxemics_max, profile.gcs_max

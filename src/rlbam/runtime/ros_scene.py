@@ -12,7 +12,7 @@ Slots
     (and reported once, through the ``log`` callback) until a slot frees; then the next
     tracked-ids message gives them the lowest free one.
 
-Activity, by priority (the first rule that holds wins; SPEC 2's cue order)
+Activity, by priority (the first rule that holds wins; Table I's cue order)
     1. ``leaving``   the id is no longer in the tracked list: it stays at its last position,
                      leaving, for ``leaving_s`` seconds, then its slot frees (0: at once);
     2. ``entering``  for ``entering_s`` seconds after the id was first tracked;

@@ -1,4 +1,4 @@
-"""Statistics of the ablation study from stored run results (SPEC 7, 8; paper Sec. V, VI.B, VII).
+"""Statistics of the ablation study from stored run results (docs/design.md#statistics; paper Sec. V, VI.B, VII).
 
 Input: a list of run results (dicts, as stored in JSON) with ``method``, ``mode``, ``seed``,
 ``metrics`` (greedy evaluation on the test states, 1,020 episodes at paper scale), ``generalisation`` (fresh held-out

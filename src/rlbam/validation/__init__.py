@@ -14,7 +14,7 @@ applied to the observed cues. Here:
 * :func:`run_trials` asks the policy once per trial, on the perceived scene, through the
   robot's own :class:`rlbam.runtime.decision.GazeDecider` (softmax confidence, Q-margin,
   oversight flag). The robot's current gaze before the decision is a random target (seeded;
-  as in training and in the 1,020 test episodes, SPEC 4-5), or the environment with
+  as in training and in the 1,020 test episodes, docs/design.md#the-trial-and-its-reward), or the environment with
   ``initial_gaze="environment"`` (the runtime's start-up gaze). The policy is asked even when
   nobody is perceived: the paper scores the policy in low-saliency states, whereas the 30 Hz
   runtime would fall back to its scanning gaze there.

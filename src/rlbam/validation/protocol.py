@@ -35,7 +35,7 @@ CATEGORY_PERSONS: dict[str, int] = {SINGLE: 1, TWO: 2, THREE: 3, LOW_SALIENCY: 0
 UNSPECIFIED = "Unspecified"
 OVERALL = "Overall"
 
-#: The simulator scenarios each category's trials come from, in rotation (SPEC 3's protocol:
+#: The simulator scenarios each category's trials come from, in rotation (the paper's protocol, docs/design.md#the-simulator:
 #: entry, passive behaviour, engagement, departure and re-entry, multi-party; empty rooms).
 CATEGORY_SCENARIOS: dict[str, tuple[str, ...]] = {
     SINGLE: ("single_entry", "active_engagement", "passive_object", "departure_reentry", "multiparty"),
@@ -89,7 +89,7 @@ class ValidationConfig:
     min_confidence: float = OversightConfig.min_confidence
     min_margin: float = OversightConfig.min_margin
     #: The robot's gaze before each decision: "random" (uniform over the 8 targets, seeded;
-    #: SPEC 4's trials) or "environment" (the runtime's start-up gaze).
+    #: the trials of docs/design.md#the-trial-and-its-reward) or "environment" (the runtime's start-up gaze).
     initial_gaze: str = "random"
     #: Each simulated stream is this long, and gives up to ``trials_per_stream`` trials (frames
     #: at least ``min_frame_gap_s`` apart), so that trials differ in positions, cues and memory.
@@ -297,7 +297,7 @@ def run_trials(policy: QPolicy, trials: Sequence[Trial], config: ValidationConfi
 
 class OraclePolicy:
     """The best a policy can do on what it perceives: Q = -3 [a != EA argmax of the perceived
-    scene] (SPEC 4's mis-gaze penalty; softmax confidence 0.74, margin 3).
+    scene] (the mis-gaze penalty of docs/design.md#the-trial-and-its-reward; softmax confidence 0.74, margin 3).
 
     It reads the scene back from the observation vector, so it sees exactly what a trained
     policy sees. Noise-free it is 100 % accurate; under noise its errors are perception errors
