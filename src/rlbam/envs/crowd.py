@@ -134,13 +134,8 @@ class CrowdGazeEnv(GazeEnv):
         return [crowd_trial(s, n, profile) for s in scenes], []
 
     def _draw(self) -> Trial:
-        # GazeEnv's draw with the crowd pool in the place of the test states: mix_fraction is
-        # crowd_fraction here.
-        if self._test and self._sim:
-            pool = self._sim if self.np_random.random() < self.mix_fraction else self._test
-        else:
-            pool = self._test or self._sim
-        return pool[int(self.np_random.integers(len(pool)))]
+        # GazeEnv's draw with the crowd pool first: mix_fraction is crowd_fraction here
+        return self._draw_from(self._sim, self._test)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super(GazeEnv, self).reset(seed=seed)

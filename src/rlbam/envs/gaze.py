@@ -230,10 +230,15 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         return self._test + self._sim
 
     def _draw(self) -> Trial:
-        if self._test and self._sim:
-            pool = self._test if self.np_random.random() < self.mix_fraction else self._sim
+        return self._draw_from(self._test, self._sim)
+
+    def _draw_from(self, first: list[Trial], second: list[Trial]) -> Trial:
+        """A trial of ``first`` with probability ``mix_fraction`` (when both pools hold some), else
+        of ``second``; then uniformly within the pool."""
+        if first and second:
+            pool = first if self.np_random.random() < self.mix_fraction else second
         else:
-            pool = self._test or self._sim
+            pool = first or second
         return pool[int(self.np_random.integers(len(pool)))]
 
     # -- the Env API ----------------------------------------------------------------------

@@ -104,12 +104,8 @@ def value(run: Mapping[str, Any], key: str) -> float | None:
 
 
 def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str) -> dict[Any, float]:
-    out = {}
-    for seed, run in by_seed.items():
-        v = value(run, key)
-        if v is not None:
-            out[seed] = v
-    return out
+    """{seed: value} of a key of :data:`KEYS` over runs (stats.series with this module's reader)."""
+    return stats.series(by_seed, key, value)
 
 
 def tau_trace(run: Mapping[str, Any]) -> dict[str, float | None]:

@@ -80,7 +80,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -306,11 +306,14 @@ def training_series(run: Mapping[str, Any], key: str) -> list[Any]:
     return []
 
 
-def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str) -> dict[Any, float]:
-    """{seed: value} of a metric over runs, leaving out runs where it is undefined."""
+def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str,
+           value: Callable[[Mapping[str, Any], str], float | None] | None = None) -> dict[Any, float]:
+    """{seed: value} of a metric over runs, leaving out runs where it is undefined; ``value``
+    reads a run's value of ``key`` (default :func:`metric_value`)."""
+    read = value or metric_value
     out = {}
     for seed, run in by_seed.items():
-        v = metric_value(run, key)
+        v = read(run, key)
         if v is not None:
             out[seed] = v
     return out
