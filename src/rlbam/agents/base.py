@@ -1,0 +1,102 @@
+"""The learner contract: what training, evaluation, the study and export may use of a learner.
+
+A learner is a thin piece on top of one common layer (as in Stable-Baselines3): the training
+loop (``rlbam.training``) owns episodes, exploration and records; the learner only picks
+actions and learns from transitions. Every learner (DQL, VQL, MOL, the crowd set network)
+implements :class:`Learner`; the lockstep loop drives them through :class:`LearnerBatch`
+(DQL stacks the weights of its rows, the others run their rows one after another in
+:class:`OneByOne`). Which class serves which method is the registry's
+(:mod:`rlbam.agents.registry`); nothing outside ``rlbam.agents`` names a learner class.
+
+The baselines (random, the rule-based controllers) are :class:`~rlbam.agents.policy.Policy`
+objects: they act, they do not learn.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Learner(Protocol):
+    """A gaze learner: the verbs the training loop calls (docs/design.md#learners).
+
+    ``select`` explores (epsilon-greedy under the schedule the loop owns), ``act`` and
+    ``q_values`` are greedy, ``observe`` learns from one transition (truncation bootstraps, so
+    ``terminated`` is the goal only), ``end_episode`` closes an episode. ``save`` writes one
+    checkpoint file that ``load`` restores exactly (the same next actions and updates).
+    ``training_totals`` adds the learner's own counters (e.g. gradient steps) to a run's totals.
+    """
+
+    name: ClassVar[str]
+    config: Any
+
+    def select(self, obs: np.ndarray, epsilon: float) -> int: ...
+
+    def observe(self, obs: np.ndarray, action: int, reward: Any, next_obs: np.ndarray, terminated: bool) -> Any: ...
+
+    def end_episode(self) -> None: ...
+
+    def act(self, obs: np.ndarray) -> int: ...
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray: ...
+
+    def greedy(self, q: np.ndarray) -> int: ...
+
+    def training_totals(self) -> dict[str, Any]: ...
+
+    def save(self, path: str | Path) -> Path: ...
+
+    @classmethod
+    def load(cls, path: str | Path) -> Learner: ...
+
+
+class LearnerBatch(Protocol):
+    """R learners advanced together, one row each (the lockstep loop's view of them)."""
+
+    @property
+    def R(self) -> int: ...
+
+    def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]: ...
+
+    def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[Any], next_obs: np.ndarray,
+                dones: Sequence[bool]) -> Any: ...
+
+    def end_episode(self, r: int) -> None: ...
+
+    def pop(self, rows: Sequence[int]) -> list[Learner]: ...
+
+
+class OneByOne:
+    """The batch of learners that do not share weights: each row is its own learner, stepped in
+    row order (the same calls, in the same order, as training each alone)."""
+
+    def __init__(self, learners: Sequence[Learner]) -> None:
+        self.learners = list(learners)
+
+    @property
+    def R(self) -> int:
+        return len(self.learners)
+
+    def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]:
+        return [lr.select(o, e) for lr, o, e in zip(self.learners, obs, epsilons)]
+
+    def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[Any], next_obs: np.ndarray,
+                dones: Sequence[bool]) -> None:
+        for lr, o, a, r, n, d in zip(self.learners, obs, actions, rewards, next_obs, dones):
+            lr.observe(o, a, r, n, d)
+
+    def end_episode(self, r: int) -> None:
+        self.learners[r].end_episode()
+
+    def pop(self, rows: Sequence[int]) -> list[Learner]:
+        out = [self.learners[r] for r in rows]
+        self.learners = [lr for i, lr in enumerate(self.learners) if i not in set(rows)]
+        return out
+
+
+__all__ = ["Learner", "LearnerBatch", "OneByOne"]

@@ -1,0 +1,72 @@
+"""The registry of learners: method name -> the class that learns it, its config, how it batches.
+
+The one place that names every learner (docs/design.md#learners). Training, the study, export
+and the CLI ask it by method name, so a new learner is one module in ``rlbam.agents`` and one
+entry here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rlbam.agents.base import Learner, LearnerBatch, OneByOne
+from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig
+from rlbam.agents.mol import MOLAgent, MOLConfig
+from rlbam.agents.set_q import SetQAgent, SetQConfig
+from rlbam.agents.vql import VQLAgent, VQLConfig
+
+
+def _dql_batches(a: DQLConfig, b: DQLConfig) -> bool:
+    return a.backend == "numpy" and a.same_learner(b)
+
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    """One learner as the rest of the system sees it.
+
+    Attributes:
+        method: its name in configs, run names and reports (``"dql"``, ...).
+        agent: the :class:`~rlbam.agents.base.Learner` class.
+        config: its config dataclass.
+        vector_reward: trains on the six-objective vector reward (``GazeMOEnv``), not the scalar one.
+        crowd: trains on N-slot token scenes (``CrowdGazeEnv``), not the six-slot observation.
+        in_study: one of the paper's methods, a row of the study grid.
+        batches_with: whether two configs of this learner can share one stacked batch
+            (``None``: never; the lockstep loop runs such rows :class:`OneByOne`).
+        batch: builds the stacked batch of learners that ``batches_with`` groups.
+    """
+
+    method: str
+    agent: type
+    config: type
+    vector_reward: bool = False
+    crowd: bool = False
+    in_study: bool = True
+    batches_with: Callable[[Any, Any], bool] | None = None
+    batch: Callable[[Sequence[Learner]], LearnerBatch] = OneByOne
+
+
+LEARNERS: dict[str, LearnerSpec] = {
+    "dql": LearnerSpec("dql", DQLAgent, DQLConfig, batches_with=_dql_batches, batch=DQLBatch),
+    "vql": LearnerSpec("vql", VQLAgent, VQLConfig),
+    "mol": LearnerSpec("mol", MOLAgent, MOLConfig, vector_reward=True),
+    # the crowd extension's set network (docs/design.md#crowds-beyond-six), not in the study
+    "set": LearnerSpec("set", SetQAgent, SetQConfig, crowd=True, in_study=False),
+}
+#: Every learner's method name, in the order reports list them.
+METHODS: tuple[str, ...] = tuple(LEARNERS)
+#: The paper's methods: the study grid's rows.
+STUDY_METHODS: tuple[str, ...] = tuple(m for m, s in LEARNERS.items() if s.in_study)
+
+
+def learner_spec(method: str) -> LearnerSpec:
+    """The registry entry of ``method`` (ValueError naming the method and the choices)."""
+    try:
+        return LEARNERS[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})") from None
+
+
+__all__ = ["LEARNERS", "METHODS", "STUDY_METHODS", "LearnerSpec", "learner_spec"]
