@@ -104,9 +104,18 @@ def _show(value: Any) -> str:
 
 
 def wrap_deg(angle: float) -> float:
-    """The same angle in [-180, 180); an angle already there is kept exactly as it is."""
+    """The same angle in [-180, 180); an angle already there is kept exactly as it is (a
+    parsed or perceived theta is never nudged by rounding)."""
     if -180.0 <= angle < 180.0:
         return angle
+    return wrap_deg_mod(angle)
+
+
+def wrap_deg_mod(angle: Any) -> Any:
+    """``(angle + 180) % 360 - 180``: the angle in [-180, 180) by modular arithmetic, for a
+    float or a numpy array alike. Unlike :func:`wrap_deg` it rounds an angle already in range
+    (0.1 becomes 0.09999999999999432): the simulator's scripts and the env's gaze shifts, which
+    wrap differences of angles (the short way round), have always used it as it is."""
     return (angle + 180.0) % 360.0 - 180.0
 
 

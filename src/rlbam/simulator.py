@@ -24,6 +24,7 @@ import numpy as np
 
 from rlbam.saliency import PAPER, SaliencyProfile, ground_truth, update_eam
 from rlbam.scene import ACTIVITIES, CROWD_MAX_PERSONS, MAX_PERSONS, Person, Scene, SceneObject, check_max_persons
+from rlbam.scene import wrap_deg_mod as _wrap
 
 #: The paper's validation protocol, one scenario per stage (Sec. VI.C).
 SCENARIOS: dict[str, str] = {
@@ -112,10 +113,6 @@ class PersonScript:
     appear_s: float
     keyframes: list[Keyframe] = field(default_factory=list)
     segments: list[Segment] = field(default_factory=list)
-
-
-def _wrap(deg: float) -> float:
-    return (deg + 180.0) % 360.0 - 180.0
 
 
 def _theta_towards(px: float, py: float, direction_deg: float) -> float:
@@ -476,7 +473,7 @@ class _Stream:
             self.y[i] = np.round(np.interp(times, kt, [k.y for k in s.keyframes]), 4)
             th = np.interp(times, kt, [k.theta_deg for k in s.keyframes])
             # Binary 1/64 deg steps wrap exactly, so the JSON round trip gives the same theta.
-            self.theta[i] = (np.round(th * 64.0) / 64.0 + 180.0) % 360.0 - 180.0
+            self.theta[i] = _wrap(np.round(th * 64.0) / 64.0)
             for seg in s.segments:
                 i0 = max(0, math.ceil(seg.start * rate_hz - 1e-9))
                 i1 = min(n_frames, math.ceil(seg.end * rate_hz - 1e-9))

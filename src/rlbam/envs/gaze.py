@@ -33,7 +33,7 @@ from rlbam.data import TEST_SETS, load_test_states
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
 from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
-from rlbam.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index
+from rlbam.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index, wrap_deg_mod
 
 SOURCES = ("test", "stress", "sim", "mix", "heldout", "file")  # "file": a lab's scene file (rlbam.user_scenes)
 OBJECTIVES: tuple[str, ...] = (
@@ -134,7 +134,7 @@ def check_held_out(trials: Sequence[Trial]) -> None:
 
 
 def _angle_between(a: float, b: float) -> float:
-    return abs((a - b + 180.0) % 360.0 - 180.0)
+    return abs(wrap_deg_mod(a - b))
 
 
 class GazeEnv(gym.Env[np.ndarray, np.int64]):

@@ -30,7 +30,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from rlbam.runtime.decision import Decision, GazeDecider, LookAtConfig, OversightConfig, QPolicy
+from rlbam.checks import check_number
+from rlbam.runtime.decision import (MIN_CONFIDENCE, MIN_MARGIN, Decision, GazeDecider, LookAtConfig, OversightConfig,
+                                   QPolicy)
 from rlbam.runtime.stability import CueFilter, CueFilterConfig, GazeHold, StabilityConfig
 from rlbam.saliency import PAPER, SaliencyProfile
 from rlbam.scene import Scene
@@ -44,25 +46,21 @@ class CoreConfig:
     stale_after_s: float | None = 0.5
     scan_period_s: float = 6.0
     scan_amplitude_deg: float = 30.0
-    #: Oversight flag below this softmax confidence (paper Sec. VI.C: 0.60) ...
-    min_confidence: float = OversightConfig.min_confidence
-    #: ... or below this Q-margin (best minus second-best Q; paper: 1.5).
-    min_margin: float = OversightConfig.min_margin
+    #: Oversight flag below this softmax confidence (the paper's MIN_CONFIDENCE, Sec. VI.C) ...
+    min_confidence: float = MIN_CONFIDENCE
+    #: ... or below this Q-margin (best minus second-best Q; the paper's MIN_MARGIN).
+    min_margin: float = MIN_MARGIN
     stability: StabilityConfig = field(default_factory=StabilityConfig)
     cue_filter: CueFilterConfig = field(default_factory=CueFilterConfig)
     #: Nobody present -> scan instead of asking the policy (validation turns it off).
     scan_when_empty: bool = True
 
     def __post_init__(self) -> None:
-        s = self.stale_after_s
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or s <= 0):
-            raise ValueError(f"stale_after_s: must be a finite number > 0, or None for never (got {s!r})")
-        p = self.scan_period_s
-        if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p) or p <= 0:
-            raise ValueError(f"scan_period_s: must be a finite number > 0 (got {p!r})")
-        a = self.scan_amplitude_deg
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 <= a <= 180.0:
-            raise ValueError(f"scan_amplitude_deg: must be a number in [0, 180] (got {a!r})")
+        if self.stale_after_s is not None:
+            check_number("stale_after_s", self.stale_after_s, 0.0, lo_open=True, finite=True,
+                         expected="a finite number > 0, or None for never")
+        check_number("scan_period_s", self.scan_period_s, 0.0, lo_open=True, finite=True)
+        check_number("scan_amplitude_deg", self.scan_amplitude_deg, 0.0, 180.0)
         OversightConfig(self.min_confidence, self.min_margin)  # checks both, naming the field
 
     @property

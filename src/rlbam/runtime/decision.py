@@ -2,7 +2,8 @@
 
 The decision carries the two confidence signals the paper validates on ARI (Sec. VI.C):
 softmax confidence at the chosen action and the Q-margin (best minus second best). A decision
-is flagged for oversight when confidence < 0.60 or margin < 1.5 (both settable).
+is flagged for oversight when confidence < :data:`MIN_CONFIDENCE` (0.60) or margin <
+:data:`MIN_MARGIN` (1.5), the paper's thresholds; both settable.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rlbam.checks import check_number
 from rlbam.confidence import confidence_and_margin
 from rlbam.observation import GAZE_OFFSET, encode_scene
 from rlbam.saliency import PAPER, SaliencyProfile
@@ -23,19 +25,23 @@ class QPolicy(Protocol):
     def q_values(self, obs: np.ndarray) -> np.ndarray: ...
 
 
+#: The paper's oversight thresholds (Sec. VI.C): a decision needs a human look below this
+#: softmax confidence at the chosen target ...
+MIN_CONFIDENCE = 0.60
+#: ... or below this Q-margin (best minus second-best Q).
+MIN_MARGIN = 1.5
+
+
 @dataclass(frozen=True)
 class OversightConfig:
-    """Flag a decision for human oversight below these (paper Sec. VI.C: 0.60 and 1.5)."""
+    """Flag a decision for human oversight below these (default: the paper's, Sec. VI.C)."""
 
-    min_confidence: float = 0.60
-    min_margin: float = 1.5
+    min_confidence: float = MIN_CONFIDENCE
+    min_margin: float = MIN_MARGIN
 
     def __post_init__(self) -> None:
-        c, m = self.min_confidence, self.min_margin
-        if isinstance(c, bool) or not isinstance(c, (int, float)) or not 0.0 <= c <= 1.0:
-            raise ValueError(f"min_confidence: must be a number in [0, 1] (got {c!r})")
-        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and m >= 0):
-            raise ValueError(f"min_margin: must be a number >= 0 (got {m!r})")
+        check_number("min_confidence", self.min_confidence, 0.0, 1.0)
+        check_number("min_margin", self.min_margin, 0.0, finite=True)
 
     def flags(self, confidence: float | None, margin: float | None) -> bool:
         """True when a decision needs a human look; a decision without Q-values is never flagged."""

@@ -31,9 +31,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rlbam.checks import check_int, check_number
 from rlbam.profile_file import profile_of
 from rlbam.runtime.core import CoreConfig, DecisionCore
-from rlbam.runtime.decision import DECISION_SOURCES, Decision, OversightConfig, QPolicy
+from rlbam.runtime.decision import DECISION_SOURCES, MIN_CONFIDENCE, MIN_MARGIN, Decision, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
@@ -55,10 +56,10 @@ class RuntimeConfig:
     rate_hz: float = 30.0
     #: No new frame for this long: perception is stale, fall back to scanning.
     stale_after_s: float = 0.5
-    #: Oversight flag below this softmax confidence (paper Sec. VI.C: 0.60) ...
-    min_confidence: float = OversightConfig.min_confidence
-    #: ... or below this Q-margin (best minus second-best Q; paper: 1.5).
-    min_margin: float = OversightConfig.min_margin
+    #: Oversight flag below this softmax confidence (the paper's MIN_CONFIDENCE, Sec. VI.C) ...
+    min_confidence: float = MIN_CONFIDENCE
+    #: ... or below this Q-margin (best minus second-best Q; the paper's MIN_MARGIN).
+    min_margin: float = MIN_MARGIN
     scan_period_s: float = 6.0
     scan_amplitude_deg: float = 30.0
     lockstep: bool = False
@@ -71,21 +72,13 @@ class RuntimeConfig:
     cue_filter: CueFilterConfig = field(default_factory=CueFilterConfig)
 
     def __post_init__(self) -> None:
-        def positive(name: str) -> None:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
-
         for name in ("rate_hz", "stale_after_s", "scan_period_s"):
-            positive(name)
+            check_number(name, getattr(self, name), 0.0, lo_open=True, finite=True)
         if self.duration_s is not None:
-            positive("duration_s")
-        a = self.scan_amplitude_deg
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 <= a <= 180.0:
-            raise ValueError(f"scan_amplitude_deg: must be a number in [0, 180] (got {a!r})")
-        m = self.max_ticks
-        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
-            raise ValueError(f"max_ticks: must be an integer >= 1 (got {m!r})")
+            check_number("duration_s", self.duration_s, 0.0, lo_open=True, finite=True)
+        check_number("scan_amplitude_deg", self.scan_amplitude_deg, 0.0, 180.0)
+        if self.max_ticks is not None:
+            check_int("max_ticks", self.max_ticks, 1)
         OversightConfig(self.min_confidence, self.min_margin)  # checks both, naming the field
 
     @property

@@ -49,6 +49,7 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
+from rlbam.checks import check_number
 from rlbam.saliency import PAPER, SaliencyProfile, update_eam
 from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject, check_max_persons, wrap_deg
 
@@ -87,13 +88,9 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         for name in ("entering_s", "leaving_s", "cue_timeout_s", "leaving_window_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name}: must be a number >= 0 (got {value!r})")
-        if not (math.isfinite(self.leaving_speed_mps) and self.leaving_speed_mps > 0):
-            raise ValueError(f"leaving_speed_mps: must be a number > 0 (got {self.leaving_speed_mps!r})")
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ValueError(f"rate_hz: must be a number > 0 (got {self.rate_hz!r})")
+            check_number(name, getattr(self, name), 0.0, finite=True)
+        check_number("leaving_speed_mps", self.leaving_speed_mps, 0.0, lo_open=True, finite=True)
+        check_number("rate_hz", self.rate_hz, 0.0, lo_open=True, finite=True)
         object.__setattr__(self, "gesturing", frozenset(int(g) for g in self.gesturing))
         object.__setattr__(self, "neutral_expressions", frozenset(normalise_expression(e) for e in self.neutral_expressions))
 

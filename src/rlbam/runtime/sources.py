@@ -17,7 +17,6 @@ Numpy only (the robot has nothing else).
 
 from __future__ import annotations
 
-import math
 import os
 import stat
 import sys
@@ -31,6 +30,7 @@ from typing import IO, Any, Protocol
 import numpy as np
 
 from rlbam import jsonio
+from rlbam.checks import check_int, check_number
 from rlbam.perception import NOISE_FREE, PerceptionNoise
 from rlbam.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
 from rlbam.simulator import RATE_HZ, simulate
@@ -65,9 +65,7 @@ def show_value(value: Any) -> str:
 
 
 def _check_max_gap(value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"max_gap_s: must be a finite number > 0 (got {value!r})")
-    return float(value)
+    return float(check_number("max_gap_s", value, 0.0, lo_open=True, finite=True))
 
 
 @dataclass(frozen=True)
@@ -307,9 +305,7 @@ class JsonlSource:
         max_gap_s: float = MAX_GAP_S,
         max_persons: int = MAX_PERSONS,
     ) -> None:
-        if isinstance(max_line_bytes, bool) or not isinstance(max_line_bytes, int) or max_line_bytes < 1:
-            raise ValueError(f"max_line_bytes: must be an integer >= 1 (got {max_line_bytes!r})")
-        self.max_line_bytes = max_line_bytes
+        self.max_line_bytes = check_int("max_line_bytes", max_line_bytes, 1)
         self.max_gap_s = _check_max_gap(max_gap_s)
         self.name: str
         self.max_persons = max_persons  # persons a frame may hold: the policy's N

@@ -23,21 +23,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from rlbam.checks import check_bool, check_int, check_number
 from rlbam.scene import ACTIVITIES, Person, Scene, wrap_deg
-
-
-def _check_int(name: str, value: object, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name}: must be an integer >= {low} (got {value!r})")
-
-
-def _check_number(name: str, value: object, low: float, high: float = math.inf, *, open_low: bool = False) -> None:
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and not math.isnan(value)
-    ok = ok and (value > low if open_low else value >= low) and value <= high
-    if not ok:
-        bound = f"> {low:g}" if open_low else f">= {low:g}"
-        raise ValueError(f"{name}: must be a number {bound}" + (f" and <= {high:g}" if high < math.inf else "")
-                         + f" (got {value!r})")
 
 
 # ------------------------------------------------------------------------------ cue filter
@@ -58,12 +45,11 @@ class CueFilterConfig:
     reset_jump_m: float = 1.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"enabled: must be true or false (got {self.enabled!r})")
-        _check_int("confirm_frames", self.confirm_frames, 1)
-        _check_number("position_alpha", self.position_alpha, 0.0, 1.0, open_low=True)
-        _check_int("coast_frames", self.coast_frames, 0)
-        _check_number("reset_jump_m", self.reset_jump_m, 0.0, open_low=True)
+        check_bool("enabled", self.enabled)
+        check_int("confirm_frames", self.confirm_frames, 1)
+        check_number("position_alpha", self.position_alpha, 0.0, 1.0, lo_open=True)
+        check_int("coast_frames", self.coast_frames, 0)
+        check_number("reset_jump_m", self.reset_jump_m, 0.0, lo_open=True)
 
 
 @dataclass
@@ -147,12 +133,11 @@ class StabilityConfig:
     cut_window_s: float = 1.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"enabled: must be true or false (got {self.enabled!r})")
-        _check_number("min_dwell_s", self.min_dwell_s, 0.0)
-        _check_int("confirm_ticks", self.confirm_ticks, 1)
-        _check_number("switch_margin", self.switch_margin, 0.0)
-        _check_number("cut_window_s", self.cut_window_s, 0.0)
+        check_bool("enabled", self.enabled)
+        check_number("min_dwell_s", self.min_dwell_s, 0.0)
+        check_int("confirm_ticks", self.confirm_ticks, 1)
+        check_number("switch_margin", self.switch_margin, 0.0)
+        check_number("cut_window_s", self.cut_window_s, 0.0)
         cues = tuple(self.cut_cues)
         for cue in cues:
             if cue not in ACTIVITIES:
