@@ -78,6 +78,8 @@ from typing import Any
 
 import numpy as np
 
+from rlbam.checks import check_bool, check_int, check_number
+
 MODES: tuple[str, ...] = ("eps", "hab", "ahab")
 #: The settings only adaptive habituation reads (left out of other modes' run configs, so
 #: adding them changed no EPS or HAB run's config hash).
@@ -125,29 +127,19 @@ class ExplorationConfig:
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
         for name in ("start", "minimum", "decay"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{name}: must be a finite number (got {value!r})")
-            setattr(self, name, float(value))
+            setattr(self, name, float(check_number(name, getattr(self, name), finite=True)))
         if not 0.0 <= self.minimum <= 1.0:
             raise ValueError(f"minimum: must be in [0, 1] (got {self.minimum!r})")
         if not self.minimum <= self.start <= 1.0:
             raise ValueError(f"start: must be in [minimum={self.minimum!r}, 1] (got {self.start!r})")
         if not 0.0 < self.decay <= 1.0:
             raise ValueError(f"decay: must be in (0, 1] (got {self.decay!r})")
-        if isinstance(self.tau, bool) or not isinstance(self.tau, int) or self.tau < 0:
-            raise ValueError(f"tau: must be an integer >= 0 (got {self.tau!r})")
-        if not isinstance(self.literal, bool):
-            raise ValueError(f"literal: must be True or False (got {self.literal!r})")
+        check_int("tau", self.tau, 0)
+        check_bool("literal", self.literal)
         for name, lo in (("tau_min", 0), ("tau_max", 0), ("window", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+            check_int(name, getattr(self, name), lo)
         for name in ("percentile", "multiplier"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{name}: must be a finite number (got {value!r})")
-            setattr(self, name, float(value))
+            setattr(self, name, float(check_number(name, getattr(self, name), finite=True)))
         if not 0.0 < self.percentile <= 100.0:
             raise ValueError(f"percentile: must be in (0, 100] (got {self.percentile!r})")
         if self.multiplier < 1.0:
@@ -230,8 +222,7 @@ class Exploration:
         """
         if not self._in_episode:
             raise RuntimeError("after_step: no episode in progress (call begin_episode first)")
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-            raise ValueError(f"steps: must be a positive integer (got {steps!r})")
+        check_int("steps", steps, 1)
         self._steps = steps
         if steps > self.threshold() and not goal_reached:
             if self._dishabituate():

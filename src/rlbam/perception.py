@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from rlbam.checks import check_number
 from rlbam.scene import ACTIVITIES, Person, Scene, wrap_deg
 
 #: The noise sources, in the order their random numbers are drawn for each person.
@@ -56,8 +57,7 @@ class PerceptionNoise:
     def __post_init__(self) -> None:
         for name in NOISE_SOURCES:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise ValueError(f"{name}: must be a number (got {value!r})")
+            check_number(name, value, numpy=True)
             if not math.isfinite(value):
                 raise ValueError(f"{name}: must be finite (got {value!r})")
             if name in _RATES and not 0.0 <= value <= 1.0:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from rlbam.checks import check_number
 from rlbam.scene import ACTIVITIES, Person, Scene
 
 ZONES: tuple[str, ...] = ("personal", "social", "public")
@@ -204,9 +205,7 @@ _NUMBERS: tuple[str, ...] = ("personal_limit_m", "social_limit_m", "facing_deg",
 
 
 def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{where}: must be a finite number (got {value!r})")
-    return float(value)
+    return float(check_number(where, value, finite=True))
 
 
 def profile_from_dict(data: Any, where: str = "profile") -> SaliencyProfile:

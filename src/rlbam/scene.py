@@ -30,6 +30,7 @@ from typing import Any
 
 from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
+from rlbam.checks import check_int, is_int, is_number
 
 #: Activities a person can show. ``passive`` = looking at the object (joint attention).
 ACTIVITIES: tuple[str, ...] = (
@@ -67,9 +68,7 @@ def targets(max_persons: int = MAX_PERSONS) -> tuple[str, ...]:
 
 def check_max_persons(value: Any, name: str = "max_persons") -> int:
     """A scene capacity: an integer 1..SLOT_LIMIT (ValueError naming ``name`` otherwise)."""
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= SLOT_LIMIT:
-        raise ValueError(f"{name}: must be an integer 1..{SLOT_LIMIT} (got {value!r})")
-    return value
+    return check_int(name, value, 1, SLOT_LIMIT)
 
 _PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
 _SCENE_FIELDS = ("t", "persons", "object", "gaze")
@@ -159,7 +158,7 @@ class Person(_Located):
         # JSON path; this names the attribute).
         # The scene's capacity (6 unless told otherwise) is checked by Scene; here only the
         # bound of every capacity (docs/design.md#crowds-beyond-six).
-        if isinstance(self.slot, bool) or not isinstance(self.slot, int) or not 1 <= self.slot <= SLOT_LIMIT:
+        if not is_int(self.slot) or not 1 <= self.slot <= SLOT_LIMIT:
             raise SceneError("slot", self.slot, "must be an integer 1..6 (1..N in a scene of N slots)")
         if self.activity not in ACTIVITIES:
             raise SceneError("activity", self.activity, f"unknown activity; expected one of {', '.join(ACTIVITIES)}")
@@ -280,8 +279,7 @@ def _number(data: dict[str, Any], key: str, path: str, default: Any = MISSING) -
     value = data.get(key, default)
     if value is MISSING:
         raise SceneError(path, MISSING, "required field is missing")
-    # bool is an int in Python; a JSON true is not a coordinate.
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not is_number(value):  # a JSON true is not a coordinate
         raise SceneError(path, value, "must be a number")
     if not math.isfinite(value):
         raise SceneError(path, value, "must be finite (no NaN or infinity)")
@@ -304,7 +302,7 @@ def _parse_person(data: Any, i: int, max_persons: int = MAX_PERSONS) -> Person:
     slot = data.get("slot", MISSING)
     if slot is MISSING:
         raise SceneError(f"{path}.slot", MISSING, "required field is missing")
-    if isinstance(slot, bool) or not isinstance(slot, int):
+    if not is_int(slot):
         raise SceneError(f"{path}.slot", slot, f"must be an integer 1..{max_persons}")
     if not 1 <= slot <= max_persons:
         raise SceneError(f"{path}.slot", slot, f"must be an integer 1..{max_persons}")

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rlbam.checks import check_int, check_number
 from rlbam.saliency import PAPER, SaliencyProfile, ground_truth, update_eam
 from rlbam.scene import ACTIVITIES, CROWD_MAX_PERSONS, MAX_PERSONS, Person, Scene, SceneObject, check_max_persons
 from rlbam.scene import wrap_deg_mod as _wrap
@@ -569,10 +570,8 @@ def _check_args(scenario: str, seconds: float, seed: int, n_persons: int | None,
     if scenario not in SCENARIOS and scenario not in CROWD_SCENARIOS:
         raise ValueError(f"scenario: unknown scenario {scenario!r}; valid: {', '.join([*SCENARIOS, *CROWD_SCENARIOS])}")
     for name, value in (("seconds", seconds), ("rate_hz", rate_hz)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+        check_number(name, value, 0.0, lo_open=True, finite=True)
+    check_int("seed", seed, 0, numpy=True)
     if max_persons is not None:
         check_max_persons(max_persons)
         if scenario != "crowd":
@@ -583,8 +582,7 @@ def _check_args(scenario: str, seconds: float, seed: int, n_persons: int | None,
         if scenario not in ("multiparty", "crowd"):
             raise ValueError(f"n_persons: only the multiparty and crowd scenarios take a person count (got {n_persons!r} for {scenario!r})")
         lo, hi = (1, MAX_PERSONS) if scenario == "multiparty" else (CROWD_MIN_PERSONS, max_persons or CROWD_MAX_PERSONS)
-        if isinstance(n_persons, bool) or not isinstance(n_persons, (int, np.integer)) or not lo <= n_persons <= hi:
-            raise ValueError(f"n_persons: must be an integer {lo}..{hi} for {scenario} (got {n_persons!r})")
+        check_int("n_persons", n_persons, lo, hi, numpy=True, expected=f"an integer {lo}..{hi} for {scenario}")
 
 
 def _stream(scenario: str, seconds: float, seed: int, n_persons: int | None, profile: SaliencyProfile, rate_hz: float,
@@ -629,12 +627,9 @@ def sample_frames(n: int, seed: int, *, profile: SaliencyProfile = PAPER, per_st
     ``per_stream`` frames are taken from it at random, with the EAM and gaze they have in the
     stream. The result is shuffled and deterministic for a seed.
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n: must be an integer >= 0 (got {n!r})")
-    if isinstance(per_stream, bool) or not isinstance(per_stream, (int, np.integer)) or per_stream < 1:
-        raise ValueError(f"per_stream: must be an integer >= 1 (got {per_stream!r})")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+    check_int("n", n, 0, numpy=True)
+    check_int("per_stream", per_stream, 1, numpy=True)
+    check_int("seed", seed, 0, numpy=True)
     rng = np.random.default_rng(seed)
     names = list(SCENARIOS)
     out: list[Scene] = []
@@ -658,8 +653,7 @@ def sample_crowd_frames(n: int, seed: int, *, max_persons: int = CROWD_MAX_PERSO
     are kept (the scenes the paper's network cannot take; docs/design.md#crowds-beyond-six).
     """
     for name, value, lo in (("n", n, 0), ("per_stream", per_stream, 1), ("seed", seed, 0)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-            raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+        check_int(name, value, lo, numpy=True)
     _check_args("crowd", 1.0, 0, None, RATE_HZ, max_persons)
     rng = np.random.default_rng([seed, 0xC20D])
     out: list[Scene] = []

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rlbam.checks import check_int, check_number
 from rlbam.scene import Scene, SceneError, parse_scene_json
 
 TEST_FRACTION = 0.2
@@ -108,10 +109,8 @@ def split_indices(scenes: tuple[Scene, ...] | list[Scene], test_fraction: float 
 
 
 def check_split(test_fraction: Any, split_seed: Any) -> None:
-    if isinstance(test_fraction, bool) or not isinstance(test_fraction, (int, float)) or not 0.0 < test_fraction < 1.0:
-        raise ValueError(f"test_fraction: must be a number in (0, 1) (got {test_fraction!r})")
-    if isinstance(split_seed, bool) or not isinstance(split_seed, int) or split_seed < 0:
-        raise ValueError(f"split_seed: must be an integer >= 0 (got {split_seed!r})")
+    check_number("test_fraction", test_fraction, 0.0, 1.0, lo_open=True, hi_open=True)
+    check_int("split_seed", split_seed, 0)
 
 
 def scene_file_spec(path: str | Path, test_fraction: float = TEST_FRACTION, split_seed: int = SPLIT_SEED) -> dict[str, Any]:

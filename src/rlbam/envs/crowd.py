@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from rlbam.checks import check_int
 from rlbam.data import TEST_SETS, load_test_states
 from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs.gaze import HELDOUT_SIM_SEED, GazeEnv, Trial
@@ -102,8 +103,7 @@ class CrowdGazeEnv(GazeEnv):
         if max_persons < MAX_PERSONS:
             raise ValueError(f"max_persons: must be at least the paper's {MAX_PERSONS} (got {max_persons!r})")
         for name, value in (("sim_frames", sim_frames), ("crowd_frames", crowd_frames)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: must be a positive integer (got {value!r})")
+            check_int(name, value, 1)
         if isinstance(scenes, str) and scenes not in CROWD_SOURCES:
             raise ValueError(f"scenes: unknown crowd source {scenes!r}; expected one of {', '.join(CROWD_SOURCES)}")
         self._crowd_args = (sim_frames, crowd_frames, sim_seed)

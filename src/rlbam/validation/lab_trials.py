@@ -12,6 +12,7 @@ from typing import Any
 
 from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
+from rlbam.checks import is_int, is_number
 from rlbam.runtime.decision import OversightConfig
 from rlbam.scene import (
     TARGETS,
@@ -94,13 +95,13 @@ def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = O
         if value is None:
             numbers[key] = None
             continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
+        if not is_number(value) or not math.isfinite(value) or not lo <= value <= hi:
             rng = "in [0, 1]" if hi == 1.0 else ">= 0"
             raise bad(key, value, f"must be a number {rng} (or null for a decision without Q-values)")
         numbers[key] = float(value)
     if "action" in data:
         action = data["action"]
-        if isinstance(action, bool) or not isinstance(action, int) or action != TARGETS.index(names["target"]):
+        if not is_int(action) or action != TARGETS.index(names["target"]):
             raise bad("action", action, f"must be the index of target {names['target']} ({TARGETS.index(names['target'])})")
     scene = None
     if data.get("scene") is not None:

@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from rlbam.checks import check_int, check_number
 from rlbam.observation import D_MAX, OBJECT_OFFSET, OBS_DIM, SLOT_DIM
 from rlbam.perception import PerceptionNoise
 from rlbam.runtime.core import CoreConfig, DecisionCore
-from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS, OversightConfig, QPolicy
+from rlbam.runtime.decision import DECISION_FIELDS, MIN_CONFIDENCE, MIN_MARGIN, ROBOT_FIELDS, OversightConfig, QPolicy
 from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile, ground_truth
 from rlbam.scene import (
     ACTIVITIES,
@@ -78,7 +78,7 @@ TRIAL_OPTIONAL = tuple(k for k in dict.fromkeys(("oversight", "category", "scene
 @dataclass(frozen=True)
 class ValidationConfig:
     """The validation protocol. Defaults: the paper's 448 trials, our Kinect-like noise,
-    the paper's oversight thresholds (softmax confidence 0.60, Q-margin 1.5)."""
+    the paper's oversight thresholds (MIN_CONFIDENCE and MIN_MARGIN of rlbam.runtime.decision)."""
 
     one: int = 112
     two: int = 157
@@ -86,8 +86,8 @@ class ValidationConfig:
     low_saliency: int = 67
     noise: PerceptionNoise = DEFAULT_NOISE
     seed: int = 0
-    min_confidence: float = OversightConfig.min_confidence
-    min_margin: float = OversightConfig.min_margin
+    min_confidence: float = MIN_CONFIDENCE
+    min_margin: float = MIN_MARGIN
     #: The robot's gaze before each decision: "random" (uniform over the 8 targets, seeded;
     #: the trials of docs/design.md#the-trial-and-its-reward) or "environment" (the runtime's start-up gaze).
     initial_gaze: str = "random"
@@ -99,20 +99,15 @@ class ValidationConfig:
 
     def __post_init__(self) -> None:
         for name in ("one", "two", "three", "low_saliency", "seed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name}: must be an integer >= 0 (got {value!r})")
+            check_int(name, getattr(self, name), 0, numpy=True)
         if not isinstance(self.noise, PerceptionNoise):
             raise ValueError(f"noise: must be a PerceptionNoise (got {self.noise!r})")
         OversightConfig(self.min_confidence, self.min_margin)  # validates both
         if self.initial_gaze not in INITIAL_GAZES:
             raise ValueError(f"initial_gaze: must be one of {', '.join(INITIAL_GAZES)} (got {self.initial_gaze!r})")
-        if not (isinstance(self.stream_seconds, (int, float)) and math.isfinite(self.stream_seconds) and self.stream_seconds >= 2):
-            raise ValueError(f"stream_seconds: must be a number >= 2 (got {self.stream_seconds!r})")
-        if isinstance(self.trials_per_stream, bool) or not isinstance(self.trials_per_stream, int) or self.trials_per_stream < 1:
-            raise ValueError(f"trials_per_stream: must be an integer >= 1 (got {self.trials_per_stream!r})")
-        if not (math.isfinite(self.min_frame_gap_s) and self.min_frame_gap_s >= 0):
-            raise ValueError(f"min_frame_gap_s: must be a number >= 0 (got {self.min_frame_gap_s!r})")
+        check_number("stream_seconds", self.stream_seconds, 2.0, finite=True)
+        check_int("trials_per_stream", self.trials_per_stream, 1)
+        check_number("min_frame_gap_s", self.min_frame_gap_s, 0.0, finite=True)
 
     @property
     def counts(self) -> dict[str, int]:
