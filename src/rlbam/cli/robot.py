@@ -29,7 +29,15 @@ from rlbam.cli.common import (
     app,
     console,
 )
+from rlbam.jsonio import MAX_LINE_BYTES
+from rlbam.runtime.core import CoreConfig
+from rlbam.runtime.decision import MIN_CONFIDENCE, MIN_MARGIN
+from rlbam.runtime.ros_options import PARAM_DEFAULTS as _ROS_DEFAULTS
+from rlbam.runtime.sources import MAX_GAP_S as _MAX_GAP_S
+from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 
+# The runtime's own defaults (one home each): rlbam run starts where the ROS node does.
+_STABILITY, _CUE_FILTER = StabilityConfig(), CueFilterConfig()
 
 _RUN_OPTIONS = {
     "rate_hz": "--rate",
@@ -153,28 +161,28 @@ def run_command(
     policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy, run with numpy alone: the paper's MLP (rlbam-mlp-policy/1) or the set network (rlbam-set-policy/1, up to its N persons per scene; docs/design.md#crowds-beyond-six)."),
     source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
     sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
-    rate: float = typer.Option(30.0, "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
+    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
     lockstep: bool = typer.Option(False, "--lockstep", help="One decision per good frame, in order, as fast as possible (replaying logged streams, tests); no clock and no staleness."),
-    stale_after: float = typer.Option(0.5, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
-    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (paper Sec. VI.C: 0.60)."),
-    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (paper: 1.5)."),
-    scan_period: float = typer.Option(6.0, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
-    scan_amplitude: float = typer.Option(30.0, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
+    stale_after: float = typer.Option(CoreConfig.stale_after_s, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
+    min_confidence: float = typer.Option(MIN_CONFIDENCE, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (default: the paper's, Sec. VI.C)."),
+    min_margin: float = typer.Option(MIN_MARGIN, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (default: the paper's)."),
+    scan_period: float = typer.Option(CoreConfig.scan_period_s, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
+    scan_amplitude: float = typer.Option(CoreConfig.scan_amplitude_deg, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP),
     steady: bool = typer.Option(True, "--steady/--no-steady", help="Gaze stability (dwell / hysteresis) and the per-person cue filter (docs/design.md#gaze-stability); --no-steady: the raw policy every tick."),
-    dwell: float = typer.Option(1.5, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
-    confirm_ticks: int = typer.Option(12, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
-    switch_margin: float = typer.Option(5.0, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
-    cut_window: float = typer.Option(1.0, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
-    confirm_frames: int = typer.Option(2, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
-    smoothing: float = typer.Option(0.35, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
-    coast_frames: int = typer.Option(4, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
-    max_gap: float = typer.Option(10.0, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
-    max_line_bytes: int = typer.Option(1 << 20, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
+    dwell: float = typer.Option(_STABILITY.min_dwell_s, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
+    confirm_ticks: int = typer.Option(_STABILITY.confirm_ticks, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
+    switch_margin: float = typer.Option(_STABILITY.switch_margin, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
+    cut_window: float = typer.Option(_STABILITY.cut_window_s, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
+    confirm_frames: int = typer.Option(_CUE_FILTER.confirm_frames, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
+    smoothing: float = typer.Option(_CUE_FILTER.position_alpha, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
+    coast_frames: int = typer.Option(_CUE_FILTER.coast_frames, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
+    max_gap: float = typer.Option(_MAX_GAP_S, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
+    max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
     seed: int = _SEED_OPTION,
     persons: int | None = _PERSONS_OPTION,
     miss_rate: float = _MISS_RATE_OPTION,
@@ -276,9 +284,9 @@ def run_command(
 def ros_command(
     ctx: typer.Context,
     policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy: rlbam-mlp-policy/1, or rlbam-set-policy/1 (the set network; the tracker then gives up to its N ids a slot: docs/design.md#crowds-beyond-six)."),
-    tracked_topic: str = typer.Option("/humans/bodies/tracked", "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
-    base_frame: str = typer.Option("base_link", "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
-    rate: float = typer.Option(30.0, "--rate", help="Decisions per second (paper: 30 Hz)."),
+    tracked_topic: str = typer.Option(_ROS_DEFAULTS["tracked_topic"], "--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked (TF body_<id>) or /humans/persons/tracked (TF person_<id>)."),
+    base_frame: str = typer.Option(_ROS_DEFAULTS["base_frame"], "--base-frame", help="The robot frame that positions are looked up in, and the frame of /look_at."),
+    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="Decisions per second (paper: 30 Hz)."),
     disable_attention_manager: bool = typer.Option(False, "--disable-attention-manager", help="First set ARI's attention manager to DISABLED (/attention_manager/set_policy), so that it does not compete for the head."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP + " The node runs with the profile stored in the policy file it is given."),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP + " The node is given a copy of the policy file that carries --profile (written to the temp folder)."),
@@ -307,8 +315,8 @@ def ros_command(
         checked.save(node_policy)
         print(f"running with {node_policy}: {policy.name}'s weights with profile {chosen.name!r}", file=sys.stderr)
     argv = ["--policy", str(node_policy)]
-    for option, value, default in (("--tracked-topic", tracked_topic, "/humans/bodies/tracked"),
-                                   ("--base-frame", base_frame, "base_link"), ("--rate", rate, 30.0)):
+    for option, value, default in (("--tracked-topic", tracked_topic, _ROS_DEFAULTS["tracked_topic"]),
+                                   ("--base-frame", base_frame, _ROS_DEFAULTS["base_frame"]), ("--rate", rate, _ROS_DEFAULTS["rate"])):
         if value != default:  # left out, a ROS parameter (_base_frame:=...) can still set it
             argv += [option, f"{value:g}" if isinstance(value, float) else value]
     if disable_attention_manager:
@@ -389,8 +397,8 @@ def validate_command(
     orientation_sigma: float | None = _with_default(_ORIENTATION_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=15)),
     no_gap: bool = typer.Option(False, "--no-gap", help="--policy: skip the sim-to-real gap decomposition (the trials again noise-free, per noise source, all sources)."),
     initial_gaze: str = typer.Option("random", "--initial-gaze", help="--policy: the robot's gaze before each decision: random (uniform over the 8 targets, seeded, as in training) or environment (the runtime's start-up gaze)."),
-    min_confidence: float = typer.Option(0.60, "--min-confidence", help="Oversight flag when the softmax confidence is below this (paper Sec. VI.C: 0.60); --trials: for lines without an oversight field."),
-    min_margin: float = typer.Option(1.5, "--min-margin", help="Oversight flag when the Q-margin is below this (paper: 1.5); --trials: for lines without an oversight field."),
+    min_confidence: float = typer.Option(MIN_CONFIDENCE, "--min-confidence", help="Oversight flag when the softmax confidence is below this (default: the paper's, Sec. VI.C); --trials: for lines without an oversight field."),
+    min_margin: float = typer.Option(MIN_MARGIN, "--min-margin", help="Oversight flag when the Q-margin is below this (default: the paper's); --trials: for lines without an oversight field."),
     skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="--policy: " + _PROFILE_CHECK_HELP + " The trials' ground truth is the EA argmax under the same profile."),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="--policy: " + _ALLOW_MISMATCH_HELP),

@@ -55,13 +55,13 @@ class RuntimeConfig:
 
     rate_hz: float = 30.0
     #: No new frame for this long: perception is stale, fall back to scanning.
-    stale_after_s: float = 0.5
+    stale_after_s: float = CoreConfig.stale_after_s
     #: Oversight flag below this softmax confidence (the paper's MIN_CONFIDENCE, Sec. VI.C) ...
     min_confidence: float = MIN_CONFIDENCE
     #: ... or below this Q-margin (best minus second-best Q; the paper's MIN_MARGIN).
     min_margin: float = MIN_MARGIN
-    scan_period_s: float = 6.0
-    scan_amplitude_deg: float = 30.0
+    scan_period_s: float = CoreConfig.scan_period_s
+    scan_amplitude_deg: float = CoreConfig.scan_amplitude_deg
     lockstep: bool = False
     #: Stop after this many ticks (decisions); None: no limit.
     max_ticks: int | None = None

@@ -54,15 +54,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame-prefix", default="", help="TF frame of an id = prefix + id (default: body_ or person_)")
     p.add_argument("--base-frame", default="base_link", help="the robot frame (default base_link)")
     p.add_argument("--object-frame", default="", help="TF frame of the object of joint attention (default: none)")
-    p.add_argument("--rate", type=float, default=30.0, help="scenes per second of bag time (default 30)")
-    p.add_argument("--entering-s", type=float, default=TrackerConfig.entering_s,
-                   help="as the node's: a newly tracked id is 'entering' this long (default 2.0)")
-    p.add_argument("--leaving-s", type=float, default=TrackerConfig.leaving_s,
-                   help="as the node's: a lost id stays, 'leaving', this long (default 1.0)")
-    p.add_argument("--cue-timeout-s", type=float, default=TrackerConfig.cue_timeout_s,
-                   help="as the node's: a gesture or expression holds this long (default 1.0)")
-    p.add_argument("--leaving-speed", type=float, default=TrackerConfig.leaving_speed_mps,
-                   help="as the node's: moving away faster than this (m/s) is 'leaving' (default 0.3)")
+    t = TrackerConfig  # the node's tracker and its defaults
+    p.add_argument("--rate", type=float, default=t.rate_hz, help=f"scenes per second of bag time (default {t.rate_hz:g})")
+    p.add_argument("--entering-s", type=float, default=t.entering_s,
+                   help=f"as the node's: a newly tracked id is 'entering' this long (default {t.entering_s:g})")
+    p.add_argument("--leaving-s", type=float, default=t.leaving_s,
+                   help=f"as the node's: a lost id stays, 'leaving', this long (default {t.leaving_s:g})")
+    p.add_argument("--cue-timeout-s", type=float, default=t.cue_timeout_s,
+                   help=f"as the node's: a gesture or expression holds this long (default {t.cue_timeout_s:g})")
+    p.add_argument("--leaving-speed", type=float, default=t.leaving_speed_mps,
+                   help=f"as the node's: moving away faster than this (m/s) is 'leaving' (default {t.leaving_speed_mps:g})")
     p.add_argument("--decision-topic", default="/rlbam/decision", help="the node's decision records (default /rlbam/decision)")
     p.add_argument("--scene-topic", default="/rlbam/scene", help="the scenes the node decided on (default /rlbam/scene)")
     return p
@@ -197,7 +198,7 @@ def convert(args: argparse.Namespace) -> dict[str, int]:
 
 
 def not_ros_python_message(argv: list[str]) -> str:
-    from rlbam.runtime.ros_bridge import ros_venv, setup_commands
+    from rlbam.runtime.ros_options import ros_venv, setup_commands
 
     venv_python = ros_venv() / "bin" / "python"
     import shlex

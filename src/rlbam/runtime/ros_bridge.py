@@ -58,256 +58,33 @@ ARI's attention manager
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
-import shlex
 import sys
 import threading
-from pathlib import Path
 from typing import Any
 
-ATTENTION_MANAGER_SERVICE = "/attention_manager/set_policy"
-ATTENTION_MANAGER_TYPES = ("attention_manager_msgs/SetPolicy", "attention_manager/SetPolicy")
-#: Where the README and ``.ci/run`` make the ROS venv (override with RLBAM_ROS_VENV).
-DEFAULT_ROS_VENV = Path.home() / ".venvs" / "rlbam-ros"
-SYSTEM_PYTHON = "/usr/bin/python3"
-
-#: Options that may also come from the node's private ROS parameters (``_base_frame:=odom``
-#: on the command line, or ``<param name="base_frame">`` in a launch file). An option given
-#: on the command line wins over the parameter; the parameter wins over the default.
-PARAM_DEFAULTS: dict[str, Any] = {
-    "policy": "",
-    "tracked_topic": "/humans/bodies/tracked",
-    "frame_prefix": "",  # "": body_ for bodies, person_ for persons
-    "base_frame": "base_link",
-    "rate": 30.0,
-    "entering_s": 2.0,
-    "leaving_s": 1.0,
-    "cue_timeout_s": 1.0,
-    "leaving_speed": 0.3,
-    "object_frame": "",
-    "look_at_topic": "/look_at",
-    "decision_topic": "/rlbam/decision",
-    "scene_topic": "/rlbam/scene",
-    "markers_topic": "/rlbam/markers",
-    "min_confidence": 0.60,
-    "min_margin": 1.5,
-    "stale_s": 0.5,
-    "scan_period_s": 6.0,
-    "scan_amplitude_deg": 30.0,
-    "steady": True,
-    "dwell_s": 1.5,
-    "confirm_ticks": 12,
-    "switch_margin": 5.0,
-    "cut_window_s": 1.0,
-    "confirm_frames": 2,
-    "smoothing": 0.35,
-    "coast_frames": 4,
-    "look_at_deadband": 0.0,
-    "stats_period_s": 10.0,
-    "disable_attention_manager": False,
-    "bundled_msgs": False,
-    "exit_after": 0.0,
-}
-
-
-def ros_venv() -> Path:
-    return Path(os.environ.get("RLBAM_ROS_VENV") or DEFAULT_ROS_VENV)
-
-
-def ros_python() -> str:
-    """The Python to run the bridge with: the ROS venv's if it exists, else the system one."""
-    candidate = ros_venv() / "bin" / "python"
-    return str(candidate) if candidate.exists() else SYSTEM_PYTHON
-
-
-#: Debian's ROS 1 packages the node, the launch file and bag2jsonl need (as .ci/run installs them).
-ROS_APT_PACKAGES = ("ros-core python3-rospy ros-std-msgs ros-geometry-msgs python3-genpy python3-tf2-ros "
-                    "python3-numpy python3-venv ros-visualization-msgs python3-visualization-msgs python3-rosbag "
-                    "python3-roslaunch rospack-tools")
-
-
-def setup_commands(repo: str = ".") -> list[str]:
-    """The shell commands that make the ROS venv (Debian's ROS 1 packages, numpy from Debian)."""
-    venv = shlex.quote(str(ros_venv()))
-    return [
-        f"sudo apt-get update && sudo apt-get install -y {ROS_APT_PACKAGES}",
-        f"/usr/bin/python3 -m venv --system-site-packages {venv}",
-        f"{venv}/bin/python -m pip install --no-deps -e {shlex.quote(repo)}",
-    ]
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m rlbam.runtime.ros_bridge",
-        description="ROS 1 gaze bridge: ROS4HRI (REP-155) perception -> rlbam policy -> /look_at (ARI's gaze manager).",
-    )
-    p.add_argument("--policy", help="exported policy (.npz, rlbam-mlp-policy/1, or rlbam-set-policy/1 for up to its N tracked ids); or the private parameter ~policy")
-    p.add_argument("--tracked-topic", help="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked "
-                   "(default) or /humans/persons/tracked")
-    p.add_argument("--frame-prefix", help="TF frame of an id = prefix + id (default: body_ for bodies, person_ for persons)")
-    p.add_argument("--base-frame", help="the robot frame positions are expressed in, and /look_at's frame (default base_link)")
-    p.add_argument("--rate", type=float, help="decisions per second (default 30, the paper's)")
-    p.add_argument("--entering-s", type=float, help="a newly tracked id is 'entering' this long (default 2.0)")
-    p.add_argument("--leaving-s", type=float, help="a lost id stays, 'leaving', this long before its slot frees (default 1.0)")
-    p.add_argument("--cue-timeout-s", type=float, help="a gesture or expression holds this long after its last message (default 1.0)")
-    p.add_argument("--leaving-speed", type=float, help="moving away faster than this (m/s) counts as 'leaving' (default 0.3)")
-    p.add_argument("--object-frame", help="TF frame of the object of joint attention (default: no object)")
-    p.add_argument("--look-at-topic", help="default /look_at (what ARI's gaze manager follows)")
-    p.add_argument("--decision-topic", help="default /rlbam/decision (std_msgs/String, JSON)")
-    p.add_argument("--scene-topic", help="default /rlbam/scene (std_msgs/String, scene JSON)")
-    p.add_argument("--min-confidence", type=float, help="flag a decision for oversight below this softmax confidence (default 0.60)")
-    p.add_argument("--min-margin", type=float, help="flag a decision for oversight below this Q-margin (default 1.5)")
-    p.add_argument("--markers-topic", help="default /rlbam/markers (visualization_msgs/MarkerArray, for RViz)")
-    p.add_argument("--stale-s", type=float, help="no tracked-ids message for this long -> scanning gaze, source 'stale' "
-                   "(default 0.5, as rlbam run; 0: never stale)")
-    p.add_argument("--scan-period-s", type=float, help="scanning gaze: seconds per left-right sweep (default 6)")
-    p.add_argument("--scan-amplitude-deg", type=float, help="scanning gaze: azimuth amplitude in degrees (default 30)")
-    p.add_argument("--steady", type=_bool, metavar="true|false",
-                   help="gaze stability and cue filter on (default true; false: the raw policy, every tick; "
-                        "docs/design.md#gaze-stability)")
-    p.add_argument("--dwell-s", type=float, help="seconds on a target before an ordinary challenger may take over (default 1.5)")
-    p.add_argument("--confirm-ticks", type=int, help="a challenger must be the policy's choice this many ticks in a row (default 12)")
-    p.add_argument("--switch-margin", type=float, help="a challenger this much better in Q wins at once (default 5; 0: off)")
-    p.add_argument("--cut-window-s", type=float, help="a person entering or starting to speak cuts the dwell within this many seconds (default 1.0)")
-    p.add_argument("--confirm-frames", type=int, help="cue filter: a new activity counts once this many frames in a row report it (default 2)")
-    p.add_argument("--smoothing", type=float, help="cue filter: weight of the newest position/orientation in its moving average (default 0.35; 1: none)")
-    p.add_argument("--coast-frames", type=int, help="cue filter: a person missing from at most this many frames is kept (default 4)")
-    p.add_argument("--look-at-deadband", type=float, help="skip /look_at when the target is unchanged and moved less than this many metres (default 0: every tick)")
-    p.add_argument("--stats-period-s", type=float, help="statistics to rosout every this many seconds, and at shutdown (default 10; 0: at shutdown only)")
-    p.add_argument("--disable-attention-manager", action="store_const", const=True,
-                   help=f"call {ATTENTION_MANAGER_SERVICE} with policy DISABLED before starting (ARI)")
-    p.add_argument("--attention-manager-service", default=ATTENTION_MANAGER_SERVICE, help=argparse.SUPPRESS)
-    p.add_argument("--attention-manager-timeout", type=float, default=3.0,
-                   help="seconds to wait for the attention manager's service (default 3)")
-    p.add_argument("--bundled-msgs", action="store_const", const=True,
-                   help="use rlbam's bundled hri_msgs definitions even if hri_msgs is installed")
-    p.add_argument("--node-name", default="rlbam_gaze", help="ROS node name (default rlbam_gaze; a launch file's name wins)")
-    p.add_argument("--exit-after", type=float, help="shut down after this many seconds (default 0: run until stopped)")
-    return p
-
-
-def _bool(text: str) -> bool:
-    value = str(text).strip().lower()
-    if value in ("1", "true", "yes", "on"):
-        return True
-    if value in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"must be true or false (got {text!r})")
-
-
-def resolve_options(args: argparse.Namespace, get_param=None) -> dict[str, Any]:
-    """Command line, else the private ROS parameter (``get_param('~name', default)``), else default."""
-    out: dict[str, Any] = {}
-    for name, default in PARAM_DEFAULTS.items():
-        value = getattr(args, name, None)
-        if value is None:
-            value = get_param(f"~{name}", default) if get_param is not None else default
-        try:
-            if isinstance(default, bool):
-                value = value if isinstance(value, bool) else _bool(value)
-            elif isinstance(default, (int, float)):
-                value = type(default)(value)
-        except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
-            raise ValueError(f"{name}: must be a {type(default).__name__} (got {value!r}; {exc})") from None
-        out[name] = value
-    if not out["frame_prefix"]:
-        out["frame_prefix"] = "person_" if "/persons/" in out["tracked_topic"] else "body_"
-    return out
-
-
-def core_config(options: dict[str, Any]):
-    """The decision core's rules from the node's options (raises ValueError naming the option)."""
-    import math
-
-    from rlbam.runtime.core import CoreConfig
-    from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
-
-    o = options
-    names = {"min_dwell_s": "dwell_s", "position_alpha": "smoothing", "stale_after_s": "stale_s",
-             "scan_period_s": "scan_period_s", "scan_amplitude_deg": "scan_amplitude_deg"}
-    try:
-        if o["steady"]:
-            stability = StabilityConfig(min_dwell_s=o["dwell_s"], confirm_ticks=o["confirm_ticks"],
-                                        switch_margin=o["switch_margin"] if o["switch_margin"] > 0 else math.inf,
-                                        cut_window_s=o["cut_window_s"])
-            cue_filter = CueFilterConfig(confirm_frames=o["confirm_frames"], position_alpha=o["smoothing"],
-                                         coast_frames=o["coast_frames"])
-        else:
-            stability, cue_filter = OFF, NO_FILTER
-        return CoreConfig(o["stale_s"] if o["stale_s"] > 0 else None, o["scan_period_s"], o["scan_amplitude_deg"],
-                          o["min_confidence"], o["min_margin"], stability, cue_filter)
-    except ValueError as exc:
-        field, _, rest = str(exc).partition(":")
-        raise ValueError(f"{names.get(field, field)}:{rest}") from None
-
-
-def not_ros_python_message(argv: list[str]) -> str:
-    venv_python = ros_venv() / "bin" / "python"
-    command = shlex.join([str(venv_python), "-m", "rlbam.runtime.ros_bridge", *argv])
-    lines = [
-        "rlbam ros: this Python cannot import rospy.",
-        "The ROS 1 bridge must run under the Python that ROS 1 is built for (Debian's /usr/bin/python3),",
-        "in a venv made from it with --system-site-packages; it needs only numpy besides ROS.",
-        "",
-    ]
-    if venv_python.exists():
-        lines += [f"The ROS venv {ros_venv()} exists; run:"]
-    else:
-        lines += ["Set up once (from the rlbam source tree):", *(f"  {c}" for c in setup_commands()), "", "Then run:"]
-    lines += [f"  {command}"]
-    return "\n".join(lines)
-
-
-# ----------------------------------------------------------------------------- ROS part
-
-
-def disable_attention_manager(service: str = ATTENTION_MANAGER_SERVICE, timeout: float = 3.0) -> tuple[bool, str]:
-    """Set PAL's attention manager to DISABLED. Returns (done, what happened)."""
-    import rospy
-
-    try:
-        rospy.wait_for_service(service, timeout=timeout)
-    except rospy.ROSException:
-        return False, (
-            f"attention manager: {service} is not available (waited {timeout:g} s), so nothing was disabled. "
-            "On ARI it is served by PAL's attention_manager node; elsewhere there may be no attention "
-            "manager at all. If another node publishes on /look_at, the gaze will alternate between it and rlbam."
-        )
-    by_hand = (f"disable it by hand: rosservice call {service} 0 \"\" (check the fields with "
-               f"rosservice info {service} and rossrv show <type>)")
-    srv_type = None
-    try:
-        import rosservice
-
-        srv_type = rosservice.get_service_type(service)
-    except Exception as exc:  # noqa: BLE001 - any failure to probe is reported, not raised
-        rospy.logwarn(f"attention manager: could not read the type of {service}: {exc}")
-    cls = None
-    import roslib.message
-
-    for candidate in ([srv_type] if srv_type else []) + [t for t in ATTENTION_MANAGER_TYPES if t != srv_type]:
-        try:
-            cls = roslib.message.get_service_class(candidate)
-        except Exception:  # noqa: BLE001
-            cls = None
-        if cls is not None and (srv_type is None or cls._type == srv_type):
-            break
-        cls = None
-    if cls is None:
-        return False, (f"attention manager: {service} exists (type {srv_type or 'unknown'}) but its Python "
-                       f"definitions are not importable in this Python; {by_hand}")
-    request = cls._request_class()
-    if "policy" not in request.__slots__:
-        return False, (f"attention manager: {cls._type}'s request has no 'policy' field "
-                       f"(fields: {', '.join(request.__slots__)}); {by_hand}")
-    request.policy = getattr(request, "DISABLED", 0)
-    try:
-        response = rospy.ServiceProxy(service, cls)(request)
-    except (rospy.ServiceException, rospy.ROSException) as exc:
-        return False, f"attention manager: calling {service} failed ({exc}); {by_hand}"
-    return True, f"attention manager: {service} ({cls._type}) set to DISABLED (policy {request.policy}); response: {str(response).strip() or 'empty'}"
+# The node's command line and the attention manager live in their own modules; their names stay
+# importable from here (tests, rlbam ros, ros_bag).
+from rlbam.runtime.attention_manager import (  # noqa: F401
+    ATTENTION_MANAGER_SERVICE,
+    ATTENTION_MANAGER_TYPES,
+    disable_attention_manager,
+)
+from rlbam.runtime.ros_options import (  # noqa: F401
+    DEFAULT_ROS_VENV,
+    PARAM_DEFAULTS,
+    ROS_APT_PACKAGES,
+    SYSTEM_PYTHON,
+    _bool,
+    _option_name,
+    build_parser,
+    core_config,
+    not_ros_python_message,
+    resolve_options,
+    ros_python,
+    ros_venv,
+    setup_commands,
+)
 
 
 class RosBridge:
@@ -554,12 +331,6 @@ class RosBridge:
 def _fail(message: str) -> int:
     print(f"error: {message}", file=sys.stderr, flush=True)
     return 2
-
-
-def _option_name(message: str) -> str:
-    """``dwell_s: must be ...`` -> ``--dwell-s: must be ...`` (the command line's spelling)."""
-    name, sep, rest = message.partition(":")
-    return f"--{name.replace('_', '-')}{sep}{rest}" if sep else message
 
 
 def policy_max_persons(policy: Any) -> int:
