@@ -271,3 +271,34 @@ def test_the_set_network_refuses_own_scenes_and_profile_by_name(tmp_path, scene_
     for extra, option in ((["--scenes", str(scene_file)], "--scenes"), (["--profile", str(lab_toml)], "--profile")):
         result = runner.invoke(app, ["train", "--method", "set", "--episodes", "5", "--out", str(tmp_path / "r"), *extra])
         assert result.exit_code == 2 and result.output.startswith(f"error: {option}:"), result.output
+
+
+def test_validate_draws_and_scores_under_the_policys_own_profile(tmp_path, lab_toml):
+    """No --profile: the trials' ground truth is the EA argmax under the profile in the file."""
+    from rlbam.observation import OBS_DIM
+    from rlbam.scene import TARGETS
+    from rlbam.validation import ValidationConfig, draw_trials
+
+    lab = load_profile_toml(lab_toml)
+    path = tmp_path / "lab_policy.npz"
+    MLPPolicy([np.zeros((OBS_DIM, 8))], [np.zeros(8)], meta=env_settings(lab)).save(path)
+    result = runner.invoke(app, ["validate", "--policy", str(path), "--no-gap", "--out", str(tmp_path / "v")])
+    assert result.exit_code == 0, result.output
+    assert "profile lab" in result.output
+    truths = [json.loads(line)["truth"] for line in (tmp_path / "v" / "trials.jsonl").read_text().splitlines()]
+    assert truths == [t.truth_target for t in draw_trials(ValidationConfig(), profile=lab)]
+    assert truths != [TARGETS[t.truth] for t in draw_trials(ValidationConfig(), profile=PAPER)]
+
+
+def test_the_ros_node_tracks_and_decides_under_the_policys_own_profile(lab_toml):
+    """The node's scene tracker (EAM decay, scoring) and decision core (encoding) take the
+    profile stored in the policy file, as rlbam run does."""
+    from rlbam.observation import OBS_DIM
+    from rlbam.runtime.ros_bridge import build_parser, node_parts, resolve_options
+
+    lab = load_profile_toml(lab_toml)
+    options = resolve_options(build_parser().parse_args(["--policy", "p"]))
+    for profile in (lab, PAPER):
+        policy = MLPPolicy([np.zeros((OBS_DIM, 8))], [np.zeros(8)], meta=env_settings(profile))
+        tracker, core = node_parts(policy, options)
+        assert same_tables(tracker.profile, profile) and same_tables(core.decider.profile, profile)

@@ -98,9 +98,7 @@ class RosBridge:
 
         from visualization_msgs.msg import Marker, MarkerArray
 
-        from rlbam.runtime.core import DecisionCore
         from rlbam.runtime.loop import RunStats
-        from rlbam.runtime.ros_scene import SceneTracker, TrackerConfig
         from rlbam.runtime.sinks import dumps
 
         self.rospy, self.tf2_ros = rospy, tf2_ros
@@ -112,22 +110,7 @@ class RosBridge:
         self.base_frame = options["base_frame"]
         self.persons_mode = "/persons/" in options["tracked_topic"]
         self.lock = threading.RLock()
-        from rlbam.profile_file import profile_of
-
-        profile = profile_of(policy)  # the policy's own tables score and encode its scenes
-        self.tracker = SceneTracker(
-            TrackerConfig(
-                entering_s=options["entering_s"],
-                leaving_s=options["leaving_s"],
-                cue_timeout_s=options["cue_timeout_s"],
-                leaving_speed_mps=options["leaving_speed"],
-                rate_hz=options["rate"],
-            ),
-            profile=profile,
-            log=rospy.logwarn,
-            max_persons=policy_max_persons(policy),  # a set-network policy tracks up to its N ids
-        )
-        self.core = DecisionCore(policy, core_config(options), profile=profile)
+        self.tracker, self.core = node_parts(policy, options, log=rospy.logwarn)
         self.stats = RunStats()
         self.t0 = rospy.get_time()
         self.last_tracked: float | None = None
@@ -331,6 +314,29 @@ class RosBridge:
 def _fail(message: str) -> int:
     print(f"error: {message}", file=sys.stderr, flush=True)
     return 2
+
+
+def node_parts(policy: Any, options: dict[str, Any], log=None):
+    """The node's scene tracker and decision core for ``policy`` (no rospy needed): both score
+    and encode with the policy's own saliency profile, the one stored in its file."""
+    from rlbam.profile_file import profile_of
+    from rlbam.runtime.core import DecisionCore
+    from rlbam.runtime.ros_scene import SceneTracker, TrackerConfig
+
+    profile = profile_of(policy)
+    tracker = SceneTracker(
+        TrackerConfig(
+            entering_s=options["entering_s"],
+            leaving_s=options["leaving_s"],
+            cue_timeout_s=options["cue_timeout_s"],
+            leaving_speed_mps=options["leaving_speed"],
+            rate_hz=options["rate"],
+        ),
+        profile=profile,
+        log=log,
+        max_persons=policy_max_persons(policy),  # a set-network policy tracks up to its N ids
+    )
+    return tracker, DecisionCore(policy, core_config(options), profile=profile)
 
 
 def policy_max_persons(policy: Any) -> int:
