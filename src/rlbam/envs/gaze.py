@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rlbam.checks import check_int, check_number
 from rlbam.data import TEST_SETS, load_test_states
 from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.perception import PerceptionNoise
@@ -173,14 +174,10 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         scene_file: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
-        if not 0.0 <= mix_fraction <= 1.0:
-            raise ValueError(f"mix_fraction: must be in [0, 1] (got {mix_fraction!r})")
-        if not (isinstance(t_max, int) and t_max >= 1):
-            raise ValueError(f"t_max: must be a positive integer (got {t_max!r})")
-        if not (math.isfinite(ea_scale) and ea_scale > 0):
-            raise ValueError(f"ea_scale: must be a positive number (got {ea_scale!r})")
-        if not (math.isfinite(mis_gaze_penalty) and mis_gaze_penalty >= 0):
-            raise ValueError(f"mis_gaze_penalty: must be a number >= 0 (got {mis_gaze_penalty!r})")
+        check_number("mix_fraction", mix_fraction, 0.0, 1.0)
+        check_int("t_max", t_max, 1)
+        check_number("ea_scale", ea_scale, 0.0, lo_open=True, finite=True)
+        check_number("mis_gaze_penalty", mis_gaze_penalty, 0.0, finite=True)
         self.profile = get_profile(profile)
         self.noise = PerceptionNoise.from_dict(noise) if isinstance(noise, dict) else (noise or PerceptionNoise())
         self.t_max = t_max
@@ -214,8 +211,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             if scenes in ("test", "stress", "mix"):
                 test = list(_pool("stress" if scenes == "stress" else "test", 0, 0, self.profile))
             if scenes in ("sim", "mix", "heldout"):
-                if not (isinstance(sim_frames, int) and sim_frames >= 1):
-                    raise ValueError(f"sim_frames: must be a positive integer (got {sim_frames!r})")
+                check_int("sim_frames", sim_frames, 1)
                 sim = list(_pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile))
             return test, sim
         scenes = list(scenes)
