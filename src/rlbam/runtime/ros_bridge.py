@@ -64,7 +64,7 @@ import threading
 from typing import Any
 
 # The node's command line and the attention manager live in their own modules; their names stay
-# importable from here (tests, rlbam ros, ros_bag).
+# importable from here (the tests, rlbam ros).
 from rlbam.runtime.attention_manager import (  # noqa: F401
     ATTENTION_MANAGER_SERVICE,
     ATTENTION_MANAGER_TYPES,
@@ -75,11 +75,10 @@ from rlbam.runtime.ros_options import (  # noqa: F401
     PARAM_DEFAULTS,
     ROS_APT_PACKAGES,
     SYSTEM_PYTHON,
-    _bool,
-    _option_name,
     build_parser,
     core_config,
     not_ros_python_message,
+    option_name,
     resolve_options,
     ros_python,
     ros_venv,
@@ -370,12 +369,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         checked()  # the command line alone, before waiting for a master
     except ValueError as exc:
-        return _fail(_option_name(str(exc)))
+        return _fail(option_name(str(exc)))
     rospy.init_node(args.node_name, argv=["ros_bridge", *argv])
     try:
         options = checked(rospy.get_param)
     except ValueError as exc:
-        return _fail(_option_name(str(exc)) + " (a command-line option or the node's private parameter)")
+        return _fail(option_name(str(exc)) + " (a command-line option or the node's private parameter)")
     if not options["policy"]:
         return _fail("--policy: required (or the private parameter ~policy, e.g. roslaunch rlbam gaze.launch policy:=...)")
     try:

@@ -215,8 +215,7 @@ def not_ros_python_message(argv: list[str]) -> str:
     return "\n".join(lines)
 
 
-
-def _option_name(message: str) -> str:
+def option_name(message: str) -> str:
     """``dwell_s: must be ...`` -> ``--dwell-s: must be ...`` (the command line's spelling)."""
     name, sep, rest = message.partition(":")
     return f"--{name.replace('_', '-')}{sep}{rest}" if sep else message
