@@ -125,12 +125,14 @@ def test_the_node_bag2jsonl_and_run_start_from_the_runtimes_defaults():
     from rlbam.runtime.ros_options import PARAM_DEFAULTS, build_parser, core_config, resolve_options
     from rlbam.runtime.ros_scene import TrackerConfig
     from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
+    from rlbam.saliency import RATE_HZ
 
     tracker = TrackerConfig()
     bag = bag_parser().parse_args(["x.bag"])
     for option, field in (("entering_s", "entering_s"), ("leaving_s", "leaving_s"), ("cue_timeout_s", "cue_timeout_s"),
                           ("leaving_speed", "leaving_speed_mps"), ("rate", "rate_hz")):
         assert PARAM_DEFAULTS[option] == getattr(bag, option) == getattr(tracker, field), option
+    assert RuntimeConfig().rate_hz == _option_default(run_command, "rate") == tracker.rate_hz == RATE_HZ == 30.0
     node = core_config(resolve_options(build_parser().parse_args(["--policy", "p"])))
     assert node == CoreConfig() == RuntimeConfig().core
     stability, cue_filter = StabilityConfig(), CueFilterConfig()

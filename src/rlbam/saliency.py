@@ -26,6 +26,9 @@ from rlbam.scene import ACTIVITIES, Person, Scene
 
 ZONES: tuple[str, ...] = ("personal", "social", "public")
 ORIENTATION_LEVELS: tuple[str, ...] = ("facing", "turned", "away")
+#: The paper's frame rate: perception, the simulator and the robot's decisions (30 Hz); a
+#: profile's EAM decay is per frame at this rate.
+RATE_HZ = 30.0
 
 
 def _frozen(mapping: Mapping[str, float]) -> Mapping[str, float]:
@@ -69,7 +72,7 @@ class SaliencyProfile:
     joint_attention_bonus: float = 50.0
     #: Saliency of the environment (the scanning gaze of an empty room).
     environment: float = 5.0
-    #: Elicited-attention memory fades by this factor per 30 Hz frame.
+    #: Elicited-attention memory fades by this factor per frame at RATE_HZ (30 Hz).
     eam_decay: float = 0.9
 
     def __post_init__(self) -> None:

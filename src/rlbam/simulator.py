@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlbam.checks import check_int, check_number
-from rlbam.saliency import PAPER, SaliencyProfile, ground_truth, update_eam
+from rlbam.saliency import PAPER, RATE_HZ, SaliencyProfile, ground_truth, update_eam
 from rlbam.scene import ACTIVITIES, CROWD_MAX_PERSONS, MAX_PERSONS, Person, Scene, SceneObject, check_max_persons
 from rlbam.scene import wrap_deg_mod as _wrap
 
@@ -45,7 +45,6 @@ CROWD_SCENARIOS: dict[str, str] = {
 #: The smallest cast of the crowd scenario: one more than the paper's six.
 CROWD_MIN_PERSONS = MAX_PERSONS + 1
 
-RATE_HZ = 30.0
 #: The Kinect reports persons up to this distance; farther away a person is not in the scene.
 SENSOR_RANGE_M = 5.0
 #: A leaving person walks out to this radius (beyond range) and waits there, unseen.

@@ -38,6 +38,7 @@ from rlbam.runtime.decision import DECISION_SOURCES, MIN_CONFIDENCE, MIN_MARGIN,
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
+from rlbam.saliency import RATE_HZ
 from rlbam.scene import Scene
 
 KEEP_SKIPPED = 10
@@ -53,7 +54,7 @@ class Sink(Protocol):
 class RuntimeConfig:
     """Settings of the gaze loop (defaults: the paper's 30 Hz and oversight thresholds)."""
 
-    rate_hz: float = 30.0
+    rate_hz: float = RATE_HZ
     #: No new frame for this long: perception is stale, fall back to scanning.
     stale_after_s: float = CoreConfig.stale_after_s
     #: Oversight flag below this softmax confidence (the paper's MIN_CONFIDENCE, Sec. VI.C) ...

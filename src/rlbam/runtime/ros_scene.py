@@ -50,7 +50,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from rlbam.checks import check_number
-from rlbam.saliency import PAPER, SaliencyProfile, update_eam
+from rlbam.saliency import PAPER, RATE_HZ, SaliencyProfile, update_eam
 from rlbam.scene import MAX_PERSONS, Person, Scene, SceneObject, check_max_persons, wrap_deg
 
 #: hri_msgs/Gesture constants (ROS4HRI hri_msgs 0.9, ROS 1).
@@ -70,8 +70,6 @@ DEFAULT_GESTURING: frozenset[int] = frozenset(
 #: NEUTRAL of hri_msgs before 0.7 (uint8 constants), should a robot still publish those.
 DEFAULT_NEUTRAL: frozenset[str] = frozenset({"neutral", "", "0"})
 
-PAPER_RATE_HZ = 30.0
-
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -82,7 +80,7 @@ class TrackerConfig:
     cue_timeout_s: float = 1.0
     leaving_speed_mps: float = 0.3
     leaving_window_s: float = 0.5
-    rate_hz: float = PAPER_RATE_HZ
+    rate_hz: float = RATE_HZ
     gesturing: frozenset[int] = DEFAULT_GESTURING
     neutral_expressions: frozenset[str] = DEFAULT_NEUTRAL
 
@@ -183,7 +181,7 @@ class SceneTracker:
         self.max_persons = check_max_persons(max_persons)  # the slots: the policy's N
         self.profile = profile
         self.log = log or (lambda message: None)
-        self.decay = profile.eam_decay ** (PAPER_RATE_HZ / config.rate_hz)
+        self.decay = profile.eam_decay ** (RATE_HZ / config.rate_hz)  # the profile's decay is per RATE_HZ frame
         self._tracks: dict[str, _Track] = {}
         self._tracked: list[str] = []
         self._ignored: set[str] = set()  # reported already

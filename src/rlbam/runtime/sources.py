@@ -33,7 +33,8 @@ from rlbam import jsonio
 from rlbam.checks import check_int, check_number
 from rlbam.perception import NOISE_FREE, PerceptionNoise
 from rlbam.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
-from rlbam.simulator import RATE_HZ, simulate
+from rlbam.saliency import RATE_HZ
+from rlbam.simulator import simulate
 
 #: Replay releases a frame this much before its time, so float rounding of the tick schedule
 #: (k * period) against the frame time (k / rate) never holds a frame back by one tick.

@@ -13,7 +13,7 @@ from rlbam.observation import D_MAX, OBJECT_OFFSET, OBS_DIM, SLOT_DIM
 from rlbam.perception import PerceptionNoise
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.decision import DECISION_FIELDS, MIN_CONFIDENCE, MIN_MARGIN, ROBOT_FIELDS, OversightConfig, QPolicy
-from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile, ground_truth
+from rlbam.saliency import ORIENTATION_LEVELS, PAPER, RATE_HZ, ZONES, SaliencyProfile, ground_truth
 from rlbam.scene import (
     ACTIVITIES,
     ENVIRONMENT,
@@ -206,7 +206,7 @@ def _true_trials(config: ValidationConfig, profile: SaliencyProfile,
                  progress: Callable[[int], None] | None) -> list[tuple[str, str, int, int, Scene]]:
     """(category, scenario, stream seed, frame, true scene) of every trial, in category order."""
     out: list[tuple[str, str, int, int, Scene]] = []
-    gap = max(1, round(config.min_frame_gap_s * 30.0))
+    gap = max(1, round(config.min_frame_gap_s * RATE_HZ))  # frames of the simulated stream
     for category in CATEGORIES:
         wanted = config.counts[category]
         persons = CATEGORY_PERSONS[category]
