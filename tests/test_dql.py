@@ -278,7 +278,7 @@ def test_load_rejects_another_agent(tmp_path):
     from rlbam.agents.vql import VQLAgent
 
     path = VQLAgent().save(tmp_path / "vql.npz")
-    with pytest.raises(ValueError, match="agent: the checkpoint is of 'vql', not 'dql'"):
+    with pytest.raises(ValueError, match="meta.learner: the checkpoint is of 'vql', not 'dql'"):
         DQLAgent.load(path)
 
 

@@ -205,7 +205,7 @@ def test_state_dict_round_trip_and_kind_check():
 
 def test_load_of_the_wrong_kind_fails(tmp_path):
     path = VQLAgent().save(tmp_path / "vql.npz")
-    with pytest.raises(ValueError, match="agent"):
+    with pytest.raises(ValueError, match="meta.learner: the checkpoint is of 'vql', not 'mol'"):
         MOLAgent.load(path)
 
 

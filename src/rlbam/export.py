@@ -15,32 +15,21 @@ from typing import Any
 
 import numpy as np
 
-from rlbam import npz_file
+from rlbam.agents.registry import checkpoint_learner, load_learner
 from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import OBS_DIM
 from rlbam.policy_file import MLPPolicy
 from rlbam.scene import TARGETS
 
-AGENT_CLASSES = ("dql", "vql", "mol", "set")
-
-
 def checkpoint_kind(path: str | Path) -> str:
-    """Which learner wrote an agent checkpoint (its ``meta`` record says)."""
-    with npz_file.open_npz(path) as data:
-        if "meta" not in data.files:
-            raise npz_file.NpzFileError(path, "meta", "missing: not an rlbam agent checkpoint")
-        meta = npz_file.meta(data, path)
-    kind = meta.get("agent")
-    if kind not in AGENT_CLASSES:
-        raise npz_file.NpzFileError(path, "meta.agent", f"unknown learner {kind!r}; expected one of {', '.join(AGENT_CLASSES)}")
-    return kind
+    """Which learner wrote an agent checkpoint (its ``meta`` record says; docs/design.md#checkpoints)."""
+    return checkpoint_learner(path).method
 
 
 def load_checkpoint(path: str | Path) -> Any:
-    """The agent in a checkpoint file (``agent.npz`` of a run, or a study's ``agents/*.npz``)."""
-    from rlbam.training import AGENTS
-
-    return AGENTS[checkpoint_kind(path)][0].load(path)
+    """The agent in a checkpoint file (``agent.npz`` of a run, or a study's ``agents/*.npz``),
+    through the registry of learners."""
+    return load_learner(path)
 
 
 def resolve_checkpoint(run: str | Path) -> Path:

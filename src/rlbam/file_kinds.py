@@ -63,7 +63,11 @@ def _npz_kind(path: Path) -> FileKind:
         return FileKind("other")
     if meta.get("format") in (POLICY_FORMAT, SET_FORMAT):
         return FileKind("policy", "the set network" if meta.get("format") == SET_FORMAT else "")
-    if "agent" in meta:
+    from rlbam.agents.checkpoint import FORMAT as CHECKPOINT_FORMAT
+
+    if meta.get("format") == CHECKPOINT_FORMAT:
+        return FileKind("checkpoint", f"learner {meta.get('learner')}")
+    if "agent" in meta:  # a checkpoint of the layout before rlbam-checkpoint/1
         return FileKind("checkpoint", f"learner {meta['agent']}")
     return FileKind("other")
 

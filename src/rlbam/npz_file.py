@@ -1,14 +1,18 @@
-"""Reading rlbam's ``.npz`` files (policies, agent checkpoints) so that a damaged one says so.
+"""Reading and writing rlbam's ``.npz`` files (policies, agent checkpoints) so that a damaged one says so.
 
 ``np.load`` reports a truncated archive as ``zipfile.BadZipFile``, an empty file as
 ``EOFError`` (which a command-line app takes for Ctrl-D), a missing array as ``KeyError`` and
 accepts NaN, infinite or complex weights. Here every such case is one :class:`NpzFileError`
 naming the file and the part (the array, ``meta``, ``meta.config`` ...), and a float array that
 is not finite, or a complex one, is refused at load (docs/design.md#damaged-policy-files).
+
+:func:`write` is the one writer of both kinds: the arrays and a JSON ``meta`` record stored as
+UTF-8 bytes, written atomically (docs/design.md#checkpoints).
 """
 
 from __future__ import annotations
 
+import io
 import zipfile
 import zlib
 from collections.abc import Iterator
@@ -19,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from rlbam import jsonio
+from rlbam.atomic_io import atomic_write_bytes
 
 #: What reading one archive member can raise when the file is damaged.
 _READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, TypeError,
@@ -111,4 +116,14 @@ def meta(data: Any, path: str | Path) -> dict[str, Any]:
     return record
 
 
-__all__ = ["NpzFileError", "array", "meta", "open_npz", "part"]
+def write(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    """Write ``arrays`` and the JSON record ``meta`` (UTF-8 bytes, array ``meta``) to ``path``,
+    exactly that name (``np.savez`` on a file object adds no ``.npz``), atomically."""
+    if "meta" in arrays:
+        raise ValueError("arrays: 'meta' is the name of the JSON record, not of an array")
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays, meta=np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8))
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+__all__ = ["NpzFileError", "array", "meta", "open_npz", "part", "write"]

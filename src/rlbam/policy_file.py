@@ -2,21 +2,21 @@
 
 This is what goes on the robot. The file holds ``W0, b0, W1, b1, ...`` (``W`` shaped
 ``(in, out)``, ReLU between layers, none after the last) and a JSON ``meta`` record (input
-size, the eight target names, where it came from). Loading checks shapes and names the array
-that is wrong.
+size, the eight target names, where it came from), written by :func:`rlbam.npz_file.write` as
+every rlbam ``.npz`` is. Loading checks shapes and names the array that is wrong. It is a
+deployment format, not a checkpoint: it holds the greedy network only
+(docs/design.md#checkpoints).
 """
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlbam import jsonio, npz_file
-from rlbam.atomic_io import atomic_write_bytes
+from rlbam import npz_file
 from rlbam.scene import TARGETS
 
 FORMAT = "rlbam-mlp-policy/1"
@@ -80,11 +80,7 @@ class MLPPolicy:
         arrays: dict[str, np.ndarray] = {}
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"W{i}"], arrays[f"b{i}"] = w.astype(np.float32), b.astype(np.float32)
-        meta = {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta}
-        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
-        buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
-        return atomic_write_bytes(path, buffer.getvalue())
+        return npz_file.write(path, arrays, {"format": FORMAT, "targets": list(TARGETS), "obs_dim": self.obs_dim, **self.meta})
 
     @classmethod
     def load(cls, path: str | Path) -> MLPPolicy:
@@ -200,10 +196,7 @@ class SetPolicy:
     def save(self, path: str | Path) -> Path:
         arrays = {k: v.astype(np.float32) for k, v in self.params.items()}
         meta = {"format": SET_FORMAT, "targets": list(self.targets), "max_persons": self.max_persons, **self.meta}
-        arrays["meta"] = np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)
-        buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
-        return atomic_write_bytes(path, buffer.getvalue())
+        return npz_file.write(path, arrays, meta)
 
     @classmethod
     def load(cls, path: str | Path) -> SetPolicy:

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from rlbam import npz_file
+from rlbam.agents import checkpoint
 from rlbam.agents.base import Learner, LearnerBatch, OneByOne
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig
 from rlbam.agents.mol import MOLAgent, MOLConfig
@@ -69,4 +72,18 @@ def learner_spec(method: str) -> LearnerSpec:
         raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})") from None
 
 
-__all__ = ["LEARNERS", "METHODS", "STUDY_METHODS", "LearnerSpec", "learner_spec"]
+def checkpoint_learner(path: str | Path) -> LearnerSpec:
+    """The registry entry of the learner that wrote the checkpoint ``path`` (docs/design.md#checkpoints)."""
+    name = checkpoint.learner_of(path)
+    if name not in LEARNERS:
+        raise npz_file.NpzFileError(path, "meta.learner", f"unknown learner {name!r}; expected one of {', '.join(METHODS)}")
+    return LEARNERS[name]
+
+
+def load_learner(path: str | Path) -> Learner:
+    """The learner saved in the checkpoint ``path``, whichever it is; it continues exactly as the
+    saved one would (any layout :mod:`rlbam.agents.checkpoint` reads)."""
+    return checkpoint_learner(path).agent.load(path)
+
+
+__all__ = ["LEARNERS", "METHODS", "STUDY_METHODS", "LearnerSpec", "checkpoint_learner", "learner_spec", "load_learner"]

@@ -10,9 +10,10 @@ Here every gaze target is a token (:mod:`rlbam.tokens`) and one network scores e
 
 and ``Q_i = -inf`` for an absent target (an empty slot, no object). Swapping two persons' slots
 swaps their Q-values and nothing else; the same weights act on a scene of any count up to N
-(the cost is linear in the number of tokens). The learner is DQL's: experience replay
-(:class:`rlbam.agents.dql._Replay`, the same buffer), a target network refreshed every N
-episodes, Huber loss, Adam, one gradient step per env step, the TD target
+(the cost is linear in the number of tokens). The learner is DQL's, on DQL's learner shell
+(:class:`rlbam.agents.dql.core.ReplayAgent`: the same replay buffer, counters, acting and
+checkpoint): a target network refreshed every N episodes, Huber loss, Adam, one gradient step
+per env step, the TD target
 ``r + gamma * max_{a' present} Q_target(s', a')`` bootstrapping through truncation. Exploration
 is epsilon-greedy over the present targets. PyTorch is the reference learner;
 :class:`rlbam.policy_file.SetPolicy` is the numpy forward that runs on the robot.
@@ -20,19 +21,16 @@ is epsilon-greedy over the present targets. PyTorch is the reference learner;
 
 from __future__ import annotations
 
-import copy
-import io
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql import _Replay, _check_number, _is_int, limit_threads
-from rlbam.agents.policy import greedy_random_ties
-from rlbam import jsonio, npz_file
-from rlbam.atomic_io import atomic_write_bytes
+from rlbam.agents.dql.config import _check_number, _is_int
+from rlbam.agents.dql.core import ReplayAgent
+from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
+from rlbam.agents.dql.threads import limit_threads
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
@@ -142,95 +140,37 @@ def _network(config: SetQConfig) -> Any:
     return SetQNetwork()
 
 
-class SetQAgent:
-    """Deep Q-learning with the set network (see the module docstring); the training loop's verbs."""
+#: The (weight, bias) names of phi's and rho's ``nn.Linear`` layers, in order.
+_LAYERS: tuple[tuple[str, str], ...] = tuple(zip(SET_PARAM_NAMES[0::2], SET_PARAM_NAMES[1::2]))
 
-    name: ClassVar[str] = "set"
 
-    def __init__(self, config: SetQConfig | None = None) -> None:
+class _SetLearner:
+    """The set network, its target and Adam (PyTorch, one run): the learner the replay shell drives."""
+
+    def __init__(self, config: SetQConfig) -> None:
         import torch
 
-        self.config = config if config is not None else SetQConfig()
-        if not isinstance(self.config, SetQConfig):
-            raise TypeError(f"config: expected SetQConfig (got {type(self.config).__name__})")
         limit_threads(1)
-        torch.manual_seed(self.config.seed)  # nothing draws from it; no default may depend on what ran before
-        self.net = _network(self.config)
-        self.target_net = _network(self.config)
-        self._load(self.net, initial_params(self.config))
+        torch.manual_seed(config.seed)  # nothing draws from it; no default may depend on what ran before
+        self.config = config
+        self.net = _network(config)
+        self.target_net = _network(config)
+        torch_load(self._linears(self.net), _LAYERS, initial_params(config), torch.float32)
         self.target_net.load_state_dict(self.net.state_dict())
         # fused: one kernel for the eight tensors (about 5x faster than the default here)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.config.learning_rate, fused=True)
-        self.replay = _Replay(self.config.buffer_size, 1, np.dtype("float32"), dim=self.config.obs_dim)
-        self.rng = np.random.default_rng([self.config.seed, 0x5E70])
-        self.steps = 0
-        self.episodes = 0
-        self.updates = 0
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate, fused=True)
 
-    # -- parameters ------------------------------------------------------------------------
     @staticmethod
     def _linears(net: Any) -> list[Any]:
         return [net.phi[0], net.phi[2], net.rho[0], net.rho[2]]
 
-    def _load(self, net: Any, params: dict[str, np.ndarray]) -> None:
-        import torch
-
-        with torch.no_grad():
-            for k, layer in enumerate(self._linears(net)):
-                w, b = SET_PARAM_NAMES[2 * k], SET_PARAM_NAMES[2 * k + 1]
-                layer.weight.copy_(torch.as_tensor(np.asarray(params[w]).T, dtype=torch.float32))
-                layer.bias.copy_(torch.as_tensor(np.asarray(params[b]), dtype=torch.float32))
-
-    def _dump(self, net: Any) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {}
-        for k, layer in enumerate(self._linears(net)):
-            out[SET_PARAM_NAMES[2 * k]] = layer.weight.detach().numpy().T.copy()
-            out[SET_PARAM_NAMES[2 * k + 1]] = layer.bias.detach().numpy().copy()
-        return out
-
-    def params(self) -> dict[str, np.ndarray]:
-        """The online network's weights (W as [in, out]), copies."""
-        return self._dump(self.net)
-
-    # -- acting ----------------------------------------------------------------------------
-    def q_values_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Q-values of many flat token observations (n, T * D) -> (n, T); -inf at absent targets.
-        T may be any token count (a scene of fewer slots than N, e.g. the paper's 8 targets)."""
-        tokens = as_tokens(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
+    def q(self, X: np.ndarray) -> np.ndarray:
+        """Q-values of flat token observations X (1, n, T * D) -> (1, n, T); -inf at absent targets."""
+        tokens = as_tokens(np.asarray(X[0], dtype=np.float32).reshape(X.shape[1], -1))
         with _torch().inference_mode():
-            return self.net(_torch().from_numpy(np.ascontiguousarray(tokens))).numpy().astype(np.float64)
+            return self.net(_torch().from_numpy(np.ascontiguousarray(tokens))).numpy()[None]
 
-    def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """Q(obs, .) for every target of one flat token observation (float64; -inf: absent)."""
-        return self.q_values_batch(np.asarray(obs).reshape(1, -1))[0]
-
-    def greedy(self, q: np.ndarray) -> int:
-        """The greedy action for Q-values ``q``; ties at random (absent targets are -inf)."""
-        return greedy_random_ties(np.asarray(q), self.rng)
-
-    def act(self, obs: np.ndarray) -> int:
-        return self.greedy(self.q_values(obs))
-
-    def select(self, obs: np.ndarray, epsilon: float) -> int:
-        """Epsilon-greedy over the present targets."""
-        if self.rng.random() < epsilon:
-            present = np.flatnonzero(present_mask(as_tokens(obs)))
-            return int(present[self.rng.integers(present.size)])
-        return self.act(obs)
-
-    # -- learning --------------------------------------------------------------------------
-    def observe(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool) -> bool:
-        """Store the transition; one gradient step per env step after warm-up. True if taken."""
-        cfg = self.config
-        self.replay.add(np.asarray(obs).reshape(1, -1), (int(action),), (float(reward),),
-                        np.asarray(next_obs).reshape(1, -1), (1.0 if terminated else 0.0,))
-        self.steps += 1
-        if self.replay.size >= cfg.warmup_steps and self.steps % cfg.train_every == 0:
-            self._update(*self.replay.sample([self.rng], cfg.batch_size))
-            return True
-        return False
-
-    def _update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+    def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         import torch
         import torch.nn.functional as F
 
@@ -248,13 +188,78 @@ class SetQAgent:
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
-        self.updates += 1
 
-    def end_episode(self) -> None:
-        """Count the episode; refresh the target network every ``target_every_episodes``."""
-        self.episodes += 1
-        if self.episodes % self.config.target_every_episodes == 0:
-            self.target_net.load_state_dict(self.net.state_dict())
+    def sync_target(self, r: int) -> None:
+        self.target_net.load_state_dict(self.net.state_dict())
+
+    # -- parameters in the canonical layout (docs/design.md#checkpoints) -------------------
+    @property
+    def t(self) -> int:
+        return torch_adam_steps(self.optimizer)
+
+    def get_state(self, r: int) -> dict[str, Any]:
+        m, v = torch_adam_moments(self.optimizer, self._linears(self.net), _LAYERS)
+        return {"params": torch_dump(self._linears(self.net), _LAYERS),
+                "target": torch_dump(self._linears(self.target_net), _LAYERS),
+                "adam_m": m, "adam_v": v, "adam_t": self.t}
+
+    def set_state(self, r: int, state: dict[str, Any]) -> None:
+        import torch
+
+        torch_load(self._linears(self.net), _LAYERS, state["params"], torch.float32)
+        torch_load(self._linears(self.target_net), _LAYERS, state["target"], torch.float32)
+        torch_set_adam(self.optimizer, self._linears(self.net), _LAYERS, state["adam_m"], state["adam_v"],
+                       int(state["adam_t"]), torch.float32)
+
+
+class SetQAgent(ReplayAgent):
+    """Deep Q-learning with the set network (see the module docstring); the verbs are
+    :class:`~rlbam.agents.dql.core.ReplayAgent`'s, exploring over the present targets only."""
+
+    name: ClassVar[str] = "set"
+    config_class: ClassVar[type] = SetQConfig
+    rng_salt: ClassVar[int] = 0x5E70
+    config: SetQConfig
+
+    def __init__(self, config: SetQConfig | None = None) -> None:
+        super().__init__(config)
+
+    def _new_learner(self) -> _SetLearner:
+        return _SetLearner(self.config)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.config.obs_dim
+
+    @property
+    def net(self) -> Any:
+        """The online set network (a torch module)."""
+        return self._core.learner.net
+
+    def _explorer(self) -> Any:
+        def explore(rng: np.random.Generator, obs: np.ndarray) -> int:
+            present = np.flatnonzero(present_mask(as_tokens(obs)))
+            return int(present[rng.integers(present.size)])
+
+        return explore
+
+    # -- acting on scenes of any token count ----------------------------------------------
+    def q_values_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values of many flat token observations (n, T * D) -> (n, T); -inf at absent targets.
+        T may be any token count (a scene of fewer slots than N, e.g. the paper's 8 targets)."""
+        x = np.asarray(obs, dtype=np.float32).reshape(1, len(obs), -1)
+        return self._core.learner.q(x)[0].astype(np.float64)
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q(obs, .) for every target of one flat token observation (float64; -inf: absent)."""
+        return self.q_values_batch(np.asarray(obs).reshape(1, -1))[0]
+
+    def act(self, obs: np.ndarray) -> int:
+        return self.greedy(self.q_values(obs))
+
+    def select(self, obs: np.ndarray, epsilon: float) -> int:
+        """Epsilon-greedy over the present targets."""
+        return self._core.select(np.asarray(obs).reshape(1, -1), (epsilon,))[0]
 
     def to_policy(self) -> Any:
         """The greedy policy as a :class:`~rlbam.policy_file.SetPolicy` (numpy only, for the robot)."""
@@ -263,70 +268,14 @@ class SetQAgent:
         return SetPolicy(self.params(), max_persons=self.config.max_persons,
                          meta={"source": "rlbam SET", "config": asdict(self.config), "steps": self.steps})
 
-    # -- checkpoints -----------------------------------------------------------------------
-    def _adam_state(self) -> dict[str, Any]:
-        m: dict[str, np.ndarray] = {}
-        v: dict[str, np.ndarray] = {}
-        step = 0
-        for name, param in zip(SET_PARAM_NAMES, self._params_in_order(self.net)):
-            st = self.optimizer.state.get(param, {})
-            if "step" in st:
-                step = int(st["step"])
-            m[name] = st["exp_avg"].detach().numpy().copy() if "exp_avg" in st else np.zeros(tuple(param.shape))
-            v[name] = st["exp_avg_sq"].detach().numpy().copy() if "exp_avg_sq" in st else np.zeros(tuple(param.shape))
-        return {"adam_m": m, "adam_v": v, "adam_t": step}
-
-    def _params_in_order(self, net: Any) -> list[Any]:
-        out = []
-        for layer in self._linears(net):
-            out.extend([layer.weight, layer.bias])
-        return out
-
-    def save(self, path: str | Path) -> Path:
-        """Write the agent (weights, target, Adam moments, counters, generator) as npz, atomically."""
-        arrays: dict[str, np.ndarray] = {}
-        for prefix, params in (("params", self.params()), ("target", self._dump(self.target_net))):
-            for name, value in params.items():
-                arrays[f"{prefix}/{name}"] = value
-        adam = self._adam_state()
-        for kind in ("adam_m", "adam_v"):
-            for name, value in adam[kind].items():
-                arrays[f"{kind}/{name}"] = value  # torch layout (Linear's weight is [out, in])
-        meta = {"agent": self.name, "config": asdict(self.config), "steps": self.steps, "episodes": self.episodes,
-                "updates": self.updates, "adam_t": adam["adam_t"], "rng": self.rng.bit_generator.state}
-        arrays["meta"] = np.array(jsonio.dumps(meta))
-        buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return atomic_write_bytes(path, buffer.getvalue())
-
     @classmethod
-    def load(cls, path: str | Path) -> SetQAgent:
-        """An agent restored from :meth:`save`'s file (the replay buffer starts empty)."""
-        with npz_file.open_npz(path) as data:  # a damaged file names itself and the part
-            meta = npz_file.meta(data, path)
-            if meta.get("agent") != cls.name:
-                raise npz_file.NpzFileError(path, "meta.agent", f"the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
-            arrays = {k: npz_file.array(data, k, path) for k in data.files if k != "meta"}
-        with npz_file.part(path, "meta.config"):
-            config = SetQConfig(**meta["config"])
-        agent = cls(config)
-        import torch
-
-        agent._load(agent.net, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("params/")})
-        agent._load(agent.target_net, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("target/")})
-        t = int(meta["adam_t"])
-        if t > 0:
-            for name, param in zip(SET_PARAM_NAMES, agent._params_in_order(agent.net)):
-                agent.optimizer.state[param] = {
-                    "step": torch.tensor(float(t)),
-                    "exp_avg": torch.as_tensor(arrays[f"adam_m/{name}"], dtype=torch.float32).clone(),
-                    "exp_avg_sq": torch.as_tensor(arrays[f"adam_v/{name}"], dtype=torch.float32).clone(),
-                }
-        agent.steps, agent.episodes, agent.updates = int(meta["steps"]), int(meta["episodes"]), int(meta["updates"])
-        agent.rng.bit_generator.state = copy.deepcopy(meta["rng"])
-        return agent
+    def upgrade_legacy(cls, state: dict[str, Any]) -> dict[str, Any]:
+        """Before ``rlbam-checkpoint/1`` the set network stored Adam's moments in torch's layout
+        (a weight as [out, in]); the canonical layout is [in, out]."""
+        state = dict(state)
+        for kind in ("adam_m", "adam_v"):
+            state[kind] = {k: (v.T if "_W" in k else v) for k, v in state[kind].items()}
+        return state
 
     def __repr__(self) -> str:
         return f"SetQAgent(max_persons={self.config.max_persons}, seed={self.config.seed}, steps={self.steps}, episodes={self.episodes})"

@@ -16,17 +16,14 @@ equally likely, so no target is favoured by its position in ``TARGETS``.
 
 from __future__ import annotations
 
-import io
 import math
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam import jsonio, npz_file
+from rlbam.agents.checkpoint import Checkpointed
 from rlbam.agents.policy import greedy_random_ties
-from rlbam.atomic_io import atomic_write_bytes
 from rlbam.observation import GAZE_OFFSET, scene_key
 from rlbam.scene import N_ACTIONS
 
@@ -47,9 +44,11 @@ def validate_common(config: Any) -> None:
     config.alpha, config.gamma, config.init_q = float(alpha), float(gamma), float(init_q)
 
 
-class TabularAgent:
+class TabularAgent(Checkpointed):
     """Base of the tabular learners. Subclasses set ``name``, ``config_class`` and ``row_shape``
     and implement :meth:`q_values` (the scalar Q used for acting) and :meth:`observe`.
+    ``save``/``load`` are :class:`~rlbam.agents.checkpoint.Checkpointed`'s: the arrays ``keys``
+    (decimal strings) and ``q`` and the generator's state (docs/design.md#checkpoints).
     """
 
     name: ClassVar[str] = "tabular"
@@ -121,6 +120,10 @@ class TabularAgent:
     def end_episode(self) -> None:
         """Nothing to do at the end of an episode for a tabular learner (kept for the common verbs)."""
 
+    def training_totals(self) -> dict[str, Any]:
+        """A tabular learner adds nothing to a run's totals (no gradient steps)."""
+        return {}
+
     # -- checkpoints -----------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """The agent as plain Python/numpy: config, keys (decimal strings), Q rows, rng state."""
@@ -147,30 +150,6 @@ class TabularAgent:
             raise ValueError(f"q: expected shape {(len(keys), *self.row_shape)} (got {rows.shape})")
         self.table = {k: rows[i].copy() for i, k in enumerate(keys)}
         self.rng.bit_generator.state = state["rng"]
-
-    def save(self, path: str | Path) -> Path:
-        """Write the agent to ``path`` (npz, exactly that name), atomically: temp file + os.replace."""
-        state = self.state_dict()
-        meta = jsonio.dumps({"agent": state["agent"], "config": state["config"], "rng": state["rng"]})
-        buffer = io.BytesIO()  # a file object: np.savez adds no ".npz"
-        np.savez(buffer, keys=state["keys"], q=state["q"], meta=np.array(meta))
-        return atomic_write_bytes(path, buffer.getvalue())
-
-    @classmethod
-    def load(cls, path: str | Path) -> TabularAgent:
-        """An agent restored from :meth:`save`'s file; it continues exactly as the saved one would."""
-        with npz_file.open_npz(path) as data:
-            meta = npz_file.meta(data, path)
-            state = {**meta, "keys": npz_file.array(data, "keys", path, kinds="U"), "q": npz_file.array(data, "q", path)}
-        if meta.get("agent") != cls.name:
-            raise npz_file.NpzFileError(path, "meta.agent", f"the checkpoint is of {meta.get('agent')!r}, not {cls.name!r}")
-        with npz_file.part(path, "meta.config"):
-            if not isinstance(meta.get("config"), dict):
-                raise TypeError(f"must be an object (got {meta.get('config')!r})")
-            agent = cls(cls.config_class(**meta["config"]))
-        with npz_file.part(path, "state"):
-            agent.load_state_dict(state)
-        return agent
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.config!r}, states={len(self)})"

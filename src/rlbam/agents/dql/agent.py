@@ -1,0 +1,130 @@
+"""The DQL agent (one run) and the lockstep batch (R runs with stacked weights), on the replay
+learner shell (:mod:`rlbam.agents.dql.core`) with the numpy fast path or the torch reference."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+
+from rlbam.agents.dql.config import DQLConfig
+from rlbam.agents.dql.core import ReplayAgent, _Core
+from rlbam.agents.dql.fast import _NumpyLearner
+from rlbam.agents.dql.params import initial_params
+from rlbam.agents.dql.reference import _TorchLearner
+from rlbam.observation import OBS_DIM
+
+
+def _make_learner(config: DQLConfig, R: int = 1) -> _NumpyLearner | _TorchLearner:
+    return _NumpyLearner(config, R) if config.backend == "numpy" else _TorchLearner(config, R)
+
+
+class DQLAgent(ReplayAgent):
+    """Deep Q-learning on the gaze task (see the package docstring); the verbs are
+    :class:`~rlbam.agents.dql.core.ReplayAgent`'s."""
+
+    name: ClassVar[str] = "dql"
+    config_class: ClassVar[type] = DQLConfig
+    rng_salt: ClassVar[int] = 0xD01
+    portable_fields: ClassVar[tuple[str, ...]] = ("backend", "dtype")
+    obs_dim: ClassVar[int] = OBS_DIM  # type: ignore[misc]
+    config: DQLConfig
+
+    def __init__(self, config: DQLConfig | None = None) -> None:
+        super().__init__(config)
+
+    def _new_learner(self) -> _NumpyLearner | _TorchLearner:
+        learner = _make_learner(self.config, 1)
+        learner.init_row(0, initial_params(self.config))
+        return learner
+
+    def to_policy(self) -> Any:
+        """The greedy policy as an :class:`~rlbam.policy_file.MLPPolicy` (numpy only, for the robot)."""
+        from rlbam.policy_file import MLPPolicy
+
+        p = self.params()
+        return MLPPolicy([p["W1"], p["W2"], p["W3"]], [p["b1"], p["b2"], p["b3"]],
+                         meta={"source": "rlbam DQL", "config": asdict(self.config), "steps": self.steps})
+
+    def save(self, path: str | Path, include_replay: bool = False) -> Path:
+        """Write the agent to ``path`` (npz, exactly that name), atomically; with
+        ``include_replay`` the replay buffer too (docs/design.md#checkpoints)."""
+        return super().save(path, include_replay=include_replay)
+
+    @classmethod
+    def load(cls, path: str | Path, backend: str | None = None) -> DQLAgent:
+        """An agent restored from :meth:`save`'s file (optionally on another backend)."""
+        return super().load(path, **({} if backend is None else {"backend": backend}))
+
+    def __repr__(self) -> str:
+        return f"DQLAgent(backend={self.config.backend!r}, seed={self.config.seed}, steps={self.steps}, episodes={self.episodes})"
+
+
+class DQLBatch:
+    """Several numpy-backend DQL runs trained in lockstep with stacked weights.
+
+    Built from fresh (or equally advanced) :class:`DQLAgent` s whose configs differ only in
+    the seed. Each run keeps its own generator, replay buffer, episode count and target
+    refreshes; one call computes all runs' forward/backward passes and Adam steps. A run
+    trained here equals the same run trained alone. The training loop
+    (:func:`rlbam.training.train_many`) drives it; :meth:`split` / :meth:`pop` hand back
+    ordinary agents.
+    """
+
+    def __init__(self, agents: Sequence[DQLAgent]) -> None:
+        agents = list(agents)
+        if not agents:
+            raise ValueError("agents: at least one agent is needed")
+        first = agents[0].config
+        for agent in agents:
+            if agent.config.backend != "numpy":
+                raise ValueError(f"backend: only the numpy backend batches runs (got {agent.config.backend!r})")
+            if not first.same_learner(agent.config):
+                raise ValueError("agents: configs to batch may differ only in seed")
+        self.config = first
+        self.configs = [a.config for a in agents]
+        self._core = _Core.concat([a._core for a in agents])
+        self._core.config = first
+
+    @property
+    def R(self) -> int:
+        return self._core.R
+
+    def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]:
+        """Epsilon-greedy action of every run; obs is (R, obs_dim)."""
+        return self._core.select(obs, epsilons)
+
+    def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[float],
+                next_obs: np.ndarray, terminated: Sequence[bool]) -> bool:
+        return self._core.observe(obs, actions, rewards, next_obs, [1.0 if t else 0.0 for t in terminated])
+
+    def end_episode(self, r: int) -> None:
+        self._core.end_episode(r)
+
+    def _agent(self, core: _Core, config: DQLConfig) -> DQLAgent:
+        core.config = config
+        core.learner.config = config
+        return DQLAgent._from_core(core)  # type: ignore[return-value]
+
+    def split(self) -> list[DQLAgent]:
+        """The runs as separate agents (copies; the batch stays usable)."""
+        return [self._agent(self._core.take([r]), self.configs[r]) for r in range(self.R)]
+
+    def pop(self, rows: Sequence[int]) -> list[DQLAgent]:
+        """Take the runs ``rows`` out of the batch (as agents); the others go on."""
+        rows = sorted(set(int(r) for r in rows))
+        out = [self._agent(self._core.take([r]), self.configs[r]) for r in rows]
+        keep = [r for r in range(self.R) if r not in rows]
+        if keep:
+            self._core = self._core.take(keep)
+            self._core.config = self.config
+            self.configs = [self.configs[r] for r in keep]
+        else:
+            self.configs = []
+            self._core = None  # type: ignore[assignment]
+        return out
+
+
+__all__ = ["DQLAgent", "DQLBatch"]

@@ -1,0 +1,134 @@
+"""DQL's settings (paper, Sec. IV; docs/design.md#dqls-open-settings) and the checks they share
+with the set network's config."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+BACKENDS: tuple[str, ...] = ("numpy", "torch")
+LOSSES: tuple[str, ...] = ("huber", "mse")
+DTYPES: tuple[str, ...] = ("float32", "float64")
+
+@dataclass
+class DQLConfig:
+    """Every setting of DQL. *paper* marks the paper's values; the rest are this project's.
+
+    Attributes:
+        hidden: hidden layer widths (*paper*: 128, 64; ReLU).
+        learning_rate: Adam's step size (*paper*: 0.0016).
+        gamma: discount (*paper*: 0.988).
+        target_every_episodes: N, the target network is refreshed every N episodes (*paper*
+            gives no N; 10 -- about 80 env steps while epsilon is near 1, about 12 once
+            episodes take one or two steps).
+        buffer_size: replay capacity in transitions (10,000: a 10,000-episode run makes
+            about 12-25k steps, so the buffer holds the later half or more of training).
+        batch_size: transitions per gradient step (64).
+        warmup_steps: transitions collected before the first gradient step (128: two
+            batches' worth; SB3's ``learning_starts``).
+        train_every: env steps per gradient step (1: one gradient step per env step).
+        loss: ``"huber"`` (default) or ``"mse"``. Huber (smooth L1, delta 1, as DQN and
+            SB3) because early TD errors are large -- a mis-gaze costs 3 plus up to ~10 of EA
+            per step and Q of a stuck policy bootstraps towards -r/(1-gamma) ~ -10^3 -- and a
+            squared loss turns those into huge steps at lr 0.0016; Huber keeps each sample's
+            gradient bounded and is quadratic near the solution.
+        huber_delta: the Huber threshold (1.0).
+        max_grad_norm: clip the global gradient norm to this; ``None`` (default) for no
+            clipping -- the paper names none, Huber already bounds each sample's gradient, and
+            CleanRL's DQN does not clip (SB3's DQN clips at 10; the benchmark turns that off
+            to compare like with like).
+        adam_betas, adam_eps: Adam's moments and epsilon (PyTorch defaults).
+        fused_adam: take Adam's step with PyTorch's fused CPU kernel
+            (``torch._fused_adam_``, what ``Adam(fused=True)`` runs), in place on the numpy
+            buffers -- one pass over the parameters instead of thirteen numpy passes, ~5x
+            faster; the torch backend then uses ``Adam(fused=True)``, the same kernel. False:
+            Adam written out in numpy, op for op as PyTorch's default single-tensor Adam (which
+            the torch backend then uses); the numpy backend then needs no torch at all.
+        backend: ``"numpy"`` (fast, default) or ``"torch"`` (the reference).
+        dtype: ``"float32"`` (default) or ``"float64"`` (for exactness tests).
+        seed: seeds the initial weights, replay sampling, exploration draws and ties.
+    """
+
+    hidden: tuple[int, ...] = (128, 64)
+    learning_rate: float = 0.0016
+    gamma: float = 0.988
+    target_every_episodes: int = 10
+    buffer_size: int = 10_000
+    batch_size: int = 64
+    warmup_steps: int = 128
+    train_every: int = 1
+    loss: str = "huber"
+    huber_delta: float = 1.0
+    max_grad_norm: float | None = None
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    adam_eps: float = 1e-8
+    fused_adam: bool = True
+    backend: str = "numpy"
+    dtype: str = "float32"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        try:
+            hidden = tuple(self.hidden)
+        except TypeError:
+            raise ValueError(f"hidden: must be two layer widths (got {self.hidden!r})") from None
+        if len(hidden) != 2 or not all(_is_int(h) and h >= 1 for h in hidden):
+            raise ValueError(f"hidden: must be two positive integers, e.g. (128, 64) (got {self.hidden!r})")
+        self.hidden = tuple(int(h) for h in hidden)
+        _check_number(self, "learning_rate", lo=0.0, lo_open=True)
+        _check_number(self, "gamma", lo=0.0, hi=1.0)
+        _check_number(self, "huber_delta", lo=0.0, lo_open=True)
+        _check_number(self, "adam_eps", lo=0.0, lo_open=True)
+        for name, lo in (("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
+                         ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
+            value = getattr(self, name)
+            if not _is_int(value) or value < lo:
+                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+        if self.max_grad_norm is not None:
+            _check_number(self, "max_grad_norm", lo=0.0, lo_open=True)
+        try:
+            betas = tuple(float(b) for b in self.adam_betas)
+        except (TypeError, ValueError):
+            raise ValueError(f"adam_betas: must be two numbers in [0, 1) (got {self.adam_betas!r})") from None
+        if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
+            raise ValueError(f"adam_betas: must be two numbers in [0, 1) (got {self.adam_betas!r})")
+        self.adam_betas = betas
+        if not isinstance(self.fused_adam, bool):
+            raise ValueError(f"fused_adam: must be True or False (got {self.fused_adam!r})")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss: must be one of {', '.join(LOSSES)} (got {self.loss!r})")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {self.backend!r})")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"dtype: must be one of {', '.join(DTYPES)} (got {self.dtype!r})")
+
+    def same_learner(self, other: DQLConfig) -> bool:
+        """True when two configs differ at most in ``seed`` (they can share a :class:`DQLBatch`)."""
+        return {k: v for k, v in asdict(self).items() if k != "seed"} == {
+            k: v for k, v in asdict(other).items() if k != "seed"
+        }
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _check_number(config: Any, name: str, lo: float | None = None, hi: float | None = None,
+                  lo_open: bool = False) -> None:
+    value = getattr(config, name)
+    ok = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value <= hi
+    if not ok:
+        bounds = f"{'>' if lo_open else '>='} {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ValueError(f"{name}: must be a finite number {bounds} (got {value!r})")
+    setattr(config, name, float(value))
+
+
+
+__all__ = ["BACKENDS", "DQLConfig", "DTYPES", "LOSSES"]

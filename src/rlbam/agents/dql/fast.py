@@ -1,0 +1,312 @@
+"""DQL's fast path: the MLP's forward and backward, its target network and Adam written out in
+numpy, for R runs whose weights are stacked as [R, in, out] (the package docstring says why).
+
+The arithmetic is the torch reference's (:mod:`rlbam.agents.dql.reference`), op for op; the
+tests hold the two to ~1e-14 in float64.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+
+from rlbam.agents.dql.config import DQLConfig
+from rlbam.agents.dql.params import PARAM_NAMES, _shapes
+from rlbam.agents.dql.replay import _NextObs
+from rlbam.agents.dql.threads import limit_threads
+
+_FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see _NumpyLearner._adam)
+
+
+def _fused_adam_kernel() -> Any:
+    """PyTorch's fused CPU Adam kernel (``torch._fused_adam_``), or None if this torch lacks it."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        return None
+    limit_threads(1)
+    return getattr(torch, "_fused_adam_", None)
+
+
+class _Stack:
+    """R sets of the six MLP parameters in one flat buffer: ``flat`` is (R*P,), each named
+    parameter a contiguous view (R, *shape), so whole-buffer operations act on all of them."""
+
+    def __init__(self, shapes: list[tuple[int, ...]], R: int, dtype: np.dtype) -> None:
+        self.shapes = shapes
+        self.R = R
+        sizes = [R * int(np.prod(s)) for s in shapes]
+        self.flat = np.zeros(sum(sizes), dtype=dtype)
+        self.views: list[np.ndarray] = []
+        offset = 0
+        for s, n in zip(shapes, sizes):
+            self.views.append(self.flat[offset:offset + n].reshape((R, *s)))
+            offset += n
+
+    def take(self, rows: Sequence[int]) -> _Stack:
+        out = _Stack(self.shapes, len(rows), self.flat.dtype)
+        for mine, theirs in zip(out.views, self.views):
+            mine[...] = theirs[list(rows)]
+        return out
+
+    @classmethod
+    def concat(cls, stacks: Sequence[_Stack]) -> _Stack:
+        out = cls(stacks[0].shapes, sum(s.R for s in stacks), stacks[0].flat.dtype)
+        for k, view in enumerate(out.views):
+            view[...] = np.concatenate([s.views[k] for s in stacks], axis=0)
+        return out
+
+    def row_dict(self, r: int) -> dict[str, np.ndarray]:
+        return {name: view[r].copy() for name, view in zip(PARAM_NAMES, self.views)}
+
+    def set_row(self, r: int, params: dict[str, np.ndarray]) -> None:
+        for name, view in zip(PARAM_NAMES, self.views):
+            value = np.asarray(params[name])
+            if value.shape != view.shape[1:]:
+                raise ValueError(f"{name}: expected shape {view.shape[1:]} (got {value.shape})")
+            view[r] = value
+
+
+
+# ------------------------------------------------------------------------------------------
+# learners: the network, its target and Adam, for R lockstepped runs
+# ------------------------------------------------------------------------------------------
+def _activations(views: Sequence[np.ndarray], X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stacked MLP on X (R, n, in): both hidden activations and Q (R, n, 8), in place where it can."""
+    W1, b1, W2, b2, W3, b3 = views
+    h1 = X @ W1
+    h1 += b1[:, None]
+    np.maximum(h1, 0, out=h1)
+    h2 = h1 @ W2
+    h2 += b2[:, None]
+    np.maximum(h2, 0, out=h2)
+    q = h2 @ W3
+    q += b3[:, None]
+    return h1, h2, q
+
+
+def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
+    """Q-values of X (R, n, in) -> (R, n, 8)."""
+    return _activations(views, X)[2]
+
+
+class _NumpyLearner:
+    """The MLP, its target network and Adam in numpy, for R runs with stacked weights."""
+
+    backend: ClassVar[str] = "numpy"
+
+    def __init__(self, config: DQLConfig, R: int = 1) -> None:
+        self.config = config
+        self.R = R
+        self.dtype = np.dtype(config.dtype)
+        shapes = _shapes(config)
+        self.params = _Stack(shapes, R, self.dtype)
+        self.target = _Stack(shapes, R, self.dtype)
+        self.grads = _Stack(shapes, R, self.dtype)
+        self.m = _Stack(shapes, R, self.dtype)
+        self.v = _Stack(shapes, R, self.dtype)
+        self.t = 0  # Adam steps taken (lockstep: the same for every run)
+        self._alloc()
+
+    def _alloc(self) -> None:
+        """Scratch buffers, index helpers and the torch views (after the stacks change)."""
+        self._tmp = np.empty_like(self.params.flat)
+        self._tmp2 = np.empty_like(self.params.flat)
+        self._mask = np.empty(self.params.flat.shape, dtype=bool)
+        self._tiny = self.dtype.type(np.finfo(self.dtype).tiny)
+        self._ri = np.arange(self.R)[:, None]
+        self._bi = np.arange(self.config.batch_size)[None, :]
+        self._ones = np.ones((self.R, 1, self.config.batch_size), dtype=self.dtype)  # bias grads as GEMMs
+        self._fused = None
+        if self.config.fused_adam:
+            self._fused = _fused_adam_kernel()
+            if self._fused is not None:
+                import torch
+
+                self._torch_views = [torch.from_numpy(s.flat) for s in (self.params, self.grads, self.m, self.v)]
+                self._step = np.zeros((), dtype=np.float32)  # shared with the tensor the kernel reads
+                self._torch_step = torch.from_numpy(self._step)
+
+    # parameters in the canonical layout (float64 numpy, W as [in, out])
+    def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:
+        self.params.set_row(r, params)
+        self.target.set_row(r, params)
+
+    def get_state(self, r: int) -> dict[str, Any]:
+        return {
+            "params": self.params.row_dict(r),
+            "target": self.target.row_dict(r),
+            "adam_m": self.m.row_dict(r),
+            "adam_v": self.v.row_dict(r),
+            "adam_t": self.t,
+        }
+
+    def set_state(self, r: int, state: dict[str, Any]) -> None:
+        self.params.set_row(r, state["params"])
+        self.target.set_row(r, state["target"])
+        self.m.set_row(r, state["adam_m"])
+        self.v.set_row(r, state["adam_v"])
+        self.t = int(state["adam_t"])
+
+    def take(self, rows: Sequence[int]) -> _NumpyLearner:
+        out = _NumpyLearner(self.config, len(rows))
+        for name in ("params", "target", "m", "v"):
+            setattr(out, name, getattr(self, name).take(rows))
+        out.t = self.t
+        out._alloc()
+        return out
+
+    @classmethod
+    def concat(cls, learners: Sequence[_NumpyLearner]) -> _NumpyLearner:
+        if len({lr.t for lr in learners}) != 1:
+            raise ValueError("agents: runs to batch must have taken the same number of gradient steps")
+        out = cls(learners[0].config, sum(lr.R for lr in learners))
+        for name in ("params", "target", "m", "v"):
+            setattr(out, name, _Stack.concat([getattr(lr, name) for lr in learners]))
+        out.t = learners[0].t
+        out._alloc()
+        return out
+
+    # the network
+    def q(self, X: np.ndarray) -> np.ndarray:
+        """Q-values of X (R, n, obs_dim) -> (R, n, 8)."""
+        return _forward(self.params.views, X)
+
+    def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+        """y += gamma * max_a' Q_target(s', a') on the rows that did not terminate.
+
+        Once the policy is decent most sampled steps end their episode (success), so only
+        the live rows go through the target network: each run's live rows are packed to the
+        front of an (R, M) batch, M the largest live count (at least 2), the rest padding.
+        A row's value does not depend on M or on the other runs (one GEMM per run, rows
+        independent for M >= 2; M = 1 would take BLAS's GEMV path), so a run's arithmetic is
+        the same alone and in a batch -- the tests check it.
+        """
+        R = D.shape[0]
+        live = D == 0
+        counts = live.sum(axis=1)
+        M = int(counts.max())
+        if M == 0:
+            return
+        M = min(max(M, 2), D.shape[1])
+        order = np.argsort(~live, axis=1, kind="stable")[:, :M]  # live rows first, in order
+        ri = self._ri if R == self.R else np.arange(R)[:, None]
+        X = Xn.take(ri, order) if isinstance(Xn, _NextObs) else Xn[ri, order]
+        nxt = _forward(self.target.views, X).max(axis=2)
+        nxt *= self.dtype.type(self.config.gamma)
+        nxt[np.arange(M)[None, :] >= counts[:, None]] = 0  # padding adds an exact 0 (to a terminal row)
+        y[ri, order] += nxt
+
+    def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+        """One gradient step on the batches X, A, Rw, Xn, D (each (R, B, ...); Xn an array or
+        a :class:`_NextObs`) for every run."""
+        cfg = self.config
+        R, B = A.shape
+        dt = self.dtype.type
+        # TD target y = r + gamma * max_a' Q_target(s', a'), only where the step did not
+        # terminate (y = r there: torch's r + gamma * max * (1 - d) adds an exact 0).
+        y = Rw.copy()
+        self._add_target(y, Xn, D)
+        # forward, keeping the activations
+        W1, b1, W2, b2, W3, b3 = self.params.views
+        gW1, gb1, gW2, gb2, gW3, gb3 = self.grads.views
+        h1, h2, q = _activations(self.params.views, X)
+        ri = self._ri if R == self.R else np.arange(R)[:, None]
+        bi = self._bi if B == self._bi.shape[1] else np.arange(B)[None, :]
+        diff = q[ri, bi, A]
+        diff -= y
+        # dLoss/dQ(s, a): mean over the batch of Huber (smooth L1) or squared error
+        if cfg.loss == "huber":
+            delta = cfg.huber_delta
+            g = np.clip(diff, -delta, delta, out=diff)
+            if delta != 1.0:
+                g /= dt(delta)
+        else:
+            g = diff
+            g *= dt(2.0)
+        g *= dt(1.0 / B)
+        dq = np.zeros_like(q)
+        dq[ri, bi, A] = g
+        # backward
+        ones = self._ones if (R, B) == self._ones.shape[::2] else np.ones((R, 1, B), dtype=self.dtype)
+        np.matmul(h2.transpose(0, 2, 1), dq, out=gW3)
+        np.matmul(ones, dq, out=gb3[:, None])  # sum over the batch, 3x faster than np.sum here
+        dh = dq @ W3.transpose(0, 2, 1)
+        dh *= h2 > 0
+        np.matmul(h1.transpose(0, 2, 1), dh, out=gW2)
+        np.matmul(ones, dh, out=gb2[:, None])
+        dh = dh @ W2.transpose(0, 2, 1)
+        dh *= h1 > 0
+        np.matmul(X.transpose(0, 2, 1), dh, out=gW1)
+        np.matmul(ones, dh, out=gb1[:, None])
+        if cfg.max_grad_norm is not None:
+            self._clip(cfg.max_grad_norm)
+        self._adam()
+
+    def _clip(self, max_norm: float) -> None:
+        """Clip each run's global gradient norm (as torch.nn.utils.clip_grad_norm_)."""
+        views = self.grads.views
+        sq = np.zeros(self.R, dtype=np.float64)
+        for view in views:
+            flat = view.reshape(self.R, -1)
+            sq += np.einsum("rp,rp->r", flat, flat)
+        norm = np.sqrt(sq)
+        if np.any(norm > max_norm):  # otherwise torch multiplies by exactly 1.0
+            coef = np.minimum(max_norm / (norm + 1e-6), 1.0).astype(self.dtype)
+            for view in views:
+                view *= coef.reshape((self.R,) + (1,) * (view.ndim - 1))
+
+    def _adam(self) -> None:
+        """torch.optim.Adam's update on the whole flat buffer (every run at once)."""
+        cfg = self.config
+        b1, b2 = cfg.adam_betas
+        self.t += 1
+        m = self.m.flat
+        if self._fused is not None:
+            # PyTorch's fused CPU Adam (what Adam(fused=True) runs), in place on the numpy
+            # buffers: one pass instead of the thirteen below.
+            p, g, mt, vt = self._torch_views
+            self._step[...] = self.t
+            self._fused([p], [g], [mt], [vt], [], [self._torch_step], amsgrad=False, lr=cfg.learning_rate,
+                        beta1=b1, beta2=b2, weight_decay=0.0, eps=cfg.adam_eps, maximize=False)
+        else:
+            g, v, p = self.grads.flat, self.v.flat, self.params.flat
+            tmp, tmp2 = self._tmp, self._tmp2
+            dt = self.dtype.type
+            # m.lerp_(g, 1 - b1): m + (1 - b1) (g - m)
+            np.subtract(g, m, out=tmp)
+            tmp *= dt(1.0 - b1)
+            m += tmp
+            # v.mul_(b2).addcmul_(g, g, value=1 - b2)
+            v *= dt(b2)
+            np.multiply(g, dt(1.0 - b2), out=tmp)
+            tmp *= g
+            v += tmp
+            bias1 = 1.0 - b1 ** self.t
+            bias2_sqrt = math.sqrt(1.0 - b2 ** self.t)
+            # denom = sqrt(v) / sqrt(bias2) + eps ; p -= lr / bias1 * m / denom
+            np.sqrt(v, out=tmp2)
+            tmp2 /= dt(bias2_sqrt)
+            tmp2 += dt(cfg.adam_eps)
+            np.divide(m, tmp2, out=tmp)
+            tmp *= dt(-cfg.learning_rate / bias1)
+            p += tmp
+        # Where a gradient is exactly 0 (an input feature that is never on, a dead unit) m
+        # decays geometrically into the subnormal range, and subnormal arithmetic is ~50x
+        # slower on x86 (one Adam step took 250 us instead of 50). Flush those to 0 every few
+        # steps: the update they would make, lr * m / (sqrt(v) + eps) < 1e-30, is below the
+        # resolution of any weight, so the weights do not change by a bit.
+        if self.t % _FLUSH_EVERY == 0:
+            np.abs(m, out=self._tmp)
+            np.less(self._tmp, self._tiny, out=self._mask)
+            m[self._mask] = 0
+
+    def sync_target(self, r: int) -> None:
+        for mine, theirs in zip(self.target.views, self.params.views):
+            mine[r] = theirs[r]
+
+
+
+__all__ = ["_NumpyLearner"]

@@ -1,0 +1,139 @@
+"""DQL's reference learner: plain PyTorch, in the order a reader of the paper's Eq. 1 follows it
+(as CleanRL's ``dqn.py``).
+
+1. The Q-network: an MLP ``obs (131) -> 128 -> 64 -> 8`` with ReLU (paper), and a copy of it,
+   the target network, that the agent refreshes every N episodes (:meth:`sync_target`).
+2. Adam at learning rate 0.0016 (paper).
+3. Acting reads ``Q(s, .)`` (:meth:`q`); the agent takes the argmax, ties at random.
+4. One gradient step on a batch sampled from the replay buffer (:meth:`update`), Eq. 1 with a
+   network:
+
+       y      = r + gamma * max_a' Q_target(s', a') * (1 - terminated)
+       loss   = Huber(Q(s, a) - y)          (smooth L1, delta 1; or the squared error)
+       theta <- Adam(theta, d loss / d theta)
+
+   A truncated step is stored with ``terminated = 0``: it bootstraps
+   (docs/design.md#the-trial-and-its-reward).
+
+The numpy fast path (:mod:`rlbam.agents.dql.fast`) computes the same thing; the tests hold the
+two equal. What follows the update (the parameters in the canonical layout, Adam's state) is
+the checkpoint's plumbing (docs/design.md#checkpoints).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rlbam.agents.dql.config import DQLConfig
+from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
+from rlbam.agents.dql.replay import _NextObs
+from rlbam.agents.dql.threads import limit_threads
+from rlbam.observation import OBS_DIM
+from rlbam.scene import N_ACTIONS
+
+#: The (weight, bias) names of the three ``nn.Linear`` layers, in the canonical layout.
+_LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))
+
+
+class _TorchLearner:
+    """The reference: a plain PyTorch DQN learner (one run, CleanRL style)."""
+
+    backend: ClassVar[str] = "torch"
+
+    def __init__(self, config: DQLConfig, R: int = 1) -> None:
+        if R != 1:
+            raise ValueError("backend: the torch backend trains one run per agent; batch with backend 'numpy'")
+        import torch
+        from torch import nn
+
+        limit_threads(1)
+        torch.manual_seed(config.seed)  # nothing below draws from it (the weights come from
+        # initial_params), but no torch default may depend on what ran before
+        self.torch = torch
+        self.config = config
+        self.R = 1
+        self.tdtype = torch.float64 if config.dtype == "float64" else torch.float32
+        h1, h2 = config.hidden
+
+        # 1. the Q-network and its target
+        def mlp() -> nn.Module:
+            return nn.Sequential(
+                nn.Linear(OBS_DIM, h1), nn.ReLU(), nn.Linear(h1, h2), nn.ReLU(), nn.Linear(h2, N_ACTIONS)
+            ).to(self.tdtype)
+
+        self.net = mlp()
+        self.target_net = mlp()
+        # 2. Adam. fused=True is PyTorch's one-kernel CPU Adam, the kernel the numpy backend
+        # calls (the same arithmetic); False is the default single-tensor Adam, which the numpy
+        # backend's own Adam writes out op for op.
+        self.optimizer = torch.optim.Adam(
+            self.net.parameters(), lr=config.learning_rate, betas=config.adam_betas, eps=config.adam_eps,
+            fused=config.fused_adam,
+        )
+
+    # 3. acting
+    def q(self, X: np.ndarray) -> np.ndarray:
+        torch = self.torch
+        with torch.no_grad():
+            out = self.net(torch.as_tensor(X[0], dtype=self.tdtype))
+        return out.numpy()[None]
+
+    # 4. one gradient step of Eq. 1
+    def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+        torch = self.torch
+        if isinstance(Xn, _NextObs):
+            Xn = Xn.all()
+        import torch.nn.functional as F
+
+        cfg = self.config
+        obs = torch.as_tensor(X[0], dtype=self.tdtype)
+        next_obs = torch.as_tensor(Xn[0], dtype=self.tdtype)
+        actions = torch.as_tensor(A[0], dtype=torch.int64)
+        rewards = torch.as_tensor(Rw[0], dtype=self.tdtype)
+        dones = torch.as_tensor(D[0], dtype=self.tdtype)
+        with torch.no_grad():
+            target_max = self.target_net(next_obs).max(dim=1).values
+            td_target = rewards + cfg.gamma * target_max * (1 - dones)
+        q_sa = self.net(obs).gather(1, actions[:, None]).squeeze(1)
+        if cfg.loss == "huber":
+            loss = F.smooth_l1_loss(q_sa, td_target, beta=cfg.huber_delta)
+        else:
+            loss = F.mse_loss(q_sa, td_target)
+        self.optimizer.zero_grad()
+        loss.backward()
+        if cfg.max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(self.net.parameters(), cfg.max_grad_norm)
+        self.optimizer.step()
+
+    def sync_target(self, r: int) -> None:
+        self.target_net.load_state_dict(self.net.state_dict())
+
+    # -- the checkpoint's plumbing: parameters in the canonical layout ---------------------
+    @property
+    def t(self) -> int:
+        return torch_adam_steps(self.optimizer)
+
+    @staticmethod
+    def _linears(net: Any) -> list[Any]:
+        return [net[0], net[2], net[4]]
+
+    def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:
+        torch_load(self._linears(self.net), _LAYERS, params, self.tdtype)
+        torch_load(self._linears(self.target_net), _LAYERS, params, self.tdtype)
+
+    def get_state(self, r: int) -> dict[str, Any]:
+        m, v = torch_adam_moments(self.optimizer, self._linears(self.net), _LAYERS)
+        return {"params": torch_dump(self._linears(self.net), _LAYERS),
+                "target": torch_dump(self._linears(self.target_net), _LAYERS),
+                "adam_m": m, "adam_v": v, "adam_t": self.t}
+
+    def set_state(self, r: int, state: dict[str, Any]) -> None:
+        torch_load(self._linears(self.net), _LAYERS, state["params"], self.tdtype)
+        torch_load(self._linears(self.target_net), _LAYERS, state["target"], self.tdtype)
+        torch_set_adam(self.optimizer, self._linears(self.net), _LAYERS, state["adam_m"], state["adam_v"],
+                       int(state["adam_t"]), self.tdtype)
+
+
+__all__ = ["_TorchLearner"]

@@ -1,0 +1,121 @@
+"""Experience replay: R circular buffers filled in lockstep (DQL and the set network share it)."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from rlbam.observation import OBS_DIM
+
+class _NextObs:
+    """The next observations of a sampled batch, gathered on demand."""
+
+    def __init__(self, array: np.ndarray, idx: np.ndarray) -> None:
+        self.array = array  # (R, capacity, D)
+        self.idx = idx  # (R, B)
+
+    def take(self, ri: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """next_obs of the batch positions ``cols`` (R, M) -> (R, M, D)."""
+        return self.array[ri, self.idx[ri, cols]]
+
+    def all(self) -> np.ndarray:
+        R = self.idx.shape[0]
+        return self.array[np.arange(R)[:, None], self.idx]
+
+
+class _Replay:
+    """R circular replay buffers of the same capacity, filled in lockstep.
+
+    ``obs[r, i]``, ``next_obs[r, i]`` and ``scal[r, i]`` = (action, reward, terminated) hold
+    transition i of run r. A batch gathers obs and scal; next_obs is gathered later, and only
+    for the transitions that did not terminate (:class:`_NextObs`).
+    """
+
+    _FIELDS = ("obs", "next_obs", "scal")
+
+    def __init__(self, capacity: int, R: int, dtype: np.dtype, dim: int = OBS_DIM) -> None:
+        self.capacity = capacity
+        self.R = R
+        # dim: the observation's length (the set learner stores flat token observations)
+        self.obs = np.zeros((R, capacity, dim), dtype=dtype)  # lazily paged in by the OS
+        self.next_obs = np.zeros((R, capacity, dim), dtype=dtype)
+        self.scal = np.zeros((R, capacity, 3), dtype=dtype)
+        self.pos = 0
+        self.size = 0
+        self._rows = np.arange(R)[:, None]
+        self._u: np.ndarray | None = None
+
+    @property
+    def dtype(self) -> np.dtype:
+        return self.obs.dtype
+
+    def add(self, obs: np.ndarray, actions: Any, rewards: Any, next_obs: np.ndarray, dones: Any) -> None:
+        i = self.pos
+        self.obs[:, i] = obs
+        self.next_obs[:, i] = next_obs
+        self.scal[:, i, 0] = actions
+        self.scal[:, i, 1] = rewards
+        self.scal[:, i, 2] = dones
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, rngs: Sequence[np.random.Generator], batch: int) -> tuple[np.ndarray, ...]:
+        """A batch per run, each drawn uniformly with replacement with that run's generator:
+        obs (R, B, D), actions (R, B), rewards (R, B), next_obs (a :class:`_NextObs`),
+        terminated (R, B)."""
+        u = self._u
+        if u is None or u.shape[1] != batch:
+            u = self._u = np.empty((self.R, batch))
+        for r, rng in enumerate(rngs):
+            rng.random(out=u[r])  # uniform [0, 1): floor(u * size) is uniform on 0..size-1
+        idx = (u * self.size).astype(np.intp)
+        scal = self.scal[self._rows, idx]
+        return (self.obs[self._rows, idx], scal[..., 0].astype(np.intp), scal[..., 1],
+                _NextObs(self.next_obs, idx), scal[..., 2])
+
+    def get_state(self, r: int) -> dict[str, Any]:
+        n = self.size
+        return {"obs": self.obs[r, :n].copy(), "next_obs": self.next_obs[r, :n].copy(),
+                "actions": self.scal[r, :n, 0].astype(np.int64), "rewards": self.scal[r, :n, 1].copy(),
+                "dones": self.scal[r, :n, 2].copy(), "pos": self.pos}
+
+    def set_state(self, r: int, state: dict[str, Any]) -> None:
+        n = len(state["actions"])
+        if n > self.capacity:
+            raise ValueError(f"replay: {n} transitions do not fit a buffer of {self.capacity}")
+        self.obs[r, :n] = state["obs"]
+        self.next_obs[r, :n] = state["next_obs"]
+        self.scal[r, :n, 0] = state["actions"]
+        self.scal[r, :n, 1] = state["rewards"]
+        self.scal[r, :n, 2] = state["dones"]
+        self.size = n
+        self.pos = int(state["pos"])
+
+    def take(self, rows: Sequence[int]) -> _Replay:
+        rows = list(rows)
+        out = _Replay.__new__(_Replay)
+        out.capacity, out.R, out.pos, out.size = self.capacity, len(rows), self.pos, self.size
+        for name in self._FIELDS:
+            setattr(out, name, getattr(self, name)[rows].copy())
+        out._rows = np.arange(out.R)[:, None]
+        out._u = None
+        return out
+
+    @classmethod
+    def concat(cls, buffers: Sequence[_Replay]) -> _Replay:
+        if len({(b.pos, b.size, b.capacity) for b in buffers}) != 1:
+            raise ValueError("agents: runs to batch must have collected the same number of transitions")
+        out = cls.__new__(cls)
+        first = buffers[0]
+        out.capacity, out.pos, out.size = first.capacity, first.pos, first.size
+        out.R = sum(b.R for b in buffers)
+        for name in cls._FIELDS:
+            setattr(out, name, np.concatenate([getattr(b, name) for b in buffers], axis=0))
+        out._rows = np.arange(out.R)[:, None]
+        out._u = None
+        return out
+
+
+
+__all__ = ["_NextObs", "_Replay"]
