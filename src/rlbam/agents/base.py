@@ -26,13 +26,22 @@ class Learner(Protocol):
     """A gaze learner: the verbs the training loop calls (docs/design.md#learners).
 
     ``select`` explores (epsilon-greedy under the schedule the loop owns), ``act`` and
-    ``q_values`` are greedy, ``observe`` learns from one transition (truncation bootstraps, so
-    ``terminated`` is the goal only), ``end_episode`` closes an episode. ``save`` writes one
-    checkpoint file that ``load`` restores exactly (the same next actions and updates).
-    ``training_totals`` adds the learner's own counters (e.g. gradient steps) to a run's totals.
+    ``q_values`` are greedy, ``greedy(q)`` is the action ``act`` takes for those Q-values (ties
+    at random), ``observe`` learns from one transition (truncation bootstraps, so
+    ``terminated`` is the goal only), ``end_episode`` closes an episode.
+    ``training_totals`` adds the learner's own counters to a run's totals (DQL and the set
+    network: ``{"gradient_steps": n}``; the tabular learners: nothing).
+
+    ``save`` writes one ``rlbam-checkpoint/1`` file (docs/design.md#checkpoints) that ``load``
+    restores exactly: the same Q-values and the same next actions (the generator's state is
+    in it). With ``include_replay=True`` the replay buffer is in it too (learners without one
+    ignore the flag), and training continues exactly as the saved learner's would: the same
+    updates. ``state_dict`` / ``load_state_dict`` are the same state in memory (numpy arrays
+    and plain Python, the learner's name under ``"agent"`` and its config under ``"config"``).
     """
 
     name: ClassVar[str]
+    config_class: ClassVar[type]
     config: Any
 
     def select(self, obs: np.ndarray, epsilon: float) -> int: ...
@@ -49,7 +58,11 @@ class Learner(Protocol):
 
     def training_totals(self) -> dict[str, Any]: ...
 
-    def save(self, path: str | Path) -> Path: ...
+    def state_dict(self, include_replay: bool = False) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+    def save(self, path: str | Path, include_replay: bool = False) -> Path: ...
 
     @classmethod
     def load(cls, path: str | Path) -> Learner: ...

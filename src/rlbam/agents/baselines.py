@@ -13,9 +13,15 @@
 Both controllers read the same observation a learner does, so under perception noise they see
 what the robot perceives. :class:`CrowdRuleBasedController` is the paper's controller reading
 the set network's tokens, for scenes of more than six persons (docs/design.md#crowds-beyond-six).
+
+Every baseline is a :class:`~rlbam.agents.policy.Policy` (a ``name`` and ``act``); none is a
+:class:`~rlbam.agents.base.Learner`: they do not learn, and they have no Q-values, so
+evaluation gives them no confidence metrics (docs/design.md#learners).
 """
 
 from __future__ import annotations
+
+from typing import ClassVar
 
 import numpy as np
 
@@ -28,7 +34,9 @@ _PASSIVE = ACTIVITIES.index("passive")
 
 
 class RandomPolicy:
-    name = "random"
+    """Uniform over the eight gaze targets, from its own seeded generator (chance: 12.5 %)."""
+
+    name: ClassVar[str] = "random"
 
     def __init__(self, seed: int = 0) -> None:
         self.rng = np.random.default_rng(seed)
@@ -37,18 +45,23 @@ class RandomPolicy:
         return int(self.rng.integers(N_ACTIONS))
 
 
-class SOnlyController:
-    """Eq. 4's S = F + P(d) per person, the object's joint attention, the environment; ties to
-    the lower slot (``rule-based-s``)."""
-
-    name = "rule-based-s"
-    use_orientation = False
+class _SaliencyTables:
+    """The profile's saliency tables as arrays indexed like the observation's one-hots: the
+    activity's GCS value F, the zone's proxemics P(d), the orientation's O(theta)."""
 
     def __init__(self, profile: SaliencyProfile = PAPER) -> None:
         self.profile = profile
         self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
         self._p = np.array([profile.proxemics[z] for z in ZONES])
         self._o = np.array([profile.orientation[o] for o in ORIENTATION_LEVELS])
+
+
+class SOnlyController(_SaliencyTables):
+    """Eq. 4's S = F + P(d) per person, the object's joint attention, the environment; ties to
+    the lower slot (``rule-based-s``)."""
+
+    name: ClassVar[str] = "rule-based-s"
+    use_orientation: ClassVar[bool] = False
 
     def scores(self, obs: np.ndarray) -> np.ndarray:
         """The controller's weighted saliency of each action (empty slot: -inf)."""
@@ -75,8 +88,8 @@ class RuleBasedController(SOnlyController):
     """The paper's rule-based controller: EA without the memory term, F + P(d) + O(theta), with
     the ground truth's tie rules (``rule-based``)."""
 
-    name = "rule-based"
-    use_orientation = True
+    name: ClassVar[str] = "rule-based"
+    use_orientation: ClassVar[bool] = True
 
     def act(self, obs: np.ndarray) -> int:
         scores = self.scores(obs)
@@ -97,7 +110,7 @@ class RuleBasedController(SOnlyController):
         return min(keys)[3]
 
 
-class CrowdRuleBasedController:
+class CrowdRuleBasedController(_SaliencyTables):
     """The paper's rule-based controller (:class:`RuleBasedController`) reading token
     observations (:mod:`rlbam.tokens`) instead of the 131-vector, so that it scores scenes of
     any number of persons (docs/design.md#crowds-beyond-six): F + P(d) + O(theta) per present
@@ -105,13 +118,10 @@ class CrowdRuleBasedController:
     rules with the slot order given by the token order. On the paper's 8 targets it chooses
     what :class:`RuleBasedController` chooses (a test checks it on the test sets)."""
 
-    name = "rule-based"
+    name: ClassVar[str] = "rule-based"
 
     def __init__(self, profile: SaliencyProfile = PAPER) -> None:
-        self.profile = profile
-        self._f = np.array([profile.gcs[a] for a in ACTIVITIES])
-        self._p = np.array([profile.proxemics[z] for z in ZONES])
-        self._o = np.array([profile.orientation[o] for o in ORIENTATION_LEVELS])
+        super().__init__(profile)
 
         def at(part: slice | int) -> slice | int:  # an observation-slot index -> its token index
             if isinstance(part, slice):

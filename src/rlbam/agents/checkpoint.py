@@ -158,16 +158,20 @@ class Checkpointed:
     config_class: ClassVar[type]
     config: Any
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, include_replay: bool = False) -> dict[str, Any]:
         raise NotImplementedError
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         raise NotImplementedError
 
-    def save(self, path: str | Path, **options: Any) -> Path:
+    def save(self, path: str | Path, include_replay: bool = False) -> Path:
         """Write the learner to ``path`` (npz, exactly that name), atomically (docs/design.md#checkpoints).
-        ``options`` go to :meth:`state_dict` (e.g. DQL's ``include_replay``)."""
-        state = {k: v for k, v in self.state_dict(**options).items() if k not in ("agent", "config")}
+
+        The file restores how the learner acts exactly. With ``include_replay`` it also holds
+        the replay buffer of a learner that has one, so that training resumes exactly too
+        (a tabular learner's table is all it learns from: it has none).
+        """
+        state = {k: v for k, v in self.state_dict(include_replay=include_replay).items() if k not in ("agent", "config")}
         return write(path, self.name, self.config, state)
 
     @classmethod

@@ -31,7 +31,7 @@ class LearnerSpec:
 
     Attributes:
         method: its name in configs, run names and reports (``"dql"``, ...).
-        agent: the :class:`~rlbam.agents.base.Learner` class.
+        agent: the :class:`~rlbam.agents.base.Learner` class (its ``load`` reads any of its checkpoints).
         config: its config dataclass.
         vector_reward: trains on the six-objective vector reward (``GazeMOEnv``), not the scalar one.
         crowd: trains on N-slot token scenes (``CrowdGazeEnv``), not the six-slot observation.

@@ -125,8 +125,9 @@ class TabularAgent(Checkpointed):
         return {}
 
     # -- checkpoints -----------------------------------------------------------------------
-    def state_dict(self) -> dict[str, Any]:
-        """The agent as plain Python/numpy: config, keys (decimal strings), Q rows, rng state."""
+    def state_dict(self, include_replay: bool = False) -> dict[str, Any]:
+        """The agent as plain Python/numpy: config, keys (decimal strings), Q rows, rng state
+        (``include_replay`` changes nothing: a tabular learner has no replay buffer)."""
         keys = list(self.table)
         rows = np.stack([self.table[k] for k in keys]) if keys else np.zeros((0, *self.row_shape))
         return {

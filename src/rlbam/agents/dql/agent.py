@@ -48,11 +48,6 @@ class DQLAgent(ReplayAgent):
         return MLPPolicy([p["W1"], p["W2"], p["W3"]], [p["b1"], p["b2"], p["b3"]],
                          meta={"source": "rlbam DQL", "config": asdict(self.config), "steps": self.steps})
 
-    def save(self, path: str | Path, include_replay: bool = False) -> Path:
-        """Write the agent to ``path`` (npz, exactly that name), atomically; with
-        ``include_replay`` the replay buffer too (docs/design.md#checkpoints)."""
-        return super().save(path, include_replay=include_replay)
-
     @classmethod
     def load(cls, path: str | Path, backend: str | None = None) -> DQLAgent:
         """An agent restored from :meth:`save`'s file (optionally on another backend)."""
