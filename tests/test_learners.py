@@ -194,6 +194,9 @@ def test_files_that_are_not_checkpoints_are_refused_naming_the_file_and_what_to_
     with pytest.raises(npz_file.NpzFileError, match=r"newer\.npz: meta\.format: 'rlbam-checkpoint/9' is not a "
                                                     r"checkpoint this rlbam reads"):
         load_learner(newer)
+    plain = npz_file.write(tmp_path / "plain.npz", {"x": np.zeros(2)}, {"source": "elsewhere"})
+    with pytest.raises(npz_file.NpzFileError, match=r"plain\.npz: meta\.format: missing: not an rlbam checkpoint"):
+        load_learner(plain)
     other = checkpoint.write(tmp_path / "other.npz", "sac", {}, {})
     with pytest.raises(npz_file.NpzFileError, match=r"other\.npz: meta\.learner: unknown learner 'sac'; expected one "
                                                     r"of dql, vql, mol, set"):

@@ -107,6 +107,8 @@ def _record(data: Any, path: str | Path) -> dict[str, Any]:
     fmt = meta.get("format")
     if fmt is None and "agent" in meta:
         return meta  # the earlier layout
+    if fmt is None:
+        raise npz_file.NpzFileError(path, "meta.format", f"missing: not an rlbam checkpoint (expected {FORMAT!r})")
     if fmt != FORMAT:
         from rlbam.policy_file import FORMAT as MLP_FORMAT, SET_FORMAT
 

@@ -2,7 +2,8 @@
 
 The one place that names every learner (docs/design.md#learners). Training, the study, export
 and the CLI ask it by method name, so a new learner is one module in ``rlbam.agents`` and one
-entry here.
+entry here. :func:`load_learner` loads any checkpoint by the learner its record names
+(docs/design.md#checkpoints).
 """
 
 from __future__ import annotations

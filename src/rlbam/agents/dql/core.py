@@ -30,7 +30,8 @@ from rlbam.scene import N_ACTIONS
 # the lockstep core shared by the single agent and the batch
 # ------------------------------------------------------------------------------------------
 class _Core:
-    """R DQL runs in lockstep: learner, replay, and per run a generator and an episode count."""
+    """R runs of a replay learner in lockstep: the learner, the replay, and per run a generator and
+    an episode count."""
 
     def __init__(self, config: Any, learner: Any, replay: _Replay, rngs: list[np.random.Generator],
                  episodes: list[int], steps: int, explore: Callable[[np.random.Generator, np.ndarray], int] | None = None) -> None:
