@@ -88,8 +88,9 @@ def test_every_registered_learner_is_a_learner_and_counts_its_own_totals(method)
         assert totals == {"gradient_steps": learner.updates} and learner.updates > 0
     else:
         assert totals == {}
-    q = learner.q_values(probes(method)[0])
-    assert learner.greedy(q) == int(np.flatnonzero(q == q.max())[0]) or np.count_nonzero(q == q.max()) > 1
+    # greedy(q_values(obs)) is the action act(obs) takes, ties drawn alike (evaluation relies on it)
+    twin = build(method)
+    assert [twin.greedy(twin.q_values(o)) for o in probes(method)] == [learner.act(o) for o in probes(method)]
 
 
 @pytest.mark.parametrize("method", METHODS)
