@@ -2,15 +2,19 @@
 
 The one place that names every learner (docs/design.md#learners). Training, the study, export
 and the CLI ask it by method name, so a new learner is one module in ``rlbam.agents`` and one
-entry here.
+entry here. :func:`load_learner` loads any checkpoint by the learner its record names
+(docs/design.md#checkpoints).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from rlbam import npz_file
+from rlbam.agents import checkpoint
 from rlbam.agents.base import Learner, LearnerBatch, OneByOne
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig
 from rlbam.agents.mol import MOLAgent, MOLConfig
@@ -28,7 +32,7 @@ class LearnerSpec:
 
     Attributes:
         method: its name in configs, run names and reports (``"dql"``, ...).
-        agent: the :class:`~rlbam.agents.base.Learner` class.
+        agent: the :class:`~rlbam.agents.base.Learner` class (its ``load`` reads any of its checkpoints).
         config: its config dataclass.
         vector_reward: trains on the six-objective vector reward (``GazeMOEnv``), not the scalar one.
         crowd: trains on N-slot token scenes (``CrowdGazeEnv``), not the six-slot observation.
@@ -69,4 +73,18 @@ def learner_spec(method: str) -> LearnerSpec:
         raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})") from None
 
 
-__all__ = ["LEARNERS", "METHODS", "STUDY_METHODS", "LearnerSpec", "learner_spec"]
+def checkpoint_learner(path: str | Path) -> LearnerSpec:
+    """The registry entry of the learner that wrote the checkpoint ``path`` (docs/design.md#checkpoints)."""
+    name = checkpoint.learner_of(path)
+    if name not in LEARNERS:
+        raise npz_file.NpzFileError(path, "meta.learner", f"unknown learner {name!r}; expected one of {', '.join(METHODS)}")
+    return LEARNERS[name]
+
+
+def load_learner(path: str | Path) -> Learner:
+    """The learner saved in the checkpoint ``path``, whichever it is; it continues exactly as the
+    saved one would (any layout :mod:`rlbam.agents.checkpoint` reads)."""
+    return checkpoint_learner(path).agent.load(path)
+
+
+__all__ = ["LEARNERS", "METHODS", "STUDY_METHODS", "LearnerSpec", "checkpoint_learner", "learner_spec", "load_learner"]
