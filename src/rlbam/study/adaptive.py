@@ -14,7 +14,7 @@ tau other than the grid's, marked by the run record's ``variant``, e.g. ``tau30`
   paper's Table IV, HAB vs EPS, is left as it is);
 * :func:`sweep_tests`: each swept fixed tau vs EPS and vs the grid's HAB, the same way (its own
   Holm family);
-* :func:`questions`: the verdicts, in the rules of :func:`rlbam.study.stats.claims`.
+* :func:`questions`: the verdicts, in the rules of :mod:`rlbam.study.claims`.
 
 Orientation: every test here is ``reference - candidate`` (``mean_diff``, t, d), where the
 candidate is AHAB (or the swept tau) and the reference EPS or HAB; the test itself is
@@ -51,7 +51,8 @@ from typing import Any
 from statsmodels.stats.multitest import multipletests
 
 from rlbam.exploration import ADAPTIVE_FIELDS
-from rlbam.study import stats
+from rlbam.reporting.numbers import fmt_num
+from rlbam.study import claims, stats
 
 #: Metrics compared here: Table IV's, then three from training.
 KEYS: dict[str, str] = {
@@ -137,7 +138,7 @@ def configurations(grid: Sequence[Mapping[str, Any]], sweep: Sequence[Mapping[st
                 continue
             name = stats.label(method, mode) + (f" (tau {tau})" if mode == "hab" and tau is not None else "")
             out[name] = {"method": method, "mode": mode, "tau": tau, "runs": dict(sorted(
-                by_seed.items(), key=lambda kv: stats._seed_key(kv[0])))}
+                by_seed.items(), key=lambda kv: stats.seed_key(kv[0])))}
     return out
 
 
@@ -236,9 +237,9 @@ def _find(table: Mapping[str, Any], cand: str, ref: str, key: str) -> Mapping[st
 
 def _evidence(row: Mapping[str, Any], key: str) -> str:
     d = DECIMALS.get(key, 3)
-    f = stats._f
+    f = fmt_num
     return (f"{f(row['mean_cand'], d)} ± {f(row['sd_cand'], d)} vs {f(row['mean_ref'], d)} ± {f(row['sd_ref'], d)} "
-            f"({row['n_pairs']} pairs); {stats._stat_text(row, holm=True) or 'no test'}")
+            f"({row['n_pairs']} pairs); {claims.stat_text(row, holm=True) or 'no test'}")
 
 
 def _part(row: Mapping[str, Any] | None, cand: str, ref: str, key: str, kind: str) -> dict[str, Any]:
@@ -248,13 +249,13 @@ def _part(row: Mapping[str, Any] | None, cand: str, ref: str, key: str, kind: st
             else f"{cand} not significantly worse than {ref} on {KEYS[key]}")
     if row is None or row["n_pairs"] < 2:
         why = row["note"] if row else "no runs"
-        return {"part": name, "verdict": stats.NOT_TESTABLE, "evidence": f"{name}: not testable ({why})"}
-    gain = stats._sign(row["mean_diff"])  # reference - candidate: positive when the candidate is lower
+        return {"part": name, "verdict": claims.NOT_TESTABLE, "evidence": f"{name}: not testable ({why})"}
+    gain = claims.sign(row["mean_diff"])  # reference - candidate: positive when the candidate is lower
     gain = gain if lower or gain is None else -gain  # now positive when the candidate is better
     if kind == "better":
-        verdict = stats._verdict(gain, row["p_holm"])
+        verdict = claims.verdict(gain, row["p_holm"])
     else:
-        verdict = stats.FAILS if row["significant"] and gain is not None and gain < 0 else stats.HOLDS
+        verdict = claims.FAILS if row["significant"] and gain is not None and gain < 0 else claims.HOLDS
     return {"part": name, "verdict": verdict, "evidence": f"{name}: {_evidence(row, key)}"}
 
 
@@ -294,7 +295,7 @@ def _rescue(qid: str, text: str, method: str, cand: str, configs: Mapping[str, A
     rule = (f"fewer reset episodes than {hab}; not significantly worse than {eps} or {hab} on "
             f"{', '.join(KEYS[k] for k in RESCUE_KEYS)}; better than {hab} where {hab} is worse than {eps} "
             f"(paired by seed, Holm over the {family})")
-    claim = stats._claim(qid, text, "paper Sec. VI.B and VII", rule, parts, numbers)
+    claim = claims.make_claim(qid, text, "paper Sec. VI.B and VII", rule, parts, numbers)
     claim["context"] = harm_text + (f"; {cand} removes {100 * share:.0f} % of {hab}'s reset episodes" if share is not None else "")
     same = _same_training(configs.get(cand, {}).get("runs", {}), configs.get(eps, {}).get("runs", {}))
     numbers["trained_as_eps"] = same
@@ -333,7 +334,7 @@ def _keep(qid: str, configs: Mapping[str, Any], table: Mapping[str, Any],
     numbers = {"gains_of_hab": gains, "tau": {k: stats.describe(t[k] for t in traces) for k in ("mean", "final", "max")}}
     rule = (f"not significantly worse than {hab} on {', '.join(KEYS[k] for k in KEEP_KEYS)} (claims 2-4), and "
             f"better than {eps} on each of them where {hab} is (Table IV); paired by seed, Holm over the AHAB family")
-    claim = stats._claim(qid, "Adaptive tau keeps what habituation gives DQL", "paper Sec. VI.B, claims (2)-(4)",
+    claim = claims.make_claim(qid, "Adaptive tau keeps what habituation gives DQL", "paper Sec. VI.B, claims (2)-(4)",
                          rule, parts, numbers)
     tau = numbers["tau"]["mean"]
     claim["context"] = ((f"{hab} is significantly better than {eps} (Table IV, Holm) on {', '.join(gains)}" if gains

@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib import rc_context
 
 from rlbam.study import adaptive, stats
-from rlbam.study.figures import MAX_POINTS, STYLE, _block_means, _new, _save, _seeds, color, shade
+from rlbam.study.figures import MAX_POINTS, STYLE, block_means, color, new_figure, save_figure, seeds_text, shade
 
 Runs = Sequence[Mapping[str, Any]]
 
@@ -32,8 +32,8 @@ def tau_curves(runs: Runs) -> dict[str, dict[str, Any]]:
         mat = np.vstack([s[:length] for s in series])
         sd = mat.std(axis=0, ddof=1) if mat.shape[0] > 1 else np.zeros(length)
         block = max(1, int(np.ceil(length / MAX_POINTS)))
-        out[method] = {"episode": _block_means(np.arange(1, length + 1, dtype=float), block),
-                       "mean": _block_means(mat.mean(axis=0), block), "sd": _block_means(sd, block),
+        out[method] = {"episode": block_means(np.arange(1, length + 1, dtype=float), block),
+                       "mean": block_means(mat.mean(axis=0), block), "sd": block_means(sd, block),
                        "runs": mat.shape[0], "block": block}
     return out
 
@@ -42,12 +42,12 @@ def fig_adaptive_tau(runs: Runs, path: str | Path) -> Path:
     """AHAB's threshold over training, one line per method, mean +- 1 SD over seeds."""
     curves = tau_curves(runs)
     with rc_context(STYLE):
-        fig, (ax,) = _new(7.5, 4.6)
+        fig, (ax,) = new_figure(7.5, 4.6)
         for method, c in curves.items():
             ax.fill_between(c["episode"], c["mean"] - c["sd"], c["mean"] + c["sd"], color=shade(method, "hab"),
                             alpha=0.35, linewidth=0)
             ax.plot(c["episode"], c["mean"], color=color(method), linewidth=1.6,
-                    label=f"{stats.label(method, 'ahab')} ({_seeds(c['runs'])})")
+                    label=f"{stats.label(method, 'ahab')} ({seeds_text(c['runs'])})")
         if not curves:
             ax.text(0.5, 0.5, "no AHAB runs", transform=ax.transAxes, ha="center", color="#555555")
         else:
@@ -56,7 +56,7 @@ def fig_adaptive_tau(runs: Runs, path: str | Path) -> Path:
         ax.set_ylabel("Habituation threshold tau (steps)")
         ax.grid(color="#e3e3e3", linewidth=0.7)
         ax.set_title("AHAB's tau during training (mean ± 1 SD over seeds)")
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def fig_adaptive_resets(runs: Runs, path: str | Path) -> Path:
@@ -67,7 +67,7 @@ def fig_adaptive_resets(runs: Runs, path: str | Path) -> Path:
                   if v is not None] for n in names}
     shift = 1.0 if any(v <= 0 for vs in values.values() for v in vs) else 0.0
     with rc_context(STYLE):
-        fig, (ax,) = _new(max(6.0, 1.3 * len(names) + 2), 4.8)
+        fig, (ax,) = new_figure(max(6.0, 1.3 * len(names) + 2), 4.8)
         ax.set_yscale("log")
         rng = np.random.default_rng(0)  # fixed jitter
         for i, n in enumerate(names):
@@ -86,7 +86,7 @@ def fig_adaptive_resets(runs: Runs, path: str | Path) -> Path:
         ax.grid(axis="y", color="#dddddd", linewidth=0.8)
         ax.set_axisbelow(True)
         ax.set_title("Training episodes with a habituation reset, per run")
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 FIGURES = {"fig_adaptive_tau": fig_adaptive_tau, "fig_adaptive_resets": fig_adaptive_resets}

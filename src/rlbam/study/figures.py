@@ -25,6 +25,7 @@ from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 from rlbam import paper
 from rlbam.atomic_io import atomic_savefig
 from rlbam.study import stats
+from rlbam.study.baselines import baseline_overall
 
 COLORS = {"dql": "#1f77b4", "vql": "#ff7f0e", "mol": "#2ca02c"}
 OTHER_COLOR = "#7f7f7f"
@@ -50,14 +51,16 @@ def shade(method: str, mode: str) -> tuple[float, float, float]:
     return tuple(rgb if mode == "eps" else 1 - 0.55 * (1 - rgb))
 
 
-def _new(width: float, height: float, ncols: int = 1, sharey: bool = False) -> tuple[Figure, list]:
+def new_figure(width: float, height: float, ncols: int = 1, sharey: bool = False) -> tuple[Figure, list]:
+    """A figure of ``ncols`` axes in a row, at the report's DPI, drawn off-screen (Agg)."""
     fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained" if ncols > 1 else None)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, ncols, squeeze=False, sharey=sharey)[0].tolist()
     return fig, axes
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """The figure as a PNG at ``path``, written atomically."""
     path = Path(path)
     return atomic_savefig(fig, path, dpi=DPI, bbox_inches="tight")  # a kill leaves the old figure or the new
 
@@ -93,7 +96,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
             entries.append((x, method, mode, st))
             if st["n"]:
                 tops.append(st["mean"] + (st["sd"] or 0.0))
-            pv = stats._paper_ii(method, mode, key)
+            pv = stats.paper_ii(method, mode, key)
             if pv is not None and method in methods:
                 tops.append(pv)
     top = max(tops) if tops else 1.0
@@ -103,7 +106,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
     span = ylim[1] - ylim[0]
     any_paper = False
     for x, method, mode, st in entries:
-        pv = stats._paper_ii(method, mode, key)
+        pv = stats.paper_ii(method, mode, key)
         if pv is not None:  # at the bar's right edge: clear of the value written above the bar's centre
             ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER)
             any_paper = True
@@ -135,10 +138,11 @@ def _n_text(groups) -> str:
     ns = sorted({len(v) for v in groups.values()})
     if not ns:
         return "no runs"
-    return f"{_seeds(ns[0])} per configuration" if len(ns) == 1 else f"{ns[0]}-{ns[-1]} seeds per configuration"
+    return f"{seeds_text(ns[0])} per configuration" if len(ns) == 1 else f"{ns[0]}-{ns[-1]} seeds per configuration"
 
 
-def _seeds(n: int) -> str:
+def seeds_text(n: int) -> str:
+    """``1 seed`` / ``n seeds``."""
     return f"{n} seed" if n == 1 else f"{n} seeds"
 
 
@@ -146,30 +150,30 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
     """Fig. 2: success rate per method x mode, mean +- 1 SD; the rule-based controller's as a line."""
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
-        fig, (ax,) = _new(8.0, 5.0)
+        fig, (ax,) = new_figure(8.0, 5.0)
         has_paper = _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
-        rb = stats._baseline_overall(baselines, "rule-based")
+        rb = baseline_overall(baselines, "rule-based")
         extra = [_paper_handle()] if has_paper else []
-        if rb and stats._num(rb.get("success_rate")) is not None:
+        if rb and stats.num(rb.get("success_rate")) is not None:
             ax.axhline(rb["success_rate"], color="#333333", linestyle=":", linewidth=1.4, zorder=5)
             extra.append(Line2D([], [], color="#333333", linestyle=":", linewidth=1.4,
                                 label=f"rule-based controller ({100 * rb['success_rate']:.1f} %)"))
         ax.set_ylabel("Success rate (goal within 50 steps)")
         ax.set_title(f"Fig. 2  Success rate on the test episodes (mean ± 1 SD, {_n_text(groups)})")
         _mode_legend(ax, extra)
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def fig3_steps(runs: Runs, path: str | Path) -> Path:
     """Fig. 3: average steps to goal (successful episodes), mean +- 1 SD."""
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
-        fig, (ax,) = _new(8.0, 5.0)
+        fig, (ax,) = new_figure(8.0, 5.0)
         has_paper = _bars(ax, groups, "avg_steps", fmt="{:.2f}")
         ax.set_ylabel("Average steps to goal (decisions, successful episodes)")
         ax.set_title(f"Fig. 3  Average steps to goal (mean ± 1 SD, {_n_text(groups)})")
         _mode_legend(ax, [_paper_handle()] if has_paper else [])
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def fig4_confidence(runs: Runs, path: str | Path) -> Path:
@@ -179,18 +183,19 @@ def fig4_confidence(runs: Runs, path: str | Path) -> Path:
               ("q_margin", "Q-margin", "best − second-best Q (reward units)", None, "{:.2f}"),
               ("certainty", "Action certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15), "{:.3f}"))
     with rc_context(STYLE):
-        fig, axes = _new(15.0, 4.8, ncols=3)
+        fig, axes = new_figure(15.0, 4.8, ncols=3)
         has_paper = False
         for ax, (key, title, ylabel, ylim, fmt) in zip(axes, panels):
             has_paper |= _bars(ax, groups, key, fmt=fmt, ylim=ylim)
-            ax.set_title(title + ("" if stats._paper_ii("dql", "eps", key) is not None else " (no paper value)"))
+            ax.set_title(title + ("" if stats.paper_ii("dql", "eps", key) is not None else " (no paper value)"))
             ax.set_ylabel(ylabel)
         _mode_legend(axes[1], [_paper_handle()] if has_paper else [], below=-0.2)
         fig.suptitle(f"Fig. 4  Decision confidence on the test episodes (mean ± 1 SD, {_n_text(groups)})")
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
-def _block_means(x: np.ndarray, size: int) -> np.ndarray:
+def block_means(x: np.ndarray, size: int) -> np.ndarray:
+    """Means of consecutive blocks of ``size`` values (the last block may be shorter)."""
     n = (x.size // size) * size
     head = x[:n].reshape(-1, size).mean(axis=1)
     return np.concatenate([head, [x[n:].mean()]]) if n < x.size else head
@@ -210,8 +215,8 @@ def epsilon_curves(runs: Runs) -> dict[tuple[str, str], dict[str, Any]]:
         mean = mat.mean(axis=0)
         sd = mat.std(axis=0, ddof=1) if mat.shape[0] > 1 else np.zeros(length)
         block = max(1, int(np.ceil(length / MAX_POINTS)))
-        x = _block_means(np.arange(1, length + 1, dtype=float), block)
-        out[key] = {"episode": x, "mean": _block_means(mean, block), "sd": _block_means(sd, block),
+        x = block_means(np.arange(1, length + 1, dtype=float), block)
+        out[key] = {"episode": x, "mean": block_means(mean, block), "sd": block_means(sd, block),
                     "runs": mat.shape[0], "block": block, "length": length}
     return out
 
@@ -277,7 +282,7 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
         if not runs_n:
             over = "no runs"
         elif len(runs_n) == 1:
-            over = f"mean over {_seeds(min(runs_n))}, band ± 1 SD"
+            over = f"mean over {seeds_text(min(runs_n))}, band ± 1 SD"
         else:
             over = f"mean over {min(runs_n)}-{max(runs_n)} seeds, band ± 1 SD"
         fig.suptitle(f"Fig. 5  Epsilon during training ({over}{note})")
@@ -285,7 +290,7 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
                    Line2D([], [], color="#444444", linestyle="-", linewidth=1.6, label="HAB (habituation)"),
                    Patch(facecolor="#cccccc", label="± 1 SD over seeds")]
         fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def fig6_resets(runs: Runs, path: str | Path) -> Path:
@@ -300,7 +305,7 @@ def fig6_resets(runs: Runs, path: str | Path) -> Path:
                   if v is not None] for m in methods}
     shift = 1.0 if any(v <= 0 for vs in values.values() for v in vs) else 0.0
     with rc_context(STYLE):
-        fig, (ax,) = _new(7.5, 5.0)
+        fig, (ax,) = new_figure(7.5, 5.0)
         ax.set_yscale("log")
         all_vals = [v + shift for vs in values.values() for v in vs] + [
             paper.TABLE_III_RESETS[m][0] for m in methods if m in paper.TABLE_III_RESETS]
@@ -338,8 +343,8 @@ def fig6_resets(runs: Runs, path: str | Path) -> Path:
         ax.legend(handles=handles, loc="upper left", frameon=False)
         n = sorted({len(v) for v in values.values() if v})
         ax.set_title("Fig. 6  Training episodes with a habituation reset, per run"
-                     + (f" ({_seeds(n[0])})" if len(n) == 1 else ""))
-        return _save(fig, path)
+                     + (f" ({seeds_text(n[0])})" if len(n) == 1 else ""))
+        return save_figure(fig, path)
 
 
 def transfer_ranking(runs: Runs) -> list[dict[str, Any]]:
@@ -353,7 +358,7 @@ def transfer_ranking(runs: Runs) -> list[dict[str, Any]]:
         lo, hi = stats.ci95(xs)
         rows.append({"method": method, "mode": mode, "label": stats.label(method, mode), "n": len(xs),
                      "mean": float(np.mean(xs)), "lo": lo, "hi": hi,
-                     "paper": stats._paper_ii(method, mode, "transfer_score")})
+                     "paper": stats.paper_ii(method, mode, "transfer_score")})
     return sorted(rows, key=lambda r: -r["mean"])
 
 
@@ -362,7 +367,7 @@ def fig7_transfer(runs: Runs, path: str | Path) -> Path:
     ranking = transfer_ranking(runs)
     with rc_context(STYLE):
         height = 1.2 + 0.62 * max(len(ranking), 2)
-        fig, (ax,) = _new(8.5, height)
+        fig, (ax,) = new_figure(8.5, height)
         if not ranking:
             ax.text(0.5, 0.5, "no runs with a transfer score", transform=ax.transAxes, ha="center")
             ax.set_yticks([])
@@ -395,7 +400,7 @@ def fig7_transfer(runs: Runs, path: str | Path) -> Path:
         ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.62 / (0.77 * height)),
                   ncol=4, frameon=False)
         ax.set_title("Fig. 7  Transfer-score ranking (mean, 95 % CI over seeds)")
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 LEARNING_WINDOW = 100  # episodes in the trailing mean of a learning curve (the training bar's "recent")
@@ -446,8 +451,8 @@ def learning_curve_data(runs: Runs, window: int = LEARNING_WINDOW) -> dict[tuple
             mat = np.vstack([r[:length] if name == "epsilons" else _trailing_mean(r[:length], window) for r in rows])
             block = max(1, int(np.ceil(length / MAX_POINTS)))
             sd = mat.std(axis=0, ddof=1) if mat.shape[0] > 1 else np.zeros(length)
-            curves[name] = {"episode": _block_means(np.arange(1, length + 1, dtype=float), block),
-                            "mean": _block_means(mat.mean(axis=0), block), "sd": _block_means(sd, block),
+            curves[name] = {"episode": block_means(np.arange(1, length + 1, dtype=float), block),
+                            "mean": block_means(mat.mean(axis=0), block), "sd": block_means(sd, block),
                             "n": mat.shape[0]}
         out[key] = curves
     return out
@@ -497,14 +502,14 @@ def learning_curves(runs: Runs, path: str | Path, title: str | None = None) -> P
                     ax.set_ylabel(ylabel)
                 if r == rows - 1:
                     ax.set_xlabel("Training episode")
-        over = (f"mean over {_seeds(min(seeds))}, band ± 1 SD" if len(seeds) == 1 and min(seeds) > 1
+        over = (f"mean over {seeds_text(min(seeds))}, band ± 1 SD" if len(seeds) == 1 and min(seeds) > 1
                 else "one run" if seeds == {1} else f"mean over {min(seeds)}-{max(seeds)} seeds, band ± 1 SD" if seeds else "no runs")
         fig.suptitle(title or f"Learning curves (trailing mean of {LEARNING_WINDOW} episodes; {over})")
         handles = [Line2D([], [], color="#444444", linestyle="--", linewidth=1.3, label="EPS (epsilon decay)"),
                    Line2D([], [], color="#444444", linestyle="-", linewidth=1.4, label="HAB (habituation)"),
                    Patch(facecolor="#cccccc", label="± 1 SD over seeds")]
         fig.legend(handles=handles, loc="outside lower center", ncol=3, frameon=False)
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 FIGURES = {

@@ -471,7 +471,7 @@ def compare(config: ProfilesStudyConfig, out_dir: str | Path,
 
 
 def _pct_ms(entry: Mapping[str, Any]) -> str:
-    from rlbam.study.report import DASH
+    from rlbam.reporting.numbers import DASH
 
     if entry.get("mean") is None:
         return DASH
@@ -480,7 +480,9 @@ def _pct_ms(entry: Mapping[str, Any]) -> str:
 
 
 def build_doc(data: Mapping[str, Any], out_dir: Path) -> Any:
-    from rlbam.study.report import Bullets, Doc, Heading, Image, Para, Table, code_version, fmt_pct
+    from rlbam.reporting.document import Bullets, Doc, Heading, Image, Para, Table
+    from rlbam.reporting.numbers import fmt_pct
+    from rlbam.reporting.provenance import code_version
 
     doc = Doc()
     names = list(data["profiles"])
@@ -570,13 +572,10 @@ def build_doc(data: Mapping[str, Any], out_dir: Path) -> Any:
 
 def write_report(data: Mapping[str, Any], out_dir: str | Path) -> tuple[Path, Path, Path]:
     """``profiles.json`` (strict JSON), ``report.md`` and a self-contained ``report.html``."""
-    from rlbam.atomic_io import atomic_write_text, write_json
-    from rlbam.study.report import render_html, render_markdown
+    from rlbam.atomic_io import write_json
+    from rlbam.reporting.document import write_documents
 
     out_dir = Path(out_dir)
     json_path = write_json(out_dir / RESULTS_FILE, data, nonfinite="null")
-    doc = build_doc(data, out_dir)
-    title = "RLBAM culture-specific profiles: comparison"
-    md = atomic_write_text(out_dir / "report.md", render_markdown(doc, title))
-    html = atomic_write_text(out_dir / "report.html", render_html(doc, title))
+    md, html = write_documents(build_doc(data, out_dir), "RLBAM culture-specific profiles: comparison", out_dir)
     return json_path, md, html

@@ -1,123 +1,29 @@
 """The study report: ``report.md`` and a self-contained ``report.html`` from stored results.
 
-Both are rendered from one list of blocks (headings, paragraphs, tables, bullet lists, figures),
-so they hold the same tables. Every number is computed from the runs (:mod:`rlbam.study.stats`)
-except the paper's, which are quoted beside ours. Beside the two reports the study directory
-gets ``figures/*.png`` and ``statistics.json`` (everything :func:`stats.summary` returns).
+Both are rendered from one :class:`rlbam.reporting.document.Doc` (headings, paragraphs, tables,
+bullet lists, figures), so they hold the same tables. Every number is computed from the runs
+(:mod:`rlbam.study.summary`) except the paper's, which are quoted beside ours; this module writes
+the words around them (section texts, captions, the verdict rules). Beside the two reports the
+study directory gets ``figures/*.png`` and ``statistics.json`` (everything
+:func:`rlbam.study.summary.summary` returns).
 """
 
 from __future__ import annotations
 
-import base64
-import html
 import json
-import re
-import subprocess
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import rlbam
 from rlbam import paper
-from rlbam.atomic_io import atomic_write_text, write_json
-from rlbam.study import adaptive, adaptive_figures, figures, protocols, stats
+from rlbam.atomic_io import write_json
+from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
+from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
+from rlbam.reporting.provenance import code_version
+from rlbam.study import adaptive, adaptive_figures, claims, figures, protocols, stats
+from rlbam.study.summary import summary
 
-DASH = "—"
-
-
-# ----------------------------------------------------------------------------- blocks
-
-
-@dataclass
-class Heading:
-    level: int
-    text: str
-
-
-@dataclass
-class Para:
-    text: str
-
-
-@dataclass
-class Bullets:
-    items: list[str]
-
-
-@dataclass
-class Table:
-    headers: list[str]
-    rows: list[list[str]]
-    caption: str | None = None
-
-
-@dataclass
-class Image:
-    path: Path
-    rel: str
-    caption: str
-
-
-@dataclass
-class Doc:
-    blocks: list[Any] = field(default_factory=list)
-
-    def add(self, *blocks: Any) -> None:
-        self.blocks.extend(blocks)
-
-
-# ----------------------------------------------------------------------------- formatting
-
-
-def _f(x: Any, digits: int = 3) -> str:
-    if x is None:
-        return DASH
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, int):
-        return str(x)
-    return stats._f(x, digits)
-
-
-def _ms(entry: Mapping[str, Any], digits: int) -> str:
-    """mean ± SD from a :func:`stats.describe` dict."""
-    if entry.get("mean") is None:
-        return DASH
-    if entry.get("sd") is None:
-        return _f(entry["mean"], digits)
-    return f"{_f(entry['mean'], digits)} ± {_f(entry['sd'], digits)}"
-
-
-def _paper(x: float | None, digits: int) -> str:
-    """A quoted number at (at least) the precision the paper printed it with."""
-    if x is None:
-        return DASH
-    return f"{x:.{max(digits, stats._decimals(x))}f}"
-
-
-def fmt_p(p: float | None) -> str:
-    return stats._fp(p) if p is not None else DASH
-
-
-def fmt_pct(x: float | None, digits: int = 1) -> str:
-    return DASH if x is None else f"{100 * x:.{digits}f} %"
-
-
-def code_version() -> dict[str, Any]:
-    """rlbam's version and, when the package sits in a git work tree, its commit."""
-    info: dict[str, Any] = {"version": getattr(rlbam, "__version__", None), "commit": None, "dirty": None}
-    pkg = Path(rlbam.__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(pkg), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            info["commit"] = out.stdout.strip()
-            st = subprocess.run(["git", "-C", str(pkg), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=10)
-            info["dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return info
+# ----------------------------------------------------------------------------- sections
 
 
 def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
@@ -134,23 +40,20 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
     return [(prefix.rstrip("."), text)]
 
 
-# ----------------------------------------------------------------------------- sections
-
-
 def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str]) -> None:
     groups = stats.group_runs(runs)  # every protocol together: methods, modes and seeds present
     methods = sorted({m for m, _ in groups}, key=lambda m: (stats.METHODS + (m,)).index(m))
     modes = sorted({mode for _, mode in groups}, key=lambda m: (stats.MODES + (m,)).index(m))
-    seeds = sorted({s for by_seed in groups.values() for s in by_seed}, key=stats._seed_key)
+    seeds = sorted({s for by_seed in groups.values() for s in by_seed}, key=stats.seed_key)
     grid_methods = list(dict.fromkeys(list(stats.METHODS) + methods))
     grid_modes = list(dict.fromkeys(list(stats.MODES) + modes))
     expected = len(grid_methods) * len(grid_modes) * len(seeds)
     n_runs = len(runs)
     expected *= max(1, len(protocols.split(runs)))
     train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
-    tests = sorted({int(v) for r in runs if (v := stats._num((r.get("metrics") or {}).get("episodes"))) is not None})
+    tests = sorted({int(v) for r in runs if (v := stats.num((r.get("metrics") or {}).get("episodes"))) is not None})
     # the runs keep their wall time under "timing" (older records: under "training")
-    wall = [v for r in runs if (v := stats._num((r.get("timing") or {}).get("wall_time_s"))
+    wall = [v for r in runs if (v := stats.num((r.get("timing") or {}).get("wall_time_s"))
                                  or stats.training_value(r, "wall_time_s")) is not None]
     version = code_version()
     code = f"rlbam {version['version']}"
@@ -205,13 +108,13 @@ def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[st
         cells = [row["label"], str(row["n"])]
         for k in keys:
             v = row["values"][k]
-            cells += [_ms(v, stats.DECIMALS[k]), _paper(v["paper"], stats.DECIMALS[k])]
+            cells += [fmt_mean_sd(v, stats.DECIMALS[k]), fmt_quoted(v["paper"], stats.DECIMALS[k])]
             if k == "avg_steps":
-                cells.append(_ms(row["values"]["train_mean_steps"], 2))
+                cells.append(fmt_mean_sd(row["values"]["train_mean_steps"], 2))
         rows.append(cells)
     doc.add(Table(headers, rows, f"Table II (the paper's metrics; protocol {protocol})"))
     others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS]
-    rows = [[row["label"], str(row["n"])] + [_ms(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
+    rows = [[row["label"], str(row["n"])] + [fmt_mean_sd(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
     doc.add(Table(["Configuration", "n"] + [stats.METRICS[k] for k in others], rows,
                   f"Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes; "
                   f"protocol {protocol})"))
@@ -229,12 +132,12 @@ def _table_iii_section(doc: Doc, t3: Mapping[str, Any], protocol: str) -> None:
     for row in t3["rows"]:
         pp = row["paper"]
         rows.append([
-            row["name"], str(row["n"]), _ms(row["reset_episodes"], 1),
-            f"{_paper(pp['mean'], 1)} ± {_paper(pp['sd'], 1)}" if pp["mean"] is not None else DASH,
+            row["name"], str(row["n"]), fmt_mean_sd(row["reset_episodes"], 1),
+            f"{fmt_quoted(pp['mean'], 1)} ± {fmt_quoted(pp['sd'], 1)}" if pp["mean"] is not None else DASH,
             f"{row['ratio_to_dql']:.1f}x" if row["ratio_to_dql"] is not None else DASH,
             f"{pp['ratio_to_dql']:.1f}x" if pp["ratio_to_dql"] is not None else DASH,
             fmt_pct(row["share"]["mean"]), fmt_pct(pp["share"]),
-            _ms(row["reset_episodes_test"], 1), _ms(row["reset_episodes_fresh"], 1), _ms(row["total_resets"], 1),
+            fmt_mean_sd(row["reset_episodes_test"], 1), fmt_mean_sd(row["reset_episodes_fresh"], 1), fmt_mean_sd(row["total_resets"], 1),
             row["note"] or "",
         ])
     doc.add(Table(["Method", "HAB runs", "Reset episodes / run", "paper", "Ratio to DQL", "paper",
@@ -255,11 +158,11 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
         pp = r["paper"] or {}
         rows.append([
             stats.METHOD_NAMES.get(r["method"], r["method"]), r["name"], str(r["n_pairs"]),
-            _ms({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), _ms({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
-            _f(r["t"], 2), _paper(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), pp.get("p_text", DASH),
-            f"{_f(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
+            fmt_mean_sd({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), fmt_mean_sd({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
+            fmt_cell(r["t"], 2), fmt_quoted(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), pp.get("p_text", DASH),
+            f"{fmt_cell(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
             f"{pp['d']:.2f} ({pp['label']})" if pp else DASH,
-            _f(r["d_z"], 2), _f(r["seeds_for_80_power"]),
+            fmt_cell(r["d_z"], 2), fmt_cell(r["seeds_for_80_power"]),
             "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"], r["power_note"]])),
         ])
     doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "paper p", "d", "paper d",
@@ -276,7 +179,7 @@ def _table_v_section(doc: Doc, t5: Mapping[str, Any], protocol: str) -> None:
         for mode in stats.MODES:
             e = row["modes"][mode]
             pp = e["paper"] or {}
-            cells += [_f(e["F"], 2), fmt_p(e["p"]), _paper(pp.get("F"), 2), pp.get("p_text", DASH)]
+            cells += [fmt_cell(e["F"], 2), fmt_p(e["p"]), fmt_quoted(pp.get("F"), 2), pp.get("p_text", DASH)]
             if e["note"]:
                 notes.append(f"{stats.MODE_NAMES[mode]}: {e['note']}")
         rows.append(cells + ["; ".join(notes)])
@@ -295,7 +198,7 @@ def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
     rows = []
     for r in bt["rows"]:
         rows.append([r["policy"], fmt_pct(r["first_gaze_accuracy"]), fmt_pct(r["paper"]), fmt_pct(r["success_rate"]),
-                     _f(r["stuck"]), _f(r["episodes"]), _f(r["avg_steps"], 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
+                     fmt_cell(r["stuck"]), fmt_cell(r["episodes"]), fmt_cell(r["avg_steps"], 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
                      r["note"] or ""])
     doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
                    "Stress set first gaze", "note"], rows, "Baselines"))
@@ -310,7 +213,7 @@ def _stress_section(doc: Doc, st: Mapping[str, Any], protocol: str) -> None:
                  "alone would miss. Learners: mean ± SD over seeds, protocol " + protocol + "; baselines: one "
                  "evaluation each." + (f" States per factor: {counts}." if counts else "")))
     headers = ["Policy", "n"] + ["overall" if f == "overall" else f"decided by {f}" for f in st["factors"]]
-    rows = [[r["label"], str(r["n"])] + [_ms(r["values"][f], 3) for f in st["factors"]] for r in st["rows"]]
+    rows = [[r["label"], str(r["n"])] + [fmt_mean_sd(r["values"][f], 3) for f in st["factors"]] for r in st["rows"]]
     doc.add(Table(headers, rows, f"Stress set (protocol {protocol})"))
 
 
@@ -341,7 +244,7 @@ def _sensitivity_section(doc: Doc, sens: Mapping[str, Any]) -> None:
     rows = []
     for r in sens["table_ii"]:
         digits = stats.DECIMALS.get(r["metric"], 3)
-        rows.append([r["label"], r["name"]] + [_ms(r["values"].get(p, {}), digits) for p in ps]
+        rows.append([r["label"], r["name"]] + [fmt_mean_sd(r["values"].get(p, {}), digits) for p in ps]
                     + [DASH if r["changes"] is None else ("**yes**" if r["changes"] else "no")])
     doc.add(Table(["Configuration", "Metric"] + ps + ["changes"], rows, "Table II means per protocol"))
 
@@ -350,7 +253,7 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
                       figs: Mapping[str, Path], study_dir: Path) -> None:
     """AHAB vs EPS and HAB, the tau sweep, and the paper's question (rlbam.study.adaptive)."""
     settings = ad.get("settings") or {}
-    rule = (f"tau = clamp(ceil({_f(settings.get('multiplier'), 2)} x the {_f(settings.get('percentile'), 0)}th percentile "
+    rule = (f"tau = clamp(ceil({fmt_cell(settings.get('multiplier'), 2)} x the {fmt_cell(settings.get('percentile'), 0)}th percentile "
             f"of the last {settings.get('window')} reset-free successful training episodes' lengths), "
             f"{settings.get('tau_min')}, {settings.get('tau_max')}), starting at {settings.get('tau')}"
             if settings else "no AHAB runs")
@@ -365,10 +268,10 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
     for r in ad["configurations"]:
         tau = r["tau"]
         if r["mode"] == "ahab":
-            tau_text = f"adaptive: mean {_ms(tau['mean'], 1)}, final {_ms(tau['final'], 1)}, max {_ms(tau['max'], 1)}"
+            tau_text = f"adaptive: mean {fmt_mean_sd(tau['mean'], 1)}, final {fmt_mean_sd(tau['final'], 1)}, max {fmt_mean_sd(tau['max'], 1)}"
         else:
             tau_text = DASH if tau["fixed"] is None else str(tau["fixed"])
-        rows.append([r["label"], str(r["n"]), tau_text] + [_ms(r["values"][k], adaptive.DECIMALS[k]) for k in keys])
+        rows.append([r["label"], str(r["n"]), tau_text] + [fmt_mean_sd(r["values"][k], adaptive.DECIMALS[k]) for k in keys])
     doc.add(Table(["Configuration", "n", "tau"] + [adaptive.KEYS[k] for k in keys], rows,
                   f"Configurations, mean ± SD over seeds (protocol {protocol})"))
     for title, table in (("AHAB vs EPS and HAB", ad["ahab_tests"]), ("Tau sweep vs EPS and HAB", ad["sweep_tests"])):
@@ -378,9 +281,9 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
         for r in table["rows"]:
             d = adaptive.DECIMALS.get(r["metric"], 3)
             rows.append([r["candidate"], r["reference"], r["name"], str(r["n_pairs"]),
-                         _ms({"mean": r["mean_cand"], "sd": r["sd_cand"]}, d), _ms({"mean": r["mean_ref"], "sd": r["sd_ref"]}, d),
-                         _f(r["t"], 2), fmt_p(r["p"]), fmt_p(r["p_holm"]),
-                         f"{_f(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH, _f(r["seeds_for_80_power"]),
+                         fmt_mean_sd({"mean": r["mean_cand"], "sd": r["sd_cand"]}, d), fmt_mean_sd({"mean": r["mean_ref"], "sd": r["sd_ref"]}, d),
+                         fmt_cell(r["t"], 2), fmt_p(r["p"]), fmt_p(r["p_holm"]),
+                         f"{fmt_cell(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH, fmt_cell(r["seeds_for_80_power"]),
                          "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"],
                                                  r["power_note"]]))])
         doc.add(Table(["Candidate", "Reference", "Metric", "pairs", "candidate", "reference", "t", "p", "p (Holm)", "d",
@@ -399,9 +302,7 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
                      "worse* part holds unless the candidate is significantly worse (Holm p < 0.05). Parts combine as "
                      "in section 7."))
     for name, path in figs.items():
-        rel = Path(path).resolve().relative_to(study_dir.resolve()).as_posix() if Path(path).resolve().is_relative_to(
-            study_dir.resolve()) else str(path)
-        doc.add(Image(Path(path), rel, ADAPTIVE_CAPTIONS.get(name, name)))
+        doc.add(relative_image(path, study_dir, ADAPTIVE_CAPTIONS.get(name, name)))
 
 
 ADAPTIVE_CAPTIONS = {
@@ -428,7 +329,7 @@ RULES = [
 
 
 def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
-    counts = {v: sum(c["verdict"] == v for c in cl) for v in (stats.HOLDS, stats.NOT_SIGNIFICANT, stats.FAILS, stats.NOT_TESTABLE)}
+    counts = {v: sum(c["verdict"] == v for c in cl) for v in (claims.HOLDS, claims.NOT_SIGNIFICANT, claims.FAILS, claims.NOT_TESTABLE)}
     doc.add(Heading(2, "7. The paper's claims, tested"),
             Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + "."),
             Table(["#", "Claim", "Source", "Verdict", "Rule"],
@@ -455,9 +356,7 @@ def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> Non
     }
     doc.add(Heading(2, "8. Figures"))
     for name, path in figs.items():
-        rel = Path(path).resolve().relative_to(study_dir.resolve()).as_posix() if Path(path).resolve().is_relative_to(
-            study_dir.resolve()) else str(path)
-        doc.add(Image(Path(path), rel, captions.get(name, name)))
+        doc.add(relative_image(path, study_dir, captions.get(name, name)))
 
 
 def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
@@ -474,79 +373,6 @@ def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
     doc.add(Para(text), Bullets([d["text"] for d in diffs]))
 
 
-# ----------------------------------------------------------------------------- rendering
-
-
-def _md_inline(text: str) -> str:
-    return text.replace("\n", " ")
-
-
-def _md_cell(text: str) -> str:
-    return _md_inline(str(text)).replace("|", "\\|") or " "
-
-
-def render_markdown(doc: Doc, title: str) -> str:
-    out = [f"# {title}", ""]
-    for b in doc.blocks:
-        if isinstance(b, Heading):
-            out += ["#" * b.level + " " + b.text, ""]
-        elif isinstance(b, Para):
-            out += [_md_inline(b.text), ""]
-        elif isinstance(b, Bullets):
-            out += [f"- {_md_inline(i)}" for i in b.items] + [""]
-        elif isinstance(b, Table):
-            if b.caption:
-                out += [f"*{b.caption}*", ""]
-            out.append("| " + " | ".join(_md_cell(h) for h in b.headers) + " |")
-            out.append("|" + "|".join(" --- " for _ in b.headers) + "|")
-            out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
-            out.append("")
-        elif isinstance(b, Image):
-            out += [f"![{b.caption}]({b.rel})", "", f"*{b.caption}*", ""]
-    return "\n".join(out).rstrip() + "\n"
-
-
-def _html_inline(text: str) -> str:
-    t = html.escape(str(text))
-    t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
-    return re.sub(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])", r"<em>\1</em>", t)
-
-
-CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;max-width:1200px;margin:2em auto;
-padding:0 1.2em;color:#1d1d1f;line-height:1.45}
-h1{font-size:1.7em;border-bottom:2px solid #ddd;padding-bottom:.3em}h2{margin-top:2em;border-bottom:1px solid #eee}
-table{border-collapse:collapse;margin:.8em 0 1.4em;font-size:.86em;display:block;overflow-x:auto}
-th,td{border:1px solid #d5d5d5;padding:.3em .55em;text-align:left;vertical-align:top}
-th{background:#f2f4f7}tr:nth-child(even) td{background:#fafbfc}caption{caption-side:top;text-align:left;
-font-style:italic;padding:.3em 0;color:#555}figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #eee}
-figcaption{color:#555;font-style:italic}li{margin:.2em 0}
-"""
-
-
-def render_html(doc: Doc, title: str) -> str:
-    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-           f"<title>{html.escape(title)}</title>", f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
-    for b in doc.blocks:
-        if isinstance(b, Heading):
-            out.append(f"<h{b.level}>{_html_inline(b.text)}</h{b.level}>")
-        elif isinstance(b, Para):
-            out.append(f"<p>{_html_inline(b.text)}</p>")
-        elif isinstance(b, Bullets):
-            out.append("<ul>" + "".join(f"<li>{_html_inline(i)}</li>" for i in b.items) + "</ul>")
-        elif isinstance(b, Table):
-            cap = f"<caption>{_html_inline(b.caption)}</caption>" if b.caption else ""
-            head = "<tr>" + "".join(f"<th>{_html_inline(h)}</th>" for h in b.headers) + "</tr>"
-            body = "".join("<tr>" + "".join(f"<td>{_html_inline(c)}</td>" for c in row) + "</tr>" for row in b.rows)
-            out.append(f"<table>{cap}<thead>{head}</thead><tbody>{body}</tbody></table>")
-        elif isinstance(b, Image):
-            data = base64.b64encode(Path(b.path).read_bytes()).decode("ascii")
-            out.append(f'<figure><img alt="{html.escape(b.caption)}" src="data:image/png;base64,{data}">'
-                       f"<figcaption>{_html_inline(b.caption)}</figcaption></figure>")
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
-
-
 # ----------------------------------------------------------------------------- entry point
 
 
@@ -555,7 +381,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
           adaptive_summary: Mapping[str, Any] | None = None, adaptive_figs: Mapping[str, Path] | None = None) -> Doc:
     """The report: sections 2-9 for the main protocol (the first), section 10 comparing protocols."""
     main = next(iter(summaries))
-    summary = summaries[main]
+    results = summaries[main]
     main_runs = protocols.split(runs).get(main, [])
     doc = Doc()
     doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
@@ -564,17 +390,17 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
                  + (", section 10 compares the protocols." if len(summaries) > 1 else ".")
                  + (f" Section {10 + (len(summaries) > 1)} is on adaptive habituation and MOL's threshold."
                     if adaptive_summary else "")))
-    _config_section(doc, runs, config, summary["issues"])
-    _table_ii_section(doc, summary["table_ii"], main_runs, main)
-    _table_iii_section(doc, summary["table_iii"], main)
-    _table_iv_section(doc, summary["table_iv"], main)
-    _table_v_section(doc, summary["table_v"], main)
-    _baselines_section(doc, summary["baselines"])
-    _stress_section(doc, summary["stress"], main)
+    _config_section(doc, runs, config, results["issues"])
+    _table_ii_section(doc, results["table_ii"], main_runs, main)
+    _table_iii_section(doc, results["table_iii"], main)
+    _table_iv_section(doc, results["table_iv"], main)
+    _table_v_section(doc, results["table_v"], main)
+    _baselines_section(doc, results["baselines"])
+    _stress_section(doc, results["stress"], main)
     _mol_section(doc, config)
-    _claims_section(doc, summary["claims"], main)
+    _claims_section(doc, results["claims"], main)
     _figures_section(doc, figs, study_dir)
-    _differences_section(doc, summary["differences"])
+    _differences_section(doc, results["differences"])
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))
     if adaptive_summary:
@@ -595,7 +421,7 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     runs, sweep = adaptive.split_sweep(runs)
     order = tuple((config or {}).get("protocol") or ()) if isinstance(config, Mapping) else ()
     by_protocol = protocols.split(runs, order) or {(order or (protocols.DEFAULT_PROTOCOL,))[0]: []}
-    summaries = {p: stats.summary(rs, baselines) for p, rs in by_protocol.items()}
+    summaries = {p: summary(rs, baselines) for p, rs in by_protocol.items()}
     main = next(iter(summaries))
     figs = figures.make_all(by_protocol[main], study_dir / "figures", baselines)
     main_sweep = protocols.split(sweep).get(main, [])
@@ -603,9 +429,7 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     adaptive_figs = (adaptive_figures.make_all(list(by_protocol[main]) + main_sweep, study_dir / "figures")
                      if adaptive_summary else {})
     doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs)
-    title = "RLBAM ablation study: report"
-    md_path = atomic_write_text(study_dir / "report.md", render_markdown(doc, title))
-    html_path = atomic_write_text(study_dir / "report.html", render_html(doc, title))
+    md_path, html_path = write_documents(doc, "RLBAM ablation study: report", study_dir)
     extra: dict[str, Any] = {"protocol": main}
     if len(summaries) > 1:
         extra["protocols"] = summaries

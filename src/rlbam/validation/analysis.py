@@ -16,7 +16,7 @@ from rlbam.scene import (
     N_ACTIONS,
     TARGETS,
 )
-from rlbam.study.stats import _num, describe
+from rlbam.study.stats import describe, num
 from rlbam.validation.protocol import (
     AMBIGUOUS_BAND,
     LOW_SALIENCY,
@@ -158,8 +158,8 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
                      f"(correct all {good[0]:.3f}, incorrect all {bad[0]:.3f})")
     else:
         res = stats.ttest_ind(good, bad, equal_var=False)
-        out["t"], out["p"] = _num(res.statistic), _num(res.pvalue)
-        out["df"] = _num(getattr(res, "df", None))
+        out["t"], out["p"] = num(res.statistic), num(res.pvalue)
+        out["df"] = num(getattr(res, "df", None))
     if gm and bm:
         mean_bad = float(np.mean(bm))
         if mean_bad > 0:
@@ -175,7 +175,7 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
         notes.append(f"Spearman rho undefined: confidence is constant ({confs[0]:.3f}) across decisions")
     else:
         rho, p = stats.spearmanr(confs, correct)
-        out["spearman_rho"], out["spearman_p"] = _num(rho), _num(p)
+        out["spearman_rho"], out["spearman_p"] = num(rho), num(p)
     out["notes"] = notes
     out["paper"] = paper.VALIDATION_CONFIDENCE
     return out

@@ -9,10 +9,12 @@ from typing import Any
 import numpy as np
 
 from rlbam import paper
-from rlbam.atomic_io import atomic_savefig, atomic_write_text, write_json
+from rlbam.atomic_io import atomic_savefig, write_json
+from rlbam.reporting.document import Bullets, Doc, Heading, Image, Para, Table, write_documents
+from rlbam.reporting.numbers import DASH, fmt_pct, p_equals
+from rlbam.reporting.provenance import code_version
 from rlbam.runtime.decision import QPolicy
 from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.study.report import fmt_p, fmt_pct
 from rlbam.validation.analysis import analyse, confusion, gap_decomposition, paper_consistency
 from rlbam.validation.protocol import TrialResult, ValidationConfig, draw_trials, run_trials
 
@@ -81,28 +83,27 @@ def fig8_confusion(results: Sequence[TrialResult], path: str | Path, title: str 
 
 def _ci(ci: Sequence[float | None] | None) -> str:
     if not ci or ci[0] is None:
-        return "—"
+        return DASH
     return f"[{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] %"
 
 
 def _n3(x: float | None, digits: int = 3) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
+    return DASH if x is None else f"{x:.{digits}f}"
 
 
 def _peq(p: float | None) -> str:
     """``p = 0.012`` or ``p < 0.001`` (``p = —`` when undefined)."""
-    text = fmt_p(p)
-    return f"p {text}" if text.startswith("<") else f"p = {text}"
+    return p_equals(p, missing=DASH)
 
 
 def _ms(d: Mapping[str, Any], digits: int = 3) -> str:
     if d.get("mean") is None:
-        return "—"
+        return DASH
     return f"{d['mean']:.{digits}f}" + (f" ± {d['sd']:.{digits}f}" if d.get("sd") is not None else "") + f" (n={d['n']})"
 
 
 def _pts(x: float | None) -> str:
-    return "—" if x is None else f"{x:+.1f}" if x < 0 else f"{x:.1f}"
+    return DASH if x is None else f"{x:+.1f}" if x < 0 else f"{x:.1f}"
 
 
 def table_vi_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
@@ -112,7 +113,7 @@ def table_vi_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
     for row in [*t6["rows"], t6["overall"]]:
         pp = row["paper"]
         out.append([row["category"], str(row["n"]), fmt_pct(row["accuracy"]), _ci(row["ci"]), _n3(row["mean_confidence"]),
-                    str(pp["n"]) if pp else "—", fmt_pct(pp["accuracy"]) if pp else "—", _ci(pp["ci"]) if pp else "—"])
+                    str(pp["n"]) if pp else DASH, fmt_pct(pp["accuracy"]) if pp else DASH, _ci(pp["ci"]) if pp else DASH])
     return out
 
 
@@ -128,7 +129,7 @@ def table_vii_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
         pp = row["paper"]
         name = _label(row["class"]) + ("" if row["in_macro"] else " (no trials)")
         out.append([name, _n3(row["precision"]), _n3(row["recall"]), _n3(row["f1"]), str(row["support"]), str(row["predicted"]),
-                    *([_n3(pp["precision"]), _n3(pp["recall"]), _n3(pp["f1"]), str(pp["support"])] if pp else ["—"] * 4)])
+                    *([_n3(pp["precision"]), _n3(pp["recall"]), _n3(pp["f1"]), str(pp["support"])] if pp else [DASH] * 4)])
     m, pm = t7["macro"], t7["paper_macro"]
     out.append([f"Macro average ({len(m['classes'])} classes)", _n3(m["precision"]), _n3(m["recall"]), _n3(m["f1"]),
                 str(m["support"]), "", _n3(pm["precision"]), _n3(pm["recall"]), _n3(pm["f1"]), str(pm["support"])])
@@ -145,7 +146,7 @@ def confidence_rows(analysis: Mapping[str, Any]) -> list[list[str]]:
         ["Welch's t (correct vs incorrect)", f"t = {_n3(c['t'], 2)}{df}, {_peq(c['p'])}", f"t = {pp['t']:.2f}, p = {pp['p_text']}"],
         ["Q-margin, correct (mean)", _ms(c["margin_correct"]), f"{pp['margin_correct']:.3f}"],
         ["Q-margin, incorrect (mean)", _ms(c["margin_incorrect"]), f"{pp['margin_incorrect']:.3f}"],
-        ["Q-margin ratio correct / incorrect", "—" if c["margin_ratio"] is None else f"{c['margin_ratio']:.2f}x",
+        ["Q-margin ratio correct / incorrect", DASH if c["margin_ratio"] is None else f"{c['margin_ratio']:.2f}x",
          f"{pp['margin_ratio']:.2f}x"],
         ["Spearman rho (confidence vs correctness)", f"{_n3(c['spearman_rho'], 2)}, {_peq(c['spearman_p'])}",
          f"{pp['spearman_rho']:.2f}, p {pp['spearman_p_text'].replace('<', '< ')}"],
@@ -224,15 +225,13 @@ def consistency_notes() -> list[str]:
 
 def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, config: ValidationConfig | None,
                  fig_path: Path, source: str | None = None, version: str | None = None):
-    from rlbam.study.report import Bullets, Doc, Heading, Image, Para, Table, code_version
-
     doc = Doc()
     n = analysis["n"]
     doc.add(Para(f"Real-world validation protocol of the paper (Sec. VI.C): {n} trials"
                  + (f" from {source}" if source else "") + ". Every number is computed here, except those marked *paper*, "
                  "quoted from the paper (Tables VI-VII, Sec. VI.C and VII)."))
     version = version or code_version()
-    rows = [["Source", source or "—"], ["Trials", str(n)],
+    rows = [["Source", source or DASH], ["Trials", str(n)],
             ["Code", f"rlbam {version['version']}" + (f", commit {version['commit'][:12]}" if version["commit"] else "")]]
     if config is not None:
         rows += [["Trials per category", ", ".join(f"{k} {v}" for k, v in config.counts.items())],
@@ -290,16 +289,12 @@ def write_validation_report(out_dir: str | Path, analysis: Mapping[str, Any], ga
                             config: ValidationConfig | None = None, *, source: str | None = None) -> tuple[Path, Path]:
     """Write ``report.md``, ``report.html`` (self-contained: the figure embedded),
     ``validation.json`` and ``fig8.png`` into ``out_dir``; return the two report paths."""
-    from rlbam.study.report import code_version, render_html, render_markdown
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig = draw_confusion(analysis["confusion"], out_dir / "fig8.png")
     version = code_version()  # a few git calls: once
     doc = build_report(analysis, gap, config, fig, source, version)
-    title = "RLBAM real-world validation protocol: report"
-    md = atomic_write_text(out_dir / "report.md", render_markdown(doc, title))
-    html = atomic_write_text(out_dir / "report.html", render_html(doc, title))
+    md, html = write_documents(doc, "RLBAM real-world validation protocol: report", out_dir)
     write_json(out_dir / "validation.json", {
         "source": source, "code": version, "config": config.to_dict() if config is not None else None,
         "analysis": analysis, "gap": gap,

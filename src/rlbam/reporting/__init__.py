@@ -1,0 +1,12 @@
+"""What every rlbam report is made of, shared by the study report (:mod:`rlbam.study.report`),
+the profile comparison (:mod:`rlbam.study.profiles`) and the validation report
+(:mod:`rlbam.validation.report`).
+
+* :mod:`rlbam.reporting.document`: the document model (headings, paragraphs, bullet lists,
+  tables, figures) and its two renderings, Markdown and a self-contained HTML page;
+* :mod:`rlbam.reporting.numbers`: how numbers, p-values, percentages and the paper's quoted
+  figures are written;
+* :mod:`rlbam.reporting.provenance`: the code version a report states.
+
+It imports nothing of :mod:`rlbam.study` or :mod:`rlbam.validation`, so both can use it.
+"""
