@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from rlbam.study import adaptive, report, stats
+from rlbam.study import adaptive, claims, report, stats
 from rlbam.study.grid import StudyConfig, build_config, load_toml
 
 SEEDS = 9
@@ -61,18 +61,18 @@ def test_ahab_that_restores_mol_rescues_it():
     runs = study({**MOL_HARMED, ("mol", "ahab"): dict(resets=50)})
     s = adaptive.summary(runs)
     q = question(s, "A1")
-    assert q["verdict"] == stats.HOLDS
+    assert q["verdict"] == claims.HOLDS
     assert set(q["numbers"]["harmed_by_hab"]) == {"Success rate", "Avg steps", "Training episode length"}
     assert q["numbers"]["resets_removed"] == pytest.approx(1 - 50 / 7000, abs=0.01)
     better = [p for p in q["parts"] if " > " in p["part"] or " < " in p["part"]]
-    assert len(better) == 4 and all(p["verdict"] == stats.HOLDS for p in better)  # resets + 3 harmed metrics
+    assert len(better) == 4 and all(p["verdict"] == claims.HOLDS for p in better)  # resets + 3 harmed metrics
 
 
 def test_ahab_that_keeps_resetting_mol_does_not_rescue_it():
     runs = study({**MOL_HARMED, ("mol", "ahab"): dict(success_rate=0.90, avg_steps=6.0, train_steps=9.0, resets=7000)})
     q = question(adaptive.summary(runs), "A1")
-    assert q["verdict"] == stats.FAILS  # significantly worse than MOL-EPS on success, steps
-    failed = {p["part"] for p in q["parts"] if p["verdict"] == stats.FAILS}
+    assert q["verdict"] == claims.FAILS  # significantly worse than MOL-EPS on success, steps
+    failed = {p["part"] for p in q["parts"] if p["verdict"] == claims.FAILS}
     assert "MOL-AHAB not significantly worse than MOL-EPS on Success rate" in failed
 
 
@@ -80,25 +80,25 @@ def test_nothing_to_rescue_is_said_when_hab_does_mol_no_harm():
     runs = study({("mol", "eps"): {}, ("mol", "hab"): dict(resets=700), ("mol", "ahab"): dict(resets=60)})
     q = question(adaptive.summary(runs), "A1")
     assert q["numbers"]["harmed_by_hab"] == [] and "nothing there to rescue" in q["context"]
-    assert q["verdict"] == stats.HOLDS  # fewer resets, and no worse than either
+    assert q["verdict"] == claims.HOLDS  # fewer resets, and no worse than either
 
 
 def test_ahab_keeps_what_hab_gives_dql_or_not():
     keeps = adaptive.summary(study({**DQL_HELPED, ("dql", "ahab"): dict(avg_steps=2.0, confidence=0.6, resets=40)}))
     q = question(keeps, "A2")
-    assert q["verdict"] == stats.HOLDS
+    assert q["verdict"] == claims.HOLDS
     assert set(q["numbers"]["gains_of_hab"]) == {"Avg steps", "Softmax confidence"}
     assert q["numbers"]["tau"]["final"]["mean"] == pytest.approx(15 + 4)  # 15 + seed, seeds 0-8
     loses = adaptive.summary(study({**DQL_HELPED, ("dql", "ahab"): dict(avg_steps=2.3)}))
-    assert question(loses, "A2")["verdict"] == stats.FAILS
+    assert question(loses, "A2")["verdict"] == claims.FAILS
 
 
 def test_the_tau_sweep_answers_per_tau_in_its_own_family():
     runs = study({**MOL_HARMED, ("mol", "ahab"): dict(resets=50)},
                  sweep={30: dict(resets=20), 50: dict(success_rate=0.90, avg_steps=6.0, train_steps=9.0, resets=7000)})
     s = adaptive.summary(runs)
-    assert question(s, "T30")["verdict"] == stats.HOLDS
-    assert question(s, "T50")["verdict"] == stats.FAILS
+    assert question(s, "T30")["verdict"] == claims.HOLDS
+    assert question(s, "T50")["verdict"] == claims.FAILS
     sweep_rows = s["sweep_tests"]["rows"]
     assert {r["candidate"] for r in sweep_rows} == {"MOL-HAB (tau 30)", "MOL-HAB (tau 50)"}
     assert {r["reference"] for r in sweep_rows} == {"MOL-EPS", "MOL-HAB (tau 10)"}
@@ -134,7 +134,7 @@ def test_no_ahab_and_no_sweep_gives_no_section():
 
 def test_missing_configurations_are_not_testable():
     s = adaptive.summary(study({("mol", "ahab"): dict(resets=50)}))
-    assert question(s, "A1")["verdict"] == stats.NOT_TESTABLE
+    assert question(s, "A1")["verdict"] == claims.NOT_TESTABLE
 
 
 # --------------------------------------------------------------------------- the grid

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rlbam import paper
-from rlbam.study import figures, report, stats
+from rlbam.study import claims, figures, report, stats
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -179,7 +179,7 @@ def test_report_sections_and_claims(written):
         assert heading in md
     for name in figures.FIGURES:
         assert f"(figures/{name}.png)" in md and (out / "figures" / f"{name}.png").exists()
-    cl = stats.claims(synthetic_study(), BASELINES)
+    cl = claims.claims(synthetic_study(), BASELINES)
     for c in cl:
         assert f"**({c['id']}) {c['claim']}: {c['verdict']}.**" in md
     assert "| training.episodes | 10000 |" in md and "| study.seeds | 9 |" in md  # the config, flattened

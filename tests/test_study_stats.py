@@ -10,7 +10,7 @@ import pytest
 from scipy import stats as sps
 
 from rlbam import paper
-from rlbam.study import stats
+from rlbam.study import baselines, claims, differences, stats, summary
 
 # --------------------------------------------------------------------------- synthetic runs
 
@@ -252,19 +252,19 @@ def test_one_seed_and_missing_method_do_not_crash():
     e = t5["rows"][0]["modes"]["eps"]
     assert e["F"] is not None or e["note"]  # two methods remain
     assert "no data: MOL" in (t5["rows"][2]["modes"]["hab"]["note"] or "")
-    cl = stats.claims(no_mol, BASELINES)
-    assert claim(cl, 5)["verdict"] == stats.NOT_TESTABLE
-    assert claim(cl, 7)["verdict"] == stats.NOT_TESTABLE and "not testable" in claim(cl, 7)["evidence"]
-    assert claim(cl, 2)["verdict"] in (stats.HOLDS, stats.NOT_SIGNIFICANT, stats.FAILS)
+    cl = claims.claims(no_mol, BASELINES)
+    assert claim(cl, 5)["verdict"] == claims.NOT_TESTABLE
+    assert claim(cl, 7)["verdict"] == claims.NOT_TESTABLE and "not testable" in claim(cl, 7)["evidence"]
+    assert claim(cl, 2)["verdict"] in (claims.HOLDS, claims.NOT_SIGNIFICANT, claims.FAILS)
 
     only_eps = make_study(configs=[("dql", "eps")])
     r = row(stats.table_iv(only_eps), "dql", "avg_steps")
     assert r["p"] is None and "no HAB runs" in r["note"]
-    assert claim(stats.claims(only_eps), 1)["verdict"] == stats.NOT_TESTABLE
+    assert claim(claims.claims(only_eps), 1)["verdict"] == claims.NOT_TESTABLE
 
     for runs in (one, no_mol, only_eps, []):
-        json.dumps(stats.summary(runs, BASELINES), allow_nan=False)
-        json.dumps(stats.summary(runs, None), allow_nan=False)
+        json.dumps(summary.summary(runs, BASELINES), allow_nan=False)
+        json.dumps(summary.summary(runs, None), allow_nan=False)
 
 
 def test_all_equal_values_everywhere():
@@ -278,10 +278,10 @@ def test_all_equal_values_everywhere():
     success = next(r for r in t5["rows"] if r["metric"] == "success_rate")
     e = success["modes"]["hab"]  # methods differ, no variance within: Kruskal-Wallis
     assert e["F"] is None and e["test"] == "Kruskal-Wallis" and e["p"] is not None
-    cl = stats.claims(runs, BASELINES)
-    assert claim(cl, 11)["verdict"] == stats.NOT_SIGNIFICANT and "no variance" in claim(cl, 11)["evidence"]
-    assert claim(cl, 2)["verdict"] == stats.NOT_SIGNIFICANT
-    json.dumps(stats.summary(runs, BASELINES), allow_nan=False)
+    cl = claims.claims(runs, BASELINES)
+    assert claim(cl, 11)["verdict"] == claims.NOT_SIGNIFICANT and "no variance" in claim(cl, 11)["evidence"]
+    assert claim(cl, 2)["verdict"] == claims.NOT_SIGNIFICANT
+    json.dumps(summary.summary(runs, BASELINES), allow_nan=False)
 
 
 # --------------------------------------------------------------------------- Table V
@@ -320,36 +320,36 @@ def _steps_study(hab_steps):
 
 
 def test_claim_fewer_steps_holds_with_a_large_effect():
-    cl = stats.claims(_steps_study(lambda eps: [x - 1.0 + 0.05 * ((i % 3) - 1) for i, x in enumerate(eps)]), BASELINES)
+    cl = claims.claims(_steps_study(lambda eps: [x - 1.0 + 0.05 * ((i % 3) - 1) for i, x in enumerate(eps)]), BASELINES)
     c = claim(cl, 2)
-    assert c["verdict"] == stats.HOLDS
+    assert c["verdict"] == claims.HOLDS
     assert c["numbers"]["table_iv"]["p_holm"] < 0.05 and c["numbers"]["table_iv"]["mean_diff"] > 0
 
 
 def test_claim_fewer_steps_not_significant_for_identical_distributions():
-    cl = stats.claims(_steps_study(lambda eps: eps[::-1]), BASELINES)  # same values, shuffled over seeds
+    cl = claims.claims(_steps_study(lambda eps: eps[::-1]), BASELINES)  # same values, shuffled over seeds
     c = claim(cl, 2)
-    assert c["verdict"] == stats.NOT_SIGNIFICANT
+    assert c["verdict"] == claims.NOT_SIGNIFICANT
     assert c["numbers"]["table_iv"]["mean_diff"] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_claim_fewer_steps_does_not_hold_when_reversed():
-    cl = stats.claims(_steps_study(lambda eps: [x + 1.0 + 0.05 * ((i % 3) - 1) for i, x in enumerate(eps)]), BASELINES)
-    assert claim(cl, 2)["verdict"] == stats.FAILS
+    cl = claims.claims(_steps_study(lambda eps: [x + 1.0 + 0.05 * ((i % 3) - 1) for i, x in enumerate(eps)]), BASELINES)
+    assert claim(cl, 2)["verdict"] == claims.FAILS
 
 
 def test_claims_on_a_paper_like_study():
-    cl = stats.claims(make_study(), BASELINES)
+    cl = claims.claims(make_study(), BASELINES)
     assert [c["id"] for c in cl] == list(range(1, 13))
     v = {c["id"]: c["verdict"] for c in cl}
-    assert v[1] == stats.HOLDS  # DQL 1.0 everywhere
-    assert v[5] == stats.HOLDS  # MOL-HAB success 0.95 vs 0.999, steps 16 vs 7.8, transfer 0.65 vs 0.717
-    assert v[7] == stats.HOLDS  # 45 < 93 << 7368
-    assert v[8] == stats.FAILS  # VQL and MOL first-gaze accuracy below the rule-based 0.93
-    assert v[9] == stats.HOLDS and v[10] == stats.HOLDS
-    assert v[11] == stats.HOLDS  # transfer SD 0.004 vs 0.02
+    assert v[1] == claims.HOLDS  # DQL 1.0 everywhere
+    assert v[5] == claims.HOLDS  # MOL-HAB success 0.95 vs 0.999, steps 16 vs 7.8, transfer 0.65 vs 0.717
+    assert v[7] == claims.HOLDS  # 45 < 93 << 7368
+    assert v[8] == claims.FAILS  # VQL and MOL first-gaze accuracy below the rule-based 0.93
+    assert v[9] == claims.HOLDS and v[10] == claims.HOLDS
+    assert v[11] == claims.HOLDS  # transfer SD 0.004 vs 0.02
     for c in cl:
-        assert c["verdict"] in (stats.HOLDS, stats.FAILS, stats.NOT_SIGNIFICANT, stats.NOT_TESTABLE)
+        assert c["verdict"] in (claims.HOLDS, claims.FAILS, claims.NOT_SIGNIFICANT, claims.NOT_TESTABLE)
         assert c["evidence"] and c["rule"] and c["parts"]
     c7 = claim(cl, 7)
     assert c7["numbers"]["paper_means"]["mol"] == paper.TABLE_III_RESETS["mol"][0]
@@ -360,12 +360,12 @@ def test_threshold_claims_fail_when_the_threshold_fails():
     success = [1.0] * 8 + [0.99]
     resets = {"mol": [200, 210, 190, 205, 195, 200, 202, 198, 201]}  # only ~2x VQL's 93
     runs = make_study(overrides={("dql", "hab"): {"success_rate": success}, ("mol", "hab"): {"resets": resets["mol"]}})
-    cl = stats.claims(runs, BASELINES)
+    cl = claims.claims(runs, BASELINES)
     c1 = claim(cl, 1)
-    assert c1["verdict"] == stats.FAILS and c1["numbers"]["hab"]["failed_episodes"] == 10
+    assert c1["verdict"] == claims.FAILS and c1["numbers"]["hab"]["failed_episodes"] == 10
     c7 = claim(cl, 7)
-    assert c7["verdict"] == stats.FAILS
-    assert [p["verdict"] for p in c7["parts"]] == [stats.HOLDS, stats.HOLDS, stats.FAILS]
+    assert c7["verdict"] == claims.FAILS
+    assert [p["verdict"] for p in c7["parts"]] == [claims.HOLDS, claims.HOLDS, claims.FAILS]
 
 
 def test_far_above_needs_a_large_effect():
@@ -373,10 +373,10 @@ def test_far_above_needs_a_large_effect():
     prof = {k: dict(v) for k, v in PROFILE.items()}
     for k in prof:
         prof[k]["confidence"] = (0.50, 0.10) if k[0] == "dql" else (0.45, 0.10)
-    c = claim(stats.claims(make_study(profile=prof, seeds=60, rng_seed=4), BASELINES), 10)
-    assert c["verdict"] == stats.FAILS
-    assert all(p["verdict"] == stats.FAILS and "not far above" in p["evidence"] for p in c["parts"])
-    assert claim(stats.claims(make_study(), BASELINES), 10)["verdict"] == stats.HOLDS
+    c = claim(claims.claims(make_study(profile=prof, seeds=60, rng_seed=4), BASELINES), 10)
+    assert c["verdict"] == claims.FAILS
+    assert all(p["verdict"] == claims.FAILS and "not far above" in p["evidence"] for p in c["parts"])
+    assert claim(claims.claims(make_study(), BASELINES), 10)["verdict"] == claims.HOLDS
 
 
 def test_null_claim_on_vql():
@@ -385,25 +385,25 @@ def test_null_claim_on_vql():
                              "transfer_score": [0.74 + 0.002 * i for i in range(9)]},
             ("vql", "hab"): {"avg_steps": eps[::-1], "confidence": [0.2 + 0.01 * i for i in range(9)][::-1],
                              "transfer_score": [0.74 + 0.002 * i for i in range(9)][::-1]}}
-    assert claim(stats.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == stats.HOLDS
+    assert claim(claims.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == claims.HOLDS
     over[("vql", "hab")]["avg_steps"] = [x + 2.0 + 0.03 * ((i % 3) - 1) for i, x in enumerate(eps)]
-    assert claim(stats.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == stats.FAILS
+    assert claim(claims.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == claims.FAILS
 
 
 def test_baselines_absent_or_in_evaluation_shape():
     runs = make_study()
-    assert claim(stats.claims(runs, None), 8)["verdict"] == stats.NOT_TESTABLE
+    assert claim(claims.claims(runs, None), 8)["verdict"] == claims.NOT_TESTABLE
     wrapped = {"policies": BASELINES, "paper": {}}
-    assert claim(stats.claims(runs, wrapped), 8)["verdict"] == claim(stats.claims(runs, BASELINES), 8)["verdict"]
-    bt = stats.baselines_table(BASELINES)
+    assert claim(claims.claims(runs, wrapped), 8)["verdict"] == claim(claims.claims(runs, BASELINES), 8)["verdict"]
+    bt = baselines.baselines_table(BASELINES)
     assert [r["paper"] for r in bt["rows"]] == [paper.RANDOM_ACCURACY, paper.RULE_BASED_ACCURACY]
     assert bt["rows"][1]["first_gaze_accuracy"] == 0.93
-    assert stats.baselines_table(None)["rows"][0]["note"] == "no baseline results"
+    assert baselines.baselines_table(None)["rows"][0]["note"] == "no baseline results"
 
 
 def test_differences_flag_large_departures_as_findings():
     runs = make_study(overrides={("mol", "hab"): {"avg_steps": [3.0, 3.1, 2.9, 3.0, 3.2, 2.8, 3.0, 3.1, 2.9]}})
-    diffs = stats.differences(runs, BASELINES)
+    diffs = differences.differences(runs, BASELINES)
     hit = [d for d in diffs if d["what"] == "MOL-HAB avg steps"]
     assert hit and "lower than the paper reports" in hit[0]["text"] and "16.14" in hit[0]["text"]
     assert set(hit[0]["rules"]) == {"2 SD", "10 %"}

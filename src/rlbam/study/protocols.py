@@ -31,7 +31,7 @@ def split(runs: Iterable[Mapping[str, Any]], order: Sequence[str] = ()) -> dict[
 def sensitivity(summaries: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """Every Table II mean and every claim verdict under each protocol, and what flips.
 
-    ``summaries`` maps protocol -> :func:`rlbam.study.stats.summary` of that protocol's runs.
+    ``summaries`` maps protocol -> :func:`rlbam.study.summary.summary` of that protocol's runs.
     A Table II row ``changes`` when the means differ by more than both protocols' SDs added
     (a difference the seed-to-seed spread does not explain); a claim ``flips`` when its verdict
     differs between protocols.
