@@ -1,0 +1,103 @@
+"""rlbam.reporting: how the reports write numbers, and the document model's two renderings."""
+
+from __future__ import annotations
+
+import base64
+import re
+
+import rlbam
+from rlbam.reporting.document import (
+    Bullets, Doc, Heading, Image, Para, Table, relative_image, render_html, render_markdown, write_documents,
+)
+from rlbam.reporting.numbers import (
+    DASH, NA, fmt_cell, fmt_mean_sd, fmt_num, fmt_p, fmt_pct, fmt_quoted, p_equals, p_text, paper_p, printed_decimals,
+)
+from rlbam.reporting.provenance import code_version
+
+PNG = base64.b64decode(  # a 1x1 transparent PNG
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNkYPhfDwAChwGA60e6kgAAAABJRU5ErkJggg==")
+
+
+def test_numbers_at_fixed_decimals_and_tiny_ones_with_two_significant_digits():
+    assert fmt_num(0.12345) == "0.123"
+    assert fmt_num(2.5, 2) == "2.50"
+    assert fmt_num(7) == "7"
+    assert fmt_num(0.00001234) == "1.2e-05"  # would print as 0.000
+    assert fmt_num(0.0) == "0.000"
+    assert fmt_num(None) == NA
+
+
+def test_table_cells_dash_the_undefined_and_spell_booleans():
+    assert fmt_cell(None) == DASH
+    assert fmt_cell(True) == "yes" and fmt_cell(False) == "no"
+    assert fmt_cell(0.5, 1) == "0.5"
+    assert fmt_mean_sd({"mean": 1.0, "sd": 0.25}, 2) == "1.00 ± 0.25"
+    assert fmt_mean_sd({"mean": 1.0, "sd": None}, 2) == "1.00"
+    assert fmt_mean_sd({"mean": None, "sd": None}, 2) == DASH
+    assert fmt_pct(0.942) == "94.2 %" and fmt_pct(None) == DASH
+
+
+def test_p_values_in_text_and_in_cells():
+    assert p_text(0.0312) == "0.031" and p_text(0.0004) == "< 0.001" and p_text(None) == NA
+    assert fmt_p(None) == DASH and fmt_p(0.5) == "0.500"
+    assert p_equals(0.0312) == "p = 0.031"
+    assert p_equals(0.0004, "Holm p") == "Holm p < 0.001"
+    assert p_equals(None) == "p = n/a"
+    assert p_equals(None, missing=DASH) == "p = —"
+    assert paper_p("<0.001") == "p < 0.001" and paper_p("0.032") == "p = 0.032"
+
+
+def test_the_papers_numbers_keep_the_precision_it_printed():
+    assert printed_decimals(0.942) == 3 and printed_decimals(5.4) == 1 and printed_decimals(12.0) == 1
+    assert fmt_quoted(0.942, 1) == "0.942"
+    assert fmt_quoted(5.4, 2) == "5.40"
+    assert fmt_quoted(None, 2) == DASH
+
+
+def _doc(tmp_path):
+    fig = tmp_path / "figures" / "fig.png"
+    fig.parent.mkdir()
+    fig.write_bytes(PNG)
+    doc = Doc()
+    doc.add(Heading(2, "1. Results"), Para("Ours beside *paper*, **bold** <b>"), Bullets(["one", "two"]),
+            Table(["a", "b|c"], [["1 | 2", ""]], "A table"), relative_image(fig, tmp_path, "Fig. 1: a figure"))
+    return doc
+
+
+def test_markdown_holds_every_block(tmp_path):
+    md = render_markdown(_doc(tmp_path), "Title")
+    assert md.startswith("# Title\n\n## 1. Results\n")
+    assert "- one\n- two" in md
+    assert "*A table*\n\n| a | b\\|c |\n| --- | --- |\n| 1 \\| 2 |   |" in md
+    assert "![Fig. 1: a figure](figures/fig.png)" in md
+
+
+def test_html_is_one_self_contained_page(tmp_path):
+    page = render_html(_doc(tmp_path), "Title <x>")
+    assert "<title>Title &lt;x&gt;</title>" in page
+    assert "<em>paper</em>" in page and "<strong>bold</strong>" in page and "&lt;b&gt;" in page
+    assert "<caption>A table</caption>" in page and "<td>1 | 2</td>" in page
+    src = re.search(r'<img alt="Fig. 1: a figure" src="([^"]+)"', page).group(1)
+    assert src == "data:image/png;base64," + base64.b64encode(PNG).decode("ascii")
+
+
+def test_a_figure_outside_the_report_keeps_its_path(tmp_path):
+    outside = tmp_path / "elsewhere.png"
+    inside = tmp_path / "report" / "figures" / "f.png"
+    assert relative_image(outside, tmp_path / "report", "c").rel == str(outside)
+    assert relative_image(inside, tmp_path / "report", "c") == Image(inside, "figures/f.png", "c")
+
+
+def test_write_documents_writes_both_renderings(tmp_path):
+    doc = _doc(tmp_path)
+    md, page = write_documents(doc, "Title", tmp_path)
+    assert md == tmp_path / "report.md" and page == tmp_path / "report.html"
+    assert md.read_text(encoding="utf-8") == render_markdown(doc, "Title")
+    assert page.read_text(encoding="utf-8") == render_html(doc, "Title")
+
+
+def test_code_version_names_the_package_version_and_a_commit_or_none():
+    info = code_version()
+    assert info["version"] == rlbam.__version__
+    assert info["commit"] is None or re.fullmatch(r"[0-9a-f]{40}", info["commit"])
+    assert info["dirty"] in (None, True, False)
