@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rlbam import paper
-from rlbam.study import claims, figures, report, stats
+from rlbam.study import claims, figures, report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
