@@ -6,6 +6,7 @@ the profile comparison (:mod:`rlbam.study.profiles`) and the validation report
   tables, figures) and its two renderings, Markdown and a self-contained HTML page;
 * :mod:`rlbam.reporting.numbers`: how numbers, p-values, percentages and the paper's quoted
   figures are written;
+* :mod:`rlbam.reporting.figure_style`: the figures' resolution and matplotlib style;
 * :mod:`rlbam.reporting.provenance`: the code version a report states.
 
 It imports nothing of :mod:`rlbam.study` or :mod:`rlbam.validation`, so both can use it.

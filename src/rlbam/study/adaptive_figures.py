@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 from matplotlib import rc_context
 
+from rlbam.reporting.figure_style import STYLE
 from rlbam.study import adaptive, stats
-from rlbam.study.figures import MAX_POINTS, STYLE, block_means, color, new_figure, save_figure, seeds_text, shade
+from rlbam.study.figures import MAX_POINTS, block_means, color, new_figure, save_figure, seeds_text, shade
 
 Runs = Sequence[Mapping[str, Any]]
 

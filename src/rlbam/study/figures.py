@@ -24,19 +24,14 @@ from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam import paper
 from rlbam.atomic_io import atomic_savefig
+from rlbam.reporting.figure_style import DPI, STYLE
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall
 
 COLORS = {"dql": "#1f77b4", "vql": "#ff7f0e", "mol": "#2ca02c"}
 OTHER_COLOR = "#7f7f7f"
 HAB_HATCH = "///"
-DPI = 150
 MAX_POINTS = 500  # Fig. 5: at most this many points per curve (block means)
-STYLE = {
-    "font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "xtick.labelsize": 10,
-    "ytick.labelsize": 10, "legend.fontsize": 9.5, "axes.spines.top": False, "axes.spines.right": False,
-    "hatch.linewidth": 0.8, "savefig.facecolor": "white",
-}
 
 Runs = Sequence[Mapping[str, Any]]
 

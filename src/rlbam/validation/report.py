@@ -34,7 +34,7 @@ def draw_confusion(conf: Mapping[str, Any], path: str | Path, title: str | None 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from rlbam.study.figures import DPI, STYLE
+    from rlbam.reporting.figure_style import DPI, STYLE
 
     labels = list(conf["labels"])
     m = np.asarray(conf["matrix"], dtype=int)
