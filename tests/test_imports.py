@@ -111,7 +111,6 @@ def test_no_module_imports_a_private_name_of_another():
 #: learners' package, the evaluation, the command line). Listed exactly, so a new one fails; the
 #: lead deletes an entry when that code no longer needs it.
 KNOWN: dict[tuple[str, str], str] = {
-    ("rlbam.agents.set_q", "rlbam.agents.dql"): "_Replay _check_number _is_int",
     ("rlbam.cli.learning", "rlbam.cli.common"): "_PROFILE_HELP _SPLIT_SEED_OPTION _TEST_FRACTION_OPTION _bar _fail "
                                                 "_option_message _profile_option _require_kind _scenes_option _table",
     ("rlbam.cli.profiles", "rlbam.cli.common"): "_bar _fail",

@@ -27,10 +27,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql.config import _check_number, _is_int
 from rlbam.agents.dql.core import ReplayAgent
 from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
 from rlbam.agents.dql.threads import limit_threads
+from rlbam.checks import check_int, check_number, is_int
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
@@ -66,25 +66,24 @@ class SetQConfig:
 
     def __post_init__(self) -> None:
         n = self.max_persons
-        if not _is_int(n) or not MAX_PERSONS <= n <= SLOT_LIMIT:
+        if not is_int(n, numpy=True) or not MAX_PERSONS <= n <= SLOT_LIMIT:
             raise ValueError(f"max_persons: must be an integer {MAX_PERSONS}..{SLOT_LIMIT} (got {n!r})")
         self.max_persons = int(n)
         try:
             embed = tuple(self.embed)
         except TypeError:
             raise ValueError(f"embed: must be two layer widths (got {self.embed!r})") from None
-        if len(embed) != 2 or not all(_is_int(h) and h >= 1 for h in embed):
+        if len(embed) != 2 or not all(is_int(h, numpy=True) and h >= 1 for h in embed):
             raise ValueError(f"embed: must be two positive integers, e.g. (64, 64) (got {self.embed!r})")
         self.embed = (int(embed[0]), int(embed[1]))
         for name, lo in (("head", 1), ("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
                          ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
             value = getattr(self, name)
-            if not _is_int(value) or value < lo:
-                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+            check_int(name, value, lo=lo, numpy=True)
             setattr(self, name, int(value))
-        _check_number(self, "learning_rate", lo=0.0, lo_open=True)
-        _check_number(self, "gamma", lo=0.0, hi=1.0)
-        _check_number(self, "huber_delta", lo=0.0, lo_open=True)
+        self.learning_rate = float(check_number("learning_rate", self.learning_rate, lo=0.0, lo_open=True, finite=True, numpy=True))
+        self.gamma = float(check_number("gamma", self.gamma, lo=0.0, hi=1.0, finite=True, numpy=True))
+        self.huber_delta = float(check_number("huber_delta", self.huber_delta, lo=0.0, lo_open=True, finite=True, numpy=True))
 
     @property
     def obs_dim(self) -> int:

@@ -10,15 +10,15 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.core import ReplayAgent, _Core
-from rlbam.agents.dql.fast import _NumpyLearner
+from rlbam.agents.dql.core import ReplayAgent, Core
+from rlbam.agents.dql.fast import NumpyLearner
 from rlbam.agents.dql.params import initial_params
-from rlbam.agents.dql.reference import _TorchLearner
+from rlbam.agents.dql.reference import TorchLearner
 from rlbam.observation import OBS_DIM
 
 
-def _make_learner(config: DQLConfig, R: int = 1) -> _NumpyLearner | _TorchLearner:
-    return _NumpyLearner(config, R) if config.backend == "numpy" else _TorchLearner(config, R)
+def _make_learner(config: DQLConfig, R: int = 1) -> NumpyLearner | TorchLearner:
+    return NumpyLearner(config, R) if config.backend == "numpy" else TorchLearner(config, R)
 
 
 class DQLAgent(ReplayAgent):
@@ -35,7 +35,7 @@ class DQLAgent(ReplayAgent):
     def __init__(self, config: DQLConfig | None = None) -> None:
         super().__init__(config)
 
-    def _new_learner(self) -> _NumpyLearner | _TorchLearner:
+    def _new_learner(self) -> NumpyLearner | TorchLearner:
         learner = _make_learner(self.config, 1)
         learner.init_row(0, initial_params(self.config))
         return learner
@@ -80,7 +80,7 @@ class DQLBatch:
                 raise ValueError("agents: configs to batch may differ only in seed")
         self.config = first
         self.configs = [a.config for a in agents]
-        self._core = _Core.concat([a._core for a in agents])
+        self._core = Core.concat([a._core for a in agents])
         self._core.config = first
 
     @property
@@ -98,7 +98,7 @@ class DQLBatch:
     def end_episode(self, r: int) -> None:
         self._core.end_episode(r)
 
-    def _agent(self, core: _Core, config: DQLConfig) -> DQLAgent:
+    def _agent(self, core: Core, config: DQLConfig) -> DQLAgent:
         core.config = config
         core.learner.config = config
         return DQLAgent._from_core(core)  # type: ignore[return-value]

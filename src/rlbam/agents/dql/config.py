@@ -1,13 +1,10 @@
-"""DQL's settings (paper, Sec. IV; docs/design.md#dqls-open-settings) and the checks they share
-with the set network's config."""
+"""DQL's settings (paper, Sec. IV; docs/design.md#dqls-open-settings)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
-from typing import Any
 
-import numpy as np
+from rlbam.checks import check_bool, check_int, check_number, is_int
 
 BACKENDS: tuple[str, ...] = ("numpy", "torch")
 LOSSES: tuple[str, ...] = ("huber", "mse")
@@ -75,20 +72,19 @@ class DQLConfig:
             hidden = tuple(self.hidden)
         except TypeError:
             raise ValueError(f"hidden: must be two layer widths (got {self.hidden!r})") from None
-        if len(hidden) != 2 or not all(_is_int(h) and h >= 1 for h in hidden):
+        if len(hidden) != 2 or not all(is_int(h, numpy=True) and h >= 1 for h in hidden):
             raise ValueError(f"hidden: must be two positive integers, e.g. (128, 64) (got {self.hidden!r})")
         self.hidden = tuple(int(h) for h in hidden)
-        _check_number(self, "learning_rate", lo=0.0, lo_open=True)
-        _check_number(self, "gamma", lo=0.0, hi=1.0)
-        _check_number(self, "huber_delta", lo=0.0, lo_open=True)
-        _check_number(self, "adam_eps", lo=0.0, lo_open=True)
+        self.learning_rate = float(check_number("learning_rate", self.learning_rate, lo=0.0, lo_open=True, finite=True, numpy=True))
+        self.gamma = float(check_number("gamma", self.gamma, lo=0.0, hi=1.0, finite=True, numpy=True))
+        self.huber_delta = float(check_number("huber_delta", self.huber_delta, lo=0.0, lo_open=True, finite=True, numpy=True))
+        self.adam_eps = float(check_number("adam_eps", self.adam_eps, lo=0.0, lo_open=True, finite=True, numpy=True))
         for name, lo in (("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
                          ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
             value = getattr(self, name)
-            if not _is_int(value) or value < lo:
-                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+            check_int(name, value, lo=lo, numpy=True)
         if self.max_grad_norm is not None:
-            _check_number(self, "max_grad_norm", lo=0.0, lo_open=True)
+            self.max_grad_norm = float(check_number("max_grad_norm", self.max_grad_norm, lo=0.0, lo_open=True, finite=True, numpy=True))
         try:
             betas = tuple(float(b) for b in self.adam_betas)
         except (TypeError, ValueError):
@@ -96,8 +92,7 @@ class DQLConfig:
         if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
             raise ValueError(f"adam_betas: must be two numbers in [0, 1) (got {self.adam_betas!r})")
         self.adam_betas = betas
-        if not isinstance(self.fused_adam, bool):
-            raise ValueError(f"fused_adam: must be True or False (got {self.fused_adam!r})")
+        check_bool("fused_adam", self.fused_adam)
         if self.loss not in LOSSES:
             raise ValueError(f"loss: must be one of {', '.join(LOSSES)} (got {self.loss!r})")
         if self.backend not in BACKENDS:
@@ -110,25 +105,6 @@ class DQLConfig:
         return {k: v for k, v in asdict(self).items() if k != "seed"} == {
             k: v for k, v in asdict(other).items() if k != "seed"
         }
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _check_number(config: Any, name: str, lo: float | None = None, hi: float | None = None,
-                  lo_open: bool = False) -> None:
-    value = getattr(config, name)
-    ok = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok and lo is not None:
-        ok = value > lo if lo_open else value >= lo
-    if ok and hi is not None:
-        ok = value <= hi
-    if not ok:
-        bounds = f"{'>' if lo_open else '>='} {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise ValueError(f"{name}: must be a finite number {bounds} (got {value!r})")
-    setattr(config, name, float(value))
-
 
 
 __all__ = ["BACKENDS", "DQLConfig", "DTYPES", "LOSSES"]

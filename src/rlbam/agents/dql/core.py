@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.checkpoint import Checkpointed
-from rlbam.agents.dql.replay import _Replay
+from rlbam.agents.dql.replay import Replay
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.agents.policy import greedy_random_ties
 from rlbam.scene import N_ACTIONS
@@ -29,11 +29,11 @@ from rlbam.scene import N_ACTIONS
 # ------------------------------------------------------------------------------------------
 # the lockstep core shared by the single agent and the batch
 # ------------------------------------------------------------------------------------------
-class _Core:
+class Core:
     """R runs of a replay learner in lockstep: the learner, the replay, and per run a generator and
     an episode count."""
 
-    def __init__(self, config: Any, learner: Any, replay: _Replay, rngs: list[np.random.Generator],
+    def __init__(self, config: Any, learner: Any, replay: Replay, rngs: list[np.random.Generator],
                  episodes: list[int], steps: int, explore: Callable[[np.random.Generator, np.ndarray], int] | None = None) -> None:
         self.config = config
         self.learner = learner
@@ -83,17 +83,17 @@ class _Core:
         if self.episodes[r] % self.config.target_every_episodes == 0:
             self.learner.sync_target(r)
 
-    def take(self, rows: Sequence[int]) -> _Core:
+    def take(self, rows: Sequence[int]) -> Core:
         rows = list(rows)
-        return _Core(self.config, self.learner.take(rows), self.replay.take(rows),
+        return Core(self.config, self.learner.take(rows), self.replay.take(rows),
                      [self.rngs[r] for r in rows], [self.episodes[r] for r in rows], self.steps, self.explore)
 
     @classmethod
-    def concat(cls, cores: Sequence[_Core]) -> _Core:
+    def concat(cls, cores: Sequence[Core]) -> Core:
         if len({c.steps for c in cores}) != 1:
             raise ValueError("agents: runs to batch must have observed the same number of steps")
         return cls(cores[0].config, type(cores[0].learner).concat([c.learner for c in cores]),
-                   _Replay.concat([c.replay for c in cores]),
+                   Replay.concat([c.replay for c in cores]),
                    [rng for c in cores for rng in c.rngs], [e for c in cores for e in c.episodes],
                    cores[0].steps)
 
@@ -102,7 +102,7 @@ class _Core:
 # the agent shell
 # ------------------------------------------------------------------------------------------
 class ReplayAgent(Checkpointed):
-    """One replay-based deep Q learner (R = 1 of :class:`_Core`): the verbs of
+    """One replay-based deep Q learner (R = 1 of :class:`Core`): the verbs of
     :class:`~rlbam.agents.base.Learner`.
 
     Verbs: :meth:`act` (greedy, ties at random), :meth:`q_values`, :meth:`select`
@@ -127,7 +127,7 @@ class ReplayAgent(Checkpointed):
             raise TypeError(f"config: expected {self.config_class.__name__} (got {type(self.config).__name__})")
         limit_threads(1)
         config = self.config
-        self._core = _Core(config, self._new_learner(), self._new_replay(),
+        self._core = Core(config, self._new_learner(), self._new_replay(),
                            [np.random.default_rng([config.seed, self.rng_salt])], [0], 0, self._explorer())
 
     # -- what a subclass supplies ----------------------------------------------------------
@@ -143,15 +143,15 @@ class ReplayAgent(Checkpointed):
     def _dtype(self) -> np.dtype:
         return np.dtype(getattr(self.config, "dtype", "float32"))
 
-    def _new_replay(self) -> _Replay:
-        return _Replay(self.config.buffer_size, 1, self._dtype, dim=self.obs_dim)
+    def _new_replay(self) -> Replay:
+        return Replay(self.config.buffer_size, 1, self._dtype, dim=self.obs_dim)
 
     def _explorer(self) -> Callable[[np.random.Generator, np.ndarray], int] | None:
         """The exploratory action (generator, observation) -> action; None: uniform over the 8."""
         return None
 
     @classmethod
-    def _from_core(cls, core: _Core) -> ReplayAgent:
+    def _from_core(cls, core: Core) -> ReplayAgent:
         agent = cls.__new__(cls)
         agent.config = core.config
         agent._core = core

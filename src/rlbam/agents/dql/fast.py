@@ -13,11 +13,11 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.params import PARAM_NAMES, _shapes
-from rlbam.agents.dql.replay import _NextObs
+from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
+from rlbam.agents.dql.replay import NextObs
 from rlbam.agents.dql.threads import limit_threads
 
-_FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see _NumpyLearner._adam)
+_FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see NumpyLearner._adam)
 
 
 def _fused_adam_kernel() -> Any:
@@ -92,7 +92,7 @@ def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
     return _activations(views, X)[2]
 
 
-class _NumpyLearner:
+class NumpyLearner:
     """The MLP, its target network and Adam in numpy, for R runs with stacked weights."""
 
     backend: ClassVar[str] = "numpy"
@@ -101,7 +101,7 @@ class _NumpyLearner:
         self.config = config
         self.R = R
         self.dtype = np.dtype(config.dtype)
-        shapes = _shapes(config)
+        shapes = layer_shapes(config)
         self.params = _Stack(shapes, R, self.dtype)
         self.target = _Stack(shapes, R, self.dtype)
         self.grads = _Stack(shapes, R, self.dtype)
@@ -150,8 +150,8 @@ class _NumpyLearner:
         self.v.set_row(r, state["adam_v"])
         self.t = int(state["adam_t"])
 
-    def take(self, rows: Sequence[int]) -> _NumpyLearner:
-        out = _NumpyLearner(self.config, len(rows))
+    def take(self, rows: Sequence[int]) -> NumpyLearner:
+        out = NumpyLearner(self.config, len(rows))
         for name in ("params", "target", "m", "v"):
             setattr(out, name, getattr(self, name).take(rows))
         out.t = self.t
@@ -159,7 +159,7 @@ class _NumpyLearner:
         return out
 
     @classmethod
-    def concat(cls, learners: Sequence[_NumpyLearner]) -> _NumpyLearner:
+    def concat(cls, learners: Sequence[NumpyLearner]) -> NumpyLearner:
         if len({lr.t for lr in learners}) != 1:
             raise ValueError("agents: runs to batch must have taken the same number of gradient steps")
         out = cls(learners[0].config, sum(lr.R for lr in learners))
@@ -193,7 +193,7 @@ class _NumpyLearner:
         M = min(max(M, 2), D.shape[1])
         order = np.argsort(~live, axis=1, kind="stable")[:, :M]  # live rows first, in order
         ri = self._ri if R == self.R else np.arange(R)[:, None]
-        X = Xn.take(ri, order) if isinstance(Xn, _NextObs) else Xn[ri, order]
+        X = Xn.take(ri, order) if isinstance(Xn, NextObs) else Xn[ri, order]
         nxt = _forward(self.target.views, X).max(axis=2)
         nxt *= self.dtype.type(self.config.gamma)
         nxt[np.arange(M)[None, :] >= counts[:, None]] = 0  # padding adds an exact 0 (to a terminal row)
@@ -201,7 +201,7 @@ class _NumpyLearner:
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """One gradient step on the batches X, A, Rw, Xn, D (each (R, B, ...); Xn an array or
-        a :class:`_NextObs`) for every run."""
+        a :class:`NextObs`) for every run."""
         cfg = self.config
         R, B = A.shape
         dt = self.dtype.type
@@ -309,4 +309,4 @@ class _NumpyLearner:
 
 
 
-__all__ = ["_NumpyLearner"]
+__all__ = ["NumpyLearner"]

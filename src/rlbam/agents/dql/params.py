@@ -19,7 +19,7 @@ from rlbam.scene import N_ACTIONS
 PARAM_NAMES: tuple[str, ...] = ("W1", "b1", "W2", "b2", "W3", "b3")
 
 
-def _shapes(config: DQLConfig) -> list[tuple[int, ...]]:
+def layer_shapes(config: DQLConfig) -> list[tuple[int, ...]]:
     h1, h2 = config.hidden
     return [(OBS_DIM, h1), (h1,), (h1, h2), (h2,), (h2, N_ACTIONS), (N_ACTIONS,)]
 
@@ -32,7 +32,7 @@ def initial_params(config: DQLConfig) -> dict[str, np.ndarray]:
     """
     rng = np.random.default_rng([config.seed, 0x1417])
     out: dict[str, np.ndarray] = {}
-    for name, shape in zip(PARAM_NAMES, _shapes(config)):
+    for name, shape in zip(PARAM_NAMES, layer_shapes(config)):
         fan_in = shape[0] if name.startswith("W") else None
         if fan_in is None:
             fan_in = out["W" + name[1]].shape[0]

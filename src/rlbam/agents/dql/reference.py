@@ -28,7 +28,7 @@ import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
-from rlbam.agents.dql.replay import _NextObs
+from rlbam.agents.dql.replay import NextObs
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.observation import OBS_DIM
 from rlbam.scene import N_ACTIONS
@@ -37,7 +37,7 @@ from rlbam.scene import N_ACTIONS
 _LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))
 
 
-class _TorchLearner:
+class TorchLearner:
     """The reference: a plain PyTorch DQN learner (one run, CleanRL style)."""
 
     backend: ClassVar[str] = "torch"
@@ -83,7 +83,7 @@ class _TorchLearner:
     # 4. one gradient step of Eq. 1
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         torch = self.torch
-        if isinstance(Xn, _NextObs):
+        if isinstance(Xn, NextObs):
             Xn = Xn.all()
         import torch.nn.functional as F
 
@@ -136,4 +136,4 @@ class _TorchLearner:
                        int(state["adam_t"]), self.tdtype)
 
 
-__all__ = ["_TorchLearner"]
+__all__ = ["TorchLearner"]

@@ -8,7 +8,7 @@ import numpy as np
 
 from rlbam.observation import OBS_DIM
 
-class _NextObs:
+class NextObs:
     """The next observations of a sampled batch, gathered on demand."""
 
     def __init__(self, array: np.ndarray, idx: np.ndarray) -> None:
@@ -24,12 +24,12 @@ class _NextObs:
         return self.array[np.arange(R)[:, None], self.idx]
 
 
-class _Replay:
+class Replay:
     """R circular replay buffers of the same capacity, filled in lockstep.
 
     ``obs[r, i]``, ``next_obs[r, i]`` and ``scal[r, i]`` = (action, reward, terminated) hold
     transition i of run r. A batch gathers obs and scal; next_obs is gathered later, and only
-    for the transitions that did not terminate (:class:`_NextObs`).
+    for the transitions that did not terminate (:class:`NextObs`).
     """
 
     _FIELDS = ("obs", "next_obs", "scal")
@@ -62,7 +62,7 @@ class _Replay:
 
     def sample(self, rngs: Sequence[np.random.Generator], batch: int) -> tuple[np.ndarray, ...]:
         """A batch per run, each drawn uniformly with replacement with that run's generator:
-        obs (R, B, D), actions (R, B), rewards (R, B), next_obs (a :class:`_NextObs`),
+        obs (R, B, D), actions (R, B), rewards (R, B), next_obs (a :class:`NextObs`),
         terminated (R, B)."""
         u = self._u
         if u is None or u.shape[1] != batch:
@@ -72,7 +72,7 @@ class _Replay:
         idx = (u * self.size).astype(np.intp)
         scal = self.scal[self._rows, idx]
         return (self.obs[self._rows, idx], scal[..., 0].astype(np.intp), scal[..., 1],
-                _NextObs(self.next_obs, idx), scal[..., 2])
+                NextObs(self.next_obs, idx), scal[..., 2])
 
     def get_state(self, r: int) -> dict[str, Any]:
         n = self.size
@@ -92,9 +92,9 @@ class _Replay:
         self.size = n
         self.pos = int(state["pos"])
 
-    def take(self, rows: Sequence[int]) -> _Replay:
+    def take(self, rows: Sequence[int]) -> Replay:
         rows = list(rows)
-        out = _Replay.__new__(_Replay)
+        out = Replay.__new__(Replay)
         out.capacity, out.R, out.pos, out.size = self.capacity, len(rows), self.pos, self.size
         for name in self._FIELDS:
             setattr(out, name, getattr(self, name)[rows].copy())
@@ -103,7 +103,7 @@ class _Replay:
         return out
 
     @classmethod
-    def concat(cls, buffers: Sequence[_Replay]) -> _Replay:
+    def concat(cls, buffers: Sequence[Replay]) -> Replay:
         if len({(b.pos, b.size, b.capacity) for b in buffers}) != 1:
             raise ValueError("agents: runs to batch must have collected the same number of transitions")
         out = cls.__new__(cls)
@@ -118,4 +118,4 @@ class _Replay:
 
 
 
-__all__ = ["_NextObs", "_Replay"]
+__all__ = ["NextObs", "Replay"]
