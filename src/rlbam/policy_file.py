@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from rlbam import npz_file
+from rlbam.checks import check_int
 from rlbam.scene import TARGETS
 
 FORMAT = "rlbam-mlp-policy/1"
@@ -134,8 +135,7 @@ class SetPolicy:
         missing = [k for k in SET_PARAM_NAMES if k not in self.params]
         if missing:
             raise ValueError(f"policy: the set network lacks {', '.join(missing)}")
-        if isinstance(self.max_persons, bool) or not isinstance(self.max_persons, int) or self.max_persons < 1:
-            raise ValueError(f"policy: max_persons must be an integer >= 1 (got {self.max_persons!r})")
+        check_int("policy: max_persons", self.max_persons, lo=1, expected="an integer >= 1")
         # float32 as trained, run in float64 (as MLPPolicy)
         p = {k: np.ascontiguousarray(self.params[k], dtype=np.float32).astype(np.float64) for k in SET_PARAM_NAMES}
         for k, v in p.items():

@@ -16,7 +16,6 @@ equally likely, so no target is favoured by its position in ``TARGETS``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
 from typing import Any, ClassVar
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from rlbam.agents.checkpoint import Checkpointed
 from rlbam.agents.policy import greedy_random_ties
+from rlbam.checks import check_int, check_number
 from rlbam.observation import GAZE_OFFSET, scene_key
 from rlbam.scene import N_ACTIONS
 
@@ -32,15 +32,10 @@ _SCENE_CACHE_MAX = 200_000  # distinct scenes cached before the cache is cleared
 
 def validate_common(config: Any) -> None:
     """Check alpha, gamma, init_q and seed of a tabular config (ValueError naming the field)."""
-    alpha, gamma, init_q, seed = config.alpha, config.gamma, config.init_q, config.seed
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha <= 1.0:
-        raise ValueError(f"alpha: must be in (0, 1] (got {alpha!r})")
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma: must be in [0, 1] (got {gamma!r})")
-    if isinstance(init_q, bool) or not isinstance(init_q, (int, float)) or not math.isfinite(init_q):
-        raise ValueError(f"init_q: must be a finite number (got {init_q!r})")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: must be an integer >= 0 (got {seed!r})")
+    alpha = check_number("alpha", config.alpha, lo=0.0, hi=1.0, lo_open=True, expected="in (0, 1]")
+    gamma = check_number("gamma", config.gamma, lo=0.0, hi=1.0, expected="in [0, 1]")
+    init_q = check_number("init_q", config.init_q, finite=True)
+    check_int("seed", config.seed, lo=0)
     config.alpha, config.gamma, config.init_q = float(alpha), float(gamma), float(init_q)
 
 

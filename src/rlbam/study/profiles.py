@@ -40,6 +40,7 @@ from itertools import combinations
 from pathlib import Path
 from typing import Any
 
+from rlbam.checks import check_int
 from rlbam.envs.gaze import GazeEnv
 from rlbam.observation import encode_scene
 from rlbam.profile_file import env_settings, resolve_profile, same_tables
@@ -86,9 +87,7 @@ class ProfilesStudyConfig:
         if len(self.profiles) < 2:
             raise ValueError(f"profiles: name at least two profiles to compare (got {list(self.profiles)!r})")
         for name in ("scenario_scenes", "examples"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name}: must be an integer >= 0 (got {value!r})")
+            check_int(name, getattr(self, name), lo=0)
         if "profile" in self.env:
             raise ValueError("env.profile: the profiles study sets each study's profile; list them in profiles instead")
         resolved = self.resolved()
