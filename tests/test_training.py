@@ -14,14 +14,49 @@ from rlbam.agents.mol import MOLAgent
 from rlbam.agents.vql import VQLAgent, VQLConfig
 from rlbam.cli import app
 from rlbam.envs import GazeMOEnv
-from rlbam.exploration import ExplorationConfig
+from rlbam.exploration import ExplorationConfig, make_exploration
+from rlbam.run_record import RunRecord
 from rlbam.training import TrainConfig, is_complete, load_agent, load_record, save_run, train, train_many
 
 runner = CliRunner()
 
 
+def record(result: training.TrainResult) -> dict:
+    """The run record of a result, as its file holds it (rlbam train's name and hash)."""
+    return result.record(training.train_spec(result.config, evaluate=result.evaluation is not None)).to_dict()
+
+
 def deterministic(record: dict) -> str:
     return json.dumps({k: v for k, v in record.items() if k != "timing"}, sort_keys=True)
+
+
+def reference_train(config: TrainConfig) -> dict:
+    """The loop of the training module's docstring, step by step with the learner's own verbs
+    (no batch): what the lockstep loop must give every run."""
+    env, agent = training.make_env(config), training.make_agent(config)
+    expl = make_exploration(config.exploration)
+    steps, success, total = [], [], 0
+    for episode in range(config.episodes):
+        obs, _ = env.reset(seed=config.seed if episode == 0 else None)
+        expl.begin_episode()
+        n = 0
+        while True:
+            action = agent.select(obs, expl.epsilon)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            n += 1
+            total += 1
+            expl.after_step(n, goal_reached=terminated)
+            agent.observe(obs, action, reward, next_obs, terminated)
+            obs = next_obs
+            if terminated or truncated or (config.max_steps is not None and total >= config.max_steps):
+                break
+        if not (terminated or truncated):
+            break
+        agent.end_episode()
+        expl.end_episode(goal_reached=terminated)
+        steps.append(n)
+        success.append(bool(terminated))
+    return {"steps": steps, "success": success, "epsilons": list(expl.epsilons), "agent": agent}
 
 
 # -- config ------------------------------------------------------------------------------------
@@ -52,21 +87,21 @@ def test_config_seed_and_mode_win():
 def test_every_method_and_mode_trains(method, agent_class, mode):
     result = train(TrainConfig(method=method, mode=mode, seed=1, episodes=40, protocol="seen", scenes="mix"))
     assert isinstance(result.agent, agent_class)
-    ep = result.episodes
-    assert all(len(v) == 40 for v in ep.values())
-    assert ep["epsilon"][0] == 1.0 and ep["epsilon"][1] in (pytest.approx(0.995), 1.0)  # 1.0: recovery
-    assert all(1 <= s <= 50 for s in ep["steps"])
-    assert all(r <= 0 for r in ep["return"])  # 0 on a first-step success, negative otherwise
-    assert all(s or n == 50 for s, n in zip(ep["success"], ep["steps"]))  # a failure is a truncation
-    t = result.totals
-    assert t["episodes"] == 40 and t["steps"] == sum(ep["steps"])
-    assert t["reset_episodes"] == t["reset_episodes_test"] + t["reset_episodes_sim"] == sum(r > 0 for r in ep["resets"])
+    t = result.training
+    assert all(len(v) == 40 for v in t.series().values()) and t.thresholds is None  # tau is fixed
+    assert t.epsilons[0] == 1.0 and t.epsilons[1] in (pytest.approx(0.995), 1.0)  # 1.0: recovery
+    assert all(1 <= s <= 50 for s in t.steps)
+    assert all(r <= 0 for r in t.returns)  # 0 on a first-step success, negative otherwise
+    assert all(s or n == 50 for s, n in zip(t.success, t.steps))  # a failure is a truncation
+    assert t.episodes == 40 and t.steps_total == sum(t.steps) and t.successes == sum(t.success)
+    assert t.reset_episodes == t.reset_episodes_test + t.reset_episodes_fresh == sum(r > 0 for r in t.resets)
     if mode == "eps":
-        assert t["reset_episodes"] == 0
+        assert t.reset_episodes == 0
     else:  # a stuck random policy runs past tau = 10 often
-        assert t["reset_episodes"] == sum(n > 10 and (n > 11 or not s) for n, s in zip(ep["steps"], ep["success"]))
-    assert 0 < t["test_scene_episodes"] < 40
-    assert result.timing["wall_time_s"] > 0 and result.timing["peak_memory_mb"] > 10
+        assert t.reset_episodes == sum(n > 10 and (n > 11 or not s) for n, s in zip(t.steps, t.success))
+    assert 0 < t.test_scene_episodes < 40
+    assert (t.learner["gradient_steps"] > 0) if method == "dql" else t.learner == {}
+    assert result.timing.wall_time_s > 0 and result.timing.peak_memory_mb > 10
 
 
 def test_mol_trains_on_the_vector_reward_env():
@@ -80,13 +115,13 @@ def test_mol_trains_on_the_vector_reward_env():
 def test_test_scene_flags_follow_the_source():
     on_test = train(TrainConfig(method="vql", episodes=30, protocol="seen", scenes="test"))
     on_sim = train(TrainConfig(method="vql", episodes=30, scenes="sim"))
-    assert all(on_test.episodes["test_scene"]) and not any(on_sim.episodes["test_scene"])
+    assert all(on_test.training.test_scene) and not any(on_sim.training.test_scene)
 
 
 def test_max_steps_stops_there():
     result = train(TrainConfig(method="dql", episodes=10_000, max_steps=300, protocol="seen", scenes="test"))
-    assert result.totals["steps"] == 300 and result.agent.steps == 300
-    assert result.totals["episodes"] < 300
+    assert result.training.steps_total == 300 and result.agent.steps == 300
+    assert result.training.episodes < 300
 
 
 def test_truncation_is_not_terminal_for_the_learner(monkeypatch):
@@ -99,18 +134,18 @@ def test_truncation_is_not_terminal_for_the_learner(monkeypatch):
 
     monkeypatch.setattr(VQLAgent, "observe", spy)
     result = train(TrainConfig(method="vql", episodes=60, protocol="seen", scenes="test", env={"t_max": 3}))
-    assert sum(seen) == sum(result.episodes["success"])  # terminated only on success
-    assert any(n == 3 and not s for n, s in zip(result.episodes["steps"], result.episodes["success"]))
+    assert sum(seen) == sum(result.training.success)  # terminated only on success
+    assert any(n == 3 and not s for n, s in zip(result.training.steps, result.training.success))
 
 
 # -- determinism -------------------------------------------------------------------------------
 @pytest.mark.parametrize("method", ["dql", "vql", "mol"])
 def test_same_config_same_record(method):
     config = TrainConfig(method=method, mode="hab", seed=3, episodes=150, protocol="seen", scenes="mix")
-    a, b = train(config).record(), train(config).record()
+    a, b = record(train(config)), record(train(config))
     assert a["timing"]["wall_time_s"] > 0
     assert deterministic(a) == deterministic(b)
-    c = train(TrainConfig(method=method, mode="hab", seed=4, episodes=150, protocol="seen", scenes="mix")).record()
+    c = record(train(TrainConfig(method=method, mode="hab", seed=4, episodes=150, protocol="seen", scenes="mix")))
     assert deterministic(a) != deterministic(c)
 
 
@@ -125,29 +160,49 @@ def test_batched_runs_equal_single_runs():
     ]
     batched = train_many(configs)
     assert [r.config for r in batched] == configs
-    assert [r.timing["batched_with"] for r in batched] == [3, 3, 1, 3]
+    assert [r.timing.batched_with for r in batched] == [3, 3, 1, 3]
     for config, result in zip(configs, batched):
         alone = train(config)
-        assert deterministic(alone.record()) == deterministic(result.record()), config.name
+        assert deterministic(record(alone)) == deterministic(record(result)), config.name
         if config.method == "dql":
             for name, value in alone.agent.params().items():
                 assert np.array_equal(result.agent.params()[name], value)
 
 
+@pytest.mark.parametrize("config", [
+    TrainConfig(method="dql", mode="hab", seed=0, episodes=120, protocol="seen", scenes="mix"),
+    TrainConfig(method="dql", mode="eps", seed=1, episodes=10_000, max_steps=250, protocol="seen", scenes="test"),
+    TrainConfig(method="vql", mode="hab", seed=2, episodes=150, protocol="seen", scenes="mix"),
+    TrainConfig(method="mol", mode="ahab", seed=3, episodes=150),
+], ids=lambda c: f"{c.name}{'-max' if c.max_steps else ''}")
+def test_the_loop_equals_the_reference_loop(config):
+    """A run (the lockstep loop with one row: numpy DQL through its stacked batch, the tabular
+    learners one by one) equals the readable loop that calls the learner's verbs directly."""
+    ref, result = reference_train(config), train(config)
+    t = result.training
+    assert (t.steps, t.success) == (ref["steps"], ref["success"]) and t.epsilons == ref["epsilons"][:len(t.steps)]
+    obs = training.make_env(config).reset(seed=5)[0]
+    assert np.array_equal(result.agent.q_values(obs), ref["agent"].q_values(obs))
+
+
 # -- saving ------------------------------------------------------------------------------------
-def test_save_run_writes_checkpoint_record_and_done(tmp_path):
+def test_save_run_writes_the_run_store(tmp_path):
     result = train(TrainConfig(method="dql", mode="hab", seed=0, episodes=60, protocol="seen", scenes="test"))
     training.evaluate_run(result, iterations=1)
-    out = save_run(result, tmp_path / "run")
-    assert sorted(p.name for p in out.iterdir()) == ["DONE", "agent.npz", "episodes.csv", "run.json"]
-    assert is_complete(out)
-    record = load_record(out)
-    assert record["format"] == "rlbam-run/1" and record["name"] == "dql-hab-0"
-    assert record["config"] == result.config.to_dict()
-    assert len(record["episodes"]["steps"]) == 60 and record["totals"] == result.totals
-    assert set(record["timing"]) >= {"wall_time_s", "peak_memory_mb"}
-    assert 0 <= record["evaluation"]["overall"]["first_gaze_accuracy"] <= 1
-    agent = load_agent(out)
+    path = save_run(result, tmp_path / "run")
+    stem = path.stem
+    assert stem.startswith("dql-hab-s0-seen-") and path.parent == tmp_path / "run" / "runs"
+    assert sorted(str(p.relative_to(tmp_path / "run")) for p in (tmp_path / "run").rglob("*") if p.is_file()) == \
+        [f"agents/{stem}.npz", f"runs/{stem}.csv", f"runs/{stem}.json"]
+    assert is_complete(tmp_path / "run")
+    rec = load_record(tmp_path / "run")
+    assert isinstance(rec, RunRecord) and rec.format == "rlbam-run/2" and rec.name == "dql-hab-s0-seen"
+    assert rec.config["train"] == result.config.to_dict() and rec.training == result.training
+    assert rec.timing.wall_time_s > 0 and rec.timing.evaluation_s > 0
+    assert 0 <= rec.evaluation.metrics["first_gaze_accuracy"] <= 1 and rec.evaluation.stress["overall"]["episodes"] == 51
+    csv = (tmp_path / "run" / "runs" / f"{stem}.csv").read_text().splitlines()
+    assert csv[0] == "episode,epsilons,steps,success,first_correct,resets,test_scene,returns" and len(csv) == 61
+    agent = load_agent(tmp_path / "run")
     obs = training.make_env(result.config).reset(seed=0)[0]
     assert np.array_equal(agent.q_values(obs), result.agent.q_values(obs))
 
@@ -166,42 +221,61 @@ def test_interrupted_run_leaves_nothing_that_looks_complete(tmp_path):
             raise Killed
 
     with pytest.raises(Killed):
-        training.train_and_save(config, out, progress)
-    assert not is_complete(out) and not (out / "DONE").exists()
+        training.train_and_save(config, out, progress, evaluate=False)
+    assert not is_complete(out) and not list((out / "runs").glob("*.json"))
     with pytest.raises(FileNotFoundError, match="no complete run"):
         load_record(out)
-    assert not list(out.glob(".*.part"))  # no temp file left behind either
+    assert not list(out.rglob(".*.part"))  # no temp file left behind either
 
 
-def test_failure_while_saving_leaves_no_done(tmp_path, monkeypatch):
+def test_failure_while_saving_leaves_no_record(tmp_path, monkeypatch):
+    from rlbam import run_store
+
     result = train(TrainConfig(method="vql", episodes=20, protocol="seen", scenes="test"))
+    written = []
 
-    def broken(path, data):
-        raise OSError(28, "No space left on device")
+    def broken(path, text):
+        if str(path).endswith(".json"):
+            raise OSError(28, "No space left on device")
+        written.append(path)
 
-    monkeypatch.setattr(training, "_write_record", broken)
+    monkeypatch.setattr(run_store, "atomic_write_text", broken)
     with pytest.raises(OSError):
         save_run(result, tmp_path / "run")
-    assert (tmp_path / "run" / "agent.npz").exists()  # the checkpoint went first...
-    assert not is_complete(tmp_path / "run") and not (tmp_path / "run" / "DONE").exists()  # ...DONE never
+    assert list((tmp_path / "run" / "agents").glob("*.npz")) and written  # the checkpoint and CSV went first...
+    assert not is_complete(tmp_path / "run")  # ...the record, the completion mark, never
+
+
+def test_a_v1_run_directory_is_refused_with_the_command_that_recreates_it(tmp_path):
+    old = tmp_path / "dql-hab-0"
+    old.mkdir()
+    (old / "run.json").write_text(json.dumps({"format": "rlbam-run/1", "name": "dql-hab-0", "totals": {},
+                                              "config": {"method": "dql", "mode": "hab", "seed": 0, "episodes": 500,
+                                                         "protocol": "held-out"}}))
+    with pytest.raises(ValueError, match=r"run\.json: a run record of format 'rlbam-run/1'.*"
+                                         r"rlbam train --method dql --mode hab --seed 0 --episodes 500 "
+                                         r"--protocol held-out --out .*dql-hab-0 --force"):
+        load_record(old)
+    result = runner.invoke(app, ["export", str(old), "--out", str(tmp_path / "p.npz")])
+    assert result.exit_code != 0 and "rlbam train --method dql" in " ".join(result.output.split())
 
 
 # -- the command line --------------------------------------------------------------------------
 def test_cli_train_writes_the_run(tmp_path):
-    out = tmp_path / "dql-hab-0"
+    out = tmp_path / "dql-hab-s0-seen"
     result = runner.invoke(app, ["train", "--method", "dql", "--mode", "hab", "--seed", "0",
                                  "--episodes", "60", "--protocol", "seen", "--scenes", "test", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert is_complete(out)
-    record = load_record(out)
-    assert record["config"]["method"] == "dql" and record["config"]["mode"] == "hab"
-    assert len(record["episodes"]["epsilon"]) == 60
+    rec = load_record(out)
+    assert (rec.method, rec.mode, rec.name) == ("dql", "hab", "dql-hab-s0-seen") and len(rec.training.epsilons) == 60
     assert "first-gaze accuracy" in result.output and "resets" in result.output
     again = runner.invoke(app, ["train", "--episodes", "5", "--out", str(out)])
     assert again.exit_code == 2 and "--force" in again.output
     forced = runner.invoke(app, ["train", "--method", "vql", "--episodes", "5", "--no-evaluate", "--out", str(out), "--force"])
     assert forced.exit_code == 0, forced.output
-    assert load_record(out)["config"]["method"] == "vql" and "evaluation" not in load_record(out)
+    rec = load_record(out)  # the folder holds the new run only
+    assert rec.method == "vql" and rec.evaluation is None and len(list((out / "runs").glob("*.json"))) == 1
 
 
 @pytest.mark.parametrize(

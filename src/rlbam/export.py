@@ -38,20 +38,19 @@ def checkpoint_kind(path: str | Path) -> str:
 
 def load_checkpoint(path: str | Path) -> Any:
     """The agent in a checkpoint file (``agent.npz`` of a run, or a study's ``agents/*.npz``)."""
-    from rlbam.training import AGENTS
+    from rlbam.agents.registry import learner_spec
 
-    return AGENTS[checkpoint_kind(path)][0].load(path)
+    return learner_spec(checkpoint_kind(path)).agent.load(path)
 
 
 def resolve_checkpoint(run: str | Path) -> Path:
-    """A run directory (``rlbam train --out``) or a checkpoint file -> the checkpoint file."""
-    from rlbam.training import CHECKPOINT_FILE, is_complete
+    """A training run's store (``rlbam train --out``) or a checkpoint file -> the checkpoint file."""
+    from rlbam.training import find_run
 
     run = Path(run)
     if run.is_dir():
-        if not is_complete(run):
-            raise FileNotFoundError(f"run: {run} holds no complete run (no DONE marker); did its training finish?")
-        return run / CHECKPOINT_FILE
+        store, spec, _ = find_run(run)  # FileNotFoundError / ValueError naming the directory
+        return store.checkpoint_path(spec)
     if not run.is_file():
         raise FileNotFoundError(f"run: {run} is neither a run directory nor a checkpoint file")
     return run

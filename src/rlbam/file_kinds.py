@@ -17,18 +17,18 @@ import numpy as np
 
 from rlbam.policy_file import FORMAT as POLICY_FORMAT
 from rlbam.policy_file import SET_FORMAT
-from rlbam.study.store import RUN_FORMAT as RUN_RECORD_FORMAT  # a run's run.json and a study's run files
+from rlbam.run_record import RUN_FORMAT, V1_FORMAT  # the run records of a run store (and the older tag)
 
 KINDS: dict[str, str] = {
     "missing": "does not exist",
     "run": "a training run directory (rlbam train --out)",
-    "incomplete-run": "a training run directory whose training did not finish (no DONE marker)",
+    "incomplete-run": "a training run directory whose training did not finish (no run record in runs/)",
     "study": "a study directory (rlbam study --out)",
-    "checkpoint": "a training checkpoint (an agent's state, rlbam train's agent.npz or a study's agents/*.npz)",
+    "checkpoint": "a training checkpoint (an agent's state: agents/*.npz of a run or a study)",
     "policy": f"an exported policy file ({POLICY_FORMAT} or {SET_FORMAT}, what rlbam run / ros / validate take)",
     "onnx": "an ONNX model (rlbam export --onnx)",
     "sb3": "a Stable-Baselines3 model (.zip)",
-    "run-record": "a run record (run.json, or a study's runs/*.json)",
+    "run-record": "a run record (runs/*.json of a run or a study)",
     "scenes": "a scene file (scene JSON, one per line)",
     "profile": "a saliency profile (TOML)",
     "other": "not a file rlbam writes",
@@ -77,9 +77,15 @@ def detect(path: str | Path) -> FileKind:
         if path.is_dir():
             if (path / "study.json").is_file():
                 return FileKind("study")
-            if (path / "run.json").is_file() or (path / "agent.npz").is_file():
-                complete = all((path / f).is_file() for f in ("DONE", "run.json", "agent.npz"))
-                return FileKind("run" if complete else "incomplete-run")
+            from rlbam.run_store import RunStore
+
+            store = RunStore(path)  # a training run's store (docs/design.md#run-records)
+            if any(store.checkpoint_path(spec).is_file() for spec, _ in store.finished()):
+                return FileKind("run")
+            if store.started():
+                return FileKind("incomplete-run")
+            if (path / "run.json").is_file():  # rlbam-run/1: the commands that read it say how to recreate it
+                return FileKind("run", f"of format {V1_FORMAT}")
             return FileKind("other", "a directory without a run or a study")
         with path.open("rb") as fh:
             head = fh.read(4)
@@ -106,7 +112,7 @@ def detect(path: str | Path) -> FileKind:
                 data = json.loads(first)
             except ValueError:
                 return FileKind("other", "not JSON on its first line")
-            if isinstance(data, dict) and data.get("format") == RUN_RECORD_FORMAT:
+            if isinstance(data, dict) and data.get("format") in (RUN_FORMAT, V1_FORMAT):
                 return FileKind("run-record")
             if isinstance(data, dict) and "persons" in data:
                 return FileKind("scenes")
@@ -133,15 +139,15 @@ def advice(path: str | Path, kind: FileKind, wanted: str) -> str:
         ("policy", "run-record"): "a run record holds no weights; give its run directory to `rlbam export`",
         ("agent", "policy"): "it is exported already; `rlbam run --policy`, `rlbam validate --policy` and "
                              "`rlbam evaluate` take it",
-        ("agent", "onnx"): "give the run directory (or agent.npz) it was exported from",
+        ("agent", "onnx"): "give the run directory (or its agents/*.npz) it was exported from",
         ("agent", "sb3"): f"give it to `rlbam export --from-sb3 {p} --out policy.npz`",
         ("agent", "study"): f"give one of its agents ({p}/agents/*.npz), or rebuild its report with `rlbam report {p}`",
-        ("agent", "incomplete-run"): "its training did not finish (no DONE marker); run `rlbam train` again "
-                                     "with the same --out",
-        ("agent", "run-record"): "give the run directory that holds it (with agent.npz)",
-        ("run-or-study", "checkpoint"): "give the run directory it belongs to (with run.json)",
+        ("agent", "incomplete-run"): "its training did not finish (no run record in runs/); run `rlbam train` "
+                                     "again with the same --out",
+        ("agent", "run-record"): "give the run directory that holds it (its checkpoint is in agents/)",
+        ("run-or-study", "checkpoint"): "give the run directory it belongs to (its record is in runs/)",
         ("run-or-study", "policy"): "give the run directory it was exported from",
-        ("run-or-study", "incomplete-run"): "its training did not finish (no DONE marker)",
+        ("run-or-study", "incomplete-run"): "its training did not finish (no run record in runs/)",
     }.get((wanted, kind.kind))
     what = {"policy": "an exported policy file", "agent": "a training run directory or checkpoint",
             "run-or-study": "a training run directory or a study directory"}[wanted]

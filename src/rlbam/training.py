@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import resource
 import sys
 import time
@@ -44,33 +45,21 @@ from typing import Any
 
 import numpy as np
 
-from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, limit_threads
-from rlbam.agents.mol import MOLAgent, MOLConfig
-from rlbam.agents.set_q import SetQAgent, SetQConfig
-from rlbam.agents.vql import VQLAgent, VQLConfig
-from rlbam import jsonio
-from rlbam.atomic_io import atomic_write_text
+from rlbam.agents.base import Learner, LearnerBatch
+from rlbam.agents.dql import limit_threads
+from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import check_held_out, states_in_pool
 from rlbam.exploration import MODES, ExplorationConfig, make_exploration
+from rlbam.run_record import Evaluation, RecordError, RunRecord, Timing, TrainingRecord, run_name
+from rlbam.run_store import RunSpec, RunStore
 
-#: ``set`` is the crowd extension's set network (docs/design.md#crowds-beyond-six), not in the study.
-METHODS: tuple[str, ...] = ("dql", "vql", "mol", "set")
 #: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
 #: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix.
 PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim", "file"), "seen": ("mix", "test", "stress", "sim", "file")}
-AGENTS: dict[str, tuple[type, type]] = {
-    "dql": (DQLAgent, DQLConfig),
-    "vql": (VQLAgent, VQLConfig),
-    "mol": (MOLAgent, MOLConfig),
-    "set": (SetQAgent, SetQConfig),
-}
-RECORD_FORMAT = "rlbam-run/1"
-RECORD_FILE = "run.json"
-CHECKPOINT_FILE = "agent.npz"
-EPISODES_CSV = "episodes.csv"  # the per-episode series as CSV, beside the record (for plotting elsewhere)
-DONE_FILE = "DONE"
+#: Passes over the test set when ``rlbam train`` scores its run (the study sets its own).
+TRAIN_ITERATIONS = 20
 RECENT = 100  # episodes in the "recent success rate" window
 
 
@@ -82,7 +71,8 @@ class TrainConfig:
     """One training run.
 
     Attributes:
-        method: ``"dql"``, ``"vql"``, ``"mol"`` or ``"set"`` (the set network on scenes of up to
+        method: a learner of the registry (``rlbam.agents.registry``): ``"dql"``, ``"vql"``,
+            ``"mol"`` or ``"set"`` (the set network on scenes of up to
             N persons, trained on :class:`~rlbam.envs.crowd.CrowdGazeEnv`; N is its agent
             config's ``max_persons``: docs/design.md#crowds-beyond-six).
         mode: exploration mode, ``"eps"`` (epsilon decay), ``"hab"`` (habituation) or ``"ahab"``
@@ -119,8 +109,7 @@ class TrainConfig:
     env: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {self.method!r})")
+        spec = learner_spec(self.method)  # ValueError naming the method and the choices
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
         if self.pool_seed is None:
@@ -161,7 +150,7 @@ class TrainConfig:
             json.dumps(self.env)
         except (TypeError, ValueError):
             raise ValueError(f"env: must be JSON data, e.g. noise as a dict (got {self.env!r})") from None
-        config_class = AGENTS[self.method][1]
+        config_class = spec.config
         agent = self.agent
         if agent is None:
             agent = config_class()
@@ -183,7 +172,8 @@ class TrainConfig:
 
     @property
     def name(self) -> str:
-        return f"{self.method}-{self.mode}-{self.seed}"
+        """The run's name, as its record and the study name it (``dql-hab-s0-held-out``)."""
+        return run_name(self.method, self.mode, self.seed, self.protocol)
 
     def to_dict(self) -> dict[str, Any]:
         """The config as plain JSON data (tuples as lists), what the run record holds."""
@@ -223,32 +213,21 @@ class Progress:
 
 @dataclass
 class TrainResult:
-    """A finished run: its config, per-episode records, totals, timing and the trained agent."""
+    """A finished run in memory: its config, training record, timing, the trained agent, the
+    exploration schedule's end state and (once scored, :func:`evaluate_run`) its evaluation."""
 
     config: TrainConfig
-    episodes: dict[str, list]
-    totals: dict[str, Any]
-    timing: dict[str, Any]
-    agent: Any
+    training: TrainingRecord
+    timing: Timing
+    agent: Learner
     exploration: Any
-    evaluation: dict[str, Any] | None = None
+    evaluation: Evaluation | None = None
 
-    def record(self) -> dict[str, Any]:
-        """The run record (JSON-serialisable). Everything but ``"timing"`` is deterministic."""
-        out = {
-            "format": RECORD_FORMAT,
-            "name": self.config.name,
-            "config": self.config.to_dict(),
-            "totals": self.totals,
-            "episodes": self.episodes,
-            # the schedule's end state; its per-episode lists are "episodes" epsilon and resets
-            "exploration": {k: v for k, v in self.exploration.state_dict().items()
-                            if k not in ("epsilons", "resets_per_episode", "thresholds")},
-            "timing": self.timing,
-        }
-        if self.evaluation is not None:
-            out["evaluation"] = self.evaluation
-        return out
+    def record(self, spec: RunSpec) -> RunRecord:
+        """The run record of this result as the run ``spec`` (its name and hash)."""
+        return RunRecord(name=spec.name, hash=spec.hash, method=spec.method, mode=spec.mode, seed=spec.seed,
+                         protocol=spec.protocol, variant=spec.variant, config=spec.config, training=self.training,
+                         timing=self.timing, evaluation=self.evaluation)
 
 
 def peak_memory_mb() -> float:
@@ -257,28 +236,41 @@ def peak_memory_mb() -> float:
     return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0
 
 
+def learner_totals(agent: Learner) -> dict[str, Any]:
+    """The learner's own counters for the run's totals (``Learner.training_totals``).
+
+    Until every learner has ``training_totals``, a learner with gradient steps (``updates``)
+    reports them, the others nothing."""
+    own = getattr(agent, "training_totals", None)
+    if own is not None:
+        return dict(own())
+    return {"gradient_steps": int(agent.updates)} if hasattr(agent, "updates") else {}
+
+
 # ------------------------------------------------------------------------------------------
 # the loop
 # ------------------------------------------------------------------------------------------
-def make_agent(config: TrainConfig) -> Any:
-    return AGENTS[config.method][0](config.agent)
+def make_agent(config: TrainConfig) -> Learner:
+    return learner_spec(config.method).agent(config.agent)
 
 
 def make_env(config: TrainConfig) -> GazeEnv:
-    """The run's env: GazeMOEnv for MOL, GazeEnv otherwise, with ``config.env``'s arguments and
-    the run's own simulator pool (``pool_seed``).
+    """The run's env: GazeMOEnv for a vector-reward learner (MOL), CrowdGazeEnv for a crowd
+    learner (the set network), GazeEnv otherwise, with ``config.env``'s arguments and the run's
+    own simulator pool (``pool_seed``).
 
     Under the ``held-out`` protocol the pool is checked to hold no test state (raises if it
     does). The scene pools (2,000 simulator frames analysed) are built once per process and
     shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
-    if config.method == "set":  # token observations of N-slot scenes, N from the agent's config
+    spec = learner_spec(config.method)
+    if spec.crowd:  # token observations of N-slot scenes, N from the agent's config
         from rlbam.envs.crowd import CrowdGazeEnv
 
         env: GazeEnv = CrowdGazeEnv(config.scenes, max_persons=config.agent.max_persons, sim_seed=config.pool_seed,
                                     **config.env)
     else:
-        env_class = GazeMOEnv if config.method == "mol" else GazeEnv
+        env_class = GazeMOEnv if spec.vector_reward else GazeEnv
         env = env_class(config.scenes, sim_seed=config.pool_seed, **config.env)
     if config.protocol == "held-out":
         check_held_out(env.trials)
@@ -286,15 +278,16 @@ def make_env(config: TrainConfig) -> GazeEnv:
 
 
 class _Run:
-    """The episode bookkeeping of one run: env, exploration, the records."""
+    """The episode bookkeeping of one run: env, exploration, the per-episode series."""
 
     def __init__(self, config: TrainConfig, index: int = 0) -> None:
         self.config = config
         self.index = index
         self.env = make_env(config)
-        self.vector = config.method == "mol"
+        self.vector = learner_spec(config.method).vector_reward
         self.exploration = make_exploration(config.exploration)
-        self.records: dict[str, list] = {k: [] for k in ("epsilon", "tau", "steps", "success", "resets", "test_scene", "return")}
+        self.series: dict[str, list] = {k: [] for k in ("epsilons", "thresholds", "steps", "success", "resets",
+                                                          "test_scene", "returns")}
         self.total_steps = 0
         self.obs: np.ndarray | None = None
         self._ep_steps = 0
@@ -304,12 +297,16 @@ class _Run:
         self._recent_steps: deque[int] = deque(maxlen=RECENT)
         self._reset_episodes = 0
         self._first = True
+        #: env steps after which the run stops, even mid-episode (config.max_steps, else never)
+        self.max_steps: float = config.max_steps if config.max_steps is not None else math.inf
+        #: the last step ended the episode (terminated: the goal, or truncated: T_max)
+        self.in_episode_end = False
         self.start = time.perf_counter()
 
     @property
     def done(self) -> bool:
         c = self.config
-        return len(self.records["steps"]) >= c.episodes or (c.max_steps is not None and self.total_steps >= c.max_steps)
+        return len(self.series["steps"]) >= c.episodes or (c.max_steps is not None and self.total_steps >= c.max_steps)
 
     def begin(self) -> np.ndarray:
         obs, _ = self.env.reset(seed=self.config.seed if self._first else None)
@@ -329,22 +326,24 @@ class _Run:
             self._ep_return += scalar_reward(env.trial, action, env.ea_scale, env.mis_gaze_penalty)
         else:
             self._ep_return += reward
-        self.exploration.after_step(self._ep_steps, goal_reached=bool(terminated))
-        return next_obs, reward, bool(terminated), bool(truncated)
+        terminated, truncated = bool(terminated), bool(truncated)
+        self.exploration.after_step(self._ep_steps, terminated)  # goal_reached
+        self.in_episode_end = terminated or truncated
+        return next_obs, reward, terminated, truncated
 
     def end(self, terminated: bool) -> None:
         expl = self.exploration
         expl.end_episode(goal_reached=terminated)
-        rec = self.records
-        rec["epsilon"].append(expl.epsilons[-1])  # epsilon at the start of the episode
-        rec["tau"].append(expl.thresholds[-1])  # the habituation threshold in force
+        rec = self.series
+        rec["epsilons"].append(expl.epsilons[-1])  # epsilon at the start of the episode
+        rec["thresholds"].append(expl.thresholds[-1])  # the habituation threshold in force
         rec["steps"].append(self._ep_steps)
         rec["success"].append(bool(terminated))
         resets = expl.resets_per_episode[-1]
         rec["resets"].append(resets)
         self._reset_episodes += resets > 0
         rec["test_scene"].append(self.env.trial.source == "test")
-        rec["return"].append(float(self._ep_return))
+        rec["returns"].append(float(self._ep_return))
         self._recent.append(1 if terminated else 0)
         self._recent_first.append(1 if terminated and self._ep_steps == 1 else 0)  # success at step 1
         self._recent_steps.append(self._ep_steps)
@@ -352,7 +351,7 @@ class _Run:
     def progress(self) -> Progress:
         expl = self.exploration
         return Progress(
-            run=self.index, name=self.config.name, episode=len(self.records["steps"]),
+            run=self.index, name=self.config.name, episode=len(self.series["steps"]),
             episodes=self.config.episodes, steps=self.total_steps, epsilon=expl.epsilon,
             reset_episodes=self._reset_episodes,
             recent_success=sum(self._recent) / len(self._recent) if self._recent else 0.0,
@@ -361,70 +360,68 @@ class _Run:
             recent_steps=sum(self._recent_steps) / len(self._recent_steps) if self._recent_steps else 0.0,
         )
 
-    def result(self, agent: Any, wall: float, batched_with: int = 1) -> TrainResult:
-        rec = self.records
+    def result(self, agent: Learner, wall: float, batched_with: int = 1) -> TrainResult:
+        rec = self.series
         n = len(rec["steps"])
         resets = np.asarray(rec["resets"], dtype=np.int64)
         test = np.asarray(rec["test_scene"], dtype=bool)
         success = np.asarray(rec["success"], dtype=bool)
-        totals = {
-            "episodes": n,
-            "steps": self.total_steps,
-            "successes": int(success.sum()),
-            "success_rate": float(success.mean()) if n else 0.0,
-            "recent_success_rate": float(success[-RECENT:].mean()) if n else 0.0,
-            "mean_steps": float(np.mean(rec["steps"])) if n else 0.0,
-            "reset_episodes": int((resets > 0).sum()),
-            "reset_episodes_test": int(((resets > 0) & test).sum()),
-            "reset_episodes_sim": int(((resets > 0) & ~test).sum()),
-            "total_resets": int(resets.sum()),
-            "test_scene_episodes": int(test.sum()),
-            "final_epsilon": float(self.exploration.epsilon),
-            "final_tau": int(self.exploration.threshold()),  # AHAB's adapted tau; else the fixed one
+        training = TrainingRecord(
+            episodes=n,
+            steps_total=self.total_steps,
+            successes=int(success.sum()),
+            success_rate=float(success.mean()) if n else 0.0,
+            recent_success_rate=float(success[-RECENT:].mean()) if n else 0.0,
+            mean_steps=float(np.mean(rec["steps"])) if n else 0.0,
+            test_scene_episodes=int(test.sum()),
             # hand-built stress states that are also training scenes (the empty room without
             # an object is in every pool): docs/design.md#study-protocols
-            "stress_in_pool": states_in_pool(self.env.trials, "stress"),
-        }
-        if isinstance(agent, (DQLAgent, SetQAgent)):
-            totals["gradient_steps"] = agent.updates
-        timing = {
-            "wall_time_s": wall,
-            "steps_per_s": self.total_steps / wall if wall > 0 else None,
-            "episodes_per_s": n / wall if wall > 0 else None,
-            "peak_memory_mb": peak_memory_mb(),
-            "batched_with": batched_with,
-        }
-        return TrainResult(self.config, rec, totals, timing, agent, self.exploration)
+            stress_in_pool=states_in_pool(self.env.trials, "stress"),
+            reset_episodes=int((resets > 0).sum()),
+            reset_episodes_test=int(((resets > 0) & test).sum()),
+            reset_episodes_fresh=int(((resets > 0) & ~test).sum()),
+            total_resets=int(resets.sum()),
+            final_epsilon=float(self.exploration.epsilon),
+            final_tau=int(self.exploration.threshold()),  # AHAB's adapted tau; else the fixed one
+            learner=learner_totals(agent),
+            epsilons=rec["epsilons"],
+            # tau per episode where it adapts (AHAB: docs/design.md#adaptive-habituation); else fixed
+            thresholds=rec["thresholds"] if self.config.mode == "ahab" else None,
+            steps=rec["steps"], success=rec["success"], resets=rec["resets"], test_scene=rec["test_scene"],
+            returns=rec["returns"],
+        )
+        timing = Timing(wall_time_s=wall, steps_per_s=self.total_steps / wall if wall > 0 else None,
+                        episodes_per_s=n / wall if wall > 0 else None, peak_memory_mb=peak_memory_mb(),
+                        batched_with=batched_with)
+        return TrainResult(self.config, training, timing, agent, self.exploration)
 
 
 def train(config: TrainConfig, progress: Callable[[Progress], None] | None = None) -> TrainResult:
-    """Train one run; ``progress`` is called after every episode (it may raise to stop)."""
+    """Train one run: the lockstep loop with one row. ``progress`` is called after every
+    episode (it may raise to stop)."""
     limit_threads(1)
-    run = _Run(config)
-    agent = make_agent(config)
-    expl = run.exploration
-    start = time.perf_counter()
-    while not run.done:
-        obs = run.begin()
-        while True:
-            action = agent.select(obs, expl.epsilon)
-            next_obs, reward, terminated, truncated = run.step(action)
-            agent.observe(obs, action, reward, next_obs, terminated)
-            obs = next_obs
-            if terminated or truncated:
-                break
-            if run.done:  # max_steps reached mid-episode
-                break
-        if terminated or truncated:
-            agent.end_episode()
-            run.end(terminated)
-            if progress is not None:
-                progress(run.progress())
-    return run.result(agent, time.perf_counter() - start)
+    return _train_lockstep([config], [0], progress)[0]
 
 
-def _batchable(config: TrainConfig) -> bool:
-    return config.method == "dql" and config.agent.backend == "numpy"
+def _groups(configs: Sequence[TrainConfig], batch: bool, max_batch: int | None) -> list[list[int]]:
+    """Which configs are trained together: with ``batch``, those whose learners stack (the
+    registry's ``batches_with``, e.g. numpy DQL differing only in seed) with a group's first,
+    at most ``max_batch``; every other config alone (a one-row batch)."""
+    groups: list[list[int]] = []
+    for i, c in enumerate(configs):
+        batches_with = learner_spec(c.method).batches_with
+        if batch and batches_with is not None:
+            for g in groups:
+                first = configs[g[0]]
+                if (first.method == c.method and batches_with(first.agent, c.agent)
+                        and (max_batch is None or len(g) < max_batch)):
+                    g.append(i)
+                    break
+            else:
+                groups.append([i])
+        else:
+            groups.append([i])
+    return groups
 
 
 def train_many(
@@ -435,125 +432,128 @@ def train_many(
 ) -> list[TrainResult]:
     """Train several runs in this process; results in the order of ``configs``.
 
-    With ``batch``, numpy-backend DQL runs whose agent configs differ only in seed are
-    trained in lockstep (at most ``max_batch`` together), each run identical to what
-    :func:`train` gives it; the other runs are trained one after another.
+    With ``batch``, runs whose learners stack (numpy-backend DQL whose configs differ only in
+    seed) are trained in lockstep (at most ``max_batch`` together), each run identical to what
+    :func:`train` gives it; every other run is trained alone, one after another.
     """
     limit_threads(1)
     results: list[TrainResult | None] = [None] * len(configs)
-    groups: list[list[int]] = []
-    for i, c in enumerate(configs):
-        if batch and _batchable(c):
-            for g in groups:
-                if configs[g[0]].agent.same_learner(c.agent) and (max_batch is None or len(g) < max_batch):
-                    g.append(i)
-                    break
-            else:
-                groups.append([i])
-        else:
-            groups.append([i])
-    for g in groups:
-        if len(g) == 1:
-            wrapped = None
-            if progress is not None:
-                def wrapped(p: Progress, i: int = g[0]) -> None:
-                    progress(replace(p, run=i))
-            results[g[0]] = train(configs[g[0]], wrapped)
-        else:
-            for i, res in zip(g, _train_lockstep([configs[i] for i in g], g, progress)):
-                results[i] = res
+    for g in _groups(configs, batch, max_batch):
+        for i, res in zip(g, _train_lockstep([configs[i] for i in g], g, progress)):
+            results[i] = res
     return [r for r in results if r is not None]
+
+
+def _batch(configs: list[TrainConfig]) -> tuple[LearnerBatch, bool]:
+    """The learners of ``configs`` (a group of :func:`_groups`) as one batch, and whether it
+    takes its rows stacked (one array): the registry's stacked ``batch`` when the learners
+    batch, else :class:`~rlbam.agents.base.OneByOne`, which takes a list of rows."""
+    from rlbam.agents.base import OneByOne
+
+    agents = [make_agent(c) for c in configs]
+    spec = learner_spec(configs[0].method)
+    if spec.batches_with is not None and spec.batches_with(configs[0].agent, configs[0].agent):
+        return spec.batch(agents), True
+    return OneByOne(agents), False
 
 
 def _train_lockstep(configs: list[TrainConfig], indices: list[int],
                     progress: Callable[[Progress], None] | None) -> list[TrainResult]:
-    """Numpy DQL runs in lockstep: every live run takes one env step per iteration."""
+    """The training loop: every live run (a row of the batch) takes one env step per iteration;
+    truncation bootstraps (``observe`` sees ``terminated``, the goal, only). Observations go to
+    a stacked batch as one array, to a one-by-one batch as a list (no copy: tabular runs are
+    bound by this loop's overhead)."""
     runs = [_Run(c, i) for c, i in zip(configs, indices)]
-    batch = DQLBatch([DQLAgent(c.agent) for c in configs])
-    live = list(range(len(runs)))  # run positions, in the batch's row order
-    out: list[TrainResult | None] = [None] * len(runs)
+    batch, stacked = _batch(configs)
+    live = runs[:]  # the live runs, in the batch's row order
+    out: dict[int, TrainResult] = {}
     start = time.perf_counter()
-    obs = np.stack([runs[k].begin() for k in live])
+    obs: Any = [run.begin() for run in live]
+    if stacked:
+        obs = np.stack(obs)
+    epsilons = [run.exploration.epsilon for run in live]
     while live:
-        eps = [runs[k].exploration.epsilon for k in live]
-        actions = batch.select(obs, eps)
-        steps = [runs[k].step(a) for k, a in zip(live, actions)]
-        next_obs = np.stack([s[0] for s in steps])
-        batch.observe(obs, actions, [s[1] for s in steps], next_obs, [s[2] for s in steps])
+        actions = batch.select(obs, epsilons)
+        next_obs: Any = []
+        rewards, terminated, epsilons, ended = [], [], [], False
+        for run, action in zip(live, actions):
+            o, r, t, tr = run.step(action)
+            next_obs.append(o)
+            rewards.append(r)
+            terminated.append(t)
+            epsilons.append(run.exploration.epsilon)  # for the next step (a reset may raise it)
+            ended = ended or t or tr or run.total_steps >= run.max_steps
+        if stacked:
+            next_obs = np.stack(next_obs)
+        batch.observe(obs, actions, rewards, next_obs, terminated)
         finished_rows = []
-        for row, (k, (nxt, _, terminated, truncated)) in enumerate(zip(live, steps)):
-            run = runs[k]
-            if terminated or truncated:
-                batch.end_episode(row)
-                run.end(terminated)
-                if progress is not None:
-                    progress(run.progress())
-                if run.done:
+        if ended:  # an episode ended, or a run reached max_steps mid-episode
+            for row, run in enumerate(live):
+                if run.in_episode_end:
+                    batch.end_episode(row)
+                    run.end(terminated[row])
+                    if progress is not None:
+                        progress(run.progress())
+                    if run.done:
+                        finished_rows.append(row)
+                    else:
+                        next_obs[row] = run.begin()
+                        epsilons[row] = run.exploration.epsilon
+                elif run.done:  # max_steps reached mid-episode
                     finished_rows.append(row)
-                else:
-                    next_obs[row] = run.begin()
-            elif run.done:
-                finished_rows.append(row)
         obs = next_obs
         if finished_rows:
             wall = time.perf_counter() - start
             for row, agent in zip(finished_rows, batch.pop(finished_rows)):
-                k = live[row]
-                out[k] = runs[k].result(agent, wall, batched_with=len(runs))
+                out[id(live[row])] = live[row].result(agent, wall, batched_with=len(runs))
             keep = [row for row in range(len(live)) if row not in finished_rows]
             live = [live[row] for row in keep]
-            obs = obs[keep]
-    return [r for r in out if r is not None]
+            obs = obs[keep] if stacked else [obs[row] for row in keep]
+            epsilons = [epsilons[row] for row in keep]
+    return [out[id(run)] for run in runs]
 
 
 # ------------------------------------------------------------------------------------------
 # evaluation and saving
 # ------------------------------------------------------------------------------------------
-def evaluate_run(result: TrainResult, iterations: int = 20, seed: int | None = None) -> dict[str, Any]:
-    """Score the trained agent greedily on the 51 test states and the stress set; stored in the result.
+def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: int | None = None,
+                 heldout: int = 0, stress: bool = True) -> Evaluation:
+    """Score the trained agent greedily on the test set (``iterations`` passes), the stress set
+    (``stress``) and ``heldout`` fresh simulator scenes; stored in the result (with its time).
 
     A copy of the agent is scored, so the agent (and its checkpoint) stay as training left them.
     """
     from rlbam.evaluation import evaluate_run_config
 
-    if result.config.method == "set":
+    seed = result.config.seed if seed is None else seed
+    t0 = time.perf_counter()
+    if learner_spec(result.config.method).crowd:  # the set network: its crowds too
         from rlbam.crowd_evaluation import evaluate_set_run
 
-        result.evaluation = evaluate_set_run(result.agent, iterations=iterations,
-                                             seed=result.config.seed if seed is None else seed)
-        return result.evaluation
-    agent = copy.deepcopy(result.agent)
-    # under the run's own profile and scenes (the paper's: the test set, as evaluate), and the stress set
-    summary = evaluate_run_config(agent, result.config.to_dict(), iterations=iterations,
-                                  seed=result.config.seed if seed is None else seed, stress=True)
-    stress = summary["stress"]
-    result.evaluation = {"iterations": iterations, "seed": summary["seed"], "scenes": summary["scenes"],
-                         "profile": summary["profile"], "overall": summary["overall"],
-                         "by_persons": summary["by_persons"], "by_decided_by": summary["by_decided_by"],
-                         "stress": {"overall": stress["overall"], "by_decided_by": stress["by_decided_by"]}}
+        summary = evaluate_set_run(result.agent, iterations=iterations, seed=seed)
+    else:
+        # under the run's own profile and scenes (the paper's: the test set, as evaluate)
+        summary = evaluate_run_config(copy.deepcopy(result.agent), result.config.to_dict(), iterations=iterations,
+                                      seed=seed, heldout=heldout, stress=stress)
+    result.evaluation = Evaluation.from_summary(summary, iterations)
+    result.timing.evaluation_s = time.perf_counter() - t0
     return result.evaluation
 
 
-def is_complete(out_dir: str | Path) -> bool:
-    """True when ``out_dir`` holds a finished run (its ``DONE`` marker, record and checkpoint)."""
-    out = Path(out_dir)
-    return all((out / f).is_file() for f in (DONE_FILE, RECORD_FILE, CHECKPOINT_FILE))
+def train_spec(config: TrainConfig, evaluate: bool = True) -> RunSpec:
+    """The run spec of an ``rlbam train`` run: scored (``evaluate``) on the test set x
+    ``TRAIN_ITERATIONS`` and the stress set, no fresh scenes."""
+    return RunSpec.of(config.to_dict(), iterations=TRAIN_ITERATIONS if evaluate else 0, heldout=0, stress=evaluate)
 
 
-def _write_record(path: Path, record: dict[str, Any]) -> None:
-    """The run record as compact JSON (one line: ~0.4 MB per 10,000 episodes), atomically."""
-    atomic_write_text(path, jsonio.dumps(record, separators=(",", ":")) + "\n")
-
-
-def series_csv(episodes: dict[str, list]) -> str:
+def series_csv(training: TrainingRecord) -> str:
     """Per-episode series as CSV: an ``episode`` column (1-based), ``first_correct`` (the first
-    decision was the goal: success in one step) after ``success``, then the series as recorded."""
-    columns = dict(episodes)
-    if "steps" in columns and "success" in columns:
-        columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(columns["success"], columns["steps"])]
-    names = [k for k in ("epsilon", "steps", "success", "first_correct") if k in columns]
+    decision was the goal: success in one step) after ``success``, then the other series."""
+    columns = training.series()
+    columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(training.success, training.steps)]
+    names = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
     names += [k for k in columns if k not in names]
-    n = len(next(iter(columns.values()), []))
+    n = len(training.steps)
 
     def cell(v: Any) -> str:
         return str(int(v)) if isinstance(v, (bool, np.bool_)) else repr(float(v)) if isinstance(v, float) else str(v)
@@ -563,20 +563,20 @@ def series_csv(episodes: dict[str, list]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def save_run(result: TrainResult, out_dir: str | Path) -> Path:
-    """Write ``agent.npz``, ``episodes.csv``, ``run.json`` and, last, ``DONE`` into ``out_dir`` (each atomic).
+def checkpoint_bytes(agent: Learner) -> bytes:
+    """The agent's checkpoint file as bytes (what a study's worker hands to the driver)."""
+    import tempfile
 
-    An old ``DONE`` is removed first, so a run killed while saving never looks complete.
-    """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / DONE_FILE).unlink(missing_ok=True)
-    result.agent.save(out / CHECKPOINT_FILE)
-    atomic_write_text(out / EPISODES_CSV, series_csv(result.episodes))
-    _write_record(out / RECORD_FILE, result.record())
-    atomic_write_text(out / DONE_FILE, json.dumps({"record": RECORD_FILE, "checkpoint": CHECKPOINT_FILE,
-                                                   "name": result.config.name}) + "\n")
-    return out
+    with tempfile.TemporaryDirectory() as tmp:
+        return agent.save(Path(tmp) / "agent.npz").read_bytes()
+
+
+def save_run(result: TrainResult, out_dir: str | Path, spec: RunSpec | None = None) -> Path:
+    """Write the run into the run store ``out_dir``: its checkpoint, its series CSV and, last,
+    its record (each atomic; the record is the completion mark). Returns the record's path.
+    ``spec`` names the run (default: :func:`train_spec`, scored or not as the result is)."""
+    spec = spec or train_spec(result.config, evaluate=result.evaluation is not None)
+    return RunStore(out_dir).save(spec, result.record(spec), result.agent, series_csv(result.training))
 
 
 def train_and_save(
@@ -585,33 +585,71 @@ def train_and_save(
     progress: Callable[[Progress], None] | None = None,
     evaluate: bool = True,
 ) -> TrainResult:
-    """Train, score (``evaluate``), and save into ``out_dir``; what ``rlbam train`` does.
+    """Train, score (``evaluate``), and save into the run store ``out_dir``; what ``rlbam train`` does.
 
-    A ``DONE`` marker already in ``out_dir`` is removed before training starts, so whatever
-    interrupts the run (an exception, Ctrl-C, a kill) leaves nothing that looks complete.
+    The run's old record, if any, is removed before training starts, so whatever interrupts the
+    run (an exception, Ctrl-C, a kill) leaves nothing that looks complete.
     """
-    out = Path(out_dir)
-    (out / DONE_FILE).unlink(missing_ok=True)
+    spec = train_spec(config, evaluate)
+    RunStore(out_dir).remove(spec)
     result = train(config, progress)
     if evaluate:
         evaluate_run(result)
-    save_run(result, out)
+    save_run(result, out_dir, spec)
     return result
 
 
-def load_record(out_dir: str | Path) -> dict[str, Any]:
-    """The run record of a complete run (raises if the run is not complete)."""
+# ------------------------------------------------------------------------------------------
+# reading a training run's store
+# ------------------------------------------------------------------------------------------
+#: What ``rlbam train`` wrote before the run store (format rlbam-run/1): refused by name.
+V1_RECORD_FILE = "run.json"
+
+
+def find_run(out_dir: str | Path) -> tuple[RunStore, RunSpec, dict[str, Any]]:
+    """The one finished run of a training store (``rlbam train --out``): the store, its spec, its record.
+
+    FileNotFoundError when it holds none; ValueError when it holds several (name the
+    checkpoint) or only an ``rlbam-run/1`` ``run.json`` (with the command that recreates it).
+    """
+    from rlbam import jsonio
+    from rlbam.run_record import from_v1
+
     out = Path(out_dir)
-    if not is_complete(out):
-        raise FileNotFoundError(f"out: {out} holds no complete run (no {DONE_FILE} marker)")
-    return jsonio.load(out / RECORD_FILE)
+    store = RunStore(out)
+    found = store.finished()
+    if len(found) == 1:
+        return store, found[0][0], found[0][1]
+    if found:
+        names = ", ".join(str(store.checkpoint_path(s)) for s, _ in found)
+        raise ValueError(f"run: {out} holds {len(found)} runs; give one of their checkpoints: {names}")
+    old = out / V1_RECORD_FILE
+    if old.is_file():
+        try:
+            from_v1(jsonio.load(old), old)
+        except (OSError, ValueError) as exc:  # RecordError is a ValueError
+            raise ValueError(str(exc)) from None
+    damaged = "; ".join(f"{p}: {why}" for p, why in sorted(store.problems.items()))
+    raise FileNotFoundError(f"run: {out} holds no complete run" + (f" ({damaged})" if damaged else
+                            "; did its training finish?"))
 
 
-def load_agent(out_dir: str | Path) -> Any:
-    """The trained agent of a complete run."""
-    record = load_record(out_dir)
-    method = record["config"]["method"]
-    return AGENTS[method][0].load(Path(out_dir) / CHECKPOINT_FILE)
+def is_complete(out_dir: str | Path) -> bool:
+    """True when the store ``out_dir`` holds a finished run (a trusted record; its checkpoint beside it)."""
+    store = RunStore(out_dir)
+    return any(store.checkpoint_path(spec).is_file() for spec, _ in store.finished())
+
+
+def load_record(out_dir: str | Path) -> RunRecord:
+    """The run record of a training store's one finished run (:func:`find_run`)."""
+    store, spec, data = find_run(out_dir)
+    return RunRecord.from_dict(data, store.path(spec))
+
+
+def load_agent(out_dir: str | Path) -> Learner:
+    """The trained agent of a training store's one finished run."""
+    store, spec, _ = find_run(out_dir)
+    return learner_spec(spec.method).agent.load(store.checkpoint_path(spec))
 
 
 __all__ = [
@@ -619,15 +657,20 @@ __all__ = [
     "Progress",
     "TrainConfig",
     "TrainResult",
+    "checkpoint_bytes",
     "evaluate_run",
+    "find_run",
     "is_complete",
+    "learner_totals",
     "load_agent",
     "load_record",
     "make_agent",
     "make_env",
     "peak_memory_mb",
     "save_run",
+    "series_csv",
     "train",
     "train_and_save",
     "train_many",
+    "train_spec",
 ]

@@ -113,16 +113,16 @@ def train_command(
     mode: str = typer.Option("eps", "--mode", help="Exploration: eps (epsilon 1.0 -> 0.01, x0.995 per episode), hab (habituation, Algorithm 1 with the corrections of docs/design.md#habituation) or ahab (adaptive habituation: tau follows the run's successful episode lengths, docs/design.md#adaptive-habituation)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
-    out: Path | None = typer.Option(None, "--out", help="Run folder to write agent.npz, run.json and, last, DONE (default: runs/METHOD-MODE-SEED)."),
+    out: Path | None = typer.Option(None, "--out", help="Run store to write into: agents/NAME-HASH.npz, runs/NAME-HASH.csv and, last, the run record runs/NAME-HASH.json (default: runs/NAME, NAME as dql-hab-s0-held-out; docs/design.md#run-records)."),
     protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a test state, checked) or seen (the earlier mix of test states and simulator frames, for comparison); docs/design.md#study-protocols."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
     test_fraction: float = _TEST_FRACTION_OPTION,
     split_seed: int = _SPLIT_SEED_OPTION,
-    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Stored in run.json and in the exported policy."),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Stored in the run record and in the exported policy."),
     pool_seed: int | None = typer.Option(None, "--pool-seed", help="Seed of the simulator scene pool (default: --seed, so every seed draws its own scenes)."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
     max_persons: int | None = typer.Option(None, "--max-persons", help="set only: N, the most persons a scene may hold (6..64; default 12)."),
-    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states (with --scenes FILE: its held-out test part) and the stress set x 20 iterations and store the scores in run.json."),
+    evaluate: bool = typer.Option(True, "--evaluate/--no-evaluate", help="Score the trained agent greedily on the 51 test states (with --scenes FILE: its held-out test part) and the stress set x 20 iterations and store the scores in the run record."),
     force: bool = typer.Option(False, "--force", help="Replace a complete run already in --out."),
 ) -> None:
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
@@ -172,10 +172,18 @@ def train_command(
     except ValueError as exc:
         _fail(_option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
-    if training.is_complete(out) and not force:
-        _fail(f"--out: {out} already holds a complete run; pass --force to replace it")
+    from rlbam.run_store import RunStore
+
+    if (out / "study.json").is_file():
+        _fail(f"--out: {out} is a study directory; give rlbam train a folder of its own")
+    store = RunStore(out)
+    held = store.finished()
+    if held and not force:
+        _fail(f"--out: {out} already holds a complete run ({held[0][0].name}); pass --force to replace it")
     try:
         out.mkdir(parents=True, exist_ok=True)
+        for spec, _ in held:  # --force: the folder holds this run only (docs/design.md#run-records)
+            store.remove(spec)
     except OSError as exc:
         _fail(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
 
@@ -211,34 +219,34 @@ def train_command(
             result = training.train_and_save(config, out, progress, evaluate=evaluate)
         except OSError as exc:
             _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
-    t, timing = result.totals, result.timing
-    table = _table(title=f"{config.name}: {t['episodes']} episodes, {t['steps']} env steps")
+    t, timing = result.training, result.timing
+    table = _table(title=f"{config.name}: {t.episodes} episodes, {t.steps_total} env steps")
     table.add_column("what")
     table.add_column("value", justify="right")
-    table.add_row("wall time", f"{timing['wall_time_s']:.1f} s ({timing['steps_per_s']:.0f} steps/s, {timing['episodes_per_s']:.0f} episodes/s)")
-    table.add_row("peak memory", f"{timing['peak_memory_mb']:.0f} MB")
-    table.add_row("training success (last 100)", f"{t['recent_success_rate']:.1%}")
-    table.add_row("mean steps per episode", f"{t['mean_steps']:.2f}")
-    table.add_row("habituation resets (episodes)", f"{t['reset_episodes']} (on the scene file's train part)" if source == "file"
-                  else f"{t['reset_episodes']} (test states {t['reset_episodes_test']}, fresh scenes {t['reset_episodes_sim']})")
+    table.add_row("wall time", f"{timing.wall_time_s:.1f} s ({timing.steps_per_s or 0:.0f} steps/s, {timing.episodes_per_s or 0:.0f} episodes/s)")
+    table.add_row("peak memory", f"{timing.peak_memory_mb:.0f} MB")
+    table.add_row("training success (last 100)", f"{t.recent_success_rate:.1%}")
+    table.add_row("mean steps per episode", f"{t.mean_steps:.2f}")
+    table.add_row("habituation resets (episodes)", f"{t.reset_episodes} (on the scene file's train part)" if source == "file"
+                  else f"{t.reset_episodes} (test states {t.reset_episodes_test}, fresh scenes {t.reset_episodes_fresh})")
     table.add_row("first decision correct (last 100)",
-                  f"{sum(ok and n == 1 for ok, n in zip(result.episodes['success'][-100:], result.episodes['steps'][-100:])) / max(1, min(100, t['episodes'])):.1%}")
-    table.add_row("final epsilon", f"{t['final_epsilon']:.4f}")
+                  f"{sum(ok and n == 1 for ok, n in zip(t.success[-100:], t.steps[-100:])) / max(1, min(100, t.episodes)):.1%}")
+    table.add_row("final epsilon", f"{t.final_epsilon:.4f}")
     if result.evaluation is not None:
-        o = result.evaluation["overall"]
-        scored = result.evaluation.get("scenes", "test states")
+        o = result.evaluation.metrics
+        scored = (result.evaluation.scoring or {}).get("scenes") or "test states"
         table.add_row(f"first-gaze accuracy ({'51 test states' if scored == 'test states' else scored} x 20)",
                       f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
-        s = result.evaluation["stress"]["overall"]
+        s = result.evaluation.stress["overall"]
         table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
-        crowd = result.evaluation.get("crowd")
+        crowd = result.evaluation.crowd
         if crowd is not None:
             table.add_row(f"first-gaze accuracy ({crowd['scenes']} held-out crowd scenes, 7+ persons)",
                           f"{crowd['overall']['first_gaze_accuracy']:.1%}")
     console.print(table)
-    console.print(f"wrote {out / training.CHECKPOINT_FILE}, {out / training.RECORD_FILE}, {out / training.EPISODES_CSV}, "
-                  f"{out / training.DONE_FILE}")
+    spec = training.train_spec(config, evaluate)
+    console.print(f"wrote {store.checkpoint_path(spec)}, {store.csv_path(spec)} and, last, {store.path(spec)}")
 
 
 

@@ -211,7 +211,7 @@ def report_command(
 
 @app.command("plot")
 def plot_command(
-    target: Path = typer.Argument(..., metavar="RUN_OR_STUDY", help="A training run directory (rlbam train --out), its run.json, a study directory or one of its runs/*.json."),
+    target: Path = typer.Argument(..., metavar="RUN_OR_STUDY", help="A training run directory (rlbam train --out), a study directory, or a run record (runs/*.json of either)."),
     out: Path | None = typer.Option(None, "--out", help="PNG to write (default: RUN/learning_curves.png, or STUDY/figures/learning_curves.png)."),
 ) -> None:
     """Draw learning curves: first decision correct, steps per episode and epsilon over training (trailing mean of 100 episodes; a study's: mean ± 1 SD over seeds per method x mode)."""
@@ -232,10 +232,16 @@ def plot_command(
             title = None if len(by_protocol) < 2 else (
                 f"Learning curves, protocol {main} (trailing mean of 100 episodes; mean ± 1 SD over seeds)")
         else:
-            record_path = target / "run.json" if kind.kind == "run" else target
             from rlbam import jsonio
+            from rlbam.run_record import V1_FORMAT, from_v1
+            from rlbam.training import find_run
 
-            runs = [jsonio.load(record_path)]
+            if kind.kind == "run":
+                runs = [find_run(target)[2]]
+            else:
+                record = jsonio.load(target)
+                runs = [from_v1(record, target) if isinstance(record, dict) and record.get("format") == V1_FORMAT
+                        else record]
             default = (target if kind.kind == "run" else target.parent) / (
                 "learning_curves.png" if kind.kind == "run" else f"{target.stem}.learning_curves.png")
             title = f"Learning curves of {runs[0].get('name') or target.stem} (trailing mean of 100 episodes)"

@@ -416,15 +416,12 @@ def _trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
 
 def run_series(run: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """A run's per-episode series for learning curves: first decision correct (success in one
-    step), steps, epsilon; from a study's run file or a training run's record."""
-    episodes = run.get("episodes") if isinstance(run.get("episodes"), Mapping) else None
-    get = (lambda k: list((episodes or {}).get("epsilon" if k == "epsilons" else k) or [])) if episodes \
-        else (lambda k: stats.training_series(run, k))
-    success = np.asarray(get("success"), dtype=bool)
-    steps = np.asarray(get("steps"), dtype=float)
+    step), steps, epsilon; from a run record (a study's or rlbam train's: docs/design.md#run-records)."""
+    success = np.asarray(stats.training_series(run, "success"), dtype=bool)
+    steps = np.asarray(stats.training_series(run, "steps"), dtype=float)
     n = min(success.size, steps.size)
     out = {"first_correct": (success[:n] & (steps[:n] == 1)).astype(float), "steps": steps[:n],
-           "epsilons": np.asarray(get("epsilons"), dtype=float)}
+           "epsilons": np.asarray(stats.training_series(run, "epsilons"), dtype=float)}
     return {k: v for k, v in out.items() if v.size}
 
 

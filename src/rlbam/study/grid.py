@@ -32,11 +32,12 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from rlbam import __version__
+from rlbam.agents.registry import STUDY_METHODS
 from rlbam.exploration import MODES
 from rlbam.study.store import RunSpec
 
-METHODS: tuple[str, ...] = ("dql", "vql", "mol")
+#: The grid's methods: the registry's study methods (the paper's three).
+METHODS: tuple[str, ...] = STUDY_METHODS
 #: The paper's two modes, the default grid (54 runs); MODES adds ``ahab``.
 PAPER_MODES: tuple[str, ...] = ("eps", "hab")
 PROTOCOLS: tuple[str, ...] = ("held-out", "seen")  # the keys of rlbam.training.PROTOCOLS
@@ -131,9 +132,8 @@ class StudyConfig:
 
     def _spec(self, method: str, mode: str, seed: int, protocol: str, tau: int | None = None) -> RunSpec:
         train = self.train_config(method, mode, seed, protocol, tau).to_dict()
-        config = {"train": train, "iterations": self.iterations, "heldout": self.heldout,
-                  "stress": True, "rlbam": __version__}
-        return RunSpec(method, mode, seed, config, protocol, "" if tau is None else f"tau{tau}")
+        return RunSpec.of(train, iterations=self.iterations, heldout=self.heldout, stress=True,
+                          variant="" if tau is None else f"tau{tau}")
 
     def specs(self) -> list[RunSpec]:
         """Every run of the grid, DQL first (the longest runs start first), then the tau sweep's."""

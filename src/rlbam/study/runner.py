@@ -17,7 +17,6 @@ numbers.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -28,7 +27,8 @@ from typing import Any
 
 from rlbam import jsonio
 from rlbam.agents.dql import THREAD_VARS
-from rlbam.atomic_io import atomic_write_bytes, write_json
+from rlbam.atomic_io import write_json
+from rlbam.run_record import RunRecord
 from rlbam.study.grid import StudyConfig
 from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
 from rlbam.study.store import RunSpec, StudyStore
@@ -66,49 +66,17 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
 
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
-    """Train, evaluate and package one job's runs (runs in a worker process or a Ray task)."""
-    from rlbam.evaluation import evaluate_run_config
-    from rlbam.training import TrainConfig, train_many
+    """Train, evaluate and package one job's runs (runs in a worker process or a Ray task):
+    each run's record (as its file's content) and its checkpoint's bytes."""
+    from rlbam.training import TrainConfig, checkpoint_bytes, evaluate_run, train_many
 
     configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
     results = train_many(configs)
     out = []
     for spec, result in zip(specs, results):
-        iterations, heldout = spec.config["iterations"], spec.config["heldout"]
-        t0 = time.perf_counter()
-        scored = evaluate_run_config(result.agent, spec.config["train"], iterations=iterations, seed=spec.seed,
-                                     heldout=heldout, stress=spec.config.get("stress", False))
-        eval_s = time.perf_counter() - t0
-        with tempfile.TemporaryDirectory() as tmp:
-            checkpoint = result.agent.save(Path(tmp) / "agent.npz").read_bytes()
-        totals, episodes = result.totals, result.episodes
-        out.append({
-            "metrics": scored["overall"],
-            "by_persons": scored["by_persons"],
-            "by_decided_by": scored["by_decided_by"],
-            "generalisation": scored.get("generalisation"),
-            "stress": None if "stress" not in scored else {
-                k: scored["stress"][k] for k in ("overall", "by_persons", "by_decided_by")},
-            "training": {
-                "episodes": totals["episodes"],
-                "steps_total": totals["steps"],
-                "mean_steps": totals["mean_steps"],
-                "success_rate": totals["success_rate"],
-                "test_scene_episodes": totals["test_scene_episodes"],
-                "stress_in_pool": totals["stress_in_pool"],
-                "reset_episodes": totals["reset_episodes"],
-                "reset_episodes_test": totals["reset_episodes_test"],
-                "reset_episodes_fresh": totals["reset_episodes_sim"],
-                "total_resets": totals["total_resets"],
-                "epsilons": episodes["epsilon"],
-                # AHAB's tau per episode (docs/design.md#adaptive-habituation); fixed otherwise
-                "thresholds": episodes["tau"] if spec.mode == "ahab" else None,
-                "steps": episodes["steps"],
-                "success": episodes["success"],
-            },
-            "timing": {**result.timing, "evaluation_s": eval_s},
-            "checkpoint": checkpoint,
-        })
+        evaluate_run(result, iterations=spec.config["iterations"], seed=spec.seed, heldout=spec.config["heldout"],
+                     stress=spec.config.get("stress", False))
+        out.append({"record": result.record(spec).to_dict(), "checkpoint": checkpoint_bytes(result.agent)})
     return out
 
 
@@ -270,20 +238,16 @@ def _report_problems(store: StudyStore, warn: Callable[[str], None] | None, what
 
 
 def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
-    """The checkpoint and the series CSV first, then the run file: the run file marks the run complete."""
-    from rlbam.atomic_io import atomic_write_text
+    """The checkpoint and the series CSV first, then the run record: the record marks the run complete."""
     from rlbam.training import series_csv
 
-    atomic_write_bytes(checkpoint_path(store, spec), result.pop("checkpoint"))
-    t = result["training"]  # the per-episode series as CSV beside the run file
-    atomic_write_text(store.path(spec).with_suffix(".csv"),
-                      series_csv({"epsilon": t["epsilons"], "steps": t["steps"], "success": t["success"]}))
-    store.write(spec, result)
+    record = RunRecord.from_dict(result["record"], spec.filename)
+    store.save(spec, record, result["checkpoint"], series_csv(record.training))
 
 
 def checkpoint_path(store: StudyStore, spec: RunSpec) -> Path:
     """Where a run's trained agent is kept (``agents/<run file name>.npz``)."""
-    return store.root / "agents" / spec.filename.replace(".json", ".npz")
+    return store.checkpoint_path(spec)
 
 
 def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,

@@ -89,8 +89,9 @@ from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestPower
 
 from rlbam import paper
+from rlbam.agents.registry import STUDY_METHODS
 
-METHODS = ("dql", "vql", "mol")
+METHODS = STUDY_METHODS
 MODES = ("eps", "hab")
 METHOD_NAMES = {"dql": "DQL", "vql": "VQL", "mol": "MOL"}
 METHOD_LONG_NAMES = {"dql": "Deep Q-Learning", "vql": "Vanilla Q-Learning", "mol": "Multi-Objective QL"}
@@ -280,30 +281,17 @@ def metric_value(run: Mapping[str, Any], key: str) -> float | None:
     return _num(block.get(name)) if isinstance(block, Mapping) else None
 
 
-#: Other names the training records use for a key of the run schema.
-TRAINING_ALIASES = {"reset_episodes_fresh": ("reset_episodes_sim",), "epsilons": ("epsilon",)}
-
-
 def training_value(run: Mapping[str, Any], key: str) -> float | None:
-    """A number from a run's ``training`` block (or its alias), None when absent."""
+    """A number from a run record's ``training`` block (rlbam.run_record.TrainingRecord), None when absent."""
     block = run.get("training")
-    if not isinstance(block, Mapping):
-        return None
-    for name in (key, *TRAINING_ALIASES.get(key, ())):
-        if block.get(name) is not None:
-            return _num(block.get(name))
-    return None
+    return _num(block.get(key)) if isinstance(block, Mapping) else None
 
 
 def training_series(run: Mapping[str, Any], key: str) -> list[Any]:
-    """A per-episode list from a run's ``training`` block (or its alias); [] when absent."""
+    """A per-episode list from a run record's ``training`` block; [] when absent."""
     block = run.get("training")
-    if not isinstance(block, Mapping):
-        return []
-    for name in (key, *TRAINING_ALIASES.get(key, ())):
-        if isinstance(block.get(name), list):
-            return block[name]
-    return []
+    value = block.get(key) if isinstance(block, Mapping) else None
+    return value if isinstance(value, list) else []
 
 
 def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str,
