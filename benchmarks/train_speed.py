@@ -66,15 +66,15 @@ def stage_ours(steps: int, seeds: int, backend: str) -> dict:
     else:
         results = train_many(configs)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    total = sum(r.totals["steps"] for r in results)
+    total = sum(r.training.steps_total for r in results)
     first = results[0]
-    eps = first.episodes["epsilon"]
-    steps_per_episode = [int(x) for x in first.episodes["steps"]]
+    eps = first.training.epsilons
+    steps_per_episode = [int(x) for x in first.training.steps]
     floor_episode = next((i for i, e in enumerate(eps) if e <= 0.01), len(eps))
     return {
         "steps": total, "runs": len(results), "wall_s": wall, "cpu_s": cpu, "peak_mb": _peak_mb(),
-        "episodes": first.totals["episodes"],
-        "mean_episode_steps": first.totals["steps"] / max(1, first.totals["episodes"]),
+        "episodes": first.training.episodes,
+        "mean_episode_steps": first.training.steps_total / max(1, first.training.episodes),
         "steps_until_epsilon_floor": sum(steps_per_episode[:floor_episode]),
         "warmup": first.config.agent.warmup_steps,
         "target_every_episodes": first.config.agent.target_every_episodes,

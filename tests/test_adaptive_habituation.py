@@ -200,7 +200,7 @@ def test_training_records_the_threshold_per_episode():
     config = TrainConfig(method="vql", mode="ahab", seed=1, episodes=300,
                          exploration={"window": 20, "decay": 0.98})
     a, b = train(config), train(TrainConfig.from_dict(config.to_dict()))
-    assert a.episodes["tau"] == b.episodes["tau"] and a.episodes["steps"] == b.episodes["steps"]
-    assert a.episodes["tau"][0] == 10 and all(10 <= t <= 40 for t in a.episodes["tau"])
-    assert a.totals["final_tau"] == a.exploration.tau
+    assert a.training.thresholds == b.training.thresholds and a.training.steps == b.training.steps
+    assert a.training.thresholds[0] == 10 and all(10 <= t <= 40 for t in a.training.thresholds)
+    assert a.training.final_tau == a.exploration.tau
     assert config.to_dict()["exploration"]["window"] == 20

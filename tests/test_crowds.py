@@ -186,8 +186,8 @@ def test_set_training_runs_through_the_loop_deterministically_and_checkpoints(tm
     config = TrainConfig(method="set", mode="hab", seed=2, episodes=40, agent=SMALL,
                          env={"sim_frames": 50, "crowd_frames": 50})
     a, b = train(config), train(config)
-    assert a.record()["episodes"] == b.record()["episodes"] and a.totals == b.totals
-    assert a.totals["gradient_steps"] > 0
+    assert a.training == b.training
+    assert a.training.learner["gradient_steps"] > 0
     obs = _observations(20)
     assert np.array_equal(a.agent.q_values_batch(obs), b.agent.q_values_batch(obs))
     path = a.agent.save(tmp_path / "agent.npz")
@@ -288,7 +288,7 @@ def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tm
                          env={"sim_frames": 40, "crowd_frames": 40})
     train_and_save(config, tmp_path / "set")
     record = load_record(tmp_path / "set")
-    crowd = record["evaluation"]["crowd"]
+    crowd = record.evaluation.crowd
     assert crowd["overall"]["episodes"] == crowd["scenes"] == 200
     assert set(crowd["by_persons"]) <= {str(n) for n in range(7, 13)}
     assert isinstance(load_agent(tmp_path / "set"), SetQAgent)

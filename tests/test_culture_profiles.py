@@ -143,8 +143,9 @@ def test_train_and_evaluate_take_a_named_culture_profile(tmp_path):
     result = runner.invoke(app, ["train", "--episodes", "30", "--mode", "hab", "--profile", "high-contact",
                                  "--no-evaluate", "--out", str(run_dir)])
     assert result.exit_code == 0, result.output
-    record = json.loads((run_dir / "run.json").read_text())
-    assert same_tables(profile_of_env(record["config"]["env"]), HIGH_CONTACT)
+    from rlbam.training import load_record
+
+    assert same_tables(profile_of_env(load_record(run_dir).config["train"]["env"]), HIGH_CONTACT)
     result = runner.invoke(app, ["evaluate", str(run_dir), "--iterations", "1", "--heldout", "0", "--no-stress",
                                  "--profile", "high-contact", "--out", str(tmp_path / "e.json")])
     assert result.exit_code == 0, result.output

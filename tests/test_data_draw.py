@@ -121,11 +121,14 @@ def test_held_out_runs_are_deterministic_per_seed():
     from rlbam.training import train
 
     def record(seed):
-        r = train(TrainConfig(method="vql", mode="hab", seed=seed, episodes=80)).record()
+        from rlbam.training import train_spec
+
+        result = train(TrainConfig(method="vql", mode="hab", seed=seed, episodes=80))
+        r = result.record(train_spec(result.config, evaluate=False)).to_dict()
         r.pop("timing")
         return r
 
     a, b, c = record(5), record(5), record(6)
     assert a == b and a != c
-    assert a["config"]["protocol"] == "held-out" and a["config"]["pool_seed"] == 5
-    assert a["totals"]["test_scene_episodes"] == 0
+    assert a["config"]["train"]["protocol"] == "held-out" and a["config"]["train"]["pool_seed"] == 5
+    assert a["training"]["test_scene_episodes"] == 0

@@ -114,8 +114,7 @@ def test_whole_training_runs_agree_across_backends():
                           agent=DQLConfig(dtype="float64", backend=backend)))
         for backend in ("numpy", "torch")
     ]
-    assert runs[0].episodes == runs[1].episodes
-    assert runs[0].totals == runs[1].totals
+    assert runs[0].training == runs[1].training
 
 
 # -- batched == single -------------------------------------------------------------------------

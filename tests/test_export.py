@@ -24,6 +24,14 @@ def run_dir(tmp_path_factory):
     return out
 
 
+def checkpoint(run_dir):
+    """The checkpoint of the run store's one run (agents/NAME-HASH.npz)."""
+    from rlbam.training import find_run
+
+    store, spec, _ = find_run(run_dir)
+    return store.checkpoint_path(spec)
+
+
 def observations():
     """Every test state at every gaze, and a few hundred simulator frames."""
     env = GazeEnv("mix", sim_frames=300)
@@ -37,9 +45,9 @@ def observations():
 
 
 def test_numpy_policy_equals_the_torch_network(run_dir, tmp_path):
-    path = export_numpy(load_checkpoint(run_dir / "agent.npz"), tmp_path / "policy.npz")
+    path = export_numpy(load_checkpoint(checkpoint(run_dir)), tmp_path / "policy.npz")
     policy = MLPPolicy.load(path)
-    reference = DQLAgent.load(run_dir / "agent.npz", backend="torch")
+    reference = DQLAgent.load(checkpoint(run_dir), backend="torch")
     X = observations()
     q_numpy = policy.q_values(X)
     q_torch = np.stack([reference.q_values(x) for x in X])
@@ -54,7 +62,7 @@ def test_numpy_policy_equals_the_torch_network(run_dir, tmp_path):
 
 
 def test_the_policy_file_runs_without_torch(run_dir, tmp_path):
-    path = export_numpy(load_checkpoint(run_dir / "agent.npz"), tmp_path / "policy.npz")
+    path = export_numpy(load_checkpoint(checkpoint(run_dir)), tmp_path / "policy.npz")
     code = (
         "import sys, importlib.abc\n"
         "class Block(importlib.abc.MetaPathFinder):\n"
@@ -73,7 +81,7 @@ def test_the_policy_file_runs_without_torch(run_dir, tmp_path):
 
 def test_onnx_export_matches(run_dir, tmp_path):
     ort = pytest.importorskip("onnxruntime")
-    agent = load_checkpoint(run_dir / "agent.npz")
+    agent = load_checkpoint(checkpoint(run_dir))
     path = export_onnx(agent, tmp_path / "policy.onnx")
     X = observations()
     (q,) = ort.InferenceSession(str(path)).run(None, {"obs": X})

@@ -315,20 +315,27 @@ def _spec(seed: int = 0) -> RunSpec:
     return RunSpec("vql", "eps", seed, {"train": {"episodes": 3}, "iterations": 1, "heldout": 0})
 
 
+def _record(spec: RunSpec):
+    from run_records import make_record
+
+    return make_record("vql", "eps", spec.seed, spec=spec, metrics={"first_gaze_accuracy": 0.988},
+                       training={"epsilons": [1.0, 0.5], "steps": [2, 2], "success": [True, True]})
+
+
 @pytest.mark.parametrize("damage", [
-    lambda raw: raw.replace(b'"first_gaze_accuracy": 0.988', b'"first_gaze_accuracy": 0.123'),
+    lambda raw: raw.replace(b'"first_gaze_accuracy":0.988', b'"first_gaze_accuracy":0.123'),
     lambda raw: raw[: len(raw) // 2], lambda raw: b"null", lambda raw: b"[1,2]", lambda raw: b"\xff" + raw,
     lambda raw: raw.replace(b'"results_hash"', b'"results_hash_"'),
 ], ids=["edited", "truncated", "null", "list", "not-utf8", "no-hash"])
 def test_a_damaged_run_file_is_named_and_counts_as_not_done(tmp_path, damage):
     store = StudyStore(tmp_path)
     spec = _spec()
-    path = store.write(spec, {"metrics": {"first_gaze_accuracy": 0.988}, "training": {"epsilons": [1.0, 0.5]}})
+    path = store.write(spec, _record(spec))
     assert store.load(spec)["metrics"]["first_gaze_accuracy"] == 0.988 and not store.problems
     path.write_bytes(damage(path.read_bytes()))
     assert store.load(spec) is None and store.pending([spec]) == [spec]
     assert list(store.problems) == [path]
-    store.write(spec, {"metrics": {"first_gaze_accuracy": 0.988}})  # recomputed
+    store.write(spec, _record(spec))  # recomputed
     assert store.is_done(spec) and not store.problems
 
 

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 from rlbam.cli import app
 from rlbam.study import figures, report, stats
 from rlbam.training import TrainConfig, train_and_save
+from run_records import run_dict
 from test_study_report import BASELINES, CONFIG, synthetic_study
 
 runner = CliRunner()
@@ -19,8 +20,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def _run(method, mode, seed, success, steps):
-    return {"method": method, "mode": mode, "seed": seed,
-            "training": {"success": success, "steps": steps, "epsilons": [1.0] * len(steps)}}
+    return run_dict(method, mode, seed, training={"success": success, "steps": steps, "epsilons": [1.0] * len(steps)})
 
 
 def test_learning_curves_are_trailing_means_over_seeds():
@@ -36,12 +36,16 @@ def test_learning_curves_are_trailing_means_over_seeds():
     assert steps["mean"].tolist() == pytest.approx([26.0, 14.25, 2.0, 1.5])
 
 
-def test_a_training_runs_record_gives_the_same_series():
-    record = {"config": {"method": "vql", "mode": "hab"},
-              "episodes": {"success": [True, True], "steps": [1, 4], "epsilon": [1.0, 0.5]}}
-    series = figures.run_series(record)
-    assert series["first_correct"].tolist() == [1.0, 0.0] and series["epsilons"].tolist() == [1.0, 0.5]
-    assert set(figures.learning_curve_data([{**record, "method": "vql", "mode": "hab"}])) == {("vql", "hab")}
+def test_a_v1_study_run_file_gives_the_same_series_as_its_v2_record():
+    from rlbam.run_record import from_v1
+
+    record = run_dict("vql", "hab", 0, training={"success": [True, True], "steps": [1, 4], "epsilons": [1.0, 0.5]})
+    v1 = {**{k: v for k, v in record.items() if k not in ("name", "scoring")}, "format": "rlbam-run/1",
+          "training": {k: record["training"][k] for k in ("episodes", "reset_episodes", "epsilons", "steps", "success")}}
+    for run in (record, from_v1(v1, "v1.json")):
+        series = figures.run_series(run)
+        assert series["first_correct"].tolist() == [1.0, 0.0] and series["epsilons"].tolist() == [1.0, 0.5]
+        assert set(figures.learning_curve_data([run])) == {("vql", "hab")}
 
 
 def test_plot_draws_a_run_and_a_study(tmp_path):
@@ -50,17 +54,16 @@ def test_plot_draws_a_run_and_a_study(tmp_path):
     result = runner.invoke(app, ["plot", str(run_dir)])
     assert result.exit_code == 0, result.output
     assert (run_dir / "learning_curves.png").read_bytes()[:8] == PNG
-    csv = (run_dir / "episodes.csv").read_text().splitlines()
-    assert len(csv) == 121 and csv[0].split(",")[:5] == ["episode", "epsilon", "steps", "success", "first_correct"]
-    result = runner.invoke(app, ["plot", str(run_dir / "agent.npz")])
+    csv = next((run_dir / "runs").glob("*.csv")).read_text().splitlines()
+    assert len(csv) == 121 and csv[0].split(",")[:5] == ["episode", "epsilons", "steps", "success", "first_correct"]
+    result = runner.invoke(app, ["plot", str(next((run_dir / "agents").glob("*.npz")))])
     assert result.exit_code == 2 and "run directory it belongs to" in " ".join(result.output.split())
 
 
 def test_the_report_reads_wall_time_from_timing_and_has_learning_curves(tmp_path):
     runs = synthetic_study(seeds=3, episodes=200)
     for r in runs:  # as the runner stores them: wall time under "timing"
-        r["training"].pop("wall_time_s")
-        r["timing"] = {"wall_time_s": 12.0}
+        r["timing"]["wall_time_s"] = 12.0
     md, _ = report.write_report(tmp_path, runs, BASELINES, CONFIG)
     text = md.read_text()
     assert re.search(r"\| Training wall time \| 216\.0 s in total, 12\.0 s per run \|", text)
@@ -96,8 +99,8 @@ def test_the_training_bar_sees_first_decisions_and_steps_of_recent_episodes():
     seen = []
     result = train(TrainConfig(method="dql", episodes=RECENT + 30), progress=seen.append)
     last = seen[-1]
-    success = np.asarray(result.episodes["success"][-RECENT:])
-    steps = np.asarray(result.episodes["steps"][-RECENT:])
+    success = np.asarray(result.training.success[-RECENT:])
+    steps = np.asarray(result.training.steps[-RECENT:])
     assert last.recent_first_correct == pytest.approx(np.mean(success & (steps == 1)))
     assert last.recent_steps == pytest.approx(steps.mean())
     assert last.recent_first_correct < last.recent_success or last.recent_success == 1.0

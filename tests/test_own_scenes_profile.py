@@ -135,21 +135,24 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
     result = runner.invoke(app, ["train", "--episodes", "400", "--scenes", str(scene_file), "--profile", str(lab_toml),
                                  "--out", str(run_dir)])
     assert result.exit_code == 0, result.output
-    record = json.loads((run_dir / "run.json").read_text())
-    assert record["config"]["scenes"] == "file"
-    assert record["config"]["env"]["scene_file"]["sha256"] == load_scene_file(scene_file).sha256
-    assert record["config"]["env"]["profile"]["name"] == "lab"
-    n_test = len(load_part(record["config"]["env"]["scene_file"], "test"))
-    assert record["evaluation"]["overall"]["episodes"] == 20 * n_test
-    csv = (run_dir / "episodes.csv").read_text().splitlines()
-    assert csv[0].startswith("episode,epsilon,steps,success,first_correct") and len(csv) == 401
+    from rlbam.training import find_run
+
+    store, spec, record = find_run(run_dir)
+    train_config = record["config"]["train"]
+    assert train_config["scenes"] == "file"
+    assert train_config["env"]["scene_file"]["sha256"] == load_scene_file(scene_file).sha256
+    assert train_config["env"]["profile"]["name"] == "lab"
+    n_test = len(load_part(train_config["env"]["scene_file"], "test"))
+    assert record["metrics"]["episodes"] == 20 * n_test and record["scoring"]["profile"] == "lab"
+    csv = store.csv_path(spec).read_text().splitlines()
+    assert csv[0].startswith("episode,epsilons,steps,success,first_correct") and len(csv) == 401
 
     policy_path = tmp_path / "policy.npz"
     result = runner.invoke(app, ["export", str(run_dir), "--out", str(policy_path)])
     assert result.exit_code == 0, result.output
     policy = MLPPolicy.load(policy_path)
     assert same_tables(profile_of(policy), load_profile_toml(lab_toml))
-    assert policy.meta["scenes"]["sha256"] == record["config"]["env"]["scene_file"]["sha256"]
+    assert policy.meta["scenes"]["sha256"] == train_config["env"]["scene_file"]["sha256"]
 
     result = runner.invoke(app, ["evaluate", str(policy_path), "--scenes", str(scene_file), "--heldout", "0",
                                  "--iterations", "2", "--out", str(tmp_path / "e.json")])
@@ -158,7 +161,7 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
     assert scored["overall"]["episodes"] == 2 * n_test and scored["profile"] == "lab"
 
     stream = tmp_path / "stream.jsonl"
-    write_jsonl(load_part(record["config"]["env"]["scene_file"], "test"), stream)
+    write_jsonl(load_part(train_config["env"]["scene_file"], "test"), stream)
     sink = tmp_path / "decisions.jsonl"
     result = runner.invoke(app, ["run", "--policy", str(policy_path), "--source", str(stream), "--lockstep",
                                  "--sink", str(sink)])
@@ -262,7 +265,7 @@ def test_a_profile_object_or_file_in_python_travels_as_its_data(lab_toml):
         config = TrainConfig(episodes=5, env={"profile": given})
         assert config.to_dict()["env"]["profile"] == json.loads(json.dumps(lab.to_dict()))
     assert "profile" not in TrainConfig(env={"profile": SaliencyProfile()}).env  # the paper's adds nothing
-    assert train(TrainConfig(episodes=5, env={"profile": lab})).totals["episodes"] == 5
+    assert train(TrainConfig(episodes=5, env={"profile": lab})).training.episodes == 5
     with pytest.raises(ValueError, match=r"env\.profile\.gcs\.speking"):
         TrainConfig(env={"profile": {"gcs": {"speking": 1}}})
 

@@ -550,7 +550,9 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     result = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(scenes_out),
                                       "--out", str(tmp_path / "bag-run"), "--no-evaluate"])
     assert result.exit_code == 0, result.output
-    assert json.loads((tmp_path / "bag-run" / "run.json").read_text())["totals"]["episodes"] == 30
+    from rlbam.training import load_record
+
+    assert load_record(tmp_path / "bag-run").training.episodes == 30
 
 
 FAKE_SRV = textwrap.dedent(

@@ -73,15 +73,17 @@ def files(tmp_path_factory, sb3_model):
     train_and_save(TrainConfig(episodes=30), run, evaluate=False)
     assert runner.invoke(app, ["export", str(run), "--out", str(root / "policy.npz"),
                                "--onnx", str(root / "policy.onnx")]).exit_code == 0
-    return {"run": run, "checkpoint": run / "agent.npz", "run-record": run / "run.json",
+    (record,) = (run / "runs").glob("*.json")
+    (checkpoint,) = (run / "agents").glob("*.npz")
+    return {"run": run, "checkpoint": checkpoint, "run-record": record,
             "policy": root / "policy.npz", "onnx": root / "policy.onnx", "sb3": sb3_model[2]}
 
 
 def test_detect_tells_every_kind_apart(files, tmp_path):
     for kind, path in files.items():
         assert detect(path).kind == kind, path
-    (tmp_path / "half").mkdir()
-    (tmp_path / "half" / "run.json").write_text("{}")
+    (tmp_path / "half" / "agents").mkdir(parents=True)  # a checkpoint, no record: killed while saving
+    (tmp_path / "half" / "agents" / "dql-eps-s0-held-out-0123456789abcdef.npz").write_bytes(b"")
     assert detect(tmp_path / "half").kind == "incomplete-run"
     assert detect(tmp_path / "nothing.npz").kind == "missing"
 

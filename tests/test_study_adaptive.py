@@ -10,6 +10,7 @@ import pytest
 
 from rlbam.study import adaptive, report, stats
 from rlbam.study.grid import StudyConfig, build_config, load_toml
+from run_records import make_record, run_dict, spec_for
 
 SEEDS = 9
 # per (method, mode, tau): metric means; every run adds the same per-seed noise (so pairs are paired)
@@ -25,15 +26,14 @@ def make_run(method, mode, seed, values, tau=10, variant="", steps=None):
     metrics["episodes"] = 1020
     own = np.random.default_rng([seed, len(mode), tau])  # resets vary independently per configuration
     resets = max(0, int(round(values["resets"] + 5 * own.normal()))) if values["resets"] else 0
-    run = {"method": method, "mode": mode, "seed": seed, "protocol": "held-out", "metrics": metrics,
-           "generalisation": {"first_gaze_accuracy": v["gen"]},
-           "config": {"train": {"exploration": {"mode": mode, "tau": tau}}},
-           "training": {"episodes": 10000, "reset_episodes": resets, "mean_steps": v["train_steps"],
-                        "success_rate": min(1.0, v["train_success"]), "steps": steps or [seed, 2, 3],
-                        "epsilons": [1.0, 0.995], "thresholds": [10, 12, 15 + seed] if mode == "ahab" else None}}
-    if variant:
-        run["variant"] = variant
-    return run
+    steps = steps or [seed, 2, 3]
+    spec = spec_for(method, mode, seed, variant=variant,
+                    config={"train": {"exploration": {"mode": mode, "tau": tau}}})
+    return run_dict(method, mode, seed, spec=spec, metrics=metrics, generalisation={"first_gaze_accuracy": v["gen"]},
+                    training={"episodes": 10000, "reset_episodes": resets, "mean_steps": v["train_steps"],
+                              "success_rate": min(1.0, v["train_success"]), "steps": steps,
+                              "success": [True] * len(steps), "epsilons": [1.0, 0.995, 0.99][:len(steps)],
+                              "thresholds": [10, 12, 15 + seed] if mode == "ahab" else None})
 
 
 def study(profile, sweep=None):
@@ -187,8 +187,8 @@ def test_store_records_the_variant(tmp_path):
 
     spec = next(s for s in StudyConfig(tau_sweep=(30,), seeds=(0,)).specs() if s.variant)
     store = StudyStore(tmp_path)
-    store.write(spec, {"metrics": {}})
-    assert store.load(spec)["variant"] == "tau30"
+    store.write(spec, make_record("mol", "hab", 0, spec=spec))
+    assert store.load(spec)["variant"] == "tau30" and store.record(spec).variant == "tau30"
     assert json.loads(store.path(spec).read_text())["variant"] == "tau30"
 
 

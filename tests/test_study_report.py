@@ -11,6 +11,7 @@ import pytest
 
 from rlbam import paper
 from rlbam.study import figures, report, stats
+from run_records import run_dict
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -43,7 +44,7 @@ CONFIG = {"study": {"methods": ["dql", "vql", "mol"], "modes": ["eps", "hab"], "
 
 
 def synthetic_study(seeds=9, episodes=400, configs=None, rng_seed=0):
-    """Run results in the runner's schema; HAB epsilons jump back to 1.0 at random resets."""
+    """Run records (built by run_records); HAB epsilons jump back to 1.0 at random resets."""
     rng = np.random.default_rng(rng_seed)
     runs = []
     for method, mode in configs or PROFILE:
@@ -65,11 +66,11 @@ def synthetic_study(seeds=9, episodes=400, configs=None, rng_seed=0):
             gen = {k: x for k, x in metrics.items() if k not in ("normalised_reward", "transfer_score")}
             gen["first_gaze_accuracy"] = v["gen"]
             r = int(round(v["resets"]))
-            runs.append({"method": method, "mode": mode, "seed": seed, "metrics": metrics, "generalisation": gen,
-                         "training": {"episodes": 10000, "reset_episodes": r, "reset_episodes_test": r // 2,
-                                      "reset_episodes_fresh": r - r // 2, "total_resets": r, "epsilons": eps,
-                                      "steps": [2] * episodes, "success": [True] * episodes, "mean_steps": 2.0,
-                                      "wall_time_s": 30.0}})
+            runs.append(run_dict(method, mode, seed, metrics=metrics, generalisation=gen,
+                                 training={"episodes": 10000, "reset_episodes": r, "reset_episodes_test": r // 2,
+                                           "reset_episodes_fresh": r - r // 2, "total_resets": r, "epsilons": eps,
+                                           "steps": [2] * episodes, "success": [True] * episodes, "mean_steps": 2.0},
+                                 timing={"wall_time_s": 30.0}))
     return runs
 
 

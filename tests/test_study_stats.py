@@ -11,6 +11,7 @@ from scipy import stats as sps
 
 from rlbam import paper
 from rlbam.study import stats
+from run_records import make_record, run_dict
 
 # --------------------------------------------------------------------------- synthetic runs
 
@@ -43,7 +44,7 @@ BASELINES = {
 
 
 def make_run(method, mode, seed, values, episodes=200):
-    """One run result in the runner's schema from a dict of metric values."""
+    """One run record (rlbam.run_record, built by run_records) from a dict of metric values."""
     sr = values["success_rate"]
     metrics = {
         "episodes": 1020, "first_gaze_accuracy": values["first_gaze_accuracy"], "success_rate": sr,
@@ -56,11 +57,12 @@ def make_run(method, mode, seed, values, episodes=200):
     gen["first_gaze_accuracy"] = values["gen"]
     resets = int(values["resets"])
     eps = np.maximum(0.01, 0.995 ** np.arange(episodes))
-    return {"method": method, "mode": mode, "seed": seed, "metrics": metrics, "generalisation": gen,
-            "training": {"episodes": 10000, "reset_episodes": resets, "reset_episodes_test": resets // 2,
-                         "reset_episodes_fresh": resets - resets // 2, "total_resets": resets + resets // 3,
-                         "epsilons": eps.tolist(), "steps": [2] * episodes, "success": [True] * episodes,
-                         "mean_steps": 2.0, "wall_time_s": 60.0}}
+    return run_dict(method, mode, seed, metrics=metrics, generalisation=gen,
+                    training={"episodes": 10000, "reset_episodes": resets, "reset_episodes_test": resets // 2,
+                              "reset_episodes_fresh": resets - resets // 2, "total_resets": resets + resets // 3,
+                              "epsilons": eps.tolist(), "steps": [2] * episodes, "success": [True] * episodes,
+                              "mean_steps": 2.0},
+                    timing={"wall_time_s": 60.0})
 
 
 def make_study(profile=PROFILE, seeds=9, rng_seed=0, overrides=None, configs=None):
@@ -415,11 +417,13 @@ def test_paper_quoted_tables_are_complete():
     assert set(paper.TABLE_V) == {"success_rate", "avg_steps", "confidence", "q_margin", "transfer_score"}
 
 
-def test_training_aliases_of_the_training_records():
-    run = make_run("dql", "hab", 0, {k: v[0] for k, v in PROFILE[("dql", "hab")].items()})
-    t = run["training"]
-    t["reset_episodes_sim"] = t.pop("reset_episodes_fresh")
-    t["epsilon"] = t.pop("epsilons")
-    assert stats.training_value(run, "reset_episodes_fresh") == t["reset_episodes_sim"]
-    assert stats.training_series(run, "epsilons") == t["epsilon"]
+def test_training_values_are_read_from_the_record_fields():
+    record = make_record("dql", "hab", 0, metrics={"first_gaze_accuracy": 0.9},
+                         training={"reset_episodes": 7, "reset_episodes_fresh": 3, "epsilons": [1.0, 0.5]})
+    run = record.to_dict()
+    assert stats.training_value(run, "reset_episodes") == record.training.reset_episodes == 7
+    assert stats.training_value(run, "reset_episodes_fresh") == record.training.reset_episodes_fresh == 3
+    assert stats.training_series(run, "epsilons") == record.training.epsilons == [1.0, 0.5]
+    assert stats.metric_value(run, "first_gaze_accuracy") == record.evaluation.metrics["first_gaze_accuracy"]
     assert stats.training_value({"training": None}, "reset_episodes") is None
+    assert stats.training_series(run, "thresholds") == []  # tau fixed: no series
