@@ -1,8 +1,10 @@
 """One training loop for every method x exploration mode x seed (the study's runs).
 
-The loop is the common layer (SB3-style); each learner is a thin piece with the same verbs
-(``select(obs, epsilon)``, ``observe(obs, action, reward, next_obs, terminated)``,
-``end_episode()``, ``act``, ``q_values``, ``save``/``load``)::
+The loop is the common layer (SB3-style); each learner implements the
+:class:`~rlbam.agents.base.Learner` contract (``select(obs, epsilon)``,
+``observe(obs, action, reward, next_obs, terminated)``, ``end_episode()``, ``act``,
+``q_values``, ``training_totals``, ``save``/``load``); the registry
+(:mod:`rlbam.agents.registry`) says which class learns a method. Per run::
 
     for each episode:
         obs = env.reset(); exploration.begin_episode()
@@ -13,20 +15,26 @@ The loop is the common layer (SB3-style); each learner is a thin piece with the 
             agent.observe(obs, action, reward, next_obs, terminated)   # truncation bootstraps
         agent.end_episode(); exploration.end_episode(goal_reached=terminated)
 
+There is one loop, the lockstep loop: every live run is a row of a
+:class:`~rlbam.agents.base.LearnerBatch` and takes one env step per iteration. A run alone
+(:func:`train`) is the loop with one row. :func:`train_many` puts the runs whose learners stack
+(numpy-backend DQL differing only in seed and exploration mode: the registry's ``batches_with``)
+into one stacked batch (:class:`~rlbam.agents.dql.DQLBatch`); every other run is a one-row
+:class:`~rlbam.agents.base.OneByOne`. Every run comes out identical to what :func:`train` gives
+it alone, and to the readable loop above (tested).
+
 DQL and VQL train on :class:`~rlbam.envs.GazeEnv` (scalar reward), MOL on
-:class:`~rlbam.envs.GazeMOEnv` (six-objective vector reward). Every episode records epsilon
-(at its start), steps, success, habituation resets, whether its scene was one of the 51 test
-states or a fresh simulator frame (the reset split of docs/design.md#metrics) and its return on the scalar reward
+:class:`~rlbam.envs.GazeMOEnv` (six-objective vector reward), the set network on
+:class:`~rlbam.envs.crowd.CrowdGazeEnv`. Every episode records epsilon (at its start), steps,
+success, habituation resets, whether its scene was one of the 51 test states or a fresh
+simulator frame (the reset split of docs/design.md#metrics) and its return on the scalar reward
 (for MOL too, computed beside the vector reward, so that curves compare across methods).
 
-:func:`train_many` runs several configs; numpy-backend DQL runs that differ only in seed and
-exploration mode are trained in lockstep with stacked weights (:class:`~rlbam.agents.dql.DQLBatch`),
-and every run comes out identical to what :func:`train` gives it alone.
-
-Results: :func:`save_run` writes the checkpoint, then the run record (JSON), then a ``DONE``
-marker, each atomically (temp file + ``os.replace``), after removing an old marker first, so
-an interrupted run never looks complete (:func:`is_complete`). Same config -> identical
-record except its ``"timing"`` part (wall time, peak memory).
+Results (docs/design.md#run-records): a :class:`TrainResult` in memory; :func:`save_run`
+writes it into a run store (:mod:`rlbam.run_store`, what a study writes too): the checkpoint,
+the per-episode CSV, then the run record (:class:`~rlbam.run_record.RunRecord`), each
+atomically, the record last, so an interrupted run never looks complete (:func:`is_complete`).
+Same config -> identical record except its ``"timing"`` part (wall time, peak memory).
 """
 
 from __future__ import annotations
@@ -52,7 +60,7 @@ from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import check_held_out, states_in_pool
 from rlbam.exploration import MODES, ExplorationConfig, make_exploration
-from rlbam.run_record import Evaluation, RecordError, RunRecord, Timing, TrainingRecord, run_name
+from rlbam.run_record import Evaluation, RunRecord, Timing, TrainingRecord, run_name
 from rlbam.run_store import RunSpec, RunStore
 
 #: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
