@@ -42,6 +42,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import operator
 import resource
 import sys
 import time
@@ -285,6 +286,9 @@ def make_env(config: TrainConfig) -> GazeEnv:
     return env
 
 
+_EPSILON = operator.attrgetter("exploration.epsilon")  # a run's epsilon for its next step
+
+
 class _Run:
     """The episode bookkeeping of one run: env, exploration, the per-episode series."""
 
@@ -307,8 +311,6 @@ class _Run:
         self._first = True
         #: env steps after which the run stops, even mid-episode (config.max_steps, else never)
         self.max_steps: float = config.max_steps if config.max_steps is not None else math.inf
-        #: the last step ended the episode (terminated: the goal, or truncated: T_max)
-        self.in_episode_end = False
         self.start = time.perf_counter()
 
     @property
@@ -336,7 +338,6 @@ class _Run:
             self._ep_return += reward
         terminated, truncated = bool(terminated), bool(truncated)
         self.exploration.after_step(self._ep_steps, terminated)  # goal_reached
-        self.in_episode_end = terminated or truncated
         return next_obs, reward, terminated, truncated
 
     def end(self, terminated: bool) -> None:
@@ -474,30 +475,25 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
     runs = [_Run(c, i) for c, i in zip(configs, indices)]
     batch, stacked = _batch(configs)
     live = runs[:]  # the live runs, in the batch's row order
+    limited = any(run.max_steps < math.inf for run in runs)
     out: dict[int, TrainResult] = {}
     start = time.perf_counter()
     obs: Any = [run.begin() for run in live]
     if stacked:
         obs = np.stack(obs)
-    epsilons = [run.exploration.epsilon for run in live]
+    # map and zip, not comprehensions: a tabular step costs ~17 us, so this loop's own work counts
     while live:
-        actions = batch.select(obs, epsilons)
-        next_obs: Any = []
-        rewards, terminated, epsilons, ended = [], [], [], False
-        for run, action in zip(live, actions):
-            o, r, t, tr = run.step(action)
-            next_obs.append(o)
-            rewards.append(r)
-            terminated.append(t)
-            epsilons.append(run.exploration.epsilon)  # for the next step (a reset may raise it)
-            ended = ended or t or tr or run.total_steps >= run.max_steps
+        actions = batch.select(obs, list(map(_EPSILON, live)))
+        next_obs, rewards, terminated, truncated = zip(*map(_Run.step, live, actions))
         if stacked:
             next_obs = np.stack(next_obs)
         batch.observe(obs, actions, rewards, next_obs, terminated)
         finished_rows = []
-        if ended:  # an episode ended, or a run reached max_steps mid-episode
+        if any(terminated) or any(truncated) or limited:  # an episode ended, or a run may hit max_steps
+            if not stacked:
+                next_obs = list(next_obs)  # a new episode's first observation replaces its row
             for row, run in enumerate(live):
-                if run.in_episode_end:
+                if terminated[row] or truncated[row]:
                     batch.end_episode(row)
                     run.end(terminated[row])
                     if progress is not None:
@@ -506,7 +502,6 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
                         finished_rows.append(row)
                     else:
                         next_obs[row] = run.begin()
-                        epsilons[row] = run.exploration.epsilon
                 elif run.done:  # max_steps reached mid-episode
                     finished_rows.append(row)
         obs = next_obs
@@ -517,7 +512,6 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             keep = [row for row in range(len(live)) if row not in finished_rows]
             live = [live[row] for row in keep]
             obs = obs[keep] if stacked else [obs[row] for row in keep]
-            epsilons = [epsilons[row] for row in keep]
     return [out[id(run)] for run in runs]
 
 
