@@ -26,10 +26,10 @@ def run_dir(tmp_path_factory):
 
 def checkpoint(run_dir):
     """The checkpoint of the run store's one run (agents/NAME-HASH.npz)."""
-    from rlbam.training import find_run
+    from rlbam.run_store import RunStore
 
-    store, spec, _ = find_run(run_dir)
-    return store.checkpoint_path(spec)
+    store = RunStore(run_dir)
+    return store.checkpoint_path(store.only()[0])
 
 
 def observations():

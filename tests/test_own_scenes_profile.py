@@ -135,9 +135,10 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
     result = runner.invoke(app, ["train", "--episodes", "400", "--scenes", str(scene_file), "--profile", str(lab_toml),
                                  "--out", str(run_dir)])
     assert result.exit_code == 0, result.output
-    from rlbam.training import find_run
+    from rlbam.run_store import RunStore
 
-    store, spec, record = find_run(run_dir)
+    store = RunStore(run_dir)
+    spec, record = store.only()
     train_config = record["config"]["train"]
     assert train_config["scenes"] == "file"
     assert train_config["env"]["scene_file"]["sha256"] == load_scene_file(scene_file).sha256

@@ -37,10 +37,12 @@ def _as_v1(data: dict) -> dict:
 def test_a_record_goes_through_the_store_unchanged(tmp_path):
     store, record = RunStore(tmp_path), _record()
     spec = spec_for("dql", "hab", 0)
-    path = store.save(spec, record, b"checkpoint", "episode\n")
+    path = store.save(spec, record, b"checkpoint")
     assert path == tmp_path / "runs" / f"dql-hab-s0-held-out-{spec.hash}.json"
     assert store.checkpoint_path(spec) == tmp_path / "agents" / f"dql-hab-s0-held-out-{spec.hash}.npz"
-    assert store.csv_path(spec).read_text() == "episode\n" and store.checkpoint_path(spec).read_bytes() == b"checkpoint"
+    assert store.csv_path(spec).read_text() == record.training.csv() and store.checkpoint_path(spec).read_bytes() == b"checkpoint"
+    assert record.training.csv().splitlines()[:2] == ["episode,epsilons,steps,success,first_correct,resets,test_scene,returns",
+                                                     "1,1.0,4,1,0,0,0,0.0"]
     assert store.record(spec) == record
     data = json.loads(path.read_text())
     assert data["format"] == RUN_FORMAT and path.read_text().count("\n") == 1  # one line, its format first

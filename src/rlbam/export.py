@@ -45,11 +45,12 @@ def load_checkpoint(path: str | Path) -> Any:
 
 def resolve_checkpoint(run: str | Path) -> Path:
     """A training run's store (``rlbam train --out``) or a checkpoint file -> the checkpoint file."""
-    from rlbam.training import find_run
+    from rlbam.run_store import RunStore
 
     run = Path(run)
     if run.is_dir():
-        store, spec, _ = find_run(run)  # FileNotFoundError / ValueError naming the directory
+        store = RunStore(run)
+        spec, _ = store.only()  # FileNotFoundError / ValueError naming the directory
         return store.checkpoint_path(spec)
     if not run.is_file():
         raise FileNotFoundError(f"run: {run} is neither a run directory nor a checkpoint file")

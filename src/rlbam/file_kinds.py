@@ -80,7 +80,7 @@ def detect(path: str | Path) -> FileKind:
             from rlbam.run_store import RunStore
 
             store = RunStore(path)  # a training run's store (docs/design.md#run-records)
-            if any(store.checkpoint_path(spec).is_file() for spec, _ in store.finished()):
+            if store.complete():
                 return FileKind("run")
             if store.started():
                 return FileKind("incomplete-run")

@@ -94,8 +94,23 @@ class TrainingRecord:
     SERIES = ("epsilons", "steps", "success", "thresholds", "resets", "test_scene", "returns")
 
     def series(self) -> dict[str, list]:
-        """The per-episode series that the run has (what ``episodes.csv`` holds)."""
+        """The per-episode series that the run has (what its CSV holds)."""
         return {k: getattr(self, k) for k in self.SERIES if getattr(self, k) is not None}
+
+    def csv(self) -> str:
+        """The per-episode series as CSV: an ``episode`` column (1-based), ``first_correct`` (the
+        first decision was the goal: success in one step) after ``success``, then the others."""
+        columns = self.series()
+        columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(self.success, self.steps)]
+        names = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
+        names += [k for k in columns if k not in names]
+
+        def cell(v: Any) -> str:
+            return str(int(v)) if isinstance(v, bool) else repr(float(v)) if isinstance(v, float) else str(v)
+
+        rows = [",".join(["episode", *names])]
+        rows += [",".join([str(i + 1), *(cell(columns[k][i]) for k in names)]) for i in range(len(self.steps))]
+        return "\n".join(rows) + "\n"
 
 
 @dataclass

@@ -33,6 +33,8 @@ from rlbam.run_record import (RESULTS_HASH, RUN_FORMAT, V1_FORMAT, RecordError, 
 
 RUNS_DIR = "runs"
 AGENTS_DIR = "agents"
+#: What ``rlbam train`` wrote before the run store (format rlbam-run/1): refused by name.
+V1_RECORD_FILE = "run.json"
 
 
 @dataclass(frozen=True)
@@ -178,22 +180,47 @@ class RunStore:
             out.append((spec, data))
         return out
 
+    def only(self) -> tuple[RunSpec, dict[str, Any]]:
+        """The one finished run of a training store (``rlbam train --out``): its spec and record.
+
+        FileNotFoundError when it holds none; ValueError when it holds several (naming their
+        checkpoints) or only an ``rlbam-run/1`` ``run.json`` (with the command that recreates it).
+        """
+        found = self.finished()
+        if len(found) == 1:
+            return found[0]
+        if found:
+            names = ", ".join(str(self.checkpoint_path(s)) for s, _ in found)
+            raise ValueError(f"run: {self.root} holds {len(found)} runs; give one of their checkpoints: {names}")
+        old = self.root / V1_RECORD_FILE
+        if old.is_file():
+            try:
+                from_v1(jsonio.load(old), old)
+            except (OSError, ValueError) as exc:  # RecordError is a ValueError
+                raise ValueError(str(exc)) from None
+        damaged = "; ".join(f"{p}: {why}" for p, why in sorted(self.problems.items()))
+        raise FileNotFoundError(f"run: {self.root} holds no complete run"
+                                + (f" ({damaged})" if damaged else "; did its training finish?"))
+
+    def complete(self) -> bool:
+        """Whether a finished run is here (a trusted record, its checkpoint beside it)."""
+        return any(self.checkpoint_path(spec).is_file() for spec, _ in self.finished())
+
     def started(self) -> bool:
         """Whether any run was begun here (a record, a checkpoint or a series file)."""
         return any(d.is_dir() and any(d.iterdir()) for d in (self.runs_dir, self.agents_dir))
 
     # -- writing ----------------------------------------------------------------------------
-    def save(self, spec: RunSpec, record: RunRecord, checkpoint: bytes | Any, series_csv: str | None = None) -> Path:
-        """The checkpoint (bytes, or a learner to ``save``), the series CSV, then the record, each
-        atomically: the record is the completion mark. Returns the record's path."""
+    def save(self, spec: RunSpec, record: RunRecord, checkpoint: bytes | Any) -> Path:
+        """The checkpoint (bytes, or a learner to ``save``), the per-episode CSV, then the record,
+        each atomically: the record is the completion mark. Returns the record's path."""
         path = self.checkpoint_path(spec)
         if isinstance(checkpoint, (bytes, bytearray)):
             atomic_write_bytes(path, bytes(checkpoint))
         else:
             path.parent.mkdir(parents=True, exist_ok=True)
             checkpoint.save(path)
-        if series_csv is not None:
-            atomic_write_text(self.csv_path(spec), series_csv)
+        atomic_write_text(self.csv_path(spec), record.training.csv())
         return self.write(spec, record)
 
     def write(self, spec: RunSpec, record: RunRecord) -> Path:

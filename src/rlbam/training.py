@@ -548,23 +548,6 @@ def train_spec(config: TrainConfig, evaluate: bool = True) -> RunSpec:
     return RunSpec.of(config.to_dict(), iterations=TRAIN_ITERATIONS if evaluate else 0, heldout=0, stress=evaluate)
 
 
-def series_csv(training: TrainingRecord) -> str:
-    """Per-episode series as CSV: an ``episode`` column (1-based), ``first_correct`` (the first
-    decision was the goal: success in one step) after ``success``, then the other series."""
-    columns = training.series()
-    columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(training.success, training.steps)]
-    names = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
-    names += [k for k in columns if k not in names]
-    n = len(training.steps)
-
-    def cell(v: Any) -> str:
-        return str(int(v)) if isinstance(v, (bool, np.bool_)) else repr(float(v)) if isinstance(v, float) else str(v)
-
-    rows = [",".join(["episode", *names])]
-    rows += [",".join([str(i + 1), *(cell(columns[k][i]) for k in names)]) for i in range(n)]
-    return "\n".join(rows) + "\n"
-
-
 def checkpoint_bytes(agent: Learner) -> bytes:
     """The agent's checkpoint file as bytes (what a study's worker hands to the driver)."""
     import tempfile
@@ -578,7 +561,7 @@ def save_run(result: TrainResult, out_dir: str | Path, spec: RunSpec | None = No
     its record (each atomic; the record is the completion mark). Returns the record's path.
     ``spec`` names the run (default: :func:`train_spec`, scored or not as the result is)."""
     spec = spec or train_spec(result.config, evaluate=result.evaluation is not None)
-    return RunStore(out_dir).save(spec, result.record(spec), result.agent, series_csv(result.training))
+    return RunStore(out_dir).save(spec, result.record(spec), result.agent)
 
 
 def train_and_save(
@@ -604,53 +587,22 @@ def train_and_save(
 # ------------------------------------------------------------------------------------------
 # reading a training run's store
 # ------------------------------------------------------------------------------------------
-#: What ``rlbam train`` wrote before the run store (format rlbam-run/1): refused by name.
-V1_RECORD_FILE = "run.json"
-
-
-def find_run(out_dir: str | Path) -> tuple[RunStore, RunSpec, dict[str, Any]]:
-    """The one finished run of a training store (``rlbam train --out``): the store, its spec, its record.
-
-    FileNotFoundError when it holds none; ValueError when it holds several (name the
-    checkpoint) or only an ``rlbam-run/1`` ``run.json`` (with the command that recreates it).
-    """
-    from rlbam import jsonio
-    from rlbam.run_record import from_v1
-
-    out = Path(out_dir)
-    store = RunStore(out)
-    found = store.finished()
-    if len(found) == 1:
-        return store, found[0][0], found[0][1]
-    if found:
-        names = ", ".join(str(store.checkpoint_path(s)) for s, _ in found)
-        raise ValueError(f"run: {out} holds {len(found)} runs; give one of their checkpoints: {names}")
-    old = out / V1_RECORD_FILE
-    if old.is_file():
-        try:
-            from_v1(jsonio.load(old), old)
-        except (OSError, ValueError) as exc:  # RecordError is a ValueError
-            raise ValueError(str(exc)) from None
-    damaged = "; ".join(f"{p}: {why}" for p, why in sorted(store.problems.items()))
-    raise FileNotFoundError(f"run: {out} holds no complete run" + (f" ({damaged})" if damaged else
-                            "; did its training finish?"))
-
-
 def is_complete(out_dir: str | Path) -> bool:
-    """True when the store ``out_dir`` holds a finished run (a trusted record; its checkpoint beside it)."""
-    store = RunStore(out_dir)
-    return any(store.checkpoint_path(spec).is_file() for spec, _ in store.finished())
+    """True when the store ``out_dir`` holds a finished run (a trusted record, its checkpoint beside it)."""
+    return RunStore(out_dir).complete()
 
 
 def load_record(out_dir: str | Path) -> RunRecord:
-    """The run record of a training store's one finished run (:func:`find_run`)."""
-    store, spec, data = find_run(out_dir)
+    """The run record of a training store's one finished run (:meth:`RunStore.only`)."""
+    store = RunStore(out_dir)
+    spec, data = store.only()
     return RunRecord.from_dict(data, store.path(spec))
 
 
 def load_agent(out_dir: str | Path) -> Learner:
     """The trained agent of a training store's one finished run."""
-    store, spec, _ = find_run(out_dir)
+    store = RunStore(out_dir)
+    spec, _ = store.only()
     return learner_spec(spec.method).agent.load(store.checkpoint_path(spec))
 
 
@@ -661,7 +613,6 @@ __all__ = [
     "TrainResult",
     "checkpoint_bytes",
     "evaluate_run",
-    "find_run",
     "is_complete",
     "learner_totals",
     "load_agent",
@@ -670,7 +621,6 @@ __all__ = [
     "make_env",
     "peak_memory_mb",
     "save_run",
-    "series_csv",
     "train",
     "train_and_save",
     "train_many",

@@ -234,10 +234,10 @@ def plot_command(
         else:
             from rlbam import jsonio
             from rlbam.run_record import V1_FORMAT, from_v1
-            from rlbam.training import find_run
+            from rlbam.run_store import RunStore
 
             if kind.kind == "run":
-                runs = [find_run(target)[2]]
+                runs = [RunStore(target).only()[1]]
             else:
                 record = jsonio.load(target)
                 runs = [from_v1(record, target) if isinstance(record, dict) and record.get("format") == V1_FORMAT

@@ -239,10 +239,8 @@ def _report_problems(store: StudyStore, warn: Callable[[str], None] | None, what
 
 def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
     """The checkpoint and the series CSV first, then the run record: the record marks the run complete."""
-    from rlbam.training import series_csv
-
     record = RunRecord.from_dict(result["record"], spec.filename)
-    store.save(spec, record, result["checkpoint"], series_csv(record.training))
+    store.save(spec, record, result["checkpoint"])
 
 
 def checkpoint_path(store: StudyStore, spec: RunSpec) -> Path:
