@@ -1,6 +1,6 @@
 """Exporting a trained DQL for the robot: numpy weights (no torch needed there), ONNX as an option.
 
-    agent = load_checkpoint("runs/dql-hab-0/agent.npz")
+    agent = load_checkpoint(resolve_checkpoint("runs/dql-hab"))   # a run store or an agents/*.npz
     export_numpy(agent, "policy.npz")        # run by rlbam run / rlbam ros with numpy alone
     export_onnx(agent, "policy.onnx")        # for any ONNX runtime (needs onnx installed here)
 
@@ -21,26 +21,26 @@ from rlbam.observation import OBS_DIM
 from rlbam.policy_file import MLPPolicy
 from rlbam.scene import TARGETS
 
+
 def checkpoint_kind(path: str | Path) -> str:
     """Which learner wrote an agent checkpoint (its ``meta`` record says; docs/design.md#checkpoints)."""
     return checkpoint_learner(path).method
 
 
 def load_checkpoint(path: str | Path) -> Any:
-    """The agent in a checkpoint file (``agent.npz`` of a run, or a study's ``agents/*.npz``),
-    through the registry of learners."""
+    """The agent in a checkpoint file (a run store's ``agents/*.npz``), through the registry of learners."""
     return load_learner(path)
 
 
 def resolve_checkpoint(run: str | Path) -> Path:
-    """A run directory (``rlbam train --out``) or a checkpoint file -> the checkpoint file."""
-    from rlbam.training import CHECKPOINT_FILE, is_complete
+    """A training run's store (``rlbam train --out``) or a checkpoint file -> the checkpoint file."""
+    from rlbam.run_store import RunStore
 
     run = Path(run)
     if run.is_dir():
-        if not is_complete(run):
-            raise FileNotFoundError(f"run: {run} holds no complete run (no DONE marker); did its training finish?")
-        return run / CHECKPOINT_FILE
+        store = RunStore(run)
+        spec, _ = store.only()  # FileNotFoundError / ValueError naming the directory
+        return store.checkpoint_path(spec)
     if not run.is_file():
         raise FileNotFoundError(f"run: {run} is neither a run directory nor a checkpoint file")
     return run
