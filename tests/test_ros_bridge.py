@@ -380,8 +380,15 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     last_tick = max(d["tick"] for d in decisions if d["t"] in scenes)
     for tick in range(first_tick, last_tick + 1):
         d = by_tick.get(tick)
-        assert d is not None and d["t"] in scenes, f"tick {tick}: the decision or its scene was not received"
-        ref, _ = core.step(scenes[d["t"]], clock_s=d["t"], age_s=d["age_s"], t=d["t"])
+        assert d is not None, f"tick {tick}: the decision was not received"
+        if d["t"] in scenes:
+            ref, _ = core.step(scenes[d["t"]], clock_s=d["t"], age_s=d["age_s"], t=d["t"])
+        else:
+            # the listener's /rlbam/scene subscription may connect after its /rlbam/decision one
+            # (ROS 1 connects each topic on its own); a stale decision (no perception yet) is
+            # made without a scene, so it replays without one
+            assert d["source"] == "stale", f"tick {tick}: the scene of a {d['source']!r} decision was not received"
+            ref, _ = core.step(None, clock_s=d["t"], age_s=None, t=d["t"])
         assert (d["target"], d["action"], d["source"], d["oversight"], d["proposal"]) == \
             (ref.target, ref.action, ref.source, ref.oversight, ref.proposal), (tick, d, ref)
         if ref.confidence is not None:

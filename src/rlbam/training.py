@@ -245,17 +245,6 @@ def peak_memory_mb() -> float:
     return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0
 
 
-def learner_totals(agent: Learner) -> dict[str, Any]:
-    """The learner's own counters for the run's totals (``Learner.training_totals``).
-
-    Until every learner has ``training_totals``, a learner with gradient steps (``updates``)
-    reports them, the others nothing."""
-    own = getattr(agent, "training_totals", None)
-    if own is not None:
-        return dict(own())
-    return {"gradient_steps": int(agent.updates)} if hasattr(agent, "updates") else {}
-
-
 # ------------------------------------------------------------------------------------------
 # the loop
 # ------------------------------------------------------------------------------------------
@@ -392,7 +381,7 @@ class _Run:
             total_resets=int(resets.sum()),
             final_epsilon=float(self.exploration.epsilon),
             final_tau=int(self.exploration.threshold()),  # AHAB's adapted tau; else the fixed one
-            learner=learner_totals(agent),
+            learner=dict(agent.training_totals()),
             epsilons=rec["epsilons"],
             # tau per episode where it adapts (AHAB: docs/design.md#adaptive-habituation); else fixed
             thresholds=rec["thresholds"] if self.config.mode == "ahab" else None,
@@ -614,7 +603,6 @@ __all__ = [
     "checkpoint_bytes",
     "evaluate_run",
     "is_complete",
-    "learner_totals",
     "load_agent",
     "load_record",
     "make_agent",

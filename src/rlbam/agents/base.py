@@ -95,11 +95,18 @@ class OneByOne:
     def R(self) -> int:
         return len(self.learners)
 
+    # One row is the common case (every tabular run trains alone) and a tabular step costs
+    # ~17 us, so it skips the zips.
     def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]:
+        if len(self.learners) == 1:
+            return [self.learners[0].select(obs[0], epsilons[0])]
         return [lr.select(o, e) for lr, o, e in zip(self.learners, obs, epsilons)]
 
     def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[Any], next_obs: np.ndarray,
                 dones: Sequence[bool]) -> None:
+        if len(self.learners) == 1:
+            self.learners[0].observe(obs[0], actions[0], rewards[0], next_obs[0], dones[0])
+            return
         for lr, o, a, r, n, d in zip(self.learners, obs, actions, rewards, next_obs, dones):
             lr.observe(o, a, r, n, d)
 
