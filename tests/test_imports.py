@@ -111,20 +111,6 @@ def test_no_module_imports_a_private_name_of_another():
 #: learners' package, the evaluation, the command line). Listed exactly, so a new one fails; the
 #: lead deletes an entry when that code no longer needs it.
 KNOWN: dict[tuple[str, str], str] = {
-    ("rlbam.cli.learning", "rlbam.cli.common"): "_PROFILE_HELP _SPLIT_SEED_OPTION _TEST_FRACTION_OPTION _bar _fail "
-                                                "_option_message _profile_option _require_kind _scenes_option _table",
-    ("rlbam.cli.profiles", "rlbam.cli.common"): "_bar _fail",
-    ("rlbam.cli.profiles", "rlbam.cli.study"): "_parse_list _parse_seeds _warn",
-    ("rlbam.cli.robot", "rlbam.cli.common"): "_ACTIVITY_CONFUSION_OPTION _DISTANCE_SIGMA_OPTION _MISS_RATE_OPTION "
-                                             "_ORIENTATION_SIGMA_OPTION _PERSONS_OPTION _SEED_OPTION _bar _fail "
-                                             "_option_message _perception_noise _profile_option _require_kind _table "
-                                             "_with_default",
-    ("rlbam.cli.scenes", "rlbam.cli.common"): "_ACTIVITY_CONFUSION_OPTION _DISTANCE_SIGMA_OPTION _MISS_RATE_OPTION "
-                                              "_ORIENTATION_SIGMA_OPTION _PERSONS_OPTION _PROFILE_HELP _SEED_OPTION "
-                                              "_SIMULATE_OPTIONS _fail _option_message _perception_noise _profile_option "
-                                              "_table",
-    ("rlbam.cli.study", "rlbam.cli.common"): "_PROFILE_HELP _SPLIT_SEED_OPTION _TEST_FRACTION_OPTION _bar _fail "
-                                             "_profile_option _require_kind _scenes_option",
     ("rlbam.crowd_evaluation", "rlbam.evaluation"): "_episode _rates",
 }
 KNOWN_PRIVATE_IMPORTS = {f"{user}: from {owner} import {name}" for (user, owner), names in KNOWN.items()

@@ -52,14 +52,14 @@ def make_console(stderr: bool = False) -> Console:
     return SafeConsole(stderr=stderr)
 
 
-def _table(*args, **kwargs) -> Table:
+def new_table(*args, **kwargs) -> Table:
     """A rich table; in plain output its frame is ASCII (Markdown's pipes) instead of box drawing."""
     if plain_output():
         kwargs.setdefault("box", box.MARKDOWN)
     return Table(*args, **kwargs)
 
 
-def _bar(**kwargs):
+def bar_column(**kwargs):
     """A progress bar column; in plain output a percentage instead (no box-drawing bar in a log)."""
     from rich.progress import BarColumn, TextColumn
 
@@ -69,7 +69,7 @@ def _bar(**kwargs):
 console = make_console()
 
 
-def _fail(message: str) -> NoReturn:
+def exit_error(message: str) -> NoReturn:
     # the message may quote a user's file ("[/b]" ...): escaped, never read as markup
     console.print(f"[red]error:[/red] {escape(message)}", highlight=False, soft_wrap=True)  # one line, never wrapped
     raise typer.Exit(code=2)
@@ -90,24 +90,24 @@ _NOISE_OPTIONS = {
     "activity_confusion": "--activity-confusion",
     "orientation_sigma_deg": "--orientation-sigma",
 }
-_SIMULATE_OPTIONS = {"scenario": "--scenario", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
+SIMULATE_OPTIONS = {"scenario": "--scenario", "seconds": "--seconds", "seed": "--seed", "n_persons": "--persons"}
 
 # Options that `simulate` and `run` share: declared once, so both explain them alike.
-_SEED_OPTION = typer.Option(0, help="Seed of the scenario and of the perception noise: the same seed gives the same stream.")
-_PERSONS_OPTION = typer.Option(None, "--persons", help="multiparty: how many persons, 1..6 (default: random 2..6); crowd: 7..12 (default: random).")
-_MISS_RATE_OPTION = typer.Option(0.0, "--miss-rate", help="Perception noise: probability that a present person is not detected in a frame, 0..1.")
-_DISTANCE_SIGMA_OPTION = typer.Option(0.0, "--distance-sigma", help="Perception noise: SD (metres) of Gaussian noise on a person's distance (bearing kept).")
-_ACTIVITY_CONFUSION_OPTION = typer.Option(0.0, "--activity-confusion", help="Perception noise: probability that a person's social cue is read as another one, 0..1.")
-_ORIENTATION_SIGMA_OPTION = typer.Option(0.0, "--orientation-sigma", help="Perception noise: SD (degrees) of Gaussian noise on a person's orientation theta.")
+SEED_OPTION = typer.Option(0, help="Seed of the scenario and of the perception noise: the same seed gives the same stream.")
+PERSONS_OPTION = typer.Option(None, "--persons", help="multiparty: how many persons, 1..6 (default: random 2..6); crowd: 7..12 (default: random).")
+MISS_RATE_OPTION = typer.Option(0.0, "--miss-rate", help="Perception noise: probability that a present person is not detected in a frame, 0..1.")
+DISTANCE_SIGMA_OPTION = typer.Option(0.0, "--distance-sigma", help="Perception noise: SD (metres) of Gaussian noise on a person's distance (bearing kept).")
+ACTIVITY_CONFUSION_OPTION = typer.Option(0.0, "--activity-confusion", help="Perception noise: probability that a person's social cue is read as another one, 0..1.")
+ORIENTATION_SIGMA_OPTION = typer.Option(0.0, "--orientation-sigma", help="Perception noise: SD (degrees) of Gaussian noise on a person's orientation theta.")
 
 
-def _option_message(message: str, options: dict[str, str]) -> str:
+def option_message(message: str, options: dict[str, str]) -> str:
     """``field: reason`` -> ``--option (field): reason`` for the option that sets the field."""
     field, sep, rest = message.partition(":")
     return f"{options[field]} ({field}):{rest}" if sep and field in options else message
 
 
-def _perception_noise(miss_rate: float, distance_sigma: float, activity_confusion: float, orientation_sigma: float):
+def perception_noise(miss_rate: float, distance_sigma: float, activity_confusion: float, orientation_sigma: float):
     """The perception-noise model of the noise options; ValueError names the option."""
     from rlbam.perception import PerceptionNoise
 
@@ -119,11 +119,11 @@ def _perception_noise(miss_rate: float, distance_sigma: float, activity_confusio
             orientation_sigma_deg=orientation_sigma,
         )
     except ValueError as exc:
-        raise ValueError(_option_message(str(exc), _NOISE_OPTIONS)) from None
+        raise ValueError(option_message(str(exc), _NOISE_OPTIONS)) from None
 
 
 
-def _with_default(option, default, note: str):
+def with_default(option, default, note: str):
     """A shared option declaration with another default and a note added to its help."""
     import copy
 
@@ -135,17 +135,17 @@ def _with_default(option, default, note: str):
 
 
 # -- own scenes, own profile, file kinds (docs/design.md#own-scenes, #own-saliency-profile) ----
-_PROFILE_HELP = ("Saliency profile: paper (the paper's tables), low-contact or high-contact (culture-specific "
+PROFILE_HELP = ("Saliency profile: paper (the paper's tables), low-contact or high-contact (culture-specific "
                  "gaze norms: docs/design.md#culture-specific-profiles; rlbam profiles --list) or a TOML file of "
                  "your own (every table of the EA model; see examples/profile.toml).")
 _SCENES_HELP = ("Training scenes: mix (half the 51 test states, half simulator frames), test, sim, or a "
                 "FILE.jsonl of your own scenes (scene JSON per line; its train part is trained on, its held-out "
                 "test part scored; see --test-fraction, --split-seed).")
-_TEST_FRACTION_OPTION = typer.Option(0.2, "--test-fraction", help="--scenes FILE.jsonl: share of its scenes held out for testing (the split is by each scene's content, seeded by --split-seed).")
-_SPLIT_SEED_OPTION = typer.Option(0, "--split-seed", help="--scenes FILE.jsonl: seed of the train/test split; the same file and seed give the same split everywhere.")
+TEST_FRACTION_OPTION = typer.Option(0.2, "--test-fraction", help="--scenes FILE.jsonl: share of its scenes held out for testing (the split is by each scene's content, seeded by --split-seed).")
+SPLIT_SEED_OPTION = typer.Option(0, "--split-seed", help="--scenes FILE.jsonl: seed of the train/test split; the same file and seed give the same split everywhere.")
 
 
-def _profile_option(value: str | None, option: str = "--profile"):
+def profile_option(value: str | None, option: str = "--profile"):
     """--profile as a SaliencyProfile (None when not given); errors name the option and the key."""
     if value is None:
         return None
@@ -154,10 +154,10 @@ def _profile_option(value: str | None, option: str = "--profile"):
     try:
         return resolve_profile(value)
     except ValueError as exc:
-        _fail(f"{option}: {exc}")
+        exit_error(f"{option}: {exc}")
 
 
-def _scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) -> tuple[str, dict]:
+def scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) -> tuple[str, dict]:
     """--scenes: a named source -> (name, {}); a scene file -> ("file", {"scene_file": its spec})."""
     from pathlib import Path
 
@@ -170,15 +170,15 @@ def _scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) 
     path = Path(value)
     if not path.is_file():
         named = ", ".join(s for s in SOURCES if s != "file")
-        _fail(f"--scenes: {value!r} is neither a named source ({named}) nor an existing scene file (.jsonl)")
+        exit_error(f"--scenes: {value!r} is neither a named source ({named}) nor an existing scene file (.jsonl)")
     kind = _kind(path)
     if kind.kind not in ("scenes", "other"):
-        _fail(f"--scenes: {path} is {kind.description}, not a scene file (scene JSON, one per line)")
+        exit_error(f"--scenes: {path} is {kind.description}, not a scene file (scene JSON, one per line)")
     try:
         return "file", {"scene_file": scene_file_spec(path, test_fraction, split_seed)}
     except ValueError as exc:
         message = str(exc)
-        _fail(message if message.startswith(str(path)) else f"--scenes: {_option_message(message, {'test_fraction': '--test-fraction', 'split_seed': '--split-seed'})}")
+        exit_error(message if message.startswith(str(path)) else f"--scenes: {option_message(message, {'test_fraction': '--test-fraction', 'split_seed': '--split-seed'})}")
 
 
 def _kind(path):
@@ -187,7 +187,7 @@ def _kind(path):
     return detect(path)
 
 
-def _require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail=None):
+def require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail=None):
     """Fail, naming ``option``, with what to do when ``path`` is not of an ``allowed`` kind."""
     from rlbam.file_kinds import advice
 
@@ -195,5 +195,5 @@ def _require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail
     # an unrecognised file (damaged, truncated, foreign) is left to the loader, whose error names
     # the file and the part that is wrong; the advice is for rlbam's other kinds of file
     if kind.kind not in allowed and kind.kind != "other":
-        (fail or _fail)(f"{option}: {advice(path, kind, wanted)}")
+        (fail or exit_error)(f"{option}: {advice(path, kind, wanted)}")
     return kind

@@ -6,16 +6,16 @@ from pathlib import Path
 
 import typer
 from rlbam.cli.common import (
-    _bar,
-    _table,
-    _PROFILE_HELP,
-    _SPLIT_SEED_OPTION,
-    _TEST_FRACTION_OPTION,
-    _fail,
-    _option_message,
-    _profile_option,
-    _require_kind,
-    _scenes_option,
+    bar_column,
+    new_table,
+    PROFILE_HELP,
+    SPLIT_SEED_OPTION,
+    TEST_FRACTION_OPTION,
+    exit_error,
+    option_message,
+    profile_option,
+    require_kind,
+    scenes_option,
     app,
     console,
     out_error,
@@ -28,10 +28,10 @@ def baselines(
     seed: int = typer.Option(0, help="Seed of the initial gazes and of the random policy."),
     heldout: int = typer.Option(1020, min=0, help="Fresh simulator frames to score as well (those with somebody in them); 0 skips."),
     out: Path = typer.Option(Path("out/baselines.json"), help="Where to write the results as JSON."),
-    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=PROFILE_HELP),
     scenes: str = typer.Option("test", "--scenes", metavar="test|FILE.jsonl", help="Scored scenes: the 51 test states, or the held-out test part of your own scene file (see rlbam train --scenes)."),
-    test_fraction: float = _TEST_FRACTION_OPTION,
-    split_seed: int = _SPLIT_SEED_OPTION,
+    test_fraction: float = TEST_FRACTION_OPTION,
+    split_seed: int = SPLIT_SEED_OPTION,
 ) -> None:
     """Score the random policy and both rule-based controllers on the test and stress sets, beside the paper's figures.
 
@@ -44,12 +44,12 @@ def baselines(
     from rlbam.evaluation import baselines as run_baselines
     from rlbam.atomic_io import write_json
 
-    prof = _profile_option(profile)
+    prof = profile_option(profile)
     scene_file = None
     if scenes != "test":
-        source, env = _scenes_option(scenes, test_fraction, split_seed)
+        source, env = scenes_option(scenes, test_fraction, split_seed)
         if source != "file":
-            _fail(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
+            exit_error(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
         scene_file = env["scene_file"]
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("episodes", total=None)
@@ -57,7 +57,7 @@ def baselines(
                                profile=prof, scene_file=scene_file)
     scored = result["policies"]["random"].get("scenes", "test states")
     where = "51 states" if scored == "test states" else scored
-    table = _table(title=f"Baselines, {where} x {iterations} iterations (seed {seed}, profile {prof.name}): first-gaze accuracy")
+    table = new_table(title=f"Baselines, {where} x {iterations} iterations (seed {seed}, profile {prof.name}): first-gaze accuracy")
     cols = ["policy", "test set", "paper", "test success", "test stuck", "stress set"]
     if heldout:
         cols.append("fresh scenes")
@@ -76,7 +76,7 @@ def baselines(
     console.print("first gaze = the first decision is the goal (the paper's sense); success = goal within "
                   "50 steps; test set = drawn from the simulator; stress set = the hand-built hard cases; "
                   "fresh scenes = held-out simulator frames with somebody present.")
-    by = _table(title="Stress set: first-gaze accuracy per deciding factor")
+    by = new_table(title="Stress set: first-gaze accuracy per deciding factor")
     by.add_column("decided by")
     for name in result["policies"]:
         by.add_column(name, justify="right")
@@ -86,7 +86,7 @@ def baselines(
     console.print(by)
     for name, sets in result["controller_misses"].items():
         for test_set, misses in sets.items():
-            miss = _table(title=f"{name}: the {len(misses)} {test_set}-set states it misses")
+            miss = new_table(title=f"{name}: the {len(misses)} {test_set}-set states it misses")
             for col in ("state", "decided by", "goal", "chose"):
                 miss.add_column(col)
             for m in misses:
@@ -97,7 +97,7 @@ def baselines(
     try:
         write_json(out, result, nonfinite="null")
     except OSError as exc:
-        _fail(out_error("--out", out, exc))
+        exit_error(out_error("--out", out, exc))
     console.print(f"wrote {out}")
 
 
@@ -116,9 +116,9 @@ def train_command(
     out: Path | None = typer.Option(None, "--out", help="Run store to write into: agents/NAME-HASH.npz, runs/NAME-HASH.csv and, last, the run record runs/NAME-HASH.json (default: runs/NAME, NAME as dql-hab-s0-held-out; docs/design.md#run-records)."),
     protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a test state, checked) or seen (the earlier mix of test states and simulator frames, for comparison); docs/design.md#study-protocols."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
-    test_fraction: float = _TEST_FRACTION_OPTION,
-    split_seed: int = _SPLIT_SEED_OPTION,
-    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Stored in the run record and in the exported policy."),
+    test_fraction: float = TEST_FRACTION_OPTION,
+    split_seed: int = SPLIT_SEED_OPTION,
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=PROFILE_HELP + " Stored in the run record and in the exported policy."),
     pool_seed: int | None = typer.Option(None, "--pool-seed", help="Seed of the simulator scene pool (default: --seed, so every seed draws its own scenes)."),
     backend: str = typer.Option("numpy", "--backend", help="DQL only: numpy (the fast path) or torch (the PyTorch reference); both compute the same updates."),
     max_persons: int | None = typer.Option(None, "--max-persons", help="set only: N, the most persons a scene may hold (6..64; default 12)."),
@@ -132,63 +132,63 @@ def train_command(
     from rlbam.agents.dql import DQLConfig
     from rlbam.profile_file import env_settings
 
-    prof = _profile_option(profile)
+    prof = profile_option(profile)
     env: dict = {}
     source = scenes
     if scenes is not None:
-        source, env = _scenes_option(scenes, test_fraction, split_seed)
+        source, env = scenes_option(scenes, test_fraction, split_seed)
     if source != "file" and (test_fraction != 0.2 or split_seed != 0):
-        _fail(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
+        exit_error(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
     if source == "file" and method == "set":
-        _fail(f"--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
+        exit_error(f"--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
               f"sources; docs/design.md#crowds-beyond-six)")
     env.update(env_settings(prof))
     if method == "set" and "profile" in env:  # the crowd evaluation scores with the paper's tables only
-        _fail(f"--profile: an own profile trains dql, vql or mol (got --method set with --profile {profile})")
+        exit_error(f"--profile: an own profile trains dql, vql or mol (got --method set with --profile {profile})")
 
     if max_persons is not None and method != "set":
-        _fail(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
+        exit_error(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
     if method == "dql":
         try:
             agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
         except ValueError as exc:
-            _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+            exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     elif method == "set":
         from rlbam.agents.set_q import SetQConfig
 
         if backend != "numpy":
-            _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+            exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
         try:
             agent_config = SetQConfig() if max_persons is None else SetQConfig(max_persons=max_persons)
         except ValueError as exc:
-            _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+            exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     else:
         agent_config = None
         if backend != "numpy":
-            _fail(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+            exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     try:
         config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, protocol=protocol,
                                       scenes=source, pool_seed=pool_seed, agent=agent_config, env=env)
     except ValueError as exc:
-        _fail(_option_message(str(exc), _TRAIN_OPTIONS))
+        exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
     from rlbam.run_store import RunStore
 
     if (out / "study.json").is_file():
-        _fail(f"--out: {out} is a study directory; give rlbam train a folder of its own")
+        exit_error(f"--out: {out} is a study directory; give rlbam train a folder of its own")
     store = RunStore(out)
     held = store.finished()
     if held and not force:
-        _fail(f"--out: {out} already holds a complete run ({held[0][0].name}); pass --force to replace it")
+        exit_error(f"--out: {out} already holds a complete run ({held[0][0].name}); pass --force to replace it")
     try:
         out.mkdir(parents=True, exist_ok=True)
         for spec, _ in held:  # --force: the folder holds this run only (docs/design.md#run-records)
             store.remove(spec)
     except OSError as exc:
-        _fail(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
+        exit_error(f"--out: cannot create the folder {out} ({exc.strerror or exc})")
 
     columns = (
-        TextColumn("[bold]{task.description}"), _bar(bar_width=8), MofNCompleteColumn(),
+        TextColumn("[bold]{task.description}"), bar_column(bar_width=8), MofNCompleteColumn(),
         TextColumn("{task.fields[rate]:.0f} ep/s"), TextColumn("eps {task.fields[epsilon]:.3f}"),
         TextColumn("resets {task.fields[resets]}"), TextColumn("first {task.fields[first]:.0%}"),
         TextColumn("steps {task.fields[steps]:.1f}"), TimeElapsedColumn(),
@@ -218,9 +218,9 @@ def train_command(
         try:
             result = training.train_and_save(config, out, progress, evaluate=evaluate)
         except OSError as exc:
-            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+            exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
     t, timing = result.training, result.timing
-    table = _table(title=f"{config.name}: {t.episodes} episodes, {t.steps_total} env steps")
+    table = new_table(title=f"{config.name}: {t.episodes} episodes, {t.steps_total} env steps")
     table.add_column("what")
     table.add_column("value", justify="right")
     table.add_row("wall time", f"{timing.wall_time_s:.1f} s ({timing.steps_per_s or 0:.0f} steps/s, {timing.episodes_per_s or 0:.0f} episodes/s)")
@@ -281,7 +281,7 @@ def evaluate_command(
     from rlbam.export import load_checkpoint, resolve_checkpoint, train_config_of
     from rlbam.profile_file import check_profile, profile_of, profile_of_env
 
-    kind = _require_kind(run, "agent", ("run", "checkpoint", "policy"), "RUN")
+    kind = require_kind(run, "agent", ("run", "checkpoint", "policy"), "RUN")
     train_config = None
     try:
         if kind.kind == "policy":
@@ -298,13 +298,13 @@ def evaluate_command(
             own_profile = profile_of_env((train_config or {}).get("env"))
             trained_on = {}
     except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     if getattr(agent, "name", "") == "set":
-        _fail(f"RUN: {checkpoint} is a set-network run; score it with rlbam crowd {run} (crowds and the paper's scenes)")
+        exit_error(f"RUN: {checkpoint} is a set-network run; score it with rlbam crowd {run} (crowds and the paper's scenes)")
     try:
-        prof = check_profile(own_profile, _profile_option(profile), allow_profile_mismatch)
+        prof = check_profile(own_profile, profile_option(profile), allow_profile_mismatch)
     except ValueError as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     scene_file, part = None, "test"
     train_env = (train_config or {}).get("env") or {}
     if scenes is None:
@@ -314,9 +314,9 @@ def evaluate_command(
             console.print(f"note: this policy was trained on {trained_on.get('file')}; pass --scenes FILE to score its "
                           "held-out test part (scoring the 51 test states)")
     elif scenes != "test":
-        source, env = _scenes_option(scenes)
+        source, env = scenes_option(scenes)
         if source != "file":
-            _fail(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
+            exit_error(f"--scenes: test or a FILE.jsonl (got {scenes!r})")
         scene_file = env["scene_file"]
         trained_sha = (train_env.get("scene_file") or {}).get("sha256") or trained_on.get("sha256")
         if trained_sha == scene_file["sha256"]:  # the training file: its held-out part, split as in training
@@ -330,9 +330,9 @@ def evaluate_command(
             result = evaluate_for(agent, profile=prof, scene_file=scene_file, scene_part=part, iterations=iterations,
                                   seed=seed, heldout=heldout, stress=stress)
         except ValueError as exc:
-            _fail(str(exc))
+            exit_error(str(exc))
     label = result["scenes"]
-    table = _table(title=f"{name.upper()} from {checkpoint} ({label} x {iterations}, greedy; profile {prof.name})")
+    table = new_table(title=f"{name.upper()} from {checkpoint} ({label} x {iterations}, greedy; profile {prof.name})")
     table.add_column("metric")
     table.add_column("scored scenes", justify="right")
     if heldout:
@@ -351,7 +351,7 @@ def evaluate_command(
     console.print(table)
     blocks = [(label, result)] + ([("stress states", result["stress"])] if stress else [])
     for name_, block in blocks:
-        by = _table(title=f"First-gaze accuracy per category ({name_})")
+        by = new_table(title=f"First-gaze accuracy per category ({name_})")
         by.add_column("category")
         by.add_column("first gaze", justify="right")
         by.add_column("stuck", justify="right")
@@ -364,7 +364,7 @@ def evaluate_command(
     try:
         write_json(target, result, nonfinite="null")
     except OSError as exc:
-        _fail(out_error("--out", target, exc))
+        exit_error(out_error("--out", target, exc))
     console.print(f"wrote {target}")
 
 
@@ -380,22 +380,22 @@ def export_command(
     from rlbam.export import export_numpy, export_onnx, load_checkpoint, policy_from_sb3, resolve_checkpoint, run_meta, train_config_of
     from rlbam.profile_file import profile_of_env
 
-    given = _profile_option(profile)
+    given = profile_option(profile)
     try:
         if from_sb3 is not None:
             if run is not None:
-                _fail(f"--from-sb3: give either RUN or --from-sb3, not both (got RUN {run})")
-            _require_kind(from_sb3, "agent", ("sb3",), "--from-sb3")
+                exit_error(f"--from-sb3: give either RUN or --from-sb3, not both (got RUN {run})")
+            require_kind(from_sb3, "agent", ("sb3",), "--from-sb3")
             try:
                 policy = policy_from_sb3(from_sb3)
             except ImportError as exc:
-                _fail(f"--from-sb3: {exc.name or 'stable_baselines3'} is not installed (pip install stable-baselines3)")
+                exit_error(f"--from-sb3: {exc.name or 'stable_baselines3'} is not installed (pip install stable-baselines3)")
             policy.meta.update(run_meta(None, given))
             agent, meta, what = policy, None, f"from {from_sb3}, profile {(given or profile_of_env(None)).name}"
         else:
             if run is None:
-                _fail("RUN: give a DQL run directory or checkpoint (or --from-sb3 MODEL.zip)")
-            _require_kind(run, "agent", ("run", "checkpoint"), "RUN")
+                exit_error("RUN: give a DQL run directory or checkpoint (or --from-sb3 MODEL.zip)")
+            require_kind(run, "agent", ("run", "checkpoint"), "RUN")
             checkpoint = resolve_checkpoint(run)
             agent = load_checkpoint(checkpoint)
             train_config = train_config_of(checkpoint)
@@ -407,22 +407,22 @@ def export_command(
             meta = run_meta(train_config, given)
             what = f"profile {meta['profile']['name']}"
     except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     try:
         try:
             written = agent.save(out) if meta is None else export_numpy(agent, out, meta)
             console.print(f"wrote {written} ({what})")
         except OSError as exc:
-            _fail(out_error("--out", out, exc))
+            exit_error(out_error("--out", out, exc))
         if onnx is not None:
             try:
                 console.print(f"wrote {export_onnx(agent, onnx)}")
             except OSError as exc:
-                _fail(out_error("--onnx", onnx, exc))
+                exit_error(out_error("--onnx", onnx, exc))
     except ValueError as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     except ImportError as exc:
-        _fail(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
+        exit_error(f"--onnx: {exc.name or 'onnx'} is not installed (pip install -e '.[onnx]')")
 
 
 
@@ -447,11 +447,11 @@ def crowd_command(
         agent = load_checkpoint(checkpoint)
         mlp_agent = load_checkpoint(resolve_checkpoint(mlp)) if mlp is not None else None
     except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     if agent.name != "set":
-        _fail(f"RUN: {checkpoint} is a {agent.name} run, not a set-network run (rlbam train --method set)")
+        exit_error(f"RUN: {checkpoint} is a {agent.name} run, not a set-network run (rlbam train --method set)")
     if mlp_agent is not None and mlp_agent.name != "dql":
-        _fail(f"--mlp: {mlp} is a {mlp_agent.name} run, not a DQL run")
+        exit_error(f"--mlp: {mlp} is a {mlp_agent.name} run, not a DQL run")
     total = 2 * scenes + (3 if mlp_agent is not None else 2) * (2 * 51 * iterations + scenes)
     with Progress(TextColumn("episodes"), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True) as bar:
         task = bar.add_task("episodes", total=total)
@@ -459,7 +459,7 @@ def crowd_command(
                          progress=lambda k: bar.advance(task, k))
     n = result["max_persons"]
     crowds = result["crowds"]
-    table = _table(title=f"Held-out crowds (7..{n} persons present, {scenes} scenes, seed {seed}): first-gaze accuracy")
+    table = new_table(title=f"Held-out crowds (7..{n} persons present, {scenes} scenes, seed {seed}): first-gaze accuracy")
     for col in ("persons", "scenes", "set network", "rule-based"):
         table.add_column(col, justify="right")
     for count, rates in crowds["set"]["by_persons"].items():
@@ -471,7 +471,7 @@ def crowd_command(
     paper = result["paper_scenes"]
     names = [k for k in ("set", "mlp", "rule-based") if k in paper]
     labels = {"set": "set network", "mlp": "MLP (DQL)", "rule-based": "rule-based"}
-    table = _table(title="The paper's scenes (1-6 persons): first-gaze accuracy")
+    table = new_table(title="The paper's scenes (1-6 persons): first-gaze accuracy")
     table.add_column("scenes")
     for name in names:
         table.add_column(labels[name], justify="right")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import typer
 
-from rlbam.cli.common import _bar, _fail, app, console, out_error
-from rlbam.cli.study import _parse_list, _parse_seeds, _warn
+from rlbam.cli.common import bar_column, exit_error, app, console, out_error
+from rlbam.cli.study import parse_list, parse_seeds, print_warning
 
 
 @app.command("profiles")
@@ -41,17 +41,17 @@ def profiles_command(
     from rlbam.study.profiles import compare, load_config, run_profiles, slug, write_report
 
     try:
-        config = load_config(config_file, profiles=_parse_list(profiles), modes=_parse_list(modes),
-                             seeds=_parse_seeds(seeds), episodes=episodes, iterations=iterations, heldout=heldout,
+        config = load_config(config_file, profiles=parse_list(profiles), modes=parse_list(modes),
+                             seeds=parse_seeds(seeds), episodes=episodes, iterations=iterations, heldout=heldout,
                              scenario_scenes=scenario_scenes, examples=examples)
     except (ValueError, OSError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     names = [p.name for p in config.resolved()]
     per = len(config.modes) * len(config.seeds)
     console.print(f"profiles: {', '.join(names)}; DQL x {', '.join(config.modes)} x {len(config.seeds)} seeds, "
                   f"{config.episodes:,} episodes each ({per * len(names)} runs), into {out}")
     start = time.perf_counter()
-    columns = (TextColumn("{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn())
+    columns = (TextColumn("{task.description}"), bar_column(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console) as bar:
         tasks = {name: bar.add_task(f"{name}: runs", total=per) for name in names}
 
@@ -60,11 +60,11 @@ def profiles_command(
                        description=f"{name}: {p.done} done ({p.skipped} from before), {p.running} running")
 
         try:
-            run_profiles(config, out, workers=workers, progress=show, warn=_warn)
+            run_profiles(config, out, workers=workers, progress=show, warn=print_warning)
         except (ValueError, RuntimeError) as exc:
-            _fail(str(exc))
+            exit_error(str(exc))
         except OSError as exc:
-            _fail(out_error("--out", out, exc))
+            exit_error(out_error("--out", out, exc))
         except KeyboardInterrupt as exc:
             bar.stop()
             console.print(f"profiles: stopped ({exc or 'interrupted'}); the finished runs are kept, the same command resumes")
@@ -78,6 +78,6 @@ def profiles_command(
             data = compare(config, out, progress=step)
             json_path, md, html = write_report(data, out)
         except OSError as exc:
-            _fail(out_error("--out", out, exc))
+            exit_error(out_error("--out", out, exc))
     console.print(f"wall time {time.perf_counter() - start:.0f} s; report: {html} (and {md.name}, {json_path.name}); "
                   f"studies: {', '.join(str(out / slug(n)) for n in names)}")

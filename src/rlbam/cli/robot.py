@@ -10,22 +10,22 @@ import typer
 from rich.markup import escape
 
 from rlbam.cli.common import (
-    _bar,
-    _table,
+    bar_column,
+    new_table,
     make_console,
-    _ACTIVITY_CONFUSION_OPTION,
-    _DISTANCE_SIGMA_OPTION,
-    _MISS_RATE_OPTION,
-    _ORIENTATION_SIGMA_OPTION,
-    _PERSONS_OPTION,
-    _SEED_OPTION,
-    _fail,
-    _option_message,
+    ACTIVITY_CONFUSION_OPTION,
+    DISTANCE_SIGMA_OPTION,
+    MISS_RATE_OPTION,
+    ORIENTATION_SIGMA_OPTION,
+    PERSONS_OPTION,
+    SEED_OPTION,
+    exit_error,
+    option_message,
     out_error,
-    _perception_noise,
-    _profile_option,
-    _require_kind,
-    _with_default,
+    perception_noise,
+    profile_option,
+    require_kind,
+    with_default,
     app,
     console,
 )
@@ -84,7 +84,7 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn], profile: str | Non
     from rlbam.policy_file import MLPPolicy, load_policy
     from rlbam.profile_file import META_KEY, check_profile, profile_of
 
-    _require_kind(path, "policy", ("policy",), "--policy", fail)
+    require_kind(path, "policy", ("policy",), "--policy", fail)
     try:
         policy = load_policy(path)
     except Exception as exc:  # noqa: BLE001
@@ -119,7 +119,7 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     def ms(summary: dict) -> str:
         return " / ".join("-" if summary[k] is None else f"{summary[k]:.3f}" for k in ("p50", "p99", "max"))
 
-    table = _table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
+    table = new_table(title="rlbam run" + (" (lockstep)" if config.lockstep else f" at {config.rate_hz:g} Hz"))
     table.add_column("what")
     table.add_column("value", justify="right")
     d = stats.decisions
@@ -183,12 +183,12 @@ def run_command(
     coast_frames: int = typer.Option(_CUE_FILTER.coast_frames, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
     max_gap: float = typer.Option(_MAX_GAP_S, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
     max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
-    seed: int = _SEED_OPTION,
-    persons: int | None = _PERSONS_OPTION,
-    miss_rate: float = _MISS_RATE_OPTION,
-    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
-    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
-    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
+    seed: int = SEED_OPTION,
+    persons: int | None = PERSONS_OPTION,
+    miss_rate: float = MISS_RATE_OPTION,
+    distance_sigma: float = DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = ORIENTATION_SIGMA_OPTION,
 ) -> None:
     """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
 
@@ -213,7 +213,7 @@ def run_command(
                                duration_s=None if lockstep else seconds,
                                stability=stability if steady else OFF, cue_filter=cue_filter if steady else NO_FILTER)
     except ValueError as exc:
-        _run_fail(_option_message(str(exc), _RUN_OPTIONS))
+        _run_fail(option_message(str(exc), _RUN_OPTIONS))
     is_sim = source.startswith("sim:")
     if not is_sim:
         given = [opt for opt, value, default in (
@@ -238,11 +238,11 @@ def run_command(
                   "(export a set-network run: docs/design.md#crowds-beyond-six)")
     if is_sim:
         try:
-            noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+            noise = perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
             src = SimulatorSource(source[len("sim:"):], 10.0 if seconds is None else seconds, seed, noise, persons,
                                   max_persons=max_persons if source == "sim:crowd" else None)
         except ValueError as exc:
-            _run_fail(_option_message(str(exc), _SIM_SOURCE_OPTIONS))
+            _run_fail(option_message(str(exc), _SIM_SOURCE_OPTIONS))
     else:
         if source != "-" and not Path(source).is_file():
             _run_fail(f"--source: {source!r} is neither sim:SCENARIO, - (stdin) nor an existing file")
@@ -252,7 +252,7 @@ def run_command(
         except OSError as exc:
             _run_fail(f"--source: cannot read {source} ({exc.strerror or exc})")
         except ValueError as exc:
-            _run_fail(_option_message(str(exc), {"max_line_bytes": "--max-line-bytes", "max_gap_s": "--max-gap"}))
+            _run_fail(option_message(str(exc), {"max_line_bytes": "--max-line-bytes", "max_gap_s": "--max-gap"}))
     try:
         out = JsonlSink(sink)
     except OSError as exc:
@@ -301,8 +301,8 @@ def ros_command(
     from rlbam.runtime import ros_bridge
 
     if not policy.is_file():
-        _fail(f"--policy: no such file: {policy}")
-    checked = _load_policy(policy, _fail, profile, allow_profile_mismatch)  # the right kind, and its profile
+        exit_error(f"--policy: no such file: {policy}")
+    checked = _load_policy(policy, exit_error, profile, allow_profile_mismatch)  # the right kind, and its profile
     node_policy = policy.resolve()
     if allow_profile_mismatch and profile is not None:
         import tempfile
@@ -355,7 +355,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
     from rlbam import validation as v
 
     def table(title: str, headers: list[str], rows: list[list[str]], paper_from: int | None = None) -> None:
-        t = _table(title=title)
+        t = new_table(title=title)
         for i, h in enumerate(headers):
             t.add_column(h, justify="left" if i == 0 or h.startswith(("What", "our counterpart")) else "right",
                          style="dim" if paper_from is not None and i >= paper_from else None,
@@ -391,10 +391,10 @@ def validate_command(
     trials: Path | None = typer.Option(None, "--trials", metavar="TRIALS.jsonl", help="Score a lab's own logged robot trials instead: one JSON object per line with target, confidence, margin and the annotated truth (see the README, \"Validating on a robot\")."),
     seed: int = typer.Option(0, "--seed", help="--policy: seed of the trial draws, the perception noise and the initial gazes; the same seed gives the same trials."),
     out: Path = typer.Option(Path("validation"), "--out", help="Folder for report.md, report.html, validation.json, fig8.png (and, with --policy, trials.jsonl: the scored trials in the --trials format)."),
-    miss_rate: float | None = _with_default(_MISS_RATE_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.03)),
-    distance_sigma: float | None = _with_default(_DISTANCE_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.15)),
-    activity_confusion: float | None = _with_default(_ACTIVITY_CONFUSION_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.05)),
-    orientation_sigma: float | None = _with_default(_ORIENTATION_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=15)),
+    miss_rate: float | None = with_default(MISS_RATE_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.03)),
+    distance_sigma: float | None = with_default(DISTANCE_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.15)),
+    activity_confusion: float | None = with_default(ACTIVITY_CONFUSION_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.05)),
+    orientation_sigma: float | None = with_default(ORIENTATION_SIGMA_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=15)),
     no_gap: bool = typer.Option(False, "--no-gap", help="--policy: skip the sim-to-real gap decomposition (the trials again noise-free, per noise source, all sources)."),
     initial_gaze: str = typer.Option("random", "--initial-gaze", help="--policy: the robot's gaze before each decision: random (uniform over the 8 targets, seeded, as in training) or environment (the runtime's start-up gaze)."),
     min_confidence: float = typer.Option(MIN_CONFIDENCE, "--min-confidence", help="Oversight flag when the softmax confidence is below this (default: the paper's, Sec. VI.C); --trials: for lines without an oversight field."),
@@ -418,11 +418,11 @@ def validate_command(
     from rlbam.runtime.decision import OversightConfig
 
     if (policy is None) == (trials is None):
-        _fail("give exactly one of --policy POLICY.npz (simulated trials) and --trials TRIALS.jsonl (a lab's logged trials)")
+        exit_error("give exactly one of --policy POLICY.npz (simulated trials) and --trials TRIALS.jsonl (a lab's logged trials)")
     try:
         oversight = OversightConfig(min_confidence, min_margin)
     except ValueError as exc:
-        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
+        exit_error(option_message(str(exc), _VALIDATE_OPTIONS))
     if trials is not None:
         given = [opt for opt, value, default in (
             ("--seed", seed, 0), ("--miss-rate", miss_rate, None), ("--distance-sigma", distance_sigma, None),
@@ -430,9 +430,9 @@ def validate_command(
             ("--no-gap", no_gap, False), ("--initial-gaze", initial_gaze, "random"), ("--profile", profile, None),
             ("--allow-profile-mismatch", allow_profile_mismatch, False)) if value != default]
         if given:
-            _fail(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
+            exit_error(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
         if not trials.is_file():
-            _fail(f"--trials: no such file: {trials}")
+            exit_error(f"--trials: no such file: {trials}")
         import warnings
 
         try:
@@ -441,27 +441,27 @@ def validate_command(
                 results = v.load_trials_jsonl(trials, skip_malformed=skip_malformed, oversight=oversight)
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:
-            _fail(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
+            exit_error(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
         except OSError as exc:
-            _fail(f"--trials: cannot read {trials} ({exc.strerror or exc})")
+            exit_error(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
             console.print(f"[yellow]warning:[/yellow] {escape(message)}")
         if not results:
-            _fail(f"--trials: {trials} holds no trials")
+            exit_error(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)
         _print_validation(analysis, None)
         try:
             md, html = v.write_validation_report(out, analysis, None, None, source=str(trials))
         except OSError as exc:
-            _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+            exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
         console.print(f"{len(results)} trials from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
         return
     if skip_malformed:
-        _fail("--skip-malformed: applies to --trials only")
+        exit_error("--skip-malformed: applies to --trials only")
 
     defaults = v.DEFAULT_NOISE
     try:
-        noise = _perception_noise(
+        noise = perception_noise(
             defaults.miss_rate if miss_rate is None else miss_rate,
             defaults.distance_sigma_m if distance_sigma is None else distance_sigma,
             defaults.activity_confusion if activity_confusion is None else activity_confusion,
@@ -470,14 +470,14 @@ def validate_command(
         config = v.ValidationConfig(noise=noise, seed=seed, min_confidence=min_confidence, min_margin=min_margin,
                                     initial_gaze=initial_gaze)
     except ValueError as exc:
-        _fail(_option_message(str(exc), _VALIDATE_OPTIONS))
-    gaze_policy = _load_policy(policy, _fail, profile, allow_profile_mismatch)
+        exit_error(option_message(str(exc), _VALIDATE_OPTIONS))
+    gaze_policy = _load_policy(policy, exit_error, profile, allow_profile_mismatch)
     from rlbam.profile_file import profile_of
 
     run_profile = profile_of(gaze_policy)
     # drawing and running the trials, then each gap setting but "all sources" (the run itself)
     reruns = 0 if no_gap else len(v.gap_settings(config.noise)) - 1
-    columns = (TextColumn("[bold]{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn())
+    columns = (TextColumn("[bold]{task.description}"), bar_column(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task("validation trials", total=config.n_trials * (2 + reruns))
         done = v.validate(gaze_policy, config, gap=not no_gap, profile=run_profile,
@@ -490,6 +490,6 @@ def validate_command(
         md, html = v.write_validation_report(out, analysis, gap, config, source=str(policy))
         v.write_trials_jsonl(done["results"], out / "trials.jsonl")
     except OSError as exc:
-        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+        exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
     console.print(f"wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}, {out / 'trials.jsonl'}")
 

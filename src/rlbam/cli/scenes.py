@@ -7,19 +7,19 @@ from pathlib import Path
 import typer
 
 from rlbam.cli.common import (
-    _PROFILE_HELP,
-    _table,
-    _ACTIVITY_CONFUSION_OPTION,
-    _DISTANCE_SIGMA_OPTION,
-    _MISS_RATE_OPTION,
-    _ORIENTATION_SIGMA_OPTION,
-    _PERSONS_OPTION,
-    _SEED_OPTION,
-    _SIMULATE_OPTIONS,
-    _fail,
-    _option_message,
-    _perception_noise,
-    _profile_option,
+    PROFILE_HELP,
+    new_table,
+    ACTIVITY_CONFUSION_OPTION,
+    DISTANCE_SIGMA_OPTION,
+    MISS_RATE_OPTION,
+    ORIENTATION_SIGMA_OPTION,
+    PERSONS_OPTION,
+    SEED_OPTION,
+    SIMULATE_OPTIONS,
+    exit_error,
+    option_message,
+    perception_noise,
+    profile_option,
     app,
     console,
 )
@@ -29,7 +29,7 @@ from rlbam.cli.common import (
 def saliency(
     scene_path: Path = typer.Argument(..., metavar="SCENE.json", help="A scene in rlbam's JSON format (docs/design.md#the-scene)."),
     as_json: bool = typer.Option(False, "--json", help='Print {"target": ..., "ranking": [...]} instead of a table.'),
-    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help=_PROFILE_HELP),
+    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help=PROFILE_HELP),
     max_persons: int = typer.Option(6, "--max-persons", help="Person slots the scene may use: 6 (the paper's) or more for a crowd scene (docs/design.md#crowds-beyond-six)."),
 ) -> None:
     """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
@@ -42,12 +42,12 @@ def saliency(
         prof = get_profile(profile)
         scene = load_scene(scene_path, max_persons)
     except (SceneError, ValueError, OSError) as exc:
-        _fail(_option_message(str(exc), {"max_persons": "--max-persons"}))
+        exit_error(option_message(str(exc), {"max_persons": "--max-persons"}))
     ranked = ranking(scene, prof)
     if as_json:
         print(jsonio.dumps({"target": ranked[0].target, "ranking": [r.to_dict() for r in ranked]}))
         return
-    table = _table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
+    table = new_table(title=f"Elicited attention of {scene_path.name} (profile {prof.name})")
     for col in ("rank", "target", "cue", "F", "P(d)", "O(θ)", "EAM", "EA"):
         table.add_column(col, justify="right" if col not in ("target", "cue") else "left")
     for i, r in enumerate(ranked, 1):
@@ -67,15 +67,15 @@ def simulate_command(
         "active_engagement, departure_reentry, multiparty, or crowd (7-12 persons, beyond the paper; see --list)."
     ),
     seconds: float = typer.Option(10.0, help="Length of the stream in seconds (30 frames per second)."),
-    seed: int = _SEED_OPTION,
+    seed: int = SEED_OPTION,
     out: Path | None = typer.Option(None, "--out", "-o", help="Where to write the stream: JSON lines, one scene (docs/design.md#the-scene) per frame."),
-    persons: int | None = _PERSONS_OPTION,
-    miss_rate: float = _MISS_RATE_OPTION,
-    distance_sigma: float = _DISTANCE_SIGMA_OPTION,
-    activity_confusion: float = _ACTIVITY_CONFUSION_OPTION,
-    orientation_sigma: float = _ORIENTATION_SIGMA_OPTION,
+    persons: int | None = PERSONS_OPTION,
+    miss_rate: float = MISS_RATE_OPTION,
+    distance_sigma: float = DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = ORIENTATION_SIGMA_OPTION,
     list_scenarios: bool = typer.Option(False, "--list", help="List the scenarios with their descriptions, and exit."),
-    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help="Saliency profile of the EAM decay and the ideal follower's gaze. " + _PROFILE_HELP),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help="Saliency profile of the EAM decay and the ideal follower's gaze. " + PROFILE_HELP),
 ) -> None:
     """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
     from rlbam.runtime.sources import perceive_stream
@@ -83,7 +83,7 @@ def simulate_command(
     from rlbam.simulator import CROWD_SCENARIOS, SCENARIOS, simulate
 
     if list_scenarios:
-        table = _table(title="Scenarios (the paper's validation protocol, Sec. VI.C; crowd: beyond six persons)")
+        table = new_table(title="Scenarios (the paper's validation protocol, Sec. VI.C; crowd: beyond six persons)")
         table.add_column("scenario")
         table.add_column("what happens")
         for name, description in {**SCENARIOS, **CROWD_SCENARIOS}.items():
@@ -91,25 +91,25 @@ def simulate_command(
         console.print(table)
         return
     if scenario is None:
-        _fail(f"--scenario: required (one of {', '.join(SCENARIOS)}; see --list)")
+        exit_error(f"--scenario: required (one of {', '.join(SCENARIOS)}; see --list)")
     if out is None:
-        _fail("--out: required (the JSON-lines file to write)")
+        exit_error("--out: required (the JSON-lines file to write)")
     try:
-        noise = _perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+        noise = perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
     except ValueError as exc:
-        _fail(str(exc))
-    prof = _profile_option(profile)
+        exit_error(str(exc))
+    prof = profile_option(profile)
     try:
         frames = simulate(scenario, seconds, seed, n_persons=persons, profile=prof)
     except ValueError as exc:
-        _fail(_option_message(str(exc), _SIMULATE_OPTIONS))
+        exit_error(option_message(str(exc), SIMULATE_OPTIONS))
     # The noise has its own generator (seeded from --seed) so the scenario is the same with or
     # without it; `rlbam run --source sim:...` perceives the same way.
     perceived = perceive_stream(frames, noise, seed)
     try:
         written = write_jsonl(perceived, out)
     except OSError as exc:
-        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+        exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
     at_once = max((len(s.persons) for s in frames), default=0)
     appearances = sum(
         1 for prev, cur in zip([None, *frames], frames) for p in cur.persons if prev is None or prev.person(p.slot) is None
@@ -126,7 +126,7 @@ def render_command(
     out: Path | None = typer.Option(None, "--out", "-o", help="PNG to write (default: the input's name with .png)."),
     frame: int | None = typer.Option(None, "--frame", min=0, help="For a JSON-lines stream: the frame to draw, 0 = the first (default 0)."),
     title: str | None = typer.Option(None, help="Title above the room (default: time, persons and target)."),
-    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help="Used to find the target. " + _PROFILE_HELP),
+    profile: str = typer.Option("paper", metavar="paper|FILE.toml", help="Used to find the target. " + PROFILE_HELP),
 ) -> None:
     """Draw a scene top-down: robot, proxemic zones, persons and cues, joint attention, the EA target and the gaze."""
     from rlbam.render import render_scene
@@ -140,7 +140,7 @@ def render_command(
         prof = get_profile(profile)
         text = scene_path.read_bytes()
     except (ValueError, OSError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     is_stream = frame is not None or scene_path.suffix.lower() in (".jsonl", ".ndjson")
     if not is_stream:
         try:
@@ -152,7 +152,7 @@ def render_command(
             index = frame or 0
             lines = [(number, line) for number, line in enumerate(jsonio.split_lines(text), 1) if line.strip()]
             if index >= len(lines):
-                _fail(f"--frame: {index} is out of range; {scene_path} holds {len(lines)} frame(s) (0..{len(lines) - 1})")
+                exit_error(f"--frame: {index} is out of range; {scene_path} holds {len(lines)} frame(s) (0..{len(lines) - 1})")
             number, line = lines[index]
             try:
                 scene = parse_scene_json(line)
@@ -161,13 +161,13 @@ def render_command(
         else:
             scene = parse_scene_json(text)
     except SceneError as exc:
-        _fail(f"{scene_path}: {exc}")
+        exit_error(f"{scene_path}: {exc}")
     if out is None:
         out = scene_path.with_name(scene_path.stem + (f"-frame{frame}" if frame is not None else "") + ".png")
     try:
         written = render_scene(scene, out, profile=prof, title=title)
     except OSError as exc:
-        _fail(f"--out: cannot write {out} ({exc.strerror or exc})")
+        exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
     console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} person{'s' if len(scene.persons) != 1 else ''}, target {TARGETS[ground_truth(scene, prof)]})")
 
 

@@ -8,32 +8,32 @@ import typer
 from rich.markup import escape
 
 from rlbam.cli.common import (
-    _bar,
-    _PROFILE_HELP,
-    _SPLIT_SEED_OPTION,
-    _TEST_FRACTION_OPTION,
-    _fail,
-    _profile_option,
-    _require_kind,
-    _scenes_option,
+    bar_column,
+    PROFILE_HELP,
+    SPLIT_SEED_OPTION,
+    TEST_FRACTION_OPTION,
+    exit_error,
+    profile_option,
+    require_kind,
+    scenes_option,
     app,
     console,
     out_error,
 )
 
 
-def _warn(message: str) -> None:
+def print_warning(message: str) -> None:
     console.print(f"[yellow]warning:[/yellow] {escape(message)}", highlight=False)
 
 
-def _parse_list(text: str | None) -> tuple[str, ...] | None:
+def parse_list(text: str | None) -> tuple[str, ...] | None:
     """``dql,vql`` -> ('dql', 'vql'); None stays None (not given)."""
     if text is None:
         return None
     return tuple(v.strip() for v in text.split(",") if v.strip())
 
 
-def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
+def parse_seeds(text: str | None) -> tuple[int, ...] | None:
     """``0-8``, ``0,1,5`` or ``3`` (ranges and single seeds, comma-separated)."""
     if text is None:
         return None
@@ -47,7 +47,7 @@ def _parse_seeds(text: str | None) -> tuple[int, ...] | None:
             elif part:
                 seeds.append(int(part))
     except ValueError:
-        _fail(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r})")
+        exit_error(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r})")
     return tuple(seeds)
 
 
@@ -58,7 +58,7 @@ def _parse_ints(text: str | None, option: str) -> tuple[int, ...] | None:
     try:
         return tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
-        _fail(f"{option}: expected comma-separated integers, e.g. 10,30,50 (got {text!r})")
+        exit_error(f"{option}: expected comma-separated integers, e.g. 10,30,50 (got {text!r})")
 
 
 def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
@@ -66,7 +66,7 @@ def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
     from rlbam.study.report import write_report
     from rlbam.study.runner import BASELINES_FILE, load_study
 
-    config, _, runs = load_study(study_dir, warn=_warn)
+    config, _, runs = load_study(study_dir, warn=print_warning)
     baselines_path = study_dir / BASELINES_FILE
     base = None
     if baselines_path.exists():
@@ -74,10 +74,10 @@ def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
             data = jsonio.load(baselines_path)
             base = data["policies"] if isinstance(data, dict) and isinstance(data.get("policies"), dict) else None
         except (OSError, ValueError) as exc:
-            _warn(f"{baselines_path}: {exc}; the report goes without the baselines")
+            print_warning(f"{baselines_path}: {exc}; the report goes without the baselines")
         else:
             if base is None:
-                _warn(f"{baselines_path}: no policies object; the report goes without the baselines")
+                print_warning(f"{baselines_path}: no policies object; the report goes without the baselines")
     return write_report(study_dir, runs, base, config.to_dict())
 
 
@@ -89,12 +89,12 @@ def _own_scenes_and_profile(config, scenes: str | None, test_fraction: float, sp
 
     source = scenes if scenes is not None else config.scenes
     if source is not None and (source != "file" or "scene_file" not in config.env):
-        name, env = _scenes_option(source, test_fraction, split_seed)
+        name, env = scenes_option(source, test_fraction, split_seed)
         config.scenes = name
         config.env = {k: v for k, v in config.env.items() if k != "scene_file"} | env
     given = profile if profile is not None else config.env.get("profile")
     if given is not None:
-        prof = _profile_option(given) if isinstance(given, str) else _profile_option_data(given)
+        prof = profile_option(given) if isinstance(given, str) else _profile_option_data(given)
         config.env = {k: v for k, v in config.env.items() if k != "profile"} | env_settings(prof)
 
 
@@ -104,7 +104,7 @@ def _profile_option_data(data):
     try:
         return get_profile(data)
     except ValueError as exc:
-        _fail(f"--config [env] profile: {exc}")
+        exit_error(f"--config [env] profile: {exc}")
 
 
 @app.command("study")
@@ -124,9 +124,9 @@ def study_command(
     address: str | None = typer.Option(None, "--address", help="--backend ray: the address of an existing cluster (default: start a local one)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write report.md and report.html when the runs are done."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="FILE.jsonl", help="Train every run on a FILE.jsonl of your own scenes (its train part trained on, its held-out test part scored; the file's content hash is part of every run's config). Default: each protocol's scenes."),
-    test_fraction: float = _TEST_FRACTION_OPTION,
-    split_seed: int = _SPLIT_SEED_OPTION,
-    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_HELP + " Part of every run's config (and hash); the baselines are scored with it too."),
+    test_fraction: float = TEST_FRACTION_OPTION,
+    split_seed: int = SPLIT_SEED_OPTION,
+    profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=PROFILE_HELP + " Part of every run's config (and hash); the baselines are scored with it too."),
 ) -> None:
     """Run the 54-run ablation (methods x modes x seeds, per protocol; 81 with --modes eps,hab,ahab; plus any --tau sweep), its baselines, statistics, figures and report; resumable.
 
@@ -143,11 +143,11 @@ def study_command(
     from rlbam.study.runner import BASELINES_FILE, run_study
 
     try:
-        config = build_config(scale, config_file, protocol=_parse_list(protocol), methods=_parse_list(methods),
-                              modes=_parse_list(modes), seeds=_parse_seeds(seeds), episodes=episodes,
-                              tau_sweep=_parse_ints(tau, "--tau"), sweep_methods=_parse_list(sweep_methods))
+        config = build_config(scale, config_file, protocol=parse_list(protocol), methods=parse_list(methods),
+                              modes=parse_list(modes), seeds=parse_seeds(seeds), episodes=episodes,
+                              tau_sweep=_parse_ints(tau, "--tau"), sweep_methods=parse_list(sweep_methods))
     except (ValueError, OSError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     _own_scenes_and_profile(config, scenes, test_fraction, split_seed, profile)
     study_dir = out or Path("studies") / scale
     n = len(config.specs())
@@ -156,7 +156,7 @@ def study_command(
              if config.sweep_taus() else "")
     console.print(f"study: {n} runs ({', '.join(config.methods)} x {', '.join(config.modes)} x {len(config.seeds)} seeds"
                   f"{protocols}{sweep}), {config.episodes:,} episodes each, into {study_dir}")
-    columns = (TextColumn("{task.description}"), _bar(), MofNCompleteColumn(), TimeElapsedColumn(),
+    columns = (TextColumn("{task.description}"), bar_column(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:
         task = bar.add_task("runs", total=n)
@@ -166,11 +166,11 @@ def study_command(
                        description=f"runs: {p.done} done ({p.skipped} from before), {p.running} running, {p.left} left")
 
         try:
-            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show, warn=_warn)
+            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show, warn=print_warning)
         except (ValueError, RuntimeError) as exc:
-            _fail(str(exc))
+            exit_error(str(exc))
         except OSError as exc:
-            _fail(out_error("--out", study_dir, exc))
+            exit_error(out_error("--out", study_dir, exc))
         except KeyboardInterrupt as exc:
             bar.stop()
             console.print(f"study: stopped ({exc or 'interrupted'}); the finished runs are kept, the same command resumes")
@@ -188,7 +188,7 @@ def study_command(
             with console.status("statistics, figures, report"):
                 md, html = _write_study_report(study_dir)
     except OSError as exc:
-        _fail(out_error("--out", study_dir, exc))
+        exit_error(out_error("--out", study_dir, exc))
     if report:
         console.print(f"report: {html} (and {md.name})")
 
@@ -201,9 +201,9 @@ def report_command(
     try:
         md, html = _write_study_report(study_dir)
     except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+        exit_error(str(exc))
     except OSError as exc:
-        _fail(out_error("STUDY_DIR", study_dir, exc))
+        exit_error(out_error("STUDY_DIR", study_dir, exc))
     console.print(f"report: {html} (and {md.name})")
 
 
@@ -217,7 +217,7 @@ def plot_command(
     """Draw learning curves: first decision correct, steps per episode and epsilon over training (trailing mean of 100 episodes; a study's: mean ± 1 SD over seeds per method x mode)."""
     from rlbam.study.figures import learning_curves
 
-    kind = _require_kind(target, "run-or-study", ("run", "study", "run-record"), "RUN_OR_STUDY")
+    kind = require_kind(target, "run-or-study", ("run", "study", "run-record"), "RUN_OR_STUDY")
     try:
         if kind.kind == "study":
             from rlbam.study.runner import load_study
@@ -246,11 +246,11 @@ def plot_command(
                 "learning_curves.png" if kind.kind == "run" else f"{target.stem}.learning_curves.png")
             title = f"Learning curves of {runs[0].get('name') or target.stem} (trailing mean of 100 episodes)"
     except (OSError, ValueError) as exc:
-        _fail(f"RUN_OR_STUDY: cannot read {target} ({exc})")
+        exit_error(f"RUN_OR_STUDY: cannot read {target} ({exc})")
     if not runs:
-        _fail(f"RUN_OR_STUDY: {target} holds no finished runs yet")
+        exit_error(f"RUN_OR_STUDY: {target} holds no finished runs yet")
     try:
         written = learning_curves(runs, out or default, title=title)
     except OSError as exc:
-        _fail(f"--out: cannot write {out or default} ({exc.strerror or exc})")
+        exit_error(f"--out: cannot write {out or default} ({exc.strerror or exc})")
     console.print(f"wrote {written} ({len(runs)} run{'s' if len(runs) != 1 else ''})")
