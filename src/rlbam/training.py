@@ -57,6 +57,7 @@ import numpy as np
 from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.dql import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
+from rlbam.checks import check_int
 from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs import SOURCES, GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import check_held_out, states_in_pool
@@ -124,15 +125,12 @@ class TrainConfig:
         if self.pool_seed is None:
             self.pool_seed = self.seed
         for name, lo, hi in (("seed", 0, RUN_SEED_LIMIT), ("pool_seed", 0, RUN_SEED_LIMIT), ("episodes", 1, None)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo or (hi and value >= hi):
-                bound = f" and < {hi:,}" if hi else ""
-                raise ValueError(f"{name}: must be an integer >= {lo}{bound} (got {value!r})")
+            bound = f" and < {hi:,}" if hi else ""
+            value = check_int(name, getattr(self, name), lo=lo, hi=hi - 1 if hi else None, numpy=True,
+                              expected=f"an integer >= {lo}{bound}")
             setattr(self, name, int(value))
         if self.max_steps is not None:
-            if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-                raise ValueError(f"max_steps: must be an integer >= 1 or None (got {self.max_steps!r})")
-            self.max_steps = int(self.max_steps)
+            self.max_steps = int(check_int("max_steps", self.max_steps, lo=1, numpy=True, expected="an integer >= 1 or None"))
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"protocol: must be one of {', '.join(PROTOCOLS)} (got {self.protocol!r})")
         allowed = PROTOCOLS[self.protocol]

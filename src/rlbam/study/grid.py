@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from rlbam.agents.registry import STUDY_METHODS
+from rlbam.checks import check_int, is_int
 from rlbam.exploration import MODES
 from rlbam.study.store import RunSpec
 
@@ -94,13 +95,10 @@ class StudyConfig:
                 raise ValueError(f"{name}: lists a value twice (got {list(values)!r})")
         if not self.seeds or any(s < 0 for s in self.seeds) or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: must be distinct integers >= 0 (got {list(self.seeds)!r})")
-        if (any(isinstance(t, bool) or not isinstance(t, int) or t < 0 for t in self.tau_sweep)
-                or len(set(self.tau_sweep)) != len(self.tau_sweep)):
+        if not all(is_int(t) and t >= 0 for t in self.tau_sweep) or len(set(self.tau_sweep)) != len(self.tau_sweep):
             raise ValueError(f"tau_sweep: must be distinct integers >= 0 (got {list(self.tau_sweep)!r})")
         for name, lo in (("episodes", 1), ("iterations", 1), ("heldout", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-                raise ValueError(f"{name}: must be an integer >= {lo} (got {value!r})")
+            check_int(name, getattr(self, name), lo=lo)
         for name in SECTIONS:
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
