@@ -1,5 +1,6 @@
 """The metrics of docs/design.md#metrics: confidence, margin, certainty, normalised reward, transfer, generalisation."""
 
+import copy
 import math
 
 import numpy as np
@@ -115,3 +116,65 @@ def test_recurring_observations_reuse_their_q_values_and_change_no_number():
         assert a == b
         decisions += a[2]
     assert slow.calls == decisions and fast.calls < decisions / 3
+
+
+def test_the_episode_mean_is_numpys_to_the_last_bit():
+    from rlbam.evaluation import mean_as_numpy
+
+    rng = np.random.default_rng(11)
+    cases = [(-0.0,), (0.0, -0.0), (1e16, 1.0, 1.0), (float("inf"), 1.0), (float("nan"), 2.0)]
+    for n in range(1, 60):  # episodes are 1..50 decisions long
+        for _ in range(60):
+            cases.append(tuple((rng.normal(size=n) * 10.0 ** rng.integers(-3, 17, size=n)).tolist()))
+    for values in cases:
+        assert np.array_equal(mean_as_numpy(values), float(np.mean(values)), equal_nan=True), values
+        assert math.copysign(1.0, mean_as_numpy(values)) == math.copysign(1.0, float(np.mean(values)))
+
+
+class _Counting:
+    """A learner's policy verbs, counting the decisions actually played."""
+
+    def __init__(self, agent):
+        self.agent, self.name, self.decisions = agent, agent.name, 0
+
+    def q_values(self, obs):
+        return self.agent.q_values(obs)
+
+    def greedy(self, q):
+        self.decisions += 1
+        return self.agent.greedy(q)
+
+    def act(self, obs):
+        return self.agent.act(obs)
+
+
+def _played_one_by_one(policy, test_set, iterations, seed):
+    """The readable evaluation: every episode played, none replayed."""
+    from rlbam.data import load_test_states
+    from rlbam.evaluation import Episode, play
+
+    env = GazeEnv(test_set)
+    env.reset(seed=seed)
+    out = []
+    for _ in range(iterations):
+        for k, state in enumerate(load_test_states(name=test_set)):
+            obs, _ = env.reset(options={"index": k})
+            goal, initial = env.goal, env.gaze
+            first, success, steps, ret, stats = play(policy, env, obs)
+            conf, margin, cert = (float(np.mean(c)) for c in zip(*stats))
+            out.append(Episode(state.id, state.persons, state.decided_by, goal, initial, first, success, steps, ret,
+                               conf, margin, cert))
+    return out
+
+
+@pytest.mark.parametrize("method", ["vql", "dql"])
+def test_replayed_episodes_equal_played_ones_and_draw_the_same(method):
+    from rlbam.training import TrainConfig, train
+
+    result = train(TrainConfig(method=method, seed=3, episodes=300))
+    for test_set in ("test", "stress"):
+        fast, slow = _Counting(copy.deepcopy(result.agent)), _Counting(copy.deepcopy(result.agent))
+        replayed = run_test_episodes(fast, iterations=6, seed=5, test_set=test_set)
+        assert replayed == _played_one_by_one(slow, test_set, 6, 5)
+        assert fast.agent.rng.bit_generator.state == slow.agent.rng.bit_generator.state
+        assert fast.decisions < slow.decisions  # episodes without a tie were replayed, not played

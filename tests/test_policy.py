@@ -12,7 +12,8 @@ def _cases() -> list[np.ndarray]:
     rng = np.random.default_rng(7)
     cases = [np.zeros(8), np.full(8, -1.5, dtype=np.float32), np.array([0.0, -0.0, -1.0, 0.0, -0.0, -2.0, -3.0, -4.0]),
              np.array([np.nan, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.array([1.0, np.nan, np.nan, 2.0, 2.0, 0, 0, 0]),
-             np.array([-np.inf] * 8), np.array([np.inf, np.inf, 0, 0, 0, 0, 0, 0])]
+             np.array([-np.inf] * 8), np.array([np.inf, np.inf, 0, 0, 0, 0, 0, 0]), np.array([2.0]), np.array([1.0, 1.0]),
+             np.full(10, np.nan), np.zeros(10)]
     for _ in range(400):  # a few distinct values, so that ties of every size occur
         dtype = np.float32 if rng.random() < 0.5 else np.float64
         cases.append(rng.integers(-2, 2, size=8).astype(dtype) * dtype(0.25))

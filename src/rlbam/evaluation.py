@@ -10,7 +10,7 @@ episodes (truncated) are reported beside it, overall and per category.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rlbam.agents.policy import Policy
+from rlbam.agents.policy import Policy, has_tie
 from rlbam.confidence import decision_confidence
 from rlbam.data import DEFAULT_SET, check_set, load_test_states
 from rlbam.envs.gaze import GazeEnv
@@ -58,11 +58,19 @@ class DecisionCache:
     policy does not change, so each distinct observation's Q-values (and each decision's
     confidence) are computed once per evaluation; the numbers are the same as computing them
     every step.
+
+    Whole episodes recur too (a state starts from one of 8 gazes in each of the 20 passes): an
+    episode none of whose decisions met a tie is a function of its trial and first observation
+    (greedy draws only on ties, :class:`~rlbam.agents.policy.Policy`), so its outcome is kept
+    and a recurrence takes it without playing; an episode with a tie draws, and is played.
     """
 
     def __init__(self) -> None:
         self.q: dict[bytes, np.ndarray] = {}
         self.scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
+        self.tied: set[bytes] = set()  # observations whose Q-values share their maximum
+        self.tie_decisions = 0  # decisions made on those so far
+        self.episodes: dict[tuple[int, bytes], tuple] = {}  # (id(trial), first obs) -> outcome
 
 
 def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | None = None,
@@ -77,7 +85,7 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | N
     first, ret, steps = -1, 0.0, 0
     stats: list[tuple[float, float, float]] = []
     cache = cache if cache is not None else DecisionCache()
-    seen, scored = cache.q, cache.scored
+    seen, scored, tied = cache.q, cache.scored, cache.tied
     while True:
         if q_values is None:
             action = int(policy.act(obs))
@@ -87,6 +95,10 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | N
             q = seen.get(key)
             if q is None:
                 q = seen[key] = np.asarray(q_values(obs), dtype=np.float64)
+                if has_tie(q):
+                    tied.add(key)
+            if key in tied:
+                cache.tie_decisions += 1
             action = int(greedy(q)) if greedy is not None else int(policy.act(obs))
             conf = scored.get((key, action))
             if conf is None:
@@ -95,19 +107,46 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | N
         if first < 0:
             first = action
         obs, reward, terminated, truncated, _ = env.step(action)
-        ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
+        if type(reward) is float:  # the scalar env's reward; np.ndim costs more than the rest of the step
+            ret += reward
+        else:
+            ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
         steps += 1
         if terminated or truncated:
             return first, bool(terminated), steps, ret, stats
 
 
+def mean_as_numpy(values: Sequence[float]) -> float:
+    """``float(np.mean(values))``, to the last bit, without building an array for short episodes.
+
+    numpy adds fewer than 8 values one after the other from 0.0 (its pairwise sum starts
+    there) and divides by the count; longer sequences go to numpy itself. Tested equal.
+    """
+    n = len(values)
+    if n >= 8:
+        return float(np.mean(values))
+    total = 0.0
+    for v in values:
+        total += v
+    return total / n
+
+
 def _episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy,
              cache: DecisionCache | None = None) -> Episode:
     goal, initial = env.goal, env.gaze
+    memo = None
+    if cache is not None and getattr(policy, "q_values", None) is not None and getattr(policy, "greedy", None) is not None:
+        memo = (id(env.trial), obs.tobytes())  # the env holds its trials: ids stay theirs
+        known = cache.episodes.get(memo)
+        if known is not None:  # the same trial from the same observation, and no tie on the way
+            return Episode(label, persons, decided_by, goal, initial, *known)
+        ties = cache.tie_decisions
     first, success, steps, ret, stats = play(policy, env, obs, cache)
     conf = margin = cert = None
     if stats:
-        conf, margin, cert = (float(np.mean(col)) for col in zip(*stats))
+        conf, margin, cert = (mean_as_numpy(col) for col in zip(*stats))
+    if memo is not None and cache.tie_decisions == ties:
+        cache.episodes[memo] = (first, success, steps, ret, conf, margin, cert)
     return Episode(label, persons, decided_by, goal, initial, first, success, steps, ret, conf, margin, cert)
 
 

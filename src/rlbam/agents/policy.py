@@ -14,7 +14,9 @@ class Policy(Protocol):
     Learners also expose ``q_values(obs) -> np.ndarray`` (8 values), from which evaluation
     reads softmax confidence and Q-margin (a policy without it has no confidence metrics), and
     ``greedy(q) -> int``, the action ``act`` would choose for those Q-values (ties at random),
-    so that one Q evaluation serves both.
+    so that one Q evaluation serves both. ``greedy`` is a function of ``q`` alone whenever one
+    action has the highest value (it draws at random only on a tie, :func:`has_tie`):
+    evaluation replays an episode that met no tie instead of playing it again.
     """
 
     name: str
@@ -33,9 +35,13 @@ def greedy_random_ties(q: np.ndarray, rng: np.random.Generator) -> int:
     values = q.tolist()
     a = int(q.argmax())  # argmax's rule (the first maximum; a NaN wins), as the reference
     best = values[a]
-    if values.count(best) > 1:  # a NaN counts once (itself): no tie, as in the reference
-        ties = [i for i, v in enumerate(values) if v == best]
-        a = ties[int(rng.integers(len(ties)))]
+    n = values.count(best)  # a NaN counts once (itself): no tie, as in the reference
+    if n > 1:
+        if n == len(values):  # all equal (an unseen state of a table): the draw is the action
+            a = int(rng.integers(n))
+        else:
+            ties = [i for i, v in enumerate(values) if v == best]
+            a = ties[int(rng.integers(n))]
     return a
 
 
@@ -47,3 +53,9 @@ def greedy_random_ties_reference(q: np.ndarray, rng: np.random.Generator) -> int
         ties = np.flatnonzero(q == best)
         a = int(ties[rng.integers(ties.size)])
     return a
+
+
+def has_tie(q: np.ndarray) -> bool:
+    """Whether the maximum of ``q`` is shared: exactly when :func:`greedy_random_ties` draws."""
+    values = q.tolist()
+    return values.count(values[int(q.argmax())]) > 1

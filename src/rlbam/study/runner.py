@@ -53,16 +53,40 @@ class StudyProgress:
         return self.total - self.done - self.running
 
 
+def _pool_seed(spec: RunSpec) -> int:
+    """The seed of the run's training scene pool (its held-out scenes come from the run seed)."""
+    pool = spec.config["train"].get("pool_seed")
+    return spec.seed if pool is None else pool
+
+
 def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
-    """DQL runs dealt round-robin into ``workers`` lockstep groups; the other runs grouped by
-    their scene pool's seed, so that a worker builds each pool once for all the runs it serves."""
-    dql = [s for s in specs if s.method == "dql"]
-    groups = [dql[i::workers] for i in range(max(1, workers))]
+    """DQL runs split into ``workers`` lockstep groups of near-equal size, each seed's runs kept
+    together where the sizes allow (a worker builds a seed's scene pools once for all the runs
+    it serves); the other runs grouped by their scene pool's seed. When those groups do not
+    share evenly among the workers, the last ones are split by method, so that the study's
+    tail is short jobs and no worker idles while another finishes a whole seed. The grouping
+    changes no number: a run trains alike alone and in any lockstep group."""
+    workers = max(1, workers)
+    dql = sorted((s for s in specs if s.method == "dql"), key=lambda s: (_pool_seed(s), s.seed))  # stable
+    groups, start = [], 0
+    for i in range(workers):
+        size = len(dql) // workers + (i < len(dql) % workers)
+        groups.append(dql[start:start + size])
+        start += size
     by_pool: dict[Any, list[RunSpec]] = {}
     for s in specs:
         if s.method != "dql":
-            by_pool.setdefault(s.config["train"].get("pool_seed", s.seed), []).append(s)
-    return [g for g in groups if g] + list(by_pool.values())
+            by_pool.setdefault(_pool_seed(s), []).append(s)
+    rest = list(by_pool.values())
+    tail = len(rest) % workers
+    if tail:
+        for group in rest[len(rest) - tail:]:
+            by_method: dict[str, list[RunSpec]] = {}
+            for s in group:
+                by_method.setdefault(s.method, []).append(s)
+            rest.remove(group)
+            rest.extend(by_method.values())
+    return [g for g in groups if g] + rest
 
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
