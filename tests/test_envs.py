@@ -173,3 +173,17 @@ def test_reset_says_where_the_scene_came_from():
     assert sources == {"test", "sim"}
     assert GazeEnv("heldout", sim_frames=100).reset(seed=0)[1]["source"] == "heldout"
     assert GazeEnv(SCENE).reset(seed=0)[1]["source"] == "given"
+
+
+def test_the_mo_envs_fast_reward_is_objective_rewards_to_the_bit():
+    from rlbam.envs.gaze import objective_rewards
+    from rlbam.scene import N_ACTIONS
+
+    for scenes in ("sim", "stress"):
+        env = GazeMOEnv(scenes, sim_frames=300)
+        for k, trial in enumerate(env.trials):
+            env.reset(seed=k, options={"index": k})
+            for previous in range(N_ACTIONS):
+                for a in range(N_ACTIONS):
+                    fast = env._reward(trial, previous, a)
+                    assert fast.dtype == np.float32 and fast.tobytes() == objective_rewards(trial, previous, a, env.profile).tobytes()

@@ -7,7 +7,8 @@ strings.
 
 Speed: ``scene_key`` walks six slots in Python. The scene is fixed during an episode and
 only the gaze one-hot (the last 8 entries of the observation) changes, so the scene part is
-keyed by its bytes in a cache and ``scene_key`` runs once per distinct scene.
+keyed by its bytes in a cache and ``scene_key`` runs once per distinct scene; the whole
+observation's key is cached too (training keys each observation three times).
 
 Ties between equal Q-values break uniformly at random with the agent's own seeded
 generator, never towards the lowest index (docs/design.md#tabular-key): on a fresh table every action is
@@ -66,18 +67,27 @@ class TabularAgent:
         self._default = np.full(self.row_shape, self.config.init_q, dtype=np.float64)
         self._default.flags.writeable = False
         self._scene_keys: dict[bytes, int] = {}
+        self._keys: dict[bytes, int] = {}  # whole observation -> key (at most 8 per cached scene)
 
     # -- keys and rows ---------------------------------------------------------------------
     def key(self, obs: np.ndarray) -> int:
         """The tabular key (docs/design.md#tabular-key) of ``obs`` (equal to ``features.tabular_key(obs)``), cached by scene."""
         obs = np.asarray(obs, dtype=np.float32)
+        whole = obs.tobytes()  # training keys each observation 3 times (select, observe twice)
+        key = self._keys.get(whole)
+        if key is not None:
+            return key
+        if len(self._keys) >= N_ACTIONS * _SCENE_CACHE_MAX:
+            self._keys.clear()
         scene_bytes = obs[:GAZE_OFFSET].tobytes()
         skey = self._scene_keys.get(scene_bytes)
         if skey is None:
             if len(self._scene_keys) >= _SCENE_CACHE_MAX:
                 self._scene_keys.clear()
+                self._keys.clear()
             skey = self._scene_keys[scene_bytes] = scene_key(obs)
-        return skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
+        key = self._keys[whole] = skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
+        return key
 
     def _row(self, key: int) -> np.ndarray:
         """The stored row of ``key`` for reading (the shared init row if unseen)."""

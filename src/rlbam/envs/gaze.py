@@ -279,14 +279,24 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         self._trial = trial
         self._steps = 0
         base = trial.base_obs
-        if not self.noise.is_zero:
+        if not self._noise_free():
             base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
         self._obs = base.copy()
         self._obs[GAZE_OFFSET + self._gaze] = 1.0
         return self._obs.copy(), {"gaze": TARGETS[self._gaze], "source": trial.source}
 
+    def _noise_free(self) -> bool:
+        """``self.noise.is_zero``, read once per noise setting (it is frozen) rather than every reset."""
+        noise = self.noise
+        known = getattr(self, "_noise_known", None)
+        if known is None or known[0] is not noise:
+            known = self._noise_known = (noise, noise.is_zero)
+        return known[1]
+
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict]:
-        trial = self.trial
+        trial = self._trial
+        if trial is None:
+            raise RuntimeError("call reset() first")
         a = int(action)
         if not 0 <= a < N_ACTIONS:
             raise ValueError(f"action: must be 0..{N_ACTIONS - 1} (got {action!r})")
@@ -336,7 +346,22 @@ class GazeMOEnv(GazeEnv):
         super().__init__(*args, **kwargs)
         self.reward_space = spaces.Box(-1.0, 0.0, shape=(N_OBJECTIVES,), dtype=np.float32)
         self.reward_dim = N_OBJECTIVES
+        self._lists: tuple[Trial | None, Any] = (None, None)
 
     def _reward(self, trial: Trial, previous: int, a: int) -> Any:
-        return objective_rewards(trial, previous, a, self.profile)
+        # objective_rewards on Python floats: the trial's arrays as lists once per trial
+        # (the same IEEE operations as on numpy's scalars, so the same values; tested)
+        if self._lists[0] is not trial:
+            self._lists = (trial, (trial.proxemics.tolist(), trial.azimuth.tolist(), trial.social.tolist()))
+        prox, azimuth, social = self._lists[1]
+        g, profile = trial.goal, self.profile
+        s_a = social[a]
+        return np.array((
+            0.0 if a == g else -1.0,
+            -min(abs(prox[a] - prox[g]) / profile.proxemics_max, 1.0),
+            (math.cos(math.radians(azimuth[a] - azimuth[g])) - 1.0) / 2.0,
+            -1.0 if math.isnan(s_a) else -min(abs(s_a - social[g]) / profile.gcs_max, 1.0),
+            -_angle_between(azimuth[a], azimuth[previous]) / 180.0,
+            0.0 if a == previous else -1.0,
+        ), dtype=np.float32)
 
