@@ -37,11 +37,16 @@ AHAB_TAUS = (10, 30, 50)
 AHAB_RATIO = 2.0  # the AHAB study + sweep within 2x the 54-run study's wall time
 
 
-def cpu_seconds() -> float:
-    """User + system CPU of this process and of its finished children (the workers)."""
+def cpu_split() -> tuple[float, float]:
+    """User + system CPU of this process (the driver) and of its finished children (the workers)."""
     me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    return me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime
+
+
+def cpu_seconds() -> float:
+    """User + system CPU of this process and of its finished children (the workers)."""
+    return sum(cpu_split())
 
 
 def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
@@ -55,9 +60,10 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
           f"{config.episodes:,} episodes each, {workers} workers, python {platform.python_version()}, "
           f"{platform.machine()}, into {out}")
     load0 = os.getloadavg()
-    wall0, cpu0 = time.perf_counter(), cpu_seconds()
+    wall0, (driver0, workers0) = time.perf_counter(), cpu_split()
     results = run_study(config, out, workers=workers)
-    wall_runs, cpu_runs = time.perf_counter() - wall0, cpu_seconds() - cpu0
+    driver1, workers1 = cpu_split()
+    wall_runs, cpu_runs = time.perf_counter() - wall0, driver1 + workers1 - driver0 - workers0
     load1 = os.getloadavg()
     t1 = time.perf_counter()
     base = baselines(iterations=config.iterations, heldout=config.heldout)["policies"]
@@ -68,7 +74,8 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     per_run = [r["timing"]["peak_memory_mb"] for r in results]
     print(f"runs finished          {len(results)} of {runs}")
     print(f"wall time, runs        {wall_runs:8.1f} s")
-    print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average)")
+    print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average; "
+          f"workers {workers1 - workers0:.1f} s, driver {driver1 - driver0:.1f} s)")
     print(f"wall time, report      {wall_report:8.1f} s   (baselines, statistics, figures, report)")
     print(f"load average           {load0[0]:.2f} at the start, {load1[0]:.2f} at the end (1-minute; "
           f"{os.cpu_count()} cores)")

@@ -56,8 +56,8 @@ class DecisionCache:
     An observation recurs whenever a scene and a gaze do: within an episode (a stuck policy
     cycles for up to 50 steps) and across the 20 passes over the same 51 states. Evaluation's
     policy does not change, so each distinct observation's Q-values (and each decision's
-    confidence) are computed once per evaluation; the numbers are the same as computing them
-    every step.
+    confidence, a function of the Q-values and the action) are computed once per evaluation;
+    the numbers are the same as computing them every step.
 
     Whole episodes recur too (a state starts from one of 8 gazes in each of the 20 passes): an
     episode none of whose decisions met a tie is a function of its trial and first observation
@@ -68,6 +68,7 @@ class DecisionCache:
     def __init__(self) -> None:
         self.q: dict[bytes, np.ndarray] = {}
         self.scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
+        self.by_q: dict[tuple[bytes, int], tuple[float, float, float]] = {}  # the same, by the Q-values
         self.tied: set[bytes] = set()  # observations whose Q-values share their maximum
         self.tie_decisions = 0  # decisions made on those so far
         self.episodes: dict[tuple[int, bytes], tuple] = {}  # (id(trial), first obs) -> outcome
@@ -102,7 +103,12 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | N
             action = int(greedy(q)) if greedy is not None else int(policy.act(obs))
             conf = scored.get((key, action))
             if conf is None:
-                conf = scored[key, action] = decision_confidence(q, action)
+                # many observations share their Q-values (a table's state, or an unseen one)
+                by_q = (q.tobytes(), action)
+                conf = cache.by_q.get(by_q)
+                if conf is None:
+                    conf = cache.by_q[by_q] = decision_confidence(q, action)
+                scored[key, action] = conf
             stats.append(conf)
         if first < 0:
             first = action
