@@ -751,7 +751,7 @@ class _Replay:
         out = _Replay.__new__(_Replay)
         out.capacity, out.R, out.pos, out.size = self.capacity, len(rows), self.pos, self.size
         for name in self._FIELDS:
-            setattr(out, name, getattr(self, name)[rows].copy())
+            setattr(out, name, getattr(self, name)[rows])  # indexing with a list copies already
         out._rows = np.arange(out.R)[:, None]
         out._u = None
         return out
