@@ -234,8 +234,15 @@ def finite_or_null(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: finite_or_null(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
+        kinds = set(map(type, value))
+        if kinds <= _PLAIN or (kinds <= _NUMBERS and all(map(math.isfinite, value))):
+            return list(value)  # a run's 10,000-entry series: checked at C speed, not walked
         return [finite_or_null(v) for v in value]
     return value
+
+
+_PLAIN = {str, bool, int, type(None)}
+_NUMBERS = {bool, int, float}
 
 
 def dumps(data: Any, *, nonfinite: str = "error", **options: Any) -> str:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -105,12 +105,27 @@ class TrainingRecord:
         names = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
         names += [k for k in columns if k not in names]
 
-        def cell(v: Any) -> str:
-            return str(int(v)) if isinstance(v, bool) else repr(float(v)) if isinstance(v, float) else str(v)
-
+        cells = [_cells(columns[k]) for k in names]
         rows = [",".join(["episode", *names])]
-        rows += [",".join([str(i + 1), *(cell(columns[k][i]) for k in names)]) for i in range(len(self.steps))]
+        rows += [",".join(row) for row in zip(map(str, range(1, len(self.steps) + 1)), *cells)]
         return "\n".join(rows) + "\n"
+
+
+def _cell(v: Any) -> str:
+    return str(int(v)) if isinstance(v, bool) else repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def _cells(values: list[Any]) -> list[str]:
+    """A CSV column's cells: a bool as 0/1, a float as its repr, anything else as str (:func:`_cell`),
+    a whole column of one built-in type at once (the study writes 54 x 8 columns of 10,000)."""
+    kinds = set(map(type, values))
+    if kinds == {bool}:
+        return ["1" if v else "0" for v in values]
+    if kinds == {float}:
+        return list(map(float.__repr__, values))
+    if kinds == {int}:
+        return list(map(int.__repr__, values))
+    return list(map(_cell, values))
 
 
 @dataclass
@@ -175,13 +190,13 @@ class RunRecord:
         if self.variant:
             out["variant"] = self.variant
         out["config"] = self.config
-        evaluation = asdict(self.evaluation) if self.evaluation is not None else {}
+        evaluation = _fields(self.evaluation) if self.evaluation is not None else {}
         for key in EVALUATION_BLOCKS:
             if key != "crowd" or evaluation.get("crowd") is not None:
                 out[key] = evaluation.get(key)
         out["scoring"] = evaluation.get("scoring")
-        out["training"] = asdict(self.training)
-        out["timing"] = asdict(self.timing)
+        out["training"] = _fields(self.training)
+        out["timing"] = _fields(self.timing)
         return out
 
     @classmethod
@@ -204,6 +219,13 @@ class RunRecord:
             raise RecordError(f"{source}: not a run record (no field {exc})") from None
         except (TypeError, ValueError) as exc:
             raise RecordError(f"{source}: not a run record ({exc})") from None
+
+
+def _fields(obj: Any) -> dict[str, Any]:
+    """A record part's fields as a dict, sharing its values (they are JSON data already).
+    Not ``dataclasses.asdict``: its deep copy of the 10,000-entry series cost the study's driver
+    about 0.1 s per run."""
+    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 def _typed(cls: type, block: Any, where: str) -> Any:
