@@ -103,15 +103,5 @@ def test_no_module_imports_a_private_name_of_another():
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
                     and _private(node.attr)):
                 found.append(f"{name}: {aliases[node.value.id]}.{node.attr}")
-    left = sorted(set(found) - KNOWN_PRIVATE_IMPORTS)
+    left = sorted(set(found))
     assert not left, "private names used across modules:\n" + "\n".join(left)
-
-
-#: Private names imported across modules in code other engineers own this session (issue 9: the
-#: learners' package, the evaluation, the command line). Listed exactly, so a new one fails; the
-#: lead deletes an entry when that code no longer needs it.
-KNOWN: dict[tuple[str, str], str] = {
-    ("rlbam.crowd_evaluation", "rlbam.evaluation"): "_episode _rates",
-}
-KNOWN_PRIVATE_IMPORTS = {f"{user}: from {owner} import {name}" for (user, owner), names in KNOWN.items()
-                         for name in names.split()}

@@ -27,17 +27,17 @@ from rlbam.agents.policy import Policy
 from rlbam.envs.crowd import CrowdGazeEnv
 from rlbam.envs.gaze import GazeEnv
 from rlbam.data import DECIDERS, PERSON_BUCKETS
-from rlbam.evaluation import ITERATIONS, Episode, _episode, _rates, run_test_episodes
+from rlbam.evaluation import ITERATIONS, Episode, episode_rates, play_episode, run_test_episodes
 from rlbam.scene import MAX_PERSONS
 
 HELDOUT_SCENES = 1000
 
 
 def _finite_rates(episodes: list[Episode]) -> dict[str, Any]:
-    """:func:`rlbam.evaluation._rates`, with the Q-margin averaged over the episodes where it is
+    """:func:`rlbam.evaluation.episode_rates`, with the Q-margin averaged over the episodes where it is
     finite: with one target present (nobody and no object) the set network has no second
     choice, and its margin is infinite."""
-    rates = _rates(episodes)
+    rates = episode_rates(episodes)
     margins = [e.margin for e in episodes if e.margin is not None and math.isfinite(e.margin)]
     rates["q_margin"] = float(np.mean(margins)) if margins else None
     return rates
@@ -63,7 +63,7 @@ def run_scene_episodes(policy: Policy, env: GazeEnv, *, seed: int = 0,
     episodes = []
     for k, trial in enumerate(env.trials):
         obs, _ = env.reset(options={"index": k})
-        episodes.append(_episode(f"{env.source}-{k}", str(len(trial.scene.persons)), "-", env, obs, policy))
+        episodes.append(play_episode(f"{env.source}-{k}", str(len(trial.scene.persons)), "-", env, obs, policy))
         if progress is not None:
             progress(1)
     return episodes

@@ -137,7 +137,7 @@ def mean_as_numpy(values: Sequence[float]) -> float:
     return total / n
 
 
-def _episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy,
+def play_episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy,
              cache: DecisionCache | None = None) -> Episode:
     goal, initial = env.goal, env.gaze
     memo = None
@@ -179,7 +179,7 @@ def run_test_episodes(
     for _ in range(iterations):
         for k, state in enumerate(states):
             obs, _ = env.reset(options={"index": k})
-            episodes.append(_episode(state.id, state.persons, state.decided_by, env, obs, policy, cache))
+            episodes.append(play_episode(state.id, state.persons, state.decided_by, env, obs, policy, cache))
             if progress is not None:
                 progress(1)
     return episodes
@@ -199,7 +199,7 @@ def run_heldout_episodes(
     for k, trial in enumerate(env.trials):
         obs, _ = env.reset(options={"index": k})
         label = f"heldout-{k}"
-        episodes.append(_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy, cache))
+        episodes.append(play_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy, cache))
         if progress is not None:
             progress(1)
     return episodes
@@ -210,7 +210,7 @@ def _mean(values: list[float | None]) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-def _rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
+def episode_rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
     n = len(episodes)
     successes = [e.steps for e in episodes if e.success]
     return {
@@ -232,7 +232,7 @@ def _grouped(episodes: list[Episode], key: Callable[[Episode], str], order: Iter
     groups: dict[str, list[Episode]] = defaultdict(list)
     for e in episodes:
         groups[key(e)].append(e)
-    return {name: _rates(groups[name]) for name in order if name in groups}
+    return {name: episode_rates(groups[name]) for name in order if name in groups}
 
 
 def summarize(episodes: list[Episode]) -> dict[str, Any]:
@@ -249,7 +249,7 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
     for name, rows in per_state.items():  # the most frequent first action; ties to the lower index
         rows["first_choice"] = TARGETS[int(np.bincount(firsts[name], minlength=len(TARGETS)).argmax())]
     return {
-        "overall": _rates(episodes),
+        "overall": episode_rates(episodes),
         "by_persons": _grouped(episodes, lambda e: e.persons, PERSON_BUCKETS),
         "by_decided_by": _grouped(episodes, lambda e: e.decided_by, DECIDERS),
         "per_state": per_state,
@@ -317,7 +317,7 @@ def evaluate(
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
         from rlbam.data import PERSON_BUCKETS
 
-        out["generalisation"] = {**_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
+        out["generalisation"] = {**episode_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
     return out
 
 
@@ -339,7 +339,7 @@ def run_scene_episodes(
     for _ in range(iterations):
         for k, (persons, decided_by) in enumerate(labels):
             obs, _ = env.reset(options={"index": k})
-            episodes.append(_episode(f"scene-{k}", persons, decided_by, env, obs, policy))
+            episodes.append(play_episode(f"scene-{k}", persons, decided_by, env, obs, policy))
             if progress is not None:
                 progress(1)
     return episodes
@@ -402,7 +402,7 @@ def evaluate_for(
         from rlbam.data import PERSON_BUCKETS
 
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress, profile=prof)
-        out["generalisation"] = {**_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
+        out["generalisation"] = {**episode_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
     return out
 
 

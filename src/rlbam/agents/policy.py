@@ -16,7 +16,7 @@ class Policy(Protocol):
     ``greedy(q) -> int``, the action ``act`` would choose for those Q-values (ties at random),
     so that one Q evaluation serves both. ``greedy`` is a function of ``q`` alone whenever one
     action has the highest value (it draws at random only on a tie, :func:`has_tie`):
-    evaluation replays an episode that met no tie instead of playing it again.
+    evaluation replays an episode that met no tie instead of playing it again (docs/design.md#metrics).
     """
 
     name: str
