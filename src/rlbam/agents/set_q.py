@@ -27,10 +27,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam.agents.dql.config import check_replay_settings
 from rlbam.agents.dql.core import ReplayAgent
-from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
+from rlbam.agents.dql.params import torch_adam_steps, torch_learner_state, torch_load, torch_set_learner_state
 from rlbam.agents.dql.threads import limit_threads
-from rlbam.checks import check_int, check_number, is_int
+from rlbam.checks import check_int, is_int
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
@@ -76,14 +77,8 @@ class SetQConfig:
         if len(embed) != 2 or not all(is_int(h, numpy=True) and h >= 1 for h in embed):
             raise ValueError(f"embed: must be two positive integers, e.g. (64, 64) (got {self.embed!r})")
         self.embed = (int(embed[0]), int(embed[1]))
-        for name, lo in (("head", 1), ("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
-                         ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
-            value = getattr(self, name)
-            check_int(name, value, lo=lo, numpy=True)
-            setattr(self, name, int(value))
-        self.learning_rate = float(check_number("learning_rate", self.learning_rate, lo=0.0, lo_open=True, finite=True, numpy=True))
-        self.gamma = float(check_number("gamma", self.gamma, lo=0.0, hi=1.0, finite=True, numpy=True))
-        self.huber_delta = float(check_number("huber_delta", self.huber_delta, lo=0.0, lo_open=True, finite=True, numpy=True))
+        self.head = int(check_int("head", self.head, lo=1, numpy=True))
+        check_replay_settings(self)  # the settings it shares with DQL, checked as DQL's
 
     @property
     def obs_dim(self) -> int:
@@ -197,19 +192,12 @@ class _SetLearner:
         return torch_adam_steps(self.optimizer)
 
     def get_state(self, r: int) -> dict[str, Any]:
-        m, v = torch_adam_moments(self.optimizer, self._linears(self.net), _LAYERS)
-        return {"params": torch_dump(self._linears(self.net), _LAYERS),
-                "target": torch_dump(self._linears(self.target_net), _LAYERS),
-                "adam_m": m, "adam_v": v, "adam_t": self.t}
+        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS)
 
     def set_state(self, r: int, state: dict[str, Any]) -> None:
         import torch
 
-        torch_load(self._linears(self.net), _LAYERS, state["params"], torch.float32)
-        torch_load(self._linears(self.target_net), _LAYERS, state["target"], torch.float32)
-        torch_set_adam(self.optimizer, self._linears(self.net), _LAYERS, state["adam_m"], state["adam_v"],
-                       int(state["adam_t"]), torch.float32)
-
+        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS, state, torch.float32)
 
 class SetQAgent(ReplayAgent):
     """Deep Q-learning with the set network (see the module docstring); the verbs are

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from rlbam.checks import check_bool, check_int, check_number, is_int
 
@@ -75,14 +76,8 @@ class DQLConfig:
         if len(hidden) != 2 or not all(is_int(h, numpy=True) and h >= 1 for h in hidden):
             raise ValueError(f"hidden: must be two positive integers, e.g. (128, 64) (got {self.hidden!r})")
         self.hidden = tuple(int(h) for h in hidden)
-        self.learning_rate = float(check_number("learning_rate", self.learning_rate, lo=0.0, lo_open=True, finite=True, numpy=True))
-        self.gamma = float(check_number("gamma", self.gamma, lo=0.0, hi=1.0, finite=True, numpy=True))
-        self.huber_delta = float(check_number("huber_delta", self.huber_delta, lo=0.0, lo_open=True, finite=True, numpy=True))
+        check_replay_settings(self)
         self.adam_eps = float(check_number("adam_eps", self.adam_eps, lo=0.0, lo_open=True, finite=True, numpy=True))
-        for name, lo in (("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
-                         ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
-            value = getattr(self, name)
-            check_int(name, value, lo=lo, numpy=True)
         if self.max_grad_norm is not None:
             self.max_grad_norm = float(check_number("max_grad_norm", self.max_grad_norm, lo=0.0, lo_open=True, finite=True, numpy=True))
         try:
@@ -107,4 +102,17 @@ class DQLConfig:
         }
 
 
-__all__ = ["BACKENDS", "DQLConfig", "DTYPES", "LOSSES"]
+def check_replay_settings(config: Any) -> None:
+    """Check (and convert) the settings DQL and the set network share: learning rate, gamma, the
+    Huber delta, the target refresh, the replay buffer, the batch, warm-up, update cadence, seed."""
+    for name, lo in (("target_every_episodes", 1), ("buffer_size", 1), ("batch_size", 1),
+                     ("warmup_steps", 1), ("train_every", 1), ("seed", 0)):
+        setattr(config, name, int(check_int(name, getattr(config, name), lo=lo, numpy=True)))
+    config.learning_rate = float(check_number("learning_rate", config.learning_rate, lo=0.0, lo_open=True, finite=True,
+                                              numpy=True))
+    config.gamma = float(check_number("gamma", config.gamma, lo=0.0, hi=1.0, finite=True, numpy=True))
+    config.huber_delta = float(check_number("huber_delta", config.huber_delta, lo=0.0, lo_open=True, finite=True,
+                                            numpy=True))
+
+
+__all__ = ["BACKENDS", "DQLConfig", "DTYPES", "LOSSES", "check_replay_settings"]

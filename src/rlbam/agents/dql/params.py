@@ -104,5 +104,24 @@ def torch_adam_steps(optimizer: Any) -> int:
     return int(states[0]["step"]) if states else 0
 
 
-__all__ = ["PARAM_NAMES", "initial_params", "torch_adam_moments", "torch_adam_steps", "torch_dump", "torch_load",
-           "torch_set_adam"]
+
+
+def torch_learner_state(net: Any, target_net: Any, optimizer: Any, linears: Any,
+                        names: Sequence[tuple[str, str]]) -> dict[str, Any]:
+    """A torch learner's state (its network, target, Adam moments and step) as [in, out] arrays:
+    the checkpoint's layout for every torch learner (DQL's reference, the set network)."""
+    m, v = torch_adam_moments(optimizer, linears(net), names)
+    return {"params": torch_dump(linears(net), names), "target": torch_dump(linears(target_net), names),
+            "adam_m": m, "adam_v": v, "adam_t": torch_adam_steps(optimizer)}
+
+
+def torch_set_learner_state(net: Any, target_net: Any, optimizer: Any, linears: Any,
+                            names: Sequence[tuple[str, str]], state: dict[str, Any], dtype: Any) -> None:
+    """Restore :func:`torch_learner_state`'s output."""
+    torch_load(linears(net), names, state["params"], dtype)
+    torch_load(linears(target_net), names, state["target"], dtype)
+    torch_set_adam(optimizer, linears(net), names, state["adam_m"], state["adam_v"], int(state["adam_t"]), dtype)
+
+
+__all__ = ["PARAM_NAMES", "initial_params", "torch_adam_moments", "torch_adam_steps", "torch_dump", "torch_learner_state",
+           "torch_load", "torch_set_adam", "torch_set_learner_state"]

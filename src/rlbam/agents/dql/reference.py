@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.params import torch_adam_moments, torch_adam_steps, torch_dump, torch_load, torch_set_adam
+from rlbam.agents.dql.params import torch_adam_steps, torch_learner_state, torch_load, torch_set_learner_state
 from rlbam.agents.dql.replay import NextObs
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.observation import OBS_DIM
@@ -124,16 +124,9 @@ class TorchLearner:
         torch_load(self._linears(self.target_net), _LAYERS, params, self.tdtype)
 
     def get_state(self, r: int) -> dict[str, Any]:
-        m, v = torch_adam_moments(self.optimizer, self._linears(self.net), _LAYERS)
-        return {"params": torch_dump(self._linears(self.net), _LAYERS),
-                "target": torch_dump(self._linears(self.target_net), _LAYERS),
-                "adam_m": m, "adam_v": v, "adam_t": self.t}
+        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS)
 
     def set_state(self, r: int, state: dict[str, Any]) -> None:
-        torch_load(self._linears(self.net), _LAYERS, state["params"], self.tdtype)
-        torch_load(self._linears(self.target_net), _LAYERS, state["target"], self.tdtype)
-        torch_set_adam(self.optimizer, self._linears(self.net), _LAYERS, state["adam_m"], state["adam_v"],
-                       int(state["adam_t"]), self.tdtype)
-
+        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS, state, self.tdtype)
 
 __all__ = ["TorchLearner"]
