@@ -36,12 +36,13 @@ from rlbam.agents.registry import STUDY_METHODS
 from rlbam.checks import check_int, is_int
 from rlbam.exploration import MODES
 from rlbam.study.store import RunSpec
+from rlbam.train_config import PROTOCOLS as TRAIN_PROTOCOLS
 
 #: The grid's methods: the registry's study methods (the paper's three).
 METHODS: tuple[str, ...] = STUDY_METHODS
 #: The paper's two modes, the default grid (54 runs); MODES adds ``ahab``.
 PAPER_MODES: tuple[str, ...] = ("eps", "hab")
-PROTOCOLS: tuple[str, ...] = ("held-out", "seen")  # the keys of rlbam.training.PROTOCOLS
+PROTOCOLS: tuple[str, ...] = tuple(TRAIN_PROTOCOLS)  # the study protocols, the first the default
 SECTIONS: tuple[str, ...] = ("env", "exploration", "dql", "vql", "mol")
 
 

@@ -1,0 +1,143 @@
+"""A training run's settings: :class:`TrainConfig` (method, exploration mode, seed, episodes, the
+study protocol and its training scenes, the scene pool, the learner's and the exploration's
+configs, the env's arguments), checked when made, each error naming the field and the value.
+What :mod:`rlbam.training` trains and every run record carries (docs/design.md#run-records)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+from rlbam.agents.registry import learner_spec
+from rlbam.checks import check_int
+from rlbam.data.draw import RUN_SEED_LIMIT
+from rlbam.envs import SOURCES
+from rlbam.exploration import MODES, ExplorationConfig
+from rlbam.run_record import run_name
+
+#: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
+#: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix.
+PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim", "file"), "seen": ("mix", "test", "stress", "sim", "file")}
+
+
+@dataclass
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        method: a learner of the registry (``rlbam.agents.registry``): ``"dql"``, ``"vql"``,
+            ``"mol"`` or ``"set"`` (the set network on scenes of up to
+            N persons, trained on :class:`~rlbam.envs.crowd.CrowdGazeEnv`; N is its agent
+            config's ``max_persons``: docs/design.md#crowds-beyond-six).
+        mode: exploration mode, ``"eps"`` (epsilon decay), ``"hab"`` (habituation) or ``"ahab"``
+            (adaptive habituation, docs/design.md#adaptive-habituation).
+        seed: the run's seed: the env's scene and gaze draws and the agent's seed
+            (``agent.seed`` is always set to it).
+        episodes: training episodes (paper: 10,000).
+        protocol: ``"held-out"`` (the default: simulator scenes only, and no state of the test
+            set is a training scene, checked when the env is made) or ``"seen"`` (the earlier
+            mix of test states and simulator frames, for comparison).
+        scenes: scene source of the training env (default: the protocol's, ``"sim"`` or
+            ``"mix"``; see :class:`~rlbam.envs.GazeEnv`).
+        pool_seed: seed of the simulator scene pool (default: the run seed, so every seed
+            draws its own scenes, as independent replications do).
+        max_steps: stop after this many env steps even if episodes remain (``None``: no
+            limit; benchmarks use it to train for a fixed number of steps).
+        agent: the method's config (:class:`DQLConfig`, :class:`VQLConfig` or
+            :class:`MOLConfig`; default: that class's defaults).
+        exploration: the :class:`ExplorationConfig` (its ``mode`` is always set to ``mode``).
+        env: keyword arguments for the env (``mix_fraction``, ``sim_frames``, ``noise``,
+            ``t_max``, ...), JSON-serialisable.
+    """
+
+    method: str = "dql"
+    mode: str = "eps"
+    seed: int = 0
+    episodes: int = 10_000
+    protocol: str = "held-out"
+    scenes: str | None = None
+    pool_seed: int | None = None
+    max_steps: int | None = None
+    agent: Any = None
+    exploration: ExplorationConfig | None = None
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        spec = learner_spec(self.method)  # ValueError naming the method and the choices
+        if self.mode not in MODES:
+            raise ValueError(f"mode: must be one of {', '.join(MODES)} (got {self.mode!r})")
+        if self.pool_seed is None:
+            self.pool_seed = self.seed
+        for name, lo, hi in (("seed", 0, RUN_SEED_LIMIT), ("pool_seed", 0, RUN_SEED_LIMIT), ("episodes", 1, None)):
+            bound = f" and < {hi:,}" if hi else ""
+            value = check_int(name, getattr(self, name), lo=lo, hi=hi - 1 if hi else None, numpy=True,
+                              expected=f"an integer >= {lo}{bound}")
+            setattr(self, name, int(value))
+        if self.max_steps is not None:
+            self.max_steps = int(check_int("max_steps", self.max_steps, lo=1, numpy=True, expected="an integer >= 1 or None"))
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol: must be one of {', '.join(PROTOCOLS)} (got {self.protocol!r})")
+        allowed = PROTOCOLS[self.protocol]
+        if self.scenes is None:
+            self.scenes = allowed[0]
+        if self.scenes not in SOURCES:
+            raise ValueError(f"scenes: must be one of {', '.join(SOURCES)} (got {self.scenes!r})")
+        if self.scenes not in allowed:
+            raise ValueError(f"scenes: protocol {self.protocol!r} trains on {' or '.join(allowed)} "
+                             f"(got {self.scenes!r}); use protocol 'seen' to train on test states")
+        if not isinstance(self.env, dict):
+            raise ValueError(f"env: must be a dict of env keyword arguments (got {self.env!r})")
+        if "sim_seed" in self.env:
+            raise ValueError("env.sim_seed: set the pool's seed with pool_seed (default: the run seed)")
+        if "profile" in self.env:  # a profile object or a TOML file travels as its data (docs/design.md#own-saliency-profile)
+            from rlbam.profile_file import env_settings, resolve_profile
+
+            try:
+                profile = resolve_profile(self.env["profile"])
+            except ValueError as exc:
+                raise ValueError(f"env.{exc}" if str(exc).startswith("profile") else f"env.profile: {exc}") from None
+            self.env = {**{k: v for k, v in self.env.items() if k != "profile"}, **env_settings(profile)}
+        try:
+            json.dumps(self.env)
+        except (TypeError, ValueError):
+            raise ValueError(f"env: must be JSON data, e.g. noise as a dict (got {self.env!r})") from None
+        config_class = spec.config
+        agent = self.agent
+        if agent is None:
+            agent = config_class()
+        elif isinstance(agent, dict):
+            agent = config_class(**agent)
+        elif not isinstance(agent, config_class):
+            raise ValueError(
+                f"agent: method {self.method!r} needs a {config_class.__name__} (got {type(agent).__name__})"
+            )
+        self.agent = replace(agent, seed=self.seed)
+        exploration = self.exploration
+        if exploration is None:
+            exploration = ExplorationConfig(mode=self.mode)
+        elif isinstance(exploration, dict):
+            exploration = ExplorationConfig(**{**exploration, "mode": self.mode})
+        elif not isinstance(exploration, ExplorationConfig):
+            raise ValueError(f"exploration: must be an ExplorationConfig (got {type(exploration).__name__})")
+        self.exploration = replace(exploration, mode=self.mode)
+
+    @property
+    def name(self) -> str:
+        """The run's name, as its record and the study name it (``dql-hab-s0-held-out``)."""
+        return run_name(self.method, self.mode, self.seed, self.protocol)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as plain JSON data (tuples as lists), what the run record holds."""
+        return json.loads(json.dumps({
+            "method": self.method, "mode": self.mode, "seed": self.seed, "episodes": self.episodes,
+            "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed, "max_steps": self.max_steps, "agent": asdict(self.agent),
+            "exploration": self.exploration.to_dict(), "env": self.env,
+        }))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        return cls(**data)
+
+
+__all__ = ["PROTOCOLS", "TrainConfig"]
