@@ -29,7 +29,7 @@ import numpy as np
 
 from rlbam.agents.dql.config import check_replay_settings
 from rlbam.agents.dql.core import ReplayAgent
-from rlbam.agents.dql.params import torch_adam_steps, torch_learner_state, torch_load, torch_set_learner_state
+from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.checks import check_int, is_int
 from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
@@ -138,8 +138,10 @@ def _network(config: SetQConfig) -> Any:
 _LAYERS: tuple[tuple[str, str], ...] = tuple(zip(SET_PARAM_NAMES[0::2], SET_PARAM_NAMES[1::2]))
 
 
-class _SetLearner:
+class _SetLearner(TorchNetState):
     """The set network, its target and Adam (PyTorch, one run): the learner the replay shell drives."""
+
+    layers = _LAYERS
 
     def __init__(self, config: SetQConfig) -> None:
         import torch
@@ -147,6 +149,7 @@ class _SetLearner:
         limit_threads(1)
         torch.manual_seed(config.seed)  # nothing draws from it; no default may depend on what ran before
         self.config = config
+        self.tdtype = torch.float32
         self.net = _network(config)
         self.target_net = _network(config)
         torch_load(self._linears(self.net), _LAYERS, initial_params(config), torch.float32)
@@ -183,21 +186,6 @@ class _SetLearner:
         loss.backward()
         self.optimizer.step()
 
-    def sync_target(self, r: int) -> None:
-        self.target_net.load_state_dict(self.net.state_dict())
-
-    # -- parameters in the canonical layout (docs/design.md#checkpoints) -------------------
-    @property
-    def t(self) -> int:
-        return torch_adam_steps(self.optimizer)
-
-    def get_state(self, r: int) -> dict[str, Any]:
-        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS)
-
-    def set_state(self, r: int, state: dict[str, Any]) -> None:
-        import torch
-
-        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS, state, torch.float32)
 
 class SetQAgent(ReplayAgent):
     """Deep Q-learning with the set network (see the module docstring); the verbs are

@@ -106,6 +106,34 @@ def torch_adam_steps(optimizer: Any) -> int:
 
 
 
+class TorchNetState:
+    """What the torch learners (DQL's reference, the set network) share: the target refresh, the
+    Adam step count and their state in the checkpoint's layout. A subclass has ``net``,
+    ``target_net``, ``optimizer`` and ``tdtype``, and sets ``layers`` (the (weight, bias) names of
+    its ``nn.Linear`` layers, in order) and ``_linears(net)`` (those layers)."""
+
+    layers: tuple[tuple[str, str], ...]
+
+    @staticmethod
+    def _linears(net: Any) -> list[Any]:
+        raise NotImplementedError
+
+    @property
+    def t(self) -> int:
+        return torch_adam_steps(self.optimizer)  # type: ignore[attr-defined]
+
+    def sync_target(self, r: int) -> None:
+        self.target_net.load_state_dict(self.net.state_dict())  # type: ignore[attr-defined]
+
+    def get_state(self, r: int) -> dict[str, Any]:
+        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears,  # type: ignore[attr-defined]
+                                   self.layers)
+
+    def set_state(self, r: int, state: dict[str, Any]) -> None:
+        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears,  # type: ignore[attr-defined]
+                                self.layers, state, self.tdtype)  # type: ignore[attr-defined]
+
+
 def torch_learner_state(net: Any, target_net: Any, optimizer: Any, linears: Any,
                         names: Sequence[tuple[str, str]]) -> dict[str, Any]:
     """A torch learner's state (its network, target, Adam moments and step) as [in, out] arrays:
@@ -123,5 +151,5 @@ def torch_set_learner_state(net: Any, target_net: Any, optimizer: Any, linears: 
     torch_set_adam(optimizer, linears(net), names, state["adam_m"], state["adam_v"], int(state["adam_t"]), dtype)
 
 
-__all__ = ["PARAM_NAMES", "initial_params", "torch_adam_moments", "torch_adam_steps", "torch_dump", "torch_learner_state",
+__all__ = ["PARAM_NAMES", "initial_params", "torch_adam_moments", "torch_adam_steps", "torch_dump", "TorchNetState", "torch_learner_state",
            "torch_load", "torch_set_adam", "torch_set_learner_state"]

@@ -2,7 +2,8 @@
 (as CleanRL's ``dqn.py``).
 
 1. The Q-network: an MLP ``obs (131) -> 128 -> 64 -> 8`` with ReLU (paper), and a copy of it,
-   the target network, that the agent refreshes every N episodes (:meth:`sync_target`).
+   the target network, that the agent refreshes every N episodes (:meth:`sync_target`, a copy of
+   the network into the target: :class:`~rlbam.agents.dql.params.TorchNetState`).
 2. Adam at learning rate 0.0016 (paper).
 3. Acting reads ``Q(s, .)`` (:meth:`q`); the agent takes the argmax, ties at random.
 4. One gradient step on a batch sampled from the replay buffer (:meth:`update`), Eq. 1 with a
@@ -27,7 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.params import torch_adam_steps, torch_learner_state, torch_load, torch_set_learner_state
+from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.replay import NextObs
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.observation import OBS_DIM
@@ -37,10 +38,11 @@ from rlbam.scene import N_ACTIONS
 _LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))
 
 
-class TorchLearner:
+class TorchLearner(TorchNetState):
     """The reference: a plain PyTorch DQN learner (one run, CleanRL style)."""
 
     backend: ClassVar[str] = "torch"
+    layers = _LAYERS
 
     def __init__(self, config: DQLConfig, R: int = 1) -> None:
         if R != 1:
@@ -107,14 +109,7 @@ class TorchLearner:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), cfg.max_grad_norm)
         self.optimizer.step()
 
-    def sync_target(self, r: int) -> None:
-        self.target_net.load_state_dict(self.net.state_dict())
-
     # -- the checkpoint's plumbing: parameters in the canonical layout ---------------------
-    @property
-    def t(self) -> int:
-        return torch_adam_steps(self.optimizer)
-
     @staticmethod
     def _linears(net: Any) -> list[Any]:
         return [net[0], net[2], net[4]]
@@ -123,10 +118,5 @@ class TorchLearner:
         torch_load(self._linears(self.net), _LAYERS, params, self.tdtype)
         torch_load(self._linears(self.target_net), _LAYERS, params, self.tdtype)
 
-    def get_state(self, r: int) -> dict[str, Any]:
-        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS)
-
-    def set_state(self, r: int, state: dict[str, Any]) -> None:
-        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears, _LAYERS, state, self.tdtype)
 
 __all__ = ["TorchLearner"]
