@@ -9,7 +9,6 @@ node looks at the ninth person when that person is the one speaking close by.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import time
 
@@ -21,7 +20,7 @@ from rlbam.policy_file import SET_PARAM_NAMES, SetPolicy
 from rlbam.saliency import PAPER, ZONES
 from rlbam.scene import ACTIVITIES, Scene
 from rlbam.tokens import KIND_ENVIRONMENT, KIND_OBJECT, PERSON, TOKEN_DIM
-from test_ros_bridge import SCRIPT, SRC, _free_port, _stop, _tail, _wait_for_master, ros_python  # noqa: F401
+from test_ros_bridge import SCRIPT, _loopback_master, _stop, _tail, _wait_for_master, ros_python  # noqa: F401
 
 N = 12
 PEOPLE = [{"id": f"p{i}", "x": 2.0 + 0.25 * i, "y": (-1) ** i * 0.5 * (i % 4), "theta": 0.0} for i in range(1, 9)]
@@ -61,14 +60,7 @@ def test_known_set_policy_encodes_its_rule():
 
 def test_ros_node_with_a_set_policy_tracks_nine_ids_and_looks_at_the_ninth(ros_python, tmp_path):
     policy_path = known_set_policy().save(tmp_path / "set.npz")
-    port = _free_port()
-    master = f"http://127.0.0.1:{port}"
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
-    env.update({
-        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
-        "ROS_HOME": str(tmp_path / "ros_home"), "PYTHONUNBUFFERED": "1",
-        "PYTHONPATH": os.pathsep.join([str(SRC), *filter(None, [env.get("PYTHONPATH")])]),
-    })
+    port, master, env = _loopback_master(tmp_path)
     script = tmp_path / "scripted_scene.py"
     script.write_text(SCRIPT)
     config = tmp_path / "scene.json"

@@ -210,6 +210,23 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _loopback_master(tmp_path: Path, *pythonpath: Path) -> tuple[int, str, dict[str, str]]:
+    """A free port for a master on 127.0.0.1, its URI, and the environment of every process of one test: ROS's
+    settings for loopback only, ROS_HOME (and its logs) under ``tmp_path``, rlbam's source and
+    ``pythonpath`` first on PYTHONPATH."""
+    port = _free_port()
+    master = f"http://127.0.0.1:{port}"
+    ros_home = tmp_path / "ros_home"
+    ros_home.mkdir(exist_ok=True)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
+    env.update({
+        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
+        "ROS_HOME": str(ros_home), "ROS_LOG_DIR": str(ros_home / "log"), "PYTHONUNBUFFERED": "1",
+        "PYTHONPATH": os.pathsep.join([str(SRC), *map(str, pythonpath), *filter(None, [env.get("PYTHONPATH")])]),
+    })
+    return port, master, env
+
+
 class _Transport(xmlrpc.client.Transport):
     def make_connection(self, host):
         conn = super().make_connection(host)
@@ -285,17 +302,7 @@ def _scene_activities(scene: Scene) -> dict[int, str]:
 
 def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     policy_path = known_policy().save(tmp_path / "policy.npz")
-    port = _free_port()
-    master = f"http://127.0.0.1:{port}"
-    ros_home = tmp_path / "ros_home"
-    ros_home.mkdir()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
-    env.update({
-        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
-        "ROS_HOME": str(ros_home), "ROS_LOG_DIR": str(ros_home / "log"),
-        "PYTHONPATH": os.pathsep.join([str(SRC), *filter(None, [env.get("PYTHONPATH")])]),
-        "PYTHONUNBUFFERED": "1",
-    })
+    port, master, env = _loopback_master(tmp_path)
     script = tmp_path / "scripted_scene.py"
     script.write_text(SCRIPT)
     config = tmp_path / "scene.json"
@@ -609,14 +616,7 @@ def test_disable_attention_manager_calls_the_service_with_disabled(ros_python, t
     (pkg / "srv" / "__init__.py").write_text(FAKE_SRV)
     (tmp_path / "server.py").write_text(FAKE_SERVER)
     policy_path = known_policy().save(tmp_path / "policy.npz")
-    port = _free_port()
-    master = f"http://127.0.0.1:{port}"
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_")}
-    env.update({
-        "ROS_MASTER_URI": master, "ROS_IP": "127.0.0.1", "ROS_HOSTNAME": "127.0.0.1",
-        "ROS_HOME": str(tmp_path / "ros_home"), "PYTHONUNBUFFERED": "1",
-        "PYTHONPATH": os.pathsep.join([str(SRC), str(tmp_path / "fake")]),
-    })
+    port, master, env = _loopback_master(tmp_path, tmp_path / "fake")
     procs: list[subprocess.Popen] = []
     log = open(tmp_path / "bridge.log", "w+")
     try:

@@ -222,7 +222,8 @@ class Exploration:
         """
         if not self._in_episode:
             raise RuntimeError("after_step: no episode in progress (call begin_episode first)")
-        check_int("steps", steps, 1)
+        if type(steps) is not int or steps < 1:  # per env step: the checked call only to refuse
+            check_int("steps", steps, 1)
         self._steps = steps
         if steps > self.threshold() and not goal_reached:
             if self._dishabituate():

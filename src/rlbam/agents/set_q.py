@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql.config import check_replay_settings
+from rlbam.agents.dql.config import DQLConfig, check_replay_settings
 from rlbam.agents.dql.core import ReplayAgent
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.threads import limit_threads
@@ -55,14 +55,15 @@ class SetQConfig:
     max_persons: int = CROWD_MAX_PERSONS
     embed: tuple[int, int] = (64, 64)
     head: int = 64
-    learning_rate: float = 0.0016
-    gamma: float = 0.988
-    target_every_episodes: int = 10
-    buffer_size: int = 10_000
-    batch_size: int = 64
-    warmup_steps: int = 128
-    train_every: int = 1
-    huber_delta: float = 1.0
+    # the settings it shares with DQL, with DQL's defaults (the paper's learning rate and gamma)
+    learning_rate: float = DQLConfig.learning_rate
+    gamma: float = DQLConfig.gamma
+    target_every_episodes: int = DQLConfig.target_every_episodes
+    buffer_size: int = DQLConfig.buffer_size
+    batch_size: int = DQLConfig.batch_size
+    warmup_steps: int = DQLConfig.warmup_steps
+    train_every: int = DQLConfig.train_every
+    huber_delta: float = DQLConfig.huber_delta
     seed: int = 0
 
     def __post_init__(self) -> None:

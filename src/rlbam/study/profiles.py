@@ -342,7 +342,6 @@ def cross_matrix(config: ProfilesStudyConfig, out_dir: Path,
     [mode][metric key][trained under][scored under] = mean, SD over seeds."""
     from rlbam.agents.registry import load_learner
     from rlbam.study import stats
-    from rlbam.study.runner import checkpoint_path
     from rlbam.study.store import StudyStore
 
     profiles = config.resolved()
@@ -352,7 +351,7 @@ def cross_matrix(config: ProfilesStudyConfig, out_dir: Path,
         for spec in config.study_config(trained).specs():
             if store.load(spec) is None:
                 continue
-            agent = load_learner(checkpoint_path(store, spec))
+            agent = load_learner(store.checkpoint_path(spec))
             for scored in profiles:
                 if progress is not None:
                     progress(f"{spec.mode} seed {spec.seed}: trained under {trained.name}, scored under {scored.name}")

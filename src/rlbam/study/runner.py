@@ -267,11 +267,6 @@ def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
     store.save(spec, record, result["checkpoint"])
 
 
-def checkpoint_path(store: StudyStore, spec: RunSpec) -> Path:
-    """Where a run's trained agent is kept (``agents/<run file name>.npz``)."""
-    return store.checkpoint_path(spec)
-
-
 def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
                ) -> tuple[StudyConfig, list[RunSpec], list[dict[str, Any]]]:
     """The config, the grid and the finished results of a study directory (stored data only);
