@@ -118,6 +118,7 @@ def test_whole_training_runs_agree_across_backends():
 
 
 # -- batched == single -------------------------------------------------------------------------
+@pytest.mark.blas_equality
 def test_batch_equals_single_runs_bit_for_bit(stream, probes):
     seeds = (0, 5, 11)
     singles = [DQLAgent(DQLConfig(seed=s)) for s in seeds]

@@ -222,20 +222,73 @@ def test_a_damaged_checkpoint_names_the_file_and_the_part(tmp_path):
 
 
 # -- the layout before rlbam-checkpoint/1 ------------------------------------------------------
+def stored_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The raw arrays and meta of an npz, as the file holds them (no rlbam reader)."""
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+        meta = json.loads(str(data["meta"]))
+    return arrays, meta
+
+
+def flat_state(state: dict, prefix: str = "") -> dict:
+    out: dict = {}
+    for key, value in state.items():
+        if isinstance(value, dict) and key != "rng":
+            out.update(flat_state(value, f"{prefix}{key}/"))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 @pytest.mark.parametrize("method", METHODS)
-def test_checkpoints_of_the_earlier_layout_load_to_the_same_learner(method, tmp_path):
+def test_checkpoints_of_the_earlier_layout_load_to_exactly_their_stored_state(method):
     """tests/data/legacy_checkpoints/*.npz were written by the code before this format (make.py
-    says how); each loads to exactly the learner that today's code trains the same way (the set
-    network's Adam moments, then stored in torch's layout, included), and both go on alike."""
+    says how), on another machine. Each loads to exactly the arrays, counters and generator it
+    stores (the set network's Adam moments, stored then in torch's [out, in] layout, transposed
+    to ours), and training goes on from it deterministically: two loads driven alike stay alike.
+    Stored is compared with stored, never with a training on this CPU (docs/design.md#identical-numbers)."""
     path = LEGACY / f"{method}.npz"
-    with npz_file.open_npz(path) as data:
-        assert "format" not in npz_file.meta(data, path)  # the old layout indeed
+    arrays, meta = stored_arrays(path)
+    assert "format" not in meta  # the old layout indeed
     assert checkpoint_kind(path) == method
-    old = load_learner(path)
+    loaded = flat_state(load_learner(path).state_dict())
+    if method in ("vql", "mol"):
+        keys = [int(k) for k in loaded["keys"]] if "keys" in loaded else None
+        table = loaded["q"]
+        assert keys is None or keys == [int(k) for k in arrays["keys"]]
+        assert np.array_equal(np.asarray(table), arrays["q"])
+    else:
+        for name, stored in arrays.items():
+            group = name.split("/")[0]
+            mine = np.asarray(loaded[name])
+            if method == "set" and group in ("adam_m", "adam_v") and stored.ndim == 2:
+                stored = stored.T  # torch's Linear weight layout then, [in, out] now
+            assert mine.dtype == stored.dtype and np.array_equal(mine, stored), name
+        for counter in ("adam_t", "steps", "episodes"):
+            assert loaded[counter] == meta[counter], counter
+    assert loaded["rng"] == meta["rng"]
+    continue_both(method, load_learner(path), load_learner(path))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_checkpoints_of_the_earlier_layout_are_the_learner_todays_code_trains(method, tmp_path):
+    """The old file against today's code trained the same way (make.py's drive). The tabular
+    learners' arithmetic is Python floats and dict look-ups, the same on every IEEE machine, so
+    they must match exactly. The networks' float32 GEMMs round differently under different BLAS
+    kernels (the file was written on another CPU), so there the weights and Adam moments
+    match within 1e-5 (what 135 Adam steps of float32 rounding drift reach: about 3e-7 measured
+    between an Intel and an AMD Haswell-kernel machine), counters and generators exactly."""
+    old = flat_state(load_learner(LEGACY / f"{method}.npz").state_dict())
     today = build(method)
-    fresh = type(today).load(today.save(tmp_path / "today.npz"))  # as the old file: no replay buffer
-    same_state(old.state_dict(), today.state_dict())
-    continue_both(method, old, fresh)
+    fresh = flat_state(type(today).load(today.save(tmp_path / "today.npz")).state_dict())
+    assert set(old) == set(fresh)
+    for key, value in old.items():
+        if isinstance(value, np.ndarray) and value.dtype.kind == "f" and method in ("dql", "set"):
+            np.testing.assert_allclose(value, fresh[key], rtol=0, atol=1e-5, err_msg=key)
+        elif isinstance(value, np.ndarray):
+            assert np.array_equal(value, fresh[key]), key
+        else:
+            assert json.loads(json.dumps(value)) == json.loads(json.dumps(fresh[key])), key
 
 
 def test_the_earlier_layout_is_recognised_as_a_checkpoint():

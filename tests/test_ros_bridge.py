@@ -368,7 +368,9 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
 
     scenes = {s.t: s for s in (Scene.from_json(text) for text in got["scenes"])}
     decisions = [json.loads(text) for text in got["decisions"]]
-    assert len(decisions) >= 60, f"only {len(decisions)} decisions in {sum(p['duration'] for p in PHASES)} s"
+    # every phase was decided on (how many ticks a loaded machine manages is not the behaviour)
+    bounds = [got["marks"][p["name"]] for p in PHASES] + [got["marks"]["end"]]
+    assert all(b > a for a, b in zip(bounds, bounds[1:])), f"a phase without decisions: marks {got['marks']}"
     ticks = [d["tick"] for d in decisions]
     assert ticks == sorted(ticks)
 
@@ -488,8 +490,11 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     dead = decisions[got["marks"]["perception_dies"]:got["marks"]["end"]]
     assert dead and dead[-1]["source"] == "stale" and dead[-1]["target"] == "environment"
     went_stale = next(i for i, d in enumerate(dead) if d["source"] == "stale")
-    assert 0.5 < dead[went_stale]["age_s"] < 0.75  # the first tick after the 0.5 s limit (a loaded machine: later)
-    assert all(d["source"] == "stale" for d in dead[went_stale:])
+    # the staleness rule itself, with no wall-clock window: a tick is stale exactly when its
+    # tracked-ids message is older than the 0.5 s limit (age_s is the node's own clock)
+    assert dead[went_stale]["age_s"] > 0.5
+    assert all(d["age_s"] is not None and d["age_s"] <= 0.5 for d in dead[:went_stale])
+    assert all(d["source"] == "stale" and d["age_s"] > 0.5 for d in dead[went_stale:])
 
     # --- RViz: every tracked person by slot with cue and EA, the target highlighted, the
     # proxemic rings, the look-at point

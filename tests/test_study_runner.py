@@ -70,6 +70,7 @@ def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(refere
     assert runner.invoke(app, ["report", str(tmp_path)]).exit_code == 2  # not a study directory
 
 
+@pytest.mark.blas_equality
 def test_ray_backend_gives_identical_results(reference, tmp_path):
     pytest.importorskip("ray")
     _, local = reference
@@ -77,26 +78,36 @@ def test_ray_backend_gives_identical_results(reference, tmp_path):
     assert comparable(on_ray) == comparable(local)
 
 
+# The driver kills its whole process group (itself and its worker) from its own progress
+# callback, right after the first job's runs are stored: a deterministic point mid-study, however
+# fast the machine (no kill-timing race).
+KILL_AFTER_FIRST_STORE = """
+import os, signal, sys
+from rlbam.study.grid import StudyConfig
+from rlbam.study.runner import run_study
+
+def progress(p):
+    if p.skipped < p.done < p.total:
+        os.killpg(os.getpgid(0), signal.SIGKILL)
+
+run_study(StudyConfig(**{tiny}), sys.argv[1], workers=1, progress=progress)
+"""
+
+
+@pytest.mark.blas_equality
 def test_sigkill_mid_study_then_rerun_gives_every_run_once_with_the_same_numbers(reference, tmp_path):
+    """Killed mid-way (workers=1: the DQL runs in lockstep together, the reference's two workers
+    trained them apart) and resumed: every run once, each with the uninterrupted study's numbers."""
     _, uninterrupted = reference
-    cmd = [sys.executable, "-m", "rlbam.cli", "study", "--scale", "quick", "--seeds", "0", "--episodes", "40",
-           "--workers", "1", "--no-report", "--out", str(tmp_path)]
+    killed = subprocess.run([sys.executable, "-c", KILL_AFTER_FIRST_STORE.format(tiny=repr(TINY)), str(tmp_path)],
+                            start_new_session=True, capture_output=True, text=True, timeout=300)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    runs = tmp_path / "runs"
+    assert sorted(p.name.rsplit("-", 1)[0] for p in runs.glob("*.json")) == ["dql-eps-s0-held-out", "dql-hab-s0-held-out"]
     toml = tmp_path.parent / f"{tmp_path.name}.toml"
     toml.write_text("[study]\niterations = 1\nheldout = 0\n")
-    cmd += ["--config", str(toml)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    runs = tmp_path / "runs"
-    deadline = time.monotonic() + 120
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            if runs.exists() and len(list(runs.glob("*.json"))) >= 1:
-                break
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers, mid-way
-    finally:
-        proc.wait(timeout=30)
-    killed_with = len(list(runs.glob("*.json")))
-    assert 1 <= killed_with < 6, "the kill should land mid-study"
+    cmd = [sys.executable, "-m", "rlbam.cli", "study", "--scale", "quick", "--seeds", "0", "--episodes", "40",
+           "--workers", "1", "--no-report", "--out", str(tmp_path), "--config", str(toml)]
     resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     files = sorted(p.name for p in runs.glob("*.json"))

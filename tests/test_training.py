@@ -149,6 +149,7 @@ def test_same_config_same_record(method):
     assert deterministic(a) != deterministic(c)
 
 
+@pytest.mark.blas_equality
 def test_batched_runs_equal_single_runs():
     """train_many trains numpy DQL runs in lockstep; each equals the same run trained alone,
     whatever its mode, length and the other runs in the batch."""

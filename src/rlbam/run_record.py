@@ -182,6 +182,9 @@ class RunRecord:
     timing: Timing
     evaluation: Evaluation | None = None
     variant: str = ""
+    #: what computed the numbers: code version, numpy, BLAS library and kernel, torch, CPU
+    #: (rlbam.reporting.provenance.run_provenance); machine-dependent, like the timing
+    provenance: dict[str, Any] | None = None
     format: str = field(default=RUN_FORMAT)
 
     def to_dict(self) -> dict[str, Any]:
@@ -197,6 +200,8 @@ class RunRecord:
         out["scoring"] = evaluation.get("scoring")
         out["training"] = _fields(self.training)
         out["timing"] = _fields(self.timing)
+        if self.provenance is not None:
+            out["provenance"] = self.provenance
         return out
 
     @classmethod
@@ -214,7 +219,7 @@ class RunRecord:
                        seed=data["seed"], protocol=data["protocol"], config=data["config"],
                        training=_typed(TrainingRecord, data["training"], "training"),
                        timing=_typed(Timing, data["timing"], "timing"), evaluation=evaluation,
-                       variant=data.get("variant", ""))
+                       variant=data.get("variant", ""), provenance=data.get("provenance"))
         except KeyError as exc:
             raise RecordError(f"{source}: not a run record (no field {exc})") from None
         except (TypeError, ValueError) as exc:

@@ -59,6 +59,7 @@ from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import check_held_out, states_in_pool
 from rlbam.exploration import make_exploration
+from rlbam.reporting.provenance import run_provenance
 from rlbam.run_record import Evaluation, RunRecord, Timing, TrainingRecord
 from rlbam.run_store import RunSpec, RunStore
 from rlbam.train_config import PROTOCOLS, TrainConfig
@@ -107,7 +108,7 @@ class TrainResult:
         """The run record of this result as the run ``spec`` (its name and hash)."""
         return RunRecord(name=spec.name, hash=spec.hash, method=spec.method, mode=spec.mode, seed=spec.seed,
                          protocol=spec.protocol, variant=spec.variant, config=spec.config, training=self.training,
-                         timing=self.timing, evaluation=self.evaluation)
+                         timing=self.timing, evaluation=self.evaluation, provenance=run_provenance())
 
 
 def peak_memory_mb() -> float:

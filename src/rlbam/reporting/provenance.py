@@ -1,8 +1,14 @@
-"""The code a report was made with: rlbam's version and, in a git work tree, its commit."""
+"""What a run or a report was made with: rlbam's version and commit, and the numeric libraries
+that computed its numbers (numpy, the BLAS library and the kernel it ran, torch), whose bits a
+run's numbers depend on (docs/design.md#identical-numbers)."""
 
 from __future__ import annotations
 
+import functools
+import os
+import platform
 import subprocess
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -23,3 +29,61 @@ def code_version() -> dict[str, Any]:
     except (OSError, subprocess.SubprocessError):
         pass
     return info
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def _cpu_model() -> str | None:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
+def blas_libraries() -> list[dict[str, Any]]:
+    """The BLAS libraries this process has loaded (threadpoolctl): library, version, the kernel
+    it runs (OpenBLAS's core type, e.g. Haswell) and its threading layer."""
+    import numpy  # noqa: F401 - loads numpy's BLAS, so that threadpoolctl sees it
+    import threadpoolctl
+
+    return [{"library": info.get("internal_api"), "version": info.get("version"),
+             "kernel": info.get("architecture"), "threading": info.get("threading_layer"),
+             "file": Path(str(info.get("filepath", ""))).name or None}
+            for info in threadpoolctl.threadpool_info() if info.get("user_api") == "blas"]
+
+
+def numerics() -> dict[str, Any]:
+    """The numeric stack of this process: Python, numpy, scipy, torch (installed version; torch is
+    not imported for this), the BLAS libraries with their kernels, the CPU, and
+    ``OPENBLAS_CORETYPE`` when it forces a kernel."""
+    import numpy
+
+    return {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": _version("scipy"),
+            "torch": _version("torch"), "blas": blas_libraries(), "machine": platform.machine(),
+            "cpu": _cpu_model(), "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE")}
+
+
+@functools.lru_cache(maxsize=1)
+def run_provenance() -> dict[str, Any]:
+    """A run record's provenance (computed once per process: the git calls cost ~10 ms)."""
+    return {"code": code_version(), "numerics": numerics()}
+
+
+def describe_numerics(numerics: dict[str, Any]) -> str:
+    """One line: ``numpy 2.4.6, OpenBLAS 0.3.31 (Haswell kernel), torch 2.13.0, on AMD EPYC``."""
+    parts = [f"numpy {numerics.get('numpy')}"]
+    for lib in numerics.get("blas") or []:
+        name = {"openblas": "OpenBLAS", "mkl": "MKL", "blis": "BLIS"}.get(str(lib.get("library")), str(lib.get("library")))
+        parts.append(f"{name} {lib.get('version')}" + (f" ({lib['kernel']} kernel)" if lib.get("kernel") else ""))
+    if numerics.get("torch"):
+        parts.append(f"torch {numerics['torch']}")
+    text = ", ".join(parts)
+    return text + (f", on {numerics['cpu']}" if numerics.get("cpu") else "")

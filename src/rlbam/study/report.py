@@ -19,7 +19,7 @@ from rlbam import paper
 from rlbam.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
-from rlbam.reporting.provenance import code_version
+from rlbam.reporting.provenance import code_version, describe_numerics
 from rlbam.study import adaptive, adaptive_figures, claims, figures, protocols, stats
 from rlbam.study.summary import summary
 
@@ -75,6 +75,7 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
                                 if sum(wall) >= 600 else f"{sum(wall):.1f} s in total, {sum(wall) / len(wall):.1f} s per run")
                                if wall else DASH],
         ["Code", code],
+        ["Numerics", _numerics_row(runs)],
     ]
     doc.add(Heading(2, "1. Study"), Table(["", "value"], rows))
     missing = [stats.label(m, mode) for m in stats.METHODS for mode in stats.MODES if (m, mode) not in groups]
@@ -86,6 +87,21 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         doc.add(Para("Configuration of the study:"), Table(["setting", "value"], [[k, v] for k, v in _flatten(config)]))
     else:
         doc.add(Para("No study configuration was given."))
+
+
+def _numerics_row(runs: Sequence[Mapping[str, Any]]) -> str:
+    """What computed the runs (numpy, BLAS and its kernel, torch, CPU), from their records: one
+    line when every run says the same, else each with its count (numbers are bit-identical only
+    on one kernel and build: docs/design.md#identical-numbers)."""
+    counts: dict[str, int] = {}
+    for r in runs:
+        numerics = (r.get("provenance") or {}).get("numerics")
+        key = describe_numerics(numerics) if numerics else "not recorded (an older run record)"
+        counts[key] = counts.get(key, 0) + 1
+    if len(counts) <= 1:
+        return next(iter(counts), DASH)
+    return "; ".join(f"{k}: {n} runs" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])) + \
+        " (runs computed under different numeric stacks may differ in their last bits)"
 
 
 def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str) -> None:

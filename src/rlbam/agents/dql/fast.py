@@ -125,7 +125,11 @@ class NumpyLearner:
             if self._fused is not None:
                 import torch
 
-                self._torch_views = [torch.from_numpy(s.flat) for s in (self.params, self.grads, self.m, self.v)]
+                # one tensor per run and parameter, never the flat buffer: the kernel's vector
+                # body and scalar tail then split each tensor as they do alone, so an element's
+                # arithmetic cannot depend on where its run sits in the batch
+                self._torch_views = [[torch.from_numpy(view[r]) for view in s.views for r in range(self.R)]
+                                     for s in (self.params, self.grads, self.m, self.v)]
                 self._step = np.zeros((), dtype=np.float32)  # shared with the tensor the kernel reads
                 self._torch_step = torch.from_numpy(self._step)
 
@@ -177,27 +181,31 @@ class NumpyLearner:
     def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """y += gamma * max_a' Q_target(s', a') on the rows that did not terminate.
 
-        Once the policy is decent most sampled steps end their episode (success), so only
-        the live rows go through the target network: each run's live rows are packed to the
-        front of an (R, M) batch, M the largest live count (at least 2), the rest padding.
-        A row's value does not depend on M or on the other runs (one GEMM per run, rows
-        independent for M >= 2; M = 1 would take BLAS's GEMV path), so a run's arithmetic is
-        the same alone and in a batch -- the tests check it.
+        Once the policy is decent most sampled steps end their episode (success), so only the
+        live rows go through the target network. Each run does so on its own, with exactly
+        the shapes it has alone: its live rows packed into an (M, obs_dim) block, M its own
+        live count (at least 2, padded with a terminal row; M = 1 would take BLAS's GEMV
+        path). A row's bits depend on the GEMM's shape under some BLAS kernels (OpenBLAS's
+        Haswell SGEMM treats row tails differently), so a shape shared across the batch (the
+        largest live count) would make a run's numbers depend on its batch mates
+        (docs/design.md#identical-numbers).
         """
-        R = D.shape[0]
+        R, B = D.shape
         live = D == 0
         counts = live.sum(axis=1)
-        M = int(counts.max())
-        if M == 0:
-            return
-        M = min(max(M, 2), D.shape[1])
-        order = np.argsort(~live, axis=1, kind="stable")[:, :M]  # live rows first, in order
-        ri = self._ri if R == self.R else np.arange(R)[:, None]
-        X = Xn.take(ri, order) if isinstance(Xn, NextObs) else Xn[ri, order]
-        nxt = _forward(self.target.views, X).max(axis=2)
-        nxt *= self.dtype.type(self.config.gamma)
-        nxt[np.arange(M)[None, :] >= counts[:, None]] = 0  # padding adds an exact 0 (to a terminal row)
-        y[ri, order] += nxt
+        gamma = self.dtype.type(self.config.gamma)
+        views = self.target.views
+        order = np.argsort(~live, axis=1, kind="stable")  # live rows first, in order
+        for r in range(R):
+            n = int(counts[r])
+            if n == 0:
+                continue
+            cols = order[r, :min(max(n, 2), B)]
+            rows = np.full((1, 1), r)
+            X = Xn.take(rows, cols[None, :]) if isinstance(Xn, NextObs) else Xn[r, cols][None]
+            nxt = _forward([v[r:r + 1] for v in views], X)[0].max(axis=1)
+            nxt *= gamma
+            y[r, cols[:n]] += nxt[:n]
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """One gradient step on the batches X, A, Rw, Xn, D (each (R, B, ...); Xn an array or
@@ -251,7 +259,8 @@ class NumpyLearner:
         sq = np.zeros(self.R, dtype=np.float64)
         for view in views:
             flat = view.reshape(self.R, -1)
-            sq += np.einsum("rp,rp->r", flat, flat)
+            for r in range(self.R):  # each run as alone (one row), whatever its batch
+                sq[r] += np.einsum("rp,rp->r", flat[r:r + 1], flat[r:r + 1])[0]
         norm = np.sqrt(sq)
         if np.any(norm > max_norm):  # otherwise torch multiplies by exactly 1.0
             coef = np.minimum(max_norm / (norm + 1e-6), 1.0).astype(self.dtype)
@@ -269,7 +278,7 @@ class NumpyLearner:
             # buffers: one pass instead of the thirteen below.
             p, g, mt, vt = self._torch_views
             self._step[...] = self.t
-            self._fused([p], [g], [mt], [vt], [], [self._torch_step], amsgrad=False, lr=cfg.learning_rate,
+            self._fused(p, g, mt, vt, [], [self._torch_step] * len(p), amsgrad=False, lr=cfg.learning_rate,
                         beta1=b1, beta2=b2, weight_decay=0.0, eps=cfg.adam_eps, maximize=False)
         else:
             g, v, p = self.grads.flat, self.v.flat, self.params.flat
