@@ -22,6 +22,11 @@ time and on the process's CPU time; on a shared machine the CPU-time figure is t
 
     python benchmarks/train_speed.py                    # 20,000 steps, 9 runs batched
     python benchmarks/train_speed.py --steps 5000 --seeds 4 --no-torch
+    python benchmarks/train_speed.py --previous /tmp/old/src   # also (b) and (c) of another checkout
+
+With ``--previous SRC`` (the ``src/`` of another checkout, e.g. ``git worktree add /tmp/old
+HEAD~1``), (b) and (c) are also run on that code, in the same run, and the ratio of this code's
+CPU rates to the previous code's is printed.
 """
 
 from __future__ import annotations
@@ -105,8 +110,12 @@ def stage_sb3(steps: int, warmup: int, target_interval: int, exploration_fractio
             "target_update_interval": target_interval, "exploration_fraction": exploration_fraction}
 
 
-def _run_stage(args: list[str]) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--stage", *args], capture_output=True, text=True, check=False)
+def _run_stage(args: list[str], src: str | None = None) -> dict:
+    env = dict(os.environ)
+    if src is not None:  # another checkout's code (--previous)
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    out = subprocess.run([sys.executable, __file__, "--stage", *args], capture_output=True, text=True, check=False,
+                         env=env)
     if out.returncode != 0:
         sys.stderr.write(out.stderr)
         raise SystemExit(f"stage {args} failed (exit {out.returncode})")
@@ -122,6 +131,8 @@ def main() -> None:
     parser.add_argument("--no-torch", action="store_true", help="skip rlbam's torch reference backend")
     parser.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3")
     parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    parser.add_argument("--previous", metavar="SRC",
+                        help="the src/ directory of another checkout: run (b) and (c) on it too, and print the ratios")
     parser.add_argument("--stage", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
@@ -151,8 +162,14 @@ def main() -> None:
     if args.seeds > 1:
         rows[f"(c) rlbam DQL, {args.seeds} runs batched"] = _run_stage(["ours", str(args.steps), str(args.seeds), "numpy"])
 
+    if args.previous:
+        rows["(b) previous code, 1 run, numpy"] = _run_stage(["ours", str(args.steps), "1", "numpy"], args.previous)
+        if args.seeds > 1:
+            rows[f"(c) previous code, {args.seeds} runs batched"] = _run_stage(
+                ["ours", str(args.steps), str(args.seeds), "numpy"], args.previous)
+
     base = rows.get("(a) stable-baselines3 DQN")
-    order = sorted(rows, key=lambda k: (k[:3], "torch" in k))
+    order = sorted(rows, key=lambda k: (k[:3], "torch" in k, "previous" in k))
     header = f"{'contender':34s} {'runs':>4s} {'env steps':>10s} {'wall s':>8s} {'steps/s':>9s} {'x SB3':>6s} " \
              f"{'cpu steps/s':>11s} {'x SB3':>6s} {'peak MB':>8s}"
     print(header)
@@ -168,6 +185,12 @@ def main() -> None:
     print(f"SB3 settings matched to (b): target_update_interval={target_interval} steps "
           f"(10 episodes x {single['mean_episode_steps']:.2f} steps), exploration_fraction={fraction:.3f} "
           f"(epsilon floor after {single['steps_until_epsilon_floor']} steps), learning_starts={single['warmup']}")
+    if args.previous:
+        for now, before in (("(b) rlbam DQL, 1 run, numpy", "(b) previous code, 1 run, numpy"),
+                            (f"(c) rlbam DQL, {args.seeds} runs batched", f"(c) previous code, {args.seeds} runs batched")):
+            if now in rows and before in rows:
+                print(f"{now[:3]} this code / previous code: {rows[now]['cpu_steps_per_s'] / rows[before]['cpu_steps_per_s']:.2f}x "
+                      f"(CPU steps/s), {rows[now]['steps_per_s'] / rows[before]['steps_per_s']:.2f}x (wall)")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"steps": args.steps, "seeds": args.seeds, "results": rows}, handle, indent=2)

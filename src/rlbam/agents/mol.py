@@ -67,7 +67,13 @@ class MOLAgent(TabularAgent):
         self.weights = np.asarray(self.config.weights, dtype=np.float64)
 
     def _scalar_q(self, key: int) -> np.ndarray:
-        return self._row(key) @ self.weights
+        return self.scalarise(self._row(key))
+
+    def scalarise(self, q: np.ndarray) -> np.ndarray:
+        """w . Q(s, a) for each action of the (8, 6) vector Q: elementwise products summed in
+        objective order, never a BLAS product (whose last bits depend on the BLAS kernel, and
+        ties and argmaxes with them: docs/design.md#identical-numbers)."""
+        return (q * self.weights).sum(axis=1)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """The scalarised Q, w . Q(s, a) for the 8 actions (float64) -- what acting and the
@@ -95,7 +101,7 @@ class MOLAgent(TabularAgent):
             target = r
         else:
             nxt = self._row(self.key(next_obs))
-            a_star = self.greedy(nxt @ self.weights)
+            a_star = self.greedy(self.scalarise(nxt))
             target = r + self.config.gamma * nxt[a_star]
         td = target - row[action]
         row[action] += self.config.alpha * td

@@ -209,6 +209,33 @@ def report_command(
 
 
 
+@app.command("compare")
+def compare_command(
+    first: Path = typer.Argument(..., metavar="STUDY_A", help="A study directory (or rlbam train --out run store)."),
+    second: Path = typer.Argument(..., metavar="STUDY_B", help="Another one, e.g. the same study resumed or run with other workers."),
+    limit: int = typer.Option(10, "--limit", min=1, help="Differences to list per run."),
+) -> None:
+    """Check that two studies gave identical numbers: every run file of the same name (method, mode, seed, protocol, config hash) compared field by field, apart from timing and provenance. Exit 0 if identical, 1 if not."""
+    from rlbam.study.compare import compare_studies
+
+    try:
+        result = compare_studies(first, second, limit=limit)
+    except (FileNotFoundError, ValueError) as exc:
+        exit_error(str(exc))
+    for name in result.only_a:
+        console.print(f"only in {escape(str(first))}: {escape(name)}")
+    for name in result.only_b:
+        console.print(f"only in {escape(str(second))}: {escape(name)}")
+    for name, found in result.differences.items():
+        console.print(f"{escape(name)}: differs")
+        for line in found:
+            console.print(f"  {escape(line)}")
+    same = len(result.common) - len(result.differences)
+    console.print(f"{same} of {len(result.common)} common runs identical (timing and provenance aside); "
+                  f"{len(result.only_a)} only in the first, {len(result.only_b)} only in the second")
+    raise typer.Exit(0 if result.identical else 1)
+
+
 @app.command("plot")
 def plot_command(
     target: Path = typer.Argument(..., metavar="RUN_OR_STUDY", help="A training run directory (rlbam train --out), a study directory, or a run record (runs/*.json of either)."),
