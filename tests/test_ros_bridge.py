@@ -520,7 +520,8 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     # --- the bag round trip: ROS4HRI topics + TF -> scene JSON lines; decisions -> trials that score
     assert bag.is_file(), f"no bag; rosbag:\n{(tmp_path / 'rosbag.log').read_text()[-3000:]}"
     scenes_out, trials_out = tmp_path / "bag.scenes.jsonl", tmp_path / "bag.trials.jsonl"
-    conv = subprocess.run([ros_python, "-m", "rlbam.runtime.ros_bag", str(bag), "--scenes", str(scenes_out),
+    # bag2jsonl reads bags with rosbags, from the dev install (no ROS needed)
+    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros_bag", str(bag), "--scenes", str(scenes_out),
                            "--trials", str(trials_out), "--tracked-topic", "/humans/persons/tracked",
                            "--entering-s", str(ENTERING_S), "--leaving-s", str(LEAVING_S)],
                           env=env, capture_output=True, text=True, timeout=120)
@@ -536,9 +537,14 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
             assert (sc.person(slot).x, sc.person(slot).y) == pytest.approx((p["x"], p["y"]), abs=0.01)
     assert any(sc.person(4) is not None and sc.person(4).activity == "leaving" for sc in bag_scenes)
     trials = [json.loads(line) for line in trials_out.read_text().splitlines()]
-    assert len(trials) >= 0.9 * len(decisions) and sum("truth" in tr for tr in trials) >= 0.9 * len(trials)
+    # a truth only while perception was received: the stale ticks after it died have none
+    assert len(trials) >= 0.9 * len(decisions)
+    assert sum(tr["truth"] is not None for tr in trials if tr["source"] != "stale") >= 0.9 * sum(
+        tr["source"] != "stale" for tr in trials)
+    assert all(tr["truth"] is None for tr in trials if tr["source"] == "stale" and tr["age_s"] is not None
+               and tr["age_s"] > 0.6)
     scored = tmp_path / "scored.jsonl"
-    scored.write_text("".join(json.dumps(tr) + "\n" for tr in trials if "truth" in tr))
+    scored.write_text("".join(json.dumps(tr) + "\n" for tr in trials))
     from typer.testing import CliRunner
 
     from rlbam.cli import app
@@ -546,14 +552,16 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     result = CliRunner().invoke(app, ["validate", "--trials", str(scored), "--out", str(tmp_path / "validation")])
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "validation" / "validation.json").read_text())
-    assert report["analysis"]["n"] == sum("truth" in tr for tr in trials)
+    ticks = report["robot_ticks"]
+    assert ticks["scored_ticks"] == sum(tr["truth"] is not None and tr["source"] in ("policy", "hold") for tr in trials)
+    assert report["analysis"]["n"] == ticks["trials"] >= 1 and ticks["checks"]["stale_not_scanning"] == 0
     # the truth is the EA argmax of the scene the node decided on (the known test policy is not
     # EA: it ignores proxemics, so its score here says nothing; that it is scored does)
     from rlbam.saliency import ground_truth
     from rlbam.scene import TARGETS
 
     for tr in trials:
-        if "truth" in tr:
+        if tr["truth"] is not None:
             assert tr["truth"] == TARGETS[ground_truth(Scene.from_dict(tr["scene"]))] and tr["scene"]["t"] == tr["t"]
     # the scenes replay through rlbam run (the same decision core) like any perception stream
     result = CliRunner().invoke(app, ["run", "--policy", str(policy_path), "--source", str(scenes_out), "--lockstep",

@@ -270,17 +270,3 @@ def test_rlbam_without_typer_offers_the_ros_commands_and_says_where_the_rest_run
     assert "ros" in out and "bag2jsonl" in out and "dev install" in out
     assert app(["train"]) == 2
     assert "'train' is not available here" in capsys.readouterr().err
-
-
-def test_bag2jsonl_from_a_python_without_rosbag_prints_the_command():
-    import importlib.util
-
-    from typer.testing import CliRunner
-
-    from rlbam.cli import app
-
-    if importlib.util.find_spec("rosbag") is not None:
-        pytest.skip("this Python has rosbag: bag2jsonl runs here")
-    result = CliRunner().invoke(app, ["bag2jsonl", "robot.bag", "--rate", "30"])
-    assert result.exit_code == 2
-    assert "-m rlbam.runtime.ros_bag robot.bag --rate 30" in result.output

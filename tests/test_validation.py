@@ -297,7 +297,7 @@ GOOD = [
     '{"target": "person2", "confidence": 0.55, "margin": 0.4, "truth": "person1"}',
     '',
     '{"t": 1.5, "target": "environment", "action": 7, "look_at": [3, 0, 1.5], "confidence": null, "margin": null, '
-    '"oversight": false, "source": "empty", "truth": "environment", "scene": {"persons": []}}',
+    '"oversight": false, "truth": "environment", "scene": {"persons": []}}',
 ]
 
 

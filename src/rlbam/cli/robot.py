@@ -329,20 +329,34 @@ def ros_command(
 
 
 
-@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-def bag2jsonl_command(ctx: typer.Context) -> None:
-    """A recorded ROS 1 bag -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
+@app.command("ros-sim", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def ros_sim_command(ctx: typer.Context) -> None:
+    """Publish a simulator scenario as ROS4HRI perception and TF in real time, to drive the gaze node without a robot.
 
-    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on. Needs Debian's python3-rosbag, so it runs under the ROS Python; from another Python this prints the exact command. python -m rlbam.runtime.ros_bag --help (under the ROS Python) lists every option.
+    [--scenario multiparty] [--seconds 60] [--seed 0] [--persons N] [--miss-rate ... --distance-sigma ... --activity-confusion ... --orientation-sigma ...] [--loop] [--tracked-topic ...] [--base-frame base_link] [--object-frame ...]: the tracked ids, is_speaking, gesture, expression and each person's TF frame, the topics rlbam ros reads, plus the simulator's true target as JSON on /rlbam/sim/truth. Runs under the ROS Python (like rlbam ros); from another Python this prints the exact command. python -m rlbam.runtime.ros_sim --help lists every option.
     """
     import importlib.util
     import sys
 
+    from rlbam.runtime import ros_sim
+
+    if importlib.util.find_spec("rospy") is None:
+        from rlbam.runtime.ros_options import not_ros_python_message
+
+        print(not_ros_python_message(list(ctx.args)).replace("rlbam.runtime.ros_bridge", "rlbam.runtime.ros_sim")
+              .replace("rlbam ros:", "rlbam ros-sim:"), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_sim.main(list(ctx.args)))
+
+
+@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def bag2jsonl_command(ctx: typer.Context) -> None:
+    """A recorded bag (ROS 1 .bag, or a ROS 2 bag folder / .db3 / .mcap) -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
+
+    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] [--stale-s 0.5] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on, or null when no tracked-ids message came for --stale-s (perception had stopped). Reads bags with rosbags (no ROS needed) and rlbam's hri_msgs definitions. python -m rlbam.runtime.ros_bag --help lists every option.
+    """
     from rlbam.runtime import ros_bag
 
-    if importlib.util.find_spec("rosbag") is None:
-        print(ros_bag.not_ros_python_message(list(ctx.args)), file=sys.stderr)
-        raise typer.Exit(code=2)
     raise typer.Exit(code=ros_bag.main(list(ctx.args)))
 
 
@@ -402,12 +416,14 @@ def validate_command(
     skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="--policy: " + _PROFILE_CHECK_HELP + " The trials' ground truth is the EA argmax under the same profile."),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="--policy: " + _ALLOW_MISMATCH_HELP),
+    stale_s: float = typer.Option(CoreConfig.stale_after_s, "--stale-s", help="--trials, a robot log: the staleness limit it ran with (rlbam run / ros --stale-s); a decision on older perception is reported, and so is a stale onset later than this plus one tick."),
+    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="--trials, a robot log: its decisions per second (one tick is the onset check's tolerance)."),
 ) -> None:
     """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
 
     With --policy: 448 trials drawn from the simulator (1 person 112, 2 persons 157, 3 persons 112, nobody 67), the ground truth the EA argmax of the true scene, the decision the policy's on the scene as perceived through the perception-noise options (default: our Kinect-like levels), one decision per trial through the robot's GazeDecider; then, unless --no-gap, the same trials noise-free, with each noise source alone and with all, to decompose the accuracy lost beside the paper's 2.5 / 1.5 / 0.9 points.
 
-    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field.
+    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field. A robot's decision log (lines with a source field: rlbam run's output, /rlbam/decision, bag2jsonl's trials) is scored as trials: consecutive policy/hold ticks with the same truth form one trial, and the tables' intervals are over trials; tick-level and trial-level accuracy are shown side by side, and stale, empty and fallback ticks are counted apart with their own checks (docs/robot.md).
 
     Writes report.md, a self-contained report.html, validation.json and fig8.png to --out.
     """
@@ -431,6 +447,9 @@ def validate_command(
             ("--allow-profile-mismatch", allow_profile_mismatch, False)) if value != default]
         if given:
             exit_error(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
+        for option, value in (("--stale-s", stale_s), ("--rate", rate)):
+            if not value > 0 or value == float("inf"):
+                exit_error(f"--{option.lstrip('-')}: must be a number > 0 (got {value:g})")
         if not trials.is_file():
             exit_error(f"--trials: no such file: {trials}")
         import warnings
@@ -438,7 +457,9 @@ def validate_command(
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                results = v.load_trials_jsonl(trials, skip_malformed=skip_malformed, oversight=oversight)
+                read = v.read_trials(trials, skip_malformed=skip_malformed, oversight=oversight,
+                                     stale_after_s=stale_s, rate_hz=rate)
+            results = read.results
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:
             exit_error(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
@@ -446,15 +467,24 @@ def validate_command(
             exit_error(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
             console.print(f"[yellow]warning:[/yellow] {escape(message)}")
-        if not results:
+        ticks = read.ticks.to_dict() if read.ticks is not None else None
+        if not results and ticks is None:
             exit_error(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)
+        if ticks is not None:
+            t = new_table(title="Robot log: tick-level and trial-level accuracy; stale, empty and fallback ticks apart")
+            for i, h in enumerate(v.TICK_HEADERS):
+                t.add_column(h, justify="right" if i == 1 else "left", overflow="fold")
+            for row in v.tick_rows(ticks):
+                t.add_row(*(escape(cell) for cell in row))
+            console.print(t)
         _print_validation(analysis, None)
         try:
-            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials))
+            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials), ticks=ticks)
         except OSError as exc:
             exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
-        console.print(f"{len(results)} trials from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
+        what = f"{ticks['ticks']} ticks grouped into {len(results)} trials" if ticks is not None else f"{len(results)} trials"
+        console.print(f"{what} from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
         return
     if skip_malformed:
         exit_error("--skip-malformed: applies to --trials only")

@@ -11,7 +11,8 @@ import sys
 
 COMMANDS = {
     "ros": ("rlbam.runtime.ros_bridge", "the ROS 1 gaze node (ROS4HRI in, /look_at out)"),
-    "bag2jsonl": ("rlbam.runtime.ros_bag", "a recorded bag -> scene JSON lines and trials"),
+    "ros-sim": ("rlbam.runtime.ros_sim", "a simulator scenario published as ROS4HRI perception and TF"),
+    "bag2jsonl": ("rlbam.runtime.ros_bag", "a recorded bag -> scene JSON lines and trials (needs rosbags)"),
 }
 
 
@@ -20,7 +21,7 @@ def app(argv: list[str] | None = None) -> int:
 
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help") or args[0] not in COMMANDS:
-        lines = ["usage: rlbam {ros,bag2jsonl} ... (this Python has no typer: the ROS install)", ""]
+        lines = ["usage: rlbam {ros,ros-sim,bag2jsonl} ... (this Python has no typer: the ROS install)", ""]
         lines += [f"  {name:<10} {about}" for name, (_, about) in COMMANDS.items()]
         lines += ["", "The other commands (train, run, validate, ...) run from the dev install's rlbam."]
         known = not args or args[0] in ("-h", "--help")

@@ -1,9 +1,11 @@
-"""``rlbam bag2jsonl BAG``: a recorded ROS 1 bag -> scene JSON lines, and the node's decisions -> trials.
+"""``rlbam bag2jsonl BAG``: a recorded ROS 1 or ROS 2 bag -> scene JSON lines, and the node's decisions -> trials.
 
-Runs under the ROS Python (Debian's ``python3-rosbag``)::
+Reads ROS 1 ``.bag`` files and ROS 2 bags (``.db3`` or ``.mcap``) with ``rosbags``
+(:mod:`rlbam.runtime.bag_io`, pure Python, with rlbam's hri_msgs definitions), so it needs
+no ROS install and runs from the dev install::
 
-    ~/.venvs/rlbam-ros/bin/python -m rlbam.runtime.ros_bag robot.bag --scenes scenes.jsonl --trials trials.jsonl
-    rlbam bag2jsonl robot.bag ...        # the same, from either install
+    rlbam bag2jsonl robot.bag --scenes scenes.jsonl --trials trials.jsonl
+    rlbam bag2jsonl robot_ros2_bag/ ...            # ros2 bag record's folder (or its .db3/.mcap)
 
 Scenes
     The ROS4HRI topics (the tracked ids, ``/humans/voices/<id>/is_speaking``,
@@ -18,8 +20,11 @@ Trials
     Each decision record on ``--decision-topic`` (``/rlbam/decision``) becomes a line of
     ``rlbam validate --trials``, with ``truth`` the EA argmax of the scene the node decided on
     (the matching ``/rlbam/scene`` message, by time stamp): the paper's ground truth, the EA
-    formula applied to the observed cues; and that scene under ``scene``. A lab that annotates
-    the truth by hand overwrites the ``truth`` field.
+    formula applied to the observed cues; and that scene under ``scene``. The truth comes only
+    from perception actually received: when the newest tracked-ids message in the bag is older
+    than ``--stale-s`` at the decision, the node was deciding on a scene it kept after
+    perception stopped, and ``truth`` is null (``validate`` counts such ticks apart). A lab
+    that annotates the truth by hand overwrites the ``truth`` field.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rlbam.runtime.bag_io import FrameGraph, bag_kind, messages
+from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.ros_scene import SceneTracker, TrackerConfig
 from rlbam.saliency import ground_truth
 from rlbam.scene import TARGETS, Scene, SceneError, parse_scene
@@ -43,9 +50,10 @@ _MATCH = re.compile(r"^/humans/persons/([^/]+)/(voice|body|face)_id$")
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rlbam bag2jsonl", description=(
-        "A recorded ROS 1 bag of ROS4HRI perception and TF -> rlbam scene JSON lines; "
+        "A recorded bag (ROS 1 .bag, or ROS 2 .db3/.mcap, read with rosbags) of ROS4HRI perception and TF -> rlbam scene JSON lines; "
         "the rlbam node's decisions in it -> trials for rlbam validate --trials."))
-    p.add_argument("bag", type=Path, help="the .bag file (rosbag record)")
+    p.add_argument("bag", type=Path, help="the ROS 1 .bag file (rosbag record) or the ROS 2 bag folder (ros2 bag record; "
+                   "or its .db3 / .mcap file)")
     p.add_argument("--scenes", type=Path, help="write the scenes here (JSON lines; default BAG with .scenes.jsonl)")
     p.add_argument("--trials", type=Path, help="write the decisions as trials here (default BAG with .trials.jsonl; "
                    "nothing is written when the bag holds no decisions)")
@@ -64,6 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"as the node's: a gesture or expression holds this long (default {t.cue_timeout_s:g})")
     p.add_argument("--leaving-speed", type=float, default=t.leaving_speed_mps,
                    help=f"as the node's: moving away faster than this (m/s) is 'leaving' (default {t.leaving_speed_mps:g})")
+    p.add_argument("--stale-s", type=float, default=CoreConfig.stale_after_s,
+                   help="a decision made when the newest tracked-ids message is older than this gets no truth "
+                        f"(the node kept its last scene, perception had stopped; default {CoreConfig.stale_after_s:g}, "
+                        "the node's --stale-s; 0: always a truth)")
     p.add_argument("--decision-topic", default="/rlbam/decision", help="the node's decision records (default /rlbam/decision)")
     p.add_argument("--scene-topic", default="/rlbam/scene", help="the scenes the node decided on (default /rlbam/scene)")
     return p
@@ -73,18 +85,15 @@ class _BagScenes:
     """The ROS node's perception side, fed from a bag instead of subscriptions."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        import rospy
-        import tf2_ros
-
-        self.rospy, self.tf2_ros = rospy, tf2_ros
         self.args = args
         self.prefix = args.frame_prefix or ("person_" if "/persons/" in args.tracked_topic else "body_")
         self.tracker = SceneTracker(TrackerConfig(entering_s=args.entering_s, leaving_s=args.leaving_s,
                                                   cue_timeout_s=args.cue_timeout_s,
                                                   leaving_speed_mps=args.leaving_speed, rate_hz=args.rate))
-        self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(3600.0), debug=False)
+        self.tf = FrameGraph()
         self.match: dict[str, dict[str, str]] = {"voice": {}, "body": {}, "face": {}}  # cue id -> track id
         self.t0: float | None = None  # time of the first tracked-ids message
+        self.last_tracked: float | None = None  # bag time of the newest tracked-ids message
         self.speaking: dict[str, bool] = {}  # voice id -> its last is_speaking
 
     def _track_of(self, feature: str, cue_id: str) -> str:
@@ -94,13 +103,11 @@ class _BagScenes:
         tr = self.tracker
         if topic in ("/tf", "/tf_static"):
             for transform in msg.transforms:
-                if topic == "/tf_static":
-                    self.tf.set_transform_static(transform, "bag")
-                else:
-                    self.tf.set_transform(transform, "bag")
+                self.tf.set(transform)
         elif topic == self.args.tracked_topic:
             if self.t0 is None:
                 self.t0 = t
+            self.last_tracked = t
             tr.set_tracked(msg.ids, t - self.t0)
         elif m := _MATCH.match(topic):
             if msg.data.strip():
@@ -116,34 +123,42 @@ class _BagScenes:
         elif m := _EXPRESSION.match(topic):
             tr.set_expression(self._track_of("face", m.group(1)), msg.expression, t - self.t0)
 
-    def _lookup(self, frame: str):
-        tf2 = self.tf2_ros
-        try:
-            return self.tf.lookup_transform(self.args.base_frame, frame, self.rospy.Time(0))
-        except (tf2.LookupException, tf2.ConnectivityException, tf2.ExtrapolationException):
-            return None
-
     def scene(self, t: float) -> Scene:
         now = t - (self.t0 or 0.0)
         tr = self.tracker
         for voice, state in self.speaking.items():
             tr.set_speaking(self._track_of("voice", voice), state, now)
         for track_id in tr.live_ids():
-            found = self._lookup(self.prefix + track_id)
+            found = self.tf.lookup(self.args.base_frame, self.prefix + track_id)
             if found is not None:
-                p, q = found.transform.translation, found.transform.rotation
-                tr.set_transform(track_id, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), now)
+                tr.set_transform(track_id, found[0], found[1], now)
         if self.args.object_frame:
-            found = self._lookup(self.args.object_frame)
+            found = self.tf.lookup(self.args.base_frame, self.args.object_frame)
             if found is not None:
-                tr.set_object(found.transform.translation.x, found.transform.translation.y)
+                tr.set_object(found[0][0], found[0][1])
         return tr.tick(now, t=round(now, 6))
 
 
-def _trial(record: dict[str, Any], scenes: dict[float, dict[str, Any]]) -> dict[str, Any]:
+#: Scenes of /rlbam/scene kept to match the decisions that follow them (the node publishes a
+#: tick's scene just before its decision); older ones are dropped, so memory stays bounded.
+KEEP_SCENES = 300
+
+
+def perception_live(perception_age_s: float | None, stale_s: float, rate_hz: float) -> bool:
+    """Whether perception was being received at a decision: the newest tracked-ids message in the
+    bag at most ``stale_s`` old, plus one tick (the recorder receives the decision a few ms after
+    the node made it, and the node's own age is sampled at its ticks)."""
+    return perception_age_s is not None and (stale_s <= 0 or perception_age_s <= stale_s + 1.0 / rate_hz)
+
+
+def trial_of(record: dict[str, Any], scene: dict[str, Any] | None, live: bool) -> dict[str, Any]:
+    """A decision record as a trial: its truth the EA argmax of the scene it was decided on, but
+    only while perception was actually received (``live``: :func:`perception_live`); otherwise
+    ``truth`` is null and the tick is counted apart, never scored (the node keeps its last scene
+    after perception stops: that is no truth)."""
     trial = dict(record)
-    scene = scenes.get(record.get("t"))
-    if scene is not None:
+    trial["truth"] = None
+    if scene is not None and live:
         try:
             trial["truth"] = TARGETS[ground_truth(parse_scene(scene))]
             trial["scene"] = scene
@@ -153,76 +168,88 @@ def _trial(record: dict[str, Any], scenes: dict[float, dict[str, Any]]) -> dict[
 
 
 def convert(args: argparse.Namespace) -> dict[str, int]:
-    import rosbag
-
-    scenes_path = args.scenes or args.bag.with_suffix(".scenes.jsonl")
-    trials_path = args.trials or args.bag.with_suffix(".trials.jsonl")
+    scenes_path = args.scenes or _beside(args.bag, ".scenes.jsonl")
+    trials_path = args.trials or _beside(args.bag, ".trials.jsonl")
     feeder = _BagScenes(args)
     period = 1.0 / args.rate
-    decisions: list[dict[str, Any]] = []
     decided_on: dict[float, dict[str, Any]] = {}
-    n_scenes = 0
+    counts = {"scenes": 0, "decisions": 0, "with_truth": 0, "no_perception": 0}
     next_tick: float | None = None
     last_t = None
-    with rosbag.Bag(str(args.bag)) as bag, open(scenes_path, "w", encoding="utf-8") as out:
-        for topic, msg, stamp in bag.read_messages():
-            t = stamp.to_sec()
-            while next_tick is not None and next_tick <= t:
+    trials_out = None
+    try:
+        with open(scenes_path, "w", encoding="utf-8") as out:
+            for m in messages(args.bag):
+                t = m.t
+                while next_tick is not None and next_tick <= t:
+                    out.write(feeder.scene(next_tick).to_json() + "\n")
+                    counts["scenes"] += 1
+                    next_tick += period
+                if m.topic == args.decision_topic:
+                    record = json.loads(m.msg.data)
+                    age = None if feeder.last_tracked is None else t - feeder.last_tracked
+                    live = perception_live(age, args.stale_s, args.rate)
+                    trial = trial_of(record, decided_on.get(record.get("t")), live)
+                    if trials_out is None:
+                        trials_out = open(trials_path, "w", encoding="utf-8")
+                    trials_out.write(json.dumps(trial, separators=(",", ":")) + "\n")
+                    counts["decisions"] += 1
+                    counts["with_truth"] += trial["truth"] is not None
+                    counts["no_perception"] += not live
+                elif m.topic == args.scene_topic:
+                    data = json.loads(m.msg.data)
+                    decided_on[data.get("t")] = data
+                    while len(decided_on) > KEEP_SCENES:
+                        del decided_on[next(iter(decided_on))]
+                else:
+                    feeder.feed(m.topic, m.msg, t)
+                    if next_tick is None and feeder.t0 is not None:
+                        next_tick = feeder.t0
+                last_t = t
+            if next_tick is not None and last_t is not None and next_tick <= last_t + 1e-9:
                 out.write(feeder.scene(next_tick).to_json() + "\n")
-                n_scenes += 1
-                next_tick += period
-            if topic == args.decision_topic:
-                decisions.append(json.loads(msg.data))
-            elif topic == args.scene_topic:
-                data = json.loads(msg.data)
-                decided_on[data.get("t")] = data
-            else:
-                feeder.feed(topic, msg, t)
-                if next_tick is None and feeder.t0 is not None:
-                    next_tick = feeder.t0
-            last_t = t
-        if next_tick is not None and last_t is not None and next_tick <= last_t + 1e-9:
-            out.write(feeder.scene(next_tick).to_json() + "\n")
-            n_scenes += 1
-    n_trials = 0
-    if decisions:
-        with open(trials_path, "w", encoding="utf-8") as out:
-            for record in decisions:
-                trial = _trial(record, decided_on)
-                n_trials += "truth" in trial
-                out.write(json.dumps(trial, separators=(",", ":")) + "\n")
-    print(f"{args.bag}: {n_scenes} scenes -> {scenes_path}"
-          + (f"; {len(decisions)} decisions ({n_trials} with the EA truth of their scene) -> {trials_path}"
-             if decisions else "; no decisions on " + args.decision_topic), file=sys.stderr)
-    return {"scenes": n_scenes, "decisions": len(decisions), "with_truth": n_trials}
+                counts["scenes"] += 1
+    finally:
+        if trials_out is not None:
+            trials_out.close()
+    d = counts["decisions"]
+    print(f"{args.bag}: {counts['scenes']} scenes -> {scenes_path}"
+          + (f"; {d} decisions ({counts['with_truth']} with the EA truth of their scene, {counts['no_perception']} "
+             f"without perception received for over {args.stale_s:g} s) -> {trials_path}"
+             if d else "; no decisions on " + args.decision_topic), file=sys.stderr)
+    return counts
 
 
-def not_ros_python_message(argv: list[str]) -> str:
-    from rlbam.runtime.ros_options import ros_venv, setup_commands
-
-    venv_python = ros_venv() / "bin" / "python"
-    import shlex
-
-    lines = ["rlbam bag2jsonl: this Python cannot import rosbag (Debian's python3-rosbag); it runs under the ROS Python."]
-    if not venv_python.exists():
-        lines += ["Set up once (from the rlbam source tree):", *(f"  {c}" for c in setup_commands())]
-    lines += ["Run:", f"  {shlex.join([str(venv_python), '-m', 'rlbam.runtime.ros_bag', *argv])}"]
-    return "\n".join(lines)
+def _beside(bag: Path, suffix: str) -> Path:
+    """BAG.scenes.jsonl beside a .bag file or a ROS 2 bag folder."""
+    bag = Path(bag)
+    if bag.is_dir():
+        return bag.parent / (bag.name + suffix)
+    return bag.with_suffix(suffix)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        import rosbag  # noqa: F401
+        import rosbags  # noqa: F401
     except ImportError:
-        print(not_ros_python_message(argv), file=sys.stderr)
+        print("rlbam bag2jsonl: this Python cannot import rosbags (pip install rosbags, as rlbam's dev install "
+              "does); run it from the dev install: rlbam bag2jsonl " + " ".join(argv), file=sys.stderr)
         return 2
     args = build_parser().parse_args(argv)
-    if not args.bag.is_file():
-        print(f"error: BAG: no such file: {args.bag}", file=sys.stderr)
+    if not args.bag.exists():
+        print(f"error: BAG: no such file or folder: {args.bag}", file=sys.stderr)
+        return 2
+    try:
+        bag_kind(args.bag)
+    except ValueError as exc:
+        print(f"error: BAG: {exc}", file=sys.stderr)
         return 2
     if not args.rate > 0:
         print(f"error: --rate: must be > 0 (got {args.rate})", file=sys.stderr)
+        return 2
+    if not args.stale_s >= 0:
+        print(f"error: --stale-s: must be >= 0 (got {args.stale_s})", file=sys.stderr)
         return 2
     try:
         TrackerConfig(entering_s=args.entering_s, leaving_s=args.leaving_s, cue_timeout_s=args.cue_timeout_s,
@@ -237,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # rosbag.ROSBagException and friends: a bad bag is a user error
+    except Exception as exc:  # rosbags' reader errors and friends: a bad bag is a user error
         print(f"error: BAG: cannot read {args.bag}: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
     return 0

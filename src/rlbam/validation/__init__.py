@@ -73,8 +73,16 @@ from rlbam.validation.lab_trials import (
     TrialProblem,
     TrialsFileError,
     parse_trial,
+    read_trials,
+    TrialsRead,
     load_trials_jsonl,
     write_trials_jsonl,
+)
+from rlbam.validation.robot_ticks import (
+    TICK_HEADERS,
+    TickGrouper,
+    TickReport,
+    tick_rows,
 )
 from rlbam.validation.report import (
     draw_confusion,
@@ -114,6 +122,10 @@ __all__ = [
     "TABLE_VII_HEADERS",
     "TABLE_VI_HEADERS",
     "THREE",
+    "TICK_HEADERS",
+    "TickGrouper",
+    "TickReport",
+    "TrialsRead",
     "TRIAL_OPTIONAL",
     "TRIAL_REQUIRED",
     "TWO",
@@ -143,7 +155,9 @@ __all__ = [
     "parse_trial",
     "perceive_trials",
     "run_trials",
+    "read_trials",
     "table_vi",
+    "tick_rows",
     "table_vi_rows",
     "table_vii",
     "table_vii_rows",

@@ -13,7 +13,9 @@ from typing import Any
 from rlbam import jsonio
 from rlbam.atomic_io import atomic_write_text
 from rlbam.checks import is_int, is_number
-from rlbam.runtime.decision import OversightConfig
+from rlbam.runtime.core import CoreConfig
+from rlbam.runtime.decision import DECISION_SOURCES, OversightConfig
+from rlbam.saliency import RATE_HZ
 from rlbam.scene import (
     TARGETS,
     Scene,
@@ -28,6 +30,10 @@ from rlbam.validation.protocol import (
     UNSPECIFIED,
     TrialResult,
 )
+from rlbam.validation.robot_ticks import TickGrouper, TickReport
+
+#: A tick's sources: the decision core's, and the fallback for unusable Q-values.
+TICK_SOURCES = (*DECISION_SOURCES, "invalid_q")
 
 
 # --------------------------------------------------------------------------- a lab's trials
@@ -46,15 +52,22 @@ class TrialProblem:
         return f"line {self.line}: {self.field}: {self.reason} (got {text})"
 
 
-class TrialsFileError(ValueError):
-    """A trials file with malformed lines; ``problems`` lists every one (line, field, reason)."""
+#: Malformed lines listed one by one (in the error, or as warnings); the rest are counted.
+SHOW_PROBLEMS = 20
 
-    def __init__(self, path: str | Path, problems: Sequence[TrialProblem]):
+
+class TrialsFileError(ValueError):
+    """A trials file with malformed lines; ``problems`` lists the first :data:`SHOW_PROBLEMS`
+    (line, field, reason), ``count`` how many there are in all."""
+
+    def __init__(self, path: str | Path, problems: Sequence[TrialProblem], count: int | None = None):
         self.path = str(path)
         self.problems = list(problems)
-        shown = "\n  ".join(str(p) for p in self.problems[:20])
-        more = f"\n  ... and {len(self.problems) - 20} more" if len(self.problems) > 20 else ""
-        super().__init__(f"{path}: {len(self.problems)} malformed line(s):\n  {shown}{more}")
+        self.count = len(self.problems) if count is None else count
+        shown = "\n  ".join(str(p) for p in self.problems[:SHOW_PROBLEMS])
+        more = f"\n  ... and {self.count - len(self.problems[:SHOW_PROBLEMS])} more" \
+            if self.count > len(self.problems[:SHOW_PROBLEMS]) else ""
+        super().__init__(f"{path}: {self.count} malformed line(s):\n  {shown}{more}")
 
 
 _MISSING = object()
@@ -83,9 +96,15 @@ def parse_trial(data: Any, line: int, index: int, oversight: OversightConfig = O
     for key in TRIAL_REQUIRED:
         if key not in data:
             raise bad(key, "<missing>", "required field is missing")
-    names = {}
+    tick = "source" in data  # a decision record: one tick of the 30 Hz loop (robot_ticks)
+    if tick and data["source"] not in TICK_SOURCES:
+        raise bad("source", data["source"], f"must be one of {', '.join(TICK_SOURCES)}")
+    names: dict[str, Any] = {}
     for key in ("target", "truth"):
         value = data[key]
+        if key == "truth" and value is None and tick:
+            names[key] = None  # a tick without perception received: counted apart, never scored
+            continue
         if not isinstance(value, str) or value not in TARGETS:
             raise bad(key, value, f"must be one of {', '.join(TARGETS)}")
         names[key] = value
@@ -135,8 +154,87 @@ def _unwrap_echo(text: str) -> str:
     return text
 
 
+@dataclass
+class TrialsRead:
+    """What a trials file holds: the trials to score (a robot log's ticks grouped into trials),
+    and for a robot log the tick report (:class:`~rlbam.validation.robot_ticks.TickReport`)."""
+
+    results: list[TrialResult]
+    ticks: TickReport | None
+    malformed: int = 0  # lines skipped (with skip_malformed)
+
+
+def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: OversightConfig = OversightConfig(),
+                stale_after_s: float = CoreConfig.stale_after_s, rate_hz: float = RATE_HZ,
+                max_line_bytes: int = jsonio.MAX_LINE_BYTES) -> TrialsRead:
+    """A trials file, read line by line (memory grows with the trials, not the ticks or the file).
+
+    Lines without ``source`` are trials, one each. Lines with it are ticks of the robot's
+    decision log, grouped into trials by :class:`~rlbam.validation.robot_ticks.TickGrouper`
+    (stretches of one true target; stale, empty and fallback ticks counted apart, checked
+    against ``stale_after_s`` and ``rate_hz``). See :func:`load_trials_jsonl` for the format and
+    the handling of malformed lines; with ``skip_malformed`` the first :data:`SHOW_PROBLEMS`
+    skipped lines are warned about one by one, the rest in one count.
+    """
+    problems: list[TrialProblem] = []
+    n_problems = 0
+    results: list[TrialResult] = []
+    grouper: TickGrouper | None = None
+
+    def problem(p: TrialProblem) -> None:
+        nonlocal n_problems
+        n_problems += 1
+        if len(problems) < SHOW_PROBLEMS:
+            problems.append(p)
+
+    def keep(trial: TrialResult | None) -> None:
+        if trial is not None:
+            results.append(trial)
+
+    with open(path, "rb") as handle:
+        # \n is the only line separator (a U+2028 in a note is text, not a line break), and each
+        # line is decoded alone: one bad byte spoils its own line only (docs/design.md#strict-json)
+        for number, raw in enumerate(jsonio.read_lines(handle, max_line_bytes), start=1):
+            if isinstance(raw, jsonio.OverlongLine):
+                problem(TrialProblem(number, "line", f"<{raw.length} bytes>", raw.reason))
+                continue
+            raw = raw[:-1] if raw.endswith(b"\n") else raw
+            if not raw.strip() or raw.strip() == b"---":  # "---": rostopic echo's message separator
+                continue
+            try:
+                data = jsonio.loads(_unwrap_echo(jsonio.decode_utf8(raw, line=number)))
+            except jsonio.JsonError as exc:
+                field = "line" if exc.field == "document" else exc.field
+                problem(TrialProblem(number, field, exc.value, exc.reason))
+                continue
+            try:
+                trial = parse_trial(data, number, len(results), oversight)
+            except ValueError as exc:
+                problem(getattr(exc, "problem", TrialProblem(number, "trial", data, str(exc))))
+                continue
+            if isinstance(data, dict) and "source" in data:
+                if grouper is None:
+                    grouper = TickGrouper(stale_after_s, rate_hz)
+                keep(grouper.add(data, trial, len(results)))
+            else:
+                if grouper is not None:
+                    keep(grouper.finish(len(results)))
+                    trial = parse_trial(data, number, len(results), oversight)  # its index after the closed trial
+                results.append(trial)
+    if grouper is not None:
+        keep(grouper.finish(len(results)))
+    if n_problems and not skip_malformed:
+        raise TrialsFileError(path, problems, n_problems)
+    for p in problems:
+        warnings.warn(f"{path}: skipped {p}", stacklevel=3)
+    if n_problems > len(problems):
+        warnings.warn(f"{path}: skipped {n_problems - len(problems)} more malformed line(s)", stacklevel=3)
+    return TrialsRead(results, grouper.report if grouper is not None else None, n_problems)
+
+
 def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
-                      oversight: OversightConfig = OversightConfig()) -> list[TrialResult]:
+                      oversight: OversightConfig = OversightConfig(), stale_after_s: float = CoreConfig.stale_after_s,
+                      rate_hz: float = RATE_HZ) -> list[TrialResult]:
     """A lab's logged trials: one JSON object per line, blank lines ignored.
 
     Each line: ``target``, ``confidence``, ``margin`` (the decision; confidence and margin may
@@ -149,35 +247,17 @@ def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
     must not pass silently). Lines as ``rostopic echo /rlbam/decision`` prints them
     (``data: "<json>"``, ``---`` between messages) are read as the JSON they quote.
 
+    A line with ``source`` is a tick of the robot's 30 Hz decision log: ticks are grouped into
+    trials (:mod:`rlbam.validation.robot_ticks`; its ``truth`` may be null when no perception
+    was received); :func:`read_trials` also returns their tick report.
+
     Malformed lines: by default the whole file is rejected with a :class:`TrialsFileError`
-    listing every one (line number, field, reason), because scoring a robot on a silently
-    thinned set would bias its accuracy; with ``skip_malformed`` they are skipped, each with
-    a warning, and the rest is returned.
+    listing the first ones (line number, field, reason) and their count, because scoring a
+    robot on a silently thinned set would bias its accuracy; with ``skip_malformed`` they are
+    skipped, with a warning each (the first 20, then a count), and the rest is returned.
     """
-    problems: list[TrialProblem] = []
-    results: list[TrialResult] = []
-    with open(path, "rb") as handle:
-        data_bytes = handle.read()
-    # \n is the only line separator (a U+2028 in a note is text, not a line break), and each
-    # line is decoded alone: one bad byte spoils its own line only (docs/design.md#strict-json)
-    for number, raw in enumerate(jsonio.split_lines(data_bytes), start=1):
-        if not raw.strip() or raw.strip() == b"---":  # "---": rostopic echo's message separator
-            continue
-        try:
-            data = jsonio.loads(_unwrap_echo(jsonio.decode_utf8(raw, line=number)))
-        except jsonio.JsonError as exc:
-            field = "line" if exc.field == "document" else exc.field
-            problems.append(TrialProblem(number, field, exc.value, exc.reason))
-            continue
-        try:
-            results.append(parse_trial(data, number, len(results), oversight))
-        except ValueError as exc:
-            problems.append(getattr(exc, "problem", TrialProblem(number, "trial", data, str(exc))))
-    if problems and not skip_malformed:
-        raise TrialsFileError(path, problems)
-    for p in problems:
-        warnings.warn(f"{path}: skipped {p}", stacklevel=2)
-    return results
+    return read_trials(path, skip_malformed=skip_malformed, oversight=oversight, stale_after_s=stale_after_s,
+                       rate_hz=rate_hz).results
 
 
 def write_trials_jsonl(results: Iterable[TrialResult], path: str | Path) -> Path:

@@ -224,7 +224,8 @@ def consistency_notes() -> list[str]:
 
 
 def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, config: ValidationConfig | None,
-                 fig_path: Path, source: str | None = None, version: str | None = None):
+                 fig_path: Path, source: str | None = None, version: str | None = None,
+                 ticks: Mapping[str, Any] | None = None):
     doc = Doc()
     n = analysis["n"]
     doc.add(Para(f"Real-world validation protocol of the paper (Sec. VI.C): {n} trials"
@@ -248,6 +249,16 @@ def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, con
                      "GazeDecider, once per trial."))
     if analysis["notes"]:
         doc.add(Bullets(list(analysis["notes"])))
+    if ticks is not None:
+        from rlbam.validation.robot_ticks import TICK_HEADERS, tick_rows
+
+        doc.add(Heading(2, "Robot log: ticks and trials"),
+                Para("The log's lines are ticks of the 30 Hz loop. Consecutive policy/hold ticks with the same true target "
+                     "form one trial (its decision: the target looked at for most of its ticks); the tables below score "
+                     "those trials, so that their intervals do not treat correlated ticks as independent. Stale, empty "
+                     "and fallback ticks are counted apart with their own checks, never as a wrong gaze "
+                     "(docs/design.md#robot-logs-scored-as-trials)."),
+                Table(TICK_HEADERS, tick_rows(ticks), "Tick-level and trial-level accuracy, and the fallback checks"))
     doc.add(Heading(2, "2. Table VI: accuracy by state category"),
             Table(TABLE_VI_HEADERS, table_vi_rows(analysis), "Table VI (ours beside the paper's)"))
     doc.add(Heading(2, "3. Fig. 8: confusion matrix"), Image(fig_path, fig_path.name,
@@ -286,18 +297,19 @@ def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, con
 
 
 def write_validation_report(out_dir: str | Path, analysis: Mapping[str, Any], gap: Mapping[str, Any] | None = None,
-                            config: ValidationConfig | None = None, *, source: str | None = None) -> tuple[Path, Path]:
+                            config: ValidationConfig | None = None, *, source: str | None = None,
+                            ticks: Mapping[str, Any] | None = None) -> tuple[Path, Path]:
     """Write ``report.md``, ``report.html`` (self-contained: the figure embedded),
     ``validation.json`` and ``fig8.png`` into ``out_dir``; return the two report paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig = draw_confusion(analysis["confusion"], out_dir / "fig8.png")
     version = code_version()  # a few git calls: once
-    doc = build_report(analysis, gap, config, fig, source, version)
+    doc = build_report(analysis, gap, config, fig, source, version, ticks)
     md, html = write_documents(doc, "RLBAM real-world validation protocol: report", out_dir)
     write_json(out_dir / "validation.json", {
         "source": source, "code": version, "config": config.to_dict() if config is not None else None,
-        "analysis": analysis, "gap": gap,
+        "analysis": analysis, "gap": gap, "robot_ticks": ticks,
         "paper": {"table_vi": paper.TABLE_VI, "table_vii": paper.TABLE_VII, "table_vii_macro": paper.TABLE_VII_MACRO,
                   "confidence": paper.VALIDATION_CONFIDENCE, "sim_to_real_gap": paper.SIM_TO_REAL_GAP,
                   "consistency": paper_consistency()},
