@@ -1,10 +1,12 @@
 <?xml version="1.0"?>
-<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros_bridge (see its help).
-     ROS_PACKAGE_PATH=/path/to/rlbam roslaunch rlbam gaze.launch policy:=$PWD/policy.npz [rviz:=true]
+<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros_bridge (see its help); the
+     decision core's settings have the names and defaults of rlbam.runtime.option_table (rlbam run's too:
+     tests/test_option_table.py checks this file against it).
+     ROS_PACKAGE_PATH=/path/to/rlbam roslaunch rlbam gaze.launch policy:=policy.npz [rviz:=true]
      No catkin build: scripts/gaze_node runs the node under the ROS Python ($RLBAM_ROS_PYTHON, else
      $RLBAM_ROS_VENV or ~/.venvs/rlbam-ros, else /usr/bin/python3) with this checkout's src/. -->
 <launch>
-  <arg name="policy" doc="the exported policy (.npz); an absolute path (roslaunch starts nodes in ROS_HOME)"/>
+  <arg name="policy" doc="the exported policy (.npz); a relative path is looked for where roslaunch was started, then in ROS_HOME"/>
   <arg name="tracked_topic" default="/humans/bodies/tracked" doc="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked or /humans/persons/tracked"/>
   <arg name="frame_prefix" default="" doc="TF frame of an id = prefix + id (empty: body_ for bodies, person_ for persons)"/>
   <arg name="base_frame" default="base_link" doc="the robot frame positions are looked up in, and the frame of /look_at and the markers"/>
@@ -40,6 +42,8 @@
   <arg name="rviz" default="false" doc="also start RViz with rviz/rlbam.rviz"/>
 
   <node pkg="rlbam" type="gaze_node" name="$(arg node_name)" output="screen" required="true">
+    <!-- roslaunch starts the node in ROS_HOME: tell it where roslaunch was started, for a relative policy:= -->
+    <env name="RLBAM_LAUNCH_DIR" value="$(optenv PWD)"/>
     <param name="policy" type="str" value="$(arg policy)"/>
     <param name="tracked_topic" type="str" value="$(arg tracked_topic)"/>
     <param name="frame_prefix" type="str" value="$(arg frame_prefix)"/>

@@ -56,6 +56,8 @@ def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[st
     port, master, env = _loopback_master(tmp_path)
     env["ROS_PACKAGE_PATH"] = str(REPO)
     env["RLBAM_ROS_PYTHON"] = ros_python
+    if cwd is not None:
+        env["PWD"] = str(cwd)  # as the shell sets it for roslaunch
     listener = tmp_path / "listener.py"
     listener.write_text(LISTENER)
     bag = tmp_path / "sim.bag"
@@ -109,9 +111,10 @@ def measure(got: dict) -> dict:
 
 
 def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_path):
-    policy = known_policy().save(tmp_path / "policy.npz")
-    got = run_session(tmp_path, ros_python, policy, ["--scenario", "multiparty", "--seconds", "6", "--seed", "1"],
-                      listen_s=11.0)
+    known_policy().save(tmp_path / "policy.npz")
+    # policy:= relative to where roslaunch is started (the node itself starts in ROS_HOME)
+    got = run_session(tmp_path, ros_python, Path("policy.npz"), ["--scenario", "multiparty", "--seconds", "6", "--seed", "1"],
+                      listen_s=11.0, cwd=tmp_path)
     assert got["node_alive"], got["logs"]["node"][-3000:]
     assert "rlbam ros-sim: multiparty, 6 s, seed 1" in got["logs"]["sim"]
     # the simulator's persons, tracked under ros-sim's ids, and its truth stream
@@ -149,3 +152,19 @@ def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_pa
     ticks = json.loads((tmp_path / "val" / "validation.json").read_text())["robot_ticks"]
     assert ticks["checks"]["stale_not_scanning"] == 0 and ticks["checks"]["late_decisions"] == 0
     assert ticks["checks"]["stale_onsets"] >= 1 and ticks["trials"] >= 1
+
+
+def test_a_missing_relative_policy_names_the_paths_tried(ros_python, tmp_path):
+    port, master, env = _loopback_master(tmp_path)
+    env.update(ROS_PACKAGE_PATH=str(REPO), RLBAM_ROS_PYTHON=ros_python, PWD=str(tmp_path))
+    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        _wait_for_master(master, core, timeout=30.0)
+        launch = subprocess.run(["roslaunch", "rlbam", "gaze.launch", "policy:=lab_policy.npz"], env=env, cwd=tmp_path,
+                                capture_output=True, text=True, timeout=90, stdin=subprocess.DEVNULL)
+    finally:
+        _stop(core)
+    text = launch.stdout + launch.stderr
+    assert "--policy: lab_policy.npz: no such file; tried " + str(tmp_path / "lab_policy.npz") in text, text[-3000:]
+    assert str(tmp_path / "ros_home" / "lab_policy.npz") in text and "policy:=$PWD/lab_policy.npz" in text

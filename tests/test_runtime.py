@@ -561,7 +561,8 @@ def test_run_option_errors_name_the_option_and_value(tmp_path, policy_file):
     base = ["run", "--policy", str(policy_file), "--source", str(stream)]
     cases = [
         (base + ["--rate", "0"], ["--rate", "0"]),
-        (base + ["--stale-after", "-1"], ["--stale-after", "-1"]),
+        (base + ["--stale-after", "-1"], ["--stale-s", "-1"]),  # the former name, reported by the current one
+        (base + ["--stale-s", "-1"], ["--stale-s", "-1"]),
         (base + ["--min-confidence", "1.5"], ["--min-confidence", "1.5"]),
         (base + ["--min-margin", "-2"], ["--min-margin", "-2"]),
         (base + ["--miss-rate", "0.1"], ["--miss-rate", "sim:"]),

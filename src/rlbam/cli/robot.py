@@ -39,18 +39,29 @@ from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 # The runtime's own defaults (one home each): rlbam run starts where the ROS node does.
 _STABILITY, _CUE_FILTER = StabilityConfig(), CueFilterConfig()
 
+def _shared_option(name: str) -> Any:
+    """A setting of rlbam.runtime.option_table: run, ros and gaze.launch share its name and default."""
+    from rlbam.runtime.option_table import shared
+
+    opt = shared(name)
+    if opt.default is True:
+        return typer.Option(True, f"{opt.flag}/--no-{opt.flag[2:]}", help=opt.help)
+    alias = f" (also {opt.old_run_name}, its former name)" if opt.old_run_name else ""
+    return typer.Option(opt.default, *opt.run_flags(), help=opt.help + alias)
+
+
 _RUN_OPTIONS = {
     "rate_hz": "--rate",
-    "stale_after_s": "--stale-after",
+    "stale_after_s": "--stale-s",
     "min_confidence": "--min-confidence",
     "min_margin": "--min-margin",
-    "scan_period_s": "--scan-period",
-    "scan_amplitude_deg": "--scan-amplitude",
+    "scan_period_s": "--scan-period-s",
+    "scan_amplitude_deg": "--scan-amplitude-deg",
     "duration_s": "--seconds",
-    "min_dwell_s": "--dwell",
+    "min_dwell_s": "--dwell-s",
     "confirm_ticks": "--confirm-ticks",
     "switch_margin": "--switch-margin",
-    "cut_window_s": "--cut-window",
+    "cut_window_s": "--cut-window-s",
     "confirm_frames": "--confirm-frames",
     "position_alpha": "--smoothing",
     "coast_frames": "--coast-frames",
@@ -161,26 +172,26 @@ def run_command(
     policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy, run with numpy alone: the paper's MLP (rlbam-mlp-policy/1) or the set network (rlbam-set-policy/1, up to its N persons per scene; docs/design.md#crowds-beyond-six)."),
     source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
     sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
-    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
+    rate: float = _shared_option("rate"),
     lockstep: bool = typer.Option(False, "--lockstep", help="One decision per good frame, in order, as fast as possible (replaying logged streams, tests); no clock and no staleness."),
-    stale_after: float = typer.Option(CoreConfig.stale_after_s, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
-    min_confidence: float = typer.Option(MIN_CONFIDENCE, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (default: the paper's, Sec. VI.C)."),
-    min_margin: float = typer.Option(MIN_MARGIN, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (default: the paper's)."),
-    scan_period: float = typer.Option(CoreConfig.scan_period_s, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
-    scan_amplitude: float = typer.Option(CoreConfig.scan_amplitude_deg, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
+    stale_after: float = _shared_option("stale_s"),
+    min_confidence: float = _shared_option("min_confidence"),
+    min_margin: float = _shared_option("min_margin"),
+    scan_period: float = _shared_option("scan_period_s"),
+    scan_amplitude: float = _shared_option("scan_amplitude_deg"),
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP),
-    steady: bool = typer.Option(True, "--steady/--no-steady", help="Gaze stability (dwell / hysteresis) and the per-person cue filter (docs/design.md#gaze-stability); --no-steady: the raw policy every tick."),
-    dwell: float = typer.Option(_STABILITY.min_dwell_s, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
-    confirm_ticks: int = typer.Option(_STABILITY.confirm_ticks, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
-    switch_margin: float = typer.Option(_STABILITY.switch_margin, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
-    cut_window: float = typer.Option(_STABILITY.cut_window_s, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
-    confirm_frames: int = typer.Option(_CUE_FILTER.confirm_frames, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
-    smoothing: float = typer.Option(_CUE_FILTER.position_alpha, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
-    coast_frames: int = typer.Option(_CUE_FILTER.coast_frames, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
+    steady: bool = _shared_option("steady"),
+    dwell: float = _shared_option("dwell_s"),
+    confirm_ticks: int = _shared_option("confirm_ticks"),
+    switch_margin: float = _shared_option("switch_margin"),
+    cut_window: float = _shared_option("cut_window_s"),
+    confirm_frames: int = _shared_option("confirm_frames"),
+    smoothing: float = _shared_option("smoothing"),
+    coast_frames: int = _shared_option("coast_frames"),
     max_gap: float = typer.Option(_MAX_GAP_S, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
     max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
     seed: int = SEED_OPTION,
@@ -192,7 +203,7 @@ def run_command(
 ) -> None:
     """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
 
-    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window). The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell-s, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window-s). These settings have the same names and defaults in rlbam ros and gaze.launch. The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-s seconds), when the robot scans the room instead.
 
     Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
     """

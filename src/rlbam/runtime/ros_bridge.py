@@ -79,7 +79,9 @@ from rlbam.runtime.ros_options import (  # noqa: F401
     core_config,
     not_ros_python_message,
     option_name,
+    policy_search_dirs,
     resolve_options,
+    resolve_policy_path,
     ros_python,
     ros_venv,
     setup_commands,
@@ -377,6 +379,10 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(option_name(str(exc)) + " (a command-line option or the node's private parameter)")
     if not options["policy"]:
         return _fail("--policy: required (or the private parameter ~policy, e.g. roslaunch rlbam gaze.launch policy:=...)")
+    try:
+        options["policy"] = str(resolve_policy_path(options["policy"], policy_search_dirs()))
+    except FileNotFoundError as exc:
+        return _fail(str(exc))
     try:
         policy = load_policy(options["policy"])  # the paper's MLP or the set network (crowds beyond six)
     except (OSError, ValueError, KeyError) as exc:

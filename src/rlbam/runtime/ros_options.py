@@ -18,6 +18,7 @@ from typing import Any
 
 from rlbam.runtime.attention_manager import ATTENTION_MANAGER_SERVICE
 from rlbam.runtime.core import CoreConfig
+from rlbam.runtime.option_table import SHARED_OPTIONS, shared
 from rlbam.runtime.ros_scene import TrackerConfig
 from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
 
@@ -35,7 +36,7 @@ PARAM_DEFAULTS: dict[str, Any] = {
     "tracked_topic": "/humans/bodies/tracked",
     "frame_prefix": "",  # "": body_ for bodies, person_ for persons
     "base_frame": "base_link",
-    "rate": TrackerConfig.rate_hz,
+    "rate": shared("rate").default,
     "entering_s": TrackerConfig.entering_s,
     "leaving_s": TrackerConfig.leaving_s,
     "cue_timeout_s": TrackerConfig.cue_timeout_s,
@@ -45,19 +46,19 @@ PARAM_DEFAULTS: dict[str, Any] = {
     "decision_topic": "/rlbam/decision",
     "scene_topic": "/rlbam/scene",
     "markers_topic": "/rlbam/markers",
-    "min_confidence": CoreConfig.min_confidence,
-    "min_margin": CoreConfig.min_margin,
-    "stale_s": CoreConfig.stale_after_s,
-    "scan_period_s": CoreConfig.scan_period_s,
-    "scan_amplitude_deg": CoreConfig.scan_amplitude_deg,
-    "steady": True,
-    "dwell_s": _STABILITY.min_dwell_s,
-    "confirm_ticks": _STABILITY.confirm_ticks,
-    "switch_margin": _STABILITY.switch_margin,
-    "cut_window_s": _STABILITY.cut_window_s,
-    "confirm_frames": _CUE_FILTER.confirm_frames,
-    "smoothing": _CUE_FILTER.position_alpha,
-    "coast_frames": _CUE_FILTER.coast_frames,
+    "min_confidence": shared("min_confidence").default,
+    "min_margin": shared("min_margin").default,
+    "stale_s": shared("stale_s").default,
+    "scan_period_s": shared("scan_period_s").default,
+    "scan_amplitude_deg": shared("scan_amplitude_deg").default,
+    "steady": shared("steady").default,
+    "dwell_s": shared("dwell_s").default,
+    "confirm_ticks": shared("confirm_ticks").default,
+    "switch_margin": shared("switch_margin").default,
+    "cut_window_s": shared("cut_window_s").default,
+    "confirm_frames": shared("confirm_frames").default,
+    "smoothing": shared("smoothing").default,
+    "coast_frames": shared("coast_frames").default,
     "look_at_deadband": 0.0,
     "stats_period_s": 10.0,
     "disable_attention_manager": False,
@@ -108,7 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default) or /humans/persons/tracked")
     p.add_argument("--frame-prefix", help="TF frame of an id = prefix + id (default: body_ for bodies, person_ for persons)")
     p.add_argument("--base-frame", help="the robot frame positions are expressed in, and /look_at's frame (default base_link)")
-    p.add_argument("--rate", type=float, help=f"decisions per second (default {d('rate')}, the paper's)")
+    for opt in SHARED_OPTIONS:  # one vocabulary with rlbam run and gaze.launch (rlbam.runtime.option_table)
+        kind = type(opt.default)
+        shown = "true" if opt.default is True else f"{opt.default:g}"
+        p.add_argument(opt.flag, type=_bool if kind is bool else kind, metavar="true|false" if kind is bool else None,
+                       help=f"{opt.help} (default {shown})")
     p.add_argument("--entering-s", type=float, help=f"a newly tracked id is 'entering' this long (default {d('entering_s')})")
     p.add_argument("--leaving-s", type=float, help=f"a lost id stays, 'leaving', this long before its slot frees (default {d('leaving_s')})")
     p.add_argument("--cue-timeout-s", type=float, help=f"a gesture or expression holds this long after its last message (default {d('cue_timeout_s')})")
@@ -117,23 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--look-at-topic", help="default /look_at (what ARI's gaze manager follows)")
     p.add_argument("--decision-topic", help="default /rlbam/decision (std_msgs/String, JSON)")
     p.add_argument("--scene-topic", help="default /rlbam/scene (std_msgs/String, scene JSON)")
-    p.add_argument("--min-confidence", type=float, help=f"flag a decision for oversight below this softmax confidence (default {d('min_confidence')}, the paper's)")
-    p.add_argument("--min-margin", type=float, help=f"flag a decision for oversight below this Q-margin (default {d('min_margin')}, the paper's)")
     p.add_argument("--markers-topic", help="default /rlbam/markers (visualization_msgs/MarkerArray, for RViz)")
-    p.add_argument("--stale-s", type=float, help="no tracked-ids message for this long -> scanning gaze, source 'stale' "
-                   f"(default {d('stale_s')}, as rlbam run; 0: never stale)")
-    p.add_argument("--scan-period-s", type=float, help=f"scanning gaze: seconds per left-right sweep (default {d('scan_period_s')})")
-    p.add_argument("--scan-amplitude-deg", type=float, help=f"scanning gaze: azimuth amplitude in degrees (default {d('scan_amplitude_deg')})")
-    p.add_argument("--steady", type=_bool, metavar="true|false",
-                   help="gaze stability and cue filter on (default true; false: the raw policy, every tick; "
-                        "docs/design.md#gaze-stability)")
-    p.add_argument("--dwell-s", type=float, help=f"seconds on a target before an ordinary challenger may take over (default {d('dwell_s')})")
-    p.add_argument("--confirm-ticks", type=int, help=f"a challenger must be the policy's choice this many ticks in a row (default {d('confirm_ticks')})")
-    p.add_argument("--switch-margin", type=float, help=f"a challenger this much better in Q wins at once (default {d('switch_margin')}; 0: off)")
-    p.add_argument("--cut-window-s", type=float, help=f"a person entering or starting to speak cuts the dwell within this many seconds (default {d('cut_window_s')})")
-    p.add_argument("--confirm-frames", type=int, help=f"cue filter: a new activity counts once this many frames in a row report it (default {d('confirm_frames')})")
-    p.add_argument("--smoothing", type=float, help=f"cue filter: weight of the newest position/orientation in its moving average (default {d('smoothing')}; 1: none)")
-    p.add_argument("--coast-frames", type=int, help=f"cue filter: a person missing from at most this many frames is kept (default {d('coast_frames')})")
     p.add_argument("--look-at-deadband", type=float, help="skip /look_at when the target is unchanged and moved less than this many metres (default 0: every tick)")
     p.add_argument("--stats-period-s", type=float, help=f"statistics to rosout every this many seconds, and at shutdown (default {d('stats_period_s')}; 0: at shutdown only)")
     p.add_argument("--disable-attention-manager", action="store_const", const=True,
@@ -219,3 +208,36 @@ def option_name(message: str) -> str:
     """``dwell_s: must be ...`` -> ``--dwell-s: must be ...`` (the command line's spelling)."""
     name, sep, rest = message.partition(":")
     return f"--{name.replace('_', '-')}{sep}{rest}" if sep else message
+
+
+#: Set by launch/gaze.launch to the directory roslaunch was started in (roslaunch starts the node
+#: in ROS_HOME, so a relative policy:= would otherwise be looked for there only).
+LAUNCH_DIR_ENV = "RLBAM_LAUNCH_DIR"
+
+
+def policy_search_dirs(environ: dict[str, str] | None = None, cwd: str | None = None) -> list[Path]:
+    """Where a relative policy path is looked for, in order: the directory roslaunch was started
+    in, ``$ROS_HOME`` (default ``~/.ros``), the node's working directory."""
+    env = os.environ if environ is None else environ
+    dirs = [env.get(LAUNCH_DIR_ENV) or None, env.get("ROS_HOME") or str(Path.home() / ".ros"), cwd or os.getcwd()]
+    out: list[Path] = []
+    for d in dirs:
+        if d and Path(d) not in out:
+            out.append(Path(d))
+    return out
+
+
+def resolve_policy_path(policy: str, search_dirs: list[Path]) -> Path:
+    """An absolute policy path as given; a relative one against ``search_dirs``, the first that
+    has it. Raises FileNotFoundError naming every path tried and the fix."""
+    path = Path(os.path.expanduser(policy))
+    if path.is_absolute():
+        if not path.is_file():
+            raise FileNotFoundError(f"--policy: no such file: {path}")
+        return path
+    tried = [d / path for d in search_dirs]
+    for candidate in tried:
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"--policy: {policy}: no such file; tried {', '.join(map(str, tried))} "
+                            f"(give an absolute path, e.g. policy:=$PWD/{policy})")
