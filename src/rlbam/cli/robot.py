@@ -194,6 +194,8 @@ def run_command(
     coast_frames: int = _shared_option("coast_frames"),
     max_gap: float = typer.Option(_MAX_GAP_S, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
     max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
+    view: bool = typer.Option(False, "--view", help="Serve the live view on http://127.0.0.1:PORT/: the room from above, live (persons with slot, cue and EA, the proxemic zones, the object, the chosen target, the proposal while held, stale and oversight states; with a sim: source the true target and a running accuracy). It never slows the loop: a slow browser misses frames (docs/robot.md)."),
+    view_port: int = typer.Option(8765, "--view-port", help="--view: the port on 127.0.0.1 (0: any free port; the URL is printed)."),
     seed: int = SEED_OPTION,
     persons: int | None = PERSONS_OPTION,
     miss_rate: float = MISS_RATE_OPTION,
@@ -273,6 +275,35 @@ def run_command(
     except OSError as exc:
         out.close()
         _run_fail(out_error("--log", log, exc))
+    live = None
+    if view:
+        if not 0 <= view_port <= 65535:
+            _run_fail(f"--view-port: must be 0..65535 (got {view_port})")
+        from rlbam.profile_file import profile_of
+        from rlbam.runtime.live_view import LiveView, ViewSink, ViewSource
+
+        try:
+            live = LiveView(view_port).start()
+        except OSError as exc:
+            out.close()
+            _run_fail(f"--view-port: {exc} (pick another with --view-port, or 0 for any free port)")
+        truth_of = None
+        if is_sim:  # the simulator's true scenes, frame for frame with the perceived ones
+            from rlbam.saliency import ground_truth
+            from rlbam.scene import targets as _targets
+            from rlbam.simulator import simulate
+
+            view_profile = profile_of(gaze_policy)
+            true = {s.t: s for s in simulate(source[len("sim:"):], 10.0 if seconds is None else seconds, seed,
+                                              n_persons=persons, max_persons=max_persons if source == "sim:crowd" else None)}
+            names = _targets(max_persons)
+
+            def truth_of(t: float) -> str | None:
+                scene = true.get(t)
+                return None if scene is None else names[ground_truth(scene, view_profile)]
+        src = ViewSource(src)
+        out = ViewSink(out, live, src, truth_of, profile_of(gaze_policy))
+        _stderr.print(f"live view: {live.url}", highlight=False)
     try:
         stats = run(gaze_policy, src, out, config, run_log)
     finally:
@@ -280,6 +311,8 @@ def run_command(
         out.close()
         if run_log is not None:
             run_log.close()
+        if live is not None:
+            live.close()
     if (out.broken or out.lost) and sink == "-":
         try:  # the reader of stdout went away: keep Python's exit flush from complaining
             import os

@@ -83,6 +83,10 @@ ROS_APT_PACKAGES = ("ros-core python3-rospy ros-std-msgs ros-geometry-msgs pytho
                     "python3-roslaunch rospack-tools")
 
 
+#: The live view's server in the ROS venv (pyproject.toml pins the same).
+WEBSOCKETS_PIN = "17.4"
+
+
 def setup_commands(repo: str = ".") -> list[str]:
     """The shell commands that make the ROS venv (Debian's ROS 1 packages, numpy from Debian)."""
     venv = shlex.quote(str(ros_venv()))
@@ -90,6 +94,7 @@ def setup_commands(repo: str = ".") -> list[str]:
         f"sudo apt-get update && sudo apt-get install -y {ROS_APT_PACKAGES}",
         f"/usr/bin/python3 -m venv --system-site-packages {venv}",
         f"{venv}/bin/python -m pip install --no-deps -e {shlex.quote(repo)}",
+        f"{venv}/bin/python -m pip install websockets=={WEBSOCKETS_PIN}  # the live view (view:=true)",
     ]
 
 
