@@ -38,6 +38,9 @@
   <arg name="disable_attention_manager" default="false" doc="first set ARI's attention manager to DISABLED"/>
   <arg name="bundled_msgs" default="false" doc="use rlbam's bundled hri_msgs definitions even if hri_msgs is installed"/>
   <arg name="exit_after" default="0.0" doc="shut down after this many seconds (0: run until stopped)"/>
+  <arg name="view" default="false" doc="serve the live view on http://127.0.0.1:view_port/ (docs/robot.md)"/>
+  <arg name="view_port" default="8765" doc="the live view's port on 127.0.0.1 (0: any free port)"/>
+  <arg name="view_truth_topic" default="/rlbam/sim/truth" doc="the live view's true target (rlbam ros-sim publishes it; empty: none)"/>
   <arg name="node_name" default="rlbam_gaze" doc="the node's name"/>
   <arg name="rviz" default="false" doc="also start RViz with rviz/rlbam.rviz"/>
 
@@ -76,6 +79,9 @@
     <param name="disable_attention_manager" type="bool" value="$(arg disable_attention_manager)"/>
     <param name="bundled_msgs" type="bool" value="$(arg bundled_msgs)"/>
     <param name="exit_after" type="double" value="$(arg exit_after)"/>
+    <param name="view" type="bool" value="$(arg view)"/>
+    <param name="view_port" type="int" value="$(arg view_port)"/>
+    <param name="view_truth_topic" type="str" value="$(arg view_truth_topic)"/>
   </node>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rlbam_rviz" args="-d $(find rlbam)/rviz/rlbam.rviz -f $(arg base_frame)"/>

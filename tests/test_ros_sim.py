@@ -50,7 +50,7 @@ LISTENER = textwrap.dedent(
 
 
 def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[str], listen_s: float,
-                launch_args: list[str] = (), cwd: Path | None = None) -> dict:
+                launch_args: list[str] = (), cwd: Path | None = None, view_port: int | None = None) -> dict:
     """roscore + roslaunch rlbam gaze.launch + rosbag record + the listener + rlbam ros-sim (which
     ends: perception dies); returns what the listener got, the logs and the bag."""
     port, master, env = _loopback_master(tmp_path)
@@ -82,6 +82,7 @@ def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[st
         time.sleep(3.0)  # the node and the listener connect before perception starts
         sim = subprocess.Popen([ros_python, "-m", "rlbam.runtime.ros_sim", *sim_args], stdout=logs["sim"], **popen)
         procs.append(sim)
+        view_frames = watch_view(view_port, 3.0) if view_port else []
         out, _ = lis.communicate(timeout=listen_s + 60)
         assert sim.wait(timeout=60) == 0, _tail(logs["sim"])
         node_alive = node.poll() is None
@@ -95,8 +96,32 @@ def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[st
     lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
     assert lines, f"no result from the listener\nnode:\n{texts['node'][-3000:]}"
     got = json.loads(lines[-1][len("RESULT "):])
-    got.update(logs=texts, bag=bag, node_alive=node_alive)
+    got.update(logs=texts, bag=bag, node_alive=node_alive, view_frames=view_frames)
     return got
+
+
+def watch_view(port: int, seconds: float) -> list[dict]:
+    """The node's live view as a browser gets it: the page, then frames over its websocket."""
+    import urllib.request
+
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + 20.0
+    while True:
+        try:
+            page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    assert "/view.js" in page
+    frames = []
+    with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=5) as ws:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            frames.append(json.loads(ws.recv(timeout=5)))
+    return frames
 
 
 def measure(got: dict) -> dict:
@@ -113,8 +138,11 @@ def measure(got: dict) -> dict:
 def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_path):
     known_policy().save(tmp_path / "policy.npz")
     # policy:= relative to where roslaunch is started (the node itself starts in ROS_HOME)
+    from test_ros_bridge import _free_port
+
+    port = _free_port()
     got = run_session(tmp_path, ros_python, Path("policy.npz"), ["--scenario", "multiparty", "--seconds", "6", "--seed", "1"],
-                      listen_s=11.0, cwd=tmp_path)
+                      listen_s=11.0, cwd=tmp_path, launch_args=["view:=true", f"view_port:={port}"], view_port=port)
     assert got["node_alive"], got["logs"]["node"][-3000:]
     assert "rlbam ros-sim: multiparty, 6 s, seed 1" in got["logs"]["sim"]
     # the simulator's persons, tracked under ros-sim's ids, and its truth stream
@@ -130,6 +158,11 @@ def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_pa
     # ros-sim ended: perception is dead, the node scans after its 0.5 s limit and keeps scanning
     tail = decisions[-30:]
     assert all(d["source"] == "stale" and d["target"] == "environment" for d in tail)
+    # the node's live view: the persons ros-sim publishes, with their ROS ids, and ros-sim's truth
+    frames = got["view_frames"]
+    assert frames and any(f["persons"] for f in frames)
+    assert {p["id"] for f in frames for p in f["persons"]} <= ids
+    assert any(f["truth"] is not None for f in frames) and frames[-1]["tick"] > frames[0]["tick"]
     m = measure(got)
     print(f"ros-sim + gaze.launch: /look_at {m['look_at_hz']:.1f} Hz (interval SD {m['look_at_interval_sd_ms']:.1f} ms) "
           f"over {m['live_s']:.1f} s; first stale decision {m['stale_reaction_s']:.3f} s after the last tracked ids")

@@ -127,6 +127,21 @@ class RosBridge:
         self.pub_markers = rospy.Publisher(options["markers_topic"], MarkerArray, queue_size=2)
         self.sub_tracked = rospy.Subscriber(options["tracked_topic"], hri.IdsList, self._on_tracked, queue_size=10)
         self.timer = None
+        self.view = None
+        if options["view"]:  # the live view: its own thread, never waited for (rlbam.runtime.live_view)
+            from rlbam.profile_file import profile_of
+            from rlbam.runtime.live_view import LiveView, RunningAccuracy
+
+            try:
+                self.view = LiveView(options["view_port"]).start()
+            except OSError as exc:  # the robot goes on without the view
+                rospy.logwarn(f"rlbam: no live view: {exc} (set view_port to a free port, or 0)")
+        if self.view is not None:
+            self.view_profile, self.view_accuracy, self.view_truth = profile_of(policy), RunningAccuracy(), None
+            if options["view_truth_topic"]:
+                rospy.Subscriber(options["view_truth_topic"], String, self._on_truth, queue_size=2)
+            rospy.loginfo(f"rlbam: live view on {self.view.url}")
+            rospy.on_shutdown(self.view.close)
 
     def now(self) -> float:
         return self.rospy.get_time() - self.t0
@@ -144,6 +159,14 @@ class RosBridge:
         self.rospy.loginfo(f"rlbam: {what}: {line}")
 
     # ------------------------------------------------------------------ callbacks
+    def _on_truth(self, msg) -> None:
+        import json
+
+        try:
+            self.view_truth = json.loads(msg.data).get("truth")
+        except (ValueError, AttributeError):
+            self.view_truth = None
+
     def _on_tracked(self, msg) -> None:
         with self.lock:
             now = self.now()
@@ -277,6 +300,13 @@ class RosBridge:
         self.pub_decision.publish(self.String(data=self.dumps(out)))
         if self.pub_markers.get_num_connections() > 0:
             self.pub_markers.publish(self._markers(seen or scene, decision, slots, stamp))
+        if self.view is not None:
+            from rlbam.runtime.live_view import view_frame
+
+            truth = self.view_truth if decision.source != "stale" else None
+            self.view_accuracy.add(decision.target, truth, decision.source)
+            self.view.publish(view_frame(seen or scene, decision, tick=tick, truth=truth, accuracy=self.view_accuracy,
+                                         ids=slots, profile=self.view_profile))
         point = decision.look_at
         deadband = self.o["look_at_deadband"]
         if deadband > 0 and self.last_look_at is not None and self.last_look_at[0] == decision.target \

@@ -64,6 +64,9 @@ PARAM_DEFAULTS: dict[str, Any] = {
     "disable_attention_manager": False,
     "bundled_msgs": False,
     "exit_after": 0.0,
+    "view": False,
+    "view_port": 8765,
+    "view_truth_topic": "/rlbam/sim/truth",
 }
 
 
@@ -137,6 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for the attention manager's service (default 3)")
     p.add_argument("--bundled-msgs", action="store_const", const=True,
                    help="use rlbam's bundled hri_msgs definitions even if hri_msgs is installed")
+    p.add_argument("--view", type=_bool, metavar="true|false",
+                   help="serve the live view on http://127.0.0.1:VIEW_PORT/ (default false; docs/robot.md)")
+    p.add_argument("--view-port", type=int, help="the live view's port on 127.0.0.1 (default 8765; 0: any free port)")
+    p.add_argument("--view-truth-topic", help="the view's true target, JSON {\"truth\": ...} as rlbam ros-sim publishes it "
+                   "(default /rlbam/sim/truth; '' : none)")
     p.add_argument("--node-name", default="rlbam_gaze", help="ROS node name (default rlbam_gaze; a launch file's name wins)")
     p.add_argument("--exit-after", type=float, help="shut down after this many seconds (default 0: run until stopped)")
     return p
