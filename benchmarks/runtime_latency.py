@@ -18,8 +18,13 @@ Two measurements, numpy only (what the robot has):
    default scheduling (as ``rlbam run`` starts), then with real-time priority SCHED_FIFO
    (as ``chrt -f 10 rlbam run ...`` would start it on the robot).
 
+3. With ``--view``: the live view's effect on the loop (``rlbam run --view``): the 30 Hz loop
+   again, without the view and then with it serving a headless Debian chromium that draws every
+   frame it gets (the view's server in its thread, the browser a process of its own), the same
+   busy core beside; jitter and deadline misses of both, and their ratio.
+
     python benchmarks/runtime_latency.py [--seconds 10] [--decisions 20000] [--policy POLICY.npz]
-        [--set-policy SET.npz] [--no-realtime]
+        [--set-policy SET.npz] [--no-realtime] [--view]
 
 Without ``--policy`` it uses an MLP of the exported DQL's shape with seeded random weights, and
 without ``--set-policy`` a set network of the default shape with seeded random weights
@@ -123,10 +128,53 @@ def bench_latency(policy, n: int, scenes: list | None = None) -> np.ndarray:
     return times * 1000.0
 
 
-def bench_loop(policy, seconds: float):
+def bench_loop(policy, seconds: float, view=None):
     source = SimulatorSource("multiparty", seconds, 1, n_persons=4)
     with open(os.devnull, "w") as devnull:
-        return run(policy, source, JsonlSink(devnull), RuntimeConfig(rate_hz=30.0, duration_s=seconds))
+        sink = JsonlSink(devnull)
+        if view is not None:
+            from rlbam.runtime.live_view import ViewSink, ViewSource
+
+            source = ViewSource(source)
+            sink = ViewSink(sink, view, source)
+        return run(policy, source, sink, RuntimeConfig(rate_hz=30.0, duration_s=seconds))
+
+
+def bench_view(policy, seconds: float, load: str) -> None:
+    """The loop without and with the live view and a headless chromium drawing it."""
+    import shutil
+    import tempfile
+
+    from rlbam.runtime.live_view import LiveView
+
+    base = bench_loop(policy, seconds)
+    report_loop(base, seconds, f"no view, {load}", "3a")
+    view = LiveView(port=0).start()
+    chromium = shutil.which("chromium")
+    browser = None
+    profile = tempfile.mkdtemp(prefix="rlbam-view-bench-")
+    if chromium:
+        browser = subprocess.Popen([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-proxy-server",
+                                    f"--user-data-dir={profile}", "--remote-debugging-port=0", view.url],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 20
+        while view.clients == 0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+    try:
+        with_view = bench_loop(policy, seconds, view)
+    finally:
+        if browser is not None:
+            browser.terminate()
+            browser.wait(10)
+        view.close()
+        shutil.rmtree(profile, ignore_errors=True)
+    who = "a headless chromium" if browser is not None else "no browser (chromium not found)"
+    report_loop(with_view, seconds, f"with the live view serving {who}, {load}", "3b")
+    print(f"   view: {view.published} frames published, {view.frames_sent} sent, {view.frames_dropped} dropped "
+          f"(the browser was busy), {with_view.ticks - base.ticks:+d} ticks against 3a")
+    for key in ("p50", "p99", "max"):
+        a, b = base.jitter_ms[key], with_view.jitter_ms[key]
+        print(f"   jitter {key}: {a:.3f} -> {b:.3f} ms (x{b / a:.2f} with the view)" if a else f"   jitter {key}: {a} -> {b}")
 
 
 def main() -> None:
@@ -136,6 +184,7 @@ def main() -> None:
     parser.add_argument("--policy", default=None, help="an exported policy .npz (default: random weights, DQL shape)")
     parser.add_argument("--set-policy", default=None, help="an exported set-network policy .npz (default: random weights, N = 12)")
     parser.add_argument("--no-realtime", action="store_true", help="skip the second loop run under SCHED_FIFO")
+    parser.add_argument("--view", action="store_true", help="also measure the live view's effect on the loop (3.)")
     args = parser.parse_args()
 
     policy = MLPPolicy.load(args.policy) if args.policy else random_policy()
@@ -191,6 +240,13 @@ def main() -> None:
                     break
             stats = bench_loop(policy, args.seconds)
             report_loop(stats, args.seconds, f"{label}, {load}", "2" if policy_class is None else "2b")
+        if args.view:
+            if len(runs) > 1 and hasattr(os, "SCHED_OTHER"):
+                try:
+                    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # as rlbam run starts
+                except OSError:
+                    pass
+            bench_view(policy, args.seconds, f"default scheduling, {load}")
     finally:
         if busy is not None:
             busy.kill()
