@@ -200,7 +200,7 @@ def tick_rows(report: dict[str, Any]) -> list[list[str]]:
          f"95 % CI {pct(lo)}-{pct(hi)} only if ticks were independent (they are not)"],
         ["trials (stretches of one true target)", str(report["trials"]), "the unit of Table VI's intervals"],
         ["trial-level accuracy", pct(trial), f"Wilson 95 % CI over trials {pct(tci[0])}-{pct(tci[1])}"],
-        ["policy/hold ticks without a truth", str(report["no_truth"]), "no perception received: not scored"],
+        ["policy/hold ticks without a truth", str(report["no_truth"]), "no perception received (in the bag): not scored"],
         ["stale ticks not scanning", str(c["stale_not_scanning"]), "must be 0: stale -> scanning gaze"],
         ["stale onsets", str(c["stale_onsets"]),
          "-" if c["onset_age_s"] is None else
