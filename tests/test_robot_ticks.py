@@ -114,3 +114,22 @@ def test_malformed_lines_are_summarised_and_the_file_is_streamed(tmp_path):
         read = v.read_trials(path, skip_malformed=True, max_line_bytes=1000)
     assert len(read.results) == 5 and read.malformed == 51
     assert len(caught) == v.lab_trials.SHOW_PROBLEMS + 1 and "31 more malformed" in str(caught[-1].message)
+
+
+def test_a_truth_that_flickers_briefly_stays_in_the_trial_around_it(tmp_path):
+    def tick(k, truth, target):
+        return json.dumps({"t": k / RATE, "target": target, "action": TARGETS.index(target), "confidence": 0.9,
+                           "margin": 3.0, "oversight": False, "source": "policy", "tick": k, "truth": truth})
+
+    # person1 for 2 s with a 3-tick flicker to person2 (perception noise), then person2 for 1 s
+    truths = ["person1"] * 30 + ["person2"] * 3 + ["person1"] * 30 + ["person2"] * 30
+    targets = ["person1"] * 63 + ["person1"] * 10 + ["person2"] * 20  # the dwell rule takes 10 ticks to follow
+    path = tmp_path / "flicker.jsonl"
+    path.write_text("\n".join(tick(k, t, g) for k, (t, g) in enumerate(zip(truths, targets))) + "\n")
+    read = v.read_trials(path)  # min_trial_s 0.5: 15 ticks
+    assert [(r.truth, r.target) for r in read.results] == [("person1", "person1"), ("person2", "person2")]
+    r = read.ticks.to_dict()
+    assert r["scored_ticks"] == 93 and r["scored_correct"] == 30 + 30 + 20
+    every = v.read_trials(path, min_trial_s=0)
+    assert [(t.truth, t.target) for t in every.results] == [("person1", "person1"), ("person2", "person1"),
+                                                             ("person1", "person1"), ("person2", "person2")]

@@ -404,7 +404,8 @@ def test_ros_decision_records_plus_truth_are_trials(tmp_path):
     assert [(r.target, r.truth, r.oversight) for r in rs] == [("person2", "person2", False)]
     # rostopic echo /rlbam/decision: data: "<json>" and --- between messages
     echoed = ["data: " + json.dumps(line), "---", "data: " + json.dumps(json.dumps({**record, "truth": "person1"})), "---"]
-    rs = v.load_trials_jsonl(write_lines(tmp_path / "echo.txt", echoed))
+    # two ticks, two truths: two trials when every change of the truth starts one
+    rs = v.read_trials(write_lines(tmp_path / "echo.txt", echoed), min_trial_s=0).results
     assert [(r.target, r.truth, r.line) for r in rs] == [("person2", "person2", 1), ("person2", "person1", 3)]
     # a typo still fails, naming the field
     with pytest.raises(v.TrialsFileError, match="targt_id"):

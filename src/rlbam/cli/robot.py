@@ -462,6 +462,7 @@ def validate_command(
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="--policy: " + _ALLOW_MISMATCH_HELP),
     stale_s: float = typer.Option(CoreConfig.stale_after_s, "--stale-s", help="--trials, a robot log: the staleness limit it ran with (rlbam run / ros --stale-s); a decision on older perception is reported, and so is a stale onset later than this plus one tick."),
     rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="--trials, a robot log: its decisions per second (one tick is the onset check's tolerance)."),
+    min_trial_s: float = typer.Option(0.5, "--min-trial-s", help="--trials, a robot log: a new true target starts a trial once it has held this long; a briefer change (perception flicker) stays in the trial around it (0: every change starts one; docs/design.md#robot-logs-scored-as-trials)."),
 ) -> None:
     """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
 
@@ -494,6 +495,8 @@ def validate_command(
         for option, value in (("--stale-s", stale_s), ("--rate", rate)):
             if not value > 0 or value == float("inf"):
                 exit_error(f"--{option.lstrip('-')}: must be a number > 0 (got {value:g})")
+        if not 0 <= min_trial_s < float("inf"):
+            exit_error(f"--min-trial-s: must be a number >= 0 (got {min_trial_s:g})")
         if not trials.is_file():
             exit_error(f"--trials: no such file: {trials}")
         import warnings
@@ -502,7 +505,7 @@ def validate_command(
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 read = v.read_trials(trials, skip_malformed=skip_malformed, oversight=oversight,
-                                     stale_after_s=stale_s, rate_hz=rate)
+                                     stale_after_s=stale_s, rate_hz=rate, min_trial_s=min_trial_s)
             results = read.results
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:

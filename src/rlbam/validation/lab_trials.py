@@ -166,13 +166,13 @@ class TrialsRead:
 
 def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: OversightConfig = OversightConfig(),
                 stale_after_s: float = CoreConfig.stale_after_s, rate_hz: float = RATE_HZ,
-                max_line_bytes: int = jsonio.MAX_LINE_BYTES) -> TrialsRead:
+                min_trial_s: float = 0.5, max_line_bytes: int = jsonio.MAX_LINE_BYTES) -> TrialsRead:
     """A trials file, read line by line (memory grows with the trials, not the ticks or the file).
 
     Lines without ``source`` are trials, one each. Lines with it are ticks of the robot's
     decision log, grouped into trials by :class:`~rlbam.validation.robot_ticks.TickGrouper`
-    (stretches of one true target; stale, empty and fallback ticks counted apart, checked
-    against ``stale_after_s`` and ``rate_hz``). See :func:`load_trials_jsonl` for the format and
+    (stretches of one true target, a new one after ``min_trial_s``; stale, empty and fallback
+    ticks counted apart, checked against ``stale_after_s`` and ``rate_hz``). See :func:`load_trials_jsonl` for the format and
     the handling of malformed lines; with ``skip_malformed`` the first :data:`SHOW_PROBLEMS`
     skipped lines are warned about one by one, the rest in one count.
     """
@@ -187,9 +187,8 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
         if len(problems) < SHOW_PROBLEMS:
             problems.append(p)
 
-    def keep(trial: TrialResult | None) -> None:
-        if trial is not None:
-            results.append(trial)
+    def keep(trials: list[TrialResult]) -> None:
+        results.extend(trials)
 
     with open(path, "rb") as handle:
         # \n is the only line separator (a U+2028 in a note is text, not a line break), and each
@@ -214,7 +213,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
                 continue
             if isinstance(data, dict) and "source" in data:
                 if grouper is None:
-                    grouper = TickGrouper(stale_after_s, rate_hz)
+                    grouper = TickGrouper(stale_after_s, rate_hz, min_trial_s)
                 keep(grouper.add(data, trial, len(results)))
             else:
                 if grouper is not None:

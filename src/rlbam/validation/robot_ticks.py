@@ -8,10 +8,12 @@ independent trial would make the confidence intervals far too narrow
 
 * a tick whose ``source`` is ``policy`` or ``hold`` (the gaze the robot held, decided on live
   perception) and that has a ``truth`` is *scored*;
-* consecutive scored ticks with the same truth and the same category form one *trial*; its
-  decision is the target the robot looked at for most of its ticks (the first such target on a
-  tie), its confidence and margin the means over its ticks, its oversight flag set when most
-  of its ticks were flagged; any other tick ends the trial;
+* consecutive scored ticks with the same truth and the same category form one *trial*; a new
+  truth starts a new trial once it has held for ``min_trial_s`` (0.5 s), and a briefer change
+  (perception flicker) stays in the trial around it; a trial's decision is the target the robot
+  looked at for most of its ticks (the first such target on a tie), its confidence and margin
+  the means over its ticks, its oversight flag set when most of its ticks were flagged; any
+  other tick ends the trial;
 * ``stale``, ``empty`` and ``invalid_q`` ticks, and scored-source ticks without a truth (no
   perception received: ``bag2jsonl`` writes ``"truth": null`` then), are never counted as a
   wrong gaze: they are counted apart, each with its own checks (:class:`TickReport`).
@@ -74,6 +76,7 @@ class TickReport:
     onsets_late: int = 0  # onsets whose age is beyond the limit plus one tick
     trials: int = 0
     trials_correct: int = 0
+    min_trial_s: float = 0.5
 
     @property
     def tolerance_s(self) -> float:
@@ -94,7 +97,7 @@ class TickReport:
             "tick_accuracy": self.scored_correct / self.scored if self.scored else None,
             # a Wilson interval over ticks treats correlated ticks as independent: shown to say so
             "tick_ci_if_independent": [lo, hi], "trials": self.trials,
-            "trials_correct": self.trials_correct,
+            "trials_correct": self.trials_correct, "min_trial_s": self.min_trial_s,
             "trial_accuracy": self.trials_correct / self.trials if self.trials else None, "trial_ci": [tlo, thi],
             "no_truth": self.no_truth, "stale_after_s": self.stale_after_s, "rate_hz": self.rate_hz,
             "checks": {
@@ -109,13 +112,49 @@ class TickReport:
         }
 
 
-class TickGrouper:
-    """Folds ticks, in file order, into trials (:class:`TrialResult`) and a :class:`TickReport`."""
+@dataclass(frozen=True)
+class _Tick:
+    key: tuple[str, str]  # (truth, category)
+    target: str
+    confidence: float | None
+    margin: float | None
+    oversight: bool
+    line: int
 
-    def __init__(self, stale_after_s: float, rate_hz: float) -> None:
-        self.report = TickReport(stale_after_s, rate_hz)
+
+class TickGrouper:
+    """Folds ticks, in file order, into trials (:class:`TrialResult`) and a :class:`TickReport`.
+
+    A new true target starts a trial once it has held for ``min_trial_s``; a shorter change of
+    the truth (perception flicker) stays in the trial around it. Only the ticks of such a
+    pending change are held (at most a few times ``min_trial_s`` of them)."""
+
+    def __init__(self, stale_after_s: float, rate_hz: float, min_trial_s: float = 0.5) -> None:
+        self.report = TickReport(stale_after_s, rate_hz, min_trial_s=min_trial_s)
         self.open: _Open | None = None
         self.prev_source: str | None = None
+        self.need = max(1, round(min_trial_s * rate_hz))  # ticks a new truth must hold
+        self.pending: list[_Tick] = []
+        self.run_len = 0  # the trailing run of one key in pending
+
+    def _absorb(self, ticks: list[_Tick]) -> None:
+        """Ticks into the open trial; with none open, into a new one of their most common truth
+        (a short stretch with no trial around it is a trial of its own, not flicker)."""
+        if not ticks:
+            return
+        if self.open is None:
+            keys = Counter(tk.key for tk in ticks)
+            key = max(keys.items(), key=lambda kv: kv[1])[0]
+            self.open = _Open(key[0], key[1], ticks[0].line)
+        o = self.open
+        for tk in ticks:
+            o.ticks += 1
+            o.targets[tk.target] += 1
+            o.flagged += bool(tk.oversight)
+            if tk.confidence is not None and tk.margin is not None:
+                o.conf_sum += tk.confidence
+                o.margin_sum += tk.margin
+                o.with_q += 1
 
     def _close(self, index: int) -> TrialResult | None:
         trial, self.open = self.open, None
@@ -130,39 +169,61 @@ class TickGrouper:
                            trial.margin_sum / trial.with_q if trial.with_q else None,
                            trial.flagged * 2 > trial.ticks, None, trial.line, None)
 
-    def add(self, data: dict[str, Any], tick: TrialResult, index: int) -> TrialResult | None:
-        """One tick (its record, and its fields parsed as a trial); returns the trial it closed, if any."""
+    def _end_stretch(self, index: int) -> list[TrialResult]:
+        """A tick that is not scored: the pending change is flicker at the trial's end; close it."""
+        self._absorb(self.pending)
+        self.pending, self.run_len = [], 0
+        closed = self._close(index)
+        return [] if closed is None else [closed]
+
+    def _scored(self, tk: _Tick, index: int) -> list[TrialResult]:
+        o = self.open
+        if o is not None and tk.key == (o.truth, o.category):
+            self._absorb(self.pending)  # the change did not hold: flicker
+            self.pending, self.run_len = [], 0
+            self._absorb([tk])
+            return []
+        same = bool(self.pending) and self.pending[-1].key == tk.key
+        self.pending.append(tk)
+        self.run_len = self.run_len + 1 if same else 1
+        if self.run_len < self.need:
+            if len(self.pending) > 4 * self.need:  # a truth that never settles: keep it in the trial
+                self._absorb(self.pending[:-self.run_len])
+                self.pending = self.pending[-self.run_len:]
+            return []
+        head, run = self.pending[:-self.run_len], self.pending[-self.run_len:]
+        closed = None
+        if self.open is not None:
+            self._absorb(head)
+            closed = self._close(index)
+            head = []
+        self.open = _Open(tk.key[0], tk.key[1], (head or run)[0].line)
+        self._absorb(head + run)
+        self.pending, self.run_len = [], 0
+        return [] if closed is None else [closed]
+
+    def add(self, data: dict[str, Any], tick: TrialResult, index: int) -> list[TrialResult]:
+        """One tick (its record, and its fields parsed as a trial); returns the trials it closed."""
         r = self.report
         source = data["source"]
         r.ticks += 1
         r.by_source[source] += 1
         age = data.get("age_s")
-        closed = None
+        closed: list[TrialResult] = []
         if source in SCORED_SOURCES:
             if isinstance(age, (int, float)):
                 r.ages_checked += 1
                 r.late_decisions += age > r.stale_after_s + 1e-9
             if tick.truth is None:
                 r.no_truth += 1
-                closed = self._close(index)
+                closed = self._end_stretch(index)
             else:
                 r.scored += 1
                 r.scored_correct += tick.target == tick.truth
-                o = self.open
-                if o is not None and (o.truth, o.category) != (tick.truth, tick.category):
-                    closed = self._close(index)
-                    o = None
-                if o is None:
-                    o = self.open = _Open(tick.truth, tick.category, tick.line or 0)
-                o.ticks += 1
-                o.targets[tick.target] += 1
-                o.flagged += bool(tick.oversight)
-                if tick.confidence is not None and tick.margin is not None:
-                    o.conf_sum += tick.confidence
-                    o.margin_sum += tick.margin
-                    o.with_q += 1
+                closed = self._scored(_Tick((tick.truth, tick.category), tick.target, tick.confidence, tick.margin,
+                                            bool(tick.oversight), tick.line or 0), index)
         else:
-            closed = self._close(index)
+            closed = self._end_stretch(index)
             scanning = tick.target == ENVIRONMENT
             if source == "stale":
                 r.stale_not_scanning += not scanning
@@ -180,8 +241,8 @@ class TickGrouper:
         self.prev_source = source
         return closed
 
-    def finish(self, index: int) -> TrialResult | None:
-        return self._close(index)
+    def finish(self, index: int) -> list[TrialResult]:
+        return self._end_stretch(index)
 
 
 def tick_rows(report: dict[str, Any]) -> list[list[str]]:
@@ -198,7 +259,8 @@ def tick_rows(report: dict[str, Any]) -> list[list[str]]:
         ["scored ticks (policy, hold, with a truth)", str(report["scored_ticks"]), "the robot's gaze on live perception"],
         ["tick-level accuracy", pct(report["tick_accuracy"]),
          f"95 % CI {pct(lo)}-{pct(hi)} only if ticks were independent (they are not)"],
-        ["trials (stretches of one true target)", str(report["trials"]), "the unit of Table VI's intervals"],
+        ["trials (stretches of one true target)", str(report["trials"]),
+         f"a new truth starts one after {report['min_trial_s']:g} s; the unit of Table VI's intervals"],
         ["trial-level accuracy", pct(trial), f"Wilson 95 % CI over trials {pct(tci[0])}-{pct(tci[1])}"],
         ["policy/hold ticks without a truth", str(report["no_truth"]), "no perception received (in the bag): not scored"],
         ["stale ticks not scanning", str(c["stale_not_scanning"]), "must be 0: stale -> scanning gaze"],
