@@ -655,10 +655,10 @@ def test_disable_attention_manager_calls_the_service_with_disabled(ros_python, t
 
 
 def test_rlbam_in_the_ros_venv_runs_the_ros_commands(ros_python):
-    """Under the ROS Python (no typer there), `rlbam ros` and `rlbam bag2jsonl` are argparse
+    """Under the ROS Python (no typer there), `rlbam ros`, `rlbam ros-sim` and `rlbam bag2jsonl` are argparse
     commands; the console script calls rlbam.cli.app, as here."""
     env = {**os.environ, "PYTHONPATH": str(SRC)}
-    for command, expect in (("ros", "--dwell-s"), ("bag2jsonl", "--tracked-topic")):
+    for command, expect in (("ros", "--dwell-s"), ("ros-sim", "--scenario"), ("bag2jsonl", "--tracked-topic")):
         code = f"import sys; sys.argv = ['rlbam', {command!r}, '--help']; from rlbam.cli import app; app()"
         proc = subprocess.run([ros_python, "-c", code], capture_output=True, text=True, env=env, timeout=60)
         assert proc.returncode == 0 and expect in proc.stdout, proc.stderr[-2000:]

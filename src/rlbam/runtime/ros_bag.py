@@ -230,13 +230,13 @@ def _beside(bag: Path, suffix: str) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)  # --help works in any Python
     try:
         import rosbags  # noqa: F401
     except ImportError:
         print("rlbam bag2jsonl: this Python cannot import rosbags (pip install rosbags, as rlbam's dev install "
               "does); run it from the dev install: rlbam bag2jsonl " + " ".join(argv), file=sys.stderr)
         return 2
-    args = build_parser().parse_args(argv)
     if not args.bag.exists():
         print(f"error: BAG: no such file or folder: {args.bag}", file=sys.stderr)
         return 2
