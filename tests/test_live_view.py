@@ -153,3 +153,25 @@ def test_nothing_but_the_page_is_served():
         assert view.host == "127.0.0.1"
     finally:
         view.close()
+
+
+def test_rlbam_run_view_prints_its_local_url_and_still_writes_every_decision(tmp_path):
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+    from rlbam.policy_file import MLPPolicy
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    policy = MLPPolicy([rng.normal(0, 0.3, (131, 8))], [np.zeros(8)]).save(tmp_path / "p.npz")
+    outs = {}
+    for name, extra in (("plain", []), ("view", ["--view", "--view-port", "0"])):
+        res = CliRunner().invoke(app, ["run", "--policy", str(policy), "--source", "sim:multiparty", "--seconds", "1",
+                                       "--sink", str(tmp_path / f"{name}.jsonl"), *extra], env={"COLUMNS": "200"})
+        assert res.exit_code == 0, res.output
+        outs[name] = res.output
+    assert "live view: http://127.0.0.1:" in outs["view"] and "live view" not in outs["plain"]
+    # the decisions still go to --sink, every tick (the view only watches)
+    plain, viewed = ((tmp_path / f"{n}.jsonl").read_text().splitlines() for n in ("plain", "view"))
+    assert abs(len(viewed) - len(plain)) <= 3 and len(viewed) >= 25
+    assert all(json.loads(line)["target"] for line in viewed)
