@@ -1,10 +1,12 @@
 <?xml version="1.0"?>
-<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros_bridge (see its help).
-     ROS_PACKAGE_PATH=/path/to/rlbam roslaunch rlbam gaze.launch policy:=$PWD/policy.npz [rviz:=true]
+<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros_bridge (see its help); the
+     decision core's settings have the names and defaults of rlbam.runtime.option_table (rlbam run's too:
+     tests/test_option_table.py checks this file against it).
+     ROS_PACKAGE_PATH=/path/to/rlbam roslaunch rlbam gaze.launch policy:=policy.npz [rviz:=true]
      No catkin build: scripts/gaze_node runs the node under the ROS Python ($RLBAM_ROS_PYTHON, else
      $RLBAM_ROS_VENV or ~/.venvs/rlbam-ros, else /usr/bin/python3) with this checkout's src/. -->
 <launch>
-  <arg name="policy" doc="the exported policy (.npz); an absolute path (roslaunch starts nodes in ROS_HOME)"/>
+  <arg name="policy" doc="the exported policy (.npz); a relative path is looked for where roslaunch was started, then in ROS_HOME"/>
   <arg name="tracked_topic" default="/humans/bodies/tracked" doc="hri_msgs/IdsList of the tracked ids: /humans/bodies/tracked or /humans/persons/tracked"/>
   <arg name="frame_prefix" default="" doc="TF frame of an id = prefix + id (empty: body_ for bodies, person_ for persons)"/>
   <arg name="base_frame" default="base_link" doc="the robot frame positions are looked up in, and the frame of /look_at and the markers"/>
@@ -36,10 +38,15 @@
   <arg name="disable_attention_manager" default="false" doc="first set ARI's attention manager to DISABLED"/>
   <arg name="bundled_msgs" default="false" doc="use rlbam's bundled hri_msgs definitions even if hri_msgs is installed"/>
   <arg name="exit_after" default="0.0" doc="shut down after this many seconds (0: run until stopped)"/>
+  <arg name="view" default="false" doc="serve the live view on http://127.0.0.1:view_port/ (docs/robot.md)"/>
+  <arg name="view_port" default="8765" doc="the live view's port on 127.0.0.1 (0: any free port)"/>
+  <arg name="view_truth_topic" default="/rlbam/sim/truth" doc="the live view's true target (rlbam ros-sim publishes it; empty: none)"/>
   <arg name="node_name" default="rlbam_gaze" doc="the node's name"/>
   <arg name="rviz" default="false" doc="also start RViz with rviz/rlbam.rviz"/>
 
   <node pkg="rlbam" type="gaze_node" name="$(arg node_name)" output="screen" required="true">
+    <!-- roslaunch starts the node in ROS_HOME: tell it where roslaunch was started, for a relative policy:= -->
+    <env name="RLBAM_LAUNCH_DIR" value="$(optenv PWD)"/>
     <param name="policy" type="str" value="$(arg policy)"/>
     <param name="tracked_topic" type="str" value="$(arg tracked_topic)"/>
     <param name="frame_prefix" type="str" value="$(arg frame_prefix)"/>
@@ -72,6 +79,9 @@
     <param name="disable_attention_manager" type="bool" value="$(arg disable_attention_manager)"/>
     <param name="bundled_msgs" type="bool" value="$(arg bundled_msgs)"/>
     <param name="exit_after" type="double" value="$(arg exit_after)"/>
+    <param name="view" type="bool" value="$(arg view)"/>
+    <param name="view_port" type="int" value="$(arg view_port)"/>
+    <param name="view_truth_topic" type="str" value="$(arg view_truth_topic)"/>
   </node>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rlbam_rviz" args="-d $(find rlbam)/rviz/rlbam.rviz -f $(arg base_frame)"/>

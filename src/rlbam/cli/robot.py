@@ -39,18 +39,29 @@ from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 # The runtime's own defaults (one home each): rlbam run starts where the ROS node does.
 _STABILITY, _CUE_FILTER = StabilityConfig(), CueFilterConfig()
 
+def _shared_option(name: str) -> Any:
+    """A setting of rlbam.runtime.option_table: run, ros and gaze.launch share its name and default."""
+    from rlbam.runtime.option_table import shared
+
+    opt = shared(name)
+    if opt.default is True:
+        return typer.Option(True, f"{opt.flag}/--no-{opt.flag[2:]}", help=opt.help)
+    alias = f" (also {opt.old_run_name}, its former name)" if opt.old_run_name else ""
+    return typer.Option(opt.default, *opt.run_flags(), help=opt.help + alias)
+
+
 _RUN_OPTIONS = {
     "rate_hz": "--rate",
-    "stale_after_s": "--stale-after",
+    "stale_after_s": "--stale-s",
     "min_confidence": "--min-confidence",
     "min_margin": "--min-margin",
-    "scan_period_s": "--scan-period",
-    "scan_amplitude_deg": "--scan-amplitude",
+    "scan_period_s": "--scan-period-s",
+    "scan_amplitude_deg": "--scan-amplitude-deg",
     "duration_s": "--seconds",
-    "min_dwell_s": "--dwell",
+    "min_dwell_s": "--dwell-s",
     "confirm_ticks": "--confirm-ticks",
     "switch_margin": "--switch-margin",
-    "cut_window_s": "--cut-window",
+    "cut_window_s": "--cut-window-s",
     "confirm_frames": "--confirm-frames",
     "position_alpha": "--smoothing",
     "coast_frames": "--coast-frames",
@@ -161,28 +172,30 @@ def run_command(
     policy: Path = typer.Option(..., "--policy", metavar="POLICY.npz", help="The exported gaze policy, run with numpy alone: the paper's MLP (rlbam-mlp-policy/1) or the set network (rlbam-set-policy/1, up to its N persons per scene; docs/design.md#crowds-beyond-six)."),
     source: str = typer.Option(..., "--source", metavar="SOURCE", help="Perception: sim:SCENARIO (the simulator through the noise options), a .jsonl file (replayed at its frames' timestamps; --lockstep: every frame at once) or - for stdin (live: the newest frame counts)."),
     sink: str = typer.Option("-", "--sink", metavar="SINK", help="Where the decisions go, one JSON line each, flushed: - for stdout, or a file path."),
-    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="Fixed-rate mode: decisions per second (paper: 30 Hz)."),
+    rate: float = _shared_option("rate"),
     lockstep: bool = typer.Option(False, "--lockstep", help="One decision per good frame, in order, as fast as possible (replaying logged streams, tests); no clock and no staleness."),
-    stale_after: float = typer.Option(CoreConfig.stale_after_s, "--stale-after", help="Fixed rate: with no new frame for this many seconds, perception is stale and the robot scans the room."),
-    min_confidence: float = typer.Option(MIN_CONFIDENCE, "--min-confidence", help="Oversight flag when the softmax confidence of the chosen target is below this (default: the paper's, Sec. VI.C)."),
-    min_margin: float = typer.Option(MIN_MARGIN, "--min-margin", help="Oversight flag when the Q-margin (best minus second-best Q) is below this (default: the paper's)."),
-    scan_period: float = typer.Option(CoreConfig.scan_period_s, "--scan-period", help="Scanning gaze: seconds per left-right sweep."),
-    scan_amplitude: float = typer.Option(CoreConfig.scan_amplitude_deg, "--scan-amplitude", help="Scanning gaze: azimuth amplitude in degrees (sweeps -A..+A, 0 = straight ahead)."),
+    stale_after: float = _shared_option("stale_s"),
+    min_confidence: float = _shared_option("min_confidence"),
+    min_margin: float = _shared_option("min_margin"),
+    scan_period: float = _shared_option("scan_period_s"),
+    scan_amplitude: float = _shared_option("scan_amplitude_deg"),
     log: Path | None = typer.Option(None, "--log", help="Run log (JSON lines): every decision with its latency, every skipped frame (line, field, value, reason), the stats."),
     seconds: float | None = typer.Option(None, "--seconds", help="Fixed rate: stop after S seconds. sim: sources: also the length of the simulated stream (default 10)."),
     follow: bool = typer.Option(False, "--follow", help="A .jsonl file that is still being written: read it live, like tail -f (stop with Ctrl-C or --seconds)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help=_PROFILE_CHECK_HELP),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help=_ALLOW_MISMATCH_HELP),
-    steady: bool = typer.Option(True, "--steady/--no-steady", help="Gaze stability (dwell / hysteresis) and the per-person cue filter (docs/design.md#gaze-stability); --no-steady: the raw policy every tick."),
-    dwell: float = typer.Option(_STABILITY.min_dwell_s, "--dwell", help="Seconds on a target before an ordinary challenger may take over."),
-    confirm_ticks: int = typer.Option(_STABILITY.confirm_ticks, "--confirm-ticks", help="A challenger must be the policy's choice this many ticks in a row."),
-    switch_margin: float = typer.Option(_STABILITY.switch_margin, "--switch-margin", help="A challenger this much better in Q wins at once, dwell or not (0: off)."),
-    cut_window: float = typer.Option(_STABILITY.cut_window_s, "--cut-window", help="A person entering or starting to speak (the paper's top cues) cuts the dwell within this many seconds of the cue's start."),
-    confirm_frames: int = typer.Option(_CUE_FILTER.confirm_frames, "--confirm-frames", help="Cue filter: a new activity counts once this many frames in a row report it."),
-    smoothing: float = typer.Option(_CUE_FILTER.position_alpha, "--smoothing", help="Cue filter: weight of the newest frame in the moving average of position and orientation (1: none)."),
-    coast_frames: int = typer.Option(_CUE_FILTER.coast_frames, "--coast-frames", help="Cue filter: a person missing from at most this many frames in a row is kept where last seen."),
+    steady: bool = _shared_option("steady"),
+    dwell: float = _shared_option("dwell_s"),
+    confirm_ticks: int = _shared_option("confirm_ticks"),
+    switch_margin: float = _shared_option("switch_margin"),
+    cut_window: float = _shared_option("cut_window_s"),
+    confirm_frames: int = _shared_option("confirm_frames"),
+    smoothing: float = _shared_option("smoothing"),
+    coast_frames: int = _shared_option("coast_frames"),
     max_gap: float = typer.Option(_MAX_GAP_S, "--max-gap", help="Replaying a file: a pause between two frames longer than this many seconds is shortened to it and logged (a frame stamped far ahead cannot stall the replay)."),
     max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="A JSON-lines source line longer than this is skipped (counted, logged) without being held in memory; the stream goes on."),
+    view: bool = typer.Option(False, "--view", help="Serve the live view on http://127.0.0.1:PORT/: the room from above, live (persons with slot, cue and EA, the proxemic zones, the object, the chosen target, the proposal while held, stale and oversight states; with a sim: source the true target and a running accuracy). It never slows the loop: a slow browser misses frames (docs/robot.md)."),
+    view_port: int = typer.Option(8765, "--view-port", help="--view: the port on 127.0.0.1 (0: any free port; the URL is printed)."),
     seed: int = SEED_OPTION,
     persons: int | None = PERSONS_OPTION,
     miss_rate: float = MISS_RATE_OPTION,
@@ -192,7 +205,7 @@ def run_command(
 ) -> None:
     """Run the 30 Hz gaze runtime on the robot: perceived scenes in, one gaze decision (JSON line) per tick out.
 
-    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window). The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-after seconds), when the robot scans the room instead.
+    Every tick takes the newest perceived scene, filters each person's cues (--confirm-frames, --smoothing, --coast-frames) and asks the policy for a target; the gaze stability rule keeps the current target until a challenger wins (--dwell-s, --confirm-ticks, --switch-margin), unless a person enters or starts to speak (--cut-window-s). These settings have the same names and defaults in rlbam ros and gaze.launch. The same decision core runs in the ROS node (docs/design.md#gaze-stability). A decision carries t, target, action, look_at (x, y, z in the robot frame, metres), confidence (softmax at the target), margin (best minus second-best Q), oversight (true when confidence < --min-confidence or margin < --min-margin), proposal (the policy's own choice) and source: "policy", "hold" (the rule kept the current target), or "empty" (nobody present) or "stale" (no frame for --stale-s seconds), when the robot scans the room instead.
 
     Bad input lines are skipped, counted and logged (line number, field, value, reason); the run never stops on them. The seed, person and noise options apply to sim: sources only. At the end the run's statistics go to stderr: decisions per source, oversight flags, skipped frames, decision latency, loop jitter and deadline misses.
     """
@@ -262,6 +275,35 @@ def run_command(
     except OSError as exc:
         out.close()
         _run_fail(out_error("--log", log, exc))
+    live = None
+    if view:
+        if not 0 <= view_port <= 65535:
+            _run_fail(f"--view-port: must be 0..65535 (got {view_port})")
+        from rlbam.profile_file import profile_of
+        from rlbam.runtime.live_view import LiveView, ViewSink, ViewSource
+
+        try:
+            live = LiveView(view_port).start()
+        except OSError as exc:
+            out.close()
+            _run_fail(f"--view-port: {exc} (pick another with --view-port, or 0 for any free port)")
+        truth_of = None
+        if is_sim:  # the simulator's true scenes, frame for frame with the perceived ones
+            from rlbam.saliency import ground_truth
+            from rlbam.scene import targets as _targets
+            from rlbam.simulator import simulate
+
+            view_profile = profile_of(gaze_policy)
+            true = {s.t: s for s in simulate(source[len("sim:"):], 10.0 if seconds is None else seconds, seed,
+                                              n_persons=persons, max_persons=max_persons if source == "sim:crowd" else None)}
+            names = _targets(max_persons)
+
+            def truth_of(t: float) -> str | None:
+                scene = true.get(t)
+                return None if scene is None else names[ground_truth(scene, view_profile)]
+        src = ViewSource(src)
+        out = ViewSink(out, live, src, truth_of, profile_of(gaze_policy))
+        _stderr.print(f"live view: {live.url}", highlight=False)
     try:
         stats = run(gaze_policy, src, out, config, run_log)
     finally:
@@ -269,6 +311,8 @@ def run_command(
         out.close()
         if run_log is not None:
             run_log.close()
+        if live is not None:
+            live.close()
     if (out.broken or out.lost) and sink == "-":
         try:  # the reader of stdout went away: keep Python's exit flush from complaining
             import os
@@ -329,20 +373,34 @@ def ros_command(
 
 
 
-@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-def bag2jsonl_command(ctx: typer.Context) -> None:
-    """A recorded ROS 1 bag -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
+@app.command("ros-sim", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def ros_sim_command(ctx: typer.Context) -> None:
+    """Publish a simulator scenario as ROS4HRI perception and TF in real time, to drive the gaze node without a robot.
 
-    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on. Needs Debian's python3-rosbag, so it runs under the ROS Python; from another Python this prints the exact command. python -m rlbam.runtime.ros_bag --help (under the ROS Python) lists every option.
+    [--scenario multiparty] [--seconds 60] [--seed 0] [--persons N] [--miss-rate ... --distance-sigma ... --activity-confusion ... --orientation-sigma ...] [--loop] [--tracked-topic ...] [--base-frame base_link] [--object-frame ...]: the tracked ids, is_speaking, gesture, expression and each person's TF frame, the topics rlbam ros reads, plus the simulator's true target as JSON on /rlbam/sim/truth. Runs under the ROS Python (like rlbam ros); from another Python this prints the exact command. python -m rlbam.runtime.ros_sim --help lists every option.
     """
     import importlib.util
     import sys
 
+    from rlbam.runtime import ros_sim
+
+    if importlib.util.find_spec("rospy") is None:
+        from rlbam.runtime.ros_options import not_ros_python_message
+
+        print(not_ros_python_message(list(ctx.args)).replace("rlbam.runtime.ros_bridge", "rlbam.runtime.ros_sim")
+              .replace("rlbam ros:", "rlbam ros-sim:"), file=sys.stderr)
+        raise typer.Exit(code=2)
+    raise typer.Exit(code=ros_sim.main(list(ctx.args)))
+
+
+@app.command("bag2jsonl", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def bag2jsonl_command(ctx: typer.Context) -> None:
+    """A recorded bag (ROS 1 .bag, or a ROS 2 bag folder / .db3 / .mcap) -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
+
+    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] [--stale-s 0.5] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on, or null when no tracked-ids message came for --stale-s (perception had stopped). Reads bags with rosbags (no ROS needed) and rlbam's hri_msgs definitions. python -m rlbam.runtime.ros_bag --help lists every option.
+    """
     from rlbam.runtime import ros_bag
 
-    if importlib.util.find_spec("rosbag") is None:
-        print(ros_bag.not_ros_python_message(list(ctx.args)), file=sys.stderr)
-        raise typer.Exit(code=2)
     raise typer.Exit(code=ros_bag.main(list(ctx.args)))
 
 
@@ -402,12 +460,15 @@ def validate_command(
     skip_malformed: bool = typer.Option(False, "--skip-malformed", help="--trials: skip malformed lines with a warning each, instead of rejecting the file (the default: a thinned set would bias the score)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="--policy: " + _PROFILE_CHECK_HELP + " The trials' ground truth is the EA argmax under the same profile."),
     allow_profile_mismatch: bool = typer.Option(False, "--allow-profile-mismatch", help="--policy: " + _ALLOW_MISMATCH_HELP),
+    stale_s: float = typer.Option(CoreConfig.stale_after_s, "--stale-s", help="--trials, a robot log: the staleness limit it ran with (rlbam run / ros --stale-s); a decision on older perception is reported, and so is a stale onset later than this plus one tick."),
+    rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="--trials, a robot log: its decisions per second (one tick is the onset check's tolerance)."),
+    min_trial_s: float = typer.Option(0.5, "--min-trial-s", help="--trials, a robot log: a new true target starts a trial once it has held this long; a briefer change (perception flicker) stays in the trial around it (0: every change starts one; docs/design.md#robot-logs-scored-as-trials)."),
 ) -> None:
     """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
 
     With --policy: 448 trials drawn from the simulator (1 person 112, 2 persons 157, 3 persons 112, nobody 67), the ground truth the EA argmax of the true scene, the decision the policy's on the scene as perceived through the perception-noise options (default: our Kinect-like levels), one decision per trial through the robot's GazeDecider; then, unless --no-gap, the same trials noise-free, with each noise source alone and with all, to decompose the accuracy lost beside the paper's 2.5 / 1.5 / 0.9 points.
 
-    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field.
+    With --trials: the same analysis of a lab's own logged robot decisions and annotated ground truth; a malformed line is reported with its line number and field. A robot's decision log (lines with a source field: rlbam run's output, /rlbam/decision, bag2jsonl's trials) is scored as trials: consecutive policy/hold ticks with the same truth form one trial, and the tables' intervals are over trials; tick-level and trial-level accuracy are shown side by side, and stale, empty and fallback ticks are counted apart with their own checks (docs/robot.md).
 
     Writes report.md, a self-contained report.html, validation.json and fig8.png to --out.
     """
@@ -431,6 +492,11 @@ def validate_command(
             ("--allow-profile-mismatch", allow_profile_mismatch, False)) if value != default]
         if given:
             exit_error(f"{given[0]}: applies to --policy only (the trials of --trials are already decided)")
+        for option, value in (("--stale-s", stale_s), ("--rate", rate)):
+            if not value > 0 or value == float("inf"):
+                exit_error(f"--{option.lstrip('-')}: must be a number > 0 (got {value:g})")
+        if not 0 <= min_trial_s < float("inf"):
+            exit_error(f"--min-trial-s: must be a number >= 0 (got {min_trial_s:g})")
         if not trials.is_file():
             exit_error(f"--trials: no such file: {trials}")
         import warnings
@@ -438,7 +504,9 @@ def validate_command(
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                results = v.load_trials_jsonl(trials, skip_malformed=skip_malformed, oversight=oversight)
+                read = v.read_trials(trials, skip_malformed=skip_malformed, oversight=oversight,
+                                     stale_after_s=stale_s, rate_hz=rate, min_trial_s=min_trial_s)
+            results = read.results
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:
             exit_error(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
@@ -446,15 +514,24 @@ def validate_command(
             exit_error(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
             console.print(f"[yellow]warning:[/yellow] {escape(message)}")
-        if not results:
+        ticks = read.ticks.to_dict() if read.ticks is not None else None
+        if not results and ticks is None:
             exit_error(f"--trials: {trials} holds no trials")
         analysis = v.analyse(results)
+        if ticks is not None:
+            t = new_table(title="Robot log: tick-level and trial-level accuracy; stale, empty and fallback ticks apart")
+            for i, h in enumerate(v.TICK_HEADERS):
+                t.add_column(h, justify="right" if i == 1 else "left", overflow="fold")
+            for row in v.tick_rows(ticks):
+                t.add_row(*(escape(cell) for cell in row))
+            console.print(t)
         _print_validation(analysis, None)
         try:
-            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials))
+            md, html = v.write_validation_report(out, analysis, None, None, source=str(trials), ticks=ticks)
         except OSError as exc:
             exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
-        console.print(f"{len(results)} trials from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
+        what = f"{ticks['ticks']} ticks grouped into {len(results)} trials" if ticks is not None else f"{len(results)} trials"
+        console.print(f"{what} from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
         return
     if skip_malformed:
         exit_error("--skip-malformed: applies to --trials only")
