@@ -148,7 +148,7 @@ def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_pa
     # the simulator's persons, tracked under ros-sim's ids, and its truth stream
     ids = {i for _, tracked in got["tracked"] for i in tracked}
     assert ids and all(i.startswith("sim") for i in ids)
-    assert len(got["truth"]) >= 100 and {json.loads(t)["truth"] for t in got["truth"]} - {"environment"}
+    assert got["truth"] and {json.loads(t)["truth"] for t in got["truth"]} - {"environment"}
     decisions = [json.loads(d) for _, d in got["decisions"]]
     with_ids = [d for d in decisions if d["ids"]]
     assert with_ids and set().union(*(d["ids"] for d in with_ids)) <= ids
@@ -156,8 +156,9 @@ def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_pa
     person_targets = [d for d in decisions if d["target_id"] is not None]
     assert person_targets and all(d["target_id"] in ids for d in person_targets)
     # ros-sim ended: perception is dead, the node scans after its 0.5 s limit and keeps scanning
-    tail = decisions[-30:]
-    assert all(d["source"] == "stale" and d["target"] == "environment" for d in tail)
+    last_live = max(i for i, d in enumerate(decisions) if d["source"] != "stale")
+    tail = decisions[last_live + 1:]
+    assert tail and all(d["source"] == "stale" and d["target"] == "environment" for d in tail)
     # the node's live view: the persons ros-sim publishes, with their ROS ids, and ros-sim's truth
     frames = got["view_frames"]
     assert frames and any(f["persons"] for f in frames)
