@@ -180,10 +180,52 @@ def test_the_mo_envs_fast_reward_is_objective_rewards_to_the_bit():
     from rlbam.scene import N_ACTIONS
 
     for scenes in ("sim", "stress"):
-        env = GazeMOEnv(scenes, sim_frames=300)
+        env = GazeMOEnv(scenes, sim_frames=300, sim_seed=0)  # a fixed pool: the seeds below draw gazes only
         for k, trial in enumerate(env.trials):
             env.reset(seed=k, options={"index": k})
             for previous in range(N_ACTIONS):
                 for a in range(N_ACTIONS):
                     fast = env._reward(trial, previous, a)
                     assert fast.dtype == np.float32 and fast.tobytes() == objective_rewards(trial, previous, a, env.profile).tobytes()
+
+
+@pytest.mark.parametrize("env_id", ["rlbam/Gaze-v0", "rlbam/GazeMO-v0"])
+def test_the_registered_envs_built_with_no_arguments_never_serve_a_test_or_stress_state(env_id):
+    from rlbam.data import load_test_states
+
+    held = {s.scene.content: f"{name}:{s.id}" for name in ("test", "stress") for s in load_test_states(name=name)}
+    env = gym.make(env_id)
+    pools = set()
+    for seed in range(6):  # each seeded reset builds that seed's pool: every one of them is clean
+        env.reset(seed=seed)
+        trials = env.unwrapped.trials
+        assert trials and not [held[t.scene.content] for t in trials if t.scene.content in held]
+        pools.add(tuple(t.scene.content for t in trials[:20]))
+        for _ in range(300):  # and what is served, episode by episode, is one of them
+            _, info = env.reset()
+            assert info["source"] == "sim" and env.unwrapped.trial.scene.content not in held
+    assert len(pools) == 6  # reset(seed=...) seeds the pool: six seeds, six pools
+    from rlbam.envs.gaze import REGISTERED_DEFAULTS
+
+    assert gym.spec(env_id).kwargs == REGISTERED_DEFAULTS
+    # the simulator's pool itself holds the empty room (a stress state): the default drops it
+    assert any(t.scene.content in held for t in GazeEnv("sim", sim_seed=0).trials)
+
+
+def test_reset_seeds_the_pool_and_the_old_mix_is_asked_for_by_name():
+    a, b = GazeEnv(sim_frames=300), GazeEnv(sim_frames=300)
+    a.reset(seed=7)
+    b.reset(seed=7)
+    assert [t.scene.content for t in a.trials] == [t.scene.content for t in b.trials]
+    assert [t.scene.content for t in a.trials] == [t.scene.content for t in GazeEnv(sim_frames=300, sim_seed=7).trials]
+    b.reset(seed=8)
+    assert [t.scene.content for t in a.trials] != [t.scene.content for t in b.trials]
+    fixed = GazeEnv(sim_frames=300, sim_seed=3)
+    before = [t.scene.content for t in fixed.trials]
+    fixed.reset(seed=9)  # an explicit sim_seed keeps its pool whatever the reset seed
+    assert [t.scene.content for t in fixed.trials] == before
+    mix = gym.make("rlbam/Gaze-v0", scenes="mix", sim_frames=300)
+    mix.reset(seed=0)
+    assert {mix.reset()[1]["source"] for _ in range(200)} == {"test", "sim"}
+    with pytest.raises(ValueError, match="held_out_from: unknown test set"):
+        GazeEnv(held_out_from=("tests",))

@@ -20,7 +20,7 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def sb3_model(tmp_path_factory):
     sb3 = pytest.importorskip("stable_baselines3")
-    env = gym.make("rlbam/Gaze-v0", scenes="mix")
+    env = gym.make("rlbam/Gaze-v0")  # the README's example: the defaults, held out from the test states
     from stable_baselines3.common.logger import configure
 
     model = sb3.DQN("MlpPolicy", env, learning_starts=200, seed=0, device="cpu", verbose=0)

@@ -13,6 +13,10 @@ try:  # the robot runtime needs numpy only; without gymnasium there is nothing t
 except ImportError:  # pragma: no cover - exercised on the robot, not in the dev install
     pass
 else:
+    # With no arguments both follow the default protocol: simulator scenes only, every state of
+    # the test and stress sets dropped, the pool seeded by reset(seed=...); kept in step with
+    # rlbam.envs.gaze.REGISTERED_DEFAULTS (a test) so importing rlbam stays free of numpy work.
+    _DEFAULTS = {"scenes": "sim", "sim_seed": None, "held_out_from": ("test", "stress")}
     for _id, _entry in (("rlbam/Gaze-v0", "rlbam.envs.gaze:GazeEnv"), ("rlbam/GazeMO-v0", "rlbam.envs.gaze:GazeMOEnv")):
         if _id not in registry:
-            register(id=_id, entry_point=_entry, max_episode_steps=None)
+            register(id=_id, entry_point=_entry, max_episode_steps=None, kwargs=dict(_DEFAULTS))

@@ -10,11 +10,16 @@ success and negative otherwise. The multi-objective variant returns the six obje
 as a vector in [-1, 0]^6 and declares ``reward_space`` (MO-Gymnasium's convention).
 
 Scenes come from the 51 test states (``"test"``; the hand-built ``"stress"`` set), simulator
-frames (``"sim"``, what the ``held-out`` protocol trains on), a mix of test states and
-simulator frames (``"mix"``, the ``seen`` protocol), fresh frames never used in training
+frames (``"sim"``, the default and what the ``held-out`` protocol trains on), a mix of test
+states and simulator frames (``"mix"``, the ``seen`` protocol: ask for it by name), fresh frames never used in training
 (``"heldout"``, for generalisation), the train part of a lab's own scene file (``"file"`` with
 ``scene_file``, see :mod:`rlbam.user_scenes`), or scenes you give (docs/design.md#study-protocols). A :class:`~rlbam.perception.PerceptionNoise` turns the
 true scene into what the robot perceives; reward and goal always come from the true scene.
+
+The registered ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` follow the default protocol with no
+arguments: simulator scenes only, with every frame equal to a state of the ``test`` or
+``stress`` set dropped (``held_out_from``), and a pool seeded by ``reset(seed=...)``
+(docs/design.md#gymnasium-env-defaults).
 """
 
 from __future__ import annotations
@@ -47,6 +52,9 @@ OBJECTIVES: tuple[str, ...] = (
 )
 N_OBJECTIVES = len(OBJECTIVES)
 TRAIN_SIM_SEED = 0
+# what the registered envs are built with when the caller gives nothing (rlbam/__init__.py):
+# the default protocol's training scenes, held out from both evaluation sets
+REGISTERED_DEFAULTS: dict[str, Any] = {"scenes": "sim", "sim_seed": None, "held_out_from": tuple(TEST_SETS)}
 HELDOUT_SIM_SEED = 1_000_003  # far from any training seed: the held-out set is never trained on
 
 
@@ -134,6 +142,15 @@ def check_held_out(trials: Sequence[Trial]) -> None:
                          "no test state may be a training scene")
 
 
+def drop_states(trials: Sequence[Trial], names: Sequence[str]) -> list[Trial]:
+    """``trials`` without those whose scene equals a state of the test sets ``names`` (by
+    content, the rule of :func:`states_in_pool`)."""
+    if not names:
+        return list(trials)
+    held = {s.scene.content for name in names for s in load_test_states(name=name)}
+    return [t for t in trials if t.scene.content not in held]
+
+
 def _angle_between(a: float, b: float) -> float:
     return abs(wrap_deg_mod(a - b))
 
@@ -146,7 +163,12 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             :class:`Scene`, or a sequence of scenes.
         mix_fraction: share of test states among the scenes of ``"mix"``.
         sim_frames: how many simulator frames the ``"sim"``/``"mix"``/``"heldout"`` pools hold.
-        sim_seed: seed of the simulator pool (the held-out pool has its own).
+        sim_seed: seed of the simulator pool (the held-out pool has its own). ``None`` (the
+            default): the pool follows ``reset(seed=...)`` (seed 0 until a seeded reset), so
+            each seeded env, e.g. each of a vector env's, trains on its own pool.
+        held_out_from: names of test sets (``"test"``, ``"stress"``) whose states are dropped
+            from the simulator pool; the registered envs drop both. Test states asked for by
+            name (``"test"``, ``"mix"``) or given as scenes are never dropped.
         noise: a :class:`PerceptionNoise` (or its dict); none by default.
         t_max: steps before truncation (paper: 50).
         mis_gaze_penalty, ea_scale: the reward's constants (docs/design.md#the-trial-and-its-reward).
@@ -161,11 +183,12 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
 
     def __init__(
         self,
-        scenes: str | Scene | Sequence[Scene] = "mix",
+        scenes: str | Scene | Sequence[Scene] = "sim",
         *,
         mix_fraction: float = 0.5,
         sim_frames: int = 2000,
-        sim_seed: int = TRAIN_SIM_SEED,
+        sim_seed: int | None = None,
+        held_out_from: Sequence[str] = (),
         noise: PerceptionNoise | dict[str, float] | None = None,
         t_max: int = 50,
         mis_gaze_penalty: float = 3.0,
@@ -185,6 +208,15 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         self.ea_scale = float(ea_scale)
         self.mix_fraction = mix_fraction
         self.source = scenes if isinstance(scenes, str) else "given"
+        self.held_out_from = tuple(held_out_from)
+        unknown = [n for n in self.held_out_from if n not in TEST_SETS]
+        if unknown:
+            raise ValueError(f"held_out_from: unknown test set(s) {', '.join(map(repr, unknown))}; "
+                             f"expected names among {', '.join(TEST_SETS)}")
+        # None: the pool follows reset(seed=...); until then the training pool's seed 0
+        self._pool_follows_reset = sim_seed is None
+        sim_seed = TRAIN_SIM_SEED if sim_seed is None else sim_seed
+        self._sim_frames, self.sim_seed = sim_frames, sim_seed
         if (scenes == "file") != (scene_file is not None):
             raise ValueError("scene_file: give it with scenes='file', and only then")
         if scene_file is not None:
@@ -211,14 +243,27 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             if scenes in ("test", "stress", "mix"):
                 test = list(_pool("stress" if scenes == "stress" else "test", 0, 0, self.profile))
             if scenes in ("sim", "mix", "heldout"):
-                check_int("sim_frames", sim_frames, 1)
-                sim = list(_pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile))
+                sim = self._sim_pool(scenes, sim_frames, sim_seed)
             return test, sim
         scenes = list(scenes)
         if not scenes or not all(isinstance(s, Scene) for s in scenes):
             raise ValueError("scenes: a given sequence must hold at least one Scene, and only scenes")
         source = "file" if self.source == "file" else "given"
         return [Trial.of(s, self.profile, source) for s in scenes], []
+
+    def _sim_pool(self, scenes: str, sim_frames: int, sim_seed: int) -> list[Trial]:
+        check_int("sim_frames", sim_frames, 1)
+        check_int("sim_seed", sim_seed, 0)
+        trials = _pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile)
+        return drop_states(trials, self.held_out_from)
+
+    def _reseed_pool(self, seed: int) -> None:
+        """Rebuild the simulator pool from a reset's seed (``sim_seed=None``); the pools are
+        cached per seed, so reseeding with a seed seen before costs nothing."""
+        if seed == self.sim_seed or self.source not in ("sim", "mix", "heldout"):
+            return
+        self.sim_seed = seed
+        self._sim = self._sim_pool(self.source, self._sim_frames, seed)
 
     @property
     def trials(self) -> list[Trial]:
@@ -257,6 +302,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        if seed is not None and self._pool_follows_reset:
+            self._reseed_pool(int(seed))
         options = options or {}
         if "scene" in options:
             trial = Trial.of(options["scene"], self.profile)
