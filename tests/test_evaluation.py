@@ -178,3 +178,17 @@ def test_replayed_episodes_equal_played_ones_and_draw_the_same(method):
         assert replayed == _played_one_by_one(slow, test_set, 6, 5)
         assert fast.agent.rng.bit_generator.state == slow.agent.rng.bit_generator.state
         assert fast.decisions < slow.decisions  # episodes without a tie were replayed, not played
+
+
+def test_steps_count_a_failure_as_t_max_beside_the_success_only_mean():
+    from rlbam.evaluation import Episode, episode_rates
+
+    def ep(success, steps):
+        return Episode("s", "1", "ea", 0, 0, 0 if success else 1, success, steps, 0.0)
+
+    # nine episodes right at once and one stuck to the cut: the success-only mean hides the stuck one
+    rates = episode_rates([ep(True, 1)] * 9 + [ep(False, 50)], t_max=50)
+    assert rates["avg_steps_success"] == 1.0
+    assert rates["avg_steps"] == pytest.approx((9 * 1 + 50) / 10)
+    none = episode_rates([ep(False, 50)] * 3)
+    assert none["avg_steps"] == 50.0 and none["avg_steps_success"] is None

@@ -62,7 +62,7 @@ def test_ahab_that_restores_mol_rescues_it():
     s = adaptive.summary(runs)
     q = question(s, "A1")
     assert q["verdict"] == claims.HOLDS
-    assert set(q["numbers"]["harmed_by_hab"]) == {"Success rate", "Avg steps", "Training episode length"}
+    assert set(q["numbers"]["harmed_by_hab"]) == {"Success rate", stats.METRICS["avg_steps"], "Training episode length"}
     assert q["numbers"]["resets_removed"] == pytest.approx(1 - 50 / 7000, abs=0.01)
     better = [p for p in q["parts"] if " > " in p["part"] or " < " in p["part"]]
     assert len(better) == 4 and all(p["verdict"] == claims.HOLDS for p in better)  # resets + 3 harmed metrics
@@ -87,7 +87,7 @@ def test_ahab_keeps_what_hab_gives_dql_or_not():
     keeps = adaptive.summary(study({**DQL_HELPED, ("dql", "ahab"): dict(avg_steps=2.0, confidence=0.6, resets=40)}))
     q = question(keeps, "A2")
     assert q["verdict"] == claims.HOLDS
-    assert set(q["numbers"]["gains_of_hab"]) == {"Avg steps", "Softmax confidence"}
+    assert set(q["numbers"]["gains_of_hab"]) == {stats.METRICS["avg_steps"], "Softmax confidence"}
     assert q["numbers"]["tau"]["final"]["mean"] == pytest.approx(15 + 4)  # 15 + seed, seeds 0-8
     loses = adaptive.summary(study({**DQL_HELPED, ("dql", "ahab"): dict(avg_steps=2.3)}))
     assert question(loses, "A2")["verdict"] == claims.FAILS

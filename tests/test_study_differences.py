@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from rlbam import paper
 from rlbam.study import stats
 from rlbam.study.differences import differences
@@ -25,16 +27,26 @@ def found(means: dict[str, tuple[float, float | None]]) -> list[dict]:
 
 
 def test_a_mean_differs_by_more_than_2_sd_or_10_percent():
-    quoted = stats.paper_ii("dql", "eps", "avg_steps")
+    quoted = stats.paper_ii("dql", "eps", "transfer_score")
     assert quoted is not None
-    near = found({"avg_steps": (quoted * 1.05, 1.0)})  # 5 %, within 2 SD
+    near = found({"transfer_score": (quoted * 1.05, 1.0)})  # 5 %, within 2 SD
     assert near == []
-    by_rel = found({"avg_steps": (quoted * 1.2, 10.0)})  # 20 % off, but within 2 SD
+    by_rel = found({"transfer_score": (quoted * 1.2, 10.0)})  # 20 % off, but within 2 SD
     assert [d["rules"] for d in by_rel] == [["10 %"]]
-    by_sd = found({"avg_steps": (quoted * 1.05, 0.01)})  # 5 %, many SDs
+    by_sd = found({"transfer_score": (quoted * 1.05, 0.01)})  # 5 %, many SDs
     assert [d["rules"] for d in by_sd] == [["2 SD"]]
     text = by_rel[0]["text"]
-    assert text.startswith("DQL-EPS avg steps: ") and "+20 %" in text and "higher than the paper reports" in text
+    assert text.startswith("DQL-EPS transfer score: ") and "+20 %" in text and "higher than the paper reports" in text
+
+
+def test_steps_are_compared_with_the_paper_on_its_count():
+    quoted = stats.paper_ii("dql", "eps", "avg_steps")
+    # ours over every episode is the paper's minus its apparent offset of one: the same, no finding
+    assert found({"avg_steps": (quoted - stats.PAPER_STEP_OFFSET, 0.01)}) == []
+    # a raw comparison would call 1.31 steps "lower than the paper" (2.31); on like terms it is equal
+    lower = found({"avg_steps": (quoted * 0.7 - stats.PAPER_STEP_OFFSET, 0.01)})
+    assert len(lower) == 1 and lower[0]["what"].startswith("DQL-EPS avg steps on the paper's count")
+    assert lower[0]["ours"] == pytest.approx(quoted * 0.7) and "lower than the paper reports" in lower[0]["text"]
 
 
 def test_a_significance_verdict_that_disagrees_with_the_papers_is_a_finding():

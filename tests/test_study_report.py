@@ -60,7 +60,8 @@ def synthetic_study(seeds=9, episodes=400, configs=None, rng_seed=0):
                 eps.append(e)
                 e = max(0.01, e * 0.995)
             metrics = {"episodes": 1020, "first_gaze_accuracy": v["first_gaze_accuracy"], "success_rate": v["success_rate"],
-                       "stuck": int(round((1 - v["success_rate"]) * 1020)), "avg_steps": v["avg_steps"], "efficiency": 0.9,
+                       "stuck": int(round((1 - v["success_rate"]) * 1020)), "avg_steps": v["avg_steps"],
+                       "avg_steps_success": v["avg_steps"], "efficiency": 0.9,
                        "avg_return": -1.0, "confidence": v["confidence"], "q_margin": v["q_margin"], "certainty": v["certainty"],
                        "normalised_reward": v["normalised_reward"], "transfer_score": v["transfer_score"]}
             gen = {k: x for k, x in metrics.items() if k not in ("normalised_reward", "transfer_score")}
@@ -151,8 +152,11 @@ def test_markdown_has_the_papers_numbers_beside_ours(written):
         assert quoted in md, quoted
     dql_eps = next(line for line in md.splitlines() if line.startswith("| DQL-EPS | 9 | 1.000"))
     cells = [c.strip() for c in dql_eps.strip("|").split("|")]
-    assert cells[5] == f"{paper.TABLE_II[('dql', 'eps')]['steps']:.2f}"  # the paper's steps right after ours
-    assert "±" in cells[4] and cells[3] == "1.000"
+    assert cells[6] == f"{paper.TABLE_II[('dql', 'eps')]['steps']:.2f}"  # the paper's steps right after ours
+    assert "±" in cells[5] and cells[3] == "1.000"
+    assert cells[4] == "0.999"  # the random policy's success beside the success column
+    assert "±" in cells[7]  # then the success-only mean, named
+    assert "Avg steps (all episodes, a failure as 50)" in md and "Avg steps (successful episodes only)" in md
 
 
 def test_markdown_tables_are_well_formed(written):

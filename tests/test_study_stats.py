@@ -48,7 +48,8 @@ def make_run(method, mode, seed, values, episodes=200):
     sr = values["success_rate"]
     metrics = {
         "episodes": 1020, "first_gaze_accuracy": values["first_gaze_accuracy"], "success_rate": sr,
-        "stuck": int(round((1 - sr) * 1020)), "avg_steps": values["avg_steps"], "efficiency": 0.9,
+        "stuck": int(round((1 - sr) * 1020)), "avg_steps": values["avg_steps"],
+        "avg_steps_success": values["avg_steps"], "efficiency": 0.9,
         "avg_return": -1.0, "confidence": values["confidence"], "q_margin": values["q_margin"],
         "certainty": values["certainty"], "normalised_reward": values["normalised_reward"],
         "transfer_score": values["transfer_score"],
@@ -98,7 +99,8 @@ def claim(cl, cid):
 
 def test_metrics_are_ordered_and_named():
     assert list(stats.METRICS)[:3] == ["success_rate", "first_gaze_accuracy", "avg_steps"]
-    assert len(stats.METRICS) == 9 and all(isinstance(v, str) and v for v in stats.METRICS.values())
+    assert len(stats.METRICS) == 10 and all(isinstance(v, str) and v for v in stats.METRICS.values())
+    assert "avg_steps_success" in stats.METRICS and "all episodes" in stats.METRICS["avg_steps"]
     assert stats.METRICS["gen_first_gaze_accuracy"].lower().startswith("generalisation")
 
 
@@ -406,7 +408,7 @@ def test_baselines_absent_or_in_evaluation_shape():
 def test_differences_flag_large_departures_as_findings():
     runs = make_study(overrides={("mol", "hab"): {"avg_steps": [3.0, 3.1, 2.9, 3.0, 3.2, 2.8, 3.0, 3.1, 2.9]}})
     diffs = differences.differences(runs, BASELINES)
-    hit = [d for d in diffs if d["what"] == "MOL-HAB avg steps"]
+    hit = [d for d in diffs if d["what"].startswith("MOL-HAB avg steps on the paper's count")]
     assert hit and "lower than the paper reports" in hit[0]["text"] and "16.14" in hit[0]["text"]
     assert set(hit[0]["rules"]) == {"2 SD", "10 %"}
 

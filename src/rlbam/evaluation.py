@@ -211,6 +211,14 @@ def _mean(values: list[float | None]) -> float | None:
 
 
 def episode_rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
+    """The metrics of docs/design.md#metrics over ``episodes``.
+
+    ``avg_steps`` (the headline) counts every episode, a failure as ``t_max`` steps: a greedy
+    policy either reaches the goal at once or cycles to the cut, so leaving failures out hides
+    them. ``avg_steps_success`` is the mean over the successful episodes only (the earlier
+    headline; None when none succeeded). Our count is the decisions made: 1 for a policy right
+    at once; the paper's appears to be one more (docs/design.md#step-counts).
+    """
     n = len(episodes)
     successes = [e.steps for e in episodes if e.success]
     return {
@@ -218,7 +226,8 @@ def episode_rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
         "first_gaze_accuracy": sum(e.first_correct for e in episodes) / n,
         "success_rate": len(successes) / n,
         "stuck": sum(not e.success for e in episodes),
-        "avg_steps": float(np.mean(successes)) if successes else None,
+        "avg_steps": float(np.mean([e.steps if e.success else t_max for e in episodes])),
+        "avg_steps_success": float(np.mean(successes)) if successes else None,
         # a failed episode has efficiency 0; with every episode a success this is 1 - steps/50
         "efficiency": float(np.mean([max(0.0, 1.0 - e.steps / t_max) if e.success else 0.0 for e in episodes])),
         "avg_return": float(np.mean([e.ret for e in episodes])),

@@ -252,7 +252,8 @@ def train_command(
 
 _EVAL_ROWS = (
     ("first_gaze_accuracy", "first-gaze accuracy", "{:.1%}"), ("success_rate", "success rate", "{:.1%}"),
-    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps to goal", "{:.2f}"),
+    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps (all episodes, a failure as 50)", "{:.2f}"),
+    ("avg_steps_success", "avg steps (successful episodes only)", "{:.2f}"),
     ("efficiency", "efficiency", "{:.3f}"), ("confidence", "softmax confidence", "{:.3f}"),
     ("q_margin", "Q-margin", "{:.2f}"), ("certainty", "action certainty", "{:.3f}"),
     ("normalised_reward", "normalised reward", "{:.3f}"), ("transfer_score", "transfer score", "{:.3f}"),

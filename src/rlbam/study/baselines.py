@@ -50,7 +50,7 @@ def baselines_table(baselines: Mapping[str, Any] | None) -> dict[str, Any]:
         if overall is None and name == "rule-based-s":
             continue  # results made before the second controller existed
         row = {"policy": name, "paper": quoted, "note": None}
-        for key in ("first_gaze_accuracy", "success_rate", "avg_steps", "transfer_score"):
+        for key in ("first_gaze_accuracy", "success_rate", "avg_steps", "avg_steps_success", "transfer_score"):
             row[key] = num(overall.get(key)) if overall else None
         row["stuck"] = overall.get("stuck") if overall else None
         row["episodes"] = overall.get("episodes") if overall else None

@@ -45,7 +45,10 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
     for row in (tables.get("table_ii") or stats.table_ii(runs))["rows"]:
         for key in PAPER_TABLE_II_KEYS:
             v = row["values"][key]
-            check(f"{row['label']} {METRICS[key].lower()}", v["mean"], v["sd"], v["paper"], DECIMALS[key], v["n"])
+            # steps: ours on the paper's apparent count (ours + 1, every episode), like with like
+            what = (f"{row['label']} avg steps on the paper's count (ours over all episodes + "
+                    f"{stats.PAPER_STEP_OFFSET:g})" if key == "avg_steps" else f"{row['label']} {METRICS[key].lower()}")
+            check(what, stats.paper_count(key, v["mean"]), v["sd"], v["paper"], DECIMALS[key], v["n"])
     for row in (tables.get("table_iii") or stats.table_iii(runs))["rows"]:
         r = row["reset_episodes"]
         check(f"{row['name']}-HAB habituation resets per run", r["mean"], r["sd"], row["paper"]["mean"], 1, r["n"])

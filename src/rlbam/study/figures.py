@@ -78,7 +78,8 @@ def _paper_handle(label: str = "paper's mean (Table II)") -> Line2D:
     return Line2D([], [], marker="D", linestyle="none", markerfacecolor="white", markeredgecolor="#222222", label=label)
 
 
-def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None) -> bool:
+def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None,
+          paper_shift: float = 0.0) -> bool:
     """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar, and the
     paper's Table II mean as a white diamond on each bar that has one. True when any was drawn."""
     methods = _methods(groups)
@@ -102,6 +103,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
     any_paper = False
     for x, method, mode, st in entries:
         pv = stats.paper_ii(method, mode, key)
+        pv = None if pv is None else pv - paper_shift  # on our count (steps: the paper's minus its offset)
         if pv is not None:  # at the bar's right edge: clear of the value written above the bar's centre
             ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER)
             any_paper = True
@@ -147,12 +149,14 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
     with rc_context(STYLE):
         fig, (ax,) = new_figure(8.0, 5.0)
         has_paper = _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
-        rb = baseline_overall(baselines, "rule-based")
         extra = [_paper_handle()] if has_paper else []
-        if rb and stats.num(rb.get("success_rate")) is not None:
-            ax.axhline(rb["success_rate"], color="#333333", linestyle=":", linewidth=1.4, zorder=5)
-            extra.append(Line2D([], [], color="#333333", linestyle=":", linewidth=1.4,
-                                label=f"rule-based controller ({100 * rb['success_rate']:.1f} %)"))
+        # the random policy's too: success within 50 steps says little alone
+        for name, shown, style in (("rule-based", "rule-based controller", ":"), ("random", "random policy", "--")):
+            rb = baseline_overall(baselines, name)
+            if rb and stats.num(rb.get("success_rate")) is not None:
+                ax.axhline(rb["success_rate"], color="#333333", linestyle=style, linewidth=1.4, zorder=5)
+                extra.append(Line2D([], [], color="#333333", linestyle=style, linewidth=1.4,
+                                    label=f"{shown} ({100 * rb['success_rate']:.1f} %)"))
         ax.set_ylabel("Success rate (goal within 50 steps)")
         ax.set_title(f"Fig. 2  Success rate on the test episodes (mean ± 1 SD, {_n_text(groups)})")
         _mode_legend(ax, extra)
@@ -160,14 +164,16 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
 
 
 def fig3_steps(runs: Runs, path: str | Path) -> Path:
-    """Fig. 3: average steps to goal (successful episodes), mean +- 1 SD."""
+    """Fig. 3: average steps over every test episode (a failure as 50), mean +- 1 SD; the paper's
+    means moved onto our count (minus its apparent offset of one, docs/design.md#step-counts)."""
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = new_figure(8.0, 5.0)
-        has_paper = _bars(ax, groups, "avg_steps", fmt="{:.2f}")
-        ax.set_ylabel("Average steps to goal (decisions, successful episodes)")
-        ax.set_title(f"Fig. 3  Average steps to goal (mean ± 1 SD, {_n_text(groups)})")
-        _mode_legend(ax, [_paper_handle()] if has_paper else [])
+        has_paper = _bars(ax, groups, "avg_steps", fmt="{:.2f}", paper_shift=stats.PAPER_STEP_OFFSET)
+        ax.set_ylabel("Average steps (decisions; every episode, a failure as 50)")
+        ax.set_title(f"Fig. 3  Average steps per test episode (mean ± 1 SD, {_n_text(groups)})")
+        handle = _paper_handle(f"paper's mean (Table II) − {stats.PAPER_STEP_OFFSET:g}, on our count")
+        _mode_legend(ax, [handle] if has_paper else [])
         return save_figure(fig, path)
 
 

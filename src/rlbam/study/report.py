@@ -26,6 +26,11 @@ from rlbam.study.summary import summary
 # ----------------------------------------------------------------------------- sections
 
 
+def random_success(bt: Mapping[str, Any]) -> float | None:
+    """The random policy's success rate on the test episodes (the baselines' table), None without it."""
+    return next((r["success_rate"] for r in bt.get("rows", []) if r["policy"] == "random"), None)
+
+
 def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
     if isinstance(config, Mapping):
         out = []
@@ -88,32 +93,44 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         doc.add(Para("No study configuration was given."))
 
 
-def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str) -> None:
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str,
+                      random_success: float | None = None) -> None:
     counts = sorted({int(r["metrics"]["episodes"]) for r in runs if r.get("metrics", {}).get("episodes")})
     episodes = " or ".join(f"{n:,}" for n in counts) or "the"
     doc.add(Heading(2, "2. Table II: results per method and mode"),
             Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean (over 1,020 test "
                  f"episodes per run). Our numbers are on the {episodes} greedy test episodes of each run, protocol "
-                 f"{protocol}. The paper does not say whether its step figures are test or training episode "
-                 "lengths: *Avg steps* is ours on the test episodes (successful ones), *Training episode length* "
-                 "the mean over all training episodes of the run."))
+                 f"{protocol}. *Avg steps (all episodes)* is the headline: every test episode, a failure counted as "
+                 "its 50 steps; *Avg steps (successful episodes only)* leaves the failures out (the earlier headline; "
+                 "a stuck policy looks fast under it). Our count is the decisions made, 1 for a policy right at "
+                 f"once; the paper's appears to be ours + {stats.PAPER_STEP_OFFSET:g} (its transfer scores work out "
+                 "with efficiency 1 − steps/50 and it writes \"2 steps × 33 ms\"; docs/design.md#step-counts), so "
+                 "section 9 compares the paper's steps with ours + 1. The paper does not say whether its step "
+                 "figures are test or training episode lengths: *Training episode length* is the mean over all "
+                 "training episodes of the run. *random policy*: the success rate of the random policy on the same "
+                 "test episodes (success within 50 steps says little alone)."))
     keys = list(stats.PAPER_TABLE_II_KEYS)
     headers = ["Configuration", "n"]
     for k in keys:
         headers += [stats.METRICS[k], "paper"]
+        if k == "success_rate":
+            headers.append("random policy")
         if k == "avg_steps":
-            headers.append(stats.TRAINING_METRICS["train_mean_steps"])
+            headers += [stats.METRICS["avg_steps_success"], stats.TRAINING_METRICS["train_mean_steps"]]
     rows = []
     for row in t2["rows"]:
         cells = [row["label"], str(row["n"])]
         for k in keys:
             v = row["values"][k]
             cells += [fmt_mean_sd(v, stats.DECIMALS[k]), fmt_quoted(v["paper"], stats.DECIMALS[k])]
+            if k == "success_rate":
+                cells.append(fmt_cell(random_success, 3))
             if k == "avg_steps":
-                cells.append(fmt_mean_sd(row["values"]["train_mean_steps"], 2))
+                cells += [fmt_mean_sd(row["values"]["avg_steps_success"], 2),
+                          fmt_mean_sd(row["values"]["train_mean_steps"], 2)]
         rows.append(cells)
     doc.add(Table(headers, rows, f"Table II (the paper's metrics; protocol {protocol})"))
-    others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS]
+    others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS and k != "avg_steps_success"]
     rows = [[row["label"], str(row["n"])] + [fmt_mean_sd(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
     doc.add(Table(["Configuration", "n"] + [stats.METRICS[k] for k in others], rows,
                   f"Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes; "
@@ -198,10 +215,12 @@ def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
     rows = []
     for r in bt["rows"]:
         rows.append([r["policy"], fmt_pct(r["first_gaze_accuracy"]), fmt_pct(r["paper"]), fmt_pct(r["success_rate"]),
-                     fmt_cell(r["stuck"]), fmt_cell(r["episodes"]), fmt_cell(r["avg_steps"], 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
+                     fmt_cell(r["stuck"]), fmt_cell(r["episodes"]), fmt_cell(r["avg_steps"], 2),
+                     fmt_cell(r.get("avg_steps_success"), 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
                      r["note"] or ""])
-    doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
-                   "Stress set first gaze", "note"], rows, "Baselines"))
+    doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes",
+                   "Avg steps (all episodes)", "Avg steps (successful only)", "Stress set first gaze", "note"],
+                  rows, "Baselines"))
 
 
 def _stress_section(doc: Doc, st: Mapping[str, Any], protocol: str) -> None:
@@ -302,7 +321,7 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
                      "worse* part holds unless the candidate is significantly worse (Holm p < 0.05). Parts combine as "
                      "in section 7."))
     for name, path in figs.items():
-        doc.add(relative_image(path, study_dir, ADAPTIVE_CAPTIONS.get(name, name)))
+        doc.add(relative_image(path, study_dir, f"{ADAPTIVE_CAPTIONS.get(name, name)} Protocol {protocol}."))
 
 
 ADAPTIVE_CAPTIONS = {
@@ -342,10 +361,12 @@ def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) ->
     doc.add(Para("Verdict rules:"), Bullets(RULES))
 
 
-def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> None:
+def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path, protocol: str) -> None:
     captions = {
-        "fig2_success": "Fig. 2: success rate per method and mode, ±1 SD over seeds.",
-        "fig3_steps": "Fig. 3: average steps to goal (successful episodes), ±1 SD.",
+        "fig2_success": "Fig. 2: success rate per method and mode, ±1 SD over seeds; the random policy's and the "
+                        "rule-based controller's as lines.",
+        "fig3_steps": "Fig. 3: average steps over every test episode (a failure as 50), ±1 SD; the paper's means "
+                      f"minus {stats.PAPER_STEP_OFFSET:g}, on our count.",
         "fig4_confidence": "Fig. 4: softmax confidence, Q-margin and action certainty, ±1 SD.",
         "fig5_epsilon": "Fig. 5: epsilon during training, mean ±1 SD over seeds.",
         "fig6_resets": "Fig. 6: habituation reset episodes per HAB run (log scale), seeds and mean, paper's mean.",
@@ -355,8 +376,8 @@ def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> Non
                            "mean ±1 SD over seeds.",
     }
     doc.add(Heading(2, "8. Figures"))
-    for name, path in figs.items():
-        doc.add(relative_image(path, study_dir, captions.get(name, name)))
+    for name, path in figs.items():  # every caption names the protocol its runs were trained under
+        doc.add(relative_image(path, study_dir, f"{captions.get(name, name)} Protocol {protocol}."))
 
 
 def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
@@ -391,7 +412,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
                  + (f" Section {10 + (len(summaries) > 1)} is on adaptive habituation and MOL's threshold."
                     if adaptive_summary else "")))
     _config_section(doc, runs, config, results["issues"])
-    _table_ii_section(doc, results["table_ii"], main_runs, main)
+    _table_ii_section(doc, results["table_ii"], main_runs, main, random_success(results["baselines"]))
     _table_iii_section(doc, results["table_iii"], main)
     _table_iv_section(doc, results["table_iv"], main)
     _table_v_section(doc, results["table_v"], main)
@@ -399,7 +420,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     _stress_section(doc, results["stress"], main)
     _mol_section(doc, config)
     _claims_section(doc, results["claims"], main)
-    _figures_section(doc, figs, study_dir)
+    _figures_section(doc, figs, study_dir, main)
     _differences_section(doc, results["differences"])
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))

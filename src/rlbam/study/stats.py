@@ -68,7 +68,8 @@ MODE_NAMES = {"eps": "EPS", "hab": "HAB", "ahab": "AHAB"}
 METRICS: dict[str, str] = {
     "success_rate": "Success rate",
     "first_gaze_accuracy": "First-gaze accuracy",
-    "avg_steps": "Avg steps",
+    "avg_steps": "Avg steps (all episodes, a failure as 50)",
+    "avg_steps_success": "Avg steps (successful episodes only)",
     "confidence": "Softmax confidence",
     "q_margin": "Q-margin",
     "certainty": "Action certainty",
@@ -84,10 +85,10 @@ METRIC_SOURCES = {key: ("metrics", key) for key in METRICS}
 METRIC_SOURCES["gen_first_gaze_accuracy"] = ("generalisation", "first_gaze_accuracy")
 METRIC_SOURCES["train_mean_steps"] = ("training", "mean_steps")
 #: Metrics where lower is better.
-LOWER_IS_BETTER = frozenset({"avg_steps"})
+LOWER_IS_BETTER = frozenset({"avg_steps", "avg_steps_success"})
 #: Decimals for display.
 DECIMALS = {
-    "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "confidence": 3, "q_margin": 2,
+    "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "avg_steps_success": 2, "confidence": 3, "q_margin": 2,
     "certainty": 3, "transfer_score": 3, "normalised_reward": 3, "gen_first_gaze_accuracy": 3,
     "train_mean_steps": 2,
 }
@@ -96,6 +97,15 @@ PAPER_TABLE_II_KEYS = {
     "success_rate": "success", "avg_steps": "steps", "confidence": "confidence",
     "q_margin": "margin", "transfer_score": "transfer",
 }
+#: The paper's step count appears to be ours + 1 (docs/design.md#step-counts): its efficiency
+#: works out as 1 - steps/50 and it writes "2 steps x 33 ms" for a policy right at once. A
+#: comparison of steps with the paper adds this to ours first (like with like).
+PAPER_STEP_OFFSET = 1.0
+
+
+def paper_count(key: str, value: float | None) -> float | None:
+    """Our mean of metric ``key`` on the paper's count: steps + :data:`PAPER_STEP_OFFSET`, others as they are."""
+    return value + PAPER_STEP_OFFSET if value is not None and key == "avg_steps" else value
 
 ALPHA = 0.05
 POWER = 0.80
