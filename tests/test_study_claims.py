@@ -53,7 +53,7 @@ def test_without_data_every_claim_is_not_testable_in_the_papers_order():
     answered = [answer(data()) for answer in claims.CLAIMS]
     assert [c["id"] for c in answered] == list(range(1, 13))
     assert {c["verdict"] for c in answered} == {NOT_TESTABLE}
-    assert all(set(c) == {"id", "claim", "source", "rule", "verdict", "evidence", "parts", "numbers"} for c in answered)
+    assert all(set(c) == {"id", "claim", "source", "rule", "verdict", "family", "evidence", "parts", "numbers"} for c in answered)
 
 
 def test_dql_hab_fewer_steps_holds_fails_or_is_not_significant():
@@ -82,19 +82,56 @@ def test_mol_degradation_needs_all_three_parts():
     assert claims.habituation_degrades_mol(data(*rows))["verdict"] == FAILS
 
 
-def test_the_null_claim_on_vql_needs_negligible_effects():
-    flat = [0.5, 0.6, 0.4, 0.55, 0.45, 0.5]
-    nudged = [x + 0.005 * (-1) ** i for i, x in enumerate(flat)]  # |d| far below 0.2
-    rows = [iv_row("vql", k, flat, nudged) for k in ("avg_steps", "confidence", "transfer_score")]
-    c = claims.no_effect_on_vql(data(*rows))
-    assert c["verdict"] == HOLDS and all(p["part"].startswith("VQL HAB vs EPS on") for p in c["parts"])
-    shifted = [x + 0.06 * (i % 2) for i, x in enumerate(flat)]  # |d| about 0.35, not significant
-    rows[1] = iv_row("vql", "confidence", flat, shifted)
-    assert not rows[1]["significant"] and abs(rows[1]["d"]) >= 0.2
-    assert claims.no_effect_on_vql(data(*rows))["verdict"] == NOT_SIGNIFICANT
-    rows[1] = iv_row("vql", "confidence", EPS_STEPS, FEWER_STEPS)
-    assert claims.no_effect_on_vql(data(*rows))["verdict"] == FAILS
-    assert claims.no_effect_on_vql(data(*rows[:2]))["verdict"] == NOT_TESTABLE  # transfer missing
+def vql_data(eps: dict[str, list[float]], hab: dict[str, list[float]]) -> ClaimData:
+    """VQL runs by seed with the given metric values (the equivalence tests read the runs)."""
+    def runs(values: dict[str, list[float]]) -> dict:
+        n = len(next(iter(values.values())))
+        return {seed: {"metrics": {k: v[seed] for k, v in values.items()}} for seed in range(n)}
+    return ClaimData(groups={("vql", "eps"): runs(eps), ("vql", "hab"): runs(hab)}, table_iv={}, table_v={"rows": []})
+
+
+NULL_KEYS = ("avg_steps", "confidence", "transfer_score")
+BASE = {"avg_steps": [2.0, 2.4, 1.9, 2.2, 2.1, 2.3, 2.0, 1.8, 2.5], "confidence": [0.2 + 0.01 * i for i in range(9)],
+        "transfer_score": [0.75 + 0.002 * (i % 4) for i in range(9)]}
+
+
+def test_the_null_claim_on_vql_is_judged_by_equivalence_within_the_papers_margins():
+    from rlbam.study.equivalence import paper_margin
+
+    margins = {k: paper_margin(k) for k in NULL_KEYS}
+    assert margins == {"avg_steps": 0.23, "confidence": 0.03, "transfer_score": 0.007}  # from the paper's Table II
+    wobble = [(-1) ** i * (0.5 + 0.1 * (i % 3)) for i in range(9)]  # zero-mean-ish, in units of 1
+    close = {k: [x + 0.05 * margins[k] * w for x, w in zip(v, wobble)] for k, v in BASE.items()}
+    c = claims.no_effect_on_vql(vql_data(BASE, close))
+    assert c["verdict"] == HOLDS and all(p["equivalence"]["verdict"] == "equivalent" for p in c["parts"])
+    assert c["family"] == {"correction": "intersection-union", "tests": 3}  # every TOST must reject: no correction
+    # the same mean difference, but seeds too noisy to tell: neither equivalent nor shown different
+    noisy = dict(close, confidence=[x + 3 * margins["confidence"] * w for x, w in zip(BASE["confidence"], wobble)])
+    c = claims.no_effect_on_vql(vql_data(BASE, noisy))
+    eq = c["numbers"]["equivalence"]["confidence"]
+    assert c["verdict"] == claims.INCONCLUSIVE and eq["verdict"] == "inconclusive"
+    assert eq["power"] is not None and eq["power"] < 0.8 and eq["pairs_for_80_power"] > 9
+    assert f"pairs for 80 %: {eq['pairs_for_80_power']}" in c["parts"][1]["evidence"]
+    # HAB one step slower on every seed: significantly beyond the 0.23-step margin
+    slower = dict(close, avg_steps=[x - 1.0 + 0.1 * w for x, w in zip(BASE["avg_steps"], wobble)])
+    assert claims.no_effect_on_vql(vql_data(BASE, slower))["verdict"] == FAILS
+    missing = claims.no_effect_on_vql(vql_data({k: BASE[k] for k in NULL_KEYS[:2]}, {k: close[k] for k in NULL_KEYS[:2]}))
+    assert missing["verdict"] == NOT_TESTABLE
+
+
+def test_a_claims_family_is_its_own_tests():
+    from statsmodels.stats.multitest import multipletests
+
+    rows = [iv_row("mol", "success_rate", SAME_STEPS, [x - 0.3 for x in SAME_STEPS[::-1]]),
+            iv_row("mol", "avg_steps", FEWER_STEPS, EPS_STEPS),
+            iv_row("mol", "transfer_score", EPS_STEPS, FEWER_STEPS)]
+    c = claims.habituation_degrades_mol(data(*rows))
+    raw = [r["p"] for r in rows]
+    assert [p["p_claim"] for p in c["parts"]] == list(multipletests(raw, method="holm")[1])
+    assert c["family"] == {"correction": "holm", "tests": 3}
+    # a claim of one test is uncorrected, whatever Table IV's family holds
+    one = claims.dql_hab_beats_eps(2, "avg_steps", False, "t", data(iv_row("dql", "avg_steps", EPS_STEPS, FEWER_STEPS)))
+    assert one["parts"][0]["p_claim"] == one["parts"][0]["p"] and one["family"]["tests"] == 1
 
 
 def _table_v(values: dict[str, list[float]]) -> dict:

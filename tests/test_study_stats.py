@@ -178,20 +178,44 @@ def test_paired_t_cohens_d_and_dz_by_hand():
     assert r["paper"] == paper.TABLE_IV[("dql", "avg_steps")]
 
 
-def test_holm_adjusted_p_is_at_least_raw_and_monotone():
+def test_holm_adjusted_p_is_at_least_raw_and_monotone_within_each_family():
     t4 = stats.table_iv(make_study())
     tested = [r for r in t4["rows"] if r["p"] is not None]
     assert t4["family_size"] == len(tested) > 10
-    assert all(r["p_holm"] >= r["p"] - 1e-15 for r in tested)
-    ordered = sorted(tested, key=lambda r: r["p"])
-    adj = [r["p_holm"] for r in ordered]
-    assert all(a <= b + 1e-15 for a, b in zip(adj, adj[1:]))
-    # Holm by hand: cumulative max of (m - i) p_(i), capped at 1
-    m = len(ordered)
-    hand = np.minimum(1, np.maximum.accumulate([(m - i) * r["p"] for i, r in enumerate(ordered)]))
-    assert adj == pytest.approx(list(hand))
+    assert [f["name"] for f in t4["families"]] == ["paper", "added"]
+    assert sum(f["size"] for f in t4["families"]) == len(tested)
+    for family in t4["families"]:
+        members = [r for r in tested if r["family"] == family["name"]]
+        assert len(members) == family["size"] > 0
+        assert all(r["p_holm"] >= r["p"] - 1e-15 for r in members)
+        ordered = sorted(members, key=lambda r: r["p"])
+        adj = [r["p_holm"] for r in ordered]
+        assert all(a <= b + 1e-15 for a, b in zip(adj, adj[1:]))
+        # Holm by hand, within the family: cumulative max of (m - i) p_(i), capped at 1
+        m = len(ordered)
+        hand = np.minimum(1, np.maximum.accumulate([(m - i) * r["p"] for i, r in enumerate(ordered)]))
+        assert adj == pytest.approx(list(hand))
+    paper_rows = {(r["method"], r["metric"]) for r in t4["rows"] if r["family"] == "paper"}
+    assert paper_rows == set(paper.TABLE_IV)  # the paper's nine rows, and only those
     assert all(r["significant"] == (r["p_holm"] < 0.05) for r in tested)
     assert all(r["p_holm"] is None and not r["significant"] for r in t4["rows"] if r["p"] is None)
+
+
+def test_a_row_added_to_one_family_leaves_the_other_familys_p_values_alone():
+    runs = make_study()
+
+    def holm_of(metrics, family):
+        return {(r["method"], r["metric"]): r["p_holm"] for r in stats.table_iv(runs, metrics)["rows"]
+                if r["family"] == family and r["p"] is not None}
+
+    paper_metrics = ["success_rate", "avg_steps", "confidence", "transfer_score"]
+    before = holm_of(paper_metrics, "paper")
+    after = holm_of(paper_metrics + ["q_margin", "certainty", "first_gaze_accuracy"], "paper")  # ours added
+    assert before and after == before
+    ours = holm_of(["q_margin", "certainty"], "added")
+    assert holm_of(["q_margin", "certainty", "transfer_score"], "added") == ours  # the paper's transfer rows added
+    # under one family for everything (the old correction) adding our rows did move the paper's
+    assert holm_of(paper_metrics + ["q_margin", "certainty", "first_gaze_accuracy"], "added") != {}
 
 
 def test_seeds_for_power_decreases_as_effect_grows():
@@ -353,7 +377,7 @@ def test_claims_on_a_paper_like_study():
     assert v[9] == claims.HOLDS and v[10] == claims.HOLDS
     assert v[11] == claims.HOLDS  # transfer SD 0.004 vs 0.02
     for c in cl:
-        assert c["verdict"] in (claims.HOLDS, claims.FAILS, claims.NOT_SIGNIFICANT, claims.NOT_TESTABLE)
+        assert c["verdict"] in claims.VERDICTS
         assert c["evidence"] and c["rule"] and c["parts"]
     c7 = claim(cl, 7)
     assert c7["numbers"]["paper_means"]["mol"] == paper.TABLE_III_RESETS["mol"][0]
@@ -379,7 +403,10 @@ def test_far_above_needs_a_large_effect():
         prof[k]["confidence"] = (0.50, 0.10) if k[0] == "dql" else (0.45, 0.10)
     c = claim(claims.claims(make_study(profile=prof, seeds=60, rng_seed=4), BASELINES), 10)
     assert c["verdict"] == claims.FAILS
-    assert all(p["verdict"] == claims.FAILS and "not far above" in p["evidence"] for p in c["parts"])
+    # significant after Holm over the claim's 8 tests: fails on d; the rest are not significant there
+    assert all("not far above" in p["evidence"] for p in c["parts"])
+    assert all(p["verdict"] == (claims.FAILS if p["p_claim"] < 0.05 else claims.NOT_SIGNIFICANT) for p in c["parts"])
+    assert any(p["verdict"] == claims.FAILS for p in c["parts"])
     assert claim(claims.claims(make_study(), BASELINES), 10)["verdict"] == claims.HOLDS
 
 
@@ -389,8 +416,16 @@ def test_null_claim_on_vql():
                              "transfer_score": [0.74 + 0.002 * i for i in range(9)]},
             ("vql", "hab"): {"avg_steps": eps[::-1], "confidence": [0.2 + 0.01 * i for i in range(9)][::-1],
                              "transfer_score": [0.74 + 0.002 * i for i in range(9)][::-1]}}
+    # equal means (d = 0, the old |d| < 0.2 rule said "holds"), but the seeds' differences spread
+    # wider than the margins: equivalence is not shown, the claim is inconclusive
+    c = claim(claims.claims(make_study(overrides=over), BASELINES), 6)
+    assert c["verdict"] == claims.INCONCLUSIVE
+    assert all(r["d"] == pytest.approx(0, abs=1e-9) for r in c["numbers"]["table_iv"])
+    tight = {k: [x + 0.02 * m * (-1) ** i for i, x in enumerate(v)]
+             for (k, v), m in zip(over[("vql", "eps")].items(), (0.23, 0.03, 0.007))}
+    over[("vql", "hab")] = tight
     assert claim(claims.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == claims.HOLDS
-    over[("vql", "hab")]["avg_steps"] = [x + 2.0 + 0.03 * ((i % 3) - 1) for i, x in enumerate(eps)]
+    over[("vql", "hab")] = dict(tight, avg_steps=[x + 2.0 + 0.03 * ((i % 3) - 1) for i, x in enumerate(eps)])
     assert claim(claims.claims(make_study(overrides=over), BASELINES), 6)["verdict"] == claims.FAILS
 
 

@@ -14,11 +14,12 @@ the data needed are missing (a method or mode absent, fewer than two runs), ``"n
   claimed direction and significant; it **does not hold** when the difference is in the
   opposite direction and significant; otherwise (not significant in either direction, or no
   difference at all) it is **not significant**, and the evidence says which way the data lean.
-  Significance: Holm-adjusted p < 0.05 for claims tested in Table IV (HAB vs EPS within a
-  method, paired); plain p < 0.05 otherwise (Welch's t-test between configurations, a one-sample
-  t-test against a baseline's single score, Levene's test for variances). Where a t statistic
-  would be infinite (no variance), its rank or sign counterpart gives p (Mann-Whitney U,
-  sign test).
+  Significance: Holm-adjusted p < 0.05 over **the claim's own tests** (its family,
+  :mod:`rlbam.study.families`; a claim of one test is uncorrected), from each test's plain p:
+  the paired t of a Table IV row (HAB vs EPS within a method), Welch's t-test between
+  configurations, a one-sample t-test against a baseline's single score, Levene's test for
+  variances, the ANOVAs. Where a t statistic would be infinite (no variance), its rank or sign
+  counterpart gives p (Mann-Whitney U, sign test).
 * A threshold claim **holds** when the threshold is met and **does not hold** otherwise: (1) every
   DQL test episode succeeds in both modes; the ratio in (7) ("<<": MOL's mean resets at least
   10 x VQL's, which with DQL < VQL also puts MOL at least 10 x DQL); "far above" in (10): a large
@@ -27,12 +28,13 @@ the data needed are missing (a method or mode absent, fewer than two runs), ``"n
   testable" if any part is not testable, else "not significant" if any part is not
   significant, else "holds".
 * The null claim (6), habituation has no effect on VQL (steps, confidence, transfer, the metrics
-  of Table IV's VQL rows): "does not hold" if any of them differs significantly (Holm);
-  "holds" if none does and every |d| < 0.2 (negligible, the paper's own criterion); "not
-  significant" if none does but some |d| >= 0.2 (no evidence of an effect, but effects of a
-  size these seeds cannot exclude).
+  of Table IV's VQL rows), is judged by equivalence (:mod:`rlbam.study.equivalence`): a paired
+  TOST per metric within the margin the paper's own DQL effect sets. "holds" if every metric is
+  equivalent (no correction: all must reject, the intersection-union principle); "does not
+  hold" if any differs significantly beyond its margin; else **"inconclusive"**, with the power
+  at n = 9 and the seeds that would settle it.
 * (12) the ANOVA claim (method matters for every metric of Table V in both modes): "holds" when
-  every test is significant, "not significant" otherwise.
+  every test is significant (Holm over its ten), "not significant" otherwise.
 
 The claims: (1) DQL 100 % success in both modes; (2)-(4) DQL-HAB beats DQL-EPS on steps
 (fewer), confidence, transfer score (Table IV rows, Holm); (5) habituation degrades MOL:
@@ -42,8 +44,8 @@ habituation on VQL; (7) HAB resets DQL < VQL << MOL (Welch on reset episodes, ra
 and success (one-sample t against its single score); (9) both DQL configurations above every
 VQL and MOL configuration on transfer score (Welch); (10) DQL's confidence far above VQL's and
 MOL's (Welch and d >= 0.8); (11) DQL-HAB's transfer-score SD below DQL-EPS's (Levene); (12)
-Table V's ANOVAs all significant. The Holm family of (2)-(6) is all of Table IV: every metric
-of :data:`rlbam.study.stats.METRICS` for every method, so it is larger than the paper's nine rows.
+Table V's ANOVAs all significant. Table IV's own Holm p (within the paper's rows, or within
+ours) is shown in the evidence; the verdicts use the claim's family.
 """
 
 from __future__ import annotations
@@ -57,9 +59,14 @@ from rlbam import paper
 from rlbam.reporting.numbers import fmt_num, p_equals, p_text, paper_p
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall
+from rlbam.study.equivalence import EQUIVALENT, NOT_EQUIVALENT, equivalence_text, paired_equivalence, paper_margin
+from rlbam.study.equivalence import NOT_TESTABLE as EQ_NOT_TESTABLE
+from rlbam.study.families import correct_claim
 from rlbam.study.stats import ALPHA, DECIMALS, METHODS, METRICS, MODE_NAMES, MODES, describe, label, num
 
 HOLDS, FAILS, NOT_SIGNIFICANT, NOT_TESTABLE = "holds", "does not hold", "not significant", "not testable"
+INCONCLUSIVE = "inconclusive"  # a claim of no effect whose equivalence tests settle nothing
+VERDICTS = (HOLDS, NOT_SIGNIFICANT, INCONCLUSIVE, FAILS, NOT_TESTABLE)
 FAR_RATIO = 10.0  # "<<" in claim (7)
 LARGE_D = 0.8  # "far above" in claim (10)
 NEGLIGIBLE_D = 0.2  # |d| below this is no effect, in the null claim (6)
@@ -96,14 +103,23 @@ def sign(x: float | None) -> int | None:
 
 def make_claim(cid: int | str, text: str, source: str, rule: str, parts: list[dict[str, Any]],
                numbers: dict[str, Any], verdict: str | None = None) -> dict[str, Any]:
-    """A claim's entry: its parts' verdicts combined (unless ``verdict`` is given) and evidence."""
+    """A claim's entry: its parts' verdicts, Holm-corrected over the claim's own tests (its
+    family, :mod:`rlbam.study.families`), combined (unless ``verdict`` is given), and evidence."""
+    family = correct_claim(parts, ALPHA)
     return {
         "id": cid, "claim": text, "source": source, "rule": rule,
         "verdict": verdict if verdict is not None else combine(p["verdict"] for p in parts),
+        "family": family,
         "evidence": "; ".join(p["evidence"] for p in parts) if parts else "no data",
-        "parts": [{"part": p["part"], "verdict": p["verdict"], "evidence": p["evidence"]} for p in parts],
+        "parts": [{"part": p["part"], "verdict": p["verdict"], "evidence": p["evidence"],
+                   **{k: p[k] for k in ("p", "p_claim", "equivalence") if k in p}} for p in parts],
         "numbers": numbers,
     }
+
+
+def _directional(s: int | None, p: float | None, **extra: Any) -> dict[str, Any]:
+    """A directional part's test: its plain p and how the claim-family-adjusted p decides it."""
+    return {"p": p, "judge": partial(verdict, s), **extra}
 
 
 def _untestable(name: str, why: str) -> dict[str, Any]:
@@ -114,12 +130,13 @@ def _untestable(name: str, why: str) -> dict[str, Any]:
 
 
 def stat_text(r: Mapping[str, Any], holm: bool = False) -> str:
-    """A test's result in words: t, p (and Holm's), d, d_z and the note, where defined."""
+    """A test's result in words: t, p (and Table IV's Holm, within the row's family), d, d_z and the note."""
     parts = []
     if r.get("t") is not None:
         parts.append(f"t = {r['t']:.2f}")
     if r.get("p") is not None:
-        parts.append(p_equals(r["p"]) + (f" (Holm {p_text(r.get('p_holm'))})" if holm else "") + (
+        family = f" in Table IV's {r['family']} family" if r.get("family") else ""
+        parts.append(p_equals(r["p"]) + (f" (Holm {p_text(r.get('p_holm'))}{family})" if holm else "") + (
             f" [{r['test']}]" if r.get("test") not in (None, "paired t", "Welch t", "one-sample t") else ""))
     if r.get("d") is not None:
         parts.append(f"d = {r['d']:.2f}" + (f" ({r['d_label']})" if r.get("d_label") else ""))
@@ -149,8 +166,9 @@ def _iv_part(rows: Mapping[tuple[str, str], Mapping[str, Any]], method: str, key
         return {**_untestable(name, row["note"] if row else "no runs"), "row": row}
     s = sign(row["mean_diff"])
     s = -s if hab_higher and s is not None else s  # mean_diff is EPS - HAB
-    return {"part": name, "verdict": verdict(s, row["p_holm"]), "evidence": f"{name}: " + _row_evidence(row, key),
-            "row": row}
+    # decided on the claim's own family (make_claim), from the row's plain p
+    return {"part": name, "verdict": verdict(s, row["p"]), "evidence": f"{name}: " + _row_evidence(row, key),
+            "row": row, **_directional(s, row["p"])}
 
 
 def _welch_part(name: str, a: Sequence[float], b: Sequence[float], digits: int = 3, large_d: bool = False) -> dict[str, Any]:
@@ -158,14 +176,19 @@ def _welch_part(name: str, a: Sequence[float], b: Sequence[float], digits: int =
     res = stats.welch(a, b)
     if res["diff"] is None:
         return {**_untestable(name, res["note"]), "test": res}
-    v = verdict(sign(res["diff"]), res["p"])
-    if large_d and v == HOLDS and res["d"] is not None and res["d"] < LARGE_D:
-        v = FAILS
-        res["note"] = "; ".join(filter(None, [res["note"], f"significant but d < {LARGE_D} (not far above)"]))
+    s = sign(res["diff"])
+
+    def judge(p: float | None) -> str:
+        v = verdict(s, p)
+        if large_d and v == HOLDS and res["d"] is not None and res["d"] < LARGE_D:
+            return FAILS  # significant but not far above
+        return v
+    if large_d and res["d"] is not None and res["d"] < LARGE_D and s == 1:
+        res["note"] = "; ".join(filter(None, [res["note"], f"d < {LARGE_D}: not far above even if significant"]))
     sa, sb = describe(a), describe(b)
     evidence = (f"{name}: {fmt_num(sa['mean'], digits)} ± {fmt_num(sa['sd'], digits)} vs {fmt_num(sb['mean'], digits)} ± "
                 f"{fmt_num(sb['sd'], digits)}; {stat_text(res)}")
-    return {"part": name, "verdict": v, "evidence": evidence, "test": res}
+    return {"part": name, "verdict": judge(res["p"]), "evidence": evidence, "test": res, "p": res["p"], "judge": judge}
 
 
 def slim(row: Mapping[str, Any] | None) -> dict[str, Any] | None:
@@ -173,7 +196,7 @@ def slim(row: Mapping[str, Any] | None) -> dict[str, Any] | None:
     if row is None:
         return None
     keys = ("method", "metric", "n_pairs", "mean_eps", "sd_eps", "mean_hab", "sd_hab", "mean_diff", "test", "t", "p",
-            "p_holm", "d", "d_label", "d_z", "seeds_for_80_power", "note", "paper")
+            "p_holm", "family", "d", "d_label", "d_z", "seeds_for_80_power", "note", "paper")
     return {k: row.get(k) for k in keys}
 
 
@@ -256,30 +279,40 @@ def habituation_degrades_mol(data: ClaimData) -> dict[str, Any]:
                       parts, {"table_iv": [slim(p.get("row")) for p in parts]})
 
 
-def _negligible(row: Mapping[str, Any]) -> bool:
-    return row["d"] is None and row["mean_diff"] == 0.0 or row["d"] is not None and abs(row["d"]) < NEGLIGIBLE_D
+NULL_KEYS = ("avg_steps", "confidence", "transfer_score")  # the metrics of Table IV's VQL rows
 
 
 def no_effect_on_vql(data: ClaimData) -> dict[str, Any]:
-    """(6) The null claim: habituation has no effect on VQL (steps, confidence, transfer)."""
-    parts = [_iv_part(data.table_iv, "vql", k, hab_higher=True) for k in ("avg_steps", "confidence", "transfer_score")]
-    vrows = [p.get("row") for p in parts]
-    if any(r is None or r["n_pairs"] < 2 for r in vrows):
-        v = NOT_TESTABLE
-    elif any(r["significant"] for r in vrows):
-        v = FAILS
-    elif all(_negligible(r) for r in vrows):
-        v = HOLDS
-    else:
-        v = NOT_SIGNIFICANT
-    for p, r in zip(parts, vrows):  # parts are not directional here: significance and size count
-        if r is not None and r["n_pairs"] >= 2:
-            p["part"] = f"VQL HAB vs EPS on {r['name']}"
-            p["evidence"] = f"{p['part']}: " + _row_evidence(r, r["metric"])
-            p["verdict"] = FAILS if r["significant"] else (HOLDS if _negligible(r) else NOT_SIGNIFICANT)
-    return make_claim(6, "Habituation has no effect on VQL (steps, confidence, transfer)", "Sec. VI.B (Table IV)",
-                      "null claim: no Holm-significant difference and every |d| < 0.2", parts,
-                      {"table_iv": [slim(r) for r in vrows]}, verdict=v)
+    """(6) The null claim: habituation has no effect on VQL (steps, confidence, transfer), judged
+    by paired equivalence tests (TOST) within the margins of :mod:`rlbam.study.equivalence`."""
+    parts = []
+    results = {}
+    for key in NULL_KEYS:
+        row = data.table_iv.get(("vql", key))
+        name = f"VQL HAB ≈ EPS on {METRICS.get(key, key)}"
+        eq = paired_equivalence(stats.series(data.runs("vql", "eps"), key), stats.series(data.runs("vql", "hab"), key),
+                                paper_margin(key))
+        results[key] = eq
+        if eq["verdict"] == EQ_NOT_TESTABLE:
+            parts.append({**_untestable(name, eq["note"]), "equivalence": eq})
+            continue
+        v = HOLDS if eq["verdict"] == EQUIVALENT else FAILS if eq["verdict"] == NOT_EQUIVALENT else INCONCLUSIVE
+        evidence = f"{name}: {equivalence_text(eq, DECIMALS.get(key, 3))}"
+        if row is not None and row["n_pairs"] >= 2:
+            evidence += f"; the difference test: {stat_text(row, holm=True)}"
+        parts.append({"part": name, "verdict": v, "evidence": evidence, "equivalence": eq})
+    verdicts = [p["verdict"] for p in parts]
+    v = (FAILS if FAILS in verdicts else NOT_TESTABLE if NOT_TESTABLE in verdicts
+         else INCONCLUSIVE if INCONCLUSIVE in verdicts else HOLDS)
+    claim = make_claim(6, "Habituation has no effect on VQL (steps, confidence, transfer)", "Sec. VI.B (Table IV)",
+                      "null claim, by equivalence: every metric's paired TOST (alpha 0.05) within its margin (the "
+                      "paper's DQL-HAB − DQL-EPS difference) holds; one significantly beyond it does not hold; else "
+                      "inconclusive", parts,
+                      {"table_iv": [slim(data.table_iv.get(("vql", k))) for k in NULL_KEYS], "equivalence": results},
+                      verdict=v)
+    # every TOST must reject for the claim to hold: the intersection-union test needs no correction
+    claim["family"] = {"correction": "intersection-union", "tests": len(parts)}
+    return claim
 
 
 def reset_ordering(data: ClaimData) -> dict[str, Any]:
@@ -321,7 +354,7 @@ def above_rule_based(data: ClaimData) -> dict[str, Any]:
             st = describe(x)
             parts.append({"part": name, "verdict": verdict(sign(res["diff"]), res["p"]),
                           "evidence": f"{name}: {fmt_num(st['mean'])} ± {fmt_num(st['sd'])} vs {fmt_num(ref)}; "
-                                      f"{stat_text(res)}"})
+                                      f"{stat_text(res)}", **_directional(sign(res["diff"]), res["p"])})
     return make_claim(8, "Every learner is above the rule-based controller (first-gaze accuracy and success)",
                       "Sec. V, VI.B", "directional per configuration and metric, one-sample t against the "
                       "rule-based controller's score, p < 0.05", parts,
@@ -379,7 +412,8 @@ def dql_hab_consistent(data: ClaimData) -> dict[str, Any]:
                    "sd_confidence": {mode: describe(data.values("dql", mode, "confidence"))["sd"] for mode in MODES}}
         part = {"part": name, "verdict": verdict(s, p),
                 "evidence": f"{name}: {sd_h:.4f} vs {sd_e:.4f} (ratio {('n/a' if sd_e == 0 else f'{sd_h / sd_e:.2f}')}); "
-                            f"Levene (Brown-Forsythe) {p_equals(p)}" + (f", {note}" if note else "")}
+                            f"Levene (Brown-Forsythe) {p_equals(p)}" + (f", {note}" if note else ""),
+                **_directional(s, p)}
     return make_claim(11, "DQL-HAB is more consistent than DQL-EPS (lower transfer-score SD)", "Sec. VI.B, VII",
                       "directional on the SD, Levene's test (median-centred), p < 0.05", [part], numbers)
 
@@ -400,7 +434,8 @@ def method_matters(data: ClaimData) -> dict[str, Any]:
             stat = f"F = {e['F']:.2f}, " if e["F"] is not None else ""
             parts.append({"part": name, "verdict": HOLDS if ok else NOT_SIGNIFICANT,
                           "evidence": f"{name}: {stat}{p_equals(e['p'])}" + (f" ({e['note']})" if e["note"] else "")
-                                      + f"; paper F = {e['paper']['F']:.2f}, {paper_p(e['paper']['p_text'])}"})
+                                      + f"; paper F = {e['paper']['F']:.2f}, {paper_p(e['paper']['p_text'])}",
+                          "p": e["p"], "judge": lambda q: HOLDS if q < ALPHA else NOT_SIGNIFICANT})
     return make_claim(12, "Method selection significantly affects every metric of Table V in both modes",
                       "Sec. VI.B (Table V)", "every one-way ANOVA p < 0.05", parts, {})
 

@@ -20,7 +20,7 @@ from rlbam.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version
-from rlbam.study import adaptive, adaptive_figures, claims, figures, protocols, stats
+from rlbam.study import adaptive, adaptive_figures, claims, families, figures, protocols, stats
 from rlbam.study.summary import summary
 
 # ----------------------------------------------------------------------------- sections
@@ -166,8 +166,10 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
     doc.add(Heading(2, "4. Table IV: HAB vs EPS within each method (paired by seed)"),
             Para(f"Paired t-test (scipy.stats.ttest_rel); signed statistics are EPS − HAB, the paper's orientation "
                  f"(t > 0: EPS higher). d: Cohen's d with the pooled SD, labelled N/S/M/L at |d| 0.2/0.5/0.8; d_z: "
-                 f"mean difference / SD of the differences. Holm correction over the whole table "
-                 f"({t4['family_size']} tests). Seeds for 80 % power (alpha 0.05, two-sided, effect d_z) for the "
+                 f"mean difference / SD of the differences. Holm correction within two families "
+                 f"(docs/design.md#holm-families): {families.describe_families(t4.get('families') or [])}; a row "
+                 f"added to one family never moves the other's p-values, so our added rows do not decide the "
+                 f"paper's. Seeds for 80 % power (alpha 0.05, two-sided, effect d_z) for the "
                  f"effects not significant after Holm. *paper*: the paper's Table IV where it reports the row."))
     rows = []
     for r in t4["rows"]:
@@ -176,13 +178,14 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
         rows.append([
             stats.METHOD_NAMES.get(r["method"], r["method"]), r["name"], str(r["n_pairs"]),
             fmt_mean_sd({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), fmt_mean_sd({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
-            fmt_cell(r["t"], 2), fmt_quoted(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), pp.get("p_text", DASH),
+            fmt_cell(r["t"], 2), fmt_quoted(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), r.get("family") or DASH,
+            pp.get("p_text", DASH),
             f"{fmt_cell(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
             f"{pp['d']:.2f} ({pp['label']})" if pp else DASH,
             fmt_cell(r["d_z"], 2), fmt_cell(r["seeds_for_80_power"]),
             "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"], r["power_note"]])),
         ])
-    doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "paper p", "d", "paper d",
+    doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "Holm family", "paper p", "d", "paper d",
                    "d_z", "seeds for 80 % power", "note"], rows, f"Table IV (protocol {protocol})"))
 
 
@@ -332,28 +335,60 @@ ADAPTIVE_CAPTIONS = {
 
 RULES = [
     "**holds**: a directional claim whose difference is in the claimed direction and significant (Holm-adjusted "
-    "p < 0.05 for the HAB-vs-EPS claims of Table IV, plain p < 0.05 otherwise), or a threshold claim whose "
-    "threshold is met.",
+    "p < 0.05 over the claim's own tests, its family: a claim of one test is uncorrected), or a threshold claim "
+    "whose threshold is met.",
     "**does not hold**: the difference is significant and opposite to the claim, or a threshold fails (100 % "
     "success; MOL's resets at least 10x VQL's for \"<<\"; Cohen's d >= 0.8 for \"far above\").",
     "**not significant**: not significant in either direction, or no difference at all; the evidence says which "
     "way the data lean.",
     "**not testable**: data missing (a configuration without runs, fewer than two runs).",
     "A compound claim does not hold if any part does not hold; else it is not testable, not significant or holds "
-    "as its weakest part. The null claim on VQL holds when nothing differs significantly and every |d| < 0.2.",
+    "as its weakest part.",
+    "**The null claim on VQL** (6) is judged by equivalence, not by the absence of significance: a paired TOST per "
+    "metric (statsmodels ttost_paired) within a margin fixed before the results, the paper's own DQL-HAB − DQL-EPS "
+    "difference of its Table II (docs/design.md#equivalence-margins). It holds when every metric is *equivalent* "
+    "(90 % CI inside the margin), does not hold when one is *not equivalent* (90 % CI wholly outside), and is "
+    "**inconclusive** otherwise; the power at n = 9 and the seeds that would settle it are given.",
     "Tests: paired t by seed for HAB vs EPS; Welch's t between configurations; one-sample t against the "
     "rule-based controller's single score; Levene (median-centred) for SDs; one-way ANOVA. Where a t or F "
     "statistic would be infinite (no variance), the sign test, Mann-Whitney U or Kruskal-Wallis gives p.",
 ]
 
 
+def family_text(c: Mapping[str, Any]) -> str:
+    """A claim's Holm family in a table cell."""
+    f = c.get("family") or {}
+    if f.get("correction") == "intersection-union":
+        return f"equivalence: all {f.get('tests')} TOSTs must reject (no correction)"
+    n = f.get("tests", 0)
+    return f"Holm over its {n} tests" if n > 1 else "one test (uncorrected)" if n == 1 else DASH
+
+
+def equivalence_table(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
+    """The equivalence tests of the null claim: margin, difference, 90 % CI, TOST p, power, seeds to settle it."""
+    rows = []
+    for c in cl:
+        for key, r in ((c.get("numbers") or {}).get("equivalence") or {}).items():
+            ci = r.get("ci90")
+            d = stats.DECIMALS.get(key, 3) + 1
+            rows.append([f"({c['id']})", stats.METRICS.get(key, key), fmt_cell(r["margin"], d), str(r["n_pairs"]),
+                         fmt_cell(r["mean_diff"], d), f"[{ci[0]:.{d}f}, {ci[1]:.{d}f}]" if ci else DASH,
+                         fmt_p(r["p"]), fmt_pct(r["power"]), fmt_cell(r["pairs_for_80_power"]), f"**{r['verdict']}**"])
+    if rows:
+        doc.add(Table(["Claim", "Metric", "margin (±)", "pairs", "EPS − HAB", "90 % CI", "TOST p", "power at n",
+                       "pairs for 80 % power", "verdict"], rows,
+                      f"Equivalence tests of the no-effect claim (paired TOST; protocol {protocol})"))
+
+
 def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
-    counts = {v: sum(c["verdict"] == v for c in cl) for v in (claims.HOLDS, claims.NOT_SIGNIFICANT, claims.FAILS, claims.NOT_TESTABLE)}
+    counts = {v: sum(c["verdict"] == v for c in cl) for v in claims.VERDICTS}
     doc.add(Heading(2, "7. The paper's claims, tested"),
-            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + "."),
-            Table(["#", "Claim", "Source", "Verdict", "Rule"],
-                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", c["rule"]] for c in cl],
+            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + ". "
+                 "Each claim is its own Holm family (*family*: the tests corrected together)."),
+            Table(["#", "Claim", "Source", "Verdict", "Family", "Rule"],
+                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", family_text(c), c["rule"]] for c in cl],
                   f"Claims (protocol {protocol})"))
+    equivalence_table(doc, cl, protocol)
     for c in cl:
         items = [f"{p['evidence']} — *{p['verdict']}*" if p["verdict"] not in (c["verdict"],) or len(c["parts"]) > 1
                  else p["evidence"] for p in c["parts"]]

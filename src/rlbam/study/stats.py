@@ -20,7 +20,8 @@ Conventions
   ``t = ttest_rel(eps, hab)``, ``mean_diff = mean(eps - hab)``, ``d = (mean_eps - mean_hab) /
   pooled SD`` (pooled SD = sqrt((s_eps^2 + s_hab^2) / 2), the equal-n pooled SD), ``d_z =
   mean_diff / SD(eps - hab)``. The label (N/S/M/L) is on |d| at 0.2 / 0.5 / 0.8. The Holm
-  correction runs over every row of the table with a p-value (the whole table is the family).
+  correction runs within two families (:mod:`rlbam.study.families`): the paper's own rows of
+  its Table IV, and the rows this study adds.
 * Degenerate cases in Table IV: no pairs or one pair -> no test (``t = p = None``); every
   difference zero -> "no variance" (``t = p = d_z = None``; d is 0 when the runs vary but each
   pair is equal, ``None`` when every value is the same); every difference the same non-zero
@@ -52,11 +53,11 @@ from typing import Any
 
 import numpy as np
 from scipy import stats as sps
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestPower
 
 from rlbam import paper
 from rlbam.agents.registry import STUDY_METHODS
+from rlbam.study.families import correct_table_iv
 
 METHODS = STUDY_METHODS
 MODES = ("eps", "hab")
@@ -447,19 +448,15 @@ def table_iv(runs: Sequence[Mapping[str, Any]], metrics: Iterable[str] | None = 
             row = {"method": method, "metric": key, "name": METRICS.get(key, key)}
             row.update(paired_comparison(series(eps, key), series(hab, key)))
             rows.append(row)
-    tested = [i for i, r in enumerate(rows) if r["p"] is not None]
-    adjusted = multipletests([rows[i]["p"] for i in tested], alpha=ALPHA, method="holm")[1] if tested else []
-    for row in rows:
-        row["p_holm"], row["significant"] = None, False
-    for i, p_adj in zip(tested, adjusted):
-        rows[i]["p_holm"] = float(p_adj)
-        rows[i]["significant"] = bool(p_adj < ALPHA)
+    # Holm within two families: the paper's own rows and ours (rlbam.study.families)
+    families = correct_table_iv(rows, ALPHA)
     for row in rows:
         row["seeds_for_80_power"], row["power_note"] = None, None
         if row["p"] is not None and not row["significant"]:
             row["seeds_for_80_power"], row["power_note"] = seeds_for_power(row["d_z"])
         row["paper"] = paper.TABLE_IV.get((row["method"], row["metric"]))
-    return {"orientation": "EPS - HAB", "correction": "holm", "alpha": ALPHA, "family_size": len(tested), "rows": rows}
+    return {"orientation": "EPS - HAB", "correction": "holm", "alpha": ALPHA,
+            "family_size": sum(f["size"] for f in families), "families": families, "rows": rows}
 
 
 # ----------------------------------------------------------------------------- Table V
