@@ -28,10 +28,18 @@ runner = CliRunner()
 LAB_TOML = 'name = "lab"\npersonal_limit_m = 0.8\n[gcs]\nspeaking = 120\n[proxemics]\npersonal = 300\n'
 
 
+def streams(n: int, seconds: float = 3.0, first_seed: int = 11) -> list[Scene]:
+    """A lab's recording: ``n`` 30 Hz streams of the paper's scenarios, one after the other."""
+    from rlbam.simulator import SCENARIOS, simulate
+
+    names = list(SCENARIOS)
+    return [f for k in range(n) for f in simulate(names[k % len(names)], seconds, seed=first_seed + k)]
+
+
 @pytest.fixture(scope="module")
 def scene_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("scenes") / "lab.jsonl"
-    write_jsonl([f for f in sample_frames(300, seed=11) if f.persons], path)
+    write_jsonl(streams(10), path)
     return path
 
 
@@ -95,22 +103,70 @@ def test_a_scene_file_is_refused_with_every_bad_line_numbered(tmp_path):
     assert "2 bad line(s)" in message and "line 2: persons[0].activity" in message and "line 5" in message
 
 
-def test_the_split_is_by_content_seeded_and_stable(scene_file):
-    scenes = load_scene_file(scene_file).scenes
-    train, test = split_indices(scenes)
+def test_the_split_is_by_group_seeded_and_stable(scene_file, tmp_path):
+    from rlbam.user_scenes import group_keys
+
+    loaded = load_scene_file(scene_file)
+    scenes = loaded.scenes
+    train, test = split_indices(scenes, groups=loaded.groups)
     assert sorted(train + test) == list(range(len(scenes))) and train and test
-    assert 0.1 < len(test) / len(scenes) < 0.3  # about test_fraction 0.2
-    assert split_indices(scenes) == (train, test)
-    assert split_indices(scenes, split_seed=1) != (train, test)
-    # a scene's side depends on its content alone: dropping the others, or moving it in time, keeps it
-    moved = Scene(scenes[test[0]].persons, scenes[test[0]].object, t=99.0, gaze="object")
-    assert split_indices([scenes[train[0]], moved, scenes[train[1]]]) == ([0, 2], [1])
+    keys = group_keys(scenes, loaded.groups)
+    assert len(set(keys)) == 10  # one group per 30 Hz stream (each starts again at t = 0)
+    sides = {}
+    for i in train:
+        sides.setdefault(keys[i], set()).add("train")
+    for i in test:
+        sides.setdefault(keys[i], set()).add("test")
+    assert all(len(v) == 1 for v in sides.values())  # whole streams go to one side
+    assert split_indices(scenes, groups=loaded.groups) == (train, test)
+    assert split_indices(scenes, split_seed=1, groups=loaded.groups) != (train, test)
+    # another stream recorded later moves none of the earlier frames
+    more = list(scenes) + streams(1, first_seed=99)
+    train2, test2 = split_indices(more, groups=[None] * len(more))
+    assert [i for i in train2 if i < len(scenes)] == train and [i for i in test2 if i < len(scenes)] == test
+    # a `group` per line: lines of one visit stay together however far apart in time
+    path = tmp_path / "grouped.jsonl"
+    lines = [json.dumps({**json.loads(s.to_json()), "group": f"visit-{i % 2}"}) for i, s in enumerate(scenes[:200])]
+    path.write_text("\n".join(lines) + "\n")
+    grouped = load_scene_file(path)
+    assert set(grouped.groups) == {"visit-0", "visit-1"}
+    a, b = split_indices(grouped.scenes, test_fraction=0.5, groups=grouped.groups)
+    owners: dict = {}
+    for sc, g in zip(grouped.scenes, grouped.groups):
+        owners.setdefault(sc.content, set()).add(g)
+    own = {i for i, sc in enumerate(grouped.scenes) if len(owners[sc.content]) == 1}  # the rest go by content
+    assert own and {grouped.groups[i] for i in a if i in own}.isdisjoint({grouped.groups[i] for i in b if i in own})
+    assert not {grouped.scenes[i].content for i in a} & {grouped.scenes[i].content for i in b}
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(json.dumps({**json.loads(scenes[0].to_json()), "group": True}) + "\n")
+    with pytest.raises(SceneFileError, match="line 1: group"):
+        load_scene_file(bad)
+
+
+def test_no_test_frame_of_30_hz_streams_sees_what_a_training_frame_sees(scene_file):
+    """The frame-by-frame split put the training frames, nudged, into the test part; by group, none."""
+    from rlbam.observation import encode_scene
+    from rlbam.user_scenes import OBS_TOLERANCE, check_file_held_out, near_observations
+
+    loaded = load_scene_file(scene_file)
+    obs = np.array([encode_scene(s) for s in loaded.scenes])
+    train, test = split_indices(loaded.scenes, groups=loaded.groups)
+    assert near_observations(obs[train], obs[test], OBS_TOLERANCE) == []
+    assert not {loaded.scenes[i].content for i in train} & {loaded.scenes[i].content for i in test}
+    # the earlier split, frame by frame, on the same file: many test frames are a training frame nudged
+    old_train, old_test = split_indices(loaded.scenes)
+    assert len(near_observations(obs[old_train], obs[old_test], OBS_TOLERANCE)) > 0.1 * len(old_test)
+    spec = scene_file_spec(scene_file)
+    check_file_held_out(spec)  # the env's check passes on the group split ...
+    with pytest.raises(SceneFileError, match="within 0.01 in every observation value"):
+        check_file_held_out({k: v for k, v in spec.items() if k != "split"})  # ... and names the frame split's leak
 
 
 def test_a_run_config_pins_the_file_content(tmp_path, scene_file):
     copy = tmp_path / "copy.jsonl"
     copy.write_bytes(scene_file.read_bytes())
     spec = scene_file_spec(copy)
+    assert spec["split"] == "group" and spec["group_gap_s"] == 1.0
     assert len(load_part(spec, "train")) + len(load_part(spec, "test")) == len(load_scene_file(copy).scenes)
     copy.write_text(copy.read_text().splitlines()[0] + "\n" + copy.read_text())
     with pytest.raises(SceneFileError, match="has changed since"):

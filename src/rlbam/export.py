@@ -94,7 +94,8 @@ def run_meta(train_config: dict[str, Any] | None, profile: Any = None) -> dict[s
         if train_config.get("scenes") == "file" and isinstance(env.get("scene_file"), dict):
             spec = env["scene_file"]
             scenes.update({"file": Path(spec["path"]).name, "sha256": spec["sha256"],
-                           "test_fraction": spec.get("test_fraction"), "split_seed": spec.get("split_seed")})
+                           "test_fraction": spec.get("test_fraction"), "split_seed": spec.get("split_seed"),
+                           "split": spec.get("split"), "group_gap_s": spec.get("group_gap_s")})
         meta["scenes"] = scenes
         meta["run"] = f"{train_config.get('method')}-{train_config.get('mode')}-{train_config.get('seed')}"
     return meta

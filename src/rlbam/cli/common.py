@@ -141,7 +141,7 @@ PROFILE_HELP = ("Saliency profile: paper (the paper's tables), low-contact or hi
 _SCENES_HELP = ("Training scenes: mix (half the 51 test states, half simulator frames), test, sim, or a "
                 "FILE.jsonl of your own scenes (scene JSON per line; its train part is trained on, its held-out "
                 "test part scored; see --test-fraction, --split-seed).")
-TEST_FRACTION_OPTION = typer.Option(0.2, "--test-fraction", help="--scenes FILE.jsonl: share of its scenes held out for testing (the split is by each scene's content, seeded by --split-seed).")
+TEST_FRACTION_OPTION = typer.Option(0.2, "--test-fraction", help="--scenes FILE.jsonl: share of its groups held out for testing (a line's `group`, else consecutive frames at most 1 s apart; seeded by --split-seed; docs/design.md#own-scenes).")
 SPLIT_SEED_OPTION = typer.Option(0, "--split-seed", help="--scenes FILE.jsonl: seed of the train/test split; the same file and seed give the same split everywhere.")
 
 

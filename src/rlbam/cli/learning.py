@@ -323,6 +323,11 @@ def evaluate_command(
         if trained_sha == scene_file["sha256"]:  # the training file: its held-out part, split as in training
             recorded = train_env.get("scene_file") or trained_on
             scene_file.update({k: recorded[k] for k in ("test_fraction", "split_seed") if recorded.get(k) is not None})
+            for k in ("split", "group_gap_s"):  # the split rule it was trained with (none: the earlier frame split)
+                if recorded.get(k) is None:
+                    scene_file.pop(k, None)
+                else:
+                    scene_file[k] = recorded[k]
         else:
             part = "all"
     name = getattr(agent, "name", "policy")
@@ -350,6 +355,11 @@ def evaluate_command(
             row.append(_fmt(hard.get(key), pattern))
         table.add_row(*row)
     console.print(table)
+    if scene_file is not None and heldout and gen.get("first_gaze_accuracy") is not None:
+        # a lab's own test part against fresh scenes: a large gap says the file's test part is too easy
+        own, fresh = result["overall"]["first_gaze_accuracy"], gen["first_gaze_accuracy"]
+        console.print(f"gap: first-gaze accuracy {own:.1%} on {label} vs {fresh:.1%} on {heldout} fresh scenes "
+                      f"({100 * (own - fresh):+.1f} points)")
     blocks = [(label, result)] + ([("stress states", result["stress"])] if stress else [])
     for name_, block in blocks:
         by = new_table(title=f"First-gaze accuracy per category ({name_})")

@@ -220,8 +220,9 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         if (scenes == "file") != (scene_file is not None):
             raise ValueError("scene_file: give it with scenes='file', and only then")
         if scene_file is not None:
-            from rlbam.user_scenes import load_part
+            from rlbam.user_scenes import check_file_held_out, load_part
 
+            check_file_held_out(scene_file, self.profile)  # no test-part scene, or its near twin, is trained on
             scenes = load_part(scene_file, "train")
         self._test, self._sim = self._pools(scenes, sim_frames, sim_seed)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
