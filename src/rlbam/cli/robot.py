@@ -483,6 +483,9 @@ def validate_command(
         done = v.validate(gaze_policy, config, gap=not no_gap, profile=run_profile,
                           progress=lambda n: bar.advance(task, n))
     analysis, gap = done["analysis"], done["gap"]
+    from rlbam.validation.training_overlap import overlap, training_pool
+
+    analysis["training_overlap"] = overlap(done["results"], *training_pool(getattr(gaze_policy, "meta", None), run_profile))
     console.print(f"{config.n_trials} trials, perception noise: {config.noise.describe()}, seed {seed}, initial gaze {initial_gaze}, "
                   f"profile {run_profile.name}")
     _print_validation(analysis, gap)

@@ -20,7 +20,7 @@ from rlbam.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version
-from rlbam.study import adaptive, adaptive_figures, claims, families, figures, protocols, stats
+from rlbam.study import adaptive, adaptive_figures, claims, completeness, families, figures, protocols, stats
 from rlbam.study.summary import summary
 
 # ----------------------------------------------------------------------------- sections
@@ -457,6 +457,8 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     _claims_section(doc, results["claims"], main)
     _figures_section(doc, figs, study_dir, main)
     _differences_section(doc, results["differences"])
+    if results.get("completeness"):
+        completeness.report_section(doc, results["completeness"], main)
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))
     if adaptive_summary:

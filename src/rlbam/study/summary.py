@@ -11,6 +11,7 @@ from typing import Any
 from rlbam.study import stats
 from rlbam.study.baselines import baselines_table, stress_table
 from rlbam.study.claims import claims
+from rlbam.study.completeness import completeness
 from rlbam.study.differences import differences
 
 
@@ -26,4 +27,5 @@ def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | No
         "stress": stress_table(runs, baselines),
         "claims": claims(runs, baselines, tables=tables),
         "differences": differences(runs, baselines, tables=tables),
+        "completeness": completeness(runs),
     }

@@ -248,6 +248,19 @@ def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, con
                      "GazeDecider, once per trial."))
     if analysis["notes"]:
         doc.add(Bullets(list(analysis["notes"])))
+    seen = analysis.get("training_overlap")
+    if seen:  # trials on a scene the policy trained on (the empty room of every simulator pool)
+        if seen["equal"] is None:
+            doc.add(Para(f"Trials equal to a training scene: not checked ({seen['pool']})."))
+        else:
+            doc.add(Para(f"**Trials equal to a training scene**: {seen['equal']} of {seen['n']} perceived trial scenes are "
+                         f"scenes of the policy's training pool ({seen['pool']}); on them the policy is scored on what it "
+                         "trained on. Accuracy with them, without them, and on them alone:"),
+                    Table(["", "trials", "accuracy"],
+                          [["all trials", str(seen["n"]), fmt_pct(seen["accuracy"])],
+                           ["without the training scenes", str(seen["n"] - seen["equal"]), fmt_pct(seen["accuracy_without"])],
+                           ["the training scenes alone", str(seen["equal"]), fmt_pct(seen["accuracy_of_equal"])]],
+                          "Validation trials that equal a training scene"))
     doc.add(Heading(2, "2. Table VI: accuracy by state category"),
             Table(TABLE_VI_HEADERS, table_vi_rows(analysis), "Table VI (ours beside the paper's)"))
     doc.add(Heading(2, "3. Fig. 8: confusion matrix"), Image(fig_path, fig_path.name,
