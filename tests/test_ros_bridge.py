@@ -560,8 +560,16 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
                                       "--sink", str(tmp_path / "replayed.jsonl")])
     assert result.exit_code == 0, result.output
     assert len((tmp_path / "replayed.jsonl").read_text().splitlines()) == len(bag_scenes)
-    # ... and they are a lab's own training scenes (rlbam train --scenes FILE.jsonl)
-    result = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(scenes_out),
+    # ... and they are a lab's own training scenes (rlbam train --scenes FILE.jsonl). One recording is
+    # one group (docs/design.md#own-scenes), so no held-out part can be split off: refused, with the fix
+    refused = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(scenes_out),
+                                       "--out", str(tmp_path / "bag-run"), "--no-evaluate"])
+    assert refused.exit_code == 2 and "make one group" in refused.output, refused.output
+    # grouped by what the persons do (the scripted phases), whole phases go to one side
+    grouped = tmp_path / "bag.grouped.jsonl"
+    grouped.write_text("".join(json.dumps({**json.loads(sc.to_json()), "group": json.dumps(_scene_activities(sc))}) + "\n"
+                               for sc in bag_scenes))
+    result = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(grouped),
                                       "--out", str(tmp_path / "bag-run"), "--no-evaluate"])
     assert result.exit_code == 0, result.output
     from rlbam.training import load_record

@@ -265,7 +265,7 @@ def dql_perfect_success(data: ClaimData) -> dict[str, Any]:
 def dql_hab_beats_eps(cid: int, key: str, hab_higher: bool, text: str, data: ClaimData) -> dict[str, Any]:
     """(2)-(4) DQL-HAB beats DQL-EPS on one metric (Table IV's row)."""
     part = _iv_part(data.table_iv, "dql", key, hab_higher=hab_higher)
-    return make_claim(cid, text, "Sec. VI.B (Table IV), VII", "directional, paired by seed, Holm-adjusted p < 0.05",
+    return make_claim(cid, text, "Sec. VI.B (Table IV), VII", "directional, paired by seed, p < 0.05 (one test: its own family)",
                       [part], {"table_iv": slim(part.get("row"))})
 
 
@@ -275,7 +275,7 @@ def habituation_degrades_mol(data: ClaimData) -> dict[str, Any]:
              _iv_part(data.table_iv, "mol", "avg_steps", hab_higher=True),
              _iv_part(data.table_iv, "mol", "transfer_score", hab_higher=False)]
     return make_claim(5, "Habituation degrades MOL: lower success, more steps, lower transfer under HAB",
-                      "Sec. VI.B (Table IV), VII", "compound of three directional parts, paired, Holm-adjusted p < 0.05",
+                      "Sec. VI.B (Table IV), VII", "compound of three directional parts, paired, Holm over the three p < 0.05",
                       parts, {"table_iv": [slim(p.get("row")) for p in parts]})
 
 

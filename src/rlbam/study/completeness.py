@@ -94,7 +94,7 @@ def report_section(doc: Any, comp: Mapping[str, Any], protocol: str) -> None:
     sp, ko = comp["stress_in_pool"], comp["key_overlap"]
     doc.add(Heading(2, "9b. Test states that are training states"),
             Para("Held out by content is not held out by what a learner sees. *Stress states in the pools*: stress "
-                 "states whose scene is a training scene of a run (the run records' `stress_in_pool`; the empty room "
+                 "states whose scene is a training scene of a run (the run records' *stress_in_pool*; the empty room "
                  "without an object is the same scene in every simulator pool). *Tabular-key overlap*: test states "
                  "whose tabular key (the discretised scene, docs/design.md#tabular-key) is also a training frame's, "
                  "per person count, over the runs' training pools (rebuilt from their configs). VQL and MOL act on "
