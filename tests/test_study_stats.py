@@ -464,3 +464,12 @@ def test_training_values_are_read_from_the_record_fields():
     assert stats.metric_value(run, "first_gaze_accuracy") == record.evaluation.metrics["first_gaze_accuracy"]
     assert stats.training_value({"training": None}, "reset_episodes") is None
     assert stats.training_series(run, "thresholds") == []  # tau fixed: no series
+
+
+def test_runs_scored_before_steps_counted_failures_are_read_in_todays_sense():
+    old = {"metrics": {"success_rate": 0.9, "avg_steps": 1.0}}  # success-only, as rlbam wrote it before
+    assert stats.metric_value(old, "avg_steps_success") == 1.0
+    assert stats.metric_value(old, "avg_steps") == pytest.approx(0.9 * 1.0 + 0.1 * 50)
+    assert stats.metric_value({"metrics": {"success_rate": 0.0, "avg_steps": None}}, "avg_steps") == 50.0
+    new = {"metrics": {"success_rate": 0.9, "avg_steps": 5.9, "avg_steps_success": 1.0}}
+    assert stats.metric_value(new, "avg_steps") == 5.9 and stats.metric_value(new, "avg_steps_success") == 1.0

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from rlbam import paper
-from rlbam.study.stats import configs_in, describe, group_runs, label, num
+from rlbam.study.stats import configs_in, describe, group_runs, label, num, steps_of
 
 
 def baseline_overall(baselines: Mapping[str, Any] | None, name: str) -> dict[str, Any] | None:
@@ -50,8 +50,10 @@ def baselines_table(baselines: Mapping[str, Any] | None) -> dict[str, Any]:
         if overall is None and name == "rule-based-s":
             continue  # results made before the second controller existed
         row = {"policy": name, "paper": quoted, "note": None}
-        for key in ("first_gaze_accuracy", "success_rate", "avg_steps", "avg_steps_success", "transfer_score"):
+        for key in ("first_gaze_accuracy", "success_rate", "transfer_score"):
             row[key] = num(overall.get(key)) if overall else None
+        for key in ("avg_steps", "avg_steps_success"):  # baselines of an earlier rlbam read in today's sense
+            row[key] = steps_of(overall, key) if overall else None
         row["stuck"] = overall.get("stuck") if overall else None
         row["episodes"] = overall.get("episodes") if overall else None
         stress = (_baseline_block(baselines, name, "stress") or {}).get("overall") or {}

@@ -239,11 +239,33 @@ def configs_in(groups: Mapping[tuple[str, str], Any]) -> list[tuple[str, str]]:
     return grid + [k for k in groups if k not in grid]
 
 
+def steps_of(block: Mapping[str, Any], name: str, t_max: int = 50) -> float | None:
+    """``avg_steps`` / ``avg_steps_success`` of a metrics block. A block scored before steps
+    counted failures has no ``avg_steps_success`` and its ``avg_steps`` is the success-only mean;
+    the all-episode mean follows from it exactly (a failure is ``t_max`` steps), so stored runs
+    of an earlier rlbam are read in today's sense (docs/design.md#step-counts)."""
+    if "avg_steps_success" in block:
+        return num(block.get(name))
+    success_only, rate = num(block.get("avg_steps")), num(block.get("success_rate"))
+    if name == "avg_steps_success":
+        return success_only
+    if rate is None:
+        return None
+    if success_only is None:  # no success at all: every episode ran to the cut
+        return float(t_max) if rate == 0 else None
+    return rate * success_only + (1.0 - rate) * t_max
+
+
 def metric_value(run: Mapping[str, Any], key: str) -> float | None:
     """A run's value for a metric key of :data:`METRICS` (None when absent or undefined)."""
     section, name = METRIC_SOURCES.get(key, ("metrics", key))
     block = run.get(section)
-    return num(block.get(name)) if isinstance(block, Mapping) else None
+    if not isinstance(block, Mapping):
+        return None
+    if name in ("avg_steps", "avg_steps_success"):
+        t_max = ((((run.get("config") or {}).get("train") or {}).get("env") or {}).get("t_max")) or 50
+        return steps_of(block, name, int(t_max))
+    return num(block.get(name))
 
 
 def training_value(run: Mapping[str, Any], key: str) -> float | None:
