@@ -33,6 +33,7 @@ from statsmodels.stats.power import TTestPower
 from statsmodels.stats.weightstats import ttost_paired
 
 from rlbam import paper
+from rlbam.reporting.numbers import p_equals
 from rlbam.study.stats import ALPHA, PAPER_TABLE_II_KEYS, POWER, num, seed_key
 
 EQUIVALENT, NOT_EQUIVALENT, INCONCLUSIVE, NOT_TESTABLE = "equivalent", "not equivalent", "inconclusive", "not testable"
@@ -119,10 +120,11 @@ def equivalence_text(r: Mapping[str, Any], digits: int = 3) -> str:
     if r["verdict"] == NOT_TESTABLE:
         return f"TOST not testable ({r['note']})"
     ci = r["ci90"]
-    text = (f"TOST within ±{r['margin']:g}: mean difference {r['mean_diff']:.{digits}f}, 90 % CI "
-            f"[{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]")
+    d = digits + 1  # one more than the metric's: the CI is compared with the margin
+    text = (f"TOST within ±{r['margin']:g}: mean difference {r['mean_diff']:.{d}f}, 90 % CI "
+            f"[{ci[0]:.{d}f}, {ci[1]:.{d}f}]")
     if r["p"] is not None:
-        text += f", TOST p = {r['p']:.3f}"
+        text += f", TOST {p_equals(r['p'])}"
     if r["power"] is not None:
         text += f", power at n = {r['n_pairs']}: {100 * r['power']:.0f} %"
     if r["pairs_for_80_power"] is not None:

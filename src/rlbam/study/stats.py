@@ -244,7 +244,7 @@ def steps_of(block: Mapping[str, Any], name: str, t_max: int = 50) -> float | No
     counted failures has no ``avg_steps_success`` and its ``avg_steps`` is the success-only mean;
     the all-episode mean follows from it exactly (a failure is ``t_max`` steps), so stored runs
     of an earlier rlbam are read in today's sense (docs/design.md#step-counts)."""
-    if "avg_steps_success" in block:
+    if "avg_steps_success" in block or "success_rate" not in block:  # today's block, or nothing to upgrade from
         return num(block.get(name))
     success_only, rate = num(block.get("avg_steps")), num(block.get("success_rate"))
     if name == "avg_steps_success":
