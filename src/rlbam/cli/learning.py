@@ -252,7 +252,8 @@ def train_command(
 
 _EVAL_ROWS = (
     ("first_gaze_accuracy", "first-gaze accuracy", "{:.1%}"), ("success_rate", "success rate", "{:.1%}"),
-    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps to goal", "{:.2f}"),
+    ("stuck", "stuck episodes", "{}"), ("avg_steps", "avg steps (all episodes, a failure as 50)", "{:.2f}"),
+    ("avg_steps_success", "avg steps (successful episodes only)", "{:.2f}"),
     ("efficiency", "efficiency", "{:.3f}"), ("confidence", "softmax confidence", "{:.3f}"),
     ("q_margin", "Q-margin", "{:.2f}"), ("certainty", "action certainty", "{:.3f}"),
     ("normalised_reward", "normalised reward", "{:.3f}"), ("transfer_score", "transfer score", "{:.3f}"),
@@ -322,6 +323,11 @@ def evaluate_command(
         if trained_sha == scene_file["sha256"]:  # the training file: its held-out part, split as in training
             recorded = train_env.get("scene_file") or trained_on
             scene_file.update({k: recorded[k] for k in ("test_fraction", "split_seed") if recorded.get(k) is not None})
+            for k in ("split", "group_gap_s"):  # the split rule it was trained with (none: the earlier frame split)
+                if recorded.get(k) is None:
+                    scene_file.pop(k, None)
+                else:
+                    scene_file[k] = recorded[k]
         else:
             part = "all"
     name = getattr(agent, "name", "policy")
@@ -349,6 +355,11 @@ def evaluate_command(
             row.append(_fmt(hard.get(key), pattern))
         table.add_row(*row)
     console.print(table)
+    if scene_file is not None and heldout and gen.get("first_gaze_accuracy") is not None:
+        # a lab's own test part against fresh scenes: a large gap says the file's test part is too easy
+        own, fresh = result["overall"]["first_gaze_accuracy"], gen["first_gaze_accuracy"]
+        console.print(f"gap: first-gaze accuracy {own:.1%} on {label} vs {fresh:.1%} on {heldout} fresh scenes "
+                      f"({100 * (own - fresh):+.1f} points)")
     blocks = [(label, result)] + ([("stress states", result["stress"])] if stress else [])
     for name_, block in blocks:
         by = new_table(title=f"First-gaze accuracy per category ({name_})")

@@ -20,10 +20,15 @@ from rlbam.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version, describe_numerics
-from rlbam.study import adaptive, adaptive_figures, claims, figures, protocols, stats
+from rlbam.study import adaptive, adaptive_figures, claims, completeness, families, figures, protocols, stats
 from rlbam.study.summary import summary
 
 # ----------------------------------------------------------------------------- sections
+
+
+def random_success(bt: Mapping[str, Any]) -> float | None:
+    """The random policy's success rate on the test episodes (the baselines' table), None without it."""
+    return next((r["success_rate"] for r in bt.get("rows", []) if r["policy"] == "random"), None)
 
 
 def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
@@ -104,32 +109,44 @@ def _numerics_row(runs: Sequence[Mapping[str, Any]]) -> str:
         " (runs computed under different numeric stacks may differ in their last bits)"
 
 
-def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str) -> None:
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str,
+                      random_success: float | None = None) -> None:
     counts = sorted({int(r["metrics"]["episodes"]) for r in runs if r.get("metrics", {}).get("episodes")})
     episodes = " or ".join(f"{n:,}" for n in counts) or "the"
     doc.add(Heading(2, "2. Table II: results per method and mode"),
             Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean (over 1,020 test "
                  f"episodes per run). Our numbers are on the {episodes} greedy test episodes of each run, protocol "
-                 f"{protocol}. The paper does not say whether its step figures are test or training episode "
-                 "lengths: *Avg steps* is ours on the test episodes (successful ones), *Training episode length* "
-                 "the mean over all training episodes of the run."))
+                 f"{protocol}. *Avg steps (all episodes)* is the headline: every test episode, a failure counted as "
+                 "its 50 steps; *Avg steps (successful episodes only)* leaves the failures out (the earlier headline; "
+                 "a stuck policy looks fast under it). Our count is the decisions made, 1 for a policy right at "
+                 f"once; the paper's appears to be ours + {stats.PAPER_STEP_OFFSET:g} (its transfer scores work out "
+                 "with efficiency 1 − steps/50 and it writes \"2 steps × 33 ms\"; docs/design.md#step-counts), so "
+                 "section 9 compares the paper's steps with ours + 1. The paper does not say whether its step "
+                 "figures are test or training episode lengths: *Training episode length* is the mean over all "
+                 "training episodes of the run. *random policy*: the success rate of the random policy on the same "
+                 "test episodes (success within 50 steps says little alone)."))
     keys = list(stats.PAPER_TABLE_II_KEYS)
     headers = ["Configuration", "n"]
     for k in keys:
         headers += [stats.METRICS[k], "paper"]
+        if k == "success_rate":
+            headers.append("random policy")
         if k == "avg_steps":
-            headers.append(stats.TRAINING_METRICS["train_mean_steps"])
+            headers += [stats.METRICS["avg_steps_success"], stats.TRAINING_METRICS["train_mean_steps"]]
     rows = []
     for row in t2["rows"]:
         cells = [row["label"], str(row["n"])]
         for k in keys:
             v = row["values"][k]
             cells += [fmt_mean_sd(v, stats.DECIMALS[k]), fmt_quoted(v["paper"], stats.DECIMALS[k])]
+            if k == "success_rate":
+                cells.append(fmt_cell(random_success, 3))
             if k == "avg_steps":
-                cells.append(fmt_mean_sd(row["values"]["train_mean_steps"], 2))
+                cells += [fmt_mean_sd(row["values"]["avg_steps_success"], 2),
+                          fmt_mean_sd(row["values"]["train_mean_steps"], 2)]
         rows.append(cells)
     doc.add(Table(headers, rows, f"Table II (the paper's metrics; protocol {protocol})"))
-    others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS]
+    others = [k for k in stats.METRICS if k not in stats.PAPER_TABLE_II_KEYS and k != "avg_steps_success"]
     rows = [[row["label"], str(row["n"])] + [fmt_mean_sd(row["values"][k], stats.DECIMALS[k]) for k in others] for row in t2["rows"]]
     doc.add(Table(["Configuration", "n"] + [stats.METRICS[k] for k in others], rows,
                   f"Table II, continued: metrics the paper does not tabulate (generalisation: fresh held-out scenes; "
@@ -165,8 +182,10 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
     doc.add(Heading(2, "4. Table IV: HAB vs EPS within each method (paired by seed)"),
             Para(f"Paired t-test (scipy.stats.ttest_rel); signed statistics are EPS − HAB, the paper's orientation "
                  f"(t > 0: EPS higher). d: Cohen's d with the pooled SD, labelled N/S/M/L at |d| 0.2/0.5/0.8; d_z: "
-                 f"mean difference / SD of the differences. Holm correction over the whole table "
-                 f"({t4['family_size']} tests). Seeds for 80 % power (alpha 0.05, two-sided, effect d_z) for the "
+                 f"mean difference / SD of the differences. Holm correction within two families "
+                 f"(docs/design.md#holm-families): {families.describe_families(t4.get('families') or [])}; a row "
+                 f"added to one family never moves the other's p-values, so our added rows do not decide the "
+                 f"paper's. Seeds for 80 % power (alpha 0.05, two-sided, effect d_z) for the "
                  f"effects not significant after Holm. *paper*: the paper's Table IV where it reports the row."))
     rows = []
     for r in t4["rows"]:
@@ -175,13 +194,14 @@ def _table_iv_section(doc: Doc, t4: Mapping[str, Any], protocol: str) -> None:
         rows.append([
             stats.METHOD_NAMES.get(r["method"], r["method"]), r["name"], str(r["n_pairs"]),
             fmt_mean_sd({"mean": r["mean_eps"], "sd": r["sd_eps"]}, d), fmt_mean_sd({"mean": r["mean_hab"], "sd": r["sd_hab"]}, d),
-            fmt_cell(r["t"], 2), fmt_quoted(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), pp.get("p_text", DASH),
+            fmt_cell(r["t"], 2), fmt_quoted(pp.get("t"), 2), fmt_p(r["p"]), fmt_p(r["p_holm"]), r.get("family") or DASH,
+            pp.get("p_text", DASH),
             f"{fmt_cell(r['d'], 2)} ({r['d_label']})" if r["d"] is not None else DASH,
             f"{pp['d']:.2f} ({pp['label']})" if pp else DASH,
             fmt_cell(r["d_z"], 2), fmt_cell(r["seeds_for_80_power"]),
             "; ".join(filter(None, [r["test"] if r["test"] not in (None, "paired t") else None, r["note"], r["power_note"]])),
         ])
-    doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "paper p", "d", "paper d",
+    doc.add(Table(["Method", "Metric", "pairs", "EPS", "HAB", "t", "paper t", "p", "p (Holm)", "Holm family", "paper p", "d", "paper d",
                    "d_z", "seeds for 80 % power", "note"], rows, f"Table IV (protocol {protocol})"))
 
 
@@ -214,10 +234,12 @@ def _baselines_section(doc: Doc, bt: Mapping[str, Any]) -> None:
     rows = []
     for r in bt["rows"]:
         rows.append([r["policy"], fmt_pct(r["first_gaze_accuracy"]), fmt_pct(r["paper"]), fmt_pct(r["success_rate"]),
-                     fmt_cell(r["stuck"]), fmt_cell(r["episodes"]), fmt_cell(r["avg_steps"], 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
+                     fmt_cell(r["stuck"]), fmt_cell(r["episodes"]), fmt_cell(r["avg_steps"], 2),
+                     fmt_cell(r.get("avg_steps_success"), 2), fmt_pct(r.get("stress_first_gaze_accuracy")),
                      r["note"] or ""])
-    doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes", "Avg steps",
-                   "Stress set first gaze", "note"], rows, "Baselines"))
+    doc.add(Table(["Policy", "First-gaze accuracy", "paper", "Success rate", "Stuck episodes", "Episodes",
+                   "Avg steps (all episodes)", "Avg steps (successful only)", "Stress set first gaze", "note"],
+                  rows, "Baselines"))
 
 
 def _stress_section(doc: Doc, st: Mapping[str, Any], protocol: str) -> None:
@@ -318,7 +340,7 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
                      "worse* part holds unless the candidate is significantly worse (Holm p < 0.05). Parts combine as "
                      "in section 7."))
     for name, path in figs.items():
-        doc.add(relative_image(path, study_dir, ADAPTIVE_CAPTIONS.get(name, name)))
+        doc.add(relative_image(path, study_dir, f"{ADAPTIVE_CAPTIONS.get(name, name)} Protocol {protocol}."))
 
 
 ADAPTIVE_CAPTIONS = {
@@ -329,28 +351,60 @@ ADAPTIVE_CAPTIONS = {
 
 RULES = [
     "**holds**: a directional claim whose difference is in the claimed direction and significant (Holm-adjusted "
-    "p < 0.05 for the HAB-vs-EPS claims of Table IV, plain p < 0.05 otherwise), or a threshold claim whose "
-    "threshold is met.",
+    "p < 0.05 over the claim's own tests, its family: a claim of one test is uncorrected), or a threshold claim "
+    "whose threshold is met.",
     "**does not hold**: the difference is significant and opposite to the claim, or a threshold fails (100 % "
     "success; MOL's resets at least 10x VQL's for \"<<\"; Cohen's d >= 0.8 for \"far above\").",
     "**not significant**: not significant in either direction, or no difference at all; the evidence says which "
     "way the data lean.",
     "**not testable**: data missing (a configuration without runs, fewer than two runs).",
     "A compound claim does not hold if any part does not hold; else it is not testable, not significant or holds "
-    "as its weakest part. The null claim on VQL holds when nothing differs significantly and every |d| < 0.2.",
+    "as its weakest part.",
+    "**The null claim on VQL** (6) is judged by equivalence, not by the absence of significance: a paired TOST per "
+    "metric (statsmodels ttost_paired) within a margin fixed before the results, the paper's own DQL-HAB − DQL-EPS "
+    "difference of its Table II (docs/design.md#equivalence-margins). It holds when every metric is *equivalent* "
+    "(90 % CI inside the margin), does not hold when one is *not equivalent* (90 % CI wholly outside), and is "
+    "**inconclusive** otherwise; the power at n = 9 and the seeds that would settle it are given.",
     "Tests: paired t by seed for HAB vs EPS; Welch's t between configurations; one-sample t against the "
     "rule-based controller's single score; Levene (median-centred) for SDs; one-way ANOVA. Where a t or F "
     "statistic would be infinite (no variance), the sign test, Mann-Whitney U or Kruskal-Wallis gives p.",
 ]
 
 
+def family_text(c: Mapping[str, Any]) -> str:
+    """A claim's Holm family in a table cell."""
+    f = c.get("family") or {}
+    if f.get("correction") == "intersection-union":
+        return f"equivalence: all {f.get('tests')} TOSTs must reject (no correction)"
+    n = f.get("tests", 0)
+    return f"Holm over its {n} tests" if n > 1 else "one test (uncorrected)" if n == 1 else DASH
+
+
+def equivalence_table(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
+    """The equivalence tests of the null claim: margin, difference, 90 % CI, TOST p, power, seeds to settle it."""
+    rows = []
+    for c in cl:
+        for key, r in ((c.get("numbers") or {}).get("equivalence") or {}).items():
+            ci = r.get("ci90")
+            d = stats.DECIMALS.get(key, 3) + 1
+            rows.append([f"({c['id']})", stats.METRICS.get(key, key), fmt_cell(r["margin"], d), str(r["n_pairs"]),
+                         fmt_cell(r["mean_diff"], d), f"[{ci[0]:.{d}f}, {ci[1]:.{d}f}]" if ci else DASH,
+                         fmt_p(r["p"]), fmt_pct(r["power"]), fmt_cell(r["pairs_for_80_power"]), f"**{r['verdict']}**"])
+    if rows:
+        doc.add(Table(["Claim", "Metric", "margin (±)", "pairs", "EPS − HAB", "90 % CI", "TOST p", "power at n",
+                       "pairs for 80 % power", "verdict"], rows,
+                      f"Equivalence tests of the no-effect claim (paired TOST; protocol {protocol})"))
+
+
 def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
-    counts = {v: sum(c["verdict"] == v for c in cl) for v in (claims.HOLDS, claims.NOT_SIGNIFICANT, claims.FAILS, claims.NOT_TESTABLE)}
+    counts = {v: sum(c["verdict"] == v for c in cl) for v in claims.VERDICTS}
     doc.add(Heading(2, "7. The paper's claims, tested"),
-            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + "."),
-            Table(["#", "Claim", "Source", "Verdict", "Rule"],
-                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", c["rule"]] for c in cl],
+            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + ". "
+                 "Each claim is its own Holm family (*family*: the tests corrected together)."),
+            Table(["#", "Claim", "Source", "Verdict", "Family", "Rule"],
+                  [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", family_text(c), c["rule"]] for c in cl],
                   f"Claims (protocol {protocol})"))
+    equivalence_table(doc, cl, protocol)
     for c in cl:
         items = [f"{p['evidence']} — *{p['verdict']}*" if p["verdict"] not in (c["verdict"],) or len(c["parts"]) > 1
                  else p["evidence"] for p in c["parts"]]
@@ -358,10 +412,12 @@ def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) ->
     doc.add(Para("Verdict rules:"), Bullets(RULES))
 
 
-def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> None:
+def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path, protocol: str) -> None:
     captions = {
-        "fig2_success": "Fig. 2: success rate per method and mode, ±1 SD over seeds.",
-        "fig3_steps": "Fig. 3: average steps to goal (successful episodes), ±1 SD.",
+        "fig2_success": "Fig. 2: success rate per method and mode, ±1 SD over seeds; the random policy's and the "
+                        "rule-based controller's as lines.",
+        "fig3_steps": "Fig. 3: average steps over every test episode (a failure as 50), ±1 SD; the paper's means "
+                      f"minus {stats.PAPER_STEP_OFFSET:g}, on our count.",
         "fig4_confidence": "Fig. 4: softmax confidence, Q-margin and action certainty, ±1 SD.",
         "fig5_epsilon": "Fig. 5: epsilon during training, mean ±1 SD over seeds.",
         "fig6_resets": "Fig. 6: habituation reset episodes per HAB run (log scale), seeds and mean, paper's mean.",
@@ -371,8 +427,8 @@ def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path) -> Non
                            "mean ±1 SD over seeds.",
     }
     doc.add(Heading(2, "8. Figures"))
-    for name, path in figs.items():
-        doc.add(relative_image(path, study_dir, captions.get(name, name)))
+    for name, path in figs.items():  # every caption names the protocol its runs were trained under
+        doc.add(relative_image(path, study_dir, f"{captions.get(name, name)} Protocol {protocol}."))
 
 
 def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
@@ -407,7 +463,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
                  + (f" Section {10 + (len(summaries) > 1)} is on adaptive habituation and MOL's threshold."
                     if adaptive_summary else "")))
     _config_section(doc, runs, config, results["issues"])
-    _table_ii_section(doc, results["table_ii"], main_runs, main)
+    _table_ii_section(doc, results["table_ii"], main_runs, main, random_success(results["baselines"]))
     _table_iii_section(doc, results["table_iii"], main)
     _table_iv_section(doc, results["table_iv"], main)
     _table_v_section(doc, results["table_v"], main)
@@ -415,8 +471,10 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     _stress_section(doc, results["stress"], main)
     _mol_section(doc, config)
     _claims_section(doc, results["claims"], main)
-    _figures_section(doc, figs, study_dir)
+    _figures_section(doc, figs, study_dir, main)
     _differences_section(doc, results["differences"])
+    if results.get("completeness"):
+        completeness.report_section(doc, results["completeness"], main)
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))
     if adaptive_summary:

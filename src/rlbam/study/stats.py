@@ -20,7 +20,8 @@ Conventions
   ``t = ttest_rel(eps, hab)``, ``mean_diff = mean(eps - hab)``, ``d = (mean_eps - mean_hab) /
   pooled SD`` (pooled SD = sqrt((s_eps^2 + s_hab^2) / 2), the equal-n pooled SD), ``d_z =
   mean_diff / SD(eps - hab)``. The label (N/S/M/L) is on |d| at 0.2 / 0.5 / 0.8. The Holm
-  correction runs over every row of the table with a p-value (the whole table is the family).
+  correction runs within two families (:mod:`rlbam.study.families`): the paper's own rows of
+  its Table IV, and the rows this study adds.
 * Degenerate cases in Table IV: no pairs or one pair -> no test (``t = p = None``); every
   difference zero -> "no variance" (``t = p = d_z = None``; d is 0 when the runs vary but each
   pair is equal, ``None`` when every value is the same); every difference the same non-zero
@@ -52,11 +53,11 @@ from typing import Any
 
 import numpy as np
 from scipy import stats as sps
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestPower
 
 from rlbam import paper
 from rlbam.agents.registry import STUDY_METHODS
+from rlbam.study.families import correct_table_iv
 
 METHODS = STUDY_METHODS
 MODES = ("eps", "hab")
@@ -68,7 +69,8 @@ MODE_NAMES = {"eps": "EPS", "hab": "HAB", "ahab": "AHAB"}
 METRICS: dict[str, str] = {
     "success_rate": "Success rate",
     "first_gaze_accuracy": "First-gaze accuracy",
-    "avg_steps": "Avg steps",
+    "avg_steps": "Avg steps (all episodes, a failure as 50)",
+    "avg_steps_success": "Avg steps (successful episodes only)",
     "confidence": "Softmax confidence",
     "q_margin": "Q-margin",
     "certainty": "Action certainty",
@@ -84,10 +86,10 @@ METRIC_SOURCES = {key: ("metrics", key) for key in METRICS}
 METRIC_SOURCES["gen_first_gaze_accuracy"] = ("generalisation", "first_gaze_accuracy")
 METRIC_SOURCES["train_mean_steps"] = ("training", "mean_steps")
 #: Metrics where lower is better.
-LOWER_IS_BETTER = frozenset({"avg_steps"})
+LOWER_IS_BETTER = frozenset({"avg_steps", "avg_steps_success"})
 #: Decimals for display.
 DECIMALS = {
-    "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "confidence": 3, "q_margin": 2,
+    "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "avg_steps_success": 2, "confidence": 3, "q_margin": 2,
     "certainty": 3, "transfer_score": 3, "normalised_reward": 3, "gen_first_gaze_accuracy": 3,
     "train_mean_steps": 2,
 }
@@ -96,6 +98,15 @@ PAPER_TABLE_II_KEYS = {
     "success_rate": "success", "avg_steps": "steps", "confidence": "confidence",
     "q_margin": "margin", "transfer_score": "transfer",
 }
+#: The paper's step count appears to be ours + 1 (docs/design.md#step-counts): its efficiency
+#: works out as 1 - steps/50 and it writes "2 steps x 33 ms" for a policy right at once. A
+#: comparison of steps with the paper adds this to ours first (like with like).
+PAPER_STEP_OFFSET = 1.0
+
+
+def paper_count(key: str, value: float | None) -> float | None:
+    """Our mean of metric ``key`` on the paper's count: steps + :data:`PAPER_STEP_OFFSET`, others as they are."""
+    return value + PAPER_STEP_OFFSET if value is not None and key == "avg_steps" else value
 
 ALPHA = 0.05
 POWER = 0.80
@@ -228,11 +239,33 @@ def configs_in(groups: Mapping[tuple[str, str], Any]) -> list[tuple[str, str]]:
     return grid + [k for k in groups if k not in grid]
 
 
+def steps_of(block: Mapping[str, Any], name: str, t_max: int = 50) -> float | None:
+    """``avg_steps`` / ``avg_steps_success`` of a metrics block. A block scored before steps
+    counted failures has no ``avg_steps_success`` and its ``avg_steps`` is the success-only mean;
+    the all-episode mean follows from it exactly (a failure is ``t_max`` steps), so stored runs
+    of an earlier rlbam are read in today's sense (docs/design.md#step-counts)."""
+    if "avg_steps_success" in block or "success_rate" not in block:  # today's block, or nothing to upgrade from
+        return num(block.get(name))
+    success_only, rate = num(block.get("avg_steps")), num(block.get("success_rate"))
+    if name == "avg_steps_success":
+        return success_only
+    if rate is None:
+        return None
+    if success_only is None:  # no success at all: every episode ran to the cut
+        return float(t_max) if rate == 0 else None
+    return rate * success_only + (1.0 - rate) * t_max
+
+
 def metric_value(run: Mapping[str, Any], key: str) -> float | None:
     """A run's value for a metric key of :data:`METRICS` (None when absent or undefined)."""
     section, name = METRIC_SOURCES.get(key, ("metrics", key))
     block = run.get(section)
-    return num(block.get(name)) if isinstance(block, Mapping) else None
+    if not isinstance(block, Mapping):
+        return None
+    if name in ("avg_steps", "avg_steps_success"):
+        t_max = ((((run.get("config") or {}).get("train") or {}).get("env") or {}).get("t_max")) or 50
+        return steps_of(block, name, int(t_max))
+    return num(block.get(name))
 
 
 def training_value(run: Mapping[str, Any], key: str) -> float | None:
@@ -437,19 +470,15 @@ def table_iv(runs: Sequence[Mapping[str, Any]], metrics: Iterable[str] | None = 
             row = {"method": method, "metric": key, "name": METRICS.get(key, key)}
             row.update(paired_comparison(series(eps, key), series(hab, key)))
             rows.append(row)
-    tested = [i for i, r in enumerate(rows) if r["p"] is not None]
-    adjusted = multipletests([rows[i]["p"] for i in tested], alpha=ALPHA, method="holm")[1] if tested else []
-    for row in rows:
-        row["p_holm"], row["significant"] = None, False
-    for i, p_adj in zip(tested, adjusted):
-        rows[i]["p_holm"] = float(p_adj)
-        rows[i]["significant"] = bool(p_adj < ALPHA)
+    # Holm within two families: the paper's own rows and ours (rlbam.study.families)
+    families = correct_table_iv(rows, ALPHA)
     for row in rows:
         row["seeds_for_80_power"], row["power_note"] = None, None
         if row["p"] is not None and not row["significant"]:
             row["seeds_for_80_power"], row["power_note"] = seeds_for_power(row["d_z"])
         row["paper"] = paper.TABLE_IV.get((row["method"], row["metric"]))
-    return {"orientation": "EPS - HAB", "correction": "holm", "alpha": ALPHA, "family_size": len(tested), "rows": rows}
+    return {"orientation": "EPS - HAB", "correction": "holm", "alpha": ALPHA,
+            "family_size": sum(f["size"] for f in families), "families": families, "rows": rows}
 
 
 # ----------------------------------------------------------------------------- Table V
