@@ -66,7 +66,7 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     wall_runs, cpu_runs = time.perf_counter() - wall0, driver1 + workers1 - driver0 - workers0
     load1 = os.getloadavg()
     t1 = time.perf_counter()
-    base = baselines(iterations=config.iterations, heldout=config.heldout)["policies"]
+    base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
     write_report(out, results, base, config.to_dict())
     wall_report = time.perf_counter() - t1
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

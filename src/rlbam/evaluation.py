@@ -205,6 +205,67 @@ def run_heldout_episodes(
     return episodes
 
 
+#: Passes over each K-draw state (a random initial gaze each): docs/design.md#further-draws.
+#: The spread that matters is between draws of 51 states, not between a state's initial gazes,
+#: so 2 passes (1,020 episodes over 10 draws, one test-set evaluation's worth) are enough.
+DRAW_PASSES = 2
+
+
+@lru_cache(maxsize=2)
+def _draws_env(k: int) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
+    """An env holding the first ``k`` draws' states, and each state's (draw, id, persons, factor)."""
+    from rlbam.data.draws import load_draws
+    from rlbam.training_distribution import factor_of_state
+
+    draws = load_draws()
+    if not 1 <= k <= len(draws):
+        raise ValueError(f"draws: must be 1..{len(draws)}, the shipped draws (got {k!r})")
+    states = [(d, s) for d, draw in enumerate(draws[:k]) for s in draw]
+    env = GazeEnv([s.scene for _, s in states])
+    return env, tuple((d, s.id, s.persons, factor_of_state(s.decided_by, s.expected)) for d, s in states)
+
+
+def run_draw_episodes(policy: Policy, *, draws: int, seed: int = 0, passes: int = DRAW_PASSES) -> list[tuple[int, Episode]]:
+    """``passes`` greedy episodes on each state of the first ``draws`` K draws, as (draw, episode);
+    an episode's ``decided_by`` is its state's factor (the object and environment targets apart)."""
+    env, labels = _draws_env(draws)
+    env.reset(seed=seed)
+    cache = DecisionCache()
+    out = []
+    for _ in range(passes):
+        for k, (d, sid, persons, factor) in enumerate(labels):
+            obs, _ = env.reset(options={"index": k})
+            out.append((d, play_episode(sid, persons, factor, env, obs, policy, cache)))
+    return out
+
+
+def draws_summary(pairs: list[tuple[int, Episode]]) -> dict[str, Any]:
+    """First-gaze accuracy on each draw, overall and per factor, and their mean and SE over the draws."""
+    from rlbam.training_distribution import FACTORS
+
+    by_draw: dict[int, list[Episode]] = defaultdict(list)
+    for d, e in pairs:
+        by_draw[d].append(e)
+    per_draw = []
+    for d in sorted(by_draw):
+        eps = by_draw[d]
+        factors = {f: float(np.mean([e.first_correct for e in eps if e.decided_by == f]))
+                   for f in FACTORS if any(e.decided_by == f for e in eps)}
+        per_draw.append({"draw": d + 1, "first_gaze_accuracy": float(np.mean([e.first_correct for e in eps])),
+                         "success_rate": float(np.mean([e.success for e in eps])), "by_factor": factors})
+
+    def mean_se(values: list[float]) -> dict[str, Any]:
+        n = len(values)
+        return {"mean": float(np.mean(values)), "se": float(np.std(values, ddof=1) / np.sqrt(n)) if n > 1 else None,
+                "n": n}
+
+    factors = {f: mean_se([r["by_factor"][f] for r in per_draw if f in r["by_factor"]])
+               for f in FACTORS if any(f in r["by_factor"] for r in per_draw)}
+    return {"draws": len(per_draw), "episodes": len(pairs),
+            "first_gaze_accuracy": mean_se([r["first_gaze_accuracy"] for r in per_draw]),
+            "success_rate": mean_se([r["success_rate"] for r in per_draw]), "by_factor": factors, "per_draw": per_draw}
+
+
 def _mean(values: list[float | None]) -> float | None:
     vals = [v for v in values if v is not None]
     return float(np.mean(vals)) if vals else None
@@ -296,13 +357,16 @@ def evaluate(
     progress: Callable[[int], None] | None = None,
     test_set: str = DEFAULT_SET,
     stress: bool = False,
+    draws: int = 0,
 ) -> dict[str, Any]:
     """Score a greedy policy on a test set (and, with ``heldout`` > 0, on fresh scenes).
 
     Returns the overall metrics (with normalised reward and transfer score), per person
     bucket, per deciding factor and per state; ``generalisation`` holds the same overall
     metrics on held-out simulator scenes with at least one person; with ``stress``, ``stress``
-    holds the same summary on the hand-built stress set (``iterations`` passes too).
+    holds the same summary on the hand-built stress set (``iterations`` passes too); with
+    ``draws`` > 0, ``draws`` holds the first ``draws`` K draws' :func:`draws_summary`
+    (:data:`DRAW_PASSES` passes each).
     """
     episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env, progress=progress,
                                  test_set=test_set)
@@ -313,6 +377,8 @@ def evaluate(
     if stress:
         hard = run_test_episodes(policy, iterations=iterations, seed=seed, progress=progress, test_set="stress")
         out["stress"] = summarize(hard)
+    if draws:
+        out["draws"] = draws_summary(run_draw_episodes(policy, draws=draws, seed=seed))
     if heldout:
         held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
         from rlbam.data import PERSON_BUCKETS
@@ -356,6 +422,7 @@ def evaluate_for(
     heldout: int = 0,
     progress: Callable[[int], None] | None = None,
     stress: bool = False,
+    draws: int = 0,
 ) -> dict[str, Any]:
     """:func:`evaluate` under a run's own profile and scenes (docs/design.md#own-scenes).
 
@@ -363,7 +430,8 @@ def evaluate_for(
     (``scene_part="all"``: every scene, for a file the policy was not trained on);
     otherwise the 51 test states, their targets the EA argmax under ``profile``. Generalisation
     (``heldout``) is on fresh simulator scenes under the same profile. The paper's profile and
-    no file give exactly :func:`evaluate`.
+    no file give exactly :func:`evaluate`. The K draws (``draws``) are scored under the paper's
+    profile only (their labels are the paper's): elsewhere they are left out.
     """
     from rlbam.agents.baselines import RandomPolicy
     from rlbam.profile_file import resolve_profile, same_tables
@@ -371,7 +439,8 @@ def evaluate_for(
 
     prof = resolve_profile(profile)
     if scene_file is None and same_tables(prof, PAPER):
-        return {**evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress, stress=stress),
+        return {**evaluate(policy, iterations=iterations, seed=seed, heldout=heldout, progress=progress, stress=stress,
+                           draws=draws),
                 "scenes": "test states", "profile": prof.name}
     if scene_file is not None:
         from rlbam.user_scenes import load_part
@@ -417,12 +486,12 @@ def evaluate_run_config(policy: Policy, train_config: dict[str, Any], **kwargs: 
 
 def baselines(
     *, iterations: int = ITERATIONS, seed: int = 0, heldout: int = 1020, progress: Callable[[int], None] | None = None,
-    profile: Any = "paper", scene_file: dict[str, Any] | None = None,
+    profile: Any = "paper", scene_file: dict[str, Any] | None = None, draws: int = 0,
 ) -> dict[str, Any]:
     """Score the random policy and both rule-based controllers; list the controllers' misses.
 
-    Each is scored on the test set, on the stress set and on ``heldout`` fresh simulator frames
-    (those with somebody in them). The paper's figures (random 12.5 %, rule-based 94.2 %) are
+    Each is scored on the test set, on the stress set, on the first ``draws`` K further draws
+    and on ``heldout`` fresh simulator frames (those with somebody in them). The paper's figures (random 12.5 %, rule-based 94.2 %) are
     quoted beside ours.
     """
     from rlbam import paper
@@ -434,7 +503,7 @@ def baselines(
     results = {}
     for policy in (RandomPolicy(seed), RuleBasedController(prof), SOnlyController(prof)):
         results[policy.name] = evaluate_for(policy, profile=prof, scene_file=scene_file, iterations=iterations,
-                                            seed=seed, heldout=heldout, progress=progress, stress=True)
+                                            seed=seed, heldout=heldout, progress=progress, stress=True, draws=draws)
     misses = {
         name: {
             test_set: [

@@ -33,7 +33,7 @@ V1_FORMAT = "rlbam-run/1"
 #: The field of a run file holding the hash of the rest of it.
 RESULTS_HASH = "results_hash"
 #: The evaluation blocks of a record, at the top level of its file.
-EVALUATION_BLOCKS = ("metrics", "by_persons", "by_decided_by", "generalisation", "stress", "crowd")
+EVALUATION_BLOCKS = ("metrics", "by_persons", "by_decided_by", "generalisation", "stress", "crowd", "draws")
 
 
 class RecordError(ValueError):
@@ -89,6 +89,9 @@ class TrainingRecord:
     resets: list[int] | None
     test_scene: list[bool] | None
     returns: list[float] | None  # on the scalar reward (MOL's too)
+    #: what the run trained on (docs/design.md#training-scenes): person counts, deciding factors,
+    #: distinct frames and observations, the largest share of one frame; None in older records
+    distribution: dict[str, Any] | None = None
 
     #: the per-episode series, in the order the CSV lists them
     SERIES = ("epsilons", "steps", "success", "thresholds", "resets", "test_scene", "returns")
@@ -139,6 +142,7 @@ class Evaluation:
     stress: dict[str, Any] | None = None  # the stress set (None: not scored)
     crowd: dict[str, Any] | None = None  # the set network's crowds (docs/design.md#crowds-beyond-six)
     scoring: dict[str, Any] | None = None  # iterations, seed, scenes, profile
+    draws: dict[str, Any] | None = None  # the K further draws of 51 (docs/design.md#further-draws)
 
     @classmethod
     def from_summary(cls, summary: dict[str, Any], iterations: int) -> Evaluation:
@@ -149,7 +153,7 @@ class Evaluation:
             generalisation=summary.get("generalisation"),
             stress=None if stress is None else {k: stress[k] for k in ("overall", "by_persons", "by_decided_by")
                                                 if k in stress},
-            crowd=summary.get("crowd"),
+            crowd=summary.get("crowd"), draws=summary.get("draws"),
             scoring={"iterations": iterations, "seed": summary.get("seed"), "scenes": summary.get("scenes"),
                      "profile": summary.get("profile")},
         )
@@ -192,7 +196,7 @@ class RunRecord:
         out["config"] = self.config
         evaluation = _fields(self.evaluation) if self.evaluation is not None else {}
         for key in EVALUATION_BLOCKS:
-            if key != "crowd" or evaluation.get("crowd") is not None:
+            if key not in ("crowd", "draws") or evaluation.get(key) is not None:
                 out[key] = evaluation.get(key)
         out["scoring"] = evaluation.get("scoring")
         out["training"] = _fields(self.training)

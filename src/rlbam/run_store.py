@@ -51,10 +51,14 @@ class RunSpec:
     variant: str = ""
 
     @classmethod
-    def of(cls, train: dict[str, Any], *, iterations: int, heldout: int, stress: bool, variant: str = "") -> RunSpec:
+    def of(cls, train: dict[str, Any], *, iterations: int, heldout: int, stress: bool, variant: str = "",
+           draws: int = 0) -> RunSpec:
         """The spec of a run with training config ``train`` (``TrainConfig.to_dict()``), scored with
-        ``iterations`` passes over the test set, ``heldout`` fresh scenes and (``stress``) the stress set."""
+        ``iterations`` passes over the test set, ``heldout`` fresh scenes, (``stress``) the stress set
+        and the first ``draws`` K further draws (docs/design.md#further-draws; 0: none, and no key)."""
         config = {"train": train, "iterations": iterations, "heldout": heldout, "stress": stress, "rlbam": __version__}
+        if draws:
+            config["draws"] = draws
         return cls(train["method"], train["mode"], train["seed"], config, train["protocol"], variant)
 
     @property

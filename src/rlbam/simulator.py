@@ -668,3 +668,68 @@ def sample_crowd_frames(n: int, seed: int, *, max_persons: int = CROWD_MAX_PERSO
         out.extend(stream.scenes(int(f) for f in picked))
     order = rng.permutation(len(out))
     return [out[int(i)] for i in order]
+
+
+#: The scenarios that produce each person count (docs/design.md#training-scenes): the test
+#: set's table (rlbam.data.draw.SCENARIOS_FOR), so that training and test frames of a count
+#: come from the same situations.
+SCENARIOS_FOR_COUNT: dict[int, tuple[str, ...]] = {
+    0: ("empty_room",),
+    1: ("single_entry", "passive_object", "active_engagement", "departure_reentry", "multiparty"),
+    2: ("passive_object", "active_engagement", "departure_reentry", "multiparty"),
+    3: ("passive_object", "departure_reentry", "multiparty"),
+    4: ("multiparty",),
+    5: ("multiparty",),
+    6: ("multiparty",),
+}
+
+
+def sample_frames_by_persons(counts: Mapping[int, int], seed: int, *, profile: SaliencyProfile = PAPER,
+                             per_stream: int = 10, part: int = 0) -> list[Scene]:
+    """``counts[c]`` distinct frames with exactly ``c`` persons present, for each count 0..6.
+
+    Frames of count ``c`` come from short random streams (4-14 s) of the scenarios that produce
+    it (:data:`SCENARIOS_FOR_COUNT`; multiparty with ``c`` persons cast), at most ``per_stream``
+    per stream, each frame's content (persons and object) distinct from every other's. Empty
+    rooms are those with an object: the one room without persons and object is a single scene,
+    which a caller adds at the share it chooses. Shuffled; deterministic for a seed and
+    ``part`` (another part of the same seed draws other streams).
+    """
+    check_int("seed", seed, 0, numpy=True)
+    check_int("per_stream", per_stream, 1, numpy=True)
+    for count, n in counts.items():
+        check_int("counts", count, 0, MAX_PERSONS, numpy=True, expected=f"person counts 0..{MAX_PERSONS}")
+        check_int(f"counts[{count}]", n, 0, numpy=True)
+    rng = np.random.default_rng([seed, 0x57A7, part])
+    out: list[Scene] = []
+    seen: set[tuple] = set()
+    for count in sorted(counts):
+        need = int(counts[count])
+        scenarios = SCENARIOS_FOR_COUNT[count]
+        misses = 0
+        while need > 0:
+            name = scenarios[int(rng.integers(len(scenarios)))]
+            n_persons = count if name == "multiparty" else None
+            if count == 0:  # one frame per room: an empty room does not change in time
+                stream = _stream(name, 1.0 / RATE_HZ, int(rng.integers(2**63)), None, profile, RATE_HZ)
+                frames = [0] if stream.obj is not None else []
+            else:
+                stream = _stream(name, float(rng.uniform(4.0, 14.0)), int(rng.integers(2**63)), n_persons, profile,
+                                 RATE_HZ)
+                frames = np.flatnonzero(stream.present.sum(axis=0) == count).tolist()
+            picked = []
+            if frames:
+                k = min(per_stream, len(frames))
+                picked = np.sort(rng.choice(frames, size=k, replace=False)).tolist()
+            added = 0
+            for scene in stream.scenes(int(f) for f in picked):
+                if need > 0 and scene.content not in seen:
+                    seen.add(scene.content)
+                    out.append(scene)
+                    need -= 1
+                    added += 1
+            misses = 0 if added else misses + 1
+            if misses > 1000:
+                raise RuntimeError(f"sample_frames_by_persons: no new frame of {count} persons in 1000 streams")
+    order = rng.permutation(len(out))
+    return [out[int(i)] for i in order]

@@ -17,8 +17,14 @@ from rlbam.exploration import MODES, ExplorationConfig
 from rlbam.run_record import run_name
 
 #: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
-#: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix.
-PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim", "file"), "seen": ("mix", "test", "stress", "sim", "file")}
+#: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix;
+#: ``held-out-2000`` is ``held-out`` on the earlier 2,000-frame pool (docs/design.md#training-scenes).
+PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim", "file"), "seen": ("mix", "test", "stress", "sim", "file"),
+                                         "held-out-2000": ("sim", "file")}
+#: Protocols whose training scenes may hold no held-out state (checked when the env is made).
+HELD_OUT_PROTOCOLS: tuple[str, ...] = ("held-out", "held-out-2000")
+#: The scene pool each protocol trains on unless told (rlbam.training_scenes.SCENE_POOLS).
+PROTOCOL_POOLS: dict[str, str] = {"held-out": "stratified", "seen": "stratified", "held-out-2000": "pool-2000"}
 
 
 @dataclass
@@ -42,6 +48,13 @@ class TrainConfig:
             ``"mix"``; see :class:`~rlbam.envs.GazeEnv`).
         pool_seed: seed of the simulator scene pool (default: the run seed, so every seed
             draws its own scenes, as independent replications do).
+        scene_pool: the simulator frames trained on (docs/design.md#training-scenes):
+            ``"stratified"`` (the default; person counts at the test set's shares, distinct
+            frames, hard-rule scenes) or ``"pool-2000"`` (the earlier pool; the default, and the
+            only choice, of protocol ``held-out-2000``).
+        hard_scenes: with ``"stratified"``: the share of each hard-rule scene, e.g.
+            ``{"priority": 0.04, "memory": 0.04, ...}`` (default
+            :data:`rlbam.training_scenes.HARD_SHARES`; a rule left out gets none).
         max_steps: stop after this many env steps even if episodes remain (``None``: no
             limit; benchmarks use it to train for a fixed number of steps).
         agent: the method's config (:class:`DQLConfig`, :class:`VQLConfig` or
@@ -58,6 +71,8 @@ class TrainConfig:
     protocol: str = "held-out"
     scenes: str | None = None
     pool_seed: int | None = None
+    scene_pool: str | None = None
+    hard_scenes: dict[str, float] | None = None
     max_steps: int | None = None
     agent: Any = None
     exploration: ExplorationConfig | None = None
@@ -86,8 +101,26 @@ class TrainConfig:
         if self.scenes not in allowed:
             raise ValueError(f"scenes: protocol {self.protocol!r} trains on {' or '.join(allowed)} "
                              f"(got {self.scenes!r}); use protocol 'seen' to train on test states")
+        from rlbam.training_scenes import check_hard_shares, check_pool
+
+        if self.scene_pool is None:
+            self.scene_pool = PROTOCOL_POOLS[self.protocol]
+        self.scene_pool = check_pool(self.scene_pool)
+        if self.protocol == "held-out-2000" and self.scene_pool != "pool-2000":
+            raise ValueError(f"scene_pool: protocol 'held-out-2000' trains on 'pool-2000' (got {self.scene_pool!r}); "
+                             "use protocol 'held-out' for another pool")
+        if self.scene_pool == "stratified":
+            self.hard_scenes = check_hard_shares(self.hard_scenes)
+        elif self.hard_scenes:
+            raise ValueError(f"hard_scenes: only the 'stratified' pool holds hard-rule scenes (got {self.hard_scenes!r} "
+                             f"with scene_pool {self.scene_pool!r})")
+        else:
+            self.hard_scenes = None
         if not isinstance(self.env, dict):
             raise ValueError(f"env: must be a dict of env keyword arguments (got {self.env!r})")
+        for key in ("scene_pool", "hard_scenes"):
+            if key in self.env:
+                raise ValueError(f"env.{key}: set it as the run's {key} (TrainConfig.{key})")
         if "sim_seed" in self.env:
             raise ValueError("env.sim_seed: set the pool's seed with pool_seed (default: the run seed)")
         if "profile" in self.env:  # a profile object or a TOML file travels as its data (docs/design.md#own-saliency-profile)
@@ -131,13 +164,16 @@ class TrainConfig:
         """The config as plain JSON data (tuples as lists), what the run record holds."""
         return json.loads(json.dumps({
             "method": self.method, "mode": self.mode, "seed": self.seed, "episodes": self.episodes,
-            "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed, "max_steps": self.max_steps, "agent": asdict(self.agent),
+            "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed,
+            "scene_pool": self.scene_pool, "hard_scenes": self.hard_scenes, "max_steps": self.max_steps, "agent": asdict(self.agent),
             "exploration": self.exploration.to_dict(), "env": self.env,
         }))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        if "scene_pool" not in data:  # a record from before the stratified pool trained on the earlier one
+            data = {**data, "scene_pool": "pool-2000"}
         return cls(**data)
 
 
-__all__ = ["PROTOCOLS", "TrainConfig"]
+__all__ = ["HELD_OUT_PROTOCOLS", "PROTOCOLS", "PROTOCOL_POOLS", "TrainConfig"]

@@ -57,11 +57,12 @@ from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.dql import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, GazeMOEnv, scalar_reward
-from rlbam.envs.gaze import check_held_out, states_in_pool
+from rlbam.envs.gaze import states_in_pool
 from rlbam.exploration import make_exploration
 from rlbam.run_record import Evaluation, RunRecord, Timing, TrainingRecord
 from rlbam.run_store import RunSpec, RunStore
 from rlbam.train_config import PROTOCOLS, TrainConfig
+from rlbam.training_scenes import check_run_scenes, run_env_settings, training_distribution
 
 #: Passes over the test set when ``rlbam train`` scores its run (the study sets its own).
 TRAIN_ITERATIONS = 20
@@ -140,9 +141,8 @@ def make_env(config: TrainConfig) -> GazeEnv:
                                     **config.env)
     else:
         env_class = GazeMOEnv if spec.vector_reward else GazeEnv
-        env = env_class(config.scenes, sim_seed=config.pool_seed, **config.env)
-    if config.protocol == "held-out":
-        check_held_out(env.trials)
+        env = env_class(config.scenes, sim_seed=config.pool_seed, **run_env_settings(config), **config.env)
+    check_run_scenes(config, env)  # no held-out state among the training scenes (docs/design.md#training-scenes)
     return env
 
 
@@ -169,6 +169,7 @@ class _Run:
         self._recent_steps: deque[int] = deque(maxlen=RECENT)
         self._reset_episodes = 0
         self._first = True
+        self.trained: dict[int, list] = {}  # id(trial) -> [trial, episodes]: the training distribution
         #: env steps after which the run stops, even mid-episode (config.max_steps, else never)
         self.max_steps: float = config.max_steps if config.max_steps is not None else math.inf
         self.start = time.perf_counter()
@@ -211,7 +212,13 @@ class _Run:
         resets = expl.resets_per_episode[-1]
         rec["resets"].append(resets)
         self._reset_episodes += resets > 0
-        rec["test_scene"].append(self.env.trial.source == "test")
+        trial = self.env.trial
+        rec["test_scene"].append(trial.source == "test")
+        seen = self.trained.get(id(trial))
+        if seen is None:
+            self.trained[id(trial)] = [trial, 1]
+        else:
+            seen[1] += 1
         rec["returns"].append(float(self._ep_return))
         self._recent.append(1 if terminated else 0)
         self._recent_first.append(1 if terminated and self._ep_steps == 1 else 0)  # success at step 1
@@ -258,6 +265,7 @@ class _Run:
             thresholds=rec["thresholds"] if self.config.mode == "ahab" else None,
             steps=rec["steps"], success=rec["success"], resets=rec["resets"], test_scene=rec["test_scene"],
             returns=rec["returns"],
+            distribution=training_distribution(self.config, self.env, self.trained.values()),
         )
         timing = Timing(wall_time_s=wall, steps_per_s=self.total_steps / wall if wall > 0 else None,
                         episodes_per_s=n / wall if wall > 0 else None, peak_memory_mb=peak_memory_mb(),
@@ -379,9 +387,10 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
 # evaluation and saving
 # ------------------------------------------------------------------------------------------
 def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: int | None = None,
-                 heldout: int = 0, stress: bool = True) -> Evaluation:
+                 heldout: int = 0, stress: bool = True, draws: int = 0) -> Evaluation:
     """Score the trained agent greedily on the test set (``iterations`` passes), the stress set
-    (``stress``) and ``heldout`` fresh simulator scenes; stored in the result (with its time).
+    (``stress``), the first ``draws`` K draws of 51 and ``heldout`` fresh simulator scenes;
+    stored in the result (with its time).
 
     A copy of the agent is scored, so the agent (and its checkpoint) stay as training left them.
     """
@@ -396,7 +405,7 @@ def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: 
     else:
         # under the run's own profile and scenes (the paper's: the test set, as evaluate)
         summary = evaluate_run_config(copy.deepcopy(result.agent), result.config.to_dict(), iterations=iterations,
-                                      seed=seed, heldout=heldout, stress=stress)
+                                      seed=seed, heldout=heldout, stress=stress, draws=draws)
     result.evaluation = Evaluation.from_summary(summary, iterations)
     result.timing.evaluation_s = time.perf_counter() - t0
     return result.evaluation
@@ -404,8 +413,12 @@ def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: 
 
 def train_spec(config: TrainConfig, evaluate: bool = True) -> RunSpec:
     """The run spec of an ``rlbam train`` run: scored (``evaluate``) on the test set x
-    ``TRAIN_ITERATIONS`` and the stress set, no fresh scenes."""
-    return RunSpec.of(config.to_dict(), iterations=TRAIN_ITERATIONS if evaluate else 0, heldout=0, stress=evaluate)
+    ``TRAIN_ITERATIONS``, the stress set and the K further draws, no fresh scenes."""
+    from rlbam.data.draws import K
+
+    draws = K if evaluate and not learner_spec(config.method).crowd else 0
+    return RunSpec.of(config.to_dict(), iterations=TRAIN_ITERATIONS if evaluate else 0, heldout=0, stress=evaluate,
+                      draws=draws)
 
 
 def checkpoint_bytes(agent: Learner) -> bytes:
@@ -439,7 +452,7 @@ def train_and_save(
     RunStore(out_dir).remove(spec)
     result = train(config, progress)
     if evaluate:
-        evaluate_run(result)
+        evaluate_run(result, draws=spec.config.get("draws", 0))
     save_run(result, out_dir, spec)
     return result
 

@@ -180,7 +180,7 @@ def study_command(
             from rlbam.profile_file import profile_of_env
 
             # a lab's scene file and profile score the baselines too (docs/design.md#own-scenes)
-            base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout,
+            base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout, draws=config.draws,
                                  profile=profile_of_env(config.env),
                                  scene_file=config.env.get("scene_file") if config.scenes == "file" else None)
             write_json(study_dir / BASELINES_FILE, base, nonfinite="null")

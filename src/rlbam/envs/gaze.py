@@ -93,26 +93,36 @@ class Trial:
         )
 
 
-def _pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+def _pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile, scene_pool: str = "pool-2000",
+          hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     """The trials of a named source. Building 2,000 simulator trials takes a fraction of a second,
     and training, evaluation and the study build the same pools over and over: those of a
-    registered profile are kept (trials are never modified; every env copies what it changes)."""
+    registered profile are kept (trials are never modified; every env copies what it changes).
+    ``scene_pool`` and ``hard`` (the hard-rule shares) shape the training frames of ``"sim"``
+    and ``"mix"`` (docs/design.md#training-scenes); held-out scenes stay ``sample_frames``'."""
     if PROFILES.get(profile.name) is profile:
-        return _cached_pool(source, sim_frames, sim_seed, profile.name)
-    return _build_pool(source, sim_frames, sim_seed, profile)
+        return _cached_pool(source, sim_frames, sim_seed, profile.name, scene_pool, hard)
+    return _build_pool(source, sim_frames, sim_seed, profile, scene_pool, hard)
 
 
 @lru_cache(maxsize=64)  # a worker trains up to 9 seeds in lockstep, each with its own pool
-def _cached_pool(source: str, sim_frames: int, sim_seed: int, profile_name: str) -> tuple[Trial, ...]:
-    return _build_pool(source, sim_frames, sim_seed, PROFILES[profile_name])
+def _cached_pool(source: str, sim_frames: int, sim_seed: int, profile_name: str, scene_pool: str = "pool-2000",
+                 hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
+    return _build_pool(source, sim_frames, sim_seed, PROFILES[profile_name], scene_pool, hard)
 
 
-def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile, scene_pool: str = "pool-2000",
+                hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     if source in TEST_SETS:
         return tuple(Trial.of(s.scene, profile, source) for s in load_test_states(name=source))
     from rlbam.simulator import sample_frames
 
     seed = HELDOUT_SIM_SEED + sim_seed if source == "heldout" else sim_seed
+    if source != "heldout" and scene_pool != "pool-2000":
+        from rlbam.training_scenes import pool_scenes
+
+        frames = pool_scenes(scene_pool, sim_frames, seed, profile, dict(hard))
+        return tuple(Trial.of(f, profile, source) for f in frames)
     frames = sample_frames(sim_frames, seed=seed, profile=profile)
     if source == "heldout":  # generalisation is scored on scenes with somebody in them
         frames = [f for f in frames if f.persons]
@@ -151,6 +161,11 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         t_max: steps before truncation (paper: 50).
         mis_gaze_penalty, ea_scale: the reward's constants (docs/design.md#the-trial-and-its-reward).
         profile: the saliency profile (name, object or its ``to_dict()`` data).
+        scene_pool: the simulator frames of ``"sim"`` and ``"mix"``: ``"stratified"`` (the
+            default: person counts at the test set's shares, distinct frames, hard-rule scenes)
+            or ``"pool-2000"`` (the earlier ``sample_frames`` pool); docs/design.md#training-scenes.
+        hard_scenes: with ``"stratified"``: the share of each hard-rule scene (default
+            :data:`rlbam.training_scenes.HARD_SHARES`).
         scene_file: with ``scenes="file"``: the recorded scene file
             (:func:`rlbam.user_scenes.scene_file_spec`); the env draws from its train part.
     Reset options: ``scene`` (a Scene), ``index`` (into the pool, cycled), ``gaze`` (initial
@@ -172,8 +187,14 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         ea_scale: float = 100.0,
         profile: str | SaliencyProfile | dict[str, Any] = "paper",
         scene_file: dict[str, Any] | None = None,
+        scene_pool: str = "stratified",
+        hard_scenes: dict[str, float] | None = None,
     ) -> None:
         super().__init__()
+        from rlbam.training_scenes import check_hard_shares, check_pool
+
+        self.scene_pool = check_pool(scene_pool)
+        self.hard_scenes = check_hard_shares(hard_scenes)
         check_number("mix_fraction", mix_fraction, 0.0, 1.0)
         check_int("t_max", t_max, 1)
         check_number("ea_scale", ea_scale, 0.0, lo_open=True, finite=True)
@@ -212,7 +233,8 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
                 test = list(_pool("stress" if scenes == "stress" else "test", 0, 0, self.profile))
             if scenes in ("sim", "mix", "heldout"):
                 check_int("sim_frames", sim_frames, 1)
-                sim = list(_pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile))
+                sim = list(_pool("heldout" if scenes == "heldout" else "sim", sim_frames, sim_seed, self.profile,
+                                 self.scene_pool, tuple(sorted(self.hard_scenes.items()))))
             return test, sim
         scenes = list(scenes)
         if not scenes or not all(isinstance(s, Scene) for s in scenes):

@@ -7,7 +7,7 @@ hashed, so a changed setting never reuses a result made under another.
 A TOML file may set any of these (all optional; the command-line flags win)::
 
     [study]
-    protocol = ["held-out"]  # or ["held-out", "seen"]: docs/design.md#study-protocols
+    protocol = ["held-out"]  # or ["held-out", "seen", "held-out-2000"]: docs/design.md#study-protocols
     methods = ["dql", "vql", "mol"]
     modes = ["eps", "hab"]  # or ["eps", "hab", "ahab"]: docs/design.md#adaptive-habituation
     seeds = [0, 1, 2, 3, 4, 5, 6, 7, 8]
@@ -16,6 +16,9 @@ A TOML file may set any of these (all optional; the command-line flags win)::
     episodes = 10000
     iterations = 20        # passes over the 51 test states at evaluation
     heldout = 1020         # fresh simulator frames for generalisation (0: skip)
+    draws = 10             # K further draws of 51 scored beside the test set (0: skip)
+    scene_pool = "stratified"  # or "pool-2000" (docs/design.md#training-scenes); held-out-2000 runs: pool-2000
+    hard_scenes = {priority = 0.04, memory = 0.04, orientation = 0.04, distance = 0.04, object = 0.04}
 
     [env]                  # GazeEnv keyword arguments (mix_fraction, sim_frames, t_max, ...)
     [exploration]          # ExplorationConfig: tau, decay, minimum, literal, ...
@@ -71,6 +74,13 @@ class StudyConfig:
     #: training scenes of every run: None (each protocol's own) or "file" with ``env.scene_file``,
     #: a lab's scene file (docs/design.md#own-scenes)
     scenes: str | None = None
+    #: the K further draws of 51 every run is scored on (docs/design.md#further-draws; 0: none)
+    draws: int = 10
+    #: training frames of every held-out and seen run (None: the protocol's, "stratified";
+    #: held-out-2000 runs always train on "pool-2000"): docs/design.md#training-scenes
+    scene_pool: str | None = None
+    #: hard-rule scene shares of the stratified pool (empty: the defaults)
+    hard_scenes: dict[str, Any] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
     exploration: dict[str, Any] = field(default_factory=dict)
     dql: dict[str, Any] = field(default_factory=dict)
@@ -100,6 +110,16 @@ class StudyConfig:
             raise ValueError(f"tau_sweep: must be distinct integers >= 0 (got {list(self.tau_sweep)!r})")
         for name, lo in (("episodes", 1), ("iterations", 1), ("heldout", 0)):
             check_int(name, getattr(self, name), lo=lo)
+        from rlbam.data.draws import K
+        from rlbam.training_scenes import check_hard_shares, check_pool
+
+        check_int("draws", self.draws, lo=0, hi=K, expected=f"an integer 0..{K} (the shipped draws)")
+        if self.scene_pool is not None:
+            check_pool(self.scene_pool)
+        if not isinstance(self.hard_scenes, dict):
+            raise ValueError(f"hard_scenes: must be a table of shares per rule (got {self.hard_scenes!r})")
+        if self.hard_scenes:
+            check_hard_shares(self.hard_scenes)
         for name in SECTIONS:
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
@@ -119,6 +139,10 @@ class StudyConfig:
             episodes=self.episodes,
             protocol=protocol,
             scenes=self.scenes,
+            # held-out-2000 is the earlier pool by definition; every other protocol takes the study's
+            scene_pool=None if protocol == "held-out-2000" else self.scene_pool,
+            hard_scenes=(dict(self.hard_scenes) or None)
+            if protocol != "held-out-2000" and (self.scene_pool or "stratified") == "stratified" else None,
             agent=dict(getattr(self, method)) or None,
             exploration=exploration or None,
             env=dict(self.env),
@@ -131,7 +155,7 @@ class StudyConfig:
 
     def _spec(self, method: str, mode: str, seed: int, protocol: str, tau: int | None = None) -> RunSpec:
         train = self.train_config(method, mode, seed, protocol, tau).to_dict()
-        return RunSpec.of(train, iterations=self.iterations, heldout=self.heldout, stress=True,
+        return RunSpec.of(train, iterations=self.iterations, heldout=self.heldout, stress=True, draws=self.draws,
                           variant="" if tau is None else f"tau{tau}")
 
     def specs(self) -> list[RunSpec]:
@@ -169,7 +193,7 @@ class StudyConfig:
 #: fewer seeds and episodes, so the whole pipeline runs to a report in about a minute.
 SCALES: dict[str, dict[str, Any]] = {
     "paper": {},
-    "quick": {"seeds": (0, 1, 2), "episodes": 1500, "iterations": 5, "heldout": 300},
+    "quick": {"seeds": (0, 1, 2), "episodes": 1500, "iterations": 5, "heldout": 300, "draws": 3},
 }
 
 

@@ -99,7 +99,7 @@ def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     out = []
     for spec, result in zip(specs, results):
         evaluate_run(result, iterations=spec.config["iterations"], seed=spec.seed, heldout=spec.config["heldout"],
-                     stress=spec.config.get("stress", False))
+                     stress=spec.config.get("stress", False), draws=spec.config.get("draws", 0))
         out.append({"record": result.record(spec).to_dict(), "checkpoint": checkpoint_bytes(result.agent)})
     return out
 
