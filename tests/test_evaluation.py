@@ -171,7 +171,8 @@ def _played_one_by_one(policy, test_set, iterations, seed):
 def test_replayed_episodes_equal_played_ones_and_draw_the_same(method):
     from rlbam.training import TrainConfig, train
 
-    result = train(TrainConfig(method=method, seed=3, episodes=300))
+    # the earlier pool: after 300 episodes on it the tabular agent knows some stress states (no tie there)
+    result = train(TrainConfig(method=method, seed=3, episodes=300, scene_pool="pool-2000"))
     for test_set in ("test", "stress"):
         fast, slow = _Counting(copy.deepcopy(result.agent)), _Counting(copy.deepcopy(result.agent))
         replayed = run_test_episodes(fast, iterations=6, seed=5, test_set=test_set)

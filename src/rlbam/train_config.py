@@ -15,14 +15,13 @@ from rlbam.data.draw import RUN_SEED_LIMIT
 from rlbam.envs import SOURCES
 from rlbam.exploration import MODES, ExplorationConfig
 from rlbam.run_record import run_name
+from rlbam.training_scenes import HELD_OUT_PROTOCOLS, check_hard_shares, check_pool
 
 #: The study protocols (docs/design.md#study-protocols): the training scenes each allows, the
 #: first its default. ``held-out`` never trains on a test state; ``seen`` is the earlier mix;
 #: ``held-out-2000`` is ``held-out`` on the earlier 2,000-frame pool (docs/design.md#training-scenes).
 PROTOCOLS: dict[str, tuple[str, ...]] = {"held-out": ("sim", "file"), "seen": ("mix", "test", "stress", "sim", "file"),
                                          "held-out-2000": ("sim", "file")}
-#: Protocols whose training scenes may hold no held-out state (checked when the env is made).
-HELD_OUT_PROTOCOLS: tuple[str, ...] = ("held-out", "held-out-2000")
 #: The scene pool each protocol trains on unless told (rlbam.training_scenes.SCENE_POOLS).
 PROTOCOL_POOLS: dict[str, str] = {"held-out": "stratified", "seen": "stratified", "held-out-2000": "pool-2000"}
 
@@ -101,8 +100,6 @@ class TrainConfig:
         if self.scenes not in allowed:
             raise ValueError(f"scenes: protocol {self.protocol!r} trains on {' or '.join(allowed)} "
                              f"(got {self.scenes!r}); use protocol 'seen' to train on test states")
-        from rlbam.training_scenes import check_hard_shares, check_pool
-
         if self.scene_pool is None:
             self.scene_pool = PROTOCOL_POOLS[self.protocol]
         self.scene_pool = check_pool(self.scene_pool)

@@ -29,6 +29,9 @@ from rlbam.saliency import PAPER, SaliencyProfile
 from rlbam.scene import ACTIVITIES, MAX_PERSONS, Scene
 
 SCENE_POOLS: tuple[str, ...] = ("stratified", "pool-2000")
+#: Study protocols whose training scenes may hold no held-out state (checked when a run's env
+#: is made; rlbam.train_config.PROTOCOLS).
+HELD_OUT_PROTOCOLS: tuple[str, ...] = ("held-out", "held-out-2000")
 DEFAULT_POOL = "stratified"
 #: The person-count shares of training frames: those of the 51 test states (7 / 11 / 16 / 11
 #: of 45 for 0-3 persons, Table VI's 15 / 25 / 35 / 25 %, and 2 of 51 each for 4, 5, 6, the
@@ -271,8 +274,6 @@ def check_run_scenes(config: Any, env: Any) -> None:
     """
     import json
 
-    from rlbam.train_config import HELD_OUT_PROTOCOLS
-
     if config.protocol not in HELD_OUT_PROTOCOLS:
         return
     key = None
@@ -305,6 +306,7 @@ __all__ = [
     "DEFAULT_POOL",
     "EMPTY_ROOM_SHARE",
     "HARD_SHARES",
+    "HELD_OUT_PROTOCOLS",
     "HeldOutIndex",
     "PERSON_SHARES",
     "SCENE_POOLS",

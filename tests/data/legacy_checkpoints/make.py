@@ -33,7 +33,8 @@ def make_env(kind: str):
 
     if kind == "crowd":
         return CrowdGazeEnv("crowd", crowd_frames=40, sim_frames=40, sim_seed=1)
-    return (GazeMOEnv if kind == "vector" else GazeEnv)("mix", sim_frames=40, sim_seed=1)
+    # the pool they were made on (the earlier one; today's default is the stratified pool)
+    return (GazeMOEnv if kind == "vector" else GazeEnv)("mix", sim_frames=40, sim_seed=1, scene_pool="pool-2000")
 
 
 def drive(agent, env, steps: int, seed: int, epsilon: float = 0.5) -> list[int]:
