@@ -104,7 +104,7 @@ def baselines(
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
                   "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend",
-                  "max_persons": "--max-persons"}
+                  "max_persons": "--max-persons", "scene_pool": "--scene-pool"}
 
 
 @app.command("train")
@@ -114,7 +114,8 @@ def train_command(
     seed: int = typer.Option(0, "--seed", help="Seed of the run: the scene and initial-gaze draws, the initial weights, replay sampling, exploration and ties. The same seed gives the same run."),
     episodes: int = typer.Option(10_000, "--episodes", help="Training episodes (paper: 10,000)."),
     out: Path | None = typer.Option(None, "--out", help="Run store to write into: agents/NAME-HASH.npz, runs/NAME-HASH.csv and, last, the run record runs/NAME-HASH.json (default: runs/NAME, NAME as dql-hab-s0-held-out; docs/design.md#run-records)."),
-    protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a test state, checked) or seen (the earlier mix of test states and simulator frames, for comparison); docs/design.md#study-protocols."),
+    protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a held-out state, checked), seen (the earlier mix of test states and simulator frames, for comparison) or held-out-2000 (held-out on the earlier 2,000-frame pool); docs/design.md#study-protocols."),
+    scene_pool: str | None = typer.Option(None, "--scene-pool", metavar="stratified|pool-2000", help="Simulator frames trained on (default: the protocol's): stratified (person counts at the test set's shares, distinct frames, 4 % each of scenes where priority, memory, orientation, distance or the object decides) or pool-2000 (the earlier pool); docs/design.md#training-scenes."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
     test_fraction: float = TEST_FRACTION_OPTION,
     split_seed: int = SPLIT_SEED_OPTION,
@@ -168,7 +169,8 @@ def train_command(
             exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     try:
         config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, protocol=protocol,
-                                      scenes=source, pool_seed=pool_seed, agent=agent_config, env=env)
+                                      scenes=source, pool_seed=pool_seed, agent=agent_config, env=env,
+                                      scene_pool=scene_pool)
     except ValueError as exc:
         exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
@@ -240,6 +242,11 @@ def train_command(
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
         s = result.evaluation.stress["overall"]
         table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
+        draws = result.evaluation.draws
+        if draws is not None:
+            fg = draws["first_gaze_accuracy"]
+            table.add_row(f"first-gaze accuracy ({draws['draws']} further draws of 51, mean ± SE)",
+                          f"{fg['mean']:.1%} ± {fg['se'] or 0:.1%}")
         crowd = result.evaluation.crowd
         if crowd is not None:
             table.add_row(f"first-gaze accuracy ({crowd['scenes']} held-out crowd scenes, 7+ persons)",

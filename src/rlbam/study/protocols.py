@@ -10,8 +10,9 @@ from rlbam.study import stats
 
 DEFAULT_PROTOCOL = "held-out"
 PROTOCOL_NAMES = {
-    "held-out": "held-out (training on simulator scenes only; no test state is trained on)",
+    "held-out": "held-out (training on simulator scenes only, the stratified pool; no held-out state is trained on)",
     "seen": "seen (half the training episodes are the test states themselves)",
+    "held-out-2000": "held-out-2000 (held-out on the earlier 2,000-frame simulator pool, for comparison)",
 }
 
 

@@ -20,7 +20,7 @@ from rlbam.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version
-from rlbam.study import adaptive, adaptive_figures, claims, figures, protocols, stats
+from rlbam.study import adaptive, adaptive_figures, claims, coverage, figures, protocols, stats
 from rlbam.study.summary import summary
 
 # ----------------------------------------------------------------------------- sections
@@ -378,8 +378,10 @@ def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
 
 def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None, config: Any,
           summaries: Mapping[str, Mapping[str, Any]], figs: Mapping[str, Path],
-          adaptive_summary: Mapping[str, Any] | None = None, adaptive_figs: Mapping[str, Path] | None = None) -> Doc:
-    """The report: sections 2-9 for the main protocol (the first), section 10 comparing protocols."""
+          adaptive_summary: Mapping[str, Any] | None = None, adaptive_figs: Mapping[str, Path] | None = None,
+          coverage_summary: Mapping[str, Any] | None = None) -> Doc:
+    """The report: sections 2-9 for the main protocol (the first), section 10 comparing protocols,
+    then adaptive habituation (if run) and the training scenes' sections (:mod:`rlbam.study.coverage`)."""
     main = next(iter(summaries))
     results = summaries[main]
     main_runs = protocols.split(runs).get(main, [])
@@ -405,6 +407,8 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
         _sensitivity_section(doc, protocols.sensitivity(summaries))
     if adaptive_summary:
         _adaptive_section(doc, adaptive_summary, main, 10 + (len(summaries) > 1), adaptive_figs or {}, study_dir)
+    if coverage_summary:
+        coverage.add_sections(doc, coverage_summary, 10 + (len(summaries) > 1) + bool(adaptive_summary))
     return doc
 
 
@@ -428,9 +432,10 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     adaptive_summary = adaptive.summary(list(by_protocol[main]) + main_sweep)
     adaptive_figs = (adaptive_figures.make_all(list(by_protocol[main]) + main_sweep, study_dir / "figures")
                      if adaptive_summary else {})
-    doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs)
+    cov = coverage.summary(runs, baselines, list(summaries))
+    doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs, cov)
     md_path, html_path = write_documents(doc, "RLBAM ablation study: report", study_dir)
-    extra: dict[str, Any] = {"protocol": main}
+    extra: dict[str, Any] = {"protocol": main, "coverage": cov}
     if len(summaries) > 1:
         extra["protocols"] = summaries
         extra["sensitivity"] = protocols.sensitivity(summaries)
