@@ -99,15 +99,20 @@ def paper_scene_scores(policy: Policy, *, crowd: bool, iterations: int = ITERATI
     return out
 
 
-def evaluate_set_run(agent: Any, *, iterations: int = ITERATIONS, seed: int = 0, scenes: int = 200) -> dict[str, Any]:
-    """What a set run's record stores: the test and stress sets (six slots) and held-out crowd
-    scenes. A copy of the agent is scored, so the agent stays as training left it."""
+def evaluate_set_run(agent: Any, *, iterations: int = ITERATIONS, seed: int = 0, scenes: int = 200,
+                     draws: int = 0) -> dict[str, Any]:
+    """What a set run's record stores: the test and stress sets (six slots), the first ``draws``
+    K further draws and held-out crowd scenes. A copy of the agent is scored, so the agent stays
+    as training left it."""
     import copy
+
+    from rlbam.evaluation import draws_summary, run_draw_episodes
 
     agent = copy.deepcopy(agent)
     paper = paper_scene_scores(agent, crowd=True, iterations=iterations, scenes=0, seed=seed)
     crowds = crowd_scores(agent, max_persons=agent.config.max_persons, scenes=scenes, seed=seed)
-    return {"iterations": iterations, "seed": seed, "overall": paper["test"]["overall"],
+    extra = {"draws": draws_summary(run_draw_episodes(agent, draws=draws, seed=seed, crowd=True))} if draws else {}
+    return {**extra, "iterations": iterations, "seed": seed, "overall": paper["test"]["overall"],
             "by_persons": paper["test"]["by_persons"], "by_decided_by": paper["test"]["by_decided_by"],
             "stress": {"overall": paper["stress"]["overall"], "by_decided_by": paper["stress"]["by_decided_by"]},
             "crowd": {"scenes": scenes, **crowds}}

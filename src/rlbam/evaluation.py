@@ -211,9 +211,10 @@ def run_heldout_episodes(
 DRAW_PASSES = 2
 
 
-@lru_cache(maxsize=2)
-def _draws_env(k: int) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
-    """An env holding the first ``k`` draws' states, and each state's (draw, id, persons, factor)."""
+@lru_cache(maxsize=4)
+def _draws_env(k: int, crowd: bool = False) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
+    """An env holding the first ``k`` draws' states (``crowd``: as tokens, for the set network, in
+    six slots), and each state's (draw, id, persons, factor)."""
     from rlbam.data.draws import load_draws
     from rlbam.training_distribution import factor_of_state
 
@@ -221,14 +222,22 @@ def _draws_env(k: int) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
     if not 1 <= k <= len(draws):
         raise ValueError(f"draws: must be 1..{len(draws)}, the shipped draws (got {k!r})")
     states = [(d, s) for d, draw in enumerate(draws[:k]) for s in draw]
-    env = GazeEnv([s.scene for _, s in states])
+    if crowd:
+        from rlbam.envs.crowd import CrowdGazeEnv
+        from rlbam.scene import MAX_PERSONS
+
+        env: GazeEnv = CrowdGazeEnv([s.scene for _, s in states], max_persons=MAX_PERSONS)
+    else:
+        env = GazeEnv([s.scene for _, s in states])
     return env, tuple((d, s.id, s.persons, factor_of_state(s.decided_by, s.expected)) for d, s in states)
 
 
-def run_draw_episodes(policy: Policy, *, draws: int, seed: int = 0, passes: int = DRAW_PASSES) -> list[tuple[int, Episode]]:
+def run_draw_episodes(policy: Policy, *, draws: int, seed: int = 0, passes: int = DRAW_PASSES,
+                      crowd: bool = False) -> list[tuple[int, Episode]]:
     """``passes`` greedy episodes on each state of the first ``draws`` K draws, as (draw, episode);
-    an episode's ``decided_by`` is its state's factor (the object and environment targets apart)."""
-    env, labels = _draws_env(draws)
+    an episode's ``decided_by`` is its state's factor (the object and environment targets apart).
+    ``crowd``: the policy reads tokens (the set network)."""
+    env, labels = _draws_env(draws, crowd)
     env.reset(seed=seed)
     cache = DecisionCache()
     out = []

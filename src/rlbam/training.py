@@ -138,7 +138,7 @@ def make_env(config: TrainConfig) -> GazeEnv:
         from rlbam.envs.crowd import CrowdGazeEnv
 
         env: GazeEnv = CrowdGazeEnv(config.scenes, max_persons=config.agent.max_persons, sim_seed=config.pool_seed,
-                                    **config.env)
+                                    **run_env_settings(config), **config.env)
     else:
         env_class = GazeMOEnv if spec.vector_reward else GazeEnv
         env = env_class(config.scenes, sim_seed=config.pool_seed, **run_env_settings(config), **config.env)
@@ -401,7 +401,7 @@ def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: 
     if learner_spec(result.config.method).crowd:  # the set network: its crowds too
         from rlbam.crowd_evaluation import evaluate_set_run
 
-        summary = evaluate_set_run(result.agent, iterations=iterations, seed=seed)
+        summary = evaluate_set_run(result.agent, iterations=iterations, seed=seed, draws=draws)
     else:
         # under the run's own profile and scenes (the paper's: the test set, as evaluate)
         summary = evaluate_run_config(copy.deepcopy(result.agent), result.config.to_dict(), iterations=iterations,
@@ -416,7 +416,7 @@ def train_spec(config: TrainConfig, evaluate: bool = True) -> RunSpec:
     ``TRAIN_ITERATIONS``, the stress set and the K further draws, no fresh scenes."""
     from rlbam.data.draws import K
 
-    draws = K if evaluate and not learner_spec(config.method).crowd else 0
+    draws = K if evaluate else 0
     return RunSpec.of(config.to_dict(), iterations=TRAIN_ITERATIONS if evaluate else 0, heldout=0, stress=evaluate,
                       draws=draws)
 

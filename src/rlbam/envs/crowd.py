@@ -51,22 +51,29 @@ def crowd_trial(scene: Scene, max_persons: int, profile: SaliencyProfile, source
     return Trial.of(scene, profile, source, encode=lambda s, p: encode_tokens(s, max_persons, p).reshape(-1))
 
 
-def _crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+def _crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile: SaliencyProfile,
+                scene_pool: str = "pool-2000", hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     if PROFILES.get(profile.name) is profile:
-        return _cached_crowd_pool(source, frames, seed, max_persons, profile.name)
-    return _build_crowd_pool(source, frames, seed, max_persons, profile)
+        return _cached_crowd_pool(source, frames, seed, max_persons, profile.name, scene_pool, hard)
+    return _build_crowd_pool(source, frames, seed, max_persons, profile, scene_pool, hard)
 
 
 @lru_cache(maxsize=16)
-def _cached_crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile_name: str) -> tuple[Trial, ...]:
-    return _build_crowd_pool(source, frames, seed, max_persons, PROFILES[profile_name])
+def _cached_crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile_name: str,
+                       scene_pool: str = "pool-2000", hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
+    return _build_crowd_pool(source, frames, seed, max_persons, PROFILES[profile_name], scene_pool, hard)
 
 
-def _build_crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile: SaliencyProfile) -> tuple[Trial, ...]:
+def _build_crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile: SaliencyProfile,
+                      scene_pool: str = "pool-2000", hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     from rlbam.simulator import sample_crowd_frames, sample_frames
 
     if source in TEST_SETS:
         scenes = [s.scene for s in load_test_states(name=source)]
+    elif source == "sim" and scene_pool != "pool-2000":  # the run's training frames (docs/design.md#training-scenes)
+        from rlbam.training_scenes import pool_scenes
+
+        scenes = pool_scenes(scene_pool, frames, seed, profile, dict(hard))
     elif source in ("sim", "heldout"):  # the paper's pools, exactly as GazeEnv draws them
         scenes = sample_frames(frames, seed=HELDOUT_SIM_SEED + seed if source == "heldout" else seed, profile=profile)
         if source == "heldout":
@@ -123,8 +130,9 @@ class CrowdGazeEnv(GazeEnv):
             return [crowd_trial(scenes, n, profile)], []
         if isinstance(scenes, str):
             frames, crowd_frames, seed = self._crowd_args
-            if scenes == "sim":  # the paper's pool and the crowd pool; _draw mixes them
-                return (list(_crowd_pool("sim", frames, seed, n, profile)),
+            if scenes == "sim":  # the paper's pool (the run's scene pool) and the crowd pool; _draw mixes them
+                hard = tuple(sorted(self.hard_scenes.items()))
+                return (list(_crowd_pool("sim", frames, seed, n, profile, self.scene_pool, hard)),
                         list(_crowd_pool("crowd", crowd_frames, seed, n, profile)) if n > MAX_PERSONS else [])
             size = {"crowd": crowd_frames, "crowd-heldout": crowd_frames}.get(scenes, frames)
             return list(_crowd_pool(scenes, size, seed, n, profile)), []
