@@ -263,3 +263,15 @@ def test_a_study_report_shows_the_training_scenes_the_draws_and_both_pools(tmp_p
     # the controller's K-draw row holds its own numbers
     rb = base["rule-based"]["draws"]["first_gaze_accuracy"]
     assert f"{rb['mean']:.3f} ± {rb['se']:.3f}" in text
+
+
+def test_the_set_network_trains_on_the_run_s_scene_pool_beside_its_crowds():
+    from rlbam.envs.crowd import CrowdGazeEnv
+    from rlbam.simulator import sample_frames
+
+    new = CrowdGazeEnv("sim", sim_frames=300, crowd_frames=20, sim_seed=1)
+    old = CrowdGazeEnv("sim", sim_frames=300, crowd_frames=20, sim_seed=1, scene_pool="pool-2000")
+    paper_part = [t.scene for t in new.trials if len(t.scene.persons) <= 6 and t.source == "sim"]
+    assert [s.content for s in paper_part] == [s.with_capacity(12).content for s in stratified_scenes(300, 1)]
+    old_part = [t.scene for t in old.trials if t.source == "sim"]
+    assert [s.content for s in old_part] == [s.content for s in sample_frames(300, seed=1)]
