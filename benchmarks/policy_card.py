@@ -24,10 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from rlbam.agents.baselines import RuleBasedController
 from rlbam.crowd_evaluation import crowd_scores, paper_scene_scores
+from rlbam.data.draws import K
 from rlbam.evaluation import evaluate
 from rlbam.policy_file import load_policy
 from rlbam.runtime.core import CoreConfig, DecisionCore
@@ -59,7 +58,8 @@ def _cli(args: list[str]) -> None:
 
 
 def runtime_scores(policy) -> dict[str, float]:
-    """Every scenario x STREAM_SEEDS streams through DEFAULT_NOISE and the decision core's defaults."""
+    """Every scenario x STREAM_SEEDS streams through DEFAULT_NOISE and the decision core's defaults
+    (the oracle of rlbam.validation, the EA argmax of the perceived scene, is the ceiling)."""
     config = CoreConfig(stale_after_s=None)  # lockstep: a frame every tick
     ticks = on = 0
     spm_ticks = 0.0
@@ -113,7 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     fresh = paper_scene_scores(policy, crowd=crowd, iterations=1, scenes=FRESH, seed=args.seed)["heldout"]
     crowds = crowd_scores(policy, max_persons=policy.max_persons, scenes=1000, seed=args.seed) if crowd else None
     runtime = runtime_scores(policy)
-    rule = evaluate(RuleBasedController(), stress=True, iterations=20, seed=0)
+    rule = evaluate(RuleBasedController(), stress=True, iterations=20, seed=args.seed, draws=K, heldout=FRESH)
+    from rlbam.validation import OraclePolicy
+
+    oracle = runtime_scores(OraclePolicy())
 
     test = ev.metrics["first_gaze_accuracy"]
     stress = ev.stress["overall"]["first_gaze_accuracy"]
@@ -145,13 +148,16 @@ def main(argv: list[str] | None = None) -> int:
         rb = rule["stress"]["by_decided_by"].get(f, {}).get("first_gaze_accuracy")
         lines.append(f"| stress set, decided by {f} | {_pct(row['first_gaze_accuracy'])} | {_pct(rb)} |")
     if draws:
-        fg = draws["first_gaze_accuracy"]
-        lines.append(f"| {draws['draws']} further draws of 51 (mean ± SE) | {fg['mean']:.3f} ± {fg['se']:.3f} | — |")
+        fg, rd = draws["first_gaze_accuracy"], rule["draws"]
+        lines.append(f"| {draws['draws']} further draws of 51 (mean ± SE) | {fg['mean']:.3f} ± {fg['se']:.3f} | "
+                     f"{rd['first_gaze_accuracy']['mean']:.3f} ± {rd['first_gaze_accuracy']['se']:.3f} |")
         for f in FACTORS:
-            e = draws["by_factor"].get(f)
+            e, r = draws["by_factor"].get(f), rd["by_factor"].get(f)
             if e:
-                lines.append(f"| further draws, {f} | {e['mean']:.3f} ± {e['se'] or 0:.3f} | — |")
-    lines.append(f"| {FRESH:,} fresh simulator frames (1-6 persons) | {_pct(fresh['overall']['first_gaze_accuracy'])} | — |")
+                rule_cell = f"{r['mean']:.3f} ± {r['se'] or 0:.3f}" if r else "—"
+                lines.append(f"| further draws, {f} | {e['mean']:.3f} ± {e['se'] or 0:.3f} | {rule_cell} |")
+    lines.append(f"| {FRESH:,} fresh simulator frames (1-6 persons) | {_pct(fresh['overall']['first_gaze_accuracy'])} | "
+                 f"{_pct(rule['generalisation']['first_gaze_accuracy'])} |")
     for bucket, row in fresh["by_persons"].items():
         lines.append(f"| fresh frames, {bucket} person{'s' if bucket != '1' else ''} | {_pct(row['first_gaze_accuracy'])} | — |")
     if crowds is not None:
@@ -164,11 +170,12 @@ def main(argv: list[str] | None = None) -> int:
         "`rlbam run --lockstep` with its defaults (the stability rule and the cue filter), over every simulator "
         f"scenario x {STREAM_SEEDS} seeds x {STREAM_SECONDS:g} s ({runtime['ticks']:,} decisions at 30 Hz):",
         "",
-        "| runtime | value |",
-        "| --- | --- |",
-        f"| time on the true target (the EA argmax of the true scene) | {_pct(runtime['on_target'])} |",
-        f"| target switches per minute | {runtime['switches_per_min']:.1f} |",
-        f"| decisions per second (one core, numpy, this machine) | {runtime['decisions_per_s']:,.0f} |",
+        "| runtime | this policy | oracle on the perceived scene (the ceiling under noise) |",
+        "| --- | --- | --- |",
+        f"| time on the true target (the EA argmax of the true scene) | {_pct(runtime['on_target'])} | "
+        f"{_pct(oracle['on_target'])} |",
+        f"| target switches per minute | {runtime['switches_per_min']:.1f} | {oracle['switches_per_min']:.1f} |",
+        f"| decisions per second (one core, numpy, this machine, loaded) | {runtime['decisions_per_s']:,.0f} | — |",
         "",
         f"Beats the paper's rule-based controller on the test set: {'yes' if test > rule['overall']['first_gaze_accuracy'] else 'no'}; "
         f"on the stress set: {'yes' if stress > rule['stress']['overall']['first_gaze_accuracy'] else 'no'}.",
