@@ -32,6 +32,7 @@ from rlbam.policy_file import load_policy
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.gaze_metrics import switches_per_minute, time_on_target, true_targets
 from rlbam.runtime.sources import perceive_stream
+from rlbam.scene import TARGETS
 from rlbam.simulator import RATE_HZ, SCENARIOS, simulate
 from rlbam.training import load_record
 from rlbam.training_distribution import FACTORS
@@ -71,7 +72,8 @@ def runtime_scores(policy) -> dict[str, float]:
             truth = true_targets(true)
             core = DecisionCore(policy, config)
             t0 = time.perf_counter()
-            actions = [core.step(scene, clock_s=scene.t)[0].action for scene in perceived]
+            # by target name: a set policy's actions index its N + 2 targets, the truth the paper's 8
+            actions = [TARGETS.index(core.step(scene, clock_s=scene.t)[0].target) for scene in perceived]
             decide_s += time.perf_counter() - t0
             decisions += len(actions)
             n = len(actions)
