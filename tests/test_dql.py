@@ -25,8 +25,9 @@ def probes(test_env) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def stream() -> list[tuple]:
-    """A fixed stream of random-policy transitions on the training mix (with truncations)."""
-    env = GazeEnv("mix", sim_frames=300)
+    """A fixed stream of random-policy transitions on the training mix (with truncations), on the
+    earlier pool: the float32 tolerances below were measured on it."""
+    env = GazeEnv("mix", sim_frames=300, scene_pool="pool-2000")
     rng = np.random.default_rng(7)
     obs, _ = env.reset(seed=3)
     out = []
