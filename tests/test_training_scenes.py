@@ -275,3 +275,26 @@ def test_the_set_network_trains_on_the_run_s_scene_pool_beside_its_crowds():
     assert [s.content for s in paper_part] == [s.with_capacity(12).content for s in stratified_scenes(300, 1)]
     old_part = [t.scene for t in old.trials if t.source == "sim"]
     assert [s.content for s in old_part] == [s.content for s in sample_frames(300, seed=1)]
+
+
+def test_rlbam_train_takes_the_pool_and_the_hard_shares(tmp_path):
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+    from rlbam.training import load_record
+
+    runner = CliRunner()
+    out = tmp_path / "run"
+    result = runner.invoke(app, ["train", "--method", "vql", "--episodes", "40", "--hard-scenes", "memory=0.3,priority=0.1",
+                                 "--no-evaluate", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    record = load_record(out)
+    assert record.config["train"]["hard_scenes"] == {"priority": 0.1, "memory": 0.3, "orientation": 0.0,
+                                                      "distance": 0.0, "object": 0.0}
+    assert record.training.distribution["factors"]["memory"] > 0.15
+    bad = runner.invoke(app, ["train", "--method", "vql", "--episodes", "5", "--hard-scenes", "memory:0.3",
+                              "--out", str(tmp_path / "bad")])
+    assert bad.exit_code != 0 and "--hard-scenes" in bad.output
+    old = runner.invoke(app, ["train", "--method", "vql", "--episodes", "5", "--scene-pool", "pool-2000",
+                              "--hard-scenes", "memory=0.3", "--out", str(tmp_path / "old")])
+    assert old.exit_code != 0 and "hard_scenes" in old.output

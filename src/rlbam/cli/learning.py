@@ -104,7 +104,7 @@ def baselines(
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
                   "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend",
-                  "max_persons": "--max-persons", "scene_pool": "--scene-pool"}
+                  "max_persons": "--max-persons", "scene_pool": "--scene-pool", "hard_scenes": "--hard-scenes"}
 
 
 @app.command("train")
@@ -117,6 +117,7 @@ def train_command(
     protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a held-out state, checked), seen (the earlier mix of test states and simulator frames, for comparison) or held-out-2000 (held-out on the earlier 2,000-frame pool); docs/design.md#study-protocols."),
     scene_pool: str | None = typer.Option(None, "--scene-pool", metavar="stratified|pool-2000", help="Simulator frames trained on (default: the protocol's): stratified (person counts at the test set's shares, distinct frames, 4 % each of scenes where priority, memory, orientation, distance or the object decides) or pool-2000 (the earlier pool); docs/design.md#training-scenes."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
+    hard_scenes: str | None = typer.Option(None, "--hard-scenes", metavar="RULE=SHARE,...", help="With the stratified pool: the share of scenes where each hard rule decides, e.g. priority=0.04,memory=0.08 (rules: priority, memory, orientation, distance, object; a rule left out gets none; default 0.04 each)."),
     test_fraction: float = TEST_FRACTION_OPTION,
     split_seed: int = SPLIT_SEED_OPTION,
     profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help=PROFILE_HELP + " Stored in the run record and in the exported policy."),
@@ -167,10 +168,21 @@ def train_command(
         agent_config = None
         if backend != "numpy":
             exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
+    shares = None
+    if hard_scenes is not None:
+        shares = {}
+        for part in filter(None, (p.strip() for p in hard_scenes.split(","))):
+            rule, eq, value = part.partition("=")
+            try:
+                shares[rule.strip()] = float(value)
+            except ValueError:
+                eq = ""
+            if not eq:
+                exit_error(f"--hard-scenes: expected RULE=SHARE,... such as priority=0.04,memory=0.08 (got {part!r})")
     try:
         config = training.TrainConfig(method=method, mode=mode, seed=seed, episodes=episodes, protocol=protocol,
                                       scenes=source, pool_seed=pool_seed, agent=agent_config, env=env,
-                                      scene_pool=scene_pool)
+                                      scene_pool=scene_pool, hard_scenes=shares)
     except ValueError as exc:
         exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
