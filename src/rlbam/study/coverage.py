@@ -177,7 +177,10 @@ def add_sections(doc: Doc, cov: Mapping[str, Any], first: int) -> None:
     rows.append(["distinct observations"] + [fmt_cell(d.get("distinct_observations")) for _, d in columns])
     rows.append(["largest share of one frame"] + [fmt_pct(d.get("largest_frame_share"), 2) for _, d in columns])
     rows.append(["pool"] + [str(d.get("scene_pool") or DASH) for _, d in columns])
-    doc.add(Table(["", *[name for name, _ in columns]], rows, "Training distribution beside the test sets' composition"))
+    if any(p for p in cov["distributions"].values()):
+        doc.add(Table(["", *[name for name, _ in columns]], rows, "Training distribution beside the test sets' composition"))
+    else:
+        doc.add(Para("No run record holds its training distribution (records written before issue 19)."))
     n += 1
     # -- the K draws
     doc.add(Heading(2, f"{n}. The K further draws of 51"),
@@ -193,7 +196,10 @@ def add_sections(doc: Doc, cov: Mapping[str, Any], first: int) -> None:
                         + [_mean_pm_se(r.get(f)) for f in FACTORS])
     for r in cov["controller_draws"]:
         rows.append(["—", r["label"], "1", str(r["draws"]), _mean_pm_se(r["overall"])] + [_mean_pm_se(r.get(f)) for f in FACTORS])
-    doc.add(Table(headers, rows, "K further draws: first-gaze accuracy, mean ± SE over draws"))
+    if rows:
+        doc.add(Table(headers, rows, "K further draws: first-gaze accuracy, mean ± SE over draws"))
+    else:
+        doc.add(Para("No run or baseline was scored on the K draws (the study's `draws` is 0, or its records predate them)."))
     n += 1
     # -- learners and controllers per pool
     doc.add(Heading(2, f"{n}. Learners and controllers per training pool"),
@@ -210,7 +216,8 @@ def add_sections(doc: Doc, cov: Mapping[str, Any], first: int) -> None:
             rows.append([p, r["label"], str(r["n"])] + [fmt_mean_sd(r[k], 3) for k in keys])
     for r in cov["controllers"]:
         rows.append(["—", r["label"], "1"] + [fmt_mean_sd(r[k], 3) for k in keys])
-    doc.add(Table(["Protocol", "Policy", "n", *names], rows, "Learners and controllers per training pool"))
+    if rows:
+        doc.add(Table(["Protocol", "Policy", "n", *names], rows, "Learners and controllers per training pool"))
 
 
 __all__ = ["add_sections", "summary"]
