@@ -193,7 +193,7 @@ class StudyConfig:
 #: fewer seeds and episodes, so the whole pipeline runs to a report in about a minute.
 SCALES: dict[str, dict[str, Any]] = {
     "paper": {},
-    "quick": {"seeds": (0, 1, 2), "episodes": 1500, "iterations": 5, "heldout": 300, "draws": 3},
+    "quick": {"seeds": (0, 1, 2), "episodes": 1500, "iterations": 5, "heldout": 300},
 }
 
 
