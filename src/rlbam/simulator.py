@@ -671,7 +671,7 @@ def sample_crowd_frames(n: int, seed: int, *, max_persons: int = CROWD_MAX_PERSO
 
 
 #: The scenarios that produce each person count (docs/design.md#training-scenes): the test
-#: set's table (rlbam.data.draw.SCENARIOS_FOR), so that training and test frames of a count
+#: set's table too (rlbam.data.draw.SCENARIOS_FOR), so that training and test frames of a count
 #: come from the same situations.
 SCENARIOS_FOR_COUNT: dict[int, tuple[str, ...]] = {
     0: ("empty_room",),

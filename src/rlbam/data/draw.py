@@ -12,14 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from rlbam.saliency import PAPER, SaliencyProfile, deciding_factor, ranking
 from rlbam.scene import OBJECT, TARGETS, Scene
-from rlbam.simulator import simulate
+from rlbam.simulator import SCENARIOS_FOR_COUNT, simulate
 
 #: Seeds the generator of stream seeds. Training pools use the run seed (< RUN_SEED_LIMIT) and
 #: generalisation scenes 1,000,003 + the evaluation seed, so no pool is seeded with this.
@@ -29,16 +29,9 @@ RUN_SEED_LIMIT = 1_000_000
 
 #: States per person count: Table VI's 15 / 25 / 35 / 25 % over 45 states, 2 each for 4-6.
 PERSON_COUNTS: dict[int, int] = {0: 7, 1: 11, 2: 16, 3: 11, 4: 2, 5: 2, 6: 2}
-#: The scenarios that produce each person count, in the paper's protocol order (Sec. VI.C).
-SCENARIOS_FOR: dict[int, tuple[str, ...]] = {
-    0: ("empty_room",),
-    1: ("single_entry", "passive_object", "active_engagement", "departure_reentry", "multiparty"),
-    2: ("passive_object", "active_engagement", "departure_reentry", "multiparty"),
-    3: ("passive_object", "departure_reentry", "multiparty"),
-    4: ("multiparty",),
-    5: ("multiparty",),
-    6: ("multiparty",),
-}
+#: The scenarios that produce each person count, in the paper's protocol order (Sec. VI.C); the
+#: simulator's table, which the stratified training pool draws from too.
+SCENARIOS_FOR = SCENARIOS_FOR_COUNT
 #: The first this many passive_object states must have the object as their target.
 OBJECT_TARGETS = 4
 STREAM_SECONDS = (6.0, 14.0)
@@ -139,20 +132,27 @@ def render(document: dict) -> str:
     return body + ',\n "states": [\n  ' + ",\n  ".join(lines) + "\n ]\n}\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rlbam.data.draw", description=__doc__.splitlines()[0])
-    default = Path(__file__).with_name("test_states.json")
+def write_or_check(prog: str, doc: str, default: Path, make_text: Callable[[], str], what: str,
+                   argv: list[str] | None = None) -> int:
+    """The command line of a shipped data file's script: write it (default: over the shipped
+    file) or, with ``--check``, exit 1 if it differs from what the script draws."""
+    parser = argparse.ArgumentParser(prog=prog, description=doc.splitlines()[0])
     parser.add_argument("--out", type=Path, default=default, help=f"where to write (default: {default})")
     parser.add_argument("--check", action="store_true", help="compare with --out instead of writing; exit 1 if it differs")
     args = parser.parse_args(argv)
-    text = render(draw())
+    text = make_text()
     if args.check:
         same = args.out.is_file() and args.out.read_text(encoding="utf-8") == text
-        print(f"{args.out}: {'identical to' if same else 'differs from'} the drawn set")
+        print(f"{args.out}: {'identical to' if same else 'differs from'} the drawn {what}")
         return 0 if same else 1
     args.out.write_text(text, encoding="utf-8")
-    print(f"wrote {args.out} (51 states)")
+    print(f"wrote {args.out} ({what})")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return write_or_check("python -m rlbam.data.draw", __doc__ or "", Path(__file__).with_name("test_states.json"),
+                          lambda: render(draw()), "set of 51 states", argv)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ among its multi-person states, so that every factor has states in every draw.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import sys
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from rlbam.data import TestState, object_state, parse_test_states, person_bucket
-from rlbam.data.draw import MIN_T_S, OBJECT_TARGETS, RUN_SEED_LIMIT, STREAM_SECONDS, TEST_SET_SEED, cells, near_tie, render
+from rlbam.data.draw import MIN_T_S, OBJECT_TARGETS, RUN_SEED_LIMIT, STREAM_SECONDS, TEST_SET_SEED, cells, near_tie, render, write_or_check
 from rlbam.saliency import PAPER, SaliencyProfile, deciding_factor, ranking
 from rlbam.scene import OBJECT, TARGETS, Scene
 from rlbam.simulator import simulate
@@ -153,19 +152,8 @@ def load_draws() -> tuple[tuple[TestState, ...], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rlbam.data.draws", description=__doc__.splitlines()[0])
-    default = Path(__file__).with_name(FILE)
-    parser.add_argument("--out", type=Path, default=default, help=f"where to write (default: {default})")
-    parser.add_argument("--check", action="store_true", help="compare with --out instead of writing; exit 1 if it differs")
-    args = parser.parse_args(argv)
-    text = render(draw_all())
-    if args.check:
-        same = args.out.is_file() and args.out.read_text(encoding="utf-8") == text
-        print(f"{args.out}: {'identical to' if same else 'differs from'} the drawn sets")
-        return 0 if same else 1
-    args.out.write_text(text, encoding="utf-8")
-    print(f"wrote {args.out} ({K} draws of 51 states)")
-    return 0
+    return write_or_check("python -m rlbam.data.draws", __doc__ or "", Path(__file__).with_name(FILE),
+                          lambda: render(draw_all()), f"{K} draws of 51 states", argv)
 
 
 __all__ = ["DRAW_SEEDS", "FACTOR_STATES", "K", "check_draw_seeds", "draw_all", "draw_one", "factor_cells", "load_draws"]
