@@ -140,40 +140,19 @@ def export_onnx(agent_or_policy: Any, path: str | Path) -> Path:
 def policy_from_sb3(path: str | Path) -> MLPPolicy:
     """The Q-network of a Stable-Baselines3 DQN trained on ``rlbam/Gaze-v0`` as a policy file's MLP.
 
-    SB3's DQN Q-network is a flattening feature extractor and an ``nn.Sequential`` of Linear
-    layers with ReLU between them (its default); anything else (another algorithm, another
-    activation, image or dict observations, another env's shapes) is refused with the reason.
-    The weights are copied as they are (``Linear`` stores ``W^T``), so argmax and Q-values are
-    SB3's, within float32 rounding (tested).
+    The zip is read as data, never loaded through SB3 (which unpickles it): the JSON fields and
+    ``policy.pth`` with ``torch.load(weights_only=True)`` (:mod:`rlbam.sb3_zip`,
+    docs/design.md#model-files-are-data). SB3's DQN Q-network is a flattening feature extractor
+    and an ``nn.Sequential`` of Linear layers with ReLU between them (its default); anything
+    else (another algorithm, another activation, image or dict observations, another env's
+    shapes) is refused with the reason. The weights are copied as they are (``Linear`` stores
+    ``W^T``), so argmax and Q-values are SB3's, within float32 rounding (tested).
     """
-    import torch
-    from stable_baselines3 import DQN
+    from rlbam.sb3_zip import read_dqn_weights
 
+    weights, biases, net_arch = read_dqn_weights(path, OBS_DIM, len(TARGETS))
     try:
-        model = DQN.load(str(path), device="cpu")
-    except Exception as exc:  # noqa: BLE001  (SB3 raises many kinds for a file that is not its DQN)
-        raise ValueError(f"--from-sb3: cannot load {path} as a Stable-Baselines3 DQN ({exc})") from None
-    obs_shape = getattr(model.observation_space, "shape", None)
-    n_actions = getattr(model.action_space, "n", None)
-    if obs_shape != (OBS_DIM,) or n_actions != len(TARGETS):
-        raise ValueError(f"--from-sb3: {path} was trained on observations {obs_shape} and {n_actions} actions; "
-                         f"rlbam/Gaze-v0 has ({OBS_DIM},) and {len(TARGETS)}")
-    q_net = model.policy.q_net
-    extractor = type(q_net.features_extractor).__name__
-    if extractor != "FlattenExtractor":
-        raise ValueError(f"--from-sb3: features extractor {extractor} is not supported (only SB3's default FlattenExtractor)")
-    weights, biases = [], []
-    layers = list(q_net.q_net)
-    for i, layer in enumerate(layers):
-        if isinstance(layer, torch.nn.Linear):
-            weights.append(layer.weight.detach().cpu().numpy().T.copy())
-            biases.append(layer.bias.detach().cpu().numpy().copy())
-        elif isinstance(layer, torch.nn.ReLU) and 0 < i < len(layers) - 1:
-            continue
-        else:
-            raise ValueError(f"--from-sb3: layer {i} is {type(layer).__name__}; the policy file runs Linear layers "
-                             "with ReLU between them (SB3's default net_arch with activation_fn=nn.ReLU)")
-    if any(isinstance(a, torch.nn.Linear) and isinstance(b, torch.nn.Linear) for a, b in zip(layers, layers[1:])):
-        raise ValueError("--from-sb3: two Linear layers without a ReLU between them are not supported")
-    return MLPPolicy(weights, biases, meta={"source": "stable-baselines3 DQN", "sb3_file": Path(path).name,
-                                            "net_arch": [w.shape[1] for w in weights[:-1]]})
+        return MLPPolicy(weights, biases, meta={"source": "stable-baselines3 DQN", "sb3_file": Path(path).name,
+                                                "net_arch": net_arch})
+    except ValueError as exc:
+        raise ValueError(f"--from-sb3: {path}: {str(exc).removeprefix('policy: ')}") from None

@@ -91,6 +91,8 @@ def detect(path: str | Path) -> FileKind:
             if (path / "run.json").is_file():  # rlbam-run/1: the commands that read it say how to recreate it
                 return FileKind("run", f"of format {V1_FORMAT}")
             return FileKind("other", "a directory without a run or a study")
+        if not path.is_file():  # a FIFO would block the read below forever; a device may never end
+            return FileKind("other", "not a regular file (a FIFO, a device or a socket)")
         with path.open("rb") as fh:
             head = fh.read(4)
         suffix = path.suffix.lower()

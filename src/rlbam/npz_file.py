@@ -69,6 +69,8 @@ def open_npz(path: str | Path) -> Iterator[Any]:
     with part(path, "file"):
         if path.is_dir():
             raise NpzFileError(path, "file", "is a folder, not an .npz file")
+        if path.exists() and not path.is_file():  # np.load on a FIFO would wait for a writer forever
+            raise NpzFileError(path, "file", "not a regular file (a FIFO, a device or a socket); give the .npz file itself")
         data = np.load(path, allow_pickle=False)
     if not hasattr(data, "files"):
         raise NpzFileError(path, "file", "not an .npz archive (one bare array)")
@@ -76,6 +78,19 @@ def open_npz(path: str | Path) -> Iterator[Any]:
         yield data
     finally:
         data.close()
+
+
+def shape(data: Any, key: str, path: str | Path) -> tuple[int, ...]:
+    """The shape array ``key`` declares in its ``.npy`` header, read without reading the array
+    (so that a file declaring a huge array is refused before anything is allocated)."""
+    if key not in data.files:
+        raise NpzFileError(path, key, "missing array")
+    with part(path, key):
+        with data.zip.open(f"{key}.npy") as fh:
+            version = np.lib.format.read_magic(fh)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            declared, _, _ = read(fh)
+    return tuple(int(n) for n in declared)
 
 
 def array(data: Any, key: str, path: str | Path, *, finite: bool = True, kinds: str = "biuf") -> np.ndarray:
@@ -126,4 +141,4 @@ def write(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any])
     return atomic_write_bytes(path, buffer.getvalue())
 
 
-__all__ = ["NpzFileError", "array", "meta", "open_npz", "part", "write"]
+__all__ = ["NpzFileError", "array", "meta", "open_npz", "part", "shape", "write"]

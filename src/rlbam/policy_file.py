@@ -21,6 +21,27 @@ from rlbam.checks import check_int
 from rlbam.scene import TARGETS
 
 FORMAT = "rlbam-mlp-policy/1"
+#: The ceilings of a policy file (docs/design.md#policy-file-bounds): far beyond the paper's
+#: 131-128-64-8 network, low enough that a decision takes milliseconds and a few hundred MB at
+#: most. A file beyond them is refused at load from its arrays' headers, before allocation.
+MAX_LAYERS = 16
+MAX_WIDTH = 4096
+MAX_PARAMETERS = 4_000_000
+
+
+def check_bounds(shapes: dict[str, tuple[int, ...]], where: str = "policy") -> None:
+    """ValueError naming the array and its size when a layer count, a width or the parameter
+    total passes the ceilings above."""
+    n_layers = sum(1 for k in shapes if k.startswith("W"))
+    if n_layers > MAX_LAYERS:
+        raise ValueError(f"{where}: {n_layers} layers; at most {MAX_LAYERS} are run")
+    total = 0
+    for name, shp in shapes.items():
+        if any(d > MAX_WIDTH for d in shp):
+            raise ValueError(f"{where}: {name} has shape {shp}; layer widths are at most {MAX_WIDTH}")
+        total += int(np.prod(shp, dtype=np.int64))
+    if total > MAX_PARAMETERS:
+        raise ValueError(f"{where}: {total} parameters; at most {MAX_PARAMETERS} are run")
 
 
 @dataclass
@@ -35,6 +56,8 @@ class MLPPolicy:
     def __post_init__(self) -> None:
         if len(self.weights) != len(self.biases) or not self.weights:
             raise ValueError("policy: need as many biases as weight matrices, at least one layer")
+        check_bounds({**{f"W{i}": np.shape(w) for i, w in enumerate(self.weights)},
+                      **{f"b{i}": np.shape(b) for i, b in enumerate(self.biases)}})
         for kind, arrays in (("W", self.weights), ("b", self.biases)):
             for i, a in enumerate(arrays):
                 a = np.asarray(a)
@@ -98,6 +121,10 @@ class MLPPolicy:
             n = sum(1 for k in data.files if k.startswith("W"))
             if n == 0:
                 raise npz_file.NpzFileError(path, "W0", "missing array (no layers)")
+            try:  # from the headers: a file that declares a huge array is refused before it is read
+                check_bounds({k: npz_file.shape(data, k, path) for k in data.files if k[:1] in "Wb"})
+            except ValueError as exc:
+                raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
             weights = [npz_file.array(data, f"W{i}", path) for i in range(n)]
             biases = [npz_file.array(data, f"b{i}", path) for i in range(n)]
         try:
@@ -135,7 +162,10 @@ class SetPolicy:
         missing = [k for k in SET_PARAM_NAMES if k not in self.params]
         if missing:
             raise ValueError(f"policy: the set network lacks {', '.join(missing)}")
-        check_int("policy: max_persons", self.max_persons, lo=1, expected="an integer >= 1")
+        from rlbam.scene import SLOT_LIMIT
+
+        check_int("policy: max_persons", self.max_persons, lo=1, hi=SLOT_LIMIT)
+        check_bounds({k: np.shape(self.params[k]) for k in SET_PARAM_NAMES})
         # float32 as trained, run in float64 (as MLPPolicy)
         p = {k: np.ascontiguousarray(self.params[k], dtype=np.float32).astype(np.float64) for k in SET_PARAM_NAMES}
         for k, v in p.items():
@@ -206,6 +236,10 @@ class SetPolicy:
             meta = npz_file.meta(data, path)
             if meta.get("format") != SET_FORMAT:
                 raise npz_file.NpzFileError(path, "meta.format", f"{meta.get('format')!r}, expected {SET_FORMAT!r}")
+            try:
+                check_bounds({k: npz_file.shape(data, k, path) for k in SET_PARAM_NAMES})
+            except ValueError as exc:
+                raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
             params = {k: npz_file.array(data, k, path) for k in SET_PARAM_NAMES}
         try:
             policy = cls(params, meta.get("max_persons"),

@@ -373,7 +373,7 @@ def export_command(
     run: Path | None = typer.Argument(None, metavar="RUN", help="A DQL run directory (rlbam train --out) or a DQL agent checkpoint (.npz); not with --from-sb3."),
     out: Path = typer.Option(Path("policy.npz"), "--out", help="The robot's policy file: the network's weights and the saliency profile it was trained with, run by numpy alone (rlbam run, rlbam ros)."),
     onnx: Path | None = typer.Option(None, "--onnx", help="Also write the network as ONNX (input obs (batch, 131), output q (batch, 8)); needs the onnx extra."),
-    from_sb3: Path | None = typer.Option(None, "--from-sb3", metavar="MODEL.zip", help="Export a Stable-Baselines3 DQN trained on rlbam/Gaze-v0 (model.save's .zip) instead of an rlbam run; needs stable-baselines3."),
+    from_sb3: Path | None = typer.Option(None, "--from-sb3", metavar="MODEL.zip", help="Export a Stable-Baselines3 DQN trained on rlbam/Gaze-v0 (model.save's .zip) instead of an rlbam run; read as data (its pickled fields are never loaded)."),
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="The saliency profile the model was trained with, stored in the policy file (default: the run's; for --from-sb3 or a checkpoint without its run record: paper)."),
 ) -> None:
     """Export a trained DQL for the robot: a numpy weights file (no torch there) that carries its saliency profile; ONNX as an option."""
