@@ -6,7 +6,7 @@
   leaves a stale lock behind (docs/design.md#one-writer-per-study-directory).
 * :func:`remove_stale_parts` deletes the ``.*.part`` temp files that a kill in the middle of an
   atomic write leaves; only the lock holder may call it (another writer's temp files are live).
-* :func:`signals_interrupt` turns SIGTERM (and a SIGINT sent to the main process alone) into
+* :func:`signals_interrupt` turns SIGTERM and SIGHUP (and a SIGINT sent to the main process alone) into
   :class:`StudyInterrupted`, so the runner's ``finally`` stops the workers instead of the
   process dying around them.
 """
@@ -79,7 +79,8 @@ def remove_stale_parts(study_dir: str | Path) -> list[Path]:
 
 @contextmanager
 def signals_interrupt() -> Iterator[None]:
-    """While inside, SIGINT and SIGTERM raise :class:`StudyInterrupted` in the main thread."""
+    """While inside, SIGINT, SIGTERM and SIGHUP (a dropped ssh connection) raise
+    :class:`StudyInterrupted` in the main thread."""
     if threading.current_thread() is not threading.main_thread():
         yield  # signal handlers can only be set from the main thread
         return
@@ -87,7 +88,7 @@ def signals_interrupt() -> Iterator[None]:
     def handler(signum: int, frame: object) -> None:
         raise StudyInterrupted(signum)
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:

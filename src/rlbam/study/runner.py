@@ -8,7 +8,8 @@ alone); the VQL and MOL runs that share a scene pool (a seed) make one job. A jo
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
 One study writes a directory at a time (a lock), leftovers of a killed write are removed on
-resume, damaged run files are named and recomputed, and SIGINT/SIGTERM stop the workers too.
+resume, damaged run files are named and recomputed, SIGINT/SIGTERM/SIGHUP stop the workers too, and a
+worker whose driver died (SIGKILL) ends itself (:mod:`rlbam.study.orphans`).
 
 Every run depends only on its own config and seed, so the local and Ray backends give the same
 numbers.
@@ -31,6 +32,7 @@ from rlbam.atomic_io import write_json
 from rlbam.run_record import RunRecord
 from rlbam.study.grid import StudyConfig
 from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
+from rlbam.study.orphans import watch_parent
 from rlbam.study.store import RunSpec, StudyStore
 
 BACKENDS = ("local", "ray")
@@ -109,8 +111,10 @@ def _local_executor(workers: int) -> ProcessPoolExecutor:
     # collapse when the other core is busy.
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
-    # spawn, not fork: the driver runs a live display thread, and forking threads is unsafe
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    # spawn, not fork: the driver runs a live display thread, and forking threads is unsafe;
+    # watch_parent: a worker ends when the driver dies, however it dies (no orphans)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                               initializer=watch_parent, initargs=(os.getpid(),))
 
 
 class _RayExecutor:
