@@ -215,8 +215,15 @@ def train_command(
                            epsilon=p.epsilon, resets=p.reset_episodes, first=p.recent_first_correct,
                            steps=p.recent_steps)
 
+        from rlbam.study.lock import StudyLockedError, remove_stale_parts, study_lock
+
         try:
-            result = training.train_and_save(config, out, progress, evaluate=evaluate)
+            # one writer per run folder, and the temp files of a killed earlier write removed
+            with study_lock(out, what="train"):
+                remove_stale_parts(out)
+                result = training.train_and_save(config, out, progress, evaluate=evaluate)
+        except StudyLockedError as exc:
+            exit_error(str(exc))
         except OSError as exc:
             exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
     t, timing = result.training, result.timing

@@ -146,7 +146,7 @@ def _print_run_stats(stats, config, log: Path | None) -> None:
     if not config.lockstep:
         table.add_row("loop jitter p50 / p99 / max", ms(stats.jitter_ms) + " ms")
         table.add_row("deadline misses", f"{stats.deadline_misses} ({stats.slots_skipped} slots skipped)")
-    table.add_row("elapsed", f"{stats.elapsed_s:.3f} s" + (" (interrupted)" if stats.interrupted else "")
+    table.add_row("elapsed", f"{stats.elapsed_s:.3f} s" + (f" (stopped by {stats.stopped_by})" if stats.interrupted else "")
                   + (" (decision reader went away)" if stats.sink_closed else ""))
     _stderr.print(table)
     for frame in stats.first_skipped:
@@ -229,6 +229,8 @@ def run_command(
     for option, target in (("--sink", sink), ("--log", log)):
         if target is not None and str(target) != "-" and _same_file(target, source if not is_sim else None):
             _run_fail(f"{option}: {target} is the --source file; writing it would destroy the input")
+    if log is not None and sink != "-" and (Path(sink).resolve() == log.resolve() or _same_file(sink, log)):
+        _run_fail(f"--log: {log} is the --sink file; the decisions and the log would overwrite each other (give two files)")
     gaze_policy = _load_policy(policy, _run_fail, profile, allow_profile_mismatch)
     from rlbam.scene import MAX_PERSONS
 
@@ -263,7 +265,7 @@ def run_command(
         out.close()
         _run_fail(out_error("--log", log, exc))
     try:
-        stats = run(gaze_policy, src, out, config, run_log)
+        stats = run(gaze_policy, src, out, config, run_log, handle_signals=True)  # SIGTERM/SIGHUP stop it cleanly
     finally:
         src.close()
         out.close()
@@ -277,7 +279,10 @@ def run_command(
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except (OSError, ValueError, AttributeError):
             pass
-    _print_run_stats(stats, config, log)
+    try:
+        _print_run_stats(stats, config, log)
+    except OSError:  # the terminal went away (SIGHUP): the stats are in the log
+        pass
 
 
 @app.command("ros", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})

@@ -23,6 +23,7 @@ Bad frames never stop the loop: each is logged (line, field, value, reason) and 
 from __future__ import annotations
 
 import math
+import signal
 import time
 from array import array
 from collections.abc import Callable
@@ -37,6 +38,7 @@ from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.decision import DECISION_SOURCES, MIN_CONFIDENCE, MIN_MARGIN, Decision, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
+from rlbam.runtime.stop import RunStopped, stop_on_signals
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 from rlbam.saliency import RATE_HZ
 from rlbam.scene import Scene
@@ -128,7 +130,9 @@ class RunStats:
     deadline_misses: int = 0
     slots_skipped: int = 0  # tick slots given up after misses (no catching up)
     elapsed_s: float = 0.0
-    interrupted: bool = False  # stopped by Ctrl-C
+    interrupted: bool = False  # stopped by Ctrl-C or a signal
+    #: The signal that stopped the run (SIGINT, SIGTERM, SIGHUP), None otherwise.
+    stopped_by: str | None = None
     sink_closed: bool = False  # stopped because the decision stream's reader went away
     #: Lines that could not be written (docs/design.md#the-runtime-never-dies-of-its-outputs).
     sink_lost: int = 0
@@ -182,6 +186,7 @@ class RunStats:
             "jitter_ms": self.jitter_ms,
             "elapsed_s": self.elapsed_s,
             "interrupted": self.interrupted,
+            "stopped_by": self.stopped_by,
             "sink_closed": self.sink_closed,
             "sink_lost": self.sink_lost,
             "log_lost": self.log_lost,
@@ -294,30 +299,37 @@ def run(
     log: RunLog | None = None,
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
+    handle_signals: bool = False,
 ) -> RunStats:
-    """Run the gaze loop until the source ends, ``max_ticks``/``duration_s``, or Ctrl-C.
+    """Run the gaze loop until the source ends, ``max_ticks``/``duration_s``, or Ctrl-C
+    (``handle_signals``, from the main thread: or SIGTERM or SIGHUP; the stats say which,
+    docs/design.md#how-a-run-stops).
 
     ``policy`` is anything with ``q_values(obs) -> (8,)`` (an :class:`~rlbam.policy_file.MLPPolicy`
     on the robot). Every decision goes to ``sink.write``; ``log`` (a :class:`RunLog`) records
     every decision and every skipped frame, then the stats.
     """
-    runner = _Runner(policy, source, sink, config, log, clock, sleep)
-    if log is not None:
-        log.start(config.to_dict(), source=getattr(source, "name", type(source).__name__))
-    try:
-        if config.lockstep:
-            runner.lockstep()
-        else:
-            runner.fixed_rate()
-    except KeyboardInterrupt:
-        runner.stats.interrupted = True
-    stats = runner.stats
-    stats.dropped_frames = int(getattr(source, "dropped", 0))
-    stats.elapsed_s = clock() - runner.t0
-    if log is not None:
-        log.stats(stats.to_dict())
-    # what the outputs lost, the stats record included (it is the last line of the log)
-    stats.sink_lost, stats.sink_error = int(getattr(sink, "lost", 0)), getattr(sink, "error", None)
-    if log is not None:
-        stats.log_lost, stats.log_error = int(getattr(log, "lost", 0)), getattr(log, "error", None)
+    with stop_on_signals(handle_signals):
+        runner = _Runner(policy, source, sink, config, log, clock, sleep)
+        try:
+            if log is not None:
+                log.start(config.to_dict(), source=getattr(source, "name", type(source).__name__))
+            if config.lockstep:
+                runner.lockstep()
+            else:
+                runner.fixed_rate()
+        except KeyboardInterrupt as exc:  # Ctrl-C, or (handle_signals) SIGTERM / SIGHUP
+            runner.stats.interrupted = True
+            runner.stats.stopped_by = signal.Signals(exc.signum).name if isinstance(exc, RunStopped) else "SIGINT"
+        # from here on a second signal is ignored (handle_signals): the stats line gets written
+        stats = runner.stats
+        stats.dropped_frames = int(getattr(source, "dropped", 0))
+        stats.elapsed_s = clock() - runner.t0
+        # every decision is written: what the outputs lost is final, and goes in the stats
+        # record (the log's own count is of the lines before it: the record cannot count itself)
+        stats.sink_lost, stats.sink_error = int(getattr(sink, "lost", 0)), getattr(sink, "error", None)
+        if log is not None:
+            stats.log_lost, stats.log_error = int(getattr(log, "lost", 0)), getattr(log, "error", None)
+            log.stats(stats.to_dict())
+            stats.log_lost, stats.log_error = int(getattr(log, "lost", 0)), getattr(log, "error", None)
     return stats

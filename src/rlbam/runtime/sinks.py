@@ -18,7 +18,10 @@ reader went away (a closed pipe on the decision sink) sets ``broken``, and the l
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
+import stat
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +30,7 @@ from typing import IO, Any
 from rlbam import jsonio
 from rlbam.runtime.decision import Decision
 from rlbam.runtime.sources import SkippedFrame
+from rlbam.runtime.stop import whole_line
 
 
 def dumps(record: dict[str, Any]) -> str:
@@ -38,6 +42,28 @@ def _warn_stderr(message: str) -> None:
         print(f"warning: {message}", file=sys.stderr, flush=True)
     except (OSError, ValueError):  # stderr itself is gone: nothing left to tell
         pass
+
+
+class OutputInUseError(OSError):
+    """Another live run holds this output file's lock (docs/design.md#outputs-never-destroy-data)."""
+
+
+def _open_locked(path: Path, what: str) -> int:
+    """``path`` opened for writing, emptied only once this process holds its ``flock``; a
+    device or FIFO (``/dev/full``, a pipe) is opened as it is, without a lock."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        if stat.S_ISREG(os.fstat(fd).st_mode):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise OutputInUseError(errno.EBUSY, f"another live rlbam run is writing this {what}; "
+                                                    "give each run its own file") from None
+            os.ftruncate(fd, 0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
 
 
 class _LineWriter:
@@ -54,9 +80,11 @@ class _LineWriter:
             else:
                 path = Path(stream_or_path)
                 path.parent.mkdir(parents=True, exist_ok=True)
-                # unbuffered: a failed write loses its own line and nothing is held back
-                self._stream = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
-                self._fd = self._stream.fileno()
+                # unbuffered: a failed write loses its own line and nothing is held back;
+                # locked before it is emptied: another live run's file is refused, not truncated
+                fd = _open_locked(path, what)
+                self._stream = open(fd, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+                self._fd = fd
                 self._owned = True
                 self.name = str(path)
         else:
@@ -87,13 +115,15 @@ class _LineWriter:
             return
         line = dumps(record) + "\n"
         try:
-            if self._fd is not None:
-                data = line.encode()
-                while data:
-                    data = data[os.write(self._fd, data):]
-            else:
-                self._stream.write(line)
-                self._stream.flush()
+            with whole_line():  # a stop signal waits until the line is out (never half a line)
+                if self._fd is not None:
+                    data = line.encode()
+                    while data:
+                        data = data[os.write(self._fd, data):]
+                else:
+                    self._stream.write(line)
+                    self._stream.flush()
+                self.lines += 1
         except (BrokenPipeError, ValueError) as exc:  # ValueError: the stream was closed
             self.broken = True
             self._failed(exc)
@@ -101,7 +131,6 @@ class _LineWriter:
         except OSError as exc:  # a full disk, an I/O error: this line is lost, the next may pass
             self._failed(exc)
             return
-        self.lines += 1
 
     def close(self) -> None:
         try:

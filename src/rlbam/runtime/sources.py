@@ -17,7 +17,9 @@ Numpy only (the robot has nothing else).
 
 from __future__ import annotations
 
+import io
 import os
+import select
 import stat
 import sys
 import threading
@@ -32,6 +34,7 @@ import numpy as np
 from rlbam import jsonio
 from rlbam.checks import check_int, check_number
 from rlbam.perception import NOISE_FREE, PerceptionNoise
+from rlbam.runtime.stop import block_in_this_thread
 from rlbam.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
 from rlbam.saliency import RATE_HZ
 from rlbam.simulator import simulate
@@ -271,6 +274,19 @@ class SimulatorSource(ReplaySource):
 # ------------------------------------------------------------------------------- JSON lines
 
 
+#: How often the live reader wakes to see whether it was told to stop.
+_WAKE_S = 0.1
+
+
+def _live_fd(handle: IO[bytes]) -> int | None:
+    """The descriptor of a live stream to read with ``os.read`` (nothing has been read from its
+    Python buffer yet: the source reads it from the start); None for an in-memory stream."""
+    try:
+        return int(handle.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        return None
+
+
 def _is_live(handle: IO[bytes]) -> bool:
     """A pipe, FIFO, socket or terminal: frames arrive when they arrive (not a replay)."""
     try:
@@ -341,7 +357,8 @@ class JsonlSource:
         """Lines as bytes, split on b"\\n", capped; with ``follow``, wait for more at end of file."""
         cap = self.max_line_bytes
         if not self.follow:
-            yield from jsonio.read_lines(self._handle, cap)
+            fd = _live_fd(self._handle) if self._thread is not None else None
+            yield from (self._fd_lines(fd) if fd is not None else jsonio.read_lines(self._handle, cap))
             return
         partial = b""
         overlong = 0  # > 0: inside a line over the cap, this many bytes read past
@@ -368,6 +385,44 @@ class JsonlSource:
         elif partial:
             yield partial
 
+    def _fd_lines(self, fd: int) -> Iterator[bytes | jsonio.OverlongLine]:
+        """The live reader's lines, read from the descriptor with ``select`` and ``os.read``:
+        no Python buffer is ever held while waiting (a daemon thread blocked inside
+        ``sys.stdin.buffer`` aborts the interpreter at exit), and ``close`` stops it within
+        ``_WAKE_S`` even when the stream is quiet (docs/design.md#how-a-run-stops)."""
+        cap = self.max_line_bytes
+        partial = bytearray()
+        overlong = 0  # > 0: inside a line over the cap, this many bytes read past
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([fd], [], [], _WAKE_S)
+                if not ready:
+                    continue
+                chunk = os.read(fd, 1 << 16)
+            except InterruptedError:
+                continue
+            if not chunk:  # end of the stream
+                if overlong:
+                    yield jsonio.OverlongLine(overlong, cap)
+                elif partial:
+                    yield bytes(partial)
+                return
+            start = 0
+            while start < len(chunk):
+                nl = chunk.find(b"\n", start)
+                end = len(chunk) if nl < 0 else nl + 1
+                piece = chunk[start:end]
+                if overlong:
+                    overlong += len(piece)
+                elif len(partial) + len(piece) - (nl >= 0) > cap:
+                    overlong, partial = len(partial) + len(piece), bytearray()
+                else:
+                    partial += piece
+                start = end
+                if nl >= 0:
+                    yield jsonio.OverlongLine(overlong, cap) if overlong else bytes(partial)
+                    partial, overlong = bytearray(), 0
+
     def frames(self) -> Iterator[Scene | SkippedFrame]:
         """Every frame in order (lockstep); read in the calling thread."""
         if self._thread is not None or self._replay is not None:
@@ -380,6 +435,7 @@ class JsonlSource:
         self._eof = True
 
     def _reader(self) -> None:
+        block_in_this_thread()  # Ctrl-C, SIGTERM and SIGHUP go to the main thread, which stops the run
         try:
             for item in parse_lines(self._raw_lines(), self.max_persons):
                 with self._lock:
@@ -444,6 +500,11 @@ class JsonlSource:
 
     def close(self) -> None:
         self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            # the reader waits in select() at most _WAKE_S at a time (a parse in progress may
+            # take a little longer); it holds no buffer, so even if it is still running at
+            # exit, the interpreter's shutdown does not abort
+            self._thread.join(timeout=1.0)
         if self._owned:
             try:
                 self._handle.close()

@@ -13,9 +13,11 @@
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import signal
+import stat
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -39,19 +41,31 @@ class StudyInterrupted(KeyboardInterrupt):
 
 
 @contextmanager
-def study_lock(study_dir: str | Path) -> Iterator[Path]:
-    """Hold the study directory's lock; raise :class:`StudyLockedError` if another process does."""
+def study_lock(study_dir: str | Path, what: str = "study") -> Iterator[Path]:
+    """Hold the directory's lock; raise :class:`StudyLockedError` if another process does.
+
+    The lock file is opened without following a symbolic link (``O_NOFOLLOW``) and must be a
+    regular file: a ``.lock`` planted as a link to another file would otherwise have that file
+    truncated and overwritten with the process id (docs/design.md#outputs-never-destroy-data)."""
     study_dir = Path(study_dir)
     study_dir.mkdir(parents=True, exist_ok=True)
     path = study_dir / LOCK_FILE
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise StudyLockedError(f"{what}: {path} is a symbolic link; rlbam never writes through one "
+                                   "(remove it, then run the same command again)") from None
+        raise
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise StudyLockedError(f"{what}: {path} is not a regular file; remove it, then run the same command again")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
             raise StudyLockedError(
-                f"study: {study_dir} is being written by process {holder}; wait for it to finish "
+                f"{what}: {study_dir} is being written by process {holder}; wait for it to finish "
                 "(the same command then resumes) or choose another --out") from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -61,14 +75,17 @@ def study_lock(study_dir: str | Path) -> Iterator[Path]:
 
 
 def remove_stale_parts(study_dir: str | Path) -> list[Path]:
-    """Delete the temp files (``.NAME.*.part``) of atomic writes that a kill interrupted."""
+    """Delete the temp files (``.NAME.*.part``) of atomic writes that a kill interrupted; a
+    sub-folder that is a symbolic link is not entered (its target is someone else's)."""
     study_dir = Path(study_dir)
     removed = []
     for sub in PART_DIRS:
         folder = study_dir / sub
-        if not folder.is_dir():
+        if sub != "." and folder.is_symlink() or not folder.is_dir():
             continue
         for part in folder.glob(".*.part"):
+            if part.is_dir() and not part.is_symlink():
+                continue
             try:
                 part.unlink()
                 removed.append(part)
