@@ -34,20 +34,32 @@ def parse_list(text: str | None) -> tuple[str, ...] | None:
 
 
 def parse_seeds(text: str | None) -> tuple[int, ...] | None:
-    """``0-8``, ``0,1,5`` or ``3`` (ranges and single seeds, comma-separated)."""
+    """``0-8``, ``0,1,5`` or ``3`` (ranges and single seeds, comma-separated; ASCII digits only).
+    Each bound is checked, and the count, before a range is expanded."""
+    import re
+
+    from rlbam.data.draw import RUN_SEED_LIMIT
+    from rlbam.study.settings_check import MAX_SEEDS
+
     if text is None:
         return None
     seeds: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                lo, hi = (int(v) for v in part.split("-", 1))
-                seeds.extend(range(lo, hi + 1))
-            elif part:
-                seeds.append(int(part))
-    except ValueError:
-        exit_error(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r})")
+    for part in (p.strip() for p in text.split(",")):
+        match = re.fullmatch(r"(0|[1-9][0-9]*)(?:-(0|[1-9][0-9]*))?", part)
+        if not match:
+            if part:
+                exit_error(f"--seeds: expected e.g. 0-8 or 0,1,2 (got {text!r}; {part!r} is not a seed or a range of them)")
+            continue
+        lo = int(match.group(1))
+        hi = lo if match.group(2) is None else int(match.group(2))
+        for bound in (lo, hi):
+            if bound >= RUN_SEED_LIMIT:
+                exit_error(f"--seeds: a seed must be an integer 0..{RUN_SEED_LIMIT - 1:,} (got {bound} in {text!r})")
+        if hi < lo:
+            exit_error(f"--seeds: the range {part!r} runs backwards; write it low-high")
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            exit_error(f"--seeds: at most {MAX_SEEDS} seeds in a study (got {text!r})")
+        seeds.extend(range(lo, hi + 1))
     return tuple(seeds)
 
 

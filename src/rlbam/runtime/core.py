@@ -34,7 +34,7 @@ from rlbam.checks import check_number
 from rlbam.runtime.decision import (MIN_CONFIDENCE, MIN_MARGIN, Decision, GazeDecider, LookAtConfig, OversightConfig,
                                    QPolicy)
 from rlbam.runtime.stability import CueFilter, CueFilterConfig, GazeHold, StabilityConfig
-from rlbam.saliency import PAPER, SaliencyProfile
+from rlbam.saliency import PAPER, RATE_HZ, SaliencyProfile
 from rlbam.scene import Scene
 
 
@@ -98,6 +98,29 @@ class DecisionCore:
         self.filtered: Scene | None = None  # the scene the policy saw last
         self.last_action: int | None = None
         self.switches = 0  # decisions whose target differs from the previous decision's
+        #: Ticks whose clock ran backwards (a replayed stream stamped in reverse, a clock
+        #: reset); the rules' clock is kept monotonic (docs/design.md#time-that-runs-backwards).
+        self.clock_backwards = 0
+        self._clock_offset = 0.0
+        self._last_clock: float | None = None
+        self._clock_step = 1.0 / RATE_HZ  # the last forward step, what a backward one counts as
+
+    def monotonic_clock(self, clock_s: float) -> float:
+        """``clock_s`` made monotonic: a step backwards counts as the last forward step (the
+        stream's own pace), so the dwell timer and the scanning sweep keep running forward."""
+        if not math.isfinite(clock_s):
+            return clock_s
+        clock = clock_s + self._clock_offset
+        last = self._last_clock
+        if last is not None:
+            if clock < last:
+                self.clock_backwards += 1
+                self._clock_offset += last + self._clock_step - clock
+                clock = last + self._clock_step
+            elif clock > last:
+                self._clock_step = clock - last
+        self._last_clock = clock
+        return clock
 
     @property
     def gaze(self) -> int:
@@ -120,6 +143,7 @@ class DecisionCore:
         scene's, else ``clock_s``).
         """
         c = self.config
+        clock_s = self.monotonic_clock(clock_s)
         stale = scene is None or age_s is None or (c.stale_after_s is not None and age_s > c.stale_after_s)
         if stale:
             stamp = t if t is not None else (clock_s if scene is None else scene.t + (age_s or 0.0))
@@ -135,7 +159,8 @@ class DecisionCore:
                 start = self.timer()
                 q = self.decider.q_values(seen)
                 if not self.decider.usable(q, seen):  # NaN, infinite, wrong shape: scan, flagged for a human
-                    decision = self.decider.invalid_q(seen)
+                    self.hold.reset()  # scanning is no target to dwell on
+                    decision = self.decider.invalid_q(seen, c.scan_azimuth_deg(clock_s))
                 else:
                     proposal = int(q.argmax())
                     self.hold.observe(seen, clock_s)

@@ -191,12 +191,12 @@ class GazeDecider:
                         confidence, margin, flagged, "policy" if action == proposal else "hold",
                         self.targets[proposal])
 
-    def invalid_q(self, scene: Scene) -> Decision:
-        """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze, flagged for a human
-        (docs/design.md#non-finite-q-values)."""
+    def invalid_q(self, scene: Scene, scan_azimuth_deg: float = 0.0) -> Decision:
+        """No usable Q-values (NaN, infinite, wrong shape): the scanning gaze at the sweep's
+        ``scan_azimuth_deg``, flagged for a human (docs/design.md#non-finite-q-values)."""
         self.gaze = self.environment
         return Decision(scene.t, "environment", self.environment,
-                        look_at_point(Scene(), self.environment, self.look_at, max_persons=self.max_persons),
+                        look_at_point(Scene(), self.environment, self.look_at, scan_azimuth_deg, self.max_persons),
                         None, None, True, "invalid_q")
 
     def fallback(self, t: float, why: str, scan_azimuth_deg: float = 0.0, scene: Scene | None = None) -> Decision:

@@ -140,6 +140,7 @@ class RunStats:
     sink_error: str | None = None
     log_error: str | None = None
     gaps_shortened: int = 0  # replay pauses longer than the limit, shortened (logged)
+    clock_backwards: int = 0  # ticks whose clock ran backwards (the rules' clock kept monotonic)
     #: The first bad frames (at most ``KEEP_SKIPPED``), for a summary; the log has them all.
     first_skipped: list[SkippedFrame] = field(default_factory=list, repr=False)
     latencies_s: array = field(default_factory=lambda: array("d"), repr=False)
@@ -193,6 +194,7 @@ class RunStats:
             "sink_error": self.sink_error,
             "log_error": self.log_error,
             "gaps_shortened": self.gaps_shortened,
+            "clock_backwards": self.clock_backwards,
         }
 
 
@@ -225,6 +227,7 @@ class _Runner:
                t: float | None = None) -> tuple[Decision, float | None]:
         decision, latency = self.core.step(scene, clock_s=clock_s, age_s=age_s, fresh=fresh, t=t)
         self.stats.switches = self.core.switches
+        self.stats.clock_backwards = self.core.clock_backwards
         if latency is None:
             return decision, None
         self.stats.latencies_s.append(latency)

@@ -28,7 +28,7 @@ A TOML file may set any of these (all optional; the command-line flags win)::
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -158,11 +158,10 @@ class StudyConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> StudyConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{unknown[0]}: unknown study setting; expected one of {', '.join(sorted(known))}")
-        return cls(**data)
+        # every key and type checked against the fields first (docs/design.md#study-settings-checked-up-front)
+        from rlbam.study.settings_check import check_study_data
+
+        return cls(**check_study_data(data, cls, SECTIONS))
 
 
 #: Named scales. ``paper`` is the paper's study; ``quick`` keeps every cell of the grid but
@@ -197,4 +196,8 @@ def build_config(scale: str = "paper", toml: str | Path | None = None, **overrid
     if toml is not None:
         settings.update(load_toml(toml))
     settings.update({k: v for k, v in overrides.items() if v is not None})
-    return StudyConfig.from_dict(settings)
+    config = StudyConfig.from_dict(settings)
+    from rlbam.study.settings_check import check_study_config
+
+    check_study_config(config)  # every run's configs built once, and the memory they reserve
+    return config

@@ -1,0 +1,66 @@
+"""Time that runs backwards never freezes the gaze, and the invalid-Q fallback scans (issue 18)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from rlbam.perception import NOISE_FREE
+from rlbam.policy_file import MLPPolicy
+from rlbam.runtime.core import CoreConfig
+from rlbam.runtime.decision import LookAtConfig, look_at_point
+from rlbam.runtime.loop import RuntimeConfig, run
+from rlbam.runtime.sources import ReplaySource, SimulatorSource
+from rlbam.scene import TARGETS, Scene
+
+
+class _Sink:
+    broken = False
+
+    def __init__(self) -> None:
+        self.decisions: list = []
+
+    def write(self, decision) -> None:
+        self.decisions.append(decision)
+
+
+def _policy() -> MLPPolicy:
+    rng = np.random.default_rng(0)
+    return MLPPolicy([rng.normal(size=(131, 16)), rng.normal(size=(16, 8))], [np.zeros(16), np.zeros(8)])
+
+
+def _replay(policy, scenes, stamps):
+    sink = _Sink()
+    stats = run(policy, ReplaySource([dataclasses.replace(s, t=t) for s, t in zip(scenes, stamps)]), sink,
+                RuntimeConfig(lockstep=True))
+    return stats, sink.decisions
+
+
+def test_a_stream_stamped_backwards_decides_as_the_same_stream_stamped_forwards():
+    scenes = SimulatorSource("departure_reentry", 10.0, 0, NOISE_FREE, None).scenes
+    n = len(scenes)
+    forward, f = _replay(_policy(), scenes, [i / 30 for i in range(n)])
+    backward, b = _replay(_policy(), scenes, [10 - i / 30 for i in range(n)])  # t = 10 - 0.033 i
+    assert forward.clock_backwards == 0 and backward.clock_backwards == n - 1
+    assert [d.action for d in b] == [d.action for d in f]
+    assert backward.decisions == forward.decisions and backward.decisions["hold"] < n / 2
+    assert [d.t for d in b] == [10 - i / 30 for i in range(n)]  # the frames' own stamps are kept
+
+
+class _NaNPolicy:
+    def q_values(self, obs):
+        return np.full(8, np.nan)
+
+
+def test_invalid_q_values_scan_the_room_as_the_docs_say():
+    scenes = SimulatorSource("departure_reentry", 4.0, 0, NOISE_FREE, None).scenes
+    stamps = [i / 30 for i in range(len(scenes))]
+    _, decisions = _replay(_NaNPolicy(), scenes, stamps)
+    core = CoreConfig()
+    assert {d.source for d in decisions if d.target == "environment"} >= {"invalid_q"}
+    for d, t in zip(decisions, stamps):
+        if d.source == "invalid_q":
+            assert d.oversight and d.look_at == look_at_point(Scene(), TARGETS.index("environment"), LookAtConfig(), core.scan_azimuth_deg(t))
+    sweep = {d.look_at for d in decisions if d.source == "invalid_q"}
+    assert len(sweep) > 10  # the gaze sweeps, it does not sit on one point
