@@ -24,7 +24,15 @@ store      kills at chosen moments, 7 kinds of run-file corruption, two studies 
 trials     19+ trials files through ``rlbam validate --trials`` (with and without
            ``--skip-malformed``)
 paths      18+ unwritable ``--out``, ``--sink``, ``--log`` and ``STUDY_DIR`` cases
+models     SB3 zips with pickled payloads, policy files declaring huge layers, a FIFO policy
+orphans    the study driver alone killed (SIGKILL, SIGHUP): no worker may outlive it by 10 s
+stops      ``rlbam run`` stopped at --seconds with a quiet stdin and by SIGINT/SIGTERM/SIGHUP
+outputs    sink = log, two runs on one log, a symlinked lock, cleanup through a symlinked folder
+settings   bad study TOML keys, types, ranges and seeds, refused before any work
+clock      replays stamped backwards, the invalid-Q fallback
 =========  ===========================================================================
+
+The last six areas are issue 18's (``benchmarks/fuzz_lifecycle.py``).
 
 Timings are not measured here; the whole attack takes a few minutes on a loaded 2-core machine.
 """
@@ -1217,7 +1225,9 @@ def area_paths(rng: random.Random, tmp: Path, bar) -> Row:
 # ----------------------------------------------------------------------------- main
 
 
-AREAS = ("scene", "cli", "stream", "policy", "store", "trials", "paths")
+#: the areas of issue 18, in benchmarks/fuzz_lifecycle.py (imported when run: it uses this module's helpers)
+LIFECYCLE_AREAS = ("models", "orphans", "stops", "outputs", "settings", "clock")
+AREAS = ("scene", "cli", "stream", "policy", "store", "trials", "paths") + LIFECYCLE_AREAS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1257,6 +1267,10 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(area_trials(rng, where, bar))
             elif area == "paths":
                 rows.append(area_paths(rng, where, bar))
+            elif area in LIFECYCLE_AREAS:
+                import fuzz_lifecycle
+
+                rows.append(fuzz_lifecycle.area(area, where, bar))
             if not stat.S_ISCHR(os.stat("/dev/full").st_mode):  # an output must never replace a device
                 rows[-1].bad("/dev/full is no longer a device: an output path replaced it")
                 break
