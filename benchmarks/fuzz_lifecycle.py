@@ -398,22 +398,25 @@ def area_clock(tmp: Path, bar) -> Row:
             return np.full(8, np.nan)
 
     row = Row("time running backwards, invalid Q")
-    task = bar.add_task("clock", total=len(SCENARIOS) * 2)
-    policy = random_policy(scale=1.0)
+    scales = (0.1, 0.03)  # small weights: small Q-margins, so the dwell rule decides often
+    task = bar.add_task("clock", total=len(SCENARIOS) * (len(scales) + 1))
     for scenario in SCENARIOS:
         scenes = SimulatorSource(scenario, 10.0, 0, NOISE_FREE, None).scenes
         n = len(scenes)
-        out = []
-        for stamps in ([i / 30 for i in range(n)], [10 - i / 30 for i in range(n)]):
-            sink = Sink()
-            row.tried += 1
-            run(policy, ReplaySource([dataclasses.replace(s, t=t) for s, t in zip(scenes, stamps)]), sink,
-                RuntimeConfig(lockstep=True))
-            out.append([d.action for d in sink.decisions])
-        if out[0] != out[1]:
-            held = sum(d == out[1][0] for d in out[1])
-            row.bad(f"{scenario}: a stream stamped backwards decides otherwise ({held} of {n} on the first target)")
-        bar.advance(task)
+        for scale in scales:
+            policy = random_policy(scale=scale)
+            out, holds = [], []
+            for stamps in ([i / 32 for i in range(n)], [10 - i / 32 for i in range(n)]):  # t = 10 - i/32 (binary-exact steps)
+                sink = Sink()
+                row.tried += 1
+                stats = run(policy, ReplaySource([dataclasses.replace(s, t=t) for s, t in zip(scenes, stamps)]), sink,
+                            RuntimeConfig(lockstep=True))
+                out.append([d.action for d in sink.decisions])
+                holds.append(stats.decisions["hold"])
+            if out[0] != out[1]:
+                row.bad(f"{scenario} (weights x{scale}): stamped backwards it decides otherwise "
+                        f"({holds[1]} of {n} holds, {holds[0]} stamped forwards)")
+            bar.advance(task)
         sink = Sink()
         row.tried += 1
         run(NaNPolicy(), ReplaySource(scenes), sink, RuntimeConfig(lockstep=True))

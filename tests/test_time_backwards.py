@@ -26,8 +26,10 @@ class _Sink:
 
 
 def _policy() -> MLPPolicy:
-    rng = np.random.default_rng(0)
-    return MLPPolicy([rng.normal(size=(131, 16)), rng.normal(size=(16, 8))], [np.zeros(16), np.zeros(8)])
+    """Small weights: small Q-margins, so that the dwell rule decides often (and froze the gaze)."""
+    g = np.random.default_rng(0)
+    sizes = (131, 128, 64, 8)
+    return MLPPolicy([g.normal(0, 0.1, (a, b)) for a, b in zip(sizes, sizes[1:])], [g.normal(0, 0.1, b) for b in sizes[1:]])
 
 
 def _replay(policy, scenes, stamps):
@@ -38,14 +40,14 @@ def _replay(policy, scenes, stamps):
 
 
 def test_a_stream_stamped_backwards_decides_as_the_same_stream_stamped_forwards():
-    scenes = SimulatorSource("departure_reentry", 10.0, 0, NOISE_FREE, None).scenes
+    scenes = SimulatorSource("active_engagement", 10.0, 0, NOISE_FREE, None).scenes
     n = len(scenes)
-    forward, f = _replay(_policy(), scenes, [i / 30 for i in range(n)])
-    backward, b = _replay(_policy(), scenes, [10 - i / 30 for i in range(n)])  # t = 10 - 0.033 i
+    forward, f = _replay(_policy(), scenes, [i / 32 for i in range(n)])  # binary-exact steps
+    backward, b = _replay(_policy(), scenes, [10 - i / 32 for i in range(n)])  # the issue's t = 10 - 0.033 i
     assert forward.clock_backwards == 0 and backward.clock_backwards == n - 1
     assert [d.action for d in b] == [d.action for d in f]
     assert backward.decisions == forward.decisions and backward.decisions["hold"] < n / 2
-    assert [d.t for d in b] == [10 - i / 30 for i in range(n)]  # the frames' own stamps are kept
+    assert [d.t for d in b] == [10 - i / 32 for i in range(n)]  # the frames' own stamps are kept
 
 
 class _NaNPolicy:

@@ -106,8 +106,10 @@ class DecisionCore:
         self._clock_step = 1.0 / RATE_HZ  # the last forward step, what a backward one counts as
 
     def monotonic_clock(self, clock_s: float) -> float:
-        """``clock_s`` made monotonic: a step backwards counts as the last forward step (the
-        stream's own pace), so the dwell timer and the scanning sweep keep running forward."""
+        """``clock_s`` made monotonic, so that the dwell timer and the scanning sweep keep running
+        forward: a step backwards of at most twice the last forward step (1/30 s before any)
+        counts as that much time forward (a stream stamped in reverse keeps its pace); a larger
+        one (a clock reset) counts as the last forward step."""
         if not math.isfinite(clock_s):
             return clock_s
         clock = clock_s + self._clock_offset
@@ -115,8 +117,10 @@ class DecisionCore:
         if last is not None:
             if clock < last:
                 self.clock_backwards += 1
-                self._clock_offset += last + self._clock_step - clock
-                clock = last + self._clock_step
+                back = last - clock
+                step = back if back <= 2.0 * self._clock_step else self._clock_step
+                self._clock_offset += back + step
+                clock = last + step
             elif clock > last:
                 self._clock_step = clock - last
         self._last_clock = clock
