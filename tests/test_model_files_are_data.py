@@ -180,7 +180,7 @@ def _npz_declaring(path: Path, shapes: dict[str, tuple[int, ...]]) -> Path:
 @pytest.mark.parametrize("shapes, says", [
     ({"W0": (131, 2_000_000), "b0": (2_000_000,)}, r"W0 has shape \(131, 2000000\); layer widths are at most 4096"),
     ({**{f"W{i}": (8, 8) for i in range(17)}, **{f"b{i}": (8,) for i in range(17)}}, "17 layers; at most 16"),
-    ({"W0": (4096, 4096), "b0": (4096,), "W1": (4096, 8), "b1": (8,)}, "16814088 parameters; at most 4000000"),
+    ({"W0": (4096, 4096), "b0": (4096,), "W1": (4096, 8), "b1": (8,)}, "16814088 parameters; at most 1000000"),
 ])
 def test_a_policy_file_beyond_the_ceilings_is_refused_from_its_headers(tmp_path, shapes, says):
     from rlbam.npz_file import NpzFileError

@@ -26,7 +26,7 @@ FORMAT = "rlbam-mlp-policy/1"
 #: most. A file beyond them is refused at load from its arrays' headers, before allocation.
 MAX_LAYERS = 16
 MAX_WIDTH = 4096
-MAX_PARAMETERS = 4_000_000
+MAX_PARAMETERS = 1_000_000
 
 
 def check_bounds(shapes: dict[str, tuple[int, ...]], where: str = "policy") -> None:
