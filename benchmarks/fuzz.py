@@ -742,12 +742,13 @@ def crafted_files(tmp: Path) -> list[tuple[Path, bool, bool]]:
     files.append((good_ckpt, False, True))
     with np.load(good_ckpt, allow_pickle=False) as data:
         ckpt = {k: data[k] for k in data.files}
-    cmeta = json.loads(str(ckpt["meta"][()]))
+    raw_meta = ckpt["meta"]  # UTF-8 bytes (rlbam.npz_file.write), or a 0-d string in older files
+    cmeta = json.loads(raw_meta.tobytes().decode() if raw_meta.dtype == np.uint8 else str(raw_meta[()]))
 
-    def checkpoint(name: str, **changes: Any) -> None:
+    def checkpoint(name: str, usable: bool = False, **changes: Any) -> None:
         a = {**ckpt, **changes}
         a = {k: v for k, v in a.items() if v is not None}
-        files.append((_npz(tmp / f"c-{name}.npz", a), False, False))
+        files.append((_npz(tmp / f"c-{name}.npz", a), False, usable))
 
     param = next(k for k in ckpt if k != "meta" and ckpt[k].dtype.kind == "f" and ckpt[k].ndim == 2)
     checkpoint("nan-param", **{param: np.full_like(ckpt[param], np.nan)})
@@ -758,9 +759,10 @@ def crafted_files(tmp: Path) -> list[tuple[Path, bool, bool]]:
     checkpoint("meta-config-list", meta=np.array(json.dumps({**cmeta, "config": [1, 2]})))
     checkpoint("meta-config-unknown", meta=np.array(json.dumps({**cmeta, "config": {**cmeta["config"], "zzz": 1}})))
     checkpoint("meta-config-bad-type", meta=np.array(json.dumps({**cmeta, "config": {**cmeta["config"], "hidden": "wide"}})))
-    checkpoint("meta-agent-unknown", meta=np.array(json.dumps({**cmeta, "agent": "sarsa"})))
-    checkpoint("meta-no-steps", meta=np.array(json.dumps({k: v for k, v in cmeta.items() if k != "steps"})))
-    checkpoint("array-without-group", stray=np.zeros(3))
+    checkpoint("meta-agent-unknown", meta=np.array(json.dumps({**cmeta, "learner": "sarsa"})))
+    checkpoint("meta-no-state", meta=np.array(json.dumps({k: v for k, v in cmeta.items() if k != "state"})))
+    # rlbam-checkpoint/1 reads the arrays its state names; a stray one beside them is ignored
+    checkpoint("array-without-group", usable=True, stray=np.zeros(3))
     cb = good_ckpt.read_bytes()
     for i, cut in enumerate((0, len(cb) // 2, len(cb) - 10)):
         path = tmp / f"c-truncated-{i}.npz"
@@ -819,7 +821,8 @@ def area_policy(rng: random.Random, tmp: Path, bar) -> Row:
                                ("export", ["--out", str(tmp / "exported.npz")])):
             result = cli(row, [command, str(path), *extra], 300)
             if result is not None:
-                if usable_ckpt:
+                # evaluate also takes an exported policy file (docs/design.md#file-kinds)
+                if usable_ckpt or (command == "evaluate" and usable_policy):
                     if result.exit_code != 0:
                         row.bad(f"{command} refused a usable checkpoint {path.name}: {result.output[-200:]}")
                 else:

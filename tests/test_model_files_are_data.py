@@ -204,3 +204,14 @@ def test_a_fifo_given_as_the_policy_is_refused_without_waiting_for_a_writer(tmp_
     # nobody ever writes into it: a read would block the test, and the refusal must not read
     result = runner.invoke(app, ["run", "--policy", str(fifo), "--source", "-", "--seconds", "1"], input="")
     assert result.exit_code == 2 and "not a regular file" in result.output
+
+
+def test_a_policy_whose_meta_record_nests_too_deeply_is_refused_cleanly(tmp_path):
+    from rlbam.file_kinds import detect
+
+    path = tmp_path / "deep.npz"
+    deep = ("[" * 100_000 + "]" * 100_000).encode()
+    np.savez(path, W0=np.zeros((131, 8), np.float32), b0=np.zeros(8, np.float32), meta=np.frombuffer(deep, np.uint8))
+    assert detect(path).kind == "other"  # never raises, even for JSON nested beyond the parser's recursion
+    result = runner.invoke(app, ["run", "--policy", str(path), "--source", "-", "--seconds", "1"], input="")
+    assert result.exit_code == 2 and "nested deeper" in result.output

@@ -57,7 +57,7 @@ def _npz_kind(path: Path) -> FileKind:
         return FileKind("other")
     try:
         meta = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested too deeply to parse
         return FileKind("other", "its meta record is not JSON")
     if not isinstance(meta, dict):
         return FileKind("other")
@@ -116,7 +116,7 @@ def detect(path: str | Path) -> FileKind:
                 first = fh.readline(1_000_000)
             try:
                 data = json.loads(first)
-            except ValueError:
+            except (ValueError, RecursionError):
                 return FileKind("other", "not JSON on its first line")
             if isinstance(data, dict) and data.get("format") in (RUN_FORMAT, V1_FORMAT):
                 return FileKind("run-record")
