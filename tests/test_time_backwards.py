@@ -66,3 +66,13 @@ def test_invalid_q_values_scan_the_room_as_the_docs_say():
             assert d.oversight and d.look_at == look_at_point(Scene(), TARGETS.index("environment"), LookAtConfig(), core.scan_azimuth_deg(t))
     sweep = {d.look_at for d in decisions if d.source == "invalid_q"}
     assert len(sweep) > 10  # the gaze sweeps, it does not sit on one point
+
+
+def test_stamps_near_the_float_limit_going_back_and_forth_never_break_the_clock():
+    from rlbam.runtime.core import DecisionCore
+
+    core = DecisionCore(_policy())
+    for t in (1e308, 0.0, 1.7e308, 5.0, 1.79e308, -1e308, 3.0):
+        clock = core.monotonic_clock(t)
+        assert np.isfinite(clock)
+        core.config.scan_azimuth_deg(clock)  # the sweep takes it (no math domain error)

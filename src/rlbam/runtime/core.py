@@ -123,6 +123,9 @@ class DecisionCore:
                 clock = last + step
             elif clock > last:
                 self._clock_step = clock - last
+        if not (math.isfinite(clock) and math.isfinite(self._clock_offset) and math.isfinite(self._clock_step)):
+            # stamps near the float limit (t = 1e308): the offset overflowed; start afresh from the raw clock
+            self._clock_offset, self._clock_step, clock = 0.0, 1.0 / RATE_HZ, clock_s
         self._last_clock = clock
         return clock
 
