@@ -57,7 +57,7 @@ def _npz_kind(path: Path) -> FileKind:
         return FileKind("other")
     try:
         meta = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested too deeply to parse
         return FileKind("other", "its meta record is not JSON")
     if not isinstance(meta, dict):
         return FileKind("other")
@@ -91,6 +91,8 @@ def detect(path: str | Path) -> FileKind:
             if (path / "run.json").is_file():  # rlbam-run/1: the commands that read it say how to recreate it
                 return FileKind("run", f"of format {V1_FORMAT}")
             return FileKind("other", "a directory without a run or a study")
+        if not path.is_file():  # a FIFO would block the read below forever; a device may never end
+            return FileKind("other", "not a regular file (a FIFO, a device or a socket)")
         with path.open("rb") as fh:
             head = fh.read(4)
         suffix = path.suffix.lower()
@@ -114,7 +116,7 @@ def detect(path: str | Path) -> FileKind:
                 first = fh.readline(1_000_000)
             try:
                 data = json.loads(first)
-            except ValueError:
+            except (ValueError, RecursionError):
                 return FileKind("other", "not JSON on its first line")
             if isinstance(data, dict) and data.get("format") in (RUN_FORMAT, V1_FORMAT):
                 return FileKind("run-record")
