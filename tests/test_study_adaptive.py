@@ -205,6 +205,10 @@ def test_report_section_keeps_sweep_runs_out_of_the_papers_tables(tmp_path):
     assert {q["id"] for q in data["adaptive"]["questions"]} == {"A1", "T30"}
     md = (tmp_path / "report.md").read_text()
     assert "## 10. Adaptive habituation and MOL's threshold" in md
+    section = md.split("## 10. Adaptive habituation")[1]
+    header = next(line for line in section.splitlines() if line.startswith("| Configuration | n | tau"))
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    assert cols[cols.index("random policy") - 1] == adaptive.KEYS["success_rate"]  # chance beside the test success
     assert "(A1) Adaptive tau rescues MOL: holds." in md and "(T30) A fixed tau of 30 rescues MOL: holds." in md
     assert (tmp_path / "figures" / "fig_adaptive_tau.png").stat().st_size > 1000
     assert (tmp_path / "figures" / "fig_adaptive_resets.png").stat().st_size > 1000

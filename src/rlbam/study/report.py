@@ -288,7 +288,7 @@ def _sensitivity_section(doc: Doc, sens: Mapping[str, Any]) -> None:
 
 
 def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: int,
-                      figs: Mapping[str, Path], study_dir: Path) -> None:
+                      figs: Mapping[str, Path], study_dir: Path, random_success: float | None = None) -> None:
     """AHAB vs EPS and HAB, the tau sweep, and the paper's question (rlbam.study.adaptive)."""
     settings = ad.get("settings") or {}
     rule = (f"tau = clamp(ceil({fmt_cell(settings.get('multiplier'), 2)} x the {fmt_cell(settings.get('percentile'), 0)}th percentile "
@@ -309,9 +309,19 @@ def _adaptive_section(doc: Doc, ad: Mapping[str, Any], protocol: str, number: in
             tau_text = f"adaptive: mean {fmt_mean_sd(tau['mean'], 1)}, final {fmt_mean_sd(tau['final'], 1)}, max {fmt_mean_sd(tau['max'], 1)}"
         else:
             tau_text = DASH if tau["fixed"] is None else str(tau["fixed"])
-        rows.append([r["label"], str(r["n"]), tau_text] + [fmt_mean_sd(r["values"][k], adaptive.DECIMALS[k]) for k in keys])
-    doc.add(Table(["Configuration", "n", "tau"] + [adaptive.KEYS[k] for k in keys], rows,
-                  f"Configurations, mean ± SD over seeds (protocol {protocol})"))
+        cells = [r["label"], str(r["n"]), tau_text]
+        for k in keys:
+            cells.append(fmt_mean_sd(r["values"][k], adaptive.DECIMALS[k]))
+            if k == "success_rate":  # beside every test success: what chance reaches (random policy)
+                cells.append(fmt_cell(random_success, 3))
+        rows.append(cells)
+    headers = ["Configuration", "n", "tau"]
+    for k in keys:
+        headers.append(adaptive.KEYS[k])
+        if k == "success_rate":
+            headers.append("random policy")
+    doc.add(Table(headers, rows, f"Configurations, mean ± SD over seeds (protocol {protocol}; *random policy*: its "
+                                 "test success on the same episodes)"))
     for title, table in (("AHAB vs EPS and HAB", ad["ahab_tests"]), ("Tau sweep vs EPS and HAB", ad["sweep_tests"])):
         if not table["rows"]:
             continue
@@ -480,7 +490,8 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     if len(summaries) > 1:
         _sensitivity_section(doc, protocols.sensitivity(summaries))
     if adaptive_summary:
-        _adaptive_section(doc, adaptive_summary, main, 10 + (len(summaries) > 1), adaptive_figs or {}, study_dir)
+        _adaptive_section(doc, adaptive_summary, main, 10 + (len(summaries) > 1), adaptive_figs or {}, study_dir,
+                          random_success(results["baselines"]))
     if coverage_summary:
         coverage.add_sections(doc, coverage_summary, 10 + (len(summaries) > 1) + bool(adaptive_summary))
     return doc
