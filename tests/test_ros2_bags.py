@@ -128,7 +128,16 @@ def test_a_bag_converts_trains_and_validates(tmp_path, kind, storage):
     assert ticks["checks"]["stale_not_scanning"] == 0 and ticks["checks"]["late_decisions"] == 0
     assert ticks["by_source"]["stale"] >= len(dead) - 1 and ticks["trials"] >= 1
     assert ticks["tick_accuracy"] > 0.8  # the EA oracle, held by the dwell rule now and then
+    # one recording is one group (docs/design.md#own-scenes): no held-out part can be split off it
     res = runner.invoke(app, ["train", "--method", "vql", "--episodes", "20", "--scenes", str(scenes_out),
+                              "--out", str(tmp_path / "run"), "--no-evaluate"])
+    assert res.exit_code == 2 and "make one group" in res.output, res.output
+    # grouped by how many persons are present (what a lab would mark as its visits), whole groups
+    # go to one side and the lab trains on the bag
+    grouped = tmp_path / "grouped.jsonl"
+    grouped.write_text("".join(json.dumps({**json.loads(sc.to_json()), "group": f"{len(sc.persons)} persons"}) + "\n"
+                               for sc in scenes))
+    res = runner.invoke(app, ["train", "--method", "vql", "--episodes", "20", "--scenes", str(grouped),
                               "--out", str(tmp_path / "run"), "--no-evaluate"])
     assert res.exit_code == 0, res.output
 

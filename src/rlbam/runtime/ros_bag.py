@@ -33,6 +33,7 @@ import argparse
 import json
 import re
 import sys
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -142,6 +143,8 @@ class _BagScenes:
 #: Scenes of /rlbam/scene kept to match the decisions that follow them (the node publishes a
 #: tick's scene just before its decision); older ones are dropped, so memory stays bounded.
 KEEP_SCENES = 300
+#: how long (bag time) a decision waits for its /rlbam/scene message before it is written without one
+MATCH_WINDOW_S = 1.0
 
 
 def perception_live(perception_age_s: float | None, stale_s: float, rate_hz: float) -> bool:
@@ -173,10 +176,31 @@ def convert(args: argparse.Namespace) -> dict[str, int]:
     feeder = _BagScenes(args)
     period = 1.0 / args.rate
     decided_on: dict[float, dict[str, Any]] = {}
+    # decisions waiting for the /rlbam/scene message they were decided on: the node publishes
+    # both in one tick, but a bag may hold them in either order, so a decision is written once its
+    # scene is in, or when MATCH_WINDOW_S of bag time has passed without it (no truth then)
+    pending: deque[tuple[float, dict[str, Any], bool]] = deque()
     counts = {"scenes": 0, "decisions": 0, "with_truth": 0, "no_perception": 0}
     next_tick: float | None = None
     last_t = None
     trials_out = None
+
+    def write_ready(now: float | None) -> None:
+        nonlocal trials_out
+        while pending:
+            at, record, live = pending[0]
+            scene = decided_on.get(record.get("t"))
+            if scene is None and now is not None and now - at < MATCH_WINDOW_S:
+                return
+            pending.popleft()
+            trial = trial_of(record, scene, live)
+            if trials_out is None:
+                trials_out = open(trials_path, "w", encoding="utf-8")
+            trials_out.write(json.dumps(trial, separators=(",", ":")) + "\n")
+            counts["decisions"] += 1
+            counts["with_truth"] += trial["truth"] is not None
+            counts["no_perception"] += not live
+
     try:
         with open(scenes_path, "w", encoding="utf-8") as out:
             for m in messages(args.bag):
@@ -188,14 +212,7 @@ def convert(args: argparse.Namespace) -> dict[str, int]:
                 if m.topic == args.decision_topic:
                     record = json.loads(m.msg.data)
                     age = None if feeder.last_tracked is None else t - feeder.last_tracked
-                    live = perception_live(age, args.stale_s, args.rate)
-                    trial = trial_of(record, decided_on.get(record.get("t")), live)
-                    if trials_out is None:
-                        trials_out = open(trials_path, "w", encoding="utf-8")
-                    trials_out.write(json.dumps(trial, separators=(",", ":")) + "\n")
-                    counts["decisions"] += 1
-                    counts["with_truth"] += trial["truth"] is not None
-                    counts["no_perception"] += not live
+                    pending.append((t, record, perception_live(age, args.stale_s, args.rate)))
                 elif m.topic == args.scene_topic:
                     data = json.loads(m.msg.data)
                     decided_on[data.get("t")] = data
@@ -205,7 +222,9 @@ def convert(args: argparse.Namespace) -> dict[str, int]:
                     feeder.feed(m.topic, m.msg, t)
                     if next_tick is None and feeder.t0 is not None:
                         next_tick = feeder.t0
+                write_ready(t)
                 last_t = t
+            write_ready(None)
             if next_tick is not None and last_t is not None and next_tick <= last_t + 1e-9:
                 out.write(feeder.scene(next_tick).to_json() + "\n")
                 counts["scenes"] += 1
