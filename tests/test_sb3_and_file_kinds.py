@@ -41,7 +41,8 @@ def test_export_from_sb3_keeps_argmax_and_q(sb3_model, tmp_path):
     assert result.exit_code == 0, result.output
     policy = MLPPolicy.load(out)
     inner = env.unwrapped
-    obs = [inner.reset(seed=k)[0] for k in range(300)]  # the env's own observations, then random ones
+    # the env's own observations (seeded once: a reset's seed also reseeds the scene pool), then random ones
+    obs = [inner.reset(seed=0)[0]] + [inner.reset()[0] for _ in range(299)]
     obs = np.stack(obs + [env.observation_space.sample() for _ in range(300)])
     with torch.no_grad():
         q_sb3 = model.q_net(torch.as_tensor(obs)).numpy()
