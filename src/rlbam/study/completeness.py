@@ -13,6 +13,7 @@ Both go into ``statistics.json`` (``completeness``) and the report (docs/design.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -40,6 +41,15 @@ def _pool_of(train: Mapping[str, Any]) -> list[Any]:
     return make_env(TrainConfig.from_dict(dict(train))).trials
 
 
+@functools.lru_cache(maxsize=64)
+def _pool_keys(train_json: str) -> frozenset[Any]:
+    """The tabular keys of a run config's training pool (given as JSON), computed once per process:
+    the report and the statistics ask for the same pools again and again."""
+    from rlbam.observation import scene_key
+
+    return frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
+
+
 def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> dict[str, Any]:
     """Test states whose tabular key is also a training frame's, per person bucket, over the
     distinct training pools of the paper's methods' runs (one per seed, shared by the methods)."""
@@ -61,12 +71,11 @@ def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> di
     notes: list[str] = []
     for key, train in pools.items():
         try:
-            trials = _pool_of(train)
+            keys = _pool_keys(json.dumps(train, sort_keys=True))
         except (ValueError, TypeError, KeyError) as exc:  # a record this version cannot rebuild
             notes.append(f"pool of {train.get('method')} seed {train.get('seed')} not rebuilt: {exc}")
             continue
         profile = get_profile((train.get("env") or {}).get("profile", "paper"))
-        keys = {scene_key(t.base_obs) for t in trials}
         shared = {s.id for s in states if scene_key(Trial.of(s.scene, profile).base_obs) in keys}
         per_pool.append({"seed": train.get("pool_seed", train.get("seed")), "shared": sorted(shared)})
     buckets = {}
