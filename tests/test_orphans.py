@@ -8,10 +8,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+
+from polling import wait_for
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
 
@@ -39,15 +40,6 @@ def _alive(pid: int) -> bool:
     return state != "Z"  # a zombie has exited (it waits for init to reap it)
 
 
-def _wait_for(condition, limit: float) -> bool:
-    """Poll ``condition`` until it holds or ``limit`` seconds have passed (a bound, not a timing)."""
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return condition()
-
 
 def _study(tmp_path: Path) -> list[str]:
     toml = tmp_path / "study.toml"
@@ -66,11 +58,11 @@ def test_killing_the_driver_alone_leaves_no_worker_and_the_rerun_completes(tmp_p
             workers.update(p for p in _children(driver.pid)
                            if "spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace"))
             return len(workers) >= 2
-        assert _wait_for(two_workers, 120), "the study should start two workers"
-        assert _wait_for(lambda: (tmp_path / "study" / "study.json").exists(), 60)
+        assert wait_for(two_workers, 120), "the study should start two workers"
+        assert wait_for(lambda: (tmp_path / "study" / "study.json").exists(), 60)
         os.kill(driver.pid, sig)  # the driver alone: its workers get no signal from us
         driver.wait(timeout=30)
-        assert _wait_for(lambda: not any(_alive(p) for p in workers), 10), \
+        assert wait_for(lambda: not any(_alive(p) for p in workers), 10), \
             f"workers {sorted(p for p in workers if _alive(p))} outlived the driver by more than 10 s"
     finally:
         for p in workers:  # never leave a process behind, whatever failed

@@ -9,13 +9,14 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rlbam.policy_file import MLPPolicy
+
+from polling import wait_for
 
 
 @pytest.fixture(scope="module")
@@ -29,15 +30,6 @@ def policy(tmp_path_factory) -> Path:
 def _rlbam(*args: str) -> list[str]:
     return [sys.executable, "-m", "rlbam.cli", *args]
 
-
-def _wait_for(condition, limit: float) -> bool:
-    """Poll until ``condition`` holds or ``limit`` seconds pass (a bound, not a timing)."""
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return condition()
 
 
 def _records(log: Path) -> list[dict]:
@@ -83,7 +75,7 @@ def test_a_signal_writes_the_stats_line_last_and_exits_0(policy, tmp_path, sig):
                             stdin=read, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     os.close(read)
     try:
-        assert _wait_for(lambda: log.exists() and log.read_text().count('"decision"') >= 10, 120)
+        assert wait_for(lambda: log.exists() and log.read_text().count('"decision"') >= 10, 120)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
     finally:
