@@ -68,10 +68,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy
-from rlbam.scene import TARGETS, SceneError, load_scene, parse_scene
-from rlbam.simulator import SCENARIOS, simulate
+from rlbam.world.observation import OBS_DIM
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.world.scene import TARGETS, SceneError, load_scene, parse_scene
+from rlbam.world.simulator import SCENARIOS, simulate
 
 console = Console(stderr=True)
 runner = CliRunner()
@@ -488,7 +488,7 @@ def stream_lines(rng: random.Random, n: int) -> tuple[list[bytes], int, int]:
 
 
 def area_stream(rng: random.Random, n: int, tmp: Path, bar) -> Row:
-    from rlbam.jsonio import MAX_LINE_BYTES
+    from rlbam.files.jsonio import MAX_LINE_BYTES
     from rlbam.runtime.loop import RuntimeConfig, run
     from rlbam.runtime.sinks import JsonlSink, RunLog
     from rlbam.runtime.sources import JsonlSource, SkippedFrame
@@ -742,7 +742,7 @@ def crafted_files(tmp: Path) -> list[tuple[Path, bool, bool]]:
     files.append((good_ckpt, False, True))
     with np.load(good_ckpt, allow_pickle=False) as data:
         ckpt = {k: data[k] for k in data.files}
-    raw_meta = ckpt["meta"]  # UTF-8 bytes (rlbam.npz_file.write), or a 0-d string in older files
+    raw_meta = ckpt["meta"]  # UTF-8 bytes (rlbam.files.npz_file.write), or a 0-d string in older files
     cmeta = json.loads(raw_meta.tobytes().decode() if raw_meta.dtype == np.uint8 else str(raw_meta[()]))
 
     def checkpoint(name: str, usable: bool = False, **changes: Any) -> None:

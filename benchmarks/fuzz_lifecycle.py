@@ -105,8 +105,8 @@ def _declaring(path: Path, shapes: dict[str, tuple[int, ...]], meta: dict) -> Pa
 
 
 def area_models(tmp: Path, bar) -> Row:
-    from rlbam.policy_file import FORMAT, SET_FORMAT, SET_PARAM_NAMES
-    from rlbam.scene import TARGETS, targets
+    from rlbam.agents.policy_file import FORMAT, SET_FORMAT, SET_PARAM_NAMES
+    from rlbam.world.scene import TARGETS, targets
 
     row = Row("model files are data (SB3 pickles, huge layers, FIFO)")
     fields = ["policy_class", "policy_kwargs", "observation_space", "action_space", "lr_schedule",
@@ -379,10 +379,10 @@ def area_settings(tmp: Path, bar) -> Row:
 
 
 def area_clock(tmp: Path, bar) -> Row:
-    from rlbam.perception import NOISE_FREE
+    from rlbam.world.perception import NOISE_FREE
     from rlbam.runtime.loop import RuntimeConfig, run
     from rlbam.runtime.sources import ReplaySource, SimulatorSource
-    from rlbam.simulator import SCENARIOS
+    from rlbam.world.simulator import SCENARIOS
 
     class Sink:
         broken = False

@@ -27,17 +27,17 @@ import time
 from pathlib import Path
 
 from rlbam.agents.baselines import RuleBasedController
-from rlbam.crowd_evaluation import crowd_scores, paper_scene_scores
-from rlbam.data.draws import K
-from rlbam.evaluation import evaluate
-from rlbam.policy_file import load_policy
+from rlbam.learning.crowd_evaluation import crowd_scores, paper_scene_scores
+from rlbam.world.data.draws import K
+from rlbam.learning.evaluation import evaluate
+from rlbam.agents.policy_file import load_policy
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.gaze_metrics import switches_per_minute, time_on_target, true_targets
 from rlbam.runtime.sources import perceive_stream
-from rlbam.scene import TARGETS
-from rlbam.simulator import RATE_HZ, SCENARIOS, simulate
-from rlbam.training import load_record
-from rlbam.training_distribution import FACTORS
+from rlbam.world.scene import TARGETS
+from rlbam.world.simulator import RATE_HZ, SCENARIOS, simulate
+from rlbam.learning.training import load_record
+from rlbam.world.training_distribution import FACTORS
 from rlbam.validation import DEFAULT_NOISE
 
 STREAM_SEEDS = 5
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         return cmd + (["--scene-pool", args.scene_pool] if args.method != "set" else [])
 
     train = train_command(args.seed, store)
-    from rlbam.training import is_complete
+    from rlbam.learning.training import is_complete
 
     if not is_complete(store):
         print(f"training: rlbam {' '.join(train)}", file=sys.stderr, flush=True)

@@ -26,9 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_ros_bridge import _ros_python  # noqa: E402
 from test_ros_sim import measure, run_session  # noqa: E402
 
-from rlbam.runtime.bag_io import messages  # noqa: E402
-from rlbam.saliency import ground_truth  # noqa: E402
-from rlbam.scene import TARGETS, Scene  # noqa: E402
+from rlbam.runtime.ros.bag_io import messages  # noqa: E402
+from rlbam.world.saliency import ground_truth  # noqa: E402
+from rlbam.world.scene import TARGETS, Scene  # noqa: E402
 from rlbam.validation import read_trials, tick_rows  # noqa: E402
 from rlbam.validation.analysis import wilson  # noqa: E402
 
@@ -51,7 +51,7 @@ def main() -> None:
           f"of perception; first stale decision {m['stale_reaction_s']:.3f} s after the last tracked ids")
     scenes, trials = tmp / "s.jsonl", tmp / "t.jsonl"
     start = time.perf_counter()
-    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros_bag", str(got["bag"]), "--scenes", str(scenes),
+    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros.bag", str(got["bag"]), "--scenes", str(scenes),
                            "--trials", str(trials)], capture_output=True, text=True)
     print(f"bag2jsonl {time.perf_counter() - start:.2f} s: {conv.stderr.strip()}")
     report = read_trials(trials).ticks.to_dict()
@@ -59,7 +59,7 @@ def main() -> None:
         print("  " + " | ".join(row))
     scene_of, decisions = {}, []
     for msg in messages(got["bag"]):
-        if msg.topic == "/rlbam/scene":
+        if msg.topic == "/rlbam/world/scene":
             data = json.loads(msg.msg.data)
             scene_of[data["t"]] = data
         elif msg.topic == "/rlbam/decision":

@@ -8,7 +8,7 @@ Two measurements, numpy only (what the robot has):
    process pinned to one core. Target: p99 < 0.1 ms, i.e. < 0.3 % of the budget.
 1b. **The set network's decision latency** with 12 persons in every scene (crowds beyond six,
    docs/design.md#crowds-beyond-six): the same ``GazeDecider.decide`` with a
-   :class:`~rlbam.policy_file.SetPolicy` of N = 12 (encode 14 tokens, the per-token encoder,
+   :class:`~rlbam.agents.policy_file.SetPolicy` of N = 12 (encode 14 tokens, the per-token encoder,
    pooling and head, confidence, margin, look-at). Target: p99 far inside the 33.3 ms budget
    (under 1 ms, i.e. < 3 %).
 2. **Loop jitter** at 30 Hz for ~10 s with the other core kept busy by a spinning process
@@ -42,13 +42,13 @@ import time
 
 import numpy as np
 
-from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy, SetPolicy
+from rlbam.world.observation import OBS_DIM
+from rlbam.agents.policy_file import MLPPolicy, SetPolicy
 from rlbam.runtime.decision import GazeDecider
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sinks import JsonlSink
 from rlbam.runtime.sources import SimulatorSource
-from rlbam.simulator import SCENARIOS, simulate
+from rlbam.world.simulator import SCENARIOS, simulate
 
 BUDGET_MS = 1000.0 / 30.0
 LATENCY_TARGET_MS = 0.1

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rlbam.evaluation import baselines
+from rlbam.learning.evaluation import baselines
 from rlbam.study.grid import build_config
 from rlbam.study.report import write_report
 from rlbam.study.runner import default_workers, run_study

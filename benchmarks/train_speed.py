@@ -11,7 +11,7 @@ no gradient clipping:
       when ours does, ``max_grad_norm=inf``);
   (b) rlbam DQL, one run (numpy backend, the default), and the torch reference backend;
   (c) rlbam DQL as the study runs it: several runs in one process, in lockstep with stacked
-      weights (``rlbam.training.train_many``, which batches every compatible DQL run it is
+      weights (``rlbam.learning.training.train_many``, which batches every compatible DQL run it is
       given). ``rlbam study`` spreads its 18 DQL runs over its workers, 9 each on two cores;
       here seeds 0..N-1, all EPS like (a) and (b).
 
@@ -50,7 +50,7 @@ def _peak_mb() -> float:
 
 def _train_config(steps: int, seed: int, backend: str = "numpy"):
     from rlbam.agents.dql import DQLConfig
-    from rlbam.training import TrainConfig
+    from rlbam.learning.training import TrainConfig
 
     return TrainConfig(method="dql", mode="eps", seed=seed, episodes=10**9, max_steps=steps,
                        agent=DQLConfig(backend=backend))
@@ -60,7 +60,7 @@ def stage_ours(steps: int, seeds: int, backend: str) -> dict:
     import torch  # noqa: F401 - imported outside the timing, as for SB3
 
     from rlbam.agents.dql import limit_threads
-    from rlbam.training import make_env, train, train_many
+    from rlbam.learning.training import make_env, train, train_many
 
     limit_threads(1)
     configs = [_train_config(steps, s, backend) for s in range(seeds)]

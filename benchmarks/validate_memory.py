@@ -19,7 +19,7 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from rlbam import jsonio
+from rlbam.files import jsonio
 from rlbam.validation import parse_trial, read_trials
 
 TARGETS = ["person1", "person2", "person3"]

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros_bridge (see its help); the
+<!-- The rlbam gaze node with every parameter of python -m rlbam.runtime.ros.bridge (see its help); the
      decision core's settings have the names and defaults of rlbam.runtime.option_table (rlbam run's too:
      tests/test_option_table.py checks this file against it).
      ROS_PACKAGE_PATH=/path/to/rlbam roslaunch rlbam gaze.launch policy:=policy.npz [rviz:=true]
@@ -18,7 +18,7 @@
   <arg name="object_frame" default="" doc="TF frame of the object of joint attention (empty: no object)"/>
   <arg name="look_at_topic" default="/look_at" doc="where the gaze point goes (ARI's gaze manager follows /look_at)"/>
   <arg name="decision_topic" default="/rlbam/decision" doc="the decision record as JSON (std_msgs/String)"/>
-  <arg name="scene_topic" default="/rlbam/scene" doc="the perceived scene of each tick as JSON (std_msgs/String)"/>
+  <arg name="scene_topic" default="/rlbam/world/scene" doc="the perceived scene of each tick as JSON (std_msgs/String)"/>
   <arg name="markers_topic" default="/rlbam/markers" doc="visualization_msgs/MarkerArray for RViz"/>
   <arg name="min_confidence" default="0.6" doc="oversight flag below this softmax confidence (paper: 0.60)"/>
   <arg name="min_margin" default="1.5" doc="oversight flag below this Q-margin (paper: 1.5)"/>

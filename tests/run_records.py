@@ -1,4 +1,4 @@
-"""Run records for tests, built from the dataclasses of :mod:`rlbam.run_record` (never written
+"""Run records for tests, built from the dataclasses of :mod:`rlbam.files.run_record` (never written
 by hand as dicts), so that a renamed or dropped field of the record breaks the tests that read it.
 
     from run_records import make_record, run_dict
@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
-from rlbam.run_record import Evaluation, RunRecord, Timing, TrainingRecord
-from rlbam.run_store import RunSpec
+from rlbam.files.run_record import Evaluation, RunRecord, Timing, TrainingRecord
+from rlbam.files.run_store import RunSpec
 
 
 def training_record(n: int = 20, **values: Any) -> TrainingRecord:

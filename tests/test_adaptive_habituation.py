@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from rlbam.exploration import (
+from rlbam.learning.exploration import (
     ADAPTIVE_FIELDS,
     AdaptiveHabituation,
     Exploration,
@@ -195,7 +195,7 @@ def test_other_modes_keep_their_config_without_the_adaptive_settings():
 
 
 def test_training_records_the_threshold_per_episode():
-    from rlbam.training import TrainConfig, train
+    from rlbam.learning.training import TrainConfig, train
 
     config = TrainConfig(method="vql", mode="ahab", seed=1, episodes=300,
                          exploration={"window": 20, "decay": 0.98})

@@ -9,11 +9,11 @@ from typer.testing import CliRunner
 
 from rlbam.agents import RandomPolicy, RuleBasedController, SOnlyController
 from rlbam.cli import app
-from rlbam.data import load_test_states
-from rlbam.observation import encode_scene
-from rlbam.evaluation import baselines, evaluate
-from rlbam.saliency import ground_truth
-from rlbam.scene import TARGETS, Person, Scene
+from rlbam.world.data import load_test_states
+from rlbam.world.observation import encode_scene
+from rlbam.learning.evaluation import baselines, evaluate
+from rlbam.world.saliency import ground_truth
+from rlbam.world.scene import TARGETS, Person, Scene
 
 
 def test_random_policy_is_at_chance_level():

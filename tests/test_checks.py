@@ -1,4 +1,4 @@
-"""One home per helper and constant: the setting checks (rlbam.checks), the angle wrap, the
+"""One home per helper and constant: the setting checks (rlbam.files.checks), the angle wrap, the
 oversight thresholds and the tracker defaults that rlbam run, the ROS node, bag2jsonl and
 validation all start from."""
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from rlbam.checks import check_bool, check_int, check_number, is_int, is_number
-from rlbam.scene import wrap_deg, wrap_deg_mod
+from rlbam.files.checks import check_bool, check_int, check_number, is_int, is_number
+from rlbam.world.scene import wrap_deg, wrap_deg_mod
 
 # ------------------------------------------------------------------------------ the checks
 
@@ -62,9 +62,9 @@ def test_numpy_scalars_only_where_asked_for():
 
 def test_the_configs_refuse_a_bool_for_a_number():
     """What users rely on: ``confirm_ticks = true`` in a config is an error, not 1."""
-    from rlbam.exploration import ExplorationConfig
+    from rlbam.learning.exploration import ExplorationConfig
     from rlbam.runtime.core import CoreConfig
-    from rlbam.runtime.ros_scene import TrackerConfig
+    from rlbam.runtime.ros.scene import TrackerConfig
     from rlbam.runtime.stability import StabilityConfig
 
     for make, field in ((lambda: StabilityConfig(confirm_ticks=True), "confirm_ticks"),
@@ -106,7 +106,7 @@ def test_every_oversight_default_is_the_papers_threshold():
     from rlbam.runtime.core import CoreConfig
     from rlbam.runtime.decision import MIN_CONFIDENCE, MIN_MARGIN, OversightConfig
     from rlbam.runtime.loop import RuntimeConfig
-    from rlbam.runtime.ros_options import PARAM_DEFAULTS
+    from rlbam.runtime.ros.options import PARAM_DEFAULTS
     from rlbam.validation.protocol import ValidationConfig
 
     assert (MIN_CONFIDENCE, MIN_MARGIN) == (0.60, 1.5)  # paper Sec. VI.C
@@ -121,11 +121,11 @@ def test_the_node_bag2jsonl_and_run_start_from_the_runtimes_defaults():
     from rlbam.cli.robot import run_command
     from rlbam.runtime.core import CoreConfig
     from rlbam.runtime.loop import RuntimeConfig
-    from rlbam.runtime.ros_bag import build_parser as bag_parser
-    from rlbam.runtime.ros_options import PARAM_DEFAULTS, build_parser, core_config, resolve_options
-    from rlbam.runtime.ros_scene import TrackerConfig
+    from rlbam.runtime.ros.bag import build_parser as bag_parser
+    from rlbam.runtime.ros.options import PARAM_DEFAULTS, build_parser, core_config, resolve_options
+    from rlbam.runtime.ros.scene import TrackerConfig
     from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
-    from rlbam.saliency import RATE_HZ
+    from rlbam.world.saliency import RATE_HZ
 
     tracker = TrackerConfig()
     bag = bag_parser().parse_args(["x.bag"])

@@ -14,17 +14,17 @@ from rlbam.agents.set_q import SetQAgent, SetQConfig
 from rlbam.cli import app
 from rlbam.envs.crowd import CROWD_HELDOUT_SEED, CrowdGazeEnv
 from rlbam.envs.gaze import HELDOUT_SIM_SEED, GazeEnv
-from rlbam.evaluation import run_test_episodes
-from rlbam.policy_file import MLPPolicy, SetPolicy, load_policy
+from rlbam.learning.evaluation import run_test_episodes
+from rlbam.agents.policy_file import MLPPolicy, SetPolicy, load_policy
 from rlbam.runtime.decision import GazeDecider
-from rlbam.runtime.ros_scene import SceneTracker
-from rlbam.saliency import ground_truth, saliencies
-from rlbam.scene import (
+from rlbam.runtime.ros.scene import SceneTracker
+from rlbam.world.saliency import ground_truth, saliencies
+from rlbam.world.scene import (
     CROWD_MAX_PERSONS, MAX_PERSONS, Person, Scene, SceneError, SceneObject, parse_scene, parse_scene_json, targets,
 )
-from rlbam.simulator import SCENARIOS, sample_crowd_frames, sample_frames, simulate
-from rlbam.tokens import GAZED, TOKEN_DIM, encode_flat, encode_tokens, present_mask
-from rlbam.training import TrainConfig, train
+from rlbam.world.simulator import SCENARIOS, sample_crowd_frames, sample_frames, simulate
+from rlbam.world.tokens import GAZED, TOKEN_DIM, encode_flat, encode_tokens, present_mask
+from rlbam.learning.training import TrainConfig, train
 
 SMALL = dict(embed=(16, 16), head=16, warmup_steps=16, batch_size=16, buffer_size=500)
 
@@ -108,7 +108,7 @@ def test_crowd_scenario_is_seeded_has_seven_to_twelve_persons_and_leaves_the_pap
 
 
 def test_held_out_crowds_come_from_a_seed_space_no_training_pool_uses():
-    from rlbam.data.draw import RUN_SEED_LIMIT
+    from rlbam.world.data.draw import RUN_SEED_LIMIT
 
     assert CROWD_HELDOUT_SEED > HELDOUT_SIM_SEED + RUN_SEED_LIMIT
     train_env = CrowdGazeEnv("crowd", crowd_frames=60, sim_seed=0)
@@ -136,7 +136,7 @@ def test_tokens_carry_no_slot_swapping_two_persons_swaps_their_tokens():
 
 
 def test_the_paper_observation_refuses_a_crowd_slot():
-    from rlbam.observation import encode_scene
+    from rlbam.world.observation import encode_scene
 
     with pytest.raises(ValueError, match="slot 7"):
         encode_scene(crowd_scene(7))
@@ -282,7 +282,7 @@ def test_rlbam_run_uses_the_set_policy_on_a_crowd_and_refuses_a_crowd_to_the_mlp
 
 
 def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tmp_path):
-    from rlbam.training import load_agent, load_record, train_and_save
+    from rlbam.learning.training import load_agent, load_record, train_and_save
 
     config = TrainConfig(method="set", mode="eps", seed=1, episodes=30, agent=SMALL,
                          env={"sim_frames": 40, "crowd_frames": 40})

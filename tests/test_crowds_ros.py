@@ -1,6 +1,6 @@
 """The ROS 1 node with a set-network policy tracks more than six ids (docs/design.md#crowds-beyond-six).
 
-A real roscore, the node (``python -m rlbam.runtime.ros_bridge``) with a set policy of N = 12
+A real roscore, the node (``python -m rlbam.runtime.ros.bridge``) with a set policy of N = 12
 whose weights encode a known rule, and the scripted ROS4HRI scene of tests/test_ros_bridge.py
 with nine people: the ninth id gets slot 9, the published scene holds nine persons, and the
 node looks at the ninth person when that person is the one speaking close by.
@@ -15,11 +15,11 @@ import time
 import numpy as np
 import pytest
 
-from rlbam.observation import ACT, ZONE
-from rlbam.policy_file import SET_PARAM_NAMES, SetPolicy
-from rlbam.saliency import PAPER, ZONES
-from rlbam.scene import ACTIVITIES, Scene
-from rlbam.tokens import KIND_ENVIRONMENT, KIND_OBJECT, PERSON, TOKEN_DIM
+from rlbam.world.observation import ACT, ZONE
+from rlbam.agents.policy_file import SET_PARAM_NAMES, SetPolicy
+from rlbam.world.saliency import PAPER, ZONES
+from rlbam.world.scene import ACTIVITIES, Scene
+from rlbam.world.tokens import KIND_ENVIRONMENT, KIND_OBJECT, PERSON, TOKEN_DIM
 from test_ros_bridge import SCRIPT, _loopback_master, _stop, _tail, _wait_for_master, ros_python  # noqa: F401
 
 N = 12
@@ -49,7 +49,7 @@ def known_set_policy() -> SetPolicy:
 
 
 def test_known_set_policy_encodes_its_rule():
-    from rlbam.scene import Person
+    from rlbam.world.scene import Person
 
     policy = known_set_policy()
     scene = Scene((Person(slot=9, x=0.9, y=0.0, activity="speaking"), Person(slot=2, x=2.0, y=0.0, activity="idle")),
@@ -74,7 +74,7 @@ def test_ros_node_with_a_set_policy_tracks_nine_ids_and_looks_at_the_ninth(ros_p
         procs.append(core)
         _wait_for_master(master, core, timeout=30.0)
         bridge = subprocess.Popen(
-            [ros_python, "-m", "rlbam.runtime.ros_bridge", "--policy", str(policy_path), "--bundled-msgs",
+            [ros_python, "-m", "rlbam.runtime.ros.bridge", "--policy", str(policy_path), "--bundled-msgs",
              "--entering-s", "0.3", "--exit-after", "40"],
             env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         procs.append(bridge)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from rlbam import jsonio
+from rlbam.files import jsonio
 from rlbam.cli import app
-from rlbam.profile_file import profile_digest, profile_of_env, resolve_profile, same_tables
-from rlbam.saliency import HIGH_CONTACT, LOW_CONTACT, PAPER, PROFILE_NOTES, PROFILES, ground_truth, profile_from_dict
-from rlbam.scene import Person, Scene
-from rlbam.study.profiles import (
+from rlbam.world.profile_file import profile_digest, profile_of_env, resolve_profile, same_tables
+from rlbam.world.saliency import HIGH_CONTACT, LOW_CONTACT, PAPER, PROFILE_NOTES, PROFILES, ground_truth, profile_from_dict
+from rlbam.world.scene import Person, Scene
+from rlbam.cross_profile.experiment import (
     CrossProfileEnv,
     disagreement,
     load_config,
@@ -113,7 +113,7 @@ def test_examples_are_scenes_whose_ground_truth_differs_taken_from_each_pair_in_
 
 
 def test_a_policy_scored_under_another_profile_sees_its_own_encoding():
-    from rlbam.observation import encode_scene
+    from rlbam.world.observation import encode_scene
 
     env = CrossProfileEnv([NEAR_IDLE], observe=PAPER, profile=LOW_CONTACT)
     obs, _ = env.reset(seed=0, options={"index": 0})
@@ -143,7 +143,7 @@ def test_train_and_evaluate_take_a_named_culture_profile(tmp_path):
     result = runner.invoke(app, ["train", "--episodes", "30", "--mode", "hab", "--profile", "high-contact",
                                  "--no-evaluate", "--out", str(run_dir)])
     assert result.exit_code == 0, result.output
-    from rlbam.training import load_record
+    from rlbam.learning.training import load_record
 
     assert same_tables(profile_of_env(load_record(run_dir).config["train"]["env"]), HIGH_CONTACT)
     result = runner.invoke(app, ["evaluate", str(run_dir), "--iterations", "1", "--heldout", "0", "--no-stress",
@@ -201,7 +201,7 @@ def test_the_comparison_runs_end_to_end_and_reports_the_differences(tmp_path):
     names = ["paper", "low-contact", "high-contact"]
     assert list(data["profiles"]) == names
     # the disagreement rates are the hand count over the 51 test states
-    from rlbam.data import load_test_states
+    from rlbam.world.data import load_test_states
 
     states = load_test_states(name="test")
     differ = [s.id for s in states if ground_truth(s.scene, PAPER) != ground_truth(s.scene, HIGH_CONTACT)]

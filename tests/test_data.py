@@ -10,9 +10,9 @@ from itertools import combinations
 
 import pytest
 
-from rlbam.data import DECIDERS, PERSON_BUCKETS, TestState, TestStateError, load_test_states
-from rlbam.saliency import PAPER, deciding_factor, ground_truth, object_saliency, ranking, reward_core
-from rlbam.scene import ACTIVITIES, ENVIRONMENT, OBJECT, TARGETS
+from rlbam.world.data import DECIDERS, PERSON_BUCKETS, TestState, TestStateError, load_test_states
+from rlbam.world.saliency import PAPER, deciding_factor, ground_truth, object_saliency, ranking, reward_core
+from rlbam.world.scene import ACTIVITIES, ENVIRONMENT, OBJECT, TARGETS
 
 STATES = load_test_states(name="stress")
 IDS = [s.id for s in STATES]
@@ -197,7 +197,7 @@ def test_rule_based_accuracy():
 def _document():
     from importlib import resources
 
-    return json.loads(resources.files("rlbam.data").joinpath("stress_states.json").read_text())
+    return json.loads(resources.files("rlbam.world.data").joinpath("stress_states.json").read_text())
 
 
 def test_custom_path_loads(tmp_path):

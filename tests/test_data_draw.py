@@ -9,20 +9,20 @@ from importlib import resources
 
 import pytest
 
-from rlbam.data import load_test_states
-from rlbam.data.draw import OBJECT_TARGETS, PERSON_COUNTS, SCENARIOS_FOR, TEST_SET_SEED, cells, draw, main, near_tie, render
+from rlbam.world.data import load_test_states
+from rlbam.world.data.draw import OBJECT_TARGETS, PERSON_COUNTS, SCENARIOS_FOR, TEST_SET_SEED, cells, draw, main, near_tie, render
 from rlbam.envs.gaze import GazeEnv, Trial, check_held_out, states_in_pool
-from rlbam.saliency import deciding_factor, ground_truth
-from rlbam.scene import TARGETS, Person, Scene, SceneObject
-from rlbam.simulator import SCENARIOS
+from rlbam.world.saliency import deciding_factor, ground_truth
+from rlbam.world.scene import TARGETS, Person, Scene, SceneObject
+from rlbam.world.simulator import SCENARIOS
 from rlbam.study.grid import build_config
-from rlbam.training import TrainConfig, make_env
+from rlbam.learning.training import TrainConfig, make_env
 
 STATES = load_test_states()
 
 
 def test_the_script_regenerates_the_shipped_file_exactly(tmp_path):
-    shipped = resources.files("rlbam.data").joinpath("test_states.json").read_text(encoding="utf-8")
+    shipped = resources.files("rlbam.world.data").joinpath("test_states.json").read_text(encoding="utf-8")
     assert render(draw()) == shipped
     out = tmp_path / "t.json"
     assert main(["--out", str(out)]) == 0
@@ -118,10 +118,10 @@ def test_scene_content_ignores_time_and_gaze():
 
 
 def test_held_out_runs_are_deterministic_per_seed():
-    from rlbam.training import train
+    from rlbam.learning.training import train
 
     def record(seed):
-        from rlbam.training import train_spec
+        from rlbam.learning.training import train_spec
 
         result = train(TrainConfig(method="vql", mode="hab", seed=seed, episodes=80))
         r = result.record(train_spec(result.config, evaluate=False)).to_dict()

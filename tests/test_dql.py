@@ -8,8 +8,8 @@ import pytest
 
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, initial_params
 from rlbam.envs import GazeEnv
-from rlbam.evaluation import run_test_episodes
-from rlbam.scene import N_ACTIONS
+from rlbam.learning.evaluation import run_test_episodes
+from rlbam.world.scene import N_ACTIONS
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_numpy_path_equals_torch_path(stream, probes, kwargs, n, atol):
 
 def test_whole_training_runs_agree_across_backends():
     """float64: a full training run (acting on its own Q-values) is the same on both backends."""
-    from rlbam.training import TrainConfig, train
+    from rlbam.learning.training import TrainConfig, train
 
     runs = [
         train(TrainConfig(method="dql", mode="hab", seed=2, episodes=250, protocol="seen", scenes="test",
@@ -267,7 +267,7 @@ def test_checkpoint_moves_between_backends(tmp_path, stream, probes):
 
 
 def test_export_to_the_robot_policy_file(tmp_path, stream, probes):
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.agents.policy_file import MLPPolicy
 
     agent = DQLAgent(DQLConfig(seed=1))
     feed(agent, stream[:300])
@@ -286,7 +286,7 @@ def test_load_rejects_another_agent(tmp_path):
 # -- it learns --------------------------------------------------------------------------------
 def test_short_training_beats_chance_by_far(test_env):
     """A few hundred episodes on the 51 test states: greedy first-gaze accuracy far above 12.5 %."""
-    from rlbam.training import TrainConfig, train
+    from rlbam.learning.training import TrainConfig, train
 
     result = train(TrainConfig(method="dql", mode="eps", seed=0, episodes=300, protocol="seen", scenes="test"))
     episodes = run_test_episodes(result.agent, iterations=2, seed=0, env=test_env)

@@ -9,10 +9,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rlbam  # noqa: F401  (registers the environments)
 from rlbam.envs import OBS_DIM, GazeEnv, GazeMOEnv, scene_key, tabular_key
-from rlbam.observation import GAZE_OFFSET, encode_scene
-from rlbam.perception import PerceptionNoise
-from rlbam.saliency import ea_vector, ground_truth
-from rlbam.scene import ENVIRONMENT, OBJECT, Person, Scene, SceneObject
+from rlbam.world.observation import GAZE_OFFSET, encode_scene
+from rlbam.world.perception import PerceptionNoise
+from rlbam.world.saliency import ea_vector, ground_truth
+from rlbam.world.scene import ENVIRONMENT, OBJECT, Person, Scene, SceneObject
 
 
 def P(slot, x, activity="idle", theta=0.0, eam=0.0, y=0.0):
@@ -177,7 +177,7 @@ def test_reset_says_where_the_scene_came_from():
 
 def test_the_mo_envs_fast_reward_is_objective_rewards_to_the_bit():
     from rlbam.envs.gaze import objective_rewards
-    from rlbam.scene import N_ACTIONS
+    from rlbam.world.scene import N_ACTIONS
 
     for scenes in ("sim", "stress"):
         env = GazeMOEnv(scenes, sim_frames=300, sim_seed=0)  # a fixed pool: the seeds below draw gazes only
@@ -191,7 +191,7 @@ def test_the_mo_envs_fast_reward_is_objective_rewards_to_the_bit():
 
 @pytest.mark.parametrize("env_id", ["rlbam/Gaze-v0", "rlbam/GazeMO-v0"])
 def test_the_registered_envs_built_with_no_arguments_never_serve_a_test_or_stress_state(env_id):
-    from rlbam.data import load_test_states
+    from rlbam.world.data import load_test_states
 
     held = {s.scene.content: f"{name}:{s.id}" for name in ("test", "stress") for s in load_test_states(name=name)}
     env = gym.make(env_id)

@@ -9,8 +9,8 @@ import pytest
 from rlbam.agents import RandomPolicy, RuleBasedController
 from rlbam.envs import GazeEnv
 from rlbam.envs.gaze import scalar_reward
-from rlbam.confidence import decision_confidence
-from rlbam.evaluation import evaluate, run_test_episodes, transfer_score
+from rlbam.agents.confidence import decision_confidence
+from rlbam.learning.evaluation import evaluate, run_test_episodes, transfer_score
 
 
 class Oracle:
@@ -76,7 +76,7 @@ def test_generalisation_is_scored_on_fresh_scenes_with_somebody_present():
 def test_recurring_observations_reuse_their_q_values_and_change_no_number():
     """play() computes each distinct observation's Q once per episode; a readable reference that
     asks every step gives the same episodes, on the stress set where many episodes are stuck."""
-    from rlbam.evaluation import play
+    from rlbam.learning.evaluation import play
 
     class Counting:
         name = "stuck-ish"
@@ -119,7 +119,7 @@ def test_recurring_observations_reuse_their_q_values_and_change_no_number():
 
 
 def test_the_episode_mean_is_numpys_to_the_last_bit():
-    from rlbam.evaluation import mean_as_numpy
+    from rlbam.learning.evaluation import mean_as_numpy
 
     rng = np.random.default_rng(11)
     cases = [(-0.0,), (0.0, -0.0), (1e16, 1.0, 1.0), (float("inf"), 1.0), (float("nan"), 2.0)]
@@ -150,8 +150,8 @@ class _Counting:
 
 def _played_one_by_one(policy, test_set, iterations, seed):
     """The readable evaluation: every episode played, none replayed."""
-    from rlbam.data import load_test_states
-    from rlbam.evaluation import Episode, play
+    from rlbam.world.data import load_test_states
+    from rlbam.learning.evaluation import Episode, play
 
     env = GazeEnv(test_set)
     env.reset(seed=seed)
@@ -169,7 +169,7 @@ def _played_one_by_one(policy, test_set, iterations, seed):
 
 @pytest.mark.parametrize("method", ["vql", "dql"])
 def test_replayed_episodes_equal_played_ones_and_draw_the_same(method):
-    from rlbam.training import TrainConfig, train
+    from rlbam.learning.training import TrainConfig, train
 
     # the earlier pool: after 300 episodes on it the tabular agent knows some stress states (no tie there)
     result = train(TrainConfig(method=method, seed=3, episodes=300, scene_pool="pool-2000"))
@@ -182,7 +182,7 @@ def test_replayed_episodes_equal_played_ones_and_draw_the_same(method):
 
 
 def test_steps_count_a_failure_as_t_max_beside_the_success_only_mean():
-    from rlbam.evaluation import Episode, episode_rates
+    from rlbam.learning.evaluation import Episode, episode_rates
 
     def ep(success, steps):
         return Episode("s", "1", "ea", 0, 0, 0 if success else 1, success, steps, 0.0)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from rlbam.exploration import (
+from rlbam.learning.exploration import (
     EpsilonDecay,
     Exploration,
     ExplorationConfig,

@@ -10,9 +10,9 @@ from typer.testing import CliRunner
 from rlbam.agents import DQLAgent
 from rlbam.cli import app
 from rlbam.envs import GazeEnv
-from rlbam.export import export_numpy, export_onnx, load_checkpoint, torch_network
-from rlbam.policy_file import MLPPolicy
-from rlbam.training import TrainConfig, save_run, train
+from rlbam.learning.export import export_numpy, export_onnx, load_checkpoint, torch_network
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.learning.training import TrainConfig, save_run, train
 
 runner = CliRunner()
 
@@ -26,7 +26,7 @@ def run_dir(tmp_path_factory):
 
 def checkpoint(run_dir):
     """The checkpoint of the run store's one run (agents/NAME-HASH.npz)."""
-    from rlbam.run_store import RunStore
+    from rlbam.files.run_store import RunStore
 
     store = RunStore(run_dir)
     return store.checkpoint_path(store.only()[0])
@@ -70,7 +70,7 @@ def test_the_policy_file_runs_without_torch(run_dir, tmp_path):
         "        if name.split('.')[0] in ('torch', 'gymnasium'): raise ImportError(name)\n"
         "sys.meta_path.insert(0, Block())\n"
         "import numpy as np\n"
-        "from rlbam.policy_file import MLPPolicy\n"
+        "from rlbam.agents.policy_file import MLPPolicy\n"
         f"p = MLPPolicy.load({str(path)!r})\n"
         "print(p.act(np.zeros(p.obs_dim, dtype=np.float32)))\n"
     )

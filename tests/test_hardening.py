@@ -18,19 +18,19 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from rlbam import jsonio
-from rlbam.atomic_io import atomic_write_text, write_json
+from rlbam.files import jsonio
+from rlbam.files.atomic_io import atomic_write_text, write_json
 from rlbam.cli import app
-from rlbam.npz_file import NpzFileError
-from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy
+from rlbam.files.npz_file import NpzFileError
+from rlbam.world.observation import OBS_DIM
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.decision import GazeDecider
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sinks import JsonlSink, RunLog
 from rlbam.runtime.sources import JsonlSource, SkippedFrame
-from rlbam.scene import Scene, SceneError, load_scene, parse_scene
+from rlbam.world.scene import Scene, SceneError, load_scene, parse_scene
 from rlbam.study.lock import StudyInterrupted, StudyLockedError, remove_stale_parts, signals_interrupt, study_lock
-from rlbam.study.store import RunSpec, StudyStore
+from rlbam.files.run_store import RunSpec, RunStore
 from rlbam.validation import TrialsFileError, load_trials_jsonl
 
 runner = CliRunner()
@@ -328,7 +328,7 @@ def _record(spec: RunSpec):
     lambda raw: raw.replace(b'"results_hash"', b'"results_hash_"'),
 ], ids=["edited", "truncated", "null", "list", "not-utf8", "no-hash"])
 def test_a_damaged_run_file_is_named_and_counts_as_not_done(tmp_path, damage):
-    store = StudyStore(tmp_path)
+    store = RunStore(tmp_path)
     spec = _spec()
     path = store.write(spec, _record(spec))
     assert store.load(spec)["metrics"]["first_gaze_accuracy"] == 0.988 and not store.problems

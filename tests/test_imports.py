@@ -79,6 +79,49 @@ def test_no_import_cycle_within_rlbam():
         pytest.fail(f"import cycle: {' -> '.join(err.args[1])}")
 
 
+#: The layers, lowest first: a module may import its own layer and those before it, never one
+#: after (rlbam/__init__.py and each package's docstring say the same). The runtime and its ROS
+#: shells are one layer; the top-level ``rlbam`` package (the env registration) is outside it.
+LAYERS = (
+    ("rlbam.files",),
+    ("rlbam.reporting",),
+    ("rlbam.world",),
+    ("rlbam.envs",),
+    ("rlbam.agents",),
+    ("rlbam.learning",),
+    ("rlbam.runtime",),
+    ("rlbam.study",),
+    ("rlbam.validation",),
+    ("rlbam.cross_profile",),
+    ("rlbam.cli",),
+)
+
+
+def _layer(module: str) -> int | None:
+    for i, packages in enumerate(LAYERS):
+        if any(module == p or module.startswith(p + ".") for p in packages):
+            return i
+    return None
+
+
+def test_every_module_sits_in_a_layer_package():
+    loose = sorted(m for m in MODULES if m != "rlbam" and _layer(m) is None)
+    assert not loose, f"modules outside every layer package (put each in one): {loose}"
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    up = sorted(f"{a} (layer {_layer(a)}) -> {b} (layer {_layer(b)})" for a, targets in _graph().items()
+                for b in targets if a != "rlbam" and b != "rlbam" and _layer(b) > _layer(a))
+    assert not up, "upward imports:\n" + "\n".join(up)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    # the check must be able to fail: the evaluation importing the study is refused
+    assert _layer("rlbam.learning.evaluation") < _layer("rlbam.study.stats")
+    assert _layer("rlbam.runtime.ros.bridge") == _layer("rlbam.runtime.loop")
+    assert _layer("rlbam.files.jsonio") == 0
+
+
 def test_the_reporting_package_imports_no_report_that_uses_it():
     graph = _graph()
     for name in [m for m in MODULES if m.startswith("rlbam.reporting")]:

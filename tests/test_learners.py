@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlbam import npz_file
+from rlbam.files import npz_file
 from rlbam.agents import checkpoint
 from rlbam.agents.base import Learner, OneByOne
 from rlbam.agents.baselines import CrowdRuleBasedController, RandomPolicy, RuleBasedController, SOnlyController
 from rlbam.agents.policy import Policy
 from rlbam.agents.registry import LEARNERS, METHODS, STUDY_METHODS, learner_spec, load_learner
-from rlbam.export import checkpoint_kind, load_checkpoint
+from rlbam.learning.export import checkpoint_kind, load_checkpoint
 
 LEGACY = Path(__file__).parent / "data" / "legacy_checkpoints"
 
@@ -159,7 +159,7 @@ def test_every_baseline_is_a_policy_and_not_a_learner(policy):
 
 # -- the format ------------------------------------------------------------------------------
 def test_one_format_for_every_network_weights_as_in_out(tmp_path):
-    from rlbam.tokens import TOKEN_DIM
+    from rlbam.world.tokens import TOKEN_DIM
 
     files = {m: build(m).save(tmp_path / f"{m}.npz") for m in METHODS}
     for method, path in files.items():
@@ -184,7 +184,7 @@ def test_one_format_for_every_network_weights_as_in_out(tmp_path):
 
 
 def test_files_that_are_not_checkpoints_are_refused_naming_the_file_and_what_to_do(tmp_path):
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.agents.policy_file import MLPPolicy
 
     policy = build("dql").to_policy().save(tmp_path / "policy.npz")
     with pytest.raises(npz_file.NpzFileError, match=r"policy\.npz: meta\.format: 'rlbam-mlp-policy/1' is an exported "
@@ -292,7 +292,7 @@ def test_checkpoints_of_the_earlier_layout_are_the_learner_todays_code_trains(me
 
 
 def test_the_earlier_layout_is_recognised_as_a_checkpoint():
-    from rlbam.file_kinds import detect
+    from rlbam.learning.file_kinds import detect
 
     assert detect(LEGACY / "dql.npz").kind == "checkpoint"
     assert detect(LEGACY / "set.npz").detail == "learner set"

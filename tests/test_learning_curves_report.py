@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from rlbam.cli import app
 from rlbam.study import figures, report, stats
-from rlbam.training import TrainConfig, train_and_save
+from rlbam.learning.training import TrainConfig, train_and_save
 from run_records import run_dict
 from test_study_report import BASELINES, CONFIG, synthetic_study
 
@@ -37,7 +37,7 @@ def test_learning_curves_are_trailing_means_over_seeds():
 
 
 def test_a_v1_study_run_file_gives_the_same_series_as_its_v2_record():
-    from rlbam.run_record import from_v1
+    from rlbam.files.run_record import from_v1
 
     record = run_dict("vql", "hab", 0, training={"success": [True, True], "steps": [1, 4], "epsilons": [1.0, 0.5]})
     v1 = {**{k: v for k, v in record.items() if k not in ("name", "scoring")}, "format": "rlbam-run/1",
@@ -94,7 +94,7 @@ def test_plain_text_when_not_a_terminal(tmp_path):
 
 
 def test_the_training_bar_sees_first_decisions_and_steps_of_recent_episodes():
-    from rlbam.training import RECENT, train
+    from rlbam.learning.training import RECENT, train
 
     seen = []
     result = train(TrainConfig(method="dql", episodes=RECENT + 30), progress=seen.append)

@@ -17,9 +17,9 @@ import pytest
 from rlbam.runtime.live_view import LiveView, ViewSink, ViewSource, view_frame
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sources import SimulatorSource
-from rlbam.saliency import ground_truth
-from rlbam.scene import TARGETS
-from rlbam.simulator import simulate
+from rlbam.world.saliency import ground_truth
+from rlbam.world.scene import TARGETS
+from rlbam.world.simulator import simulate
 from rlbam.validation import OraclePolicy
 
 CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
@@ -159,7 +159,7 @@ def test_rlbam_run_view_prints_its_local_url_and_still_writes_every_decision(tmp
     from typer.testing import CliRunner
 
     from rlbam.cli import app
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.agents.policy_file import MLPPolicy
     import numpy as np
 
     rng = np.random.default_rng(0)

@@ -17,8 +17,8 @@ import torch
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.policy_file import MLPPolicy
-from rlbam.sb3_zip import Sb3FileError, read_dqn_weights
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.files.sb3_zip import Sb3FileError, read_dqn_weights
 
 runner = CliRunner()
 
@@ -133,7 +133,7 @@ def test_architectures_the_policy_file_cannot_run_are_refused_from_the_plain_fie
 
 
 def test_a_zip_bomb_member_is_refused_before_it_is_read(tmp_path, monkeypatch):
-    import rlbam.sb3_zip as sb3_zip
+    import rlbam.files.sb3_zip as sb3_zip
 
     model = _zip(tmp_path / "model.zip", _data(tmp_path / "m"), _pth(_state([131, 64, 64, 8])))
     monkeypatch.setattr(sb3_zip, "MAX_WEIGHTS_BYTES", 1000)
@@ -162,9 +162,9 @@ def test_the_source_has_no_other_way_to_run_code_from_a_file():
 def _npz_declaring(path: Path, shapes: dict[str, tuple[int, ...]]) -> Path:
     """An .npz whose arrays declare ``shapes`` in their headers but hold no data: reading one
     would fail, so a refusal that names the size proves it came from the header, before allocation."""
-    from rlbam import jsonio
-    from rlbam.policy_file import FORMAT
-    from rlbam.scene import TARGETS
+    from rlbam.files import jsonio
+    from rlbam.agents.policy_file import FORMAT
+    from rlbam.world.scene import TARGETS
 
     with zipfile.ZipFile(path, "w") as zf:
         for name, shape in shapes.items():
@@ -183,8 +183,8 @@ def _npz_declaring(path: Path, shapes: dict[str, tuple[int, ...]]) -> Path:
     ({"W0": (4096, 4096), "b0": (4096,), "W1": (4096, 8), "b1": (8,)}, "16814088 parameters; at most 1000000"),
 ])
 def test_a_policy_file_beyond_the_ceilings_is_refused_from_its_headers(tmp_path, shapes, says):
-    from rlbam.npz_file import NpzFileError
-    from rlbam.policy_file import load_policy
+    from rlbam.files.npz_file import NpzFileError
+    from rlbam.agents.policy_file import load_policy
 
     path = _npz_declaring(tmp_path / "huge.npz", shapes)
     with pytest.raises(NpzFileError, match=says):
@@ -196,7 +196,7 @@ def test_a_policy_file_beyond_the_ceilings_is_refused_from_its_headers(tmp_path,
 def test_a_fifo_given_as_the_policy_is_refused_without_waiting_for_a_writer(tmp_path):
     import os
 
-    from rlbam.file_kinds import detect
+    from rlbam.learning.file_kinds import detect
 
     fifo = tmp_path / "policy.npz"
     os.mkfifo(fifo)
@@ -207,7 +207,7 @@ def test_a_fifo_given_as_the_policy_is_refused_without_waiting_for_a_writer(tmp_
 
 
 def test_a_policy_whose_meta_record_nests_too_deeply_is_refused_cleanly(tmp_path):
-    from rlbam.file_kinds import detect
+    from rlbam.learning.file_kinds import detect
 
     path = tmp_path / "deep.npz"
     deep = ("[" * 100_000 + "]" * 100_000).encode()

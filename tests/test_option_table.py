@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from rlbam.cli import app
 from rlbam.runtime.option_table import SHARED_OPTIONS
-from rlbam.runtime.ros_options import PARAM_DEFAULTS, build_parser, policy_search_dirs, resolve_policy_path
+from rlbam.runtime.ros.options import PARAM_DEFAULTS, build_parser, policy_search_dirs, resolve_policy_path
 
 LAUNCH = Path(__file__).resolve().parents[1] / "launch" / "gaze.launch"
 

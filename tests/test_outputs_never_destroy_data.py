@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.policy_file import MLPPolicy
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.study.lock import StudyLockedError, remove_stale_parts, study_lock
 
 runner = CliRunner()

@@ -10,18 +10,18 @@ from typer.testing import CliRunner
 
 from rlbam.cli import app
 from rlbam.envs import GazeEnv
-from rlbam.policy_file import MLPPolicy
-from rlbam.profile_file import (
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.world.profile_file import (
     check_profile,
     env_settings,
     load_profile_toml,
     profile_of,
     same_tables,
 )
-from rlbam.saliency import PAPER, ground_truth, profile_from_dict
-from rlbam.scene import Person, Scene, write_jsonl
-from rlbam.simulator import sample_frames
-from rlbam.user_scenes import SceneFileError, load_part, load_scene_file, scene_file_spec, split_indices
+from rlbam.world.saliency import PAPER, ground_truth, profile_from_dict
+from rlbam.world.scene import Person, Scene, write_jsonl
+from rlbam.world.simulator import sample_frames
+from rlbam.world.user_scenes import SceneFileError, load_part, load_scene_file, scene_file_spec, split_indices
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -30,7 +30,7 @@ LAB_TOML = 'name = "lab"\npersonal_limit_m = 0.8\n[gcs]\nspeaking = 120\n[proxem
 
 def streams(n: int, seconds: float = 3.0, first_seed: int = 11) -> list[Scene]:
     """A lab's recording: ``n`` 30 Hz streams of the paper's scenarios, one after the other."""
-    from rlbam.simulator import SCENARIOS, simulate
+    from rlbam.world.simulator import SCENARIOS, simulate
 
     names = list(SCENARIOS)
     return [f for k in range(n) for f in simulate(names[k % len(names)], seconds, seed=first_seed + k)]
@@ -104,7 +104,7 @@ def test_a_scene_file_is_refused_with_every_bad_line_numbered(tmp_path):
 
 
 def test_the_split_is_by_group_seeded_and_stable(scene_file, tmp_path):
-    from rlbam.user_scenes import group_keys
+    from rlbam.world.user_scenes import group_keys
 
     loaded = load_scene_file(scene_file)
     scenes = loaded.scenes
@@ -145,8 +145,8 @@ def test_the_split_is_by_group_seeded_and_stable(scene_file, tmp_path):
 
 def test_no_test_frame_of_30_hz_streams_sees_what_a_training_frame_sees(scene_file):
     """The frame-by-frame split put the training frames, nudged, into the test part; by group, none."""
-    from rlbam.observation import encode_scene
-    from rlbam.user_scenes import OBS_TOLERANCE, check_file_held_out, near_observations
+    from rlbam.world.observation import encode_scene
+    from rlbam.world.user_scenes import OBS_TOLERANCE, check_file_held_out, near_observations
 
     loaded = load_scene_file(scene_file)
     obs = np.array([encode_scene(s) for s in loaded.scenes])
@@ -191,7 +191,7 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
     result = runner.invoke(app, ["train", "--episodes", "400", "--scenes", str(scene_file), "--profile", str(lab_toml),
                                  "--out", str(run_dir)])
     assert result.exit_code == 0, result.output
-    from rlbam.run_store import RunStore
+    from rlbam.files.run_store import RunStore
 
     store = RunStore(run_dir)
     spec, record = store.only()
@@ -231,7 +231,7 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
 
 def test_the_runtime_encodes_with_the_policys_profile(lab_toml):
     """Same weights, other tables: the runtime's observation (hence Q) follows the policy's profile."""
-    from rlbam.observation import OBS_DIM
+    from rlbam.world.observation import OBS_DIM
     from rlbam.runtime.loop import RuntimeConfig, run
 
     lab = load_profile_toml(lab_toml)
@@ -281,7 +281,7 @@ def test_a_study_with_own_scenes_and_profile_records_them_and_exports_them(tmp_p
     other = tmp_path / "other.jsonl"
     other.write_text("\n".join(scene_file.read_text().splitlines()[:-1]) + "\n")
     from rlbam.study.grid import build_config
-    from rlbam.user_scenes import scene_file_spec as spec_of
+    from rlbam.world.user_scenes import scene_file_spec as spec_of
 
     hashes = []
     for f in (scene_file, other):
@@ -297,7 +297,7 @@ def test_a_study_with_own_scenes_and_profile_records_them_and_exports_them(tmp_p
 
 
 def test_ros_and_validate_refuse_another_profile_unless_told(tmp_path, lab_toml):
-    from rlbam.observation import OBS_DIM
+    from rlbam.world.observation import OBS_DIM
 
     lab = load_profile_toml(lab_toml)
     path = tmp_path / "lab_policy.npz"
@@ -314,8 +314,8 @@ def test_ros_and_validate_refuse_another_profile_unless_told(tmp_path, lab_toml)
 
 
 def test_a_profile_object_or_file_in_python_travels_as_its_data(lab_toml):
-    from rlbam.saliency import SaliencyProfile
-    from rlbam.training import TrainConfig, train
+    from rlbam.world.saliency import SaliencyProfile
+    from rlbam.learning.training import TrainConfig, train
 
     lab = load_profile_toml(lab_toml)
     for given in (lab, str(lab_toml), lab.to_dict()):
@@ -335,8 +335,8 @@ def test_the_set_network_refuses_own_scenes_and_profile_by_name(tmp_path, scene_
 
 def test_validate_draws_and_scores_under_the_policys_own_profile(tmp_path, lab_toml):
     """No --profile: the trials' ground truth is the EA argmax under the profile in the file."""
-    from rlbam.observation import OBS_DIM
-    from rlbam.scene import TARGETS
+    from rlbam.world.observation import OBS_DIM
+    from rlbam.world.scene import TARGETS
     from rlbam.validation import ValidationConfig, draw_trials
 
     lab = load_profile_toml(lab_toml)
@@ -353,8 +353,8 @@ def test_validate_draws_and_scores_under_the_policys_own_profile(tmp_path, lab_t
 def test_the_ros_node_tracks_and_decides_under_the_policys_own_profile(lab_toml):
     """The node's scene tracker (EAM decay, scoring) and decision core (encoding) take the
     profile stored in the policy file, as rlbam run does."""
-    from rlbam.observation import OBS_DIM
-    from rlbam.runtime.ros_bridge import build_parser, node_parts, resolve_options
+    from rlbam.world.observation import OBS_DIM
+    from rlbam.runtime.ros.bridge import build_parser, node_parts, resolve_options
 
     lab = load_profile_toml(lab_toml)
     options = resolve_options(build_parser().parse_args(["--policy", "p"]))

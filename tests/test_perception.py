@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rlbam.perception import NOISE_SOURCES, PerceptionNoise
-from rlbam.scene import ACTIVITIES, Person, Scene, SceneObject
+from rlbam.world.perception import NOISE_SOURCES, PerceptionNoise
+from rlbam.world.scene import ACTIVITIES, Person, Scene, SceneObject
 
 PERSONS = (
     Person(slot=1, x=1.0, y=0.5, activity="speaking", theta_deg=10.0, eam=0.0),

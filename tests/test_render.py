@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.render import render_scene, view_limit
-from rlbam.scene import Person, Scene, SceneObject, write_jsonl
-from rlbam.simulator import simulate
+from rlbam.world.render import render_scene, view_limit
+from rlbam.world.scene import Person, Scene, SceneObject, write_jsonl
+from rlbam.world.simulator import simulate
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -10,9 +10,9 @@ from typer.testing import CliRunner
 from rlbam import validation as v
 from rlbam.cli import app
 from rlbam.runtime.core import CoreConfig, DecisionCore
-from rlbam.saliency import ground_truth
-from rlbam.scene import TARGETS
-from rlbam.simulator import simulate
+from rlbam.world.saliency import ground_truth
+from rlbam.world.scene import TARGETS
+from rlbam.world.simulator import simulate
 
 RATE = 30.0
 
@@ -20,7 +20,7 @@ RATE = 30.0
 def perception_dies_log(path, seconds: float = 20.0, dies_at: float = 10.0, *, old_truth: bool = False):
     """The ROS node's decision records of a run whose perception stops at ``dies_at``: the EA-argmax
     oracle decides through the shared decision core; after perception stops the node keeps its last
-    scene (as /rlbam/scene does) and goes stale. The truth is that of the perception actually
+    scene (as /rlbam/world/scene does) and goes stale. The truth is that of the perception actually
     received (null once none is), or with ``old_truth`` the kept scene's (main's bag2jsonl)."""
     scenes = simulate("multiparty", seconds, 3)
     core = DecisionCore(v.OraclePolicy(), CoreConfig())

@@ -1,5 +1,5 @@
 """ROS 2 (and ROS 1) bags through rosbags, no ROS install (issue 21): bags written by rosbags' own
-writers from a simulated scene published as ROS4HRI (rlbam.runtime.sim_perception), with the
+writers from a simulated scene published as ROS4HRI (rlbam.runtime.ros.sim_perception), with the
 node's decision core deciding on it tick by tick, and perception dying midway; bag2jsonl turns
 them into scenes (checked against the simulator) and trials (no truth once perception stopped),
 which train (--scenes) and validate (--trials) take."""
@@ -12,11 +12,11 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.runtime.bag_io import typestore
-from rlbam.runtime.ros_bridge import build_parser, node_parts, resolve_options
-from rlbam.runtime.sim_perception import SimPerception
-from rlbam.scene import read_jsonl
-from rlbam.simulator import simulate
+from rlbam.runtime.ros.bag_io import typestore
+from rlbam.runtime.ros.bridge import build_parser, node_parts, resolve_options
+from rlbam.runtime.ros.sim_perception import SimPerception
+from rlbam.world.scene import read_jsonl
+from rlbam.world.simulator import simulate
 from rlbam.validation import OraclePolicy
 
 RATE = 30.0
@@ -25,7 +25,7 @@ runner = CliRunner()
 
 def write_bag(path, kind: str, seconds: float = 12.0, dies_at: float = 8.0, storage: str = "sqlite3"):
     """A recording as rosbag / ros2 bag would make it: perception at 30 Hz until ``dies_at``, the
-    node's /rlbam/scene and /rlbam/decision at 30 Hz all along. Returns the simulated scenes."""
+    node's /rlbam/world/scene and /rlbam/decision at 30 Hz all along. Returns the simulated scenes."""
     ros2 = kind == "ros2"
     store = typestore(ros2)
     T = store.types
@@ -90,7 +90,7 @@ def write_bag(path, kind: str, seconds: float = 12.0, dies_at: float = 8.0, stor
             age = round(now - last_tracked, 6)
             decision, _ = core.step(seen, clock_s=now, age_s=age, t=seen.t)
             record = decision.to_dict() | {"tick": k + 1, "age_s": age, "frame_id": "base_link"}
-            write("/rlbam/scene", "std_msgs/msg/String", T["std_msgs/msg/String"](data=seen.to_json()), tick_t)
+            write("/rlbam/world/scene", "std_msgs/msg/String", T["std_msgs/msg/String"](data=seen.to_json()), tick_t)
             write("/rlbam/decision", "std_msgs/msg/String", T["std_msgs/msg/String"](data=json.dumps(record)), tick_t + 0.001)
     return scenes
 

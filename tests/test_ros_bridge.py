@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlbam.observation import OBS_DIM, SLOT_DIM
-from rlbam.policy_file import MLPPolicy
+from rlbam.world.observation import OBS_DIM, SLOT_DIM
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS
-from rlbam.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene, target_index
+from rlbam.world.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene, target_index
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"
@@ -74,8 +74,8 @@ SCRIPT = textwrap.dedent(
     from geometry_msgs.msg import PointStamped, TransformStamped
     from std_msgs.msg import Bool, String
 
-    from rlbam.runtime import hri_msgs
-    from rlbam.runtime.ros_scene import yaw_quaternion
+    from rlbam.runtime.ros import hri_msgs
+    from rlbam.runtime.ros.scene import yaw_quaternion
 
     cfg = json.load(open(sys.argv[1]))
     rospy.init_node("rlbam_scripted_scene", disable_signals=True)
@@ -91,7 +91,7 @@ SCRIPT = textwrap.dedent(
 
     subs = [
         rospy.Subscriber("/rlbam/markers", MarkerArray, on_markers, queue_size=1000),
-        rospy.Subscriber("/rlbam/scene", String, lambda m: got["scenes"].append(m.data), queue_size=1000),
+        rospy.Subscriber("/rlbam/world/scene", String, lambda m: got["scenes"].append(m.data), queue_size=1000),
         rospy.Subscriber("/rlbam/decision", String, lambda m: got["decisions"].append(m.data), queue_size=1000),
         rospy.Subscriber("/look_at", PointStamped, lambda m: got["look_at"].append(
             [m.header.stamp.to_sec(), m.header.frame_id, m.point.x, m.point.y, m.point.z]), queue_size=1000),
@@ -322,7 +322,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
         procs.append(core)
         _wait_for_master(master, core, timeout=30.0)
         recorder = subprocess.Popen(
-            ["rosbag", "record", "--quiet", "-O", str(bag), "--regex", "/humans/.*|/tf|/tf_static|/rlbam/decision|/rlbam/scene"],
+            ["rosbag", "record", "--quiet", "-O", str(bag), "--regex", "/humans/.*|/tf|/tf_static|/rlbam/decision|/rlbam/world/scene"],
             env=env, stdout=logs["rosbag"], stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         procs.append(recorder)
         # the node as a robot engineer starts it: roslaunch, the package found through ROS_PACKAGE_PATH
@@ -359,7 +359,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     print(f"ROS end-to-end: {elapsed:.1f} s, {len(got['decisions'])} decisions, {len(got['look_at'])} look_at points")
 
     # --- the bundled hri_msgs definitions reproduce the ROS 1 MD5 sums of hri_msgs 0.9
-    from rlbam.runtime.hri_msgs import EXPECTED_MD5
+    from rlbam.runtime.ros.hri_msgs import EXPECTED_MD5
 
     assert got["md5"] == EXPECTED_MD5
 
@@ -377,7 +377,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     # --- one decision core: the published scene stream, replayed through rlbam's DecisionCore
     # with the node's options, gives the node's decisions tick for tick (issue 9's shared core)
     from rlbam.runtime.core import DecisionCore
-    from rlbam.runtime.ros_bridge import build_parser, core_config, resolve_options
+    from rlbam.runtime.ros.bridge import build_parser, core_config, resolve_options
 
     policy = MLPPolicy.load(policy_path)
     core = DecisionCore(policy, core_config(resolve_options(build_parser().parse_args(["--policy", "p"]))))
@@ -393,7 +393,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
         if d["t"] in scenes:
             ref, _ = core.step(scenes[d["t"]], clock_s=d["t"], age_s=d["age_s"], t=d["t"])
         else:
-            # the listener's /rlbam/scene subscription may connect after its /rlbam/decision one
+            # the listener's /rlbam/world/scene subscription may connect after its /rlbam/decision one
             # (ROS 1 connects each topic on its own); a stale decision (no perception yet) is
             # made without a scene, so it replays without one
             assert d["source"] == "stale", f"tick {tick}: the scene of a {d['source']!r} decision was not received"
@@ -526,12 +526,12 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     assert bag.is_file(), f"no bag; rosbag:\n{(tmp_path / 'rosbag.log').read_text()[-3000:]}"
     scenes_out, trials_out = tmp_path / "bag.scenes.jsonl", tmp_path / "bag.trials.jsonl"
     # bag2jsonl reads bags with rosbags, from the dev install (no ROS needed)
-    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros_bag", str(bag), "--scenes", str(scenes_out),
+    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros.bag", str(bag), "--scenes", str(scenes_out),
                            "--trials", str(trials_out), "--tracked-topic", "/humans/persons/tracked",
                            "--entering-s", str(ENTERING_S), "--leaving-s", str(LEAVING_S)],
                           env=env, capture_output=True, text=True, timeout=120)
     assert conv.returncode == 0, conv.stderr[-3000:]
-    from rlbam.scene import read_jsonl
+    from rlbam.world.scene import read_jsonl
 
     bag_scenes = list(read_jsonl(scenes_out))
     assert len(bag_scenes) >= 60
@@ -565,8 +565,8 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     assert report["analysis"]["n"] == ticks["trials"] >= 1 and ticks["checks"]["stale_not_scanning"] == 0
     # the truth is the EA argmax of the scene the node decided on (the known test policy is not
     # EA: it ignores proxemics, so its score here says nothing; that it is scored does)
-    from rlbam.saliency import ground_truth
-    from rlbam.scene import TARGETS
+    from rlbam.world.saliency import ground_truth
+    from rlbam.world.scene import TARGETS
 
     for tr in trials:
         if tr["truth"] is not None:
@@ -588,7 +588,7 @@ def test_bridge_end_to_end_on_a_real_roscore(ros_python, tmp_path):
     result = CliRunner().invoke(app, ["train", "--method", "vql", "--episodes", "30", "--scenes", str(grouped),
                                       "--out", str(tmp_path / "bag-run"), "--no-evaluate"])
     assert result.exit_code == 0, result.output
-    from rlbam.training import load_record
+    from rlbam.learning.training import load_record
 
     assert load_record(tmp_path / "bag-run").training.episodes == 30
 
@@ -653,7 +653,7 @@ def test_disable_attention_manager_calls_the_service_with_disabled(ros_python, t
         procs.append(server)
         assert server.stdout.readline().strip() == "READY", server.stderr.read()[-2000:]
         bridge = subprocess.Popen(
-            [ros_python, "-m", "rlbam.runtime.ros_bridge", "--policy", str(policy_path), "--bundled-msgs",
+            [ros_python, "-m", "rlbam.runtime.ros.bridge", "--policy", str(policy_path), "--bundled-msgs",
              "--disable-attention-manager", "--exit-after", "1.5"],
             env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         procs.append(bridge)

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from rlbam.runtime.ros_bridge import PARAM_DEFAULTS, build_parser, not_ros_python_message, resolve_options
-from rlbam.runtime.ros_scene import (
+from rlbam.runtime.ros.bridge import PARAM_DEFAULTS, build_parser, not_ros_python_message, resolve_options
+from rlbam.runtime.ros.scene import (
     GESTURE_ARMS_CROSSED,
     GESTURE_OTHER,
     GESTURE_WAVING,
@@ -15,7 +15,7 @@ from rlbam.runtime.ros_scene import (
     pose_from_transform,
     yaw_quaternion,
 )
-from rlbam.scene import Scene
+from rlbam.world.scene import Scene
 
 DT = 1 / 30
 
@@ -287,7 +287,7 @@ def test_options_come_from_the_command_line_then_the_ros_params_then_the_default
 
 def test_without_rospy_the_message_gives_the_exact_command():
     text = not_ros_python_message(["--policy", "/tmp/p.npz", "--rate", "30"])
-    assert "-m rlbam.runtime.ros_bridge --policy /tmp/p.npz --rate 30" in text
+    assert "-m rlbam.runtime.ros.bridge --policy /tmp/p.npz --rate 30" in text
     assert "--system-site-packages" in text
 
 
@@ -298,7 +298,7 @@ def test_rlbam_ros_without_rospy_prints_the_command_for_the_ros_python(tmp_path,
     from typer.testing import CliRunner
 
     from rlbam.cli import app
-    from rlbam.policy_file import MLPPolicy
+    from rlbam.agents.policy_file import MLPPolicy
 
     real_find_spec = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "rospy" else real_find_spec(name, *a))
@@ -309,7 +309,7 @@ def test_rlbam_ros_without_rospy_prints_the_command_for_the_ros_python(tmp_path,
     assert result.exit_code == 2
     text = result.output
     assert "cannot import rospy" in text and "--system-site-packages" in text
-    expected = (f"{tmp_path / 'venv' / 'bin' / 'python'} -m rlbam.runtime.ros_bridge --policy {policy} "
+    expected = (f"{tmp_path / 'venv' / 'bin' / 'python'} -m rlbam.runtime.ros.bridge --policy {policy} "
                 "--base-frame odom --disable-attention-manager --entering-s 1.5")
     assert expected in text
     missing = CliRunner().invoke(app, ["ros", "--policy", str(tmp_path / "nope.npz")])

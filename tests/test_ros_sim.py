@@ -27,7 +27,7 @@ LISTENER = textwrap.dedent(
     from geometry_msgs.msg import PointStamped
     from std_msgs.msg import String
 
-    from rlbam.runtime import hri_msgs
+    from rlbam.runtime.ros import hri_msgs
 
     seconds, tracked_topic = float(sys.argv[1]), sys.argv[2]
     rospy.init_node("rlbam_listener", disable_signals=True)
@@ -69,7 +69,7 @@ def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[st
         procs.append(core)
         _wait_for_master(master, core, timeout=30.0)
         procs.append(subprocess.Popen(["rosbag", "record", "--quiet", "-O", str(bag), "--regex",
-                                       "/humans/.*|/tf|/tf_static|/rlbam/decision|/rlbam/scene"],
+                                       "/humans/.*|/tf|/tf_static|/rlbam/decision|/rlbam/world/scene"],
                                       stdout=logs["rosbag"], **popen))
         node = subprocess.Popen(["roslaunch", "--wait", "rlbam", "gaze.launch", f"policy:={policy}", "bundled_msgs:=true",
                                  "exit_after:=120", *launch_args], stdout=logs["node"], cwd=cwd, **popen)
@@ -80,7 +80,7 @@ def run_session(tmp_path: Path, ros_python: str, policy: Path, sim_args: list[st
                                stderr=logs["node"], start_new_session=True)
         procs.append(lis)
         time.sleep(3.0)  # the node and the listener connect before perception starts
-        sim = subprocess.Popen([ros_python, "-m", "rlbam.runtime.ros_sim", *sim_args], stdout=logs["sim"], **popen)
+        sim = subprocess.Popen([ros_python, "-m", "rlbam.runtime.ros.sim", *sim_args], stdout=logs["sim"], **popen)
         procs.append(sim)
         view_frames = watch_view(view_port, 3.0) if view_port else []
         out, _ = lis.communicate(timeout=listen_s + 60)
@@ -171,7 +171,7 @@ def test_ros_sim_drives_the_node_and_its_death_makes_it_stale(ros_python, tmp_pa
     assert onset["age_s"] > 0.5  # the node's own clock: stale past its limit, not before
     # the recording: perception for 6 s, then none; the stale ticks get no truth
     scenes, trials = tmp_path / "sim.scenes.jsonl", tmp_path / "sim.trials.jsonl"
-    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros_bag", str(got["bag"]), "--scenes", str(scenes),
+    conv = subprocess.run([sys.executable, "-m", "rlbam.runtime.ros.bag", str(got["bag"]), "--scenes", str(scenes),
                            "--trials", str(trials)], capture_output=True, text=True, timeout=120)
     assert conv.returncode == 0, conv.stderr
     assert "Warning" not in conv.stderr  # no tf2 warning on a clean bag

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlbam.policy_file import MLPPolicy
+from rlbam.agents.policy_file import MLPPolicy
 
 from polling import wait_for
 

@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from rlbam import jsonio
-from rlbam.run_record import RUN_FORMAT, V1_FORMAT, RecordError, RunRecord, results_hash
-from rlbam.run_store import RunStore
+from rlbam.files import jsonio
+from rlbam.files.run_record import RUN_FORMAT, V1_FORMAT, RecordError, RunRecord, results_hash
+from rlbam.files.run_store import RunStore
 from rlbam.study.grid import StudyConfig
-from rlbam.training import TrainConfig, train_spec
+from rlbam.learning.training import TrainConfig, train_spec
 from run_records import make_record, spec_for
 
 

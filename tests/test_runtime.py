@@ -16,12 +16,12 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy
+from rlbam.world.observation import OBS_DIM
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.loop import RuntimeConfig, RunStats, run
 from rlbam.runtime.sinks import JsonlSink, RunLog
 from rlbam.runtime.sources import JsonlSource, ReplaySource, SimulatorSource, SkippedFrame, parse_line
-from rlbam.scene import ACTIVITIES, TARGETS, Person, Scene, read_jsonl
+from rlbam.world.scene import ACTIVITIES, TARGETS, Person, Scene, read_jsonl
 
 runner = CliRunner()
 PERIOD = 1.0 / 30.0
@@ -441,7 +441,7 @@ def test_simulator_source_is_what_rlbam_simulate_writes(tmp_path):
     out = tmp_path / "sim.jsonl"
     args = ["--seconds", "2", "--seed", "5", "--miss-rate", "0.2", "--orientation-sigma", "10"]
     assert runner.invoke(app, ["simulate", "-s", "multiparty", "--persons", "4", "--out", str(out), *args]).exit_code == 0
-    from rlbam.perception import PerceptionNoise
+    from rlbam.world.perception import PerceptionNoise
 
     source = SimulatorSource("multiparty", 2, 5, PerceptionNoise(miss_rate=0.2, orientation_sigma_deg=10), n_persons=4)
     assert [s.to_json() for s in source.frames()] == [s.to_json() for s in read_jsonl(out)]
@@ -613,8 +613,8 @@ def test_runtime_imports_numpy_only(tmp_path):
         import io
         import numpy as np
         import rlbam.runtime.loop, rlbam.runtime.sources, rlbam.runtime.sinks, rlbam.runtime.decision
-        from rlbam.observation import OBS_DIM
-        from rlbam.policy_file import MLPPolicy
+        from rlbam.world.observation import OBS_DIM
+        from rlbam.agents.policy_file import MLPPolicy
         from rlbam.runtime.loop import RuntimeConfig, run
         from rlbam.runtime.sinks import JsonlSink
         from rlbam.runtime.sources import SimulatorSource

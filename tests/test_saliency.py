@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rlbam.saliency import (
+from rlbam.world.saliency import (
     PAPER,
     saliencies,
     SaliencyProfile,
@@ -18,8 +18,8 @@ from rlbam.saliency import (
     reward_core,
     update_eam,
 )
-from rlbam.saliency import best as best_of
-from rlbam.scene import ACTIVITIES, TARGETS, Person, Scene, SceneObject
+from rlbam.world.saliency import best as best_of
+from rlbam.world.scene import ACTIVITIES, TARGETS, Person, Scene, SceneObject
 
 
 def P(slot, x, activity="idle", theta=0.0, eam=0.0, y=0.0):

@@ -9,10 +9,10 @@ from typer.testing import CliRunner
 
 import rlbam  # noqa: F401  (registers the environments)
 from rlbam.cli import app
-from rlbam.file_kinds import detect
-from rlbam.policy_file import MLPPolicy
-from rlbam.profile_file import profile_of
-from rlbam.training import TrainConfig, train_and_save
+from rlbam.learning.file_kinds import detect
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.world.profile_file import profile_of
+from rlbam.learning.training import TrainConfig, train_and_save
 
 runner = CliRunner()
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rlbam.scene import ACTIVITIES, TARGETS, Scene, SceneError, iter_jsonl, parse_scene, read_jsonl, write_jsonl
+from rlbam.world.scene import ACTIVITIES, TARGETS, Scene, SceneError, iter_jsonl, parse_scene, read_jsonl, write_jsonl
 
 GOOD = {
     "t": 1.5,
@@ -182,7 +182,7 @@ def test_every_valid_scene_loads_and_round_trips(doc):
 
 
 def test_scenes_built_in_code_are_checked_too():
-    from rlbam.scene import Person
+    from rlbam.world.scene import Person
 
     with pytest.raises(SceneError) as info:  # a seventh slot: only in a scene told it has more
         Scene((Person(slot=9, x=1.0, y=0.0, activity="idle"),))

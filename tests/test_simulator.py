@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.saliency import PAPER, ground_truth, update_eam
-from rlbam.scene import ACTIVITIES, MAX_PERSONS, TARGETS, Scene, read_jsonl
-from rlbam.simulator import SCENARIOS, SENSOR_RANGE_M, sample_frames, simulate
+from rlbam.world.saliency import PAPER, ground_truth, update_eam
+from rlbam.world.scene import ACTIVITIES, MAX_PERSONS, TARGETS, Scene, read_jsonl
+from rlbam.world.simulator import SCENARIOS, SENSOR_RANGE_M, sample_frames, simulate
 
 SECONDS = 12.0
 

@@ -15,9 +15,9 @@ from rlbam.runtime.gaze_metrics import reaction_times, switches, switches_per_mi
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sources import ReplaySource, perceive_stream
 from rlbam.runtime.stability import NO_FILTER, OFF, CueFilter, CueFilterConfig, GazeHold, StabilityConfig
-from rlbam.saliency import ground_truth
-from rlbam.scene import Person, Scene
-from rlbam.simulator import simulate
+from rlbam.world.saliency import ground_truth
+from rlbam.world.scene import Person, Scene
+from rlbam.world.simulator import simulate
 from rlbam.validation import DEFAULT_NOISE
 
 REPO = Path(__file__).resolve().parents[1]
@@ -146,7 +146,7 @@ def test_a_big_q_margin_and_a_vanished_target_switch_at_once():
 
 
 def test_core_falls_back_when_nobody_is_present_even_with_an_object():
-    from rlbam.scene import SceneObject
+    from rlbam.world.scene import SceneObject
 
     core = DecisionCore(EAPolicy())
     d, latency = core.step(Scene(object=SceneObject(1.0, 0.0)), clock_s=0.0)
@@ -222,7 +222,7 @@ def test_metrics_on_a_known_sequence():
 
 
 def test_the_launch_file_exposes_every_parameter_with_the_nodes_defaults():
-    from rlbam.runtime.ros_bridge import PARAM_DEFAULTS
+    from rlbam.runtime.ros.bridge import PARAM_DEFAULTS
 
     root = ET.parse(REPO / "launch" / "gaze.launch").getroot()
     args = {a.get("name"): a.get("default") for a in root.findall("arg")}
@@ -245,7 +245,7 @@ def test_the_launch_file_exposes_every_parameter_with_the_nodes_defaults():
 
 
 def test_node_options_map_onto_the_core_and_name_the_option():
-    from rlbam.runtime.ros_bridge import build_parser, core_config, resolve_options
+    from rlbam.runtime.ros.bridge import build_parser, core_config, resolve_options
 
     options = resolve_options(build_parser().parse_args(["--policy", "p"]))
     config = core_config(options)

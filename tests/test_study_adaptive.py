@@ -183,10 +183,10 @@ def test_toml_sets_the_sweep(tmp_path):
 
 
 def test_store_records_the_variant(tmp_path):
-    from rlbam.study.store import StudyStore
+    from rlbam.files.run_store import RunStore
 
     spec = next(s for s in StudyConfig(tau_sweep=(30,), seeds=(0,)).specs() if s.variant)
-    store = StudyStore(tmp_path)
+    store = RunStore(tmp_path)
     store.write(spec, make_record("mol", "hab", 0, spec=spec))
     assert store.load(spec)["variant"] == "tau30" and store.record(spec).variant == "tau30"
     assert json.loads(store.path(spec).read_text())["variant"] == "tau30"

@@ -7,7 +7,7 @@ without building run records (tests/test_study_stats.py checks the claims on who
 
 from __future__ import annotations
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.study import claims, stats
 from rlbam.study.claims import FAILS, HOLDS, NOT_SIGNIFICANT, NOT_TESTABLE, ClaimData
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.run_store import RunStore
+from rlbam.files.run_store import RunStore
 from run_records import make_record, spec_for
 
 RUNS = [("dql", "eps", 0), ("dql", "hab", 0), ("vql", "eps", 1)]

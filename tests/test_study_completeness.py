@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from rlbam.data import load_test_states
+from rlbam.world.data import load_test_states
 from rlbam.envs.gaze import GazeEnv, Trial
-from rlbam.observation import scene_key
+from rlbam.world.observation import scene_key
 from rlbam.reporting.document import Doc, render_markdown
 from rlbam.study import completeness
-from rlbam.train_config import TrainConfig
+from rlbam.learning.train_config import TrainConfig
 
 
 def runs_of(seeds, methods=("dql", "vql", "mol")):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.study import stats
 from rlbam.study.differences import differences
 

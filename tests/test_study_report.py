@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.study import claims, figures, report
 from run_records import run_dict
 

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from rlbam.cli import app
 from rlbam.study.grid import StudyConfig, build_config, load_toml
 from rlbam.study.runner import plan_jobs, run_study
-from rlbam.study.store import StudyStore
+from rlbam.files.run_store import RunStore
 from run_records import make_record
 
 TINY = dict(methods=("dql", "vql", "mol"), modes=("eps", "hab"), seeds=(0,), episodes=40, iterations=1, heldout=0)
@@ -38,7 +38,7 @@ def test_a_changed_config_gets_new_hashes_and_never_reuses_results(tmp_path):
     assert [s.hash for s in a] == [s.hash for s in c]
     hab = [i for i, s in enumerate(a) if s.mode == "hab"]
     assert all(a[i].hash != b[i].hash for i in hab)
-    store = StudyStore(tmp_path)
+    store = RunStore(tmp_path)
     store.write(a[0], make_record("dql", "eps", 0, spec=a[0]))
     assert store.is_done(a[0]) and not store.is_done(StudyConfig(**{**TINY, "episodes": 41}).specs()[0])
     assert store.stale(b) == [store.path(a[0])] or a[0].hash == b[0].hash

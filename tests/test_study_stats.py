@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.study import baselines, claims, differences, stats, summary
 from run_records import make_record, run_dict
 
@@ -44,7 +44,7 @@ BASELINES = {
 
 
 def make_run(method, mode, seed, values, episodes=200):
-    """One run record (rlbam.run_record, built by run_records) from a dict of metric values."""
+    """One run record (rlbam.files.run_record, built by run_records) from a dict of metric values."""
     sr = values["success_rate"]
     metrics = {
         "episodes": 1020, "first_gaze_accuracy": values["first_gaze_accuracy"], "success_rate": sr,

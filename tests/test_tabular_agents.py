@@ -8,8 +8,8 @@ import pytest
 from rlbam.agents.mol import MOLAgent, MOLConfig
 from rlbam.agents.vql import VQLAgent, VQLConfig
 from rlbam.envs import GazeEnv, GazeMOEnv, tabular_key
-from rlbam.exploration import ExplorationConfig, make_exploration
-from rlbam.scene import N_ACTIONS
+from rlbam.learning.exploration import ExplorationConfig, make_exploration
+from rlbam.world.scene import N_ACTIONS
 
 ALPHA, GAMMA = 0.1, 0.988
 

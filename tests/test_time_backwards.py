@@ -6,13 +6,13 @@ import dataclasses
 
 import numpy as np
 
-from rlbam.perception import NOISE_FREE
-from rlbam.policy_file import MLPPolicy
+from rlbam.world.perception import NOISE_FREE
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.decision import LookAtConfig, look_at_point
 from rlbam.runtime.loop import RuntimeConfig, run
 from rlbam.runtime.sources import ReplaySource, SimulatorSource
-from rlbam.scene import TARGETS, Scene
+from rlbam.world.scene import TARGETS, Scene
 
 
 class _Sink:

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from rlbam import training
+from rlbam.learning import training
 from rlbam.agents.dql import DQLAgent
 from rlbam.agents.mol import MOLAgent
 from rlbam.agents.vql import VQLAgent, VQLConfig
 from rlbam.cli import app
 from rlbam.envs import GazeMOEnv
-from rlbam.exploration import ExplorationConfig, make_exploration
-from rlbam.run_record import RunRecord
-from rlbam.training import TrainConfig, is_complete, load_agent, load_record, save_run, train, train_many
+from rlbam.learning.exploration import ExplorationConfig, make_exploration
+from rlbam.files.run_record import RunRecord
+from rlbam.learning.training import TrainConfig, is_complete, load_agent, load_record, save_run, train, train_many
 
 runner = CliRunner()
 
@@ -230,7 +230,7 @@ def test_interrupted_run_leaves_nothing_that_looks_complete(tmp_path):
 
 
 def test_failure_while_saving_leaves_no_record(tmp_path, monkeypatch):
-    from rlbam import run_store
+    from rlbam.files import run_store
 
     result = train(TrainConfig(method="vql", episodes=20, protocol="seen", scenes="test"))
     written = []

@@ -10,14 +10,14 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from rlbam.data import load_test_states
-from rlbam.data.draws import DRAW_SEEDS, FACTOR_STATES, K, check_draw_seeds, draw_one, factor_cells, load_draws
+from rlbam.world.data import load_test_states
+from rlbam.world.data.draws import DRAW_SEEDS, FACTOR_STATES, K, check_draw_seeds, draw_one, factor_cells, load_draws
 from rlbam.envs.gaze import GazeEnv, Trial
-from rlbam.hard_scenes import HARD_RULES, hard_scene, hard_scenes, rule_decides
-from rlbam.saliency import deciding_factor, ranking
-from rlbam.scene import OBJECT, Person, Scene
-from rlbam.training_distribution import factor_label, summarize, trial_factor
-from rlbam.training_scenes import (EMPTY_ROOM_SHARE, HARD_SHARES, PERSON_SHARES, HeldOutIndex, check_hard_shares,
+from rlbam.world.hard_scenes import HARD_RULES, hard_scene, hard_scenes, rule_decides
+from rlbam.world.saliency import deciding_factor, ranking
+from rlbam.world.scene import OBJECT, Person, Scene
+from rlbam.world.training_distribution import factor_label, summarize, trial_factor
+from rlbam.world.training_scenes import (EMPTY_ROOM_SHARE, HARD_SHARES, PERSON_SHARES, HeldOutIndex, check_hard_shares,
                                    check_held_out_scenes, held_out_named, stratified_scenes)
 
 
@@ -138,13 +138,13 @@ def test_the_k_draws_and_the_stress_set_are_held_out_too():
 
 
 def test_a_held_out_run_refuses_a_scene_file_holding_a_test_state(tmp_path):
-    from rlbam.training import TrainConfig, make_env
+    from rlbam.learning.training import TrainConfig, make_env
 
     state = load_test_states()[12]
     other = _moved(state.scene, 0.5)
     path = tmp_path / "scenes.jsonl"
     path.write_text("\n".join(s.to_json() for s in [_moved(state.scene, 1e-9)] * 10 + [other] * 10) + "\n")
-    from rlbam.user_scenes import scene_file_spec
+    from rlbam.world.user_scenes import scene_file_spec
 
     config = TrainConfig(method="vql", episodes=5, scenes="file", env={"scene_file": scene_file_spec(path, 0.2, 0)})
     with pytest.raises(ValueError, match=state.id):
@@ -175,7 +175,7 @@ def test_every_draw_has_states_of_every_hard_factor_and_no_state_twice():
 
 
 def test_draw_seeds_are_apart_from_every_pool_seed():
-    from rlbam.data import draws as draws_module
+    from rlbam.world.data import draws as draws_module
     from rlbam.envs.crowd import CROWD_HELDOUT_SEED
     from rlbam.envs.gaze import HELDOUT_SIM_SEED
 
@@ -188,7 +188,7 @@ def test_draw_seeds_are_apart_from_every_pool_seed():
 
 def test_evaluation_scores_the_draws_overall_and_per_factor():
     from rlbam.agents.baselines import RuleBasedController
-    from rlbam.evaluation import evaluate
+    from rlbam.learning.evaluation import evaluate
 
     out = evaluate(RuleBasedController(), iterations=1, draws=K)
     d = out["draws"]
@@ -209,7 +209,7 @@ def test_trial_factor_is_the_deciding_factor(pool):
 
 
 def test_a_run_record_holds_its_training_distribution(tmp_path):
-    from rlbam.training import TrainConfig, load_record, train_and_save
+    from rlbam.learning.training import TrainConfig, load_record, train_and_save
 
     config = TrainConfig(method="vql", mode="hab", seed=2, episodes=400)
     result = train_and_save(config, tmp_path)
@@ -225,7 +225,7 @@ def test_a_run_record_holds_its_training_distribution(tmp_path):
 
 
 def test_scene_pool_settings_are_checked_and_named():
-    from rlbam.training import TrainConfig
+    from rlbam.learning.training import TrainConfig
 
     assert TrainConfig().scene_pool == "stratified" and TrainConfig(protocol="seen").scene_pool == "stratified"
     with pytest.raises(ValueError, match="scene_pool"):
@@ -244,7 +244,7 @@ def test_scene_pool_settings_are_checked_and_named():
 
 # -- the report ------------------------------------------------------------------------------------
 def test_a_study_report_shows_the_training_scenes_the_draws_and_both_pools(tmp_path):
-    from rlbam.evaluation import baselines
+    from rlbam.learning.evaluation import baselines
     from rlbam.study.grid import build_config
     from rlbam.study.report import write_report
     from rlbam.study.runner import run_study
@@ -267,7 +267,7 @@ def test_a_study_report_shows_the_training_scenes_the_draws_and_both_pools(tmp_p
 
 def test_the_set_network_trains_on_the_run_s_scene_pool_beside_its_crowds():
     from rlbam.envs.crowd import CrowdGazeEnv
-    from rlbam.simulator import sample_frames
+    from rlbam.world.simulator import sample_frames
 
     new = CrowdGazeEnv("sim", sim_frames=300, crowd_frames=20, sim_seed=1)
     old = CrowdGazeEnv("sim", sim_frames=300, crowd_frames=20, sim_seed=1, scene_pool="pool-2000")
@@ -281,7 +281,7 @@ def test_rlbam_train_takes_the_pool_and_the_hard_shares(tmp_path):
     from typer.testing import CliRunner
 
     from rlbam.cli import app
-    from rlbam.training import load_record
+    from rlbam.learning.training import load_record
 
     runner = CliRunner()
     out = tmp_path / "run"

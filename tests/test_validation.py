@@ -12,13 +12,14 @@ from scipy import stats
 from statsmodels.stats.proportion import proportion_confint
 from typer.testing import CliRunner
 
-from rlbam import paper, validation as v
+from rlbam.reporting import paper
+from rlbam import validation as v
 from rlbam.cli import app
-from rlbam.observation import OBS_DIM
-from rlbam.perception import NOISE_FREE, PerceptionNoise
-from rlbam.policy_file import MLPPolicy
-from rlbam.saliency import ground_truth
-from rlbam.scene import TARGETS
+from rlbam.world.observation import OBS_DIM
+from rlbam.world.perception import NOISE_FREE, PerceptionNoise
+from rlbam.agents.policy_file import MLPPolicy
+from rlbam.world.saliency import ground_truth
+from rlbam.world.scene import TARGETS
 
 runner = CliRunner()
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlbam.observation import OBS_DIM
-from rlbam.policy_file import MLPPolicy
+from rlbam.world.observation import OBS_DIM
+from rlbam.agents.policy_file import MLPPolicy
 from rlbam.reporting.document import render_markdown
 from rlbam.validation import ValidationConfig, analyse, draw_trials, run_trials
 from rlbam.validation.report import build_report

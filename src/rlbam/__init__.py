@@ -1,7 +1,9 @@
 """rlbam: teach a social robot where to look (RLBAM, reinforcement learning with habituation).
 
-The data flows one way: scene -> saliency -> simulator/perception -> envs -> agents ->
-training/evaluation -> study -> runtime. Importing ``rlbam`` registers the Gymnasium
+The data flows one way, and the packages are its layers (each may import only those before it;
+tests/test_imports.py holds the order): files -> reporting -> world (scene, saliency, simulator,
+perception, observation) -> envs -> agents -> learning (exploration, training, evaluation,
+export) -> runtime (and runtime.ros) -> study -> validation -> cross_profile -> cli. Importing ``rlbam`` registers the Gymnasium
 environments ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` (entry points are strings, so nothing
 below is imported until an environment is made).
 """

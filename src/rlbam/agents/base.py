@@ -1,7 +1,7 @@
 """The learner contract: what training, evaluation, the study and export may use of a learner.
 
 A learner is a thin piece on top of one common layer (as in Stable-Baselines3): the training
-loop (``rlbam.training``) owns episodes, exploration and records; the learner only picks
+loop (``rlbam.learning.training``) owns episodes, exploration and records; the learner only picks
 actions and learns from transitions. Every learner (DQL, VQL, MOL, the crowd set network)
 implements :class:`Learner`; the lockstep loop drives them through :class:`LearnerBatch`
 (DQL stacks the weights of its rows, the others run their rows one after another in

@@ -25,10 +25,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from rlbam import tokens as tk
-from rlbam.observation import ACT, D_MAX, DIST, OBJECT_OFFSET, ORIENT, SLOT_DIM, ZONE
-from rlbam.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
-from rlbam.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
+from rlbam.world import tokens as tk
+from rlbam.world.observation import ACT, D_MAX, DIST, OBJECT_OFFSET, ORIENT, SLOT_DIM, ZONE
+from rlbam.world.saliency import ORIENTATION_LEVELS, PAPER, ZONES, SaliencyProfile
+from rlbam.world.scene import ACTIVITIES, MAX_PERSONS, N_ACTIONS, OBJECT
 
 _PASSIVE = ACTIVITIES.index("passive")
 
@@ -105,14 +105,14 @@ class RuleBasedController(SOnlyController):
                 cue, distance = prio("passive"), float(obs[OBJECT_OFFSET + 2]) * D_MAX
             else:
                 cue, distance = rest, np.inf
-            # the same order as rlbam.saliency's ground truth: EA, cue priority, distance, slot
+            # the same order as rlbam.world.saliency's ground truth: EA, cue priority, distance, slot
             keys.append((-round(float(scores[a]), 9), cue, distance, int(a)))
         return min(keys)[3]
 
 
 class CrowdRuleBasedController(_SaliencyTables):
     """The paper's rule-based controller (:class:`RuleBasedController`) reading token
-    observations (:mod:`rlbam.tokens`) instead of the 131-vector, so that it scores scenes of
+    observations (:mod:`rlbam.world.tokens`) instead of the 131-vector, so that it scores scenes of
     any number of persons (docs/design.md#crowds-beyond-six): F + P(d) + O(theta) per present
     person, the object's joint attention, the environment's constant; the ground truth's tie
     rules with the slot order given by the token order. On the paper's 8 targets it chooses

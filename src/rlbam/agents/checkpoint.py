@@ -1,6 +1,6 @@
 """One checkpoint format for every learner: ``rlbam-checkpoint/1`` (docs/design.md#checkpoints).
 
-A checkpoint is one ``.npz`` (written by :func:`rlbam.npz_file.write`, atomically) holding
+A checkpoint is one ``.npz`` (written by :func:`rlbam.files.npz_file.write`, atomically) holding
 
 * ``meta``: a JSON record ``{"format": "rlbam-checkpoint/1", "learner": NAME, "config": {...},
   "state": {...}}`` -- the learner's method name (the registry's key), its config dataclass as a
@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam import npz_file
+from rlbam.files import npz_file
 
 FORMAT = "rlbam-checkpoint/1"
 #: The array kinds a checkpoint may hold: numbers, and strings (the tabular keys, decimal).
@@ -110,7 +110,7 @@ def _record(data: Any, path: str | Path) -> dict[str, Any]:
     if fmt is None:
         raise npz_file.NpzFileError(path, "meta.format", f"missing: not an rlbam checkpoint (expected {FORMAT!r})")
     if fmt != FORMAT:
-        from rlbam.policy_file import FORMAT as MLP_FORMAT, SET_FORMAT
+        from rlbam.agents.policy_file import FORMAT as MLP_FORMAT, SET_FORMAT
 
         if fmt in (MLP_FORMAT, SET_FORMAT):
             raise npz_file.NpzFileError(path, "meta.format", f"{fmt!r} is an exported policy file, not a training "
@@ -133,7 +133,7 @@ def learner_of(path: str | Path) -> str:
 
 def read(path: str | Path, learner: str | None = None) -> Checkpoint:
     """The checkpoint in ``path`` (either layout); with ``learner``, refused unless it is that
-    learner's. A damaged file is one :class:`~rlbam.npz_file.NpzFileError` naming the part."""
+    learner's. A damaged file is one :class:`~rlbam.files.npz_file.NpzFileError` naming the part."""
     with npz_file.open_npz(path) as data:
         meta = _record(data, path)
         if "format" not in meta:

@@ -29,7 +29,7 @@ import numpy as np
 
 from rlbam.agents.tabular import TabularAgent, validate_common
 from rlbam.envs.gaze import N_OBJECTIVES
-from rlbam.scene import N_ACTIONS
+from rlbam.world.scene import N_ACTIONS
 
 
 @dataclass

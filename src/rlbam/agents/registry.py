@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rlbam import npz_file
+from rlbam.files import npz_file
 from rlbam.agents import checkpoint
 from rlbam.agents.base import Learner, LearnerBatch, OneByOne
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig

@@ -2,7 +2,7 @@
 
 The paper's future work (Sec. VII): beyond six persons the fixed 131-input MLP has no place for
 a seventh; "graph-based state representations that scale linearly with participant count" do.
-Here every gaze target is a token (:mod:`rlbam.tokens`) and one network scores each:
+Here every gaze target is a token (:mod:`rlbam.world.tokens`) and one network scores each:
 
     e_i = phi(x_i)                               per token, shared weights (D -> 64 -> 64, ReLU)
     c   = [max_j e_j, mean_j e_j, sum_j e_j / 6] over the present tokens only
@@ -16,7 +16,7 @@ checkpoint): a target network refreshed every N episodes, Huber loss, Adam, one 
 per env step, the TD target
 ``r + gamma * max_{a' present} Q_target(s', a')`` bootstrapping through truncation. Exploration
 is epsilon-greedy over the present targets. PyTorch is the reference learner;
-:class:`rlbam.policy_file.SetPolicy` is the numpy forward that runs on the robot.
+:class:`rlbam.agents.policy_file.SetPolicy` is the numpy forward that runs on the robot.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ from rlbam.agents.dql.config import DQLConfig, check_replay_settings
 from rlbam.agents.dql.core import ReplayAgent
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.threads import limit_threads
-from rlbam.checks import check_int, is_int
-from rlbam.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
-from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
-from rlbam.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
+from rlbam.files.checks import check_int, is_int
+from rlbam.agents.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
+from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
+from rlbam.world.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
 
 
 
@@ -238,8 +238,8 @@ class SetQAgent(ReplayAgent):
         return self._core.select(np.asarray(obs).reshape(1, -1), (epsilon,))[0]
 
     def to_policy(self) -> Any:
-        """The greedy policy as a :class:`~rlbam.policy_file.SetPolicy` (numpy only, for the robot)."""
-        from rlbam.policy_file import SetPolicy
+        """The greedy policy as a :class:`~rlbam.agents.policy_file.SetPolicy` (numpy only, for the robot)."""
+        from rlbam.agents.policy_file import SetPolicy
 
         return SetPolicy(self.params(), max_persons=self.config.max_persons,
                          meta={"source": "rlbam SET", "config": asdict(self.config), "steps": self.steps})

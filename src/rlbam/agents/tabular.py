@@ -24,9 +24,9 @@ import numpy as np
 
 from rlbam.agents.checkpoint import Checkpointed
 from rlbam.agents.policy import greedy_random_ties
-from rlbam.checks import check_int, check_number
-from rlbam.observation import GAZE_OFFSET, scene_key
-from rlbam.scene import N_ACTIONS
+from rlbam.files.checks import check_int, check_number
+from rlbam.world.observation import GAZE_OFFSET, scene_key
+from rlbam.world.scene import N_ACTIONS
 
 _SCENE_CACHE_MAX = 200_000  # distinct scenes cached before the cache is cleared (memory bound)
 

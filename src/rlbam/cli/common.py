@@ -109,7 +109,7 @@ def option_message(message: str, options: dict[str, str]) -> str:
 
 def perception_noise(miss_rate: float, distance_sigma: float, activity_confusion: float, orientation_sigma: float):
     """The perception-noise model of the noise options; ValueError names the option."""
-    from rlbam.perception import PerceptionNoise
+    from rlbam.world.perception import PerceptionNoise
 
     try:
         return PerceptionNoise(
@@ -149,7 +149,7 @@ def profile_option(value: str | None, option: str = "--profile"):
     """--profile as a SaliencyProfile (None when not given); errors name the option and the key."""
     if value is None:
         return None
-    from rlbam.profile_file import resolve_profile
+    from rlbam.world.profile_file import resolve_profile
 
     try:
         return resolve_profile(value)
@@ -165,7 +165,7 @@ def scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) -
 
     if value in SOURCES and value != "file":
         return value, {}
-    from rlbam.user_scenes import scene_file_spec
+    from rlbam.world.user_scenes import scene_file_spec
 
     path = Path(value)
     if not path.is_file():
@@ -182,14 +182,14 @@ def scenes_option(value: str, test_fraction: float = 0.2, split_seed: int = 0) -
 
 
 def _kind(path):
-    from rlbam.file_kinds import detect
+    from rlbam.learning.file_kinds import detect
 
     return detect(path)
 
 
 def require_kind(path, wanted: str, allowed: tuple[str, ...], option: str, fail=None):
     """Fail, naming ``option``, with what to do when ``path`` is not of an ``allowed`` kind."""
-    from rlbam.file_kinds import advice
+    from rlbam.learning.file_kinds import advice
 
     kind = _kind(path)
     # an unrecognised file (damaged, truncated, foreign) is left to the loader, whose error names

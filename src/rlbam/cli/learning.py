@@ -41,8 +41,8 @@ def baselines(
     """
     from rich.progress import Progress
 
-    from rlbam.evaluation import baselines as run_baselines
-    from rlbam.atomic_io import write_json
+    from rlbam.learning.evaluation import baselines as run_baselines
+    from rlbam.files.atomic_io import write_json
 
     prof = profile_option(profile)
     scene_file = None
@@ -130,9 +130,9 @@ def train_command(
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from rlbam import training
+    from rlbam.learning import training
     from rlbam.agents.dql import DQLConfig
-    from rlbam.profile_file import env_settings
+    from rlbam.world.profile_file import env_settings
 
     prof = profile_option(profile)
     env: dict = {}
@@ -186,7 +186,7 @@ def train_command(
     except ValueError as exc:
         exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     out = out if out is not None else Path("runs") / config.name
-    from rlbam.run_store import RunStore
+    from rlbam.files.run_store import RunStore
 
     if (out / "study.json").is_file():
         exit_error(f"--out: {out} is a study directory; give rlbam train a folder of its own")
@@ -208,14 +208,14 @@ def train_command(
         TextColumn("steps {task.fields[steps]:.1f}"), TimeElapsedColumn(),
     )
     if source == "file":
-        from rlbam.user_scenes import load_part
+        from rlbam.world.user_scenes import load_part
 
         spec = env["scene_file"]
         n_train, n_test = (len(load_part(spec, part)) for part in ("train", "test"))
         console.print(f"scenes: {scenes} ({n_train} train, {n_test} held-out test; split seed {split_seed}, "
                       f"test fraction {test_fraction:g}; sha256 {spec['sha256'][:12]})")
     if prof is not None and "profile" in env:
-        from rlbam.profile_file import profile_digest
+        from rlbam.world.profile_file import profile_digest
 
         console.print(f"profile: {prof.name} (digest {profile_digest(prof)})")
     with Progress(*columns, console=console, transient=False) as bar:
@@ -303,16 +303,16 @@ def evaluate_command(
     out: Path | None = typer.Option(None, "--out", help="Where to write the evaluation as JSON (default: RUN/evaluation.json, or beside the checkpoint)."),
 ) -> None:
     """Score a trained agent greedily (docs/design.md#metrics): success, first gaze, steps, confidence, margin, certainty, transfer; per category; generalisation."""
-    from rlbam.atomic_io import write_json
-    from rlbam.evaluation import evaluate_for
-    from rlbam.export import load_checkpoint, resolve_checkpoint, train_config_of
-    from rlbam.profile_file import check_profile, profile_of, profile_of_env
+    from rlbam.files.atomic_io import write_json
+    from rlbam.learning.evaluation import evaluate_for
+    from rlbam.learning.export import load_checkpoint, resolve_checkpoint, train_config_of
+    from rlbam.world.profile_file import check_profile, profile_of, profile_of_env
 
     kind = require_kind(run, "agent", ("run", "checkpoint", "policy"), "RUN")
     train_config = None
     try:
         if kind.kind == "policy":
-            from rlbam.policy_file import MLPPolicy
+            from rlbam.agents.policy_file import MLPPolicy
 
             checkpoint = run
             agent = MLPPolicy.load(run)
@@ -414,8 +414,8 @@ def export_command(
     profile: str | None = typer.Option(None, "--profile", metavar="paper|FILE.toml", help="The saliency profile the model was trained with, stored in the policy file (default: the run's; for --from-sb3 or a checkpoint without its run record: paper)."),
 ) -> None:
     """Export a trained DQL for the robot: a numpy weights file (no torch there) that carries its saliency profile; ONNX as an option."""
-    from rlbam.export import export_numpy, export_onnx, load_checkpoint, policy_from_sb3, resolve_checkpoint, run_meta, train_config_of
-    from rlbam.profile_file import profile_of_env
+    from rlbam.learning.export import export_numpy, export_onnx, load_checkpoint, policy_from_sb3, resolve_checkpoint, run_meta, train_config_of
+    from rlbam.world.profile_file import profile_of_env
 
     given = profile_option(profile)
     try:
@@ -437,7 +437,7 @@ def export_command(
             agent = load_checkpoint(checkpoint)
             train_config = train_config_of(checkpoint)
             if train_config is not None and given is not None:
-                from rlbam.profile_file import check_profile
+                from rlbam.world.profile_file import check_profile
 
                 check_profile(profile_of_env(train_config.get("env")), given, False, "--profile",
                               hint="leave --profile out: the run's own profile is exported")
@@ -475,9 +475,9 @@ def crowd_command(
     """Score the set network: first-gaze accuracy on held-out 7..N-person crowds beside the paper's rule-based controller, and on the paper's 1-6 person scenes beside the MLP (docs/design.md#crowds-beyond-six)."""
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from rlbam.atomic_io import write_json
-    from rlbam.crowd_evaluation import compare
-    from rlbam.export import load_checkpoint, resolve_checkpoint
+    from rlbam.files.atomic_io import write_json
+    from rlbam.learning.crowd_evaluation import compare
+    from rlbam.learning.export import load_checkpoint, resolve_checkpoint
 
     try:
         checkpoint = resolve_checkpoint(run)

@@ -30,7 +30,7 @@ def profiles_command(
 
     Each profile gets its own study directory (OUT/PROFILE, as `rlbam study` writes it, resumable). The report lists the share of test states, stress states and fresh scenes per simulator scenario whose elicited-attention target changes between each pair of profiles, the cross-profile matrix (mean ± SD over seeds) and example scenes drawn with rlbam render (docs/design.md#culture-specific-profiles).
     """
-    from rlbam.saliency import PROFILE_NOTES, PROFILES, profile_summary
+    from rlbam.world.saliency import PROFILE_NOTES, PROFILES, profile_summary
 
     if list_only:
         for name, prof in PROFILES.items():
@@ -38,7 +38,7 @@ def profiles_command(
         return
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from rlbam.study.profiles import compare, load_config, run_profiles, slug, write_report
+    from rlbam.cross_profile.experiment import compare, load_config, run_profiles, slug, write_report
 
     try:
         config = load_config(config_file, profiles=parse_list(profiles), modes=parse_list(modes),

@@ -29,10 +29,10 @@ from rlbam.cli.common import (
     app,
     console,
 )
-from rlbam.jsonio import MAX_LINE_BYTES
+from rlbam.files.jsonio import MAX_LINE_BYTES
 from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.decision import MIN_CONFIDENCE, MIN_MARGIN
-from rlbam.runtime.ros_options import PARAM_DEFAULTS as _ROS_DEFAULTS
+from rlbam.runtime.ros.options import PARAM_DEFAULTS as _ROS_DEFAULTS
 from rlbam.runtime.sources import MAX_GAP_S as _MAX_GAP_S
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 
@@ -91,9 +91,9 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn], profile: str | Non
     The policy's own profile (its meta record) is what it runs with; ``profile`` (--profile)
     must have the same tables unless ``allow_mismatch``, and then replaces it.
     """
-    from rlbam.observation import OBS_DIM
-    from rlbam.policy_file import MLPPolicy, load_policy
-    from rlbam.profile_file import META_KEY, check_profile, profile_of
+    from rlbam.world.observation import OBS_DIM
+    from rlbam.agents.policy_file import MLPPolicy, load_policy
+    from rlbam.world.profile_file import META_KEY, check_profile, profile_of
 
     require_kind(path, "policy", ("policy",), "--policy", fail)
     try:
@@ -106,7 +106,7 @@ def _load_policy(path: Path, fail: Callable[[str], NoReturn], profile: str | Non
         own = profile_of(policy)
         given = None
         if profile is not None:
-            from rlbam.profile_file import resolve_profile
+            from rlbam.world.profile_file import resolve_profile
 
             given = resolve_profile(profile)
         chosen = check_profile(own, given, allow_mismatch)
@@ -245,7 +245,7 @@ def run_command(
     if log is not None and sink != "-" and (Path(sink).resolve() == log.resolve() or _same_file(sink, log)):
         _run_fail(f"--log: {log} is the --sink file; the decisions and the log would overwrite each other (give two files)")
     gaze_policy = _load_policy(policy, _run_fail, profile, allow_profile_mismatch)
-    from rlbam.scene import MAX_PERSONS
+    from rlbam.world.scene import MAX_PERSONS
 
     max_persons = int(getattr(gaze_policy, "max_persons", MAX_PERSONS))  # a set network's N
     if source == "sim:crowd" and max_persons <= MAX_PERSONS:
@@ -281,7 +281,7 @@ def run_command(
     if view:
         if not 0 <= view_port <= 65535:
             _run_fail(f"--view-port: must be 0..65535 (got {view_port})")
-        from rlbam.profile_file import profile_of
+        from rlbam.world.profile_file import profile_of
         from rlbam.runtime.live_view import LiveView, ViewSink, ViewSource
 
         try:
@@ -291,9 +291,9 @@ def run_command(
             _run_fail(f"--view-port: {exc} (pick another with --view-port, or 0 for any free port)")
         truth_of = None
         if is_sim:  # the simulator's true scenes, frame for frame with the perceived ones
-            from rlbam.saliency import ground_truth
-            from rlbam.scene import targets as _targets
-            from rlbam.simulator import simulate
+            from rlbam.world.saliency import ground_truth
+            from rlbam.world.scene import targets as _targets
+            from rlbam.world.simulator import simulate
 
             view_profile = profile_of(gaze_policy)
             true = {s.t: s for s in simulate(source[len("sim:"):], 10.0 if seconds is None else seconds, seed,
@@ -342,12 +342,12 @@ def ros_command(
 ) -> None:
     """Run the gaze policy on ARI through ROS 1: ROS4HRI (REP-155) perception in, /look_at out.
 
-    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision record as JSON on /rlbam/decision, the scene on /rlbam/scene and RViz markers on /rlbam/markers. Each tick goes through the decision core of rlbam run (stale after 0.5 s without perception, the cue filter, gaze stability, oversight; docs/design.md#gaze-stability); statistics go to rosout every 10 s and at shutdown. Also: roslaunch rlbam gaze.launch policy:=... with ROS_PACKAGE_PATH at the checkout. Every further option of python -m rlbam.runtime.ros_bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
+    Subscribes to the tracked ids, /humans/voices/<id>/is_speaking, /humans/bodies/<id>/gesture, /humans/faces/<id>/expression and the ids' TF frames; publishes geometry_msgs/PointStamped on /look_at (ARI's gaze manager follows it), the decision record as JSON on /rlbam/decision, the scene on /rlbam/world/scene and RViz markers on /rlbam/markers. Each tick goes through the decision core of rlbam run (stale after 0.5 s without perception, the cue filter, gaze stability, oversight; docs/design.md#gaze-stability); statistics go to rosout every 10 s and at shutdown. Also: roslaunch rlbam gaze.launch policy:=... with ROS_PACKAGE_PATH at the checkout. Every further option of python -m rlbam.runtime.ros.bridge (--entering-s, --leaving-s, --object-frame, --exit-after, ...; see its --help) is passed through. It must run under the Python that ROS 1 is built for; from another Python this prints the exact command to use.
     """
     import importlib.util
     import sys
 
-    from rlbam.runtime import ros_bridge
+    from rlbam.runtime.ros import bridge as ros_bridge
 
     if not policy.is_file():
         exit_error(f"--policy: no such file: {policy}")
@@ -356,7 +356,7 @@ def ros_command(
     if allow_profile_mismatch and profile is not None:
         import tempfile
 
-        from rlbam.profile_file import profile_digest, profile_of
+        from rlbam.world.profile_file import profile_digest, profile_of
 
         # the node reads its profile from the policy file: give it one that carries --profile
         chosen = profile_of(checked)
@@ -382,17 +382,17 @@ def ros_command(
 def ros_sim_command(ctx: typer.Context) -> None:
     """Publish a simulator scenario as ROS4HRI perception and TF in real time, to drive the gaze node without a robot.
 
-    [--scenario multiparty] [--seconds 60] [--seed 0] [--persons N] [--miss-rate ... --distance-sigma ... --activity-confusion ... --orientation-sigma ...] [--loop] [--tracked-topic ...] [--base-frame base_link] [--object-frame ...]: the tracked ids, is_speaking, gesture, expression and each person's TF frame, the topics rlbam ros reads, plus the simulator's true target as JSON on /rlbam/sim/truth. Runs under the ROS Python (like rlbam ros); from another Python this prints the exact command. python -m rlbam.runtime.ros_sim --help lists every option.
+    [--scenario multiparty] [--seconds 60] [--seed 0] [--persons N] [--miss-rate ... --distance-sigma ... --activity-confusion ... --orientation-sigma ...] [--loop] [--tracked-topic ...] [--base-frame base_link] [--object-frame ...]: the tracked ids, is_speaking, gesture, expression and each person's TF frame, the topics rlbam ros reads, plus the simulator's true target as JSON on /rlbam/sim/truth. Runs under the ROS Python (like rlbam ros); from another Python this prints the exact command. python -m rlbam.runtime.ros.sim --help lists every option.
     """
     import importlib.util
     import sys
 
-    from rlbam.runtime import ros_sim
+    from rlbam.runtime.ros import sim as ros_sim
 
     if importlib.util.find_spec("rospy") is None:
-        from rlbam.runtime.ros_options import not_ros_python_message
+        from rlbam.runtime.ros.options import not_ros_python_message
 
-        print(not_ros_python_message(list(ctx.args)).replace("rlbam.runtime.ros_bridge", "rlbam.runtime.ros_sim")
+        print(not_ros_python_message(list(ctx.args)).replace("rlbam.runtime.ros.bridge", "rlbam.runtime.ros.sim")
               .replace("rlbam ros:", "rlbam ros-sim:"), file=sys.stderr)
         raise typer.Exit(code=2)
     raise typer.Exit(code=ros_sim.main(list(ctx.args)))
@@ -402,9 +402,9 @@ def ros_sim_command(ctx: typer.Context) -> None:
 def bag2jsonl_command(ctx: typer.Context) -> None:
     """A recorded bag (ROS 1 .bag, or a ROS 2 bag folder / .db3 / .mcap) -> scene JSON lines (the format rlbam simulate writes and rlbam run replays) and the node's decisions -> trials (validate --trials).
 
-    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] [--stale-s 0.5] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on, or null when no tracked-ids message came for --stale-s (perception had stopped). Reads bags with rosbags (no ROS needed) and rlbam's hri_msgs definitions. python -m rlbam.runtime.ros_bag --help lists every option.
+    BAG [--scenes OUT.jsonl] [--trials OUT.jsonl] [--tracked-topic ...] [--base-frame ...] [--rate 30] [--stale-s 0.5] ...: the ROS4HRI topics and TF are played into the ROS node's scene tracker at --rate Hz of bag time; each /rlbam/decision record becomes a trial whose truth is the EA argmax of the scene it was decided on, or null when no tracked-ids message came for --stale-s (perception had stopped). Reads bags with rosbags (no ROS needed) and rlbam's hri_msgs definitions. python -m rlbam.runtime.ros.bag --help lists every option.
     """
-    from rlbam.runtime import ros_bag
+    from rlbam.runtime.ros import bag as ros_bag
 
     raise typer.Exit(code=ros_bag.main(list(ctx.args)))
 
@@ -554,7 +554,7 @@ def validate_command(
     except ValueError as exc:
         exit_error(option_message(str(exc), _VALIDATE_OPTIONS))
     gaze_policy = _load_policy(policy, exit_error, profile, allow_profile_mismatch)
-    from rlbam.profile_file import profile_of
+    from rlbam.world.profile_file import profile_of
 
     run_profile = profile_of(gaze_policy)
     # drawing and running the trials, then each gap setting but "all sources" (the run itself)

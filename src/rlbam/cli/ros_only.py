@@ -10,9 +10,9 @@ from __future__ import annotations
 import sys
 
 COMMANDS = {
-    "ros": ("rlbam.runtime.ros_bridge", "the ROS 1 gaze node (ROS4HRI in, /look_at out)"),
-    "ros-sim": ("rlbam.runtime.ros_sim", "a simulator scenario published as ROS4HRI perception and TF"),
-    "bag2jsonl": ("rlbam.runtime.ros_bag", "a recorded bag -> scene JSON lines and trials (needs rosbags)"),
+    "ros": ("rlbam.runtime.ros.bridge", "the ROS 1 gaze node (ROS4HRI in, /look_at out)"),
+    "ros-sim": ("rlbam.runtime.ros.sim", "a simulator scenario published as ROS4HRI perception and TF"),
+    "bag2jsonl": ("rlbam.runtime.ros.bag", "a recorded bag -> scene JSON lines and trials (needs rosbags)"),
 }
 
 

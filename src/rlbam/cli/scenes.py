@@ -33,10 +33,10 @@ def saliency(
     max_persons: int = typer.Option(6, "--max-persons", help="Person slots the scene may use: 6 (the paper's) or more for a crowd scene (docs/design.md#crowds-beyond-six)."),
 ) -> None:
     """Rank the gaze targets of a scene by Elicited-Attention saliency EA = F + P(d) + O(theta) + EAM."""
-    from rlbam import jsonio
-    from rlbam.profile_file import resolve_profile as get_profile
-    from rlbam.saliency import deciding_factor, ranking
-    from rlbam.scene import SceneError, load_scene
+    from rlbam.files import jsonio
+    from rlbam.world.profile_file import resolve_profile as get_profile
+    from rlbam.world.saliency import deciding_factor, ranking
+    from rlbam.world.scene import SceneError, load_scene
 
     try:
         prof = get_profile(profile)
@@ -79,8 +79,8 @@ def simulate_command(
 ) -> None:
     """Write a simulated 30 Hz scenario stream (persons, cues, EAM, ideal-follower gaze), optionally through perception noise."""
     from rlbam.runtime.sources import perceive_stream
-    from rlbam.scene import write_jsonl
-    from rlbam.simulator import CROWD_SCENARIOS, SCENARIOS, simulate
+    from rlbam.world.scene import write_jsonl
+    from rlbam.world.simulator import CROWD_SCENARIOS, SCENARIOS, simulate
 
     if list_scenarios:
         table = new_table(title="Scenarios (the paper's validation protocol, Sec. VI.C; crowd: beyond six persons)")
@@ -129,12 +129,12 @@ def render_command(
     profile: str = typer.Option("paper", metavar="paper|FILE.toml", help="Used to find the target. " + PROFILE_HELP),
 ) -> None:
     """Draw a scene top-down: robot, proxemic zones, persons and cues, joint attention, the EA target and the gaze."""
-    from rlbam.render import render_scene
-    from rlbam.profile_file import resolve_profile as get_profile
-    from rlbam.saliency import ground_truth
-    from rlbam.scene import TARGETS, SceneError, parse_scene_json
+    from rlbam.world.render import render_scene
+    from rlbam.world.profile_file import resolve_profile as get_profile
+    from rlbam.world.saliency import ground_truth
+    from rlbam.world.scene import TARGETS, SceneError, parse_scene_json
 
-    from rlbam import jsonio
+    from rlbam.files import jsonio
 
     try:
         prof = get_profile(profile)

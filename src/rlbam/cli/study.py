@@ -38,7 +38,7 @@ def parse_seeds(text: str | None) -> tuple[int, ...] | None:
     Each bound is checked, and the count, before a range is expanded."""
     import re
 
-    from rlbam.data.draw import RUN_SEED_LIMIT
+    from rlbam.world.data.draw import RUN_SEED_LIMIT
     from rlbam.study.settings_check import MAX_SEEDS
 
     if text is None:
@@ -74,7 +74,7 @@ def _parse_ints(text: str | None, option: str) -> tuple[int, ...] | None:
 
 
 def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
-    from rlbam import jsonio
+    from rlbam.files import jsonio
     from rlbam.study.report import write_report
     from rlbam.study.runner import BASELINES_FILE, load_study
 
@@ -97,7 +97,7 @@ def _own_scenes_and_profile(config, scenes: str | None, test_fraction: float, sp
                             profile: str | None) -> None:
     """A scene file (flag or the TOML's ``scenes``) and a profile (flag, or ``[env] profile`` as a
     file name or a table) into the config's env settings, as the runs record them."""
-    from rlbam.profile_file import env_settings
+    from rlbam.world.profile_file import env_settings
 
     source = scenes if scenes is not None else config.scenes
     if source is not None and (source != "file" or "scene_file" not in config.env):
@@ -111,7 +111,7 @@ def _own_scenes_and_profile(config, scenes: str | None, test_fraction: float, sp
 
 
 def _profile_option_data(data):
-    from rlbam.saliency import get_profile
+    from rlbam.world.saliency import get_profile
 
     try:
         return get_profile(data)
@@ -149,8 +149,8 @@ def study_command(
     """
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from rlbam.atomic_io import write_json
-    from rlbam.evaluation import baselines as run_baselines
+    from rlbam.files.atomic_io import write_json
+    from rlbam.learning.evaluation import baselines as run_baselines
     from rlbam.study.grid import build_config
     from rlbam.study.runner import BASELINES_FILE, run_study
 
@@ -189,7 +189,7 @@ def study_command(
             raise typer.Exit(code=130) from None
     try:
         with console.status("baselines"):
-            from rlbam.profile_file import profile_of_env
+            from rlbam.world.profile_file import profile_of_env
 
             # a lab's scene file and profile score the baselines too (docs/design.md#own-scenes)
             base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout, draws=config.draws,
@@ -271,9 +271,9 @@ def plot_command(
             title = None if len(by_protocol) < 2 else (
                 f"Learning curves, protocol {main} (trailing mean of 100 episodes; mean ± 1 SD over seeds)")
         else:
-            from rlbam import jsonio
-            from rlbam.run_record import V1_FORMAT, from_v1
-            from rlbam.run_store import RunStore
+            from rlbam.files import jsonio
+            from rlbam.files.run_record import V1_FORMAT, from_v1
+            from rlbam.files.run_store import RunStore
 
             if kind.kind == "run":
                 runs = [RunStore(target).only()[1]]

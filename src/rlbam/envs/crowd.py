@@ -3,7 +3,7 @@
 :class:`CrowdGazeEnv` is :class:`~rlbam.envs.gaze.GazeEnv`'s trial (a fixed scene, a random
 initial gaze, success on the elicited-attention target, truncation after ``t_max``, the same
 scalar reward) with N + 2 actions -- persons by slot 1..N, the object (action N), the
-environment (N + 1) -- and a token observation (:mod:`rlbam.tokens`), flattened to
+environment (N + 1) -- and a token observation (:mod:`rlbam.world.tokens`), flattened to
 ``(N + 2) * TOKEN_DIM`` values so that a replay buffer stores it like any vector.
 
 Scene sources (every scene is given N slots, so actions mean the same in all of them):
@@ -31,17 +31,17 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from rlbam.checks import check_int
-from rlbam.data import TEST_SETS, load_test_states
-from rlbam.data.draw import RUN_SEED_LIMIT
+from rlbam.files.checks import check_int
+from rlbam.world.data import TEST_SETS, load_test_states
+from rlbam.world.data.draw import RUN_SEED_LIMIT
 from rlbam.envs.gaze import HELDOUT_SIM_SEED, GazeEnv, Trial
-from rlbam.saliency import PROFILES, SaliencyProfile
-from rlbam.scene import CROWD_MAX_PERSONS, MAX_PERSONS, Scene, check_max_persons, target_index
-from rlbam.tokens import GAZED, TOKEN_DIM, encode_tokens, n_tokens
+from rlbam.world.saliency import PROFILES, SaliencyProfile
+from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, Scene, check_max_persons, target_index
+from rlbam.world.tokens import GAZED, TOKEN_DIM, encode_tokens, n_tokens
 
 CROWD_SOURCES: tuple[str, ...] = ("sim", "crowd", "heldout", "crowd-heldout", "test", "stress")
 #: Held-out crowd scenes: seeds from here on (above every training and held-out pool seed).
-CROWD_HELDOUT_SEED = 4_000_037  # apart from the test set draw's seed too (rlbam.data.draw.TEST_SET_SEED)
+CROWD_HELDOUT_SEED = 4_000_037  # apart from the test set draw's seed too (rlbam.world.data.draw.TEST_SET_SEED)
 assert CROWD_HELDOUT_SEED > HELDOUT_SIM_SEED + RUN_SEED_LIMIT
 
 
@@ -66,12 +66,12 @@ def _cached_crowd_pool(source: str, frames: int, seed: int, max_persons: int, pr
 
 def _build_crowd_pool(source: str, frames: int, seed: int, max_persons: int, profile: SaliencyProfile,
                       scene_pool: str = "pool-2000", hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
-    from rlbam.simulator import sample_crowd_frames, sample_frames
+    from rlbam.world.simulator import sample_crowd_frames, sample_frames
 
     if source in TEST_SETS:
         scenes = [s.scene for s in load_test_states(name=source)]
     elif source == "sim" and scene_pool != "pool-2000":  # the run's training frames (docs/design.md#training-scenes)
-        from rlbam.training_scenes import pool_scenes
+        from rlbam.world.training_scenes import pool_scenes
 
         scenes = pool_scenes(scene_pool, frames, seed, profile, dict(hard))
     elif source in ("sim", "heldout"):  # the paper's pools, exactly as GazeEnv draws them

@@ -13,7 +13,7 @@ Scenes come from the 51 test states (``"test"``; the hand-built ``"stress"`` set
 frames (``"sim"``, the default and what the ``held-out`` protocol trains on), a mix of test
 states and simulator frames (``"mix"``, the ``seen`` protocol: ask for it by name), fresh frames never used in training
 (``"heldout"``, for generalisation), the train part of a lab's own scene file (``"file"`` with
-``scene_file``, see :mod:`rlbam.user_scenes`), or scenes you give (docs/design.md#study-protocols). A :class:`~rlbam.perception.PerceptionNoise` turns the
+``scene_file``, see :mod:`rlbam.world.user_scenes`), or scenes you give (docs/design.md#study-protocols). A :class:`~rlbam.world.perception.PerceptionNoise` turns the
 true scene into what the robot perceives; reward and goal always come from the true scene.
 
 The registered ``rlbam/Gaze-v0`` and ``rlbam/GazeMO-v0`` follow the default protocol with no
@@ -34,14 +34,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rlbam.checks import check_int, check_number
-from rlbam.data import TEST_SETS, load_test_states
-from rlbam.observation import GAZE_OFFSET, OBS_DIM, encode_scene
-from rlbam.perception import PerceptionNoise
-from rlbam.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
-from rlbam.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index, wrap_deg_mod
+from rlbam.files.checks import check_int, check_number
+from rlbam.world.data import TEST_SETS, load_test_states
+from rlbam.world.observation import GAZE_OFFSET, OBS_DIM, encode_scene
+from rlbam.world.perception import PerceptionNoise
+from rlbam.world.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
+from rlbam.world.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index, wrap_deg_mod
 
-SOURCES = ("test", "stress", "sim", "mix", "heldout", "file")  # "file": a lab's scene file (rlbam.user_scenes)
+SOURCES = ("test", "stress", "sim", "mix", "heldout", "file")  # "file": a lab's scene file (rlbam.world.user_scenes)
 OBJECTIVES: tuple[str, ...] = (
     "task_success",
     "proximity",
@@ -123,11 +123,11 @@ def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyPr
                 hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     if source in TEST_SETS:
         return tuple(Trial.of(s.scene, profile, source) for s in load_test_states(name=source))
-    from rlbam.simulator import sample_frames
+    from rlbam.world.simulator import sample_frames
 
     seed = HELDOUT_SIM_SEED + sim_seed if source == "heldout" else sim_seed
     if source != "heldout" and scene_pool != "pool-2000":
-        from rlbam.training_scenes import pool_scenes
+        from rlbam.world.training_scenes import pool_scenes
 
         frames = pool_scenes(scene_pool, sim_frames, seed, profile, dict(hard))
         return tuple(Trial.of(f, profile, source) for f in frames)
@@ -187,9 +187,9 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             default: person counts at the test set's shares, distinct frames, hard-rule scenes)
             or ``"pool-2000"`` (the earlier ``sample_frames`` pool); docs/design.md#training-scenes.
         hard_scenes: with ``"stratified"``: the share of each hard-rule scene (default
-            :data:`rlbam.training_scenes.HARD_SHARES`).
+            :data:`rlbam.world.training_scenes.HARD_SHARES`).
         scene_file: with ``scenes="file"``: the recorded scene file
-            (:func:`rlbam.user_scenes.scene_file_spec`); the env draws from its train part.
+            (:func:`rlbam.world.user_scenes.scene_file_spec`); the env draws from its train part.
     Reset options: ``scene`` (a Scene), ``index`` (into the pool, cycled), ``gaze`` (initial
     gaze, index or name). Without them the scene is drawn at random and the gaze uniformly.
     """
@@ -214,7 +214,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         hard_scenes: dict[str, float] | None = None,
     ) -> None:
         super().__init__()
-        from rlbam.training_scenes import check_hard_shares, check_pool
+        from rlbam.world.training_scenes import check_hard_shares, check_pool
 
         self.scene_pool = check_pool(scene_pool)
         self.hard_scenes = check_hard_shares(hard_scenes)
@@ -241,7 +241,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         if (scenes == "file") != (scene_file is not None):
             raise ValueError("scene_file: give it with scenes='file', and only then")
         if scene_file is not None:
-            from rlbam.user_scenes import check_file_held_out, load_part
+            from rlbam.world.user_scenes import check_file_held_out, load_part
 
             check_file_held_out(scene_file, self.profile)  # no test-part scene, or its near twin, is trained on
             scenes = load_part(scene_file, "train")

@@ -1,5 +1,5 @@
 """What every rlbam report is made of, shared by the study report (:mod:`rlbam.study.report`),
-the profile comparison (:mod:`rlbam.study.profiles`) and the validation report
+the profile comparison (:mod:`rlbam.cross_profile.experiment`) and the validation report
 (:mod:`rlbam.validation.report`).
 
 * :mod:`rlbam.reporting.document`: the document model (headings, paragraphs, bullet lists,

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rlbam.atomic_io import atomic_write_text
+from rlbam.files.atomic_io import atomic_write_text
 
 
 @dataclass

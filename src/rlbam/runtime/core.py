@@ -1,7 +1,7 @@
 """The one decision core of ``rlbam run``, the ROS node and validation.
 
 Every tick, whoever runs the robot (the 30 Hz loop of :mod:`rlbam.runtime.loop`, the ROS 1
-node of :mod:`rlbam.runtime.ros_bridge`) hands the newest perceived scene to
+node of :mod:`rlbam.runtime.ros.bridge`) hands the newest perceived scene to
 :meth:`DecisionCore.step`, which applies the same rules in the same order
 (``docs/design.md#gaze-stability``):
 
@@ -30,12 +30,12 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from rlbam.checks import check_number
+from rlbam.files.checks import check_number
 from rlbam.runtime.decision import (MIN_CONFIDENCE, MIN_MARGIN, Decision, GazeDecider, LookAtConfig, OversightConfig,
                                    QPolicy)
 from rlbam.runtime.stability import CueFilter, CueFilterConfig, GazeHold, StabilityConfig
-from rlbam.saliency import PAPER, RATE_HZ, SaliencyProfile
-from rlbam.scene import Scene
+from rlbam.world.saliency import PAPER, RATE_HZ, SaliencyProfile
+from rlbam.world.scene import Scene
 
 
 @dataclass(frozen=True)

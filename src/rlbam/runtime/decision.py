@@ -14,11 +14,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rlbam.checks import check_number
-from rlbam.confidence import confidence_and_margin
-from rlbam.observation import GAZE_OFFSET, encode_scene
-from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.scene import MAX_PERSONS, TARGETS, Scene
+from rlbam.files.checks import check_number
+from rlbam.agents.confidence import confidence_and_margin
+from rlbam.world.observation import GAZE_OFFSET, encode_scene
+from rlbam.world.saliency import PAPER, SaliencyProfile
+from rlbam.world.scene import MAX_PERSONS, TARGETS, Scene
 
 
 class QPolicy(Protocol):

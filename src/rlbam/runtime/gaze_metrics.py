@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rlbam.saliency import PAPER, SaliencyProfile, ground_truth
-from rlbam.scene import Scene
+from rlbam.world.saliency import PAPER, SaliencyProfile, ground_truth
+from rlbam.world.scene import Scene
 
 TOP_CUES: tuple[str, ...] = ("entering", "speaking")
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
-from rlbam.saliency import PAPER, SaliencyProfile, object_saliency, person_saliency
-from rlbam.scene import Scene
+from rlbam.world.saliency import PAPER, SaliencyProfile, object_saliency, person_saliency
+from rlbam.world.scene import Scene
 
 ASSETS = {"/": ("index.html", "text/html; charset=utf-8"), "/index.html": ("index.html", "text/html; charset=utf-8"),
           "/view.js": ("view.js", "text/javascript; charset=utf-8"), "/view.css": ("view.css", "text/css; charset=utf-8")}

@@ -32,16 +32,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rlbam.checks import check_int, check_number
-from rlbam.profile_file import profile_of
+from rlbam.files.checks import check_int, check_number
+from rlbam.world.profile_file import profile_of
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.decision import DECISION_SOURCES, MIN_CONFIDENCE, MIN_MARGIN, Decision, OversightConfig, QPolicy
 from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
 from rlbam.runtime.stop import RunStopped, stop_on_signals
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
-from rlbam.saliency import RATE_HZ
-from rlbam.scene import Scene
+from rlbam.world.saliency import RATE_HZ
+from rlbam.world.scene import Scene
 
 KEEP_SKIPPED = 10
 
@@ -308,7 +308,7 @@ def run(
     (``handle_signals``, from the main thread: or SIGTERM or SIGHUP; the stats say which,
     docs/design.md#how-a-run-stops).
 
-    ``policy`` is anything with ``q_values(obs) -> (8,)`` (an :class:`~rlbam.policy_file.MLPPolicy`
+    ``policy`` is anything with ``q_values(obs) -> (8,)`` (an :class:`~rlbam.agents.policy_file.MLPPolicy`
     on the robot). Every decision goes to ``sink.write``; ``log`` (a :class:`RunLog`) records
     every decision and every skipped frame, then the stats.
     """

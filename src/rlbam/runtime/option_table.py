@@ -2,7 +2,7 @@
 
 Each setting has one name (the ROS parameter and launch-file ``arg``; the command-line option is
 the same with ``-`` for ``_``), one default (from the runtime's configs, one home each) and one
-help text. ``rlbam run`` (typer), the node's argparse parser (:mod:`rlbam.runtime.ros_options`)
+help text. ``rlbam run`` (typer), the node's argparse parser (:mod:`rlbam.runtime.ros.options`)
 and ``launch/gaze.launch`` take them from here; a test checks the launch file against this
 table. ``run`` still accepts the names it had before (``--stale-after``, ``--dwell``,
 ``--scan-period``, ``--scan-amplitude``, ``--cut-window``) as aliases.
@@ -17,7 +17,7 @@ from typing import Any
 
 from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.decision import MIN_CONFIDENCE, MIN_MARGIN
-from rlbam.runtime.ros_scene import TrackerConfig
+from rlbam.runtime.ros.scene import TrackerConfig
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
 
 _STABILITY, _CUE_FILTER = StabilityConfig(), CueFilterConfig()

@@ -27,7 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-from rlbam import jsonio
+from rlbam.files import jsonio
 from rlbam.runtime.decision import Decision
 from rlbam.runtime.sources import SkippedFrame
 from rlbam.runtime.stop import whole_line

@@ -5,7 +5,7 @@ Every source offers the same two ways of being read:
 * ``poll(now) -> (Scene | None, [SkippedFrame, ...])`` for the fixed-rate loop: the newest
   frame that arrived since the last poll (older unread frames are dropped and counted in
   ``dropped``; the robot looks at what is there *now*), and the bad frames met meanwhile;
-* ``frames()`` for lockstep: every good frame (:class:`~rlbam.scene.Scene`) and every bad one
+* ``frames()`` for lockstep: every good frame (:class:`~rlbam.world.scene.Scene`) and every bad one
   (:class:`SkippedFrame`) in stream order, nothing dropped.
 
 ``exhausted`` says that no frame will ever come again (end of file, stdin closed, the end of a
@@ -31,13 +31,13 @@ from typing import IO, Any, Protocol
 
 import numpy as np
 
-from rlbam import jsonio
-from rlbam.checks import check_int, check_number
-from rlbam.perception import NOISE_FREE, PerceptionNoise
+from rlbam.files import jsonio
+from rlbam.files.checks import check_int, check_number
+from rlbam.world.perception import NOISE_FREE, PerceptionNoise
 from rlbam.runtime.stop import block_in_this_thread
-from rlbam.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
-from rlbam.saliency import RATE_HZ
-from rlbam.simulator import simulate
+from rlbam.world.scene import MAX_PERSONS, MISSING, Scene, SceneError, parse_scene_json
+from rlbam.world.saliency import RATE_HZ
+from rlbam.world.simulator import simulate
 
 #: Replay releases a frame this much before its time, so float rounding of the tick schedule
 #: (k * period) against the frame time (k / rate) never holds a frame back by one tick.
@@ -91,7 +91,7 @@ def parse_line(raw: bytes | str | jsonio.OverlongLine, line: int | None,
     ``max_persons``: the persons a scene may hold (the policy's N; docs/design.md#crowds-beyond-six).
 
     Never raises: invalid UTF-8, invalid JSON, a number too long to read, nesting too deep,
-    a line over the length cap, and every field error of :func:`rlbam.scene.parse_scene`
+    a line over the length cap, and every field error of :func:`rlbam.world.scene.parse_scene`
     become a :class:`SkippedFrame`.
     """
     if isinstance(raw, jsonio.OverlongLine):

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rlbam.checks import check_bool, check_int, check_number
-from rlbam.scene import ACTIVITIES, Person, Scene, wrap_deg
+from rlbam.files.checks import check_bool, check_int, check_number
+from rlbam.world.scene import ACTIVITIES, Person, Scene, wrap_deg
 
 
 # ------------------------------------------------------------------------------ cue filter

@@ -4,4 +4,6 @@
 the paper's claims from stored run results (plain dicts, as JSON); ``rlbam.study.figures`` draws
 Figs 2-7; ``rlbam.study.report`` writes ``report.md`` and a self-contained ``report.html``.
 Nothing here trains a model or imports torch: it all works from stored results alone.
+
+Layer 7: may import every layer below it except the runtime.
 """

@@ -50,7 +50,7 @@ from typing import Any
 
 from statsmodels.stats.multitest import multipletests
 
-from rlbam.exploration import ADAPTIVE_FIELDS
+from rlbam.learning.exploration import ADAPTIVE_FIELDS
 from rlbam.reporting.numbers import fmt_num
 from rlbam.study import claims, stats
 

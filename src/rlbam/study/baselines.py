@@ -3,7 +3,7 @@ figures, and the stress set's first-gaze accuracy per deciding factor (docs/desi
 for every configuration and baseline.
 
 ``baselines`` is what the study stores in ``baselines.json``: ``{"random": {"overall": {...},
-"stress": {...}}, ...}``, or the output of :func:`rlbam.evaluation.baselines`, whose
+"stress": {...}}, ...}``, or the output of :func:`rlbam.learning.evaluation.baselines`, whose
 ``policies`` entry has that shape.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.study.stats import configs_in, describe, group_runs, label, num, steps_of
 
 
@@ -67,7 +67,7 @@ def baselines_table(baselines: Mapping[str, Any] | None) -> dict[str, Any]:
 def stress_table(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """First-gaze accuracy on the stress set per deciding factor: every configuration (mean +- SD
     over seeds) and the baselines (one evaluation each)."""
-    from rlbam.data import DECIDERS, load_test_states
+    from rlbam.world.data import DECIDERS, load_test_states
 
     groups = group_runs(runs)
     factors = ["overall", *DECIDERS]

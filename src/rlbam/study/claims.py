@@ -55,7 +55,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.reporting.numbers import fmt_num, p_equals, p_text, paper_p
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rlbam import jsonio
+from rlbam.files import jsonio
 
 #: a run file's top-level fields that are not its numbers
 NOT_NUMBERS = ("timing", "provenance", "results_hash")

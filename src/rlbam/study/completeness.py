@@ -3,7 +3,7 @@
 * ``stress_in_pool``: the stress states whose scene is a training scene of a run (its record's
   ``training.stress_in_pool``; the empty room without an object is in every simulator pool).
 * The tabular-key overlap: for each run's training pool (rebuilt from the run's config, as
-  :func:`rlbam.training.make_env` builds it), how many of the 51 test states share their tabular
+  :func:`rlbam.learning.training.make_env` builds it), how many of the 51 test states share their tabular
   key (docs/design.md#tabular-key: the discretised scene, every gaze) with a training frame, per
   person count. A tabular learner acts on the key alone, so on those states its score is
   memorisation of a training frame, not generalisation.
@@ -35,8 +35,8 @@ def stress_in_pool(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 def _pool_of(train: Mapping[str, Any]) -> list[Any]:
     """The training pool's trials of a run config (what the run trained on)."""
-    from rlbam.train_config import TrainConfig
-    from rlbam.training import make_env
+    from rlbam.learning.train_config import TrainConfig
+    from rlbam.learning.training import make_env
 
     return make_env(TrainConfig.from_dict(dict(train))).trials
 
@@ -45,7 +45,7 @@ def _pool_of(train: Mapping[str, Any]) -> list[Any]:
 def _pool_keys(train_json: str) -> frozenset[Any]:
     """The tabular keys of a run config's training pool (given as JSON), computed once per process:
     the report and the statistics ask for the same pools again and again."""
-    from rlbam.observation import scene_key
+    from rlbam.world.observation import scene_key
 
     return frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
 
@@ -53,10 +53,10 @@ def _pool_keys(train_json: str) -> frozenset[Any]:
 def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> dict[str, Any]:
     """Test states whose tabular key is also a training frame's, per person bucket, over the
     distinct training pools of the paper's methods' runs (one per seed, shared by the methods)."""
-    from rlbam.data import PERSON_BUCKETS, load_test_states
+    from rlbam.world.data import PERSON_BUCKETS, load_test_states
     from rlbam.envs.gaze import Trial
-    from rlbam.observation import scene_key
-    from rlbam.saliency import get_profile
+    from rlbam.world.observation import scene_key
+    from rlbam.world.saliency import get_profile
 
     states = load_test_states(name=test_set)
     pools: dict[str, Mapping[str, Any]] = {}

@@ -22,7 +22,7 @@ from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_pct
 from rlbam.study import protocols, stats
 
 CONTROLLERS: tuple[str, ...] = ("rule-based", "rule-based-s")
-#: Factors of the K-draw and training tables (rlbam.training_distribution.FACTORS, less slot).
+#: Factors of the K-draw and training tables (rlbam.world.training_distribution.FACTORS, less slot).
 FACTORS: tuple[str, ...] = ("ea", "priority", "memory", "orientation", "distance", "object", "environment")
 STRESS_FACTORS: tuple[str, ...] = ("priority", "eam", "orientation", "distance")
 
@@ -75,12 +75,12 @@ def _draws_of(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
 def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None,
             order: Sequence[str] = ()) -> dict[str, Any]:
     """Everything the three sections show (also what ``statistics.json`` keeps under ``coverage``)."""
-    from rlbam.data import load_test_states
-    from rlbam.training_distribution import of_states
+    from rlbam.world.data import load_test_states
+    from rlbam.world.training_distribution import of_states
 
     by_protocol = protocols.split(runs, order)
     test_comp = {name: of_states(load_test_states(name=name)) for name in ("test", "stress")}
-    from rlbam.data.draws import load_draws
+    from rlbam.world.data.draws import load_draws
 
     draws_comp = of_states([s for d in load_draws() for s in d])
     distributions: dict[str, list[dict[str, Any]]] = {}

@@ -7,7 +7,7 @@ claim of no effect is therefore judged with two one-sided tests (TOST, paired by
 
 * The margin of a metric is, in the metric's own units, the size of the effect the paper itself
   presents as habituation's benefit for DQL: |DQL-HAB - DQL-EPS| of its Table II (steps 0.23,
-  confidence 0.030, transfer score 0.007), computed from :data:`rlbam.paper.TABLE_II`. An effect
+  confidence 0.030, transfer score 0.007), computed from :data:`rlbam.reporting.paper.TABLE_II`. An effect
   the paper calls an improvement for DQL cannot be "no effect" for VQL.
 * Verdicts: **equivalent** when both one-sided tests reject at alpha = 0.05 (the 90 % CI of the
   mean difference lies inside +-margin); **not equivalent** when the 90 % CI lies wholly outside
@@ -32,7 +32,7 @@ from scipy import stats as sps
 from statsmodels.stats.power import TTestPower
 from statsmodels.stats.weightstats import ttost_paired
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.reporting.numbers import p_equals
 from rlbam.study.stats import ALPHA, PAPER_TABLE_II_KEYS, POWER, num, seed_key
 

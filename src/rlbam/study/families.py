@@ -4,7 +4,7 @@ A multiple-testing correction is only as meaningful as its family. Correcting th
 Table IV rows together with every row this study adds would let our additions decide the paper's
 results (its MOL transfer p = 0.007 reads Holm p ~ 0.17 among 26 tests). So:
 
-* **Table IV** has two families: the rows the paper reports (:data:`rlbam.paper.TABLE_IV`'s
+* **Table IV** has two families: the rows the paper reports (:data:`rlbam.reporting.paper.TABLE_IV`'s
   nine (method, metric) pairs), and the rows this study adds (every other metric of
   :data:`rlbam.study.stats.METRICS` for every method). Holm runs within each; a row added to
   one family never moves a p-value of the other (tested).
@@ -23,7 +23,7 @@ from typing import Any
 
 from statsmodels.stats.multitest import multipletests
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.reporting.numbers import p_equals
 
 PAPER_FAMILY = "paper"

@@ -22,8 +22,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
-from rlbam import paper
-from rlbam.atomic_io import atomic_savefig
+from rlbam.reporting import paper
+from rlbam.files.atomic_io import atomic_savefig
 from rlbam.reporting.figure_style import DPI, STYLE
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall

@@ -1,7 +1,7 @@
 """The study's grid: protocols x methods x modes x seeds, its scales, and its TOML config file.
 
 ``StudyConfig`` holds everything a study depends on; every run of the grid is a
-:class:`~rlbam.study.store.RunSpec` whose config (training + evaluation + rlbam version) is
+:class:`~rlbam.files.run_store.RunSpec` whose config (training + evaluation + rlbam version) is
 hashed, so a changed setting never reuses a result made under another.
 
 A TOML file may set any of these (all optional; the command-line flags win)::
@@ -36,10 +36,10 @@ from pathlib import Path
 from typing import Any
 
 from rlbam.agents.registry import STUDY_METHODS
-from rlbam.checks import check_int, is_int
-from rlbam.exploration import MODES
-from rlbam.study.store import RunSpec
-from rlbam.train_config import PROTOCOLS as TRAIN_PROTOCOLS
+from rlbam.files.checks import check_int, is_int
+from rlbam.learning.exploration import MODES
+from rlbam.files.run_store import RunSpec
+from rlbam.learning.train_config import PROTOCOLS as TRAIN_PROTOCOLS
 
 #: The grid's methods: the registry's study methods (the paper's three).
 METHODS: tuple[str, ...] = STUDY_METHODS
@@ -110,8 +110,8 @@ class StudyConfig:
             raise ValueError(f"tau_sweep: must be distinct integers >= 0 (got {list(self.tau_sweep)!r})")
         for name, lo in (("episodes", 1), ("iterations", 1), ("heldout", 0)):
             check_int(name, getattr(self, name), lo=lo)
-        from rlbam.data.draws import K
-        from rlbam.training_scenes import check_hard_shares, check_pool
+        from rlbam.world.data.draws import K
+        from rlbam.world.training_scenes import check_hard_shares, check_pool
 
         check_int("draws", self.draws, lo=0, hi=K, expected=f"an integer 0..{K} (the shipped draws)")
         if self.scene_pool is not None:
@@ -127,7 +127,7 @@ class StudyConfig:
     # -- the grid ---------------------------------------------------------------------------
     def train_config(self, method: str, mode: str, seed: int, protocol: str = "held-out",
                      tau: int | None = None) -> Any:
-        from rlbam.training import TrainConfig
+        from rlbam.learning.training import TrainConfig
 
         exploration = dict(self.exploration)
         if tau is not None:

@@ -15,8 +15,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from rlbam import paper
-from rlbam.atomic_io import write_json
+from rlbam.reporting import paper
+from rlbam.files.atomic_io import write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version, describe_numerics

@@ -26,14 +26,14 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from rlbam import jsonio
+from rlbam.files import jsonio
 from rlbam.agents.dql import THREAD_VARS
-from rlbam.atomic_io import write_json
-from rlbam.run_record import RunRecord
+from rlbam.files.atomic_io import write_json
+from rlbam.files.run_record import RunRecord
 from rlbam.study.grid import StudyConfig
 from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
 from rlbam.study.orphans import watch_parent
-from rlbam.study.store import RunSpec, StudyStore
+from rlbam.files.run_store import RunSpec, RunStore
 
 BACKENDS = ("local", "ray")
 STUDY_FILE = "study.json"
@@ -94,7 +94,7 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task):
     each run's record (as its file's content) and its checkpoint's bytes."""
-    from rlbam.training import TrainConfig, checkpoint_bytes, evaluate_run, train_many
+    from rlbam.learning.training import TrainConfig, checkpoint_bytes, evaluate_run, train_many
 
     configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
     results = train_many(configs)
@@ -189,7 +189,7 @@ def _run_study_locked(
     if workers < 1:
         raise ValueError(f"workers: must be >= 1 (got {workers!r})")
     study_dir = Path(study_dir)
-    store = StudyStore(study_dir)
+    store = RunStore(study_dir)
     specs = config.specs()
     write_json(study_dir / STUDY_FILE, {"config": config.to_dict(), "runs": [s.filename for s in specs]})
     pending = store.pending(specs)
@@ -259,13 +259,13 @@ def _stop_workers(executor: ProcessPoolExecutor) -> None:
             process.join(timeout=5)
 
 
-def _report_problems(store: StudyStore, warn: Callable[[str], None] | None, what: str) -> None:
+def _report_problems(store: RunStore, warn: Callable[[str], None] | None, what: str) -> None:
     for path, reason in sorted(store.problems.items()):
         if warn is not None:
             warn(f"{path}: {reason}; {what}")
 
 
-def _store(store: StudyStore, spec: RunSpec, result: dict[str, Any]) -> None:
+def _store(store: RunStore, spec: RunSpec, result: dict[str, Any]) -> None:
     """The checkpoint and the series CSV first, then the run record: the record marks the run complete."""
     record = RunRecord.from_dict(result["record"], spec.filename)
     store.save(spec, record, result["checkpoint"])
@@ -290,7 +290,7 @@ def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
     except (TypeError, KeyError) as exc:
         raise ValueError(f"study: {path}: config: {exc}") from None
     specs = config.specs()
-    store = StudyStore(study_dir)
+    store = RunStore(study_dir)
     results = store.results(specs)
     _report_problems(store, warn, "left out (rlbam study on this directory recomputes it)")
     return config, specs, results

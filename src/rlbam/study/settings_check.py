@@ -25,7 +25,7 @@ import types
 import typing
 from typing import Any, Union
 
-from rlbam.checks import is_int, is_number
+from rlbam.files.checks import is_int, is_number
 
 #: A study lists at most this many seeds (6,000 runs of the paper's grid), so that a range is
 #: refused before it is expanded.
@@ -124,7 +124,7 @@ def check_table(where: str, table: Any, cls: Any, *, exclude: tuple[str, ...] = 
 def _section_classes() -> dict[str, tuple[Any, tuple[str, ...]]]:
     from rlbam.agents.registry import learner_spec
     from rlbam.envs.gaze import GazeEnv
-    from rlbam.exploration import ExplorationConfig
+    from rlbam.learning.exploration import ExplorationConfig
 
     out: dict[str, tuple[Any, tuple[str, ...]]] = {
         # the grid sets these itself: a run's scenes, pool seed, mode and seed
@@ -192,8 +192,8 @@ def check_study_config(config: Any, memory: int | None = None) -> None:
     env's), so that a value out of range is refused now and not in a worker; then check the
     memory the replay buffers and the scene pool reserve against ``memory`` (default: what the
     machine has available)."""
-    from rlbam.observation import OBS_DIM
-    from rlbam.training import make_env
+    from rlbam.world.observation import OBS_DIM
+    from rlbam.learning.training import make_env
 
     sections = {"env": config.env, "exploration": config.exploration, **{m: getattr(config, m) for m in ("dql", "vql", "mol")}}
     sim_frames = config.env.get("sim_frames")

@@ -7,7 +7,7 @@ scenes) and ``training`` (reset counts, epsilon per episode, ...). The baselines
 
 Every function returns plain dicts and lists of str / int / float / bool / None (JSON-ready; no
 NaN or infinity: an undefined statistic is ``None`` and the row's ``note`` says why). The
-paper's numbers stand beside ours under a ``paper`` key; they come from :mod:`rlbam.paper`, or,
+paper's numbers stand beside ours under a ``paper`` key; they come from :mod:`rlbam.reporting.paper`, or,
 for Tables IV and V, from the quoted tables below. Nothing else here is a typed-in result.
 
 Conventions
@@ -55,7 +55,7 @@ import numpy as np
 from scipy import stats as sps
 from statsmodels.stats.power import TTestPower
 
-from rlbam import paper
+from rlbam.reporting import paper
 from rlbam.agents.registry import STUDY_METHODS
 from rlbam.study.families import correct_table_iv
 
@@ -269,7 +269,7 @@ def metric_value(run: Mapping[str, Any], key: str) -> float | None:
 
 
 def training_value(run: Mapping[str, Any], key: str) -> float | None:
-    """A number from a run record's ``training`` block (rlbam.run_record.TrainingRecord), None when absent."""
+    """A number from a run record's ``training`` block (rlbam.files.run_record.TrainingRecord), None when absent."""
     block = run.get("training")
     return num(block.get(key)) if isinstance(block, Mapping) else None
 

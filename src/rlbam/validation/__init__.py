@@ -5,11 +5,11 @@ The paper scores its DQL policy on ARI in 448 trials: one experimenter (112), tw
 (112) and low-saliency states with nobody present (67), the ground truth being the EA formula
 applied to the observed cues. Here:
 
-* :func:`draw_trials` draws those 448 trials from the simulator (:mod:`rlbam.simulator`): frames
+* :func:`draw_trials` draws those 448 trials from the simulator (:mod:`rlbam.world.simulator`): frames
   of the protocol's scenarios with exactly 1, 2 or 3 persons present, and empty rooms. Each
   trial holds the TRUE scene (its ground truth is the noise-free EA argmax,
-  :func:`rlbam.saliency.ground_truth`) and the PERCEIVED scene (the true one through the
-  Kinect-like perception-noise model, :class:`rlbam.perception.PerceptionNoise`, with a
+  :func:`rlbam.world.saliency.ground_truth`) and the PERCEIVED scene (the true one through the
+  Kinect-like perception-noise model, :class:`rlbam.world.perception.PerceptionNoise`, with a
   generator seeded per trial).
 * :func:`run_trials` asks the policy once per trial, on the perceived scene, through the
   robot's own :class:`rlbam.runtime.decision.GazeDecider` (softmax confidence, Q-margin,

@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from rlbam import paper
-from rlbam.perception import NOISE_FREE, NOISE_SOURCES, PerceptionNoise
+from rlbam.reporting import paper
+from rlbam.world.perception import NOISE_FREE, NOISE_SOURCES, PerceptionNoise
 from rlbam.runtime.decision import QPolicy
-from rlbam.saliency import PAPER, SaliencyProfile
-from rlbam.scene import (
+from rlbam.world.saliency import PAPER, SaliencyProfile
+from rlbam.world.scene import (
     N_ACTIONS,
     TARGETS,
 )

@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 
-from rlbam import jsonio
-from rlbam.atomic_io import atomic_write_text
-from rlbam.checks import is_int, is_number
+from rlbam.files import jsonio
+from rlbam.files.atomic_io import atomic_write_text
+from rlbam.files.checks import is_int, is_number
 from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.decision import DECISION_SOURCES, OversightConfig
-from rlbam.saliency import RATE_HZ
-from rlbam.scene import (
+from rlbam.world.saliency import RATE_HZ
+from rlbam.world.scene import (
     TARGETS,
     Scene,
     SceneError,

@@ -8,13 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from rlbam.checks import check_int, check_number
-from rlbam.observation import D_MAX, OBJECT_OFFSET, OBS_DIM, SLOT_DIM
-from rlbam.perception import PerceptionNoise
+from rlbam.files.checks import check_int, check_number
+from rlbam.world.observation import D_MAX, OBJECT_OFFSET, OBS_DIM, SLOT_DIM
+from rlbam.world.perception import PerceptionNoise
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.decision import DECISION_FIELDS, MIN_CONFIDENCE, MIN_MARGIN, ROBOT_FIELDS, OversightConfig, QPolicy
-from rlbam.saliency import ORIENTATION_LEVELS, PAPER, RATE_HZ, ZONES, SaliencyProfile, ground_truth
-from rlbam.scene import (
+from rlbam.world.saliency import ORIENTATION_LEVELS, PAPER, RATE_HZ, ZONES, SaliencyProfile, ground_truth
+from rlbam.world.scene import (
     ACTIVITIES,
     ENVIRONMENT,
     MAX_PERSONS,
@@ -24,7 +24,7 @@ from rlbam.scene import (
     Scene,
     SceneObject,
 )
-from rlbam.simulator import simulate
+from rlbam.world.simulator import simulate
 
 #: The paper's state categories (Table VI) and how many persons each has present.
 SINGLE, TWO, THREE, LOW_SALIENCY = "Single experimenter", "Two experimenters", "Three experimenters", "Low Saliency"

@@ -8,13 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from rlbam import paper
-from rlbam.atomic_io import atomic_savefig, write_json
+from rlbam.reporting import paper
+from rlbam.files.atomic_io import atomic_savefig, write_json
 from rlbam.reporting.document import Bullets, Doc, Heading, Image, Para, Table, write_documents
 from rlbam.reporting.numbers import DASH, fmt_pct, p_equals
 from rlbam.reporting.provenance import code_version
 from rlbam.runtime.decision import QPolicy
-from rlbam.saliency import PAPER, SaliencyProfile
+from rlbam.world.saliency import PAPER, SaliencyProfile
 from rlbam.validation.analysis import analyse, confusion, gap_decomposition, paper_consistency
 from rlbam.validation.protocol import TrialResult, ValidationConfig, draw_trials, run_trials
 
@@ -305,7 +305,7 @@ def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, con
                 Table(GAP_HEADERS, gap_rows(gap), "Accuracy per perception setting"),
                 Table(ATTRIBUTION_HEADERS, attribution_rows(gap), "The gap, ours beside the paper's"))
     doc.add(Heading(2, "8. Notes on the paper's numbers"),
-            Para("Recomputed from the quoted values (rlbam.paper), not from our trials:"), Bullets(consistency_notes()))
+            Para("Recomputed from the quoted values (rlbam.reporting.paper), not from our trials:"), Bullets(consistency_notes()))
     return doc
 
 

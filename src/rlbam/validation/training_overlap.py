@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from rlbam.saliency import PAPER, SaliencyProfile
+from rlbam.world.saliency import PAPER, SaliencyProfile
 
 
 def training_pool(meta: Mapping[str, Any] | None, profile: SaliencyProfile = PAPER) -> tuple[set[tuple] | None, str]:

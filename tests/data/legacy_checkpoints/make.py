@@ -54,7 +54,7 @@ def drive(agent, env, steps: int, seed: int, epsilon: float = 0.5) -> list[int]:
 
 
 def build(method: str):
-    from rlbam.training import AGENTS  # the old code's table
+    from rlbam.learning.training import AGENTS  # the old code's table
 
     agent_class, config_class = AGENTS[method]
     kwargs, kind, steps = CASES[method]

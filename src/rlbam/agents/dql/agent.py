@@ -14,7 +14,7 @@ from rlbam.agents.dql.core import ReplayAgent, Core
 from rlbam.agents.dql.fast import NumpyLearner
 from rlbam.agents.dql.params import initial_params
 from rlbam.agents.dql.reference import TorchLearner
-from rlbam.observation import OBS_DIM
+from rlbam.world.observation import OBS_DIM
 
 
 def _make_learner(config: DQLConfig, R: int = 1) -> NumpyLearner | TorchLearner:
@@ -41,8 +41,8 @@ class DQLAgent(ReplayAgent):
         return learner
 
     def to_policy(self) -> Any:
-        """The greedy policy as an :class:`~rlbam.policy_file.MLPPolicy` (numpy only, for the robot)."""
-        from rlbam.policy_file import MLPPolicy
+        """The greedy policy as an :class:`~rlbam.agents.policy_file.MLPPolicy` (numpy only, for the robot)."""
+        from rlbam.agents.policy_file import MLPPolicy
 
         p = self.params()
         return MLPPolicy([p["W1"], p["W2"], p["W3"]], [p["b1"], p["b2"], p["b3"]],
@@ -64,7 +64,7 @@ class DQLBatch:
     the seed. Each run keeps its own generator, replay buffer, episode count and target
     refreshes; one call computes all runs' forward/backward passes and Adam steps. A run
     trained here equals the same run trained alone. The training loop
-    (:func:`rlbam.training.train_many`) drives it; :meth:`split` / :meth:`pop` hand back
+    (:func:`rlbam.learning.training.train_many`) drives it; :meth:`split` / :meth:`pop` hand back
     ordinary agents.
     """
 

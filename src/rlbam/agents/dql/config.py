@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from rlbam.checks import check_bool, check_int, check_number, is_int
+from rlbam.files.checks import check_bool, check_int, check_number, is_int
 
 BACKENDS: tuple[str, ...] = ("numpy", "torch")
 LOSSES: tuple[str, ...] = ("huber", "mse")

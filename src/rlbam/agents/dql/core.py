@@ -23,7 +23,7 @@ from rlbam.agents.checkpoint import Checkpointed
 from rlbam.agents.dql.replay import Replay
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.agents.policy import greedy_random_ties
-from rlbam.scene import N_ACTIONS
+from rlbam.world.scene import N_ACTIONS
 
 
 # ------------------------------------------------------------------------------------------

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.observation import OBS_DIM
-from rlbam.scene import N_ACTIONS
+from rlbam.world.observation import OBS_DIM
+from rlbam.world.scene import N_ACTIONS
 
 PARAM_NAMES: tuple[str, ...] = ("W1", "b1", "W2", "b2", "W3", "b3")
 

@@ -31,8 +31,8 @@ from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.replay import NextObs
 from rlbam.agents.dql.threads import limit_threads
-from rlbam.observation import OBS_DIM
-from rlbam.scene import N_ACTIONS
+from rlbam.world.observation import OBS_DIM
+from rlbam.world.scene import N_ACTIONS
 
 #: The (weight, bias) names of the three ``nn.Linear`` layers, in the canonical layout.
 _LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))

@@ -6,7 +6,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rlbam.observation import OBS_DIM
+from rlbam.world.observation import OBS_DIM
 
 class NextObs:
     """The next observations of a sampled batch, gathered on demand."""

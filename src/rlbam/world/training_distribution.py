@@ -1,0 +1,136 @@
+"""What a run trained on: its training distribution (docs/design.md#training-scenes).
+
+Over the episodes a run actually trained: the share of each person count (0-6), of each
+deciding factor (:data:`FACTORS`), the distinct frames and distinct observations met, and the
+largest share of any one frame and of any one observation. The same summary of a test set
+(each state once) is what the report puts beside it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from rlbam.world.saliency import PAPER, SaliencyProfile, deciding_factor
+from rlbam.world.scene import MAX_PERSONS, Scene
+
+#: The deciding factors of the distribution: the target's kind first (the object, the
+#: environment), else what :func:`rlbam.world.saliency.deciding_factor` says, ``eam`` named ``memory``.
+FACTORS: tuple[str, ...] = ("ea", "priority", "memory", "orientation", "distance", "slot", "object", "environment")
+
+
+class TrialLike(Protocol):
+    scene: Scene
+    goal: int
+    base_obs: np.ndarray
+
+
+def factor_label(scene: Scene, goal: int, profile: SaliencyProfile = PAPER) -> str:
+    """The deciding factor of a scene whose ground-truth action is ``goal`` (one of :data:`FACTORS`)."""
+    if goal == scene.object_action:
+        return "object"
+    if goal == scene.environment_action:
+        return "environment"
+    factor = deciding_factor(scene, profile)
+    return "memory" if factor == "eam" else factor
+
+
+def trial_factor(trial: Any, profile: SaliencyProfile = PAPER) -> str:
+    """:func:`factor_label` of an env trial (:class:`~rlbam.envs.gaze.Trial`) from the EA, F and
+    P it holds: the same answer (tested) at a few percent of the cost, for the 2,000 trials a run meets."""
+    scene, goal = trial.scene, int(trial.goal)
+    obj_a, env_a = scene.object_action, scene.environment_action
+    if goal == obj_a:
+        return "object"
+    if goal == env_a:
+        return "environment"
+    ea = trial.ea
+    # the present targets: (rounded EA, cue rank, distance, action, rounded F + P, rounded F + P + EAM)
+    rows = []
+    for p in scene.persons:
+        a = p.slot - 1
+        core = float(trial.social[a]) + float(trial.proxemics[a])
+        rows.append((round(float(ea[a]), 9), profile.cue_priority(p.activity), p.distance, a, round(core, 9),
+                     round(core + p.eam, 9)))
+    if scene.object is not None:
+        v = round(float(ea[obj_a]), 9)
+        rows.append((v, profile.cue_priority("passive"), scene.object.distance, obj_a, v, v))
+    v = round(float(ea[env_a]), 9)
+    rows.append((v, profile.cue_priority("environment"), float("inf"), env_a, v, v))
+    rows.sort(key=lambda r: (-r[0], r[1], r[2], r[3]))
+    if len(rows) > 1 and rows[0][0] == rows[1][0]:
+        a, b = rows[0], rows[1]
+        if a[1] != b[1]:
+            return "priority"
+        return "distance" if a[2] != b[2] else "slot"
+    if min((-r[4], r[3]) for r in rows)[1] == goal:
+        return "ea"
+    if min((-r[5], r[3]) for r in rows)[1] == goal:
+        return "memory"
+    return "orientation"
+
+
+def factor_of_state(decided_by: str, expected: str) -> str:
+    """:func:`factor_label` of a test state from its labels."""
+    if expected in ("object", "environment"):
+        return expected
+    return "memory" if decided_by == "eam" else decided_by
+
+
+def summarize(trials: Sequence[TrialLike], counts: Sequence[int] | None = None,
+              profile: SaliencyProfile = PAPER, labels: Mapping[int, str] | None = None) -> dict[str, Any]:
+    """The distribution of ``trials`` weighted by ``counts`` (episodes per trial; default one each).
+
+    ``labels`` may give trial index -> factor label already known (saves the tie analysis).
+    """
+    weights = [1] * len(trials) if counts is None else [int(c) for c in counts]
+    total = sum(weights)
+    persons = dict.fromkeys(range(MAX_PERSONS + 1), 0)
+    factors = dict.fromkeys(FACTORS, 0)
+    frames: dict[tuple, int] = {}
+    observations: dict[bytes, int] = {}
+    for i, (trial, w) in enumerate(zip(trials, weights)):
+        if w <= 0:
+            continue
+        scene = trial.scene
+        n = len(scene.persons)
+        persons[n] = persons.get(n, 0) + w
+        label = labels[i] if labels is not None and i in labels else trial_factor(trial, profile)
+        factors[label] = factors.get(label, 0) + w
+        key = scene.content
+        frames[key] = frames.get(key, 0) + w
+        obs = trial.base_obs.tobytes()
+        observations[obs] = observations.get(obs, 0) + w
+
+    def share(table: Mapping[Any, int]) -> dict[str, float]:
+        return {str(k): (v / total if total else 0.0) for k, v in table.items()}
+
+    return {
+        "episodes": total,
+        "persons": share(persons),
+        "factors": share(factors),
+        "distinct_frames": len(frames),
+        "distinct_observations": len(observations),
+        "largest_frame_share": max(frames.values()) / total if total else 0.0,
+        "largest_observation_share": max(observations.values()) / total if total else 0.0,
+    }
+
+
+def of_states(states: Iterable[Any], profile: SaliencyProfile = PAPER) -> dict[str, Any]:
+    """The same summary of test states (each once), from their labels."""
+    from rlbam.world.observation import encode_scene
+    from rlbam.world.scene import TARGETS
+
+    class _T:
+        def __init__(self, s: Any) -> None:
+            self.scene, self.goal = s.scene, TARGETS.index(s.expected)
+            self.base_obs = encode_scene(s.scene, profile)
+
+    rows = list(states)
+    labels = {i: factor_of_state(s.decided_by, s.expected) for i, s in enumerate(rows)}
+    return summarize([_T(s) for s in rows], profile=profile, labels=labels)
+
+
+__all__ = ["FACTORS", "factor_label", "factor_of_state", "of_states", "summarize", "trial_factor"]
