@@ -16,7 +16,10 @@ _WHERE = {
     "SetQAgent": "set_q", "SetQConfig": "set_q",
     "VQLAgent": "vql", "VQLConfig": "vql",
 }
-__all__ = sorted(_WHERE)
+__all__ = [
+    "DQLAgent", "DQLBatch", "DQLConfig", "MOLAgent", "MOLConfig", "Policy", "RandomPolicy",
+    "RuleBasedController", "SOnlyController", "SetQAgent", "SetQConfig", "VQLAgent", "VQLConfig",
+]
 
 if TYPE_CHECKING:
     from rlbam.agents.baselines import RandomPolicy, RuleBasedController, SOnlyController
