@@ -1,5 +1,6 @@
 """The social scene and where it comes from: persons, cues, proxemics, the object; Elicited
-Attention (the saliency and its profiles); the simulator and perception noise; what the agent
+Attention (the saliency and its profiles); the scenarios, the simulator that streams them and
+perception noise; what the agent
 observes (the observation vector, tabular key, crowd tokens); a lab's own scenes and profile;
 the shipped test, stress and draw sets (:mod:`~rlbam.world.data`); the training scene pools; the
 top-down drawing.
