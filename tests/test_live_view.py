@@ -70,7 +70,8 @@ def test_the_page_draws_the_current_frame_and_follows_the_decisions(tmp_path):
     view = LiveView(port=0).start()
     source = ViewSource(SimulatorSource("multiparty", seconds, seed))
     truth = {s.t: TARGETS[ground_truth(s)] for s in simulate("multiparty", seconds, seed)}
-    sink = ViewSink(ListSink(), view, source, truth.get)
+    decisions = ListSink()
+    sink = ViewSink(decisions, view, source, truth.get)
     result = {}
     loop = threading.Thread(target=lambda: result.update(stats=run(OraclePolicy(), source, sink, RuntimeConfig(duration_s=seconds))))
     driver = None
@@ -118,7 +119,7 @@ def test_the_page_draws_the_current_frame_and_follows_the_decisions(tmp_path):
         loop.join(timeout=seconds + 10)
         view.close()
     stats = result["stats"]
-    assert view.published == stats.ticks == len(sink._sink.decisions)  # every tick shown, none lost to the view
+    assert view.published == stats.ticks == len(decisions.decisions)  # every tick shown, none lost to the view
 
 
 def test_a_slow_browser_gets_the_newest_frame_not_a_backlog():

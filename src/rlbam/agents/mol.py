@@ -66,8 +66,8 @@ class MOLAgent(TabularAgent):
         super().__init__(config)
         self.weights = np.asarray(self.config.weights, dtype=np.float64)
 
-    def _scalar_q(self, key: int) -> np.ndarray:
-        return self.scalarise(self._row(key))
+    def scalar_q(self, key: int) -> np.ndarray:
+        return self.scalarise(self.row(key))
 
     def scalarise(self, q: np.ndarray) -> np.ndarray:
         """w . Q(s, a) for each action of the (8, 6) vector Q: elementwise products summed in
@@ -78,11 +78,11 @@ class MOLAgent(TabularAgent):
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """The scalarised Q, w . Q(s, a) for the 8 actions (float64) -- what acting and the
         confidence metrics read."""
-        return self._scalar_q(self.key(obs))
+        return self.scalar_q(self.key(obs))
 
     def vector_q(self, obs: np.ndarray) -> np.ndarray:
         """The (8, 6) vector Q of ``obs`` (a copy)."""
-        return self._row(self.key(obs)).copy()
+        return self.row(self.key(obs)).copy()
 
     def observe(
         self,
@@ -96,11 +96,11 @@ class MOLAgent(TabularAgent):
         r = np.asarray(reward, dtype=np.float64)
         if r.shape != (N_OBJECTIVES,):
             raise ValueError(f"reward: must be a vector of {N_OBJECTIVES} objectives (got shape {r.shape})")
-        row = self._row_for_update(self.key(obs))
+        row = self.row_for_update(self.key(obs))
         if terminated:
             target = r
         else:
-            nxt = self._row(self.key(next_obs))
+            nxt = self.row(self.key(next_obs))
             a_star = self.greedy(self.scalarise(nxt))
             target = r + self.config.gamma * nxt[a_star]
         td = target - row[action]

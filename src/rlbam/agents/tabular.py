@@ -83,11 +83,12 @@ class TabularAgent(Checkpointed):
         key = self._keys[whole] = skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
         return key
 
-    def _row(self, key: int) -> np.ndarray:
+    def row(self, key: int) -> np.ndarray:
         """The stored row of ``key`` for reading (the shared init row if unseen)."""
         return self.table.get(key, self._default)
 
-    def _row_for_update(self, key: int) -> np.ndarray:
+    def row_for_update(self, key: int) -> np.ndarray:
+        """The stored row of ``key`` for writing (created at ``init_q`` if unseen)."""
         row = self.table.get(key)
         if row is None:
             row = self.table[key] = np.full(self.row_shape, self.config.init_q, dtype=np.float64)
@@ -106,12 +107,13 @@ class TabularAgent(Checkpointed):
         """The 8 Q-values acting maximises (float64; a copy)."""
         raise NotImplementedError
 
-    def _scalar_q(self, key: int) -> np.ndarray:
+    def scalar_q(self, key: int) -> np.ndarray:
+        """The one Q-value per action that acting maximises at ``key`` (each learner's hook)."""
         raise NotImplementedError
 
     def act(self, obs: np.ndarray) -> int:
         """The greedy gaze action, ties at random."""
-        return self.greedy(self._scalar_q(self.key(obs)))
+        return self.greedy(self.scalar_q(self.key(obs)))
 
     def select(self, obs: np.ndarray, epsilon: float) -> int:
         """Epsilon-greedy: a uniform action with probability ``epsilon``, else greedy."""

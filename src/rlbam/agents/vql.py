@@ -38,12 +38,12 @@ class VQLAgent(TabularAgent):
     def __init__(self, config: VQLConfig | None = None) -> None:
         super().__init__(config)
 
-    def _scalar_q(self, key: int) -> np.ndarray:
-        return self._row(key)
+    def scalar_q(self, key: int) -> np.ndarray:
+        return self.row(key)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(s, .) for the 8 gaze actions (float64, a copy)."""
-        return self._row(self.key(obs)).copy()
+        return self.row(self.key(obs)).copy()
 
     def observe(
         self,
@@ -54,10 +54,10 @@ class VQLAgent(TabularAgent):
         terminated: bool,
     ) -> float:
         """One Eq. 1 update of Q(obs, action); returns the TD error before the step."""
-        row = self._row_for_update(self.key(obs))
+        row = self.row_for_update(self.key(obs))
         target = float(reward)
         if not terminated:
-            target += self.config.gamma * float(self._row(self.key(next_obs)).max())
+            target += self.config.gamma * float(self.row(self.key(next_obs)).max())
         td = target - row[action]
         row[action] += self.config.alpha * td
         return float(td)

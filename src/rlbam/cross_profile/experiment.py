@@ -300,8 +300,8 @@ class CrossProfileEnv(GazeEnv):
         self.observe = get_profile(observe)
         super().__init__(list(scenes), profile=profile)
 
-    def _pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Any], list[Any]]:
-        test, sim = super()._pools(scenes, sim_frames, sim_seed)
+    def trial_pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Any], list[Any]]:
+        test, sim = super().trial_pools(scenes, sim_frames, sim_seed)
         return [replace(t, base_obs=encode_scene(t.scene, self.observe)) for t in test], sim
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:

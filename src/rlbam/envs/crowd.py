@@ -114,7 +114,7 @@ class CrowdGazeEnv(GazeEnv):
         if isinstance(scenes, str) and scenes not in CROWD_SOURCES:
             raise ValueError(f"scenes: unknown crowd source {scenes!r}; expected one of {', '.join(CROWD_SOURCES)}")
         self._crowd_args = (sim_frames, crowd_frames, sim_seed)
-        # GazeEnv checks the shared settings and builds its pools through _pools (below).
+        # GazeEnv checks the shared settings and builds its pools through trial_pools (below).
         super().__init__(scenes, mix_fraction=crowd_fraction, sim_frames=sim_frames, sim_seed=sim_seed, **kwargs)
         self.source = scenes if isinstance(scenes, str) else "given"
         self.n_actions = n_tokens(self.max_persons)
@@ -124,7 +124,7 @@ class CrowdGazeEnv(GazeEnv):
         self._obs = np.zeros(self.n_actions * TOKEN_DIM, dtype=np.float32)
         self._gaze = self.n_actions - 1
 
-    def _pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
+    def trial_pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
         n, profile = self.max_persons, self.profile
         if isinstance(scenes, Scene):
             return [crowd_trial(scenes, n, profile)], []

@@ -245,7 +245,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
 
             check_file_held_out(scene_file, self.profile)  # no test-part scene, or its near twin, is trained on
             scenes = load_part(scene_file, "train")
-        self._test, self._sim = self._pools(scenes, sim_frames, sim_seed)
+        self._test, self._sim = self.trial_pools(scenes, sim_frames, sim_seed)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self._trial: Trial | None = None
@@ -254,7 +254,9 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         self._steps = 0
 
     # -- scene pools ----------------------------------------------------------------------
-    def _pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
+    def trial_pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
+        """The (test, simulated) trial pools of ``scenes``, built once at construction: the hook a
+        subclass overrides to build or re-encode its trials (crowds, cross-profile scoring)."""
         if isinstance(scenes, Scene):
             return [Trial.of(scenes, self.profile)], []
         if isinstance(scenes, str):
