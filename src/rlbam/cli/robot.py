@@ -451,7 +451,7 @@ def _print_validation(analysis: dict, gap: dict | None) -> None:
 @app.command("validate")
 def validate_command(
     policy: Path | None = typer.Option(None, "--policy", metavar="POLICY.npz", help="Validate this exported gaze policy (rlbam-mlp-policy/1) on the paper's 448 simulated trials."),
-    trials: Path | None = typer.Option(None, "--trials", metavar="TRIALS.jsonl", help="Score a lab's own logged robot trials instead: one JSON object per line with target, confidence, margin and the annotated truth (see the README, \"Validating on a robot\")."),
+    trials: Path | None = typer.Option(None, "--trials", metavar="TRIALS.jsonl", help="Score a lab's own logged robot trials instead: one JSON object per line with target, confidence, margin and the annotated truth (docs/robot.md#validating-on-a-robot)."),
     seed: int = typer.Option(0, "--seed", help="--policy: seed of the trial draws, the perception noise and the initial gazes; the same seed gives the same trials."),
     out: Path = typer.Option(Path("validation"), "--out", help="Folder for report.md, report.html, validation.json, fig8.png (and, with --policy, trials.jsonl: the scored trials in the --trials format)."),
     miss_rate: float | None = with_default(MISS_RATE_OPTION, None, _VALIDATE_NOISE_NOTE.format(value=0.03)),

@@ -46,7 +46,7 @@ CATEGORY_SCENARIOS: dict[str, tuple[str, ...]] = {
 
 #: Our default perception noise for validation: Kinect-like, of the order of what skeleton
 #: tracking of up to three people at 0.5-5 m in a lab gives. These are choices, not
-#: measurements on ARI (see the README's design notes):
+#: measurements on ARI (docs/robot.md#validating-on-a-robot, "Default perception noise"):
 #:
 #: * ``miss_rate`` 0.03: a present person is lost in 3 % of frames (occlusion by another
 #:   experimenter, fast movement, the edge of the field of view: the paper's "tracking failures");
