@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import graphlib
+import re
 from pathlib import Path
 
 import pytest
@@ -113,6 +114,18 @@ def test_no_module_imports_a_layer_above_its_own():
     up = sorted(f"{a} (layer {_layer(a)}) -> {b} (layer {_layer(b)})" for a, targets in _graph().items()
                 for b in targets if a != "rlbam" and b != "rlbam" and _layer(b) > _layer(a))
     assert not up, "upward imports:\n" + "\n".join(up)
+
+
+def test_every_package_docstring_states_its_layer():
+    # each package says what it holds and what it may import: its layer number, as LAYERS has it
+    wrong = []
+    for name, path in MODULES.items():
+        if path.name != "__init__.py" or name == "rlbam":
+            continue
+        doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+        if not re.search(rf"\b[Ll]ayer {_layer(name)}\b", doc) or "import" not in doc or len(doc) < 120:
+            wrong.append(name)
+    assert not wrong, f"package docstrings without what they hold and 'Layer N: may import ...': {wrong}"
 
 
 def test_the_layer_check_sees_an_upward_import():

@@ -5,6 +5,8 @@ Each module holds the commands of one stage and registers them on the one ``app`
 ``study`` (study, report), ``profiles`` (profiles), ``robot`` (run, ros, bag2jsonl, validate); ``common`` holds what
 they share. Where typer is not installed (the ROS venv), ``app`` is
 :func:`rlbam.cli.ros_only.main`: ``rlbam ros`` and ``rlbam bag2jsonl`` only.
+
+Layer 10, the top: may import every layer below it; nothing of rlbam imports it.
 """
 
 import importlib.util

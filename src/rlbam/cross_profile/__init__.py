@@ -2,5 +2,6 @@
 profile (the paper's culture-specific reward parameterisation, Sec. VII), with where their ground
 truths and learned policies differ.
 
-Above :mod:`rlbam.study`, whose statistics and report pieces it uses.
+Layer 9: may import every layer below it (above :mod:`rlbam.study`, whose statistics and report
+pieces it uses), but not the runtime, which it never needs.
 """

@@ -9,5 +9,6 @@ the profile comparison (:mod:`rlbam.cross_profile.experiment`) and the validatio
 * :mod:`rlbam.reporting.figure_style`: the figures' resolution and matplotlib style;
 * :mod:`rlbam.reporting.provenance`: the code version a report states.
 
-It imports nothing of :mod:`rlbam.study` or :mod:`rlbam.validation`, so both can use it.
+Layer 1: may import :mod:`rlbam.files` only, so it imports nothing of :mod:`rlbam.study` or
+:mod:`rlbam.validation`, and both can use it.
 """

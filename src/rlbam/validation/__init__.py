@@ -29,6 +29,8 @@ applied to the observed cues. Here:
   truth, so that the same :func:`analyse` scores a real robot.
 * :func:`write_validation_report` writes ``report.md``, a self-contained ``report.html``,
   ``validation.json`` and ``fig8.png``, every table with the paper's figures beside ours.
+
+Layer 8: may import every layer below it (the runtime's decision core, the study's statistics).
 """
 
 from rlbam.validation.protocol import (

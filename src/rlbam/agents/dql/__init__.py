@@ -41,6 +41,9 @@ learner, Eq. 1 top to bottom), :mod:`.fast` (the numpy learner), :mod:`.replay` 
 :mod:`.params` (the initial weights and their canonical layout), :mod:`.threads`, and
 :mod:`.agent` (the agent and the lockstep batch, on the common learner shell that the set
 network shares). Checkpoints are :mod:`rlbam.agents.checkpoint`'s (docs/design.md#checkpoints).
+
+Inside layer 4 (:mod:`rlbam.agents`): may import the rest of it and what it may,
+:mod:`rlbam.envs`, :mod:`rlbam.world` and :mod:`rlbam.files`.
 """
 
 from rlbam.agents.dql.agent import DQLAgent, DQLBatch

@@ -2,5 +2,7 @@
 out), its options, the ROS4HRI -> scene mapping, the simulated ROS4HRI publisher, bags (ROS 1 and
 ROS 2, through ``rosbags``), RViz markers and the hri_msgs definitions.
 
-Same layer as :mod:`rlbam.runtime`; rospy is imported only inside the functions that talk to ROS.
+Layer 6, with :mod:`rlbam.runtime`: may import it, :mod:`rlbam.agents` (policy files),
+:mod:`rlbam.world` and :mod:`rlbam.files`. rospy is imported only inside the functions that talk
+to ROS, so the rest runs without it (bags through ``rosbags``).
 """

@@ -14,6 +14,8 @@ hand-built set of exact ties and hard cases (``stress_states.json``). Each state
 Loading checks the structure and that the labels ``persons`` and ``object`` agree with the
 scene; whether ``expected`` is the EA argmax is the tests' business (it depends on the
 saliency profile). A malformed entry raises :class:`TestStateError` naming the state and field.
+
+Inside layer 2 (:mod:`rlbam.world`): may import the rest of it and :mod:`rlbam.files`.
 """
 
 from __future__ import annotations
