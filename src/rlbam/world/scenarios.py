@@ -370,21 +370,25 @@ def _departure_reentry(rng: np.random.Generator, seconds: float, n_persons: int 
     return Cast(scripts, obj)
 
 
+def _gather(rng: np.random.Generator, room: _Room, n: int, present: int, late_s: float, seconds: float,
+            cues: Mapping[str, float], obj: SceneObject | None) -> tuple[list[_Choreography], float]:
+    """A group of ``n``: the first ``present`` standing from the start, the others entering between
+    0.5 s and ``late_s``, then each performing cues until ``seconds``; and when the last arrived."""
+    chors = [_standing(rng, room, pid) if pid < present else _enter(rng, room, pid, rng.uniform(0.5, late_s))
+             for pid in range(n)]
+    arrived = max(c.t for c in chors)
+    for c in chors:
+        _perform(c, rng, seconds, cues, obj)
+    return chors, arrived
+
+
 def _multiparty(rng: np.random.Generator, seconds: float, n_persons: int | None) -> Cast:
     n = n_persons if n_persons is not None else int(rng.integers(2, MAX_PERSONS + 1))
     obj = _place_object(rng) if rng.random() < 0.5 else None
     room = _Room(rng, obj)
     cues = {"speaking": 0.35, "gesturing": 0.2, "expression": 0.15, "idle": 0.2, "passive": 0.1}
     present = max(1, int(rng.integers(0, n + 1)))  # how many are in the room at the start
-    chors = []
-    for pid in range(n):
-        if pid < present:
-            chors.append(_standing(rng, room, pid))
-        else:
-            chors.append(_enter(rng, room, pid, rng.uniform(0.5, 5.0)))
-    arrived = max(c.t for c in chors)
-    for c in chors:
-        _perform(c, rng, seconds, cues, obj)
+    chors, arrived = _gather(rng, room, n, present, 5.0, seconds, cues, obj)
     # Cross-talk: now and then two or three speak at once (competing cues).
     if n >= 2:
         t = arrived + rng.uniform(0.5, 2.5)
@@ -407,15 +411,7 @@ def _crowd(rng: np.random.Generator, seconds: float, n_persons: int | None) -> C
     n_groups = int(rng.integers(2, 5))
     group = [int(g) for g in rng.integers(n_groups, size=n)]
     present = max(1, int(rng.integers(n // 2, n + 1)))  # most are there from the start
-    chors = []
-    for pid in range(n):
-        if pid < present:
-            chors.append(_standing(rng, room, pid))
-        else:
-            chors.append(_enter(rng, room, pid, rng.uniform(0.5, 4.0)))
-    arrived = max(c.t for c in chors)
-    for c in chors:
-        _perform(c, rng, seconds, cues, obj)
+    chors, arrived = _gather(rng, room, n, present, 4.0, seconds, cues, obj)
     for g in range(n_groups):  # turn-taking and overlapping speech inside each group
         members = [pid for pid in range(n) if group[pid] == g]
         if len(members) < 2:
