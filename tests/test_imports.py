@@ -116,6 +116,15 @@ def test_no_module_imports_a_layer_above_its_own():
     assert not up, "upward imports:\n" + "\n".join(up)
 
 
+#: A module a newcomer can read in one sitting; past this, split it by what it holds.
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_is_over_600_lines():
+    long = {m: n for m, path in MODULES.items() if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split each by what it holds): {long}"
+
+
 def test_every_package_docstring_states_its_layer():
     # each package says what it holds and what it may import: its layer number, as LAYERS has it
     wrong = []
