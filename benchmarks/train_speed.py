@@ -59,7 +59,7 @@ def _train_config(steps: int, seed: int, backend: str = "numpy"):
 def stage_ours(steps: int, seeds: int, backend: str) -> dict:
     import torch  # noqa: F401 - imported outside the timing, as for SB3
 
-    from rlbam.agents.dql import limit_threads
+    from rlbam.agents.replay import limit_threads
     from rlbam.learning.training import make_env, train, train_many
 
     limit_threads(1)
@@ -92,7 +92,7 @@ def stage_sb3(steps: int, warmup: int, target_interval: int, exploration_fractio
     torch.set_num_threads(1)
     from stable_baselines3 import DQN
 
-    from rlbam.agents.dql import limit_threads
+    from rlbam.agents.replay import limit_threads
     from rlbam.envs import GazeEnv
 
     limit_threads(1)

@@ -164,7 +164,7 @@ def test_same_seed_same_agent(stream, probes):
 
 def test_greedy_ties_break_at_random_not_to_the_lowest_index(probes):
     agent = DQLAgent(DQLConfig(seed=3))
-    core = agent._core.learner
+    core = agent.core.learner
     core.params.views[4][...] = 0.0  # W3 = 0 and b3 = 0: every Q-value is 0, an 8-way tie
     core.params.views[5][...] = 0.0
     assert np.all(agent.q_values(probes[0]) == 0.0)
@@ -185,7 +185,7 @@ def test_select_explores_with_epsilon(probes):
 
 def test_target_network_refreshes_every_n_episodes(stream):
     agent = DQLAgent(DQLConfig(seed=0, target_every_episodes=3, warmup_steps=10))
-    learner = agent._core.learner
+    learner = agent.core.learner
     episodes, refreshed = 0, learner.target.flat.copy()
     for obs, a, r, nxt, term, end in stream[:400]:
         agent.observe(obs, a, r, nxt, term)
@@ -209,7 +209,7 @@ def test_truncation_bootstraps_termination_does_not():
     targets = {}
     for terminated in (True, False):
         agent = DQLAgent(cfg)
-        learner = agent._core.learner
+        learner = agent.core.learner
         q_next = learner.q(obs[None, None].astype(np.float64))[0, 0]
         captured = {}
         original = learner._adam

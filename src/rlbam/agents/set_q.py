@@ -11,8 +11,8 @@ Here every gaze target is a token (:mod:`rlbam.world.tokens`) and one network sc
 and ``Q_i = -inf`` for an absent target (an empty slot, no object). Swapping two persons' slots
 swaps their Q-values and nothing else; the same weights act on a scene of any count up to N
 (the cost is linear in the number of tokens). The learner is DQL's, on DQL's learner shell
-(:class:`rlbam.agents.dql.core.ReplayAgent`: the same replay buffer, counters, acting and
-checkpoint): a target network refreshed every N episodes, Huber loss, Adam, one gradient step
+(:class:`rlbam.agents.replay.ReplayAgent`: the same replay buffer, counters, acting and
+checkpoint; DQL's initial law and TD step, :mod:`rlbam.agents.replay.torch_state`): a target network refreshed every N episodes, Huber loss, Adam, one gradient step
 per env step, the TD target
 ``r + gamma * max_{a' present} Q_target(s', a')`` bootstrapping through truncation. Exploration
 is epsilon-greedy over the present targets. PyTorch is the reference learner;
@@ -21,16 +21,14 @@ is epsilon-greedy over the present targets. PyTorch is the reference learner;
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql.config import DQLConfig, check_replay_settings
-from rlbam.agents.dql.core import ReplayAgent
-from rlbam.agents.dql.params import TorchNetState, torch_load
-from rlbam.agents.dql.threads import limit_threads
+from rlbam.agents.dql.config import DQLConfig
+from rlbam.agents.replay import ReplayAgent, check_replay_settings, limit_threads
+from rlbam.agents.replay.torch_state import TorchNetState, linear_init, td_update, torch_load
 from rlbam.files.checks import check_int, is_int
 from rlbam.agents.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
@@ -87,16 +85,10 @@ class SetQConfig:
 
 
 def initial_params(config: SetQConfig) -> dict[str, np.ndarray]:
-    """Initial weights of ``config.seed``: PyTorch's ``nn.Linear`` law, drawn with numpy."""
+    """Initial weights of ``config.seed``: PyTorch's ``nn.Linear`` law, drawn with numpy (DQL's draw)."""
     e1, e2 = config.embed
     shapes = [(TOKEN_DIM, e1), (e1,), (e1, e2), (e2,), (4 * e2, config.head), (config.head,), (config.head, 1), (1,)]
-    rng = np.random.default_rng([config.seed, 0x5E7])
-    out: dict[str, np.ndarray] = {}
-    for k, (name, shape) in enumerate(zip(SET_PARAM_NAMES, shapes)):
-        fan_in = shape[0] if k % 2 == 0 else shapes[k - 1][0]
-        bound = 1.0 / math.sqrt(fan_in)
-        out[name] = rng.uniform(-bound, bound, size=shape)
-    return out
+    return linear_init(np.random.default_rng([config.seed, 0x5E7]), SET_PARAM_NAMES, shapes)
 
 
 def _torch() -> Any:
@@ -169,28 +161,20 @@ class _SetLearner(TorchNetState):
             return self.net(_torch().from_numpy(np.ascontiguousarray(tokens))).numpy()[None]
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+        """DQL's TD step (Huber, no clipping) on token batches; the environment target is always
+        present, so the bootstrap max is finite."""
         import torch
-        import torch.nn.functional as F
 
         cfg = self.config
-        obs = torch.from_numpy(as_tokens(X[0]))
-        next_obs = torch.from_numpy(as_tokens(Xn.all()[0]))
-        actions = torch.as_tensor(A[0], dtype=torch.int64)
-        rewards = torch.as_tensor(Rw[0], dtype=torch.float32)
-        dones = torch.as_tensor(D[0], dtype=torch.float32)
-        with torch.no_grad():
-            target_max = self.target_net(next_obs).max(dim=1).values  # the environment is always present
-            td_target = rewards + cfg.gamma * torch.where(dones > 0, torch.zeros_like(target_max), target_max)
-        q_sa = self.net(obs).gather(1, actions[:, None]).squeeze(1)
-        loss = F.smooth_l1_loss(q_sa, td_target, beta=cfg.huber_delta)
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
+        td_update(self.net, self.target_net, self.optimizer, torch.from_numpy(as_tokens(X[0])),
+                  torch.from_numpy(as_tokens(Xn.all()[0])), torch.as_tensor(A[0], dtype=torch.int64),
+                  torch.as_tensor(Rw[0], dtype=torch.float32), torch.as_tensor(D[0], dtype=torch.float32),
+                  cfg.gamma, cfg.huber_delta)
 
 
 class SetQAgent(ReplayAgent):
     """Deep Q-learning with the set network (see the module docstring); the verbs are
-    :class:`~rlbam.agents.dql.core.ReplayAgent`'s, exploring over the present targets only."""
+    :class:`~rlbam.agents.replay.shell.ReplayAgent`'s, exploring over the present targets only."""
 
     name: ClassVar[str] = "set"
     config_class: ClassVar[type] = SetQConfig
@@ -210,7 +194,7 @@ class SetQAgent(ReplayAgent):
     @property
     def net(self) -> Any:
         """The online set network (a torch module)."""
-        return self._core.learner.net
+        return self.core.learner.net
 
     def _explorer(self) -> Any:
         def explore(rng: np.random.Generator, obs: np.ndarray) -> int:
@@ -224,7 +208,7 @@ class SetQAgent(ReplayAgent):
         """Q-values of many flat token observations (n, T * D) -> (n, T); -inf at absent targets.
         T may be any token count (a scene of fewer slots than N, e.g. the paper's 8 targets)."""
         x = np.asarray(obs, dtype=np.float32).reshape(1, len(obs), -1)
-        return self._core.learner.q(x)[0].astype(np.float64)
+        return self.core.learner.q(x)[0].astype(np.float64)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(obs, .) for every target of one flat token observation (float64; -inf: absent)."""
@@ -235,7 +219,7 @@ class SetQAgent(ReplayAgent):
 
     def select(self, obs: np.ndarray, epsilon: float) -> int:
         """Epsilon-greedy over the present targets."""
-        return self._core.select(np.asarray(obs).reshape(1, -1), (epsilon,))[0]
+        return self.core.select(np.asarray(obs).reshape(1, -1), (epsilon,))[0]
 
     def to_policy(self) -> Any:
         """The greedy policy as a :class:`~rlbam.agents.policy_file.SetPolicy` (numpy only, for the robot)."""

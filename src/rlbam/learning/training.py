@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from rlbam.agents.base import Learner, LearnerBatch
-from rlbam.agents.dql import limit_threads
+from rlbam.agents.replay import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, GazeMOEnv, scalar_reward
 from rlbam.envs.gaze import states_in_pool

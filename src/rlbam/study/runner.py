@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rlbam.files import jsonio
-from rlbam.agents.dql import THREAD_VARS
+from rlbam.agents.replay import THREAD_VARS
 from rlbam.files.atomic_io import write_json
 from rlbam.files.run_record import RunRecord
 from rlbam.study.grid import StudyConfig

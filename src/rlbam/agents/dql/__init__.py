@@ -37,15 +37,14 @@ to one thread (:func:`limit_threads`) -- two threads on two cores collapse 15-30
 the other core is busy. Running R seeds in lockstep shares the Python overhead of each step.
 
 The package, module by module: :mod:`.config` (every setting), :mod:`.reference` (the torch
-learner, Eq. 1 top to bottom), :mod:`.fast` (the numpy learner), :mod:`.replay` (the buffer),
-:mod:`.params` (the initial weights and their canonical layout), :mod:`.threads`, and
-:mod:`.agent` (the agent and the lockstep batch, on the common learner shell that the set
-network shares). Checkpoints are :mod:`rlbam.agents.checkpoint`'s (docs/design.md#checkpoints).
+learner, Eq. 1 top to bottom), :mod:`.fast` (the numpy learner), :mod:`.params` (the initial
+weights and their canonical layout) and :mod:`.agent` (the agent and the lockstep batch). The
+replay buffer, the learner shell, the torch state moves, the TD step and the thread limits are
+the replay layer's, which the set network shares (:mod:`rlbam.agents.replay`). Checkpoints are :mod:`rlbam.agents.checkpoint`'s (docs/design.md#checkpoints).
 """
 
 from rlbam.agents.dql.agent import DQLAgent, DQLBatch
 from rlbam.agents.dql.config import BACKENDS, DQLConfig
 from rlbam.agents.dql.params import initial_params
-from rlbam.agents.dql.threads import THREAD_VARS, limit_threads
 
-__all__ = ["BACKENDS", "DQLAgent", "DQLBatch", "DQLConfig", "THREAD_VARS", "initial_params", "limit_threads"]
+__all__ = ["BACKENDS", "DQLAgent", "DQLBatch", "DQLConfig", "initial_params"]

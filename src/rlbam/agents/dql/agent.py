@@ -1,5 +1,5 @@
 """The DQL agent (one run) and the lockstep batch (R runs with stacked weights), on the replay
-learner shell (:mod:`rlbam.agents.dql.core`) with the numpy fast path or the torch reference."""
+learner shell (:mod:`rlbam.agents.replay.shell`) with the numpy fast path or the torch reference."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.core import ReplayAgent, Core
+from rlbam.agents.replay.shell import Core, ReplayAgent
 from rlbam.agents.dql.fast import NumpyLearner
 from rlbam.agents.dql.params import initial_params
 from rlbam.agents.dql.reference import TorchLearner
@@ -23,7 +23,7 @@ def _make_learner(config: DQLConfig, R: int = 1) -> NumpyLearner | TorchLearner:
 
 class DQLAgent(ReplayAgent):
     """Deep Q-learning on the gaze task (see the package docstring); the verbs are
-    :class:`~rlbam.agents.dql.core.ReplayAgent`'s."""
+    :class:`~rlbam.agents.replay.shell.ReplayAgent`'s."""
 
     name: ClassVar[str] = "dql"
     config_class: ClassVar[type] = DQLConfig
@@ -80,45 +80,45 @@ class DQLBatch:
                 raise ValueError("agents: configs to batch may differ only in seed")
         self.config = first
         self.configs = [a.config for a in agents]
-        self._core = Core.concat([a._core for a in agents])
-        self._core.config = first
+        self.core = Core.concat([a.core for a in agents])
+        self.core.config = first
 
     @property
     def R(self) -> int:
-        return self._core.R
+        return self.core.R
 
     def select(self, obs: np.ndarray, epsilons: Sequence[float]) -> list[int]:
         """Epsilon-greedy action of every run; obs is (R, obs_dim)."""
-        return self._core.select(obs, epsilons)
+        return self.core.select(obs, epsilons)
 
     def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[float],
                 next_obs: np.ndarray, terminated: Sequence[bool]) -> bool:
-        return self._core.observe(obs, actions, rewards, next_obs, [1.0 if t else 0.0 for t in terminated])
+        return self.core.observe(obs, actions, rewards, next_obs, [1.0 if t else 0.0 for t in terminated])
 
     def end_episode(self, r: int) -> None:
-        self._core.end_episode(r)
+        self.core.end_episode(r)
 
     def _agent(self, core: Core, config: DQLConfig) -> DQLAgent:
         core.config = config
         core.learner.config = config
-        return DQLAgent._from_core(core)  # type: ignore[return-value]
+        return DQLAgent.from_core(core)  # type: ignore[return-value]
 
     def split(self) -> list[DQLAgent]:
         """The runs as separate agents (copies; the batch stays usable)."""
-        return [self._agent(self._core.take([r]), self.configs[r]) for r in range(self.R)]
+        return [self._agent(self.core.take([r]), self.configs[r]) for r in range(self.R)]
 
     def pop(self, rows: Sequence[int]) -> list[DQLAgent]:
         """Take the runs ``rows`` out of the batch (as agents); the others go on."""
         rows = sorted(set(int(r) for r in rows))
-        out = [self._agent(self._core.take([r]), self.configs[r]) for r in rows]
+        out = [self._agent(self.core.take([r]), self.configs[r]) for r in rows]
         keep = [r for r in range(self.R) if r not in rows]
         if keep:
-            self._core = self._core.take(keep)
-            self._core.config = self.config
+            self.core = self.core.take(keep)
+            self.core.config = self.config
             self.configs = [self.configs[r] for r in keep]
         else:
             self.configs = []
-            self._core = None  # type: ignore[assignment]
+            self.core = None  # type: ignore[assignment]
         return out
 
 

@@ -14,8 +14,8 @@ import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
-from rlbam.agents.dql.replay import NextObs
-from rlbam.agents.dql.threads import limit_threads
+from rlbam.agents.replay.buffer import NextObs
+from rlbam.agents.replay.threads import limit_threads
 
 _FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see NumpyLearner._adam)
 

@@ -3,10 +3,11 @@
 
 1. The Q-network: an MLP ``obs (131) -> 128 -> 64 -> 8`` with ReLU (paper), and a copy of it,
    the target network, that the agent refreshes every N episodes (:meth:`sync_target`, a copy of
-   the network into the target: :class:`~rlbam.agents.dql.params.TorchNetState`).
+   the network into the target: :class:`~rlbam.agents.replay.torch_state.TorchNetState`).
 2. Adam at learning rate 0.0016 (paper).
 3. Acting reads ``Q(s, .)`` (:meth:`q`); the agent takes the argmax, ties at random.
-4. One gradient step on a batch sampled from the replay buffer (:meth:`update`), Eq. 1 with a
+4. One gradient step on a batch sampled from the replay buffer (:meth:`update`, the TD step
+   :func:`~rlbam.agents.replay.torch_state.td_update` that the set network takes too), Eq. 1 with a
    network:
 
        y      = r + gamma * max_a' Q_target(s', a') * (1 - terminated)
@@ -28,9 +29,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rlbam.agents.dql.config import DQLConfig
-from rlbam.agents.dql.params import TorchNetState, torch_load
-from rlbam.agents.dql.replay import NextObs
-from rlbam.agents.dql.threads import limit_threads
+from rlbam.agents.replay.torch_state import TorchNetState, td_update, torch_load
+from rlbam.agents.replay.buffer import NextObs
+from rlbam.agents.replay.threads import limit_threads
 from rlbam.world.observation import OBS_DIM
 from rlbam.world.scene import N_ACTIONS
 
@@ -87,27 +88,11 @@ class TorchLearner(TorchNetState):
         torch = self.torch
         if isinstance(Xn, NextObs):
             Xn = Xn.all()
-        import torch.nn.functional as F
-
         cfg = self.config
-        obs = torch.as_tensor(X[0], dtype=self.tdtype)
-        next_obs = torch.as_tensor(Xn[0], dtype=self.tdtype)
-        actions = torch.as_tensor(A[0], dtype=torch.int64)
-        rewards = torch.as_tensor(Rw[0], dtype=self.tdtype)
-        dones = torch.as_tensor(D[0], dtype=self.tdtype)
-        with torch.no_grad():
-            target_max = self.target_net(next_obs).max(dim=1).values
-            td_target = rewards + cfg.gamma * target_max * (1 - dones)
-        q_sa = self.net(obs).gather(1, actions[:, None]).squeeze(1)
-        if cfg.loss == "huber":
-            loss = F.smooth_l1_loss(q_sa, td_target, beta=cfg.huber_delta)
-        else:
-            loss = F.mse_loss(q_sa, td_target)
-        self.optimizer.zero_grad()
-        loss.backward()
-        if cfg.max_grad_norm is not None:
-            torch.nn.utils.clip_grad_norm_(self.net.parameters(), cfg.max_grad_norm)
-        self.optimizer.step()
+        td_update(self.net, self.target_net, self.optimizer, torch.as_tensor(X[0], dtype=self.tdtype),
+                  torch.as_tensor(Xn[0], dtype=self.tdtype), torch.as_tensor(A[0], dtype=torch.int64),
+                  torch.as_tensor(Rw[0], dtype=self.tdtype), torch.as_tensor(D[0], dtype=self.tdtype),
+                  cfg.gamma, cfg.huber_delta, cfg.loss, cfg.max_grad_norm)
 
     # -- the checkpoint's plumbing: parameters in the canonical layout ---------------------
     @staticmethod

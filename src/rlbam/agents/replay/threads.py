@@ -28,7 +28,7 @@ def limit_threads(n: int = 1) -> None:
     if key in _LIMITED:
         return
     _LIMITED.add(key)
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
     threadpool_limits(limits=n, user_api="blas")  # applies now, for the rest of the process
 

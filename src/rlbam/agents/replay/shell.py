@@ -20,8 +20,8 @@ from typing import Any, ClassVar, Sequence
 import numpy as np
 
 from rlbam.agents.checkpoint import Checkpointed
-from rlbam.agents.dql.replay import Replay
-from rlbam.agents.dql.threads import limit_threads
+from rlbam.agents.replay.buffer import Replay
+from rlbam.agents.replay.threads import limit_threads
 from rlbam.agents.policy import greedy_random_ties
 from rlbam.world.scene import N_ACTIONS
 
@@ -127,7 +127,7 @@ class ReplayAgent(Checkpointed):
             raise TypeError(f"config: expected {self.config_class.__name__} (got {type(self.config).__name__})")
         limit_threads(1)
         config = self.config
-        self._core = Core(config, self._new_learner(), self._new_replay(),
+        self.core = Core(config, self._new_learner(), self._new_replay(),
                            [np.random.default_rng([config.seed, self.rng_salt])], [0], 0, self._explorer())
 
     # -- what a subclass supplies ----------------------------------------------------------
@@ -151,31 +151,31 @@ class ReplayAgent(Checkpointed):
         return None
 
     @classmethod
-    def _from_core(cls, core: Core) -> ReplayAgent:
+    def from_core(cls, core: Core) -> ReplayAgent:
         agent = cls.__new__(cls)
         agent.config = core.config
-        agent._core = core
+        agent.core = core
         return agent
 
     # -- introspection ---------------------------------------------------------------------
     @property
     def rng(self) -> np.random.Generator:
-        return self._core.rngs[0]
+        return self.core.rngs[0]
 
     @property
     def steps(self) -> int:
         """Transitions observed."""
-        return self._core.steps
+        return self.core.steps
 
     @property
     def episodes(self) -> int:
         """Episodes ended."""
-        return self._core.episodes[0]
+        return self.core.episodes[0]
 
     @property
     def updates(self) -> int:
         """Gradient steps taken."""
-        return self._core.learner.t
+        return self.core.learner.t
 
     def training_totals(self) -> dict[str, Any]:
         """What the run's totals record of this learner: its gradient steps."""
@@ -183,44 +183,44 @@ class ReplayAgent(Checkpointed):
 
     def params(self) -> dict[str, np.ndarray]:
         """The online network's weights (W as [in, out]), copies."""
-        return self._core.learner.get_state(0)["params"]
+        return self.core.learner.get_state(0)["params"]
 
     # -- acting ----------------------------------------------------------------------------
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(obs, .) for the actions (float64)."""
-        x = np.asarray(obs, dtype=self._core.replay.dtype).reshape(1, 1, self.obs_dim)
-        return self._core.learner.q(x)[0, 0].astype(np.float64)
+        x = np.asarray(obs, dtype=self.core.replay.dtype).reshape(1, 1, self.obs_dim)
+        return self.core.learner.q(x)[0, 0].astype(np.float64)
 
     def q_values_batch(self, obs: np.ndarray) -> np.ndarray:
         """Q-values of many observations (n, obs_dim) -> (n, actions), float64."""
-        x = np.asarray(obs, dtype=self._core.replay.dtype).reshape(1, -1, self.obs_dim)
-        return self._core.learner.q(x)[0].astype(np.float64)
+        x = np.asarray(obs, dtype=self.core.replay.dtype).reshape(1, -1, self.obs_dim)
+        return self.core.learner.q(x)[0].astype(np.float64)
 
     def greedy(self, q: np.ndarray) -> int:
         """The greedy action for Q-values ``q`` (from :meth:`q_values`); ties at random."""
-        return self._core.greedy(0, np.asarray(q))
+        return self.core.greedy(0, np.asarray(q))
 
     def act(self, obs: np.ndarray) -> int:
         """The greedy action; ties break at random with the agent's generator."""
-        x = np.asarray(obs, dtype=self._core.replay.dtype).reshape(1, 1, self.obs_dim)
-        return self._core.greedy(0, self._core.learner.q(x)[0, 0])
+        x = np.asarray(obs, dtype=self.core.replay.dtype).reshape(1, 1, self.obs_dim)
+        return self.core.greedy(0, self.core.learner.q(x)[0, 0])
 
     def select(self, obs: np.ndarray, epsilon: float) -> int:
         """Epsilon-greedy: an exploratory action with probability ``epsilon``, else greedy."""
-        return self._core.select(np.asarray(obs).reshape(1, self.obs_dim), (epsilon,))[0]
+        return self.core.select(np.asarray(obs).reshape(1, self.obs_dim), (epsilon,))[0]
 
     # -- learning --------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool) -> bool:
         """Store the transition; one gradient step per env step after warm-up. A truncated
         step is stored with ``terminated=False`` (it bootstraps). True if a step was taken."""
-        return self._core.observe(
+        return self.core.observe(
             np.asarray(obs).reshape(1, self.obs_dim), (int(action),), (float(reward),),
             np.asarray(next_obs).reshape(1, self.obs_dim), (1.0 if terminated else 0.0,),
         )
 
     def end_episode(self) -> None:
         """Count the episode; refresh the target network every ``target_every_episodes``."""
-        self._core.end_episode(0)
+        self.core.end_episode(0)
 
     # -- checkpoints -----------------------------------------------------------------------
     def state_dict(self, include_replay: bool = False) -> dict[str, Any]:
@@ -229,7 +229,7 @@ class ReplayAgent(Checkpointed):
         Without ``include_replay`` the replay buffer is left out (a checkpoint to act from
         and to evaluate; training resumed from it starts with an empty buffer).
         """
-        core = self._core
+        core = self.core
         state: dict[str, Any] = {
             "agent": self.name,
             "config": asdict(self.config),
@@ -252,7 +252,7 @@ class ReplayAgent(Checkpointed):
         theirs = {k: v for k, v in asdict(saved).items() if k not in self.portable_fields}
         if mine != theirs:
             raise ValueError(f"config: the saved agent's config {saved!r} differs from {self.config!r}")
-        core = self._core
+        core = self.core
         core.learner.set_state(0, state)
         core.steps = int(state["steps"])
         core.episodes[0] = int(state["episodes"])
