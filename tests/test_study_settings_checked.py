@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from rlbam.cli import app
-from rlbam.study.grid import SECTIONS, StudyConfig, build_config
+from rlbam.study.grid import StudyConfig, build_config, sections
 from rlbam.study.settings_check import check_study_config, check_study_data
 
 runner = CliRunner()
@@ -65,8 +65,8 @@ def test_the_check_reads_the_dataclasses_so_a_new_field_is_covered():
         crowd_size: int = 6
 
     with pytest.raises(ValueError, match=r"\[study\] crowd_size: must be an integer \(got 'six'\)"):
-        check_study_data({"crowd_size": "six"}, Grown, SECTIONS)
-    assert check_study_data({"crowd_size": 8}, Grown, SECTIONS) == {"crowd_size": 8}
+        check_study_data({"crowd_size": "six"}, Grown, sections())
+    assert check_study_data({"crowd_size": 8}, Grown, sections()) == {"crowd_size": 8}
 
 
 def test_good_settings_pass_and_the_memory_bound_scales_with_the_machine():

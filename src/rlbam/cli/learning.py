@@ -130,10 +130,14 @@ def train_command(
     """Train one run (method x mode x seed) and write its checkpoint and run record."""
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from rlbam.agents.registry import LEARNERS, learner_spec
     from rlbam.learning import training
-    from rlbam.agents.dql import DQLConfig
     from rlbam.world.profile_file import env_settings
 
+    try:
+        learner = learner_spec(method)
+    except ValueError as exc:
+        exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     prof = profile_option(profile)
     env: dict = {}
     source = scenes
@@ -141,33 +145,28 @@ def train_command(
         source, env = scenes_option(scenes, test_fraction, split_seed)
     if source != "file" and (test_fraction != 0.2 or split_seed != 0):
         exit_error(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
-    if source == "file" and method == "set":
-        exit_error(f"--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
+    own = " or ".join(", ".join(m for m, s in LEARNERS.items() if not s.crowd).rsplit(", ", 1))
+    if source == "file" and learner.crowd:
+        exit_error(f"--scenes: a scene file trains {own} (got --method {method}, which trains on the crowd "
               f"sources; docs/design.md#crowds-beyond-six)")
     env.update(env_settings(prof))
-    if method == "set" and "profile" in env:  # the crowd evaluation scores with the paper's tables only
-        exit_error(f"--profile: an own profile trains dql, vql or mol (got --method set with --profile {profile})")
+    if learner.crowd and "profile" in env:  # the crowd evaluation scores with the paper's tables only
+        exit_error(f"--profile: an own profile trains {own} (got --method {method} with --profile {profile})")
 
-    if max_persons is not None and method != "set":
-        exit_error(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
-    if method == "dql":
+    # the learner options (the registry's cli_options say which learner takes which), at their defaults
+    # when not given; a learner that takes none trains with its config's defaults
+    given = {"max_persons": (max_persons, None), "backend": (backend, "numpy")}
+    for name, (value, default) in given.items():
+        if value != default and name not in learner.cli_options:
+            takers = " or ".join(m for m, s in LEARNERS.items() if name in s.cli_options)
+            flag = _TRAIN_OPTIONS[name]
+            exit_error(f"{flag}: applies to --method {takers} only (got {flag} {value} with --method {method})")
+    agent_config = None
+    if learner.cli_options:
         try:
-            agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
+            agent_config = learner.config(**{k: given[k][0] for k in learner.cli_options if given[k][0] is not None})
         except ValueError as exc:
             exit_error(option_message(str(exc), _TRAIN_OPTIONS))
-    elif method == "set":
-        from rlbam.agents.set_q import SetQConfig
-
-        if backend != "numpy":
-            exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
-        try:
-            agent_config = SetQConfig() if max_persons is None else SetQConfig(max_persons=max_persons)
-        except ValueError as exc:
-            exit_error(option_message(str(exc), _TRAIN_OPTIONS))
-    else:
-        agent_config = None
-        if backend != "numpy":
-            exit_error(f"--backend: applies to --method dql only (got --backend {backend} with --method {method})")
     shares = None
     if hard_scenes is not None:
         shares = {}

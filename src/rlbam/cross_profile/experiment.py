@@ -114,7 +114,7 @@ class ProfilesStudyConfig:
         return StudyConfig(methods=("dql",), modes=self.modes, seeds=self.seeds, episodes=self.episodes,
                            iterations=self.iterations, heldout=self.heldout,
                            env={**self.env, **env_settings(profile)}, exploration=dict(self.exploration),
-                           dql=dict(self.dql))
+                           learners={"dql": dict(self.dql)})
 
     def to_dict(self) -> dict[str, Any]:
         return {"profiles": list(self.profiles), "modes": list(self.modes), "seeds": list(self.seeds),

@@ -56,7 +56,7 @@ import numpy as np
 from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.replay import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
-from rlbam.envs import GazeEnv, GazeMOEnv, scalar_reward
+from rlbam.envs import GazeEnv, scalar_reward
 from rlbam.envs.gaze import states_in_pool
 from rlbam.learning.exploration import make_exploration
 from rlbam.reporting.provenance import run_provenance
@@ -126,23 +126,16 @@ def make_agent(config: TrainConfig) -> Learner:
 
 
 def make_env(config: TrainConfig) -> GazeEnv:
-    """The run's env: GazeMOEnv for a vector-reward learner (MOL), CrowdGazeEnv for a crowd
-    learner (the set network), GazeEnv otherwise, with ``config.env``'s arguments and the run's
-    own simulator pool (``pool_seed``).
+    """The run's env, as its learner's registry entry builds it (``LearnerSpec.env``: GazeMOEnv
+    for MOL's vector reward, CrowdGazeEnv for the set network, GazeEnv otherwise), with
+    ``config.env``'s arguments and the run's own simulator pool (``pool_seed``).
 
     Under the ``held-out`` protocol the pool is checked to hold no test state (raises if it
     does). The scene pools (2,000 simulator frames analysed) are built once per process and
     shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
-    spec = learner_spec(config.method)
-    if spec.crowd:  # token observations of N-slot scenes, N from the agent's config
-        from rlbam.envs.crowd import CrowdGazeEnv
-
-        env: GazeEnv = CrowdGazeEnv(config.scenes, max_persons=config.agent.max_persons, sim_seed=config.pool_seed,
-                                    **run_env_settings(config), **config.env)
-    else:
-        env_class = GazeMOEnv if spec.vector_reward else GazeEnv
-        env = env_class(config.scenes, sim_seed=config.pool_seed, **run_env_settings(config), **config.env)
+    env: GazeEnv = learner_spec(config.method).env(config.scenes, config.agent, sim_seed=config.pool_seed,
+                                                   **run_env_settings(config), **config.env)
     check_run_scenes(config, env)  # no held-out state among the training scenes (docs/design.md#training-scenes)
     return env
 

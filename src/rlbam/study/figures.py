@@ -22,14 +22,16 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
+from rlbam.agents.registry import SpecField
 from rlbam.reporting import paper
 from rlbam.files.atomic_io import atomic_savefig
 from rlbam.reporting.figure_style import DPI, STYLE
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall
 
-COLORS = {"dql": "#1f77b4", "vql": "#ff7f0e", "mol": "#2ca02c"}
-OTHER_COLOR = "#7f7f7f"
+#: Every registered learner's colour (the registry's ``color``, read live).
+COLORS: Mapping[str, str] = SpecField("color")
+OTHER_COLOR = "#7f7f7f"  # a method no learner of the registry names
 HAB_HATCH = "///"
 MAX_POINTS = 500  # Fig. 5: at most this many points per curve (block means)
 

@@ -26,6 +26,9 @@ A TOML file may set any of these (all optional; the command-line flags win)::
     [vql]                  # VQLConfig: alpha, gamma, ...
     [mol]                  # MOLConfig: alpha, weights (six, one per objective:
                            # docs/design.md#mols-objectives), ...
+
+Each learner's table is its registry entry's ``section`` (``rlbam.agents.registry``), so a
+learner registered later has its own table too.
 """
 
 from __future__ import annotations
@@ -35,18 +38,30 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rlbam.agents.registry import STUDY_METHODS
+from rlbam.agents.registry import LEARNERS, STUDY_METHODS, grid_methods, learner_spec
 from rlbam.files.checks import check_int, is_int
 from rlbam.learning.exploration import MODES
 from rlbam.files.run_store import RunSpec
 from rlbam.learning.train_config import PROTOCOLS as TRAIN_PROTOCOLS
 
-#: The grid's methods: the registry's study methods (the paper's three).
+#: The grid's default methods: the registry's study methods (the paper's three). Any learner of
+#: :func:`~rlbam.agents.registry.grid_methods` may be a row too.
 METHODS: tuple[str, ...] = STUDY_METHODS
 #: The paper's two modes, the default grid (54 runs); MODES adds ``ahab``.
 PAPER_MODES: tuple[str, ...] = ("eps", "hab")
 PROTOCOLS: tuple[str, ...] = tuple(TRAIN_PROTOCOLS)  # the study protocols, the first the default
-SECTIONS: tuple[str, ...] = ("env", "exploration", "dql", "vql", "mol")
+#: The tables of a study that are not a learner's.
+BASE_SECTIONS: tuple[str, ...] = ("env", "exploration")
+
+
+def sections() -> tuple[str, ...]:
+    """Every table of a study file: env, exploration, and each grid learner's section."""
+    return BASE_SECTIONS + tuple(dict.fromkeys(LEARNERS[m].section for m in grid_methods()))
+
+
+def _paper_sections() -> tuple[str, ...]:
+    """The learner tables ``study.json`` always lists (the paper's methods'), then any other set."""
+    return tuple(LEARNERS[m].section for m in STUDY_METHODS)
 
 
 @dataclass
@@ -83,9 +98,9 @@ class StudyConfig:
     hard_scenes: dict[str, Any] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
     exploration: dict[str, Any] = field(default_factory=dict)
-    dql: dict[str, Any] = field(default_factory=dict)
-    vql: dict[str, Any] = field(default_factory=dict)
-    mol: dict[str, Any] = field(default_factory=dict)
+    #: each learner's settings by its section (``{"dql": {"learning_rate": ...}}``: the TOML tables
+    #: [dql], [vql], [mol], ...; :meth:`to_dict` lists them as tables of their own)
+    learners: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if isinstance(self.protocol, str):
@@ -96,8 +111,8 @@ class StudyConfig:
         self.seeds = tuple(int(s) for s in self.seeds)
         self.tau_sweep = tuple(self.tau_sweep)
         self.sweep_methods = tuple(self.sweep_methods)
-        for name, allowed in (("protocol", PROTOCOLS), ("methods", METHODS), ("modes", MODES),
-                              ("sweep_methods", METHODS)):
+        for name, allowed in (("protocol", PROTOCOLS), ("methods", grid_methods()), ("modes", MODES),
+                              ("sweep_methods", grid_methods())):
             values = getattr(self, name)
             bad = [v for v in values if v not in allowed]
             if bad or not values:
@@ -120,9 +135,21 @@ class StudyConfig:
             raise ValueError(f"hard_scenes: must be a table of shares per rule (got {self.hard_scenes!r})")
         if self.hard_scenes:
             check_hard_shares(self.hard_scenes)
-        for name in SECTIONS:
+        for name in BASE_SECTIONS:
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name}: must be a table of settings (got {getattr(self, name)!r})")
+        if not isinstance(self.learners, dict):
+            raise ValueError(f"learners: must be a table of learner tables (got {self.learners!r})")
+        for name, table in self.learners.items():
+            if name not in sections():
+                raise ValueError(f"[{name}]: no learner has this table; expected one of {', '.join(sections()[2:])}")
+            if not isinstance(table, dict):
+                raise ValueError(f"{name}: must be a table of settings (got {table!r})")
+        self.learners = {name: dict(table) for name, table in self.learners.items() if table}  # empty: the defaults
+
+    def learner_settings(self, method: str) -> dict[str, Any]:
+        """The study's settings of ``method``'s learner (its table; empty if none)."""
+        return dict(self.learners.get(learner_spec(method).section, {}))
 
     # -- the grid ---------------------------------------------------------------------------
     def train_config(self, method: str, mode: str, seed: int, protocol: str = "held-out",
@@ -143,7 +170,7 @@ class StudyConfig:
             scene_pool=None if protocol == "held-out-2000" else self.scene_pool,
             hard_scenes=(dict(self.hard_scenes) or None)
             if protocol != "held-out-2000" and (self.scene_pool or "stratified") == "stratified" else None,
-            agent=dict(getattr(self, method)) or None,
+            agent=self.learner_settings(method) or None,
             exploration=exploration or None,
             env=dict(self.env),
         )
@@ -175,17 +202,26 @@ class StudyConfig:
         return out
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as ``study.json`` holds them: a learner's table under its section's name
+        (the paper's three always, then any other given)."""
         data = asdict(self)
         for key in ("protocol", "methods", "modes", "seeds", "tau_sweep", "sweep_methods"):
             data[key] = list(data[key])
+        learners = data.pop("learners")
+        for section in dict.fromkeys(_paper_sections() + tuple(learners)):
+            data[section] = dict(learners.get(section, {}))
         return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> StudyConfig:
+        """A study from :meth:`to_dict`'s layout (or a TOML file's, flattened): the learner tables
+        as top-level keys."""
         # every key and type checked against the fields first (docs/design.md#study-settings-checked-up-front)
         from rlbam.study.settings_check import check_study_data
 
-        return cls(**check_study_data(data, cls, SECTIONS))
+        checked = check_study_data(data, cls, sections())
+        learners = {name: checked.pop(name) for name in sections()[len(BASE_SECTIONS):] if name in checked}
+        return cls(**checked, learners=learners)
 
 
 #: Named scales. ``paper`` is the paper's study; ``quick`` keeps every cell of the grid but
@@ -204,11 +240,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
     out: dict[str, Any] = dict(data.pop("study", {}))
-    for section in SECTIONS:
+    for section in sections():
         if section in data:
             out[section] = data.pop(section)
     if data:
-        raise ValueError(f"{path}: unknown table [{sorted(data)[0]}]; expected [study] or one of {', '.join(SECTIONS)}")
+        raise ValueError(f"{path}: unknown table [{sorted(data)[0]}]; expected [study] or one of {', '.join(sections())}")
     return out
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rlbam.files import jsonio
+from rlbam.agents.registry import LEARNERS, LearnerSpec, extra_learners, learner_spec, register
 from rlbam.agents.replay import THREAD_VARS
 from rlbam.files.atomic_io import write_json
 from rlbam.files.run_record import RunRecord
@@ -62,14 +63,14 @@ def _pool_seed(spec: RunSpec) -> int:
 
 
 def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
-    """DQL runs split into ``workers`` lockstep groups of near-equal size, each seed's runs kept
+    """The runs of learners that batch (DQL: the registry's ``batches``) split into ``workers`` lockstep groups of near-equal size, each seed's runs kept
     together where the sizes allow (a worker builds a seed's scene pools once for all the runs
     it serves); the other runs grouped by their scene pool's seed. When those groups do not
     share evenly among the workers, the last ones are split by method, so that the study's
     tail is short jobs and no worker idles while another finishes a whole seed. The grouping
     changes no number: a run trains alike alone and in any lockstep group."""
     workers = max(1, workers)
-    dql = sorted((s for s in specs if s.method == "dql"), key=lambda s: (_pool_seed(s), s.seed))  # stable
+    dql = sorted((s for s in specs if learner_spec(s.method).batches), key=lambda s: (_pool_seed(s), s.seed))  # stable
     groups, start = [], 0
     for i in range(workers):
         size = len(dql) // workers + (i < len(dql) % workers)
@@ -77,7 +78,7 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
         start += size
     by_pool: dict[Any, list[RunSpec]] = {}
     for s in specs:
-        if s.method != "dql":
+        if not learner_spec(s.method).batches:
             by_pool.setdefault(_pool_seed(s), []).append(s)
     rest = list(by_pool.values())
     tail = len(rest) % workers
@@ -91,9 +92,14 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     return [g for g in groups if g] + rest
 
 
-def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
+def run_job(specs: list[RunSpec], learners: Sequence[LearnerSpec] = ()) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task):
-    each run's record (as its file's content) and its checkpoint's bytes."""
+    each run's record (as its file's content) and its checkpoint's bytes. ``learners``: the
+    learners the driver registered beyond the built-in ones (a spawned worker starts with the
+    built-in registry), registered here first."""
+    for extra in learners:
+        if extra.method not in LEARNERS:
+            register(extra)
     from rlbam.learning.training import TrainConfig, checkpoint_bytes, evaluate_run, train_many
 
     configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
@@ -134,7 +140,7 @@ class _RayExecutor:
         self._remote = ray.remote(num_cpus=1)(run_job)
 
     def submit(self, specs: list[RunSpec]) -> Any:
-        return self._remote.remote(specs)
+        return self._remote.remote(specs, extra_learners())
 
     def wait(self, pending: list[Any], timeout: float) -> tuple[list[Any], list[Any]]:
         done, rest = self.ray.wait(pending, num_returns=1, timeout=timeout)
@@ -213,7 +219,8 @@ def _run_study_locked(
         finished_cleanly = False
         try:
             if backend == "local":
-                futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job): job for job in jobs}
+                futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job, extra_learners()): job
+                                                     for job in jobs}
             else:
                 futures = {executor.submit(job): job for job in jobs}
             in_flight = list(futures)

@@ -122,7 +122,7 @@ def check_table(where: str, table: Any, cls: Any, *, exclude: tuple[str, ...] = 
 
 
 def _section_classes() -> dict[str, tuple[Any, tuple[str, ...]]]:
-    from rlbam.agents.registry import learner_spec
+    from rlbam.agents.registry import grid_methods, learner_spec
     from rlbam.envs.gaze import GazeEnv
     from rlbam.learning.exploration import ExplorationConfig
 
@@ -131,8 +131,9 @@ def _section_classes() -> dict[str, tuple[Any, tuple[str, ...]]]:
         "env": (GazeEnv, ("scenes",)),
         "exploration": (ExplorationConfig, ("mode",)),
     }
-    for method in ("dql", "vql", "mol"):
-        out[method] = (learner_spec(method).config, ("seed",))
+    for method in grid_methods():
+        spec = learner_spec(method)
+        out[spec.section] = (spec.config, ("seed",))
     return out
 
 
@@ -142,15 +143,16 @@ def check_study_data(data: dict[str, Any], study_class: Any, sections: tuple[str
     them with a lone string given for a list of strings as a one-item list."""
     if not isinstance(data, dict):
         raise ValueError(f"study: must be a table of settings (got {data!r})")
-    hints = _hints(study_class)
+    # the learner tables are given by their sections' names, not as StudyConfig's ``learners``
+    hints = {k: v for k, v in _hints(study_class).items() if k != "learners"}
     out = dict(data)
     for key, value in data.items():
+        if key in sections:
+            continue
         if key not in hints:
             raise ValueError(f"[study] {key}: unknown study setting{suggest(str(key), hints)} "
                              f"(known: {', '.join(sorted(k for k in hints if k not in sections))})")
         hint = hints[key]
-        if key in sections:
-            continue
         if isinstance(value, str) and typing.get_origin(hint) is tuple and typing.get_args(hint)[:1] == (str,):
             value = out[key] = [value]
         if not conforms(value, hint):
@@ -195,7 +197,8 @@ def check_study_config(config: Any, memory: int | None = None) -> None:
     from rlbam.world.observation import OBS_DIM
     from rlbam.learning.training import make_env
 
-    sections = {"env": config.env, "exploration": config.exploration, **{m: getattr(config, m) for m in ("dql", "vql", "mol")}}
+    sections = {"env": config.env, "exploration": config.exploration,
+                **{m: config.learner_settings(m) for m in config.methods}}
     sim_frames = config.env.get("sim_frames")
     if sim_frames is not None and not (is_int(sim_frames) and 1 <= sim_frames <= MAX_SIM_FRAMES):
         raise ValueError(f"[env] sim_frames: must be an integer 1..{MAX_SIM_FRAMES:,} (got {sim_frames!r})")

@@ -56,13 +56,14 @@ from scipy import stats as sps
 from statsmodels.stats.power import TTestPower
 
 from rlbam.reporting import paper
-from rlbam.agents.registry import STUDY_METHODS
+from rlbam.agents.registry import STUDY_METHODS, SpecField
 from rlbam.study.families import correct_table_iv
 
 METHODS = STUDY_METHODS
 MODES = ("eps", "hab")
-METHOD_NAMES = {"dql": "DQL", "vql": "VQL", "mol": "MOL"}
-METHOD_LONG_NAMES = {"dql": "Deep Q-Learning", "vql": "Vanilla Q-Learning", "mol": "Multi-Objective QL"}
+#: Display names of every registered learner (the registry's, read live: a learner registered later is in it).
+METHOD_NAMES: Mapping[str, str] = SpecField("name")
+METHOD_LONG_NAMES: Mapping[str, str] = SpecField("long_name")
 MODE_NAMES = {"eps": "EPS", "hab": "HAB", "ahab": "AHAB"}
 
 #: Metric keys in display order, with display names.
