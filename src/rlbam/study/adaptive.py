@@ -51,19 +51,14 @@ from typing import Any
 from statsmodels.stats.multitest import multipletests
 
 from rlbam.learning.exploration import ADAPTIVE_FIELDS
+from rlbam.reporting import metrics as metric_table
 from rlbam.reporting.numbers import fmt_num
 from rlbam.study import claims, stats
 
-#: Metrics compared here: Table IV's, then three from training.
-KEYS: dict[str, str] = {
-    **stats.METRICS,
-    "train_mean_steps": stats.TRAINING_METRICS["train_mean_steps"],
-    "train_success_rate": "Training success rate",
-    "reset_episodes": "Reset episodes / run",
-}
-TRAINING_KEYS = {"train_success_rate": "success_rate", "reset_episodes": "reset_episodes"}
-LOWER_IS_BETTER = frozenset({"avg_steps", "train_mean_steps", "reset_episodes"})
-DECIMALS = {**stats.DECIMALS, "train_success_rate": 3, "reset_episodes": 1}
+#: Metrics compared here: Table IV's, then three from training (the metric table's rows, in its order).
+KEYS: dict[str, str] = {m.key: m.label for m in metric_table.TABLE}
+LOWER_IS_BETTER = metric_table.LOWER_IS_BETTER
+DECIMALS = metric_table.DECIMALS
 #: What the rescue question looks at (besides the resets): the paper's "success, steps".
 RESCUE_KEYS = ("success_rate", "avg_steps", "train_mean_steps")
 #: What HAB gives DQL in the paper (claims 2-4).
@@ -98,9 +93,7 @@ def run_tau(run: Mapping[str, Any]) -> int | None:
 
 
 def value(run: Mapping[str, Any], key: str) -> float | None:
-    """A run's value for a key of :data:`KEYS`."""
-    if key in TRAINING_KEYS:
-        return stats.training_value(run, TRAINING_KEYS[key])
+    """A run's value for a key of :data:`KEYS` (where the metric table's ``source`` says)."""
     return stats.metric_value(run, key)
 
 

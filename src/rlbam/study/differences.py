@@ -14,7 +14,9 @@ from typing import Any
 from rlbam.reporting.numbers import fmt_num, p_equals, paper_p, printed_decimals
 from rlbam.study import stats
 from rlbam.study.baselines import baselines_table
-from rlbam.study.stats import ALPHA, DECIMALS, METHOD_NAMES, METRICS, MODE_NAMES, PAPER_TABLE_II_KEYS, label
+from rlbam.reporting.metrics import DECIMALS, PAPER_KEYS
+from rlbam.reporting.metrics import TESTED as METRICS
+from rlbam.study.stats import ALPHA, METHOD_NAMES, MODE_NAMES, label
 
 
 def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None, *,
@@ -43,7 +45,7 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
         })
 
     for row in (tables.get("table_ii") or stats.table_ii(runs))["rows"]:
-        for key in PAPER_TABLE_II_KEYS:
+        for key in PAPER_KEYS:
             v = row["values"][key]
             # steps: ours on the paper's apparent count (ours + 1, every episode), like with like
             what = (f"{row['label']} avg steps on the paper's count (ours over all episodes + "

@@ -23,6 +23,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.agents.registry import SpecField
+from rlbam.reporting import metrics as metric_table
 from rlbam.reporting import paper
 from rlbam.files.atomic_io import atomic_savefig
 from rlbam.reporting.figure_style import DPI, STYLE
@@ -171,7 +172,8 @@ def fig3_steps(runs: Runs, path: str | Path) -> Path:
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = new_figure(8.0, 5.0)
-        has_paper = _bars(ax, groups, "avg_steps", fmt="{:.2f}", paper_shift=stats.PAPER_STEP_OFFSET)
+        has_paper = _bars(ax, groups, "avg_steps", fmt=f"{{:.{metric_table.DECIMALS['avg_steps']}f}}",
+                          paper_shift=stats.PAPER_STEP_OFFSET)
         ax.set_ylabel("Average steps (decisions; every episode, a failure as 50)")
         ax.set_title(f"Fig. 3  Average steps per test episode (mean ± 1 SD, {_n_text(groups)})")
         handle = _paper_handle(f"paper's mean (Table II) − {stats.PAPER_STEP_OFFSET:g}, on our count")
@@ -182,15 +184,16 @@ def fig3_steps(runs: Runs, path: str | Path) -> Path:
 def fig4_confidence(runs: Runs, path: str | Path) -> Path:
     """Fig. 4: softmax confidence, Q-margin and action certainty, three panels."""
     groups = stats.group_runs(runs)
-    panels = (("confidence", "Softmax confidence", "p(chosen action), 0-1", (0.0, 1.15), "{:.3f}"),
-              ("q_margin", "Q-margin", "best − second-best Q (reward units)", None, "{:.2f}"),
-              ("certainty", "Action certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15), "{:.3f}"))
+    panels = (("confidence", "p(chosen action), 0-1", (0.0, 1.15)),
+              ("q_margin", "best − second-best Q (reward units)", None),
+              ("certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15)))
     with rc_context(STYLE):
         fig, axes = new_figure(15.0, 4.8, ncols=3)
         has_paper = False
-        for ax, (key, title, ylabel, ylim, fmt) in zip(axes, panels):
-            has_paper |= _bars(ax, groups, key, fmt=fmt, ylim=ylim)
-            ax.set_title(title + ("" if stats.paper_ii("dql", "eps", key) is not None else " (no paper value)"))
+        for ax, (key, ylabel, ylim) in zip(axes, panels):
+            row = metric_table.metric(key)  # its label and decimals
+            has_paper |= _bars(ax, groups, key, fmt=f"{{:.{row.decimals}f}}", ylim=ylim)
+            ax.set_title(row.label + ("" if stats.paper_ii("dql", "eps", key) is not None else " (no paper value)"))
             ax.set_ylabel(ylabel)
         _mode_legend(axes[1], [_paper_handle()] if has_paper else [], below=-0.2)
         fig.suptitle(f"Fig. 4  Decision confidence on the test episodes (mean ± 1 SD, {_n_text(groups)})")

@@ -55,6 +55,7 @@ import numpy as np
 from scipy import stats as sps
 from statsmodels.stats.power import TTestPower
 
+from rlbam.reporting import metrics as metric_table
 from rlbam.reporting import paper
 from rlbam.agents.registry import STUDY_METHODS, SpecField
 from rlbam.study.families import correct_table_iv
@@ -66,39 +67,20 @@ METHOD_NAMES: Mapping[str, str] = SpecField("name")
 METHOD_LONG_NAMES: Mapping[str, str] = SpecField("long_name")
 MODE_NAMES = {"eps": "EPS", "hab": "HAB", "ahab": "AHAB"}
 
-#: Metric keys in display order, with display names.
-METRICS: dict[str, str] = {
-    "success_rate": "Success rate",
-    "first_gaze_accuracy": "First-gaze accuracy",
-    "avg_steps": "Avg steps (all episodes, a failure as 50)",
-    "avg_steps_success": "Avg steps (successful episodes only)",
-    "confidence": "Softmax confidence",
-    "q_margin": "Q-margin",
-    "certainty": "Action certainty",
-    "transfer_score": "Transfer score",
-    "normalised_reward": "Normalised reward",
-    "gen_first_gaze_accuracy": "Generalisation first-gaze accuracy",
-}
+# The metric table's views (rlbam.reporting.metrics: one row per metric, read here, not redefined).
+#: Metric keys in display order, with display names: the test set's scores, Table IV's family.
+METRICS: dict[str, str] = metric_table.TESTED
 #: Table II also shows these, taken from training: the paper does not say whether its step
 #: figures are test or training episode lengths, so both are shown. Not in Table IV's family.
-TRAINING_METRICS: dict[str, str] = {"train_mean_steps": "Training episode length"}
+TRAINING_METRICS: dict[str, str] = metric_table.TABLE_II_TRAINING
 #: Where a metric lives in a run result: (section, key).
-METRIC_SOURCES = {key: ("metrics", key) for key in METRICS}
-METRIC_SOURCES["gen_first_gaze_accuracy"] = ("generalisation", "first_gaze_accuracy")
-METRIC_SOURCES["train_mean_steps"] = ("training", "mean_steps")
+METRIC_SOURCES: dict[str, tuple[str, str]] = metric_table.SOURCES
 #: Metrics where lower is better.
-LOWER_IS_BETTER = frozenset({"avg_steps", "avg_steps_success"})
+LOWER_IS_BETTER: frozenset[str] = metric_table.LOWER_IS_BETTER
 #: Decimals for display.
-DECIMALS = {
-    "success_rate": 3, "first_gaze_accuracy": 3, "avg_steps": 2, "avg_steps_success": 2, "confidence": 3, "q_margin": 2,
-    "certainty": 3, "transfer_score": 3, "normalised_reward": 3, "gen_first_gaze_accuracy": 3,
-    "train_mean_steps": 2,
-}
+DECIMALS: dict[str, int] = metric_table.DECIMALS
 #: Our metric key -> the key of ``paper.TABLE_II``.
-PAPER_TABLE_II_KEYS = {
-    "success_rate": "success", "avg_steps": "steps", "confidence": "confidence",
-    "q_margin": "margin", "transfer_score": "transfer",
-}
+PAPER_TABLE_II_KEYS: dict[str, str] = metric_table.PAPER_KEYS
 #: The paper's step count appears to be ours + 1 (docs/design.md#step-counts): its efficiency
 #: works out as 1 - steps/50 and it writes "2 steps x 33 ms" for a policy right at once. A
 #: comparison of steps with the paper adds this to ours first (like with like).
