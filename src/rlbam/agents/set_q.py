@@ -145,13 +145,13 @@ class _SetLearner(TorchNetState):
         self.tdtype = torch.float32
         self.net = _network(config)
         self.target_net = _network(config)
-        torch_load(self._linears(self.net), _LAYERS, initial_params(config), torch.float32)
+        torch_load(self.linear_layers(self.net), _LAYERS, initial_params(config), torch.float32)
         self.target_net.load_state_dict(self.net.state_dict())
         # fused: one kernel for the eight tensors (about 5x faster than the default here)
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate, fused=True)
 
     @staticmethod
-    def _linears(net: Any) -> list[Any]:
+    def linear_layers(net: Any) -> list[Any]:
         return [net.phi[0], net.phi[2], net.rho[0], net.rho[2]]
 
     def q(self, X: np.ndarray) -> np.ndarray:
@@ -184,7 +184,7 @@ class SetQAgent(ReplayAgent):
     def __init__(self, config: SetQConfig | None = None) -> None:
         super().__init__(config)
 
-    def _new_learner(self) -> _SetLearner:
+    def new_learner(self) -> _SetLearner:
         return _SetLearner(self.config)
 
     @property
@@ -196,7 +196,7 @@ class SetQAgent(ReplayAgent):
         """The online set network (a torch module)."""
         return self.core.learner.net
 
-    def _explorer(self) -> Any:
+    def explorer(self) -> Any:
         def explore(rng: np.random.Generator, obs: np.ndarray) -> int:
             present = np.flatnonzero(present_mask(as_tokens(obs)))
             return int(present[rng.integers(present.size)])

@@ -35,7 +35,7 @@ class DQLAgent(ReplayAgent):
     def __init__(self, config: DQLConfig | None = None) -> None:
         super().__init__(config)
 
-    def _new_learner(self) -> NumpyLearner | TorchLearner:
+    def new_learner(self) -> NumpyLearner | TorchLearner:
         learner = _make_learner(self.config, 1)
         learner.init_row(0, initial_params(self.config))
         return learner

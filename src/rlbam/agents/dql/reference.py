@@ -96,12 +96,12 @@ class TorchLearner(TorchNetState):
 
     # -- the checkpoint's plumbing: parameters in the canonical layout ---------------------
     @staticmethod
-    def _linears(net: Any) -> list[Any]:
+    def linear_layers(net: Any) -> list[Any]:
         return [net[0], net[2], net[4]]
 
     def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:
-        torch_load(self._linears(self.net), _LAYERS, params, self.tdtype)
-        torch_load(self._linears(self.target_net), _LAYERS, params, self.tdtype)
+        torch_load(self.linear_layers(self.net), _LAYERS, params, self.tdtype)
+        torch_load(self.linear_layers(self.target_net), _LAYERS, params, self.tdtype)
 
 
 __all__ = ["TorchLearner"]

@@ -5,6 +5,9 @@
 canonical layout's torch moves, the TD step), :mod:`.settings` (the shared settings' checks) and
 :mod:`.threads` (one BLAS and torch thread). A new replay learner supplies its config, its network
 (a learner object: :mod:`.shell` says what it offers) and its ``obs_dim``.
+
+Inside layer 4 (:mod:`rlbam.agents`): may import the rest of it and what it may,
+:mod:`rlbam.envs`, :mod:`rlbam.world` and :mod:`rlbam.files`.
 """
 
 from rlbam.agents.replay.settings import check_replay_settings

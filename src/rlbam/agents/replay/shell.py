@@ -111,7 +111,7 @@ class ReplayAgent(Checkpointed):
     :meth:`load_state_dict`, :meth:`save` / :meth:`load` (docs/design.md#checkpoints).
 
     A subclass sets ``name``, ``config_class`` and ``rng_salt`` (its generator is seeded with
-    ``[seed, rng_salt]``) and implements :meth:`_new_learner` and :attr:`obs_dim`; it may
+    ``[seed, rng_salt]``) and implements :meth:`new_learner` and :attr:`obs_dim`; it may
     override :meth:`_explore` (the exploratory action; default uniform over the 8 targets).
     """
 
@@ -127,11 +127,11 @@ class ReplayAgent(Checkpointed):
             raise TypeError(f"config: expected {self.config_class.__name__} (got {type(self.config).__name__})")
         limit_threads(1)
         config = self.config
-        self.core = Core(config, self._new_learner(), self._new_replay(),
-                           [np.random.default_rng([config.seed, self.rng_salt])], [0], 0, self._explorer())
+        self.core = Core(config, self.new_learner(), self._new_replay(),
+                           [np.random.default_rng([config.seed, self.rng_salt])], [0], 0, self.explorer())
 
     # -- what a subclass supplies ----------------------------------------------------------
-    def _new_learner(self) -> Any:
+    def new_learner(self) -> Any:
         """A fresh network of one run, at the config's initial weights."""
         raise NotImplementedError
 
@@ -146,7 +146,7 @@ class ReplayAgent(Checkpointed):
     def _new_replay(self) -> Replay:
         return Replay(self.config.buffer_size, 1, self._dtype, dim=self.obs_dim)
 
-    def _explorer(self) -> Callable[[np.random.Generator, np.ndarray], int] | None:
+    def explorer(self) -> Callable[[np.random.Generator, np.ndarray], int] | None:
         """The exploratory action (generator, observation) -> action; None: uniform over the 8."""
         return None
 

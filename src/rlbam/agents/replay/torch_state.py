@@ -95,12 +95,12 @@ class TorchNetState:
     """What the torch learners (DQL's reference, the set network) share: the target refresh, the
     Adam step count and their state in the checkpoint's layout. A subclass has ``net``,
     ``target_net``, ``optimizer`` and ``tdtype``, and sets ``layers`` (the (weight, bias) names of
-    its ``nn.Linear`` layers, in order) and ``_linears(net)`` (those layers)."""
+    its ``nn.Linear`` layers, in order) and ``linear_layers(net)`` (those layers)."""
 
     layers: tuple[tuple[str, str], ...]
 
     @staticmethod
-    def _linears(net: Any) -> list[Any]:
+    def linear_layers(net: Any) -> list[Any]:
         raise NotImplementedError
 
     @property
@@ -111,11 +111,11 @@ class TorchNetState:
         self.target_net.load_state_dict(self.net.state_dict())  # type: ignore[attr-defined]
 
     def get_state(self, r: int) -> dict[str, Any]:
-        return torch_learner_state(self.net, self.target_net, self.optimizer, self._linears,  # type: ignore[attr-defined]
+        return torch_learner_state(self.net, self.target_net, self.optimizer, self.linear_layers,  # type: ignore[attr-defined]
                                    self.layers)
 
     def set_state(self, r: int, state: dict[str, Any]) -> None:
-        torch_set_learner_state(self.net, self.target_net, self.optimizer, self._linears,  # type: ignore[attr-defined]
+        torch_set_learner_state(self.net, self.target_net, self.optimizer, self.linear_layers,  # type: ignore[attr-defined]
                                 self.layers, state, self.tdtype)  # type: ignore[attr-defined]
 
 
