@@ -150,7 +150,8 @@ def test_markdown_has_the_papers_numbers_beside_ours(written):
     for quoted in ("2.31", "2.08", "16.14", "0.848", "0.963", "4.89", "7368.2", "44.9", "93.3", "12.5 %", "94.2 %",
                    "292.33", "1580.88", "0.573"):
         assert quoted in md, quoted
-    dql_eps = next(line for line in md.splitlines() if line.startswith("| DQL-EPS | 9 | 1.000"))
+    table_ii = md[md.index("## 2. Table II"):]  # the summary above holds a shorter table of the same rows
+    dql_eps = next(line for line in table_ii.splitlines() if line.startswith("| DQL-EPS | 9 | 1.000"))
     cells = [c.strip() for c in dql_eps.strip("|").split("|")]
     assert cells[6] == f"{paper.TABLE_II[('dql', 'eps')]['steps']:.2f}"  # the paper's steps right after ours
     assert "±" in cells[5] and cells[3] == "1.000"

@@ -30,6 +30,14 @@ class Para:
 
 
 @dataclass
+class Banner:
+    """A warning the reader must not miss (the report's scale banner): a boxed paragraph in
+    HTML, a quoted one in Markdown."""
+
+    text: str
+
+
+@dataclass
 class Bullets:
     items: list[str]
 
@@ -83,6 +91,8 @@ def render_markdown(doc: Doc, title: str) -> str:
             out += ["#" * b.level + " " + b.text, ""]
         elif isinstance(b, Para):
             out += [_md_inline(b.text), ""]
+        elif isinstance(b, Banner):
+            out += [f"> {_md_inline(b.text)}", ""]
         elif isinstance(b, Bullets):
             out += [f"- {_md_inline(i)}" for i in b.items] + [""]
         elif isinstance(b, Table):
@@ -102,13 +112,24 @@ def render_markdown(doc: Doc, title: str) -> str:
 
 def _html_inline(text: str) -> str:
     t = html.escape(str(text))
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
     t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
     return re.sub(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])", r"<em>\1</em>", t)
 
 
-CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;max-width:1200px;margin:2em auto;
-padding:0 1.2em;color:#1d1d1f;line-height:1.45}
+#: The page's layout, which decides how large a figure shows: the body is at most MAX_WIDTH_PX
+#: wide with PADDING_EM of padding each side at the browser's default BASE_FONT_PX, and a figure
+#: fills that width at most (``max-width:100%``), so a wider PNG is scaled down to CONTENT_WIDTH_PX.
+MAX_WIDTH_PX = 1200
+PADDING_EM = 1.2
+BASE_FONT_PX = 16
+CONTENT_WIDTH_PX = MAX_WIDTH_PX - 2 * PADDING_EM * BASE_FONT_PX
+
+CSS = f"""
+body{{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;max-width:{MAX_WIDTH_PX}px;
+box-sizing:border-box;margin:2em auto;padding:0 {PADDING_EM}em;color:#1d1d1f;line-height:1.45}}
+.banner{{background:#fff4d6;border:1px solid #e0b44c;border-left:6px solid #d99a00;padding:.6em .9em;border-radius:3px}}
+""" + """
 h1{font-size:1.7em;border-bottom:2px solid #ddd;padding-bottom:.3em}h2{margin-top:2em;border-bottom:1px solid #eee}
 table{border-collapse:collapse;margin:.8em 0 1.4em;font-size:.86em;display:block;overflow-x:auto}
 th,td{border:1px solid #d5d5d5;padding:.3em .55em;text-align:left;vertical-align:top}
@@ -126,6 +147,8 @@ def render_html(doc: Doc, title: str) -> str:
             out.append(f"<h{b.level}>{_html_inline(b.text)}</h{b.level}>")
         elif isinstance(b, Para):
             out.append(f"<p>{_html_inline(b.text)}</p>")
+        elif isinstance(b, Banner):
+            out.append(f'<p class="banner" role="note">{_html_inline(b.text)}</p>')
         elif isinstance(b, Bullets):
             out.append("<ul>" + "".join(f"<li>{_html_inline(i)}</li>" for i in b.items) + "</ul>")
         elif isinstance(b, Table):

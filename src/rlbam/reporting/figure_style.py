@@ -1,9 +1,11 @@
 """How the reports' figures look: one resolution and one matplotlib style (``rc_context``) for
-the study's figures and the validation report's Fig. 8."""
+the study's figures and the validation report's Fig. 8. No text under 11 pt: the widest figures
+(15 in) show at about half size in the HTML report, and 11 pt stays above 11 px there
+(rlbam.reporting.legibility checks every figure)."""
 
 DPI = 150
 STYLE = {
-    "font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "xtick.labelsize": 10,
-    "ytick.labelsize": 10, "legend.fontsize": 9.5, "axes.spines.top": False, "axes.spines.right": False,
+    "font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "xtick.labelsize": 11,
+    "ytick.labelsize": 11, "legend.fontsize": 11, "axes.spines.top": False, "axes.spines.right": False,
     "hatch.linewidth": 0.8, "savefig.facecolor": "white",
 }

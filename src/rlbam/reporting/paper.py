@@ -45,6 +45,10 @@ TABLE_V: dict[str, dict[str, dict[str, Any]]] = {
 }
 # Sec. V: training episodes per run (for the paper's share of episodes with a reset).
 TRAINING_EPISODES = 10_000
+# Sec. V / Table II: runs per configuration ("mean over 9 runs") and greedy test episodes per run
+# (51 test states x 20 passes); with TRAINING_EPISODES, what "paper scale" means in the report.
+SEEDS = 9
+TEST_EPISODES = 1_020
 
 
 # ---------------------------------------------------------------------------------------------

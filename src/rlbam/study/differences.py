@@ -24,7 +24,8 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
     tables = tables or {}
     found: list[dict[str, Any]] = []
 
-    def check(what: str, ours: float | None, sd: float | None, quoted: float | None, digits: int, n: int) -> None:
+    def check(what: str, ours: float | None, sd: float | None, quoted: float | None, digits: int, n: int,
+              metric: str | None = None, method: str | None = None) -> None:
         if ours is None or quoted is None:
             return
         diff = ours - quoted
@@ -36,7 +37,7 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
         sds = f", {abs(diff) / sd:.1f} SD" if sd else (", SD 0" if sd == 0 else "")
         spread = f" ± {fmt_num(sd, digits)}" if sd is not None else ""
         found.append({
-            "what": what, "ours": ours, "sd": sd, "paper": quoted, "n": n, "rules": [r for r, ok in (("2 SD", by_sd), ("10 %", by_rel)) if ok],
+            "what": what, "metric": metric, "method": method, "ours": ours, "sd": sd, "paper": quoted, "n": n, "rules": [r for r, ok in (("2 SD", by_sd), ("10 %", by_rel)) if ok],
             "text": f"{what}: {fmt_num(ours, digits)}{spread} here (n = {n}) against "
                     f"{fmt_num(quoted, max(digits, printed_decimals(quoted)))} "
                     f"in the paper ({rel}{sds}): {'higher' if diff > 0 else 'lower'} than the paper reports.",
@@ -48,12 +49,14 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
             # steps: ours on the paper's apparent count (ours + 1, every episode), like with like
             what = (f"{row['label']} avg steps on the paper's count (ours over all episodes + "
                     f"{stats.PAPER_STEP_OFFSET:g})" if key == "avg_steps" else f"{row['label']} {METRICS[key].lower()}")
-            check(what, stats.paper_count(key, v["mean"]), v["sd"], v["paper"], DECIMALS[key], v["n"])
+            check(what, stats.paper_count(key, v["mean"]), v["sd"], v["paper"], DECIMALS[key], v["n"], key, row.get("method"))
     for row in (tables.get("table_iii") or stats.table_iii(runs))["rows"]:
         r = row["reset_episodes"]
-        check(f"{row['name']}-HAB habituation resets per run", r["mean"], r["sd"], row["paper"]["mean"], 1, r["n"])
+        check(f"{row['name']}-HAB habituation resets per run", r["mean"], r["sd"], row["paper"]["mean"], 1, r["n"],
+              "resets", row.get("method"))
     for row in baselines_table(baselines)["rows"]:
-        check(f"{row['policy']} baseline first-gaze accuracy", row["first_gaze_accuracy"], None, row["paper"], 3, 1)
+        check(f"{row['policy']} baseline first-gaze accuracy", row["first_gaze_accuracy"], None, row["paper"], 3, 1,
+              "first_gaze_accuracy")
     for row in (tables.get("table_iv") or stats.table_iv(runs))["rows"]:
         pp = row["paper"]
         if not pp or row["n_pairs"] < 2:
@@ -61,6 +64,7 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
         ours_sig, paper_sig = row["significant"], pp["p"] < ALPHA
         if ours_sig != paper_sig:
             found.append({"what": f"Table IV {label(row['method'], 'hab')} vs EPS {row['name'].lower()}", "rules": ["significance"],
+                          "metric": row.get("metric"), "method": row.get("method"),
                           "text": f"Table IV, {METHOD_NAMES.get(row['method'], row['method'])} {row['name'].lower()}: "
                                   f"{'significant' if ours_sig else 'not significant'} here ({p_equals(row['p_holm'], 'Holm p')}, "
                                   f"d = {fmt_num(row['d'], 2)}) where the paper reports "
@@ -72,7 +76,7 @@ def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] 
                 continue
             ours_sig = e["p"] is not None and e["p"] < ALPHA
             if ours_sig != (pp["p"] < ALPHA):
-                found.append({"what": f"Table V {row['name'].lower()} {mode}", "rules": ["significance"],
+                found.append({"what": f"Table V {row['name'].lower()} {mode}", "rules": ["significance"], "metric": row.get("metric"),
                               "text": f"Table V, {row['name'].lower()} ({MODE_NAMES[mode]}): methods "
                                       f"{'differ significantly' if ours_sig else 'do not differ significantly'} here "
                                       f"({p_equals(e['p'])}) where the paper reports F = {pp['F']:.2f}, {paper_p(pp['p_text'])}."})

@@ -23,8 +23,8 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.reporting import paper
-from rlbam.files.atomic_io import atomic_savefig
 from rlbam.reporting.figure_style import DPI, STYLE
+from rlbam.reporting.legibility import save_legible
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall
 
@@ -55,9 +55,9 @@ def new_figure(width: float, height: float, ncols: int = 1, sharey: bool = False
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
-    """The figure as a PNG at ``path``, written atomically."""
-    path = Path(path)
-    return atomic_savefig(fig, path, dpi=DPI, bbox_inches="tight")  # a kill leaves the old figure or the new
+    """The figure as a PNG at ``path``, written atomically (a kill leaves the old figure or the
+    new), its smallest font recorded for the legibility check (rlbam.reporting.legibility)."""
+    return save_legible(fig, path, DPI)
 
 
 def _methods(groups) -> list[str]:
@@ -108,7 +108,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
             ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER)
             any_paper = True
         if not st["n"]:
-            ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=9, color="#555555")
+            ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=11, color="#555555")
             continue
         ax.bar(x, st["mean"], width * 0.92, color=shade(method, mode), edgecolor=color(method), linewidth=1.2,
                hatch=HAB_HATCH if mode == "hab" else None, zorder=2)
@@ -120,7 +120,7 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         if pv is not None and label_y - 0.02 * span <= pv <= label_y + 0.07 * span:
             label_y = pv + 0.02 * span
         ax.text(x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
-                ha="center", va="bottom", fontsize=8.5, zorder=6)
+                ha="center", va="bottom", fontsize=11, zorder=6)
     ax.set_xticks(range(len(methods)))
     ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
     ax.set_xlim(-0.6, len(methods) - 0.4)
@@ -265,11 +265,14 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
             top.set_yscale("log")
             top.set_ylim(0.005, 1.3)
             top.set_title(stats.METHOD_LONG_NAMES.get(method, method.upper()))
+            top.set_xlabel("Training episode")
             length = max((c["length"] for (m, _), c in curves.items() if m == method), default=0)
             if length > EPS_FLOOR_EPISODE:
                 bottom.set_xlim(EPS_FLOOR_EPISODE, length)
                 bottom.set_ylim(0.0, max(tail_top * 1.15, 0.03))
-                bottom.set_title(f"after episode {EPS_FLOOR_EPISODE:,} (linear scale)", fontsize=10)
+                # inside its own panel (a title there read as the upper row's axis label)
+                bottom.text(0.98, 0.95, f"after episode {EPS_FLOOR_EPISODE:,}, linear scale", transform=bottom.transAxes,
+                            ha="right", va="top", bbox={"facecolor": "white", "edgecolor": "#bbbbbb", "pad": 3})
             else:
                 bottom.set_visible(False)
             bottom.set_xlabel("Training episode")
@@ -278,7 +281,7 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
             if not drawn:
                 top.text(0.5, 0.5, "no runs", transform=top.transAxes, ha="center", color="#555555")
         grid[0][0].set_ylabel("ε, exploration rate (log scale)")
-        grid[1][0].set_ylabel("ε (linear)")
+        grid[1][0].set_ylabel(f"ε after episode {EPS_FLOOR_EPISODE:,}")
         note = f"; block means of {blocks[-1]} episodes" if blocks and blocks[-1] > 1 else ""
         if not runs_n:
             over = "no runs"
@@ -493,7 +496,7 @@ def learning_curves(runs: Runs, path: str | Path, title: str | None = None) -> P
                     ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
                 ax.grid(color="#e3e3e3", linewidth=0.7)
                 if r == 0:
-                    ax.set_title(panel_title, fontsize=10.5)
+                    ax.set_title(panel_title, fontsize=11)
                 if c == 0:
                     ax.set_ylabel(f"{stats.METHOD_NAMES.get(method, method.upper())}\n{ylabel}")
                 else:

@@ -17,10 +17,11 @@ from typing import Any
 
 from rlbam.reporting import paper
 from rlbam.files.atomic_io import write_json
-from rlbam.reporting.document import Bullets, Doc, Heading, Para, Table, relative_image, write_documents
+from rlbam.reporting.document import Banner, Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version, describe_numerics
-from rlbam.study import adaptive, adaptive_figures, claims, completeness, coverage, families, figures, protocols, stats
+from rlbam.study import (adaptive, adaptive_figures, claims, completeness, coverage, families, figures, overview,
+                         protocols, stats)
 from rlbam.study.summary import summary
 
 # ----------------------------------------------------------------------------- sections
@@ -45,7 +46,8 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
     return [(prefix.rstrip("."), text)]
 
 
-def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str]) -> None:
+def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str],
+                    src: Mapping[str, Any] | None = None) -> None:
     groups = stats.group_runs(runs)  # every protocol together: methods, modes and seeds present
     methods = sorted({m for m, _ in groups}, key=lambda m: (stats.METHODS + (m,)).index(m))
     modes = sorted({mode for _, mode in groups}, key=lambda m: (stats.MODES + (m,)).index(m))
@@ -68,7 +70,9 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         code += " (no git commit found)"
     by_protocol = protocols.split(runs)
     rows = [
-        ["Protocols", "; ".join(f"{protocols.PROTOCOL_NAMES.get(p, p)}: {len(rs)} runs" for p, rs in by_protocol.items()) or DASH],
+        ["Protocols", "; ".join(f"{protocol_text(p, src)}: {len(rs)} runs" for p, rs in by_protocol.items()) or DASH],
+        ["Scenes", scenes_text(src) if src else DASH],
+        ["Saliency profile", profile_text(src) if src else DASH],
         ["Methods", ", ".join(f"{stats.METHOD_LONG_NAMES.get(m, m)} ({stats.METHOD_NAMES.get(m, m)})" for m in methods) or DASH],
         ["Modes", ", ".join(stats.MODE_NAMES.get(m, m) for m in modes) or DASH],
         ["Seeds", ", ".join(str(s) for s in seeds) or DASH],
@@ -406,10 +410,13 @@ def equivalence_table(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) 
                       f"Equivalence tests of the no-effect claim (paired TOST; protocol {protocol})"))
 
 
-def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str) -> None:
+def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str,
+                    ov: Mapping[str, Any] | None = None) -> None:
     counts = {v: sum(c["verdict"] == v for c in cl) for v in claims.VERDICTS}
-    doc.add(Heading(2, "7. The paper's claims, tested"),
-            Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + ". "
+    doc.add(Heading(2, "7. The paper's claims, tested"))
+    if ov is not None and not ov["scale"]["paper_scale"]:
+        doc.add(Banner(scale_banner(ov["scale"])))
+    doc.add(Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + ". "
                  "Each claim is its own Holm family (*family*: the tests corrected together)."),
             Table(["#", "Claim", "Source", "Verdict", "Family", "Rule"],
                   [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", family_text(c), c["rule"]] for c in cl],
@@ -441,8 +448,10 @@ def _figures_section(doc: Doc, figs: Mapping[str, Path], study_dir: Path, protoc
         doc.add(relative_image(path, study_dir, f"{captions.get(name, name)} Protocol {protocol}."))
 
 
-def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
+def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]], ov: Mapping[str, Any] | None = None) -> None:
     doc.add(Heading(2, "9. Differences from the paper"))
+    if ov is not None and not ov["scale"]["paper_scale"]:
+        doc.add(Banner(scale_banner(ov["scale"])))
     if not diffs:
         doc.add(Para("None of our means differs from the paper's by more than 2 SD of our runs or 10 % of the paper's "
                      "value, and no significance verdict of Tables IV-V disagrees with the paper's."))
@@ -451,8 +460,125 @@ def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]]) -> None:
     by_sig = [d for d in diffs if "significance" in d["rules"]]
     text = (f"{len(by_value)} of our means differ from the paper's by more than 2 SD of our runs or 10 % of the paper's "
             f"value" + (f", and {len(by_sig)} significance verdicts of Tables IV-V disagree with the paper's" if by_sig else "")
-            + ". These are findings of this reproduction, not errors of the report:")
+            + f". {differences_kind(ov)}:")
     doc.add(Para(text), Bullets([d["text"] for d in diffs]))
+
+
+# ----------------------------------------------------------------------------- the summary
+
+
+def _count(n: int, one: str, many: str | None = None) -> str:
+    return f"{n:,} {one if n == 1 else (many or one + 's')}"
+
+
+def scale_text(sc: Mapping[str, Any]) -> str:
+    """``3 seeds x 1,500 training episodes per run, 300 test episodes per run``."""
+    train = " or ".join(f"{t:,}" for t in sc["training_episodes"]) or "?"
+    test = " or ".join(f"{t:,}" for t in sc["test_episodes"]) or "?"
+    return f"{_count(sc['seeds'], 'seed')} x {train} training episodes per run, {test} test episodes per run"
+
+
+def scale_banner(sc: Mapping[str, Any]) -> str:
+    """The banner of a study below the paper's scale, naming the scale that would settle it."""
+    pp = sc["paper"]
+    return (f"**Indicative only: this study is below the paper's scale.** It ran {scale_text(sc)}; the paper's "
+            f"study is {pp['seeds']} seeds x {pp['training_episodes']:,} training episodes per run, "
+            f"{pp['test_episodes']:,} test episodes per run (`rlbam study --scale paper`). With fewer seeds and "
+            "shorter training a verdict or a difference from the paper can come from seed-to-seed noise: "
+            "read the verdicts and differences as indicative only.")
+
+
+def protocol_text(protocol: str, src: Mapping[str, Any] | None) -> str:
+    """The protocol in words, naming a lab's scene file where the runs trained on one."""
+    if src and src["scenes"]["source"] == "file":
+        name = src["scenes"]["name"]
+        if protocol == "held-out":
+            return (f"held-out (training on the train part of {name}, scoring its held-out test part, split by "
+                    "group; no test state is trained on)")
+        if protocol == "seen":
+            return f"seen (training on {name} and, in half the episodes, on the test states themselves)"
+    return protocols.PROTOCOL_NAMES.get(protocol, protocol)
+
+
+def scenes_text(src: Mapping[str, Any]) -> str:
+    sc = src["scenes"]
+    if sc["source"] == "file":
+        split = (f"; test fraction {sc['test_fraction']:g}, split seed {sc['split_seed']}"
+                 if sc.get("test_fraction") is not None else "")
+        return f"the lab's scene file {sc['name']} (`--scenes`, {sc['path']}{split})"
+    return f"simulator scenes ({sc['name']}): each run's own seeded pool, scored on the 51 test states"
+
+
+def profile_text(src: Mapping[str, Any]) -> str:
+    pr = src["profile"]
+    return "the paper's tables (Table I)" if pr["source"] == "paper" else f"the lab's profile {pr['name']!r} (`--profile`)"
+
+
+def sources_phrase(src: Mapping[str, Any]) -> str:
+    """``the lab's scenes lab.jsonl and profile 'lab'`` (the parts that are the lab's own)."""
+    own_scenes, own_profile = src["scenes"]["source"] == "file", src["profile"]["source"] == "own"
+    scenes, profile = f"scenes {src['scenes']['name']}", f"saliency profile {src['profile']['name']!r}"
+    if own_scenes and own_profile:
+        return f"the lab's {scenes} and {profile}"
+    if own_scenes:
+        return f"the lab's {scenes} (the paper's saliency tables)"
+    if own_profile:
+        return f"the lab's {profile} (simulator scenes)"
+    return "the paper's sources"
+
+
+def differences_kind(ov: Mapping[str, Any] | None) -> str:
+    """What the differences from the paper are: a reproduction's findings on the paper's sources,
+    differences of sources on a lab's own."""
+    if ov is not None and ov["own_sources"]:
+        return (f"These are differences between this study on {sources_phrase(ov)} and the paper's study on its "
+                "simulator scenes and tables; they say how the lab's setting differs, not whether the paper reproduces")
+    return "These are findings of this reproduction, not errors of the report"
+
+
+def _summary_section(doc: Doc, ov: Mapping[str, Any], protocol: str) -> None:
+    """The report's opening: what was run, the headline numbers, the claims, the largest differences."""
+    sc = ov["scale"]
+    doc.add(Heading(2, "Summary"))
+    if not sc["paper_scale"]:
+        doc.add(Banner(scale_banner(sc)))
+    src = {"scenes": ov["scenes"], "profile": ov["profile"]}
+    doc.add(Bullets([
+        f"**Scale**: {scale_text(sc)}" + (" (the paper's)." if sc["paper_scale"] else "."),
+        f"**Protocol**: {protocol_text(protocol, src)}.",
+        f"**Scenes**: {scenes_text(src)}.",
+        f"**Saliency profile**: {profile_text(src)}.",
+    ]))
+    headers = ["Configuration", "n"]
+    for key in overview.HEADLINE_KEYS:
+        name = "Avg steps, the paper's count (ours + 1)" if key == "avg_steps" else stats.METRICS[key]
+        headers += [name, "paper"]
+    rows = []
+    for row in ov["headline"]:
+        cells = [row["label"], str(row["values"][overview.HEADLINE_KEYS[0]]["n"])]
+        for key in overview.HEADLINE_KEYS:
+            v = row["values"][key]
+            d = stats.DECIMALS[key]
+            shown = {"mean": v["paper_count"], "sd": v["sd"]} if key == "avg_steps" else v
+            cells += [fmt_mean_sd(shown, d), fmt_quoted(v["paper"], d)]
+        rows.append(cells)
+    doc.add(Table(headers, rows, f"Headline numbers, mean ± SD over seeds, beside the paper's Table II (protocol "
+                                 f"{protocol}; every metric in section 2)"))
+    counts = ov["claims"]
+    plural = {claims.HOLDS: "hold", claims.FAILS: "do not hold"}
+    shown = [f"{n} {plural.get(v, v) if n != 1 else v}" for v, n in counts.items() if n or v in overview.COUNTED[:4]]
+    doc.add(Para(f"**The paper's {ov['claims_total']} claims** (section 7): " + ", ".join(shown) + "."
+                 + (" Indicative only at this scale." if not sc["paper_scale"] else "")))
+    largest = ov["largest_differences"]
+    if not largest:
+        doc.add(Para("**Differences from the paper** (section 9): none beyond 2 SD of our runs or 10 % of the "
+                     "paper's value."))
+        return
+    doc.add(Para(f"**Differences from the paper**: {ov['differences_total']} in all (section 9"
+                 + ("; differences of sources, not of a reproduction" if ov["own_sources"] else "")
+                 + f"). The {len(largest)} largest, with their likely reasons:"),
+            Bullets([f"{d['text']} *Likely:* {'; '.join(d['reasons'])}." if d["reasons"] else d["text"]
+                     for d in largest]))
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -467,14 +593,19 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     main = next(iter(summaries))
     results = summaries[main]
     main_runs = protocols.split(runs).get(main, [])
+    ov = overview.overview(main_runs, results, config)
+    src = {"scenes": ov["scenes"], "profile": ov["profile"]}
     doc = Doc()
-    doc.add(Para(f"Reproduction of the RLBAM ablation study (paper Sec. V-VII) from {len(runs)} stored run results. "
+    what = ("Reproduction of the RLBAM ablation study (paper Sec. V-VII)" if not ov["own_sources"] else
+            f"The RLBAM ablation study (paper Sec. V-VII) run on {sources_phrase(src)}")
+    _summary_section(doc, ov, main)
+    doc.add(Para(f"{what}, from {len(runs)} stored run results. "
                  "Every number is computed from the runs, except those marked *paper*, quoted from the paper. "
-                 f"Sections 2 to 9 are for protocol {protocols.PROTOCOL_NAMES.get(main, main)}"
+                 f"Sections 2 to 9 are for protocol {protocol_text(main, src)}"
                  + (", section 10 compares the protocols." if len(summaries) > 1 else ".")
                  + (f" Section {10 + (len(summaries) > 1)} is on adaptive habituation and MOL's threshold."
                     if adaptive_summary else "")))
-    _config_section(doc, runs, config, results["issues"])
+    _config_section(doc, runs, config, results["issues"], src)
     _table_ii_section(doc, results["table_ii"], main_runs, main, random_success(results["baselines"]))
     _table_iii_section(doc, results["table_iii"], main)
     _table_iv_section(doc, results["table_iv"], main)
@@ -482,9 +613,9 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     _baselines_section(doc, results["baselines"])
     _stress_section(doc, results["stress"], main)
     _mol_section(doc, config)
-    _claims_section(doc, results["claims"], main)
+    _claims_section(doc, results["claims"], main, ov)
     _figures_section(doc, figs, study_dir, main)
-    _differences_section(doc, results["differences"])
+    _differences_section(doc, results["differences"], ov)
     if results.get("completeness"):
         completeness.report_section(doc, results["completeness"], main)
     if len(summaries) > 1:
@@ -520,7 +651,8 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     cov = coverage.summary(runs, baselines, list(summaries))
     doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs, cov)
     md_path, html_path = write_documents(doc, "RLBAM ablation study: report", study_dir)
-    extra: dict[str, Any] = {"protocol": main, "coverage": cov}
+    extra: dict[str, Any] = {"protocol": main, "coverage": cov,
+                             "overview": overview.overview(by_protocol[main], summaries[main], config)}
     if len(summaries) > 1:
         extra["protocols"] = summaries
         extra["sensitivity"] = protocols.sensitivity(summaries)
