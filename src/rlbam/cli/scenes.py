@@ -171,3 +171,113 @@ def render_command(
     console.print(f"wrote {written} (t = {scene.t:.2f} s, {len(scene.persons)} person{'s' if len(scene.persons) != 1 else ''}, target {TARGETS[ground_truth(scene, prof)]})")
 
 
+
+
+MAX_STREAMS = 100_000  # seeds x scenarios tried before giving up on reaching --count
+
+
+@app.command("scenes")
+def scenes_command(
+    out: Path = typer.Option(..., "--out", "-o", metavar="FILE.jsonl", help="The scene file to write: one scene JSON per line, each with its stream as `group` (what --scenes takes)."),
+    count: int = typer.Option(500, "--count", "-n", min=1, help="Scenes in the set."),
+    scenarios: str | None = typer.Option(None, "--scenarios", help="Comma-separated scenarios (default: the paper's six; see rlbam simulate --list; crowd for 7-12 persons)."),
+    seeds: str | None = typer.Option(None, "--seeds", help="Seeds of the streams, as 0-49 or 0,1,2: each seed streams every scenario once (default: 0, 1, 2, ... until --count is reached)."),
+    seconds: float = typer.Option(20.0, "--seconds", help="Length of each simulated stream in seconds (30 frames per second)."),
+    min_spacing: float = typer.Option(1.0, "--min-spacing", help="Seconds between two kept frames of a stream (0: every frame; 30 Hz neighbours are near-duplicates)."),
+    thin_rule: str = typer.Option("every", "--thin", help="every: a frame each --min-spacing seconds; target: only frames whose EA target differs from the last kept one (the moments a gaze must change), at least --min-spacing apart. A frame equal to the last kept one is always dropped."),
+    profile: str = typer.Option("paper", "--profile", metavar="paper|FILE.toml", help="Saliency profile of the streams' EAM and gaze, and of the printed targets and deciding factors. " + PROFILE_HELP),
+    persons: int | None = PERSONS_OPTION,
+    miss_rate: float = MISS_RATE_OPTION,
+    distance_sigma: float = DISTANCE_SIGMA_OPTION,
+    activity_confusion: float = ACTIVITY_CONFUSION_OPTION,
+    orientation_sigma: float = ORIENTATION_SIGMA_OPTION,
+    test_fraction: float = typer.Option(0.2, "--test-fraction", help="For the printed preview of the held-out split that --scenes FILE will make (same default)."),
+    split_seed: int = typer.Option(0, "--split-seed", help="For the printed preview of the held-out split (same default as --scenes)."),
+) -> None:
+    """Build a training set of scenes from simulated streams: thinned, grouped by stream, its distribution printed.
+
+    Streams each scenario for each seed in turn, keeps frames at least --min-spacing seconds
+    apart (or only where the target changes: --thin target), and writes them as JSON lines with
+    a `group` per stream, so that `--scenes FILE` keeps each stream on one side of its held-out
+    split. Prints the persons per scene, the deciding factors (what decides each target) and
+    the split. Train on it: rlbam train --scenes FILE, rlbam study --scenes FILE.
+    """
+    from rlbam.files import jsonio
+    from rlbam.files.atomic_io import atomic_write_text
+    from rlbam.runtime.sources import perceive_stream
+    from rlbam.world.scene_sets import RULES, SetScene, distribution, stream_order, thin
+    from rlbam.world.simulator import CROWD_SCENARIOS, SCENARIOS, simulate
+    from rlbam.world.user_scenes import split_indices
+
+    known = {**SCENARIOS, **CROWD_SCENARIOS}
+    names = [s.strip() for s in (scenarios or ",".join(SCENARIOS)).split(",") if s.strip()]
+    unknown = [s for s in names if s not in known]
+    if unknown or not names:
+        exit_error(f"--scenarios: {', '.join(unknown) or 'none given'} is not a scenario; expected some of "
+                   f"{', '.join(known)} (see rlbam simulate --list)")
+    if thin_rule not in RULES:
+        exit_error(f"--thin: must be one of {', '.join(RULES)} (got {thin_rule!r})")
+    if not (seconds > 0 and min_spacing >= 0) or seconds != seconds or min_spacing != min_spacing:
+        exit_error(f"--seconds must be > 0 and --min-spacing >= 0 (got {seconds:g} and {min_spacing:g})")
+    if not 0.0 < test_fraction < 1.0:
+        exit_error(f"--test-fraction: must be between 0 and 1, exclusive (got {test_fraction:g})")
+    from rlbam.cli.study import parse_seeds
+
+    seed_list = parse_seeds(seeds)
+    try:
+        noise = perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
+    except ValueError as exc:
+        exit_error(str(exc))
+    prof = profile_option(profile)
+    kept: list[SetScene] = []
+    streams = 0
+    order = stream_order(names, seed_list if seed_list is not None else range(MAX_STREAMS // len(names)))
+    with console.status("streaming the scenarios") as status:
+        for scenario, seed in order:
+            if len(kept) >= count:
+                break
+            try:
+                frames = simulate(scenario, seconds, seed, n_persons=persons, profile=prof)
+            except ValueError as exc:
+                exit_error(option_message(str(exc), SIMULATE_OPTIONS))
+            frames = perceive_stream(frames, noise, seed)  # its own generator: the scenario is the same without noise
+            kept.extend(SetScene(s, scenario, seed) for s in thin(frames, min_spacing, thin_rule, prof)[:count - len(kept)])
+            streams += 1
+            status.update(f"streaming the scenarios: {len(kept):,} of {count:,} scenes from {streams:,} streams")
+    if len(kept) < count:
+        exit_error(f"--count: {count:,} scenes asked for, the {streams:,} streams of --seeds {seeds} give {len(kept):,}; "
+                   "give more --seeds, longer --seconds or a smaller --min-spacing")
+    try:
+        atomic_write_text(out, "".join(jsonio.dumps(s.to_line(), separators=(",", ":")) + "\n" for s in kept))
+    except OSError as exc:
+        exit_error(f"--out: cannot write {out} ({exc.strerror or exc})")
+    scenes = [s.scene for s in kept]
+    dist = distribution(scenes, prof)
+    groups = [s.group for s in kept]
+    train, test = split_indices(scenes, test_fraction, split_seed, groups)
+    console.print(f"wrote {len(kept):,} scenes from {streams:,} streams ({len(set(groups)):,} groups) to {out}; "
+                  f"{seconds:g} s streams, frames at least {min_spacing:g} s apart, thinning: {thin_rule}; "
+                  f"profile {prof.name}; noise: {noise.describe()}")
+    per = new_table(title="Scenes per scenario")
+    per.add_column("scenario")
+    per.add_column("scenes", justify="right")
+    per.add_column("streams", justify="right")
+    for name in names:
+        mine = [s for s in kept if s.scenario == name]
+        per.add_row(name, f"{len(mine):,}", f"{len({s.seed for s in mine}):,}")
+    console.print(per)
+    for title, key in (("Persons per scene", "persons"), ("Deciding factor of the target", "factors")):
+        table = new_table(title=title)
+        table.add_column(key[:-1] if key == "factors" else "persons")
+        table.add_column("share", justify="right")
+        table.add_column("scenes", justify="right")
+        for name, share in dist[key].items():
+            if share:
+                table.add_row(name, f"{100 * share:.1f} %", f"{round(share * len(scenes)):,}")
+        console.print(table)
+    console.print(f"distinct frames {dist['distinct_frames']:,}, distinct observations {dist['distinct_observations']:,}; "
+                  f"largest share of one observation {100 * dist['largest_observation_share']:.1f} %")
+    console.print(f"held-out split (--test-fraction {test_fraction:g}, --split-seed {split_seed}): "
+                  f"{len(train):,} train scenes in {len({groups[i] for i in train}):,} groups, "
+                  f"{len(test):,} test scenes in {len({groups[i] for i in test}):,} groups")
+    console.print(f"train on it: rlbam train --scenes {out} ... or rlbam study --scenes {out} --profile {profile}")

@@ -71,7 +71,10 @@ def check_max_persons(value: Any, name: str = "max_persons") -> int:
     return check_int(name, value, 1, SLOT_LIMIT)
 
 _PERSON_FIELDS = ("slot", "x", "y", "theta_deg", "activity", "eam")
-_SCENE_FIELDS = ("t", "persons", "object", "gaze")
+# ``group`` names the stream a line of a scene file belongs to (a recording, a visit; what the
+# held-out split keeps together, rlbam.world.user_scenes); it is checked here and not part of the
+# scene, so every reader of scene files (training, `rlbam run --source`, render) takes such lines
+_SCENE_FIELDS = ("t", "persons", "object", "gaze", "group")
 
 
 class SceneError(ValueError):
@@ -322,6 +325,13 @@ def _parse_person(data: Any, i: int, max_persons: int = MAX_PERSONS) -> Person:
     return Person(slot=slot, x=x, y=y, activity=activity, theta_deg=wrap_deg(theta), eam=eam)
 
 
+def check_group(group: Any) -> str:
+    """A line's ``group`` as text: a non-empty string or an integer (``null`` is an error, not "no group")."""
+    if isinstance(group, bool) or not isinstance(group, (str, int)) or (isinstance(group, str) and not group.strip()):
+        raise SceneError("group", group, "must be a non-empty string or an integer (a stream, a recording, a visit)")
+    return str(group)
+
+
 def parse_scene(data: Any, max_persons: int = MAX_PERSONS) -> Scene:
     """Validate a decoded JSON document and build a :class:`Scene` of ``max_persons`` slots
     (default the paper's six; a crowd reader passes its N)."""
@@ -329,6 +339,8 @@ def parse_scene(data: Any, max_persons: int = MAX_PERSONS) -> Scene:
     if not isinstance(data, dict):
         raise SceneError("scene", data, "must be a JSON object")
     _check_keys(data, _SCENE_FIELDS, "")
+    if "group" in data:
+        check_group(data["group"])
     t = _number(data, "t", "t", 0.0)
     raw_persons = data.get("persons", MISSING)
     if raw_persons is MISSING:

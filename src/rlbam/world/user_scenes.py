@@ -42,7 +42,7 @@ import numpy as np
 
 from rlbam.files import jsonio
 from rlbam.files.checks import check_int, check_number
-from rlbam.world.scene import Scene, SceneError, parse_scene, parse_scene_json
+from rlbam.world.scene import Scene, SceneError, check_group, parse_scene, parse_scene_json
 
 TEST_FRACTION = 0.2
 SPLIT_SEED = 0
@@ -116,10 +116,7 @@ def _parse_line(line: str) -> tuple[Scene, str | None]:
         return parse_scene_json(line), None  # raises the scene parser's own error for the line
     if not isinstance(data, dict) or "group" not in data:
         return parse_scene(data), None
-    group = data.pop("group")
-    if isinstance(group, bool) or not isinstance(group, (str, int)) or (isinstance(group, str) and not group.strip()):
-        raise SceneError("group", group, "must be a non-empty string or an integer (a stream, a recording, a visit)")
-    return parse_scene(data), str(group)
+    return parse_scene(data), check_group(data["group"])
 
 
 def _content_json(scene: Scene) -> str:
