@@ -124,3 +124,21 @@ def test_the_sb3_example_trains_on_held_out_scenes(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert "held-out test part of lab_scenes.jsonl" in done.stdout
     assert (tmp_path / "sb3_policy.npz").exists()
+
+
+def test_rlbam_scenes_thins_a_recording_stream_by_stream(tmp_path):
+    from rlbam.world.scene import write_jsonl
+
+    recorded = tmp_path / "ari.scenes.jsonl"  # two 30 Hz recordings back to back, as bag2jsonl writes them
+    write_jsonl(simulate("multiparty", 30.0, 1) + simulate("single_entry", 30.0, 2), recorded)
+    result, out = _build(tmp_path, "--from", str(recorded), "--count", "1000")
+    assert result.exit_code == 0, result.output
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    groups = [line["group"] for line in lines]
+    assert set(groups) == {"ari.scenes/0", "ari.scenes/1"} and groups == sorted(groups)  # one group per stream
+    for g in set(groups):
+        ts = [line["t"] for line in lines if line["group"] == g]
+        assert all(b - a >= 1.0 - 1e-9 for a, b in zip(ts, ts[1:]))
+    assert 40 <= len(lines) <= 62  # 1,800 frames thinned to about one a second
+    result, _ = _build(tmp_path, "--from", str(recorded), "--seeds", "0-3")
+    assert result.exit_code != 0 and "--from" in result.output

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import typer
@@ -179,7 +180,8 @@ MAX_STREAMS = 100_000  # seeds x scenarios tried before giving up on reaching --
 @app.command("scenes")
 def scenes_command(
     out: Path = typer.Option(..., "--out", "-o", metavar="FILE.jsonl", help="The scene file to write: one scene JSON per line, each with its stream as `group` (what --scenes takes)."),
-    count: int = typer.Option(500, "--count", "-n", min=1, help="Scenes in the set."),
+    count: int = typer.Option(500, "--count", "-n", min=1, help="Scenes in the set (with --from: at most this many)."),
+    recordings: list[Path] | None = typer.Option(None, "--from", metavar="RECORDED.jsonl", help="Thin recorded scene files (e.g. rlbam bag2jsonl's) instead of simulating: each stream (a line's `group`, else frames at most 1 s apart) thinned alike, its group kept or named FILE/k. Repeatable."),
     scenarios: str | None = typer.Option(None, "--scenarios", help="Comma-separated scenarios (default: the paper's six; see rlbam simulate --list; crowd for 7-12 persons)."),
     seeds: str | None = typer.Option(None, "--seeds", help="Seeds of the streams, as 0-49 or 0,1,2: each seed streams every scenario once (default: 0, 1, 2, ... until --count is reached)."),
     seconds: float = typer.Option(20.0, "--seconds", help="Length of each simulated stream in seconds (30 frames per second)."),
@@ -231,7 +233,25 @@ def scenes_command(
     prof = profile_option(profile)
     kept: list[SetScene] = []
     streams = 0
-    order = stream_order(names, seed_list if seed_list is not None else range(MAX_STREAMS // len(names)))
+    per_file: dict[str, tuple[int, int]] = {}  # --from: scenes kept and streams of each recording
+    if recordings:
+        if scenarios is not None or seeds is not None:
+            exit_error("--from: thins recordings; --scenarios and --seeds are for simulated streams (give one or the other)")
+        from rlbam.world.scene_sets import recorded_streams
+        from rlbam.world.user_scenes import SceneFileError
+
+        for path in recordings:
+            try:
+                found = recorded_streams(path)
+            except (SceneFileError, OSError) as exc:
+                exit_error(f"--from: {exc}")
+            before = len(kept)
+            for name, frames in found:
+                kept.extend(SetScene(s, name) for s in thin(frames, min_spacing, thin_rule, prof)[:count - len(kept)])
+                streams += 1
+            per_file[path.name] = (len(kept) - before, len(found))
+        count = min(count, len(kept))
+    order: Iterable[tuple[str, int]] = () if recordings else stream_order(names, seed_list if seed_list is not None else range(MAX_STREAMS // len(names)))
     with console.status("streaming the scenarios") as status:
         for scenario, seed in order:
             if len(kept) >= count:
@@ -255,16 +275,20 @@ def scenes_command(
     dist = distribution(scenes, prof)
     groups = [s.group for s in kept]
     train, test = split_indices(scenes, test_fraction, split_seed, groups)
+    made = (f"recorded streams of {', '.join(per_file)}" if recordings else
+            f"{seconds:g} s simulated streams; noise: {noise.describe()}")
     console.print(f"wrote {len(kept):,} scenes from {streams:,} streams ({len(set(groups)):,} groups) to {out}; "
-                  f"{seconds:g} s streams, frames at least {min_spacing:g} s apart, thinning: {thin_rule}; "
-                  f"profile {prof.name}; noise: {noise.describe()}")
-    per = new_table(title="Scenes per scenario")
-    per.add_column("scenario")
+                  f"{made}; frames at least {min_spacing:g} s apart, thinning: {thin_rule}; profile {prof.name}")
+    per = new_table(title="Scenes per recording" if recordings else "Scenes per scenario")
+    per.add_column("recording" if recordings else "scenario")
     per.add_column("scenes", justify="right")
     per.add_column("streams", justify="right")
-    for name in names:
-        mine = [s for s in kept if s.scenario == name]
-        per.add_row(name, f"{len(mine):,}", f"{len({s.seed for s in mine}):,}")
+    if not recordings:
+        for name in names:
+            mine = [s for s in kept if s.scenario == name]
+            per_file[name] = (len(mine), len({s.group for s in mine}))
+    for name, (n_scenes, n_streams) in per_file.items():
+        per.add_row(name, f"{n_scenes:,}", f"{n_streams:,}")
     console.print(per)
     for title, key in (("Persons per scene", "persons"), ("Deciding factor of the target", "factors")):
         table = new_table(title=title)

@@ -9,7 +9,8 @@ before it (a still room). Every kept frame carries its stream as ``group``
 keeps each stream on one side.
 
 Streams come round-robin over the scenarios for each seed in turn (:func:`stream_order`), so a
-set cut at ``count`` holds the scenarios in about equal shares.
+set cut at ``count`` holds the scenarios in about equal shares. A recording (``rlbam bag2jsonl``'s
+30 Hz scene lines) is thinned the same way, stream by stream (:func:`recorded_streams`).
 """
 
 from __future__ import annotations
@@ -32,12 +33,12 @@ class SetScene:
     """A kept frame and where it came from."""
 
     scene: Scene
-    scenario: str
-    seed: int
+    scenario: str  # the simulated scenario, or the recording's stream name
+    seed: int | None = None  # None: a recorded stream, whose name is its group
 
     @property
     def group(self) -> str:
-        return f"{self.scenario}/{self.seed}"
+        return self.scenario if self.seed is None else f"{self.scenario}/{self.seed}"
 
     def to_line(self) -> dict[str, Any]:
         """The scene JSON of a scene file's line, with its ``group``."""
@@ -74,6 +75,24 @@ def thin(frames: Sequence[Scene], min_spacing_s: float = DEFAULT_SPACING_S, rule
     return kept
 
 
+def recorded_streams(path: Any) -> list[tuple[str, list[Scene]]]:
+    """The streams of a recorded scene file (``rlbam bag2jsonl``'s, a lab's), each ``(group, frames)``:
+    its lines' own ``group`` where they carry one, else each run of consecutive frames at most
+    1 s apart (:func:`rlbam.world.user_scenes.group_keys`), named ``<file stem>/<k>``."""
+    from pathlib import Path
+
+    from rlbam.world.user_scenes import group_keys, load_scene_file
+
+    loaded = load_scene_file(path)
+    keys = group_keys(loaded.scenes, loaded.groups)
+    streams: dict[str, list[Scene]] = {}
+    names: dict[str, str] = {}
+    for scene, key, group in zip(loaded.scenes, keys, loaded.groups):
+        names.setdefault(key, group if group is not None else f"{Path(path).stem}/{len(names)}")
+        streams.setdefault(key, []).append(scene)
+    return [(names[k], frames) for k, frames in streams.items()]
+
+
 def distribution(scenes: Sequence[Scene], profile: SaliencyProfile = PAPER) -> dict[str, Any]:
     """Persons and deciding factors of a set (:func:`rlbam.world.training_distribution.summarize`,
     each scene once)."""
@@ -94,4 +113,4 @@ def distribution(scenes: Sequence[Scene], profile: SaliencyProfile = PAPER) -> d
     return summarize(trials, profile=profile, labels=labels)
 
 
-__all__ = ["DEFAULT_SPACING_S", "RULES", "SetScene", "distribution", "stream_order", "thin"]
+__all__ = ["DEFAULT_SPACING_S", "RULES", "SetScene", "distribution", "recorded_streams", "stream_order", "thin"]
