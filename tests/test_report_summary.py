@@ -149,3 +149,10 @@ def test_the_summary_in_chromium_banner_in_view_and_figures_legible(small_report
     assert len(result["figures"]) >= 7
     for f in result["figures"]:  # as the browser shows them
         assert f["smallest_text_px"] is not None and f["smallest_text_px"] >= MIN_TEXT_PX, f
+
+
+def test_an_sd_of_float_rounding_shows_as_zero():
+    from rlbam.reporting.numbers import fmt_mean_sd
+
+    assert fmt_mean_sd({"mean": 0.928, "sd": 1.4e-16}, 3) == "0.928 ± 0.000"  # three equal seeds
+    assert fmt_mean_sd({"mean": 0.126, "sd": 0.00013}, 3) == "0.126 ± 0.00013"  # a small SD stays

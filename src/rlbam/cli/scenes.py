@@ -301,7 +301,10 @@ def scenes_command(
         console.print(table)
     console.print(f"distinct frames {dist['distinct_frames']:,}, distinct observations {dist['distinct_observations']:,}; "
                   f"largest share of one observation {100 * dist['largest_observation_share']:.1f} %")
+    in_train, in_test = {groups[i] for i in train}, {groups[i] for i in test}
+    both = (f"; {len(in_train & in_test)} streams on both sides by the frames they share with another stream "
+            "(an empty room), which go by their content" if in_train & in_test else "")
     console.print(f"held-out split (--test-fraction {test_fraction:g}, --split-seed {split_seed}): "
-                  f"{len(train):,} train scenes in {len({groups[i] for i in train}):,} groups, "
-                  f"{len(test):,} test scenes in {len({groups[i] for i in test}):,} groups")
+                  f"{len(train):,} train scenes from {len(in_train):,} streams, "
+                  f"{len(test):,} test scenes from {len(in_test):,} streams{both}")
     console.print(f"train on it: rlbam train --scenes {out} ... or rlbam study --scenes {out} --profile {profile}")

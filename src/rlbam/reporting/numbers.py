@@ -76,7 +76,10 @@ def fmt_mean_sd(entry: Mapping[str, Any], digits: int) -> str:
         return DASH
     if entry.get("sd") is None:
         return fmt_cell(entry["mean"], digits)
-    return f"{fmt_cell(entry['mean'], digits)} ± {fmt_cell(entry['sd'], digits)}"
+    sd = entry["sd"]
+    # equal values give an SD of float rounding (1.4e-16 for three 0.928s): that is an SD of 0
+    sd = 0.0 if abs(sd) <= 1e-12 * max(1.0, abs(entry["mean"])) else sd
+    return f"{fmt_cell(entry['mean'], digits)} ± {fmt_cell(sd, digits)}"
 
 
 def fmt_pct(x: float | None, digits: int = 1) -> str:
