@@ -160,10 +160,12 @@ def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[st
         doc.add(Bullets(notes))
 
 
-def _table_iii_section(doc: Doc, t3: Mapping[str, Any], protocol: str) -> None:
+def _table_iii_section(doc: Doc, t3: Mapping[str, Any], protocol: str, src: Mapping[str, Any] | None = None) -> None:
+    other = (f"on the train scenes of {src['scenes']['name']}" if src and src["scenes"]["source"] == "file"
+             else "on fresh simulator scenes")
     doc.add(Heading(2, "3. Table III: habituation resets (HAB runs)"),
             Para("Reset episodes per run: training episodes in which at least one habituation reset happened; "
-                 "split by episodes on test states and on fresh simulator scenes; total resets counts every "
+                 f"split by episodes on test states and {other}; total resets counts every "
                  "reset. The paper's ratio and share are computed from its quoted means."))
     rows = []
     for row in t3["rows"]:
@@ -607,7 +609,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
                     if adaptive_summary else "")))
     _config_section(doc, runs, config, results["issues"], src)
     _table_ii_section(doc, results["table_ii"], main_runs, main, random_success(results["baselines"]))
-    _table_iii_section(doc, results["table_iii"], main)
+    _table_iii_section(doc, results["table_iii"], main, src)
     _table_iv_section(doc, results["table_iv"], main)
     _table_v_section(doc, results["table_v"], main)
     _baselines_section(doc, results["baselines"])
