@@ -96,6 +96,7 @@ def test_a_labs_scenes_and_profile_are_named_and_differences_called_what_they_ar
     assert "lab_scenes.jsonl" in own and "'lab-tokyo'" in own
     assert "the lab's scenes lab_scenes.jsonl and saliency profile 'lab-tokyo'" in own
     assert "not whether the paper reproduces" in own  # section 9 says these are differences of sources
+    assert "on the train scenes of lab_scenes.jsonl" in own  # Table III's resets, where the training was
     ov = overview.overview(_own(paper_runs), summary(paper_runs, BASELINES))
     assert ov["own_sources"] and any("lab_scenes.jsonl" in r for d in ov["largest_differences"] for r in d["reasons"])
     plain = _markdown(tmp_path, paper_runs)
