@@ -3,13 +3,17 @@ checkpoints round-trip, ties break at random, and a short training learns the ta
 
 from __future__ import annotations
 
+from dataclasses import asdict, replace
+
 import numpy as np
 import pytest
 
 from rlbam.agents.dql import DQLAgent, DQLBatch, DQLConfig, initial_params
+from rlbam.agents.dql.params import PARAM_NAMES
 from rlbam.envs import GazeEnv
 from rlbam.learning.evaluation import run_test_episodes
 from rlbam.world.scene import N_ACTIONS
+from optional import HAS_TORCH, needs_torch
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +72,7 @@ def test_paper_defaults():
 
 
 # -- numpy == torch ---------------------------------------------------------------------------
+@needs_torch
 def test_backends_start_from_the_same_network(probes):
     a, b = DQLAgent(DQLConfig(seed=4)), DQLAgent(DQLConfig(seed=4, backend="torch"))
     np.testing.assert_allclose(a.q_values_batch(probes), b.q_values_batch(probes), rtol=0, atol=1e-6)
@@ -80,13 +85,12 @@ def test_backends_start_from_the_same_network(probes):
     "kwargs, n, atol",
     [
         ({"dtype": "float64"}, 1_700, 1e-9),  # the same arithmetic: equal to rounding after ~1,570 updates
-        ({"dtype": "float64", "fused_adam": False}, 1_700, 1e-9),
         ({"dtype": "float64", "max_grad_norm": 0.5}, 800, 1e-9),  # clipping active on most steps
         ({"dtype": "float64", "loss": "mse"}, 800, 1e-9),
         ({}, 500, 1e-4),  # float32 (default): within 1e-4 on |Q| ~ 30 after ~370 updates
-        ({"fused_adam": False}, 500, 1e-4),
     ],
 )
+@needs_torch
 def test_numpy_path_equals_torch_path(stream, probes, kwargs, n, atol):
     """The key test: same initial weights and the same batches -> the same Q-values.
 
@@ -106,6 +110,57 @@ def test_numpy_path_equals_torch_path(stream, probes, kwargs, n, atol):
         np.testing.assert_allclose(fast.params()[name], value, rtol=0, atol=atol)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@needs_torch
+def test_adam_is_the_references_bit_for_bit(dtype):
+    """On the same gradients the numpy learner's Adam and the reference's give the same bits in
+    float32 (the study's dtype): weights and both moments, with exactly-zero gradients and first
+    moments sinking below the smallest normal number, which both flush alike. (The two backends'
+    forward and backward GEMMs round differently; Adam is where they must not.) In float64
+    torch's square root is MKL's vector one, within an ulp but not correctly rounded, so there
+    the two agree to about an ulp of the weights."""
+    import torch
+
+    cfg = DQLConfig(seed=3, dtype=dtype, learning_rate=0.01)
+    fast, ref = DQLAgent(cfg)._core.learner, DQLAgent(replace(cfg, backend="torch"))._core.learner
+    rng = np.random.default_rng(0)
+    linears = ref._linears(ref.net)
+    tiny = np.finfo(dtype).tiny
+    for step in range(40):
+        grads = {}
+        for name, view in zip(PARAM_NAMES, fast.grads.views):
+            g = rng.normal(scale=10.0 ** rng.integers(-6, 1), size=view.shape[1:])
+            g[rng.random(g.shape) < 0.3] = 0.0  # an input that is off, a dead unit
+            g.flat[:7] = 0.0 if step >= 3 else 5 * tiny  # first moments that decay to subnormal
+            view[0] = g
+            grads[name] = view[0]
+        fast._adam()
+        for layer, (w, b) in zip(linears, (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))):
+            layer.weight.grad = torch.as_tensor(np.ascontiguousarray(grads[w].T))
+            layer.bias.grad = torch.as_tensor(grads[b].copy())
+        ref.optimizer.step()
+    mine, theirs = fast.get_state(0), ref.get_state(0)
+    assert mine["adam_t"] == theirs["adam_t"] == 40
+    for group in ("params", "adam_m", "adam_v"):
+        for name in PARAM_NAMES:
+            if dtype == "float32":
+                assert np.array_equal(mine[group][name], theirs[group][name]), (group, name)
+            else:
+                np.testing.assert_allclose(mine[group][name], theirs[group][name], rtol=1e-13, atol=1e-16)
+    for name in PARAM_NAMES:  # the flush acted, alike
+        assert (mine["adam_m"][name].flat[:7] == 0).all() and (theirs["adam_m"][name].flat[:7] == 0).all()
+
+
+def test_checkpoints_naming_the_old_adam_kernel_still_load():
+    """Records and checkpoints written before Adam was numpy's carry ``fused_adam``: accepted,
+    checked, and not kept (asdict has no such key, so new records do not name it)."""
+    assert DQLConfig(fused_adam=True) == DQLConfig(fused_adam=False) == DQLConfig()
+    assert "fused_adam" not in asdict(DQLConfig(fused_adam=True))
+    with pytest.raises(ValueError, match="fused_adam"):
+        DQLConfig(fused_adam="yes")
+
+
+@needs_torch
 def test_whole_training_runs_agree_across_backends():
     """float64: a full training run (acting on its own Q-values) is the same on both backends."""
     from rlbam.learning.training import TrainConfig, train
@@ -147,8 +202,9 @@ def test_batch_equals_single_runs_bit_for_bit(stream, probes):
 def test_batch_rejects_mismatched_configs():
     with pytest.raises(ValueError, match="differ only in seed"):
         DQLBatch([DQLAgent(DQLConfig(seed=0)), DQLAgent(DQLConfig(seed=1, batch_size=32))])
-    with pytest.raises(ValueError, match="backend"):
-        DQLBatch([DQLAgent(DQLConfig(backend="torch"))])
+    if HAS_TORCH:
+        with pytest.raises(ValueError, match="backend"):
+            DQLBatch([DQLAgent(DQLConfig(backend="torch"))])
 
 
 # -- determinism, ties, targets ------------------------------------------------------------------
@@ -229,7 +285,7 @@ def test_truncation_bootstraps_termination_does_not():
 
 
 # -- checkpoints ------------------------------------------------------------------------------
-@pytest.mark.parametrize("backend", ["numpy", "torch"])
+@pytest.mark.parametrize("backend", ["numpy", pytest.param("torch", marks=needs_torch)])
 def test_checkpoint_round_trip(tmp_path, stream, probes, test_env, backend):
     agent = DQLAgent(DQLConfig(seed=6, backend=backend))
     feed(agent, stream[:500])
@@ -258,6 +314,7 @@ def test_checkpoint_with_replay_resumes_bit_for_bit(tmp_path, stream, probes):
     assert np.array_equal(loaded.q_values_batch(probes), agent.q_values_batch(probes))
 
 
+@needs_torch
 def test_checkpoint_moves_between_backends(tmp_path, stream, probes):
     agent = DQLAgent(DQLConfig(seed=2, backend="torch"))
     feed(agent, stream[:300])

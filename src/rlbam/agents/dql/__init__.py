@@ -12,13 +12,13 @@ bootstraps through a truncation (it is not terminal, docs/design.md#the-trial-an
 Two interchangeable backends compute the same thing (``DQLConfig.backend``):
 
 * ``"torch"`` -- the reference, a plain CleanRL-style PyTorch learner (``nn.Sequential``,
-  ``torch.optim.Adam``, ``F.smooth_l1_loss``, optional ``clip_grad_norm_``).
+  Adam in elementwise torch operations, ``F.smooth_l1_loss``, optional ``clip_grad_norm_``).
 * ``"numpy"`` (default) -- the fast path: the same MLP forward/backward written out in
   numpy, with the weights of R runs stacked as ``[R, in, out]`` so that :class:`DQLBatch`
   trains several seeds in lockstep in one process; a single :class:`DQLAgent` is the R = 1
-  case of exactly the same code. Adam is PyTorch's fused CPU kernel run in place on the numpy
-  buffers (``fused_adam=True``, the default; the torch backend then uses
-  ``Adam(fused=True)``) or Adam written out in numpy (``fused_adam=False``; no torch at all).
+  case of exactly the same code. Adam is written out in numpy (:mod:`.adam`); the torch
+  backend takes the same step with the same elementwise torch operations, and the numpy
+  backend needs no torch at all (torch is the ``[torch]`` extra).
   The numpy path is tested to equal the torch path (same initial weights, same batches ->
   the same Q-values and weights after many updates: to ~1e-14 in float64, ~1e-5 in float32)
   and a seed trained inside a batch to equal, bit for bit, the same seed trained alone.
@@ -32,12 +32,12 @@ Speed notes (about 0.25 ms per env step and run, most of it the dense products o
 of 64): all parameters of all runs live in one flat buffer, so Adam is one kernel call; the
 target network is evaluated only on the sampled transitions that did not terminate (in this
 task most do, once the policy is decent); next observations are gathered only for those;
-subnormal Adam moments are flushed (they made a step 5x slower); and BLAS and torch are kept
+subnormal Adam moments are flushed (they made a step 5x slower); and BLAS (and torch) are kept
 to one thread (:func:`limit_threads`) -- two threads on two cores collapse 15-30x as soon as
 the other core is busy. Running R seeds in lockstep shares the Python overhead of each step.
 
 The package, module by module: :mod:`.config` (every setting), :mod:`.reference` (the torch
-learner, Eq. 1 top to bottom), :mod:`.fast` (the numpy learner), :mod:`.replay` (the buffer),
+learner, Eq. 1 top to bottom), :mod:`.fast` (the numpy learner), :mod:`.adam` (Adam's step, for both), :mod:`.replay` (the buffer),
 :mod:`.params` (the initial weights and their canonical layout), :mod:`.threads`, and
 :mod:`.agent` (the agent and the lockstep batch, on the common learner shell that the set
 network shares). Checkpoints are :mod:`rlbam.agents.checkpoint`'s (docs/design.md#checkpoints).

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import InitVar, asdict, dataclass
 from typing import Any
 
 from rlbam.files.checks import check_bool, check_int, check_number, is_int
@@ -39,12 +39,10 @@ class DQLConfig:
             CleanRL's DQN does not clip (SB3's DQN clips at 10; the benchmark turns that off
             to compare like with like).
         adam_betas, adam_eps: Adam's moments and epsilon (PyTorch defaults).
-        fused_adam: take Adam's step with PyTorch's fused CPU kernel
-            (``torch._fused_adam_``, what ``Adam(fused=True)`` runs), in place on the numpy
-            buffers -- one pass over the parameters instead of thirteen numpy passes, ~5x
-            faster; the torch backend then uses ``Adam(fused=True)``, the same kernel. False:
-            Adam written out in numpy, op for op as PyTorch's default single-tensor Adam (which
-            the torch backend then uses); the numpy backend then needs no torch at all.
+        fused_adam: not a setting: accepted (and dropped) so that checkpoints and run records
+            written before Adam was numpy's still load. They name the kernel that took Adam's
+            step then (PyTorch's fused one, or numpy's); Adam is now always numpy's, written
+            out in :mod:`rlbam.agents.dql.adam` (docs/design.md#identical-numbers).
         backend: ``"numpy"`` (fast, default) or ``"torch"`` (the reference).
         dtype: ``"float32"`` (default) or ``"float64"`` (for exactness tests).
         seed: seeds the initial weights, replay sampling, exploration draws and ties.
@@ -63,12 +61,12 @@ class DQLConfig:
     max_grad_norm: float | None = None
     adam_betas: tuple[float, float] = (0.9, 0.999)
     adam_eps: float = 1e-8
-    fused_adam: bool = True
     backend: str = "numpy"
     dtype: str = "float32"
     seed: int = 0
+    fused_adam: InitVar[bool | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, fused_adam: bool | None) -> None:
         try:
             hidden = tuple(self.hidden)
         except TypeError:
@@ -87,7 +85,8 @@ class DQLConfig:
         if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
             raise ValueError(f"adam_betas: must be two numbers in [0, 1) (got {self.adam_betas!r})")
         self.adam_betas = betas
-        check_bool("fused_adam", self.fused_adam)
+        if fused_adam is not None:
+            check_bool("fused_adam", fused_adam)
         if self.loss not in LOSSES:
             raise ValueError(f"loss: must be one of {', '.join(LOSSES)} (got {self.loss!r})")
         if self.backend not in BACKENDS:

@@ -7,27 +7,16 @@ tests hold the two to ~1e-14 in float64.
 
 from __future__ import annotations
 
-import math
-from typing import Any, ClassVar, Sequence
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
 from rlbam.agents.dql.replay import NextObs
-from rlbam.agents.dql.threads import limit_threads
 
-_FLUSH_EVERY = 16  # Adam steps between flushes of subnormal first moments (see NumpyLearner._adam)
-
-
-def _fused_adam_kernel() -> Any:
-    """PyTorch's fused CPU Adam kernel (``torch._fused_adam_``), or None if this torch lacks it."""
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a dependency
-        return None
-    limit_threads(1)
-    return getattr(torch, "_fused_adam_", None)
 
 
 class _Stack:
@@ -111,7 +100,7 @@ class NumpyLearner:
         self._alloc()
 
     def _alloc(self) -> None:
-        """Scratch buffers, index helpers and the torch views (after the stacks change)."""
+        """Scratch buffers and index helpers (after the stacks change)."""
         self._tmp = np.empty_like(self.params.flat)
         self._tmp2 = np.empty_like(self.params.flat)
         self._mask = np.empty(self.params.flat.shape, dtype=bool)
@@ -119,19 +108,6 @@ class NumpyLearner:
         self._ri = np.arange(self.R)[:, None]
         self._bi = np.arange(self.config.batch_size)[None, :]
         self._ones = np.ones((self.R, 1, self.config.batch_size), dtype=self.dtype)  # bias grads as GEMMs
-        self._fused = None
-        if self.config.fused_adam:
-            self._fused = _fused_adam_kernel()
-            if self._fused is not None:
-                import torch
-
-                # one tensor per run and parameter, never the flat buffer: the kernel's vector
-                # body and scalar tail then split each tensor as they do alone, so an element's
-                # arithmetic cannot depend on where its run sits in the batch
-                self._torch_views = [[torch.from_numpy(view[r]) for view in s.views for r in range(self.R)]
-                                     for s in (self.params, self.grads, self.m, self.v)]
-                self._step = np.zeros((), dtype=np.float32)  # shared with the tensor the kernel reads
-                self._torch_step = torch.from_numpy(self._step)
 
     # parameters in the canonical layout (float64 numpy, W as [in, out])
     def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:
@@ -268,46 +244,44 @@ class NumpyLearner:
                 view *= coef.reshape((self.R,) + (1,) * (view.ndim - 1))
 
     def _adam(self) -> None:
-        """torch.optim.Adam's update on the whole flat buffer (every run at once)."""
+        """Adam's step on the whole flat buffer (every run at once), in numpy.
+
+        Twelve elementwise passes, each an IEEE operation correctly rounded in the dtype, in the
+        order torch.optim.Adam's single-tensor step writes them (without its FMAs); the
+        reference learner's :func:`~rlbam.agents.dql.reference.elementwise_adam` does the same
+        operations in torch, so the two agree bit for bit on the same gradients. Elementwise
+        and correctly rounded, an element's result cannot depend on where its run sits in the
+        flat buffer (SIMD body or scalar tail), so a run batched with others gets the bits it
+        gets alone (docs/design.md#identical-numbers).
+        """
         cfg = self.config
         b1, b2 = cfg.adam_betas
         self.t += 1
-        m = self.m.flat
-        if self._fused is not None:
-            # PyTorch's fused CPU Adam (what Adam(fused=True) runs), in place on the numpy
-            # buffers: one pass instead of the thirteen below.
-            p, g, mt, vt = self._torch_views
-            self._step[...] = self.t
-            self._fused(p, g, mt, vt, [], [self._torch_step] * len(p), amsgrad=False, lr=cfg.learning_rate,
-                        beta1=b1, beta2=b2, weight_decay=0.0, eps=cfg.adam_eps, maximize=False)
-        else:
-            g, v, p = self.grads.flat, self.v.flat, self.params.flat
-            tmp, tmp2 = self._tmp, self._tmp2
-            dt = self.dtype.type
-            # m.lerp_(g, 1 - b1): m + (1 - b1) (g - m)
-            np.subtract(g, m, out=tmp)
-            tmp *= dt(1.0 - b1)
-            m += tmp
-            # v.mul_(b2).addcmul_(g, g, value=1 - b2)
-            v *= dt(b2)
-            np.multiply(g, dt(1.0 - b2), out=tmp)
-            tmp *= g
-            v += tmp
-            bias1 = 1.0 - b1 ** self.t
-            bias2_sqrt = math.sqrt(1.0 - b2 ** self.t)
-            # denom = sqrt(v) / sqrt(bias2) + eps ; p -= lr / bias1 * m / denom
-            np.sqrt(v, out=tmp2)
-            tmp2 /= dt(bias2_sqrt)
-            tmp2 += dt(cfg.adam_eps)
-            np.divide(m, tmp2, out=tmp)
-            tmp *= dt(-cfg.learning_rate / bias1)
-            p += tmp
+        m, g, v, p = self.m.flat, self.grads.flat, self.v.flat, self.params.flat
+        tmp, tmp2 = self._tmp, self._tmp2
+        c = adam_constants(cfg, self.t, self.dtype)
+        # m += (1 - b1) (g - m)
+        np.subtract(g, m, out=tmp)
+        tmp *= c.one_minus_b1
+        m += tmp
+        # v = b2 v + ((1 - b2) g) g
+        v *= c.b2
+        np.multiply(g, c.one_minus_b2, out=tmp)
+        tmp *= g
+        v += tmp
+        # denom = sqrt(v) / sqrt(1 - b2^t) + eps ; p += (-lr / (1 - b1^t)) (m / denom)
+        np.sqrt(v, out=tmp2)
+        tmp2 /= c.bias2_sqrt
+        tmp2 += c.eps
+        np.divide(m, tmp2, out=tmp)
+        tmp *= c.step
+        p += tmp
         # Where a gradient is exactly 0 (an input feature that is never on, a dead unit) m
         # decays geometrically into the subnormal range, and subnormal arithmetic is ~50x
         # slower on x86 (one Adam step took 250 us instead of 50). Flush those to 0 every few
         # steps: the update they would make, lr * m / (sqrt(v) + eps) < 1e-30, is below the
         # resolution of any weight, so the weights do not change by a bit.
-        if self.t % _FLUSH_EVERY == 0:
+        if self.t % ADAM_FLUSH_EVERY == 0:
             np.abs(m, out=self._tmp)
             np.less(self._tmp, self._tiny, out=self._mask)
             m[self._mask] = 0

@@ -4,7 +4,8 @@
 1. The Q-network: an MLP ``obs (131) -> 128 -> 64 -> 8`` with ReLU (paper), and a copy of it,
    the target network, that the agent refreshes every N episodes (:meth:`sync_target`, a copy of
    the network into the target: :class:`~rlbam.agents.dql.params.TorchNetState`).
-2. Adam at learning rate 0.0016 (paper).
+2. Adam at learning rate 0.0016 (paper), as elementwise torch operations in the numpy
+   backend's order (:func:`elementwise_adam`).
 3. Acting reads ``Q(s, .)`` (:meth:`q`); the agent takes the argmax, ties at random.
 4. One gradient step on a batch sampled from the replay buffer (:meth:`update`), Eq. 1 with a
    network:
@@ -27,6 +28,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.replay import NextObs
@@ -38,6 +40,67 @@ from rlbam.world.scene import N_ACTIONS
 _LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3"))
 
 
+def _torch() -> Any:
+    """torch, or an ImportError that says how to install it (it is the ``[torch]`` extra)."""
+    try:
+        import torch
+    except ImportError as e:
+        raise ImportError(
+            "backend: the torch reference learner needs PyTorch, which is not installed; "
+            "install it with pip install 'rlbam[torch]', or use backend 'numpy' (the default)"
+        ) from e
+    return torch
+
+
+def elementwise_adam(params: Any, config: DQLConfig, dtype: Any) -> Any:
+    """A ``torch.optim.Optimizer`` taking Adam's step as :mod:`rlbam.agents.dql.adam` writes it:
+    one torch operation per numpy operation of the numpy learner, each correctly rounded (no
+    fused multiply-add), in the same order, with the same constants and the same flush of
+    subnormal first moments, so that on the same gradients both learners give the same bits.
+    Its state holds ``step``, ``exp_avg`` and ``exp_avg_sq`` per parameter, as torch.optim.Adam's
+    does (the checkpoint's plumbing reads them)."""
+    torch = _torch()
+    np_dtype = np.float64 if dtype == torch.float64 else np.float32
+    tiny = float(np.finfo(np_dtype).tiny)
+
+    class _ElementwiseAdam(torch.optim.Optimizer):  # type: ignore[misc]  # torch's class is untyped here
+        @torch.no_grad()
+        def step(self, closure: Any = None) -> None:
+            for group in self.param_groups:
+                for p in group["params"]:
+                    if p.grad is None:
+                        continue
+                    state = self.state[p]
+                    if not state:
+                        state["step"] = torch.tensor(0.0)
+                        state["exp_avg"] = torch.zeros_like(p)
+                        state["exp_avg_sq"] = torch.zeros_like(p)
+                    state["step"] += 1
+                    t = int(state["step"])
+                    c = adam_constants(config, t, np_dtype)
+                    g, m, v = p.grad, state["exp_avg"], state["exp_avg_sq"]
+                    tmp = torch.sub(g, m)
+                    tmp.mul_(float(c.one_minus_b1))
+                    m.add_(tmp)
+                    v.mul_(float(c.b2))
+                    tmp = torch.mul(g, float(c.one_minus_b2))
+                    tmp.mul_(g)
+                    v.add_(tmp)
+                    # torch's float32 sqrt is not correctly rounded (its vector path is
+                    # approximate: ~15 % of values a unit off); float64's is, and rounding a
+                    # float64 square root of a float32 to float32 is the correctly rounded one
+                    denom = torch.sqrt(v) if v.dtype == torch.float64 else torch.sqrt(v.double()).to(v.dtype)
+                    denom.div_(float(c.bias2_sqrt))
+                    denom.add_(float(c.eps))
+                    tmp = torch.div(m, denom)
+                    tmp.mul_(float(c.step))
+                    p.add_(tmp)
+                    if t % ADAM_FLUSH_EVERY == 0:
+                        m[m.abs() < tiny] = 0
+
+    return _ElementwiseAdam(params, {})
+
+
 class TorchLearner(TorchNetState):
     """The reference: a plain PyTorch DQN learner (one run, CleanRL style)."""
 
@@ -47,7 +110,7 @@ class TorchLearner(TorchNetState):
     def __init__(self, config: DQLConfig, R: int = 1) -> None:
         if R != 1:
             raise ValueError("backend: the torch backend trains one run per agent; batch with backend 'numpy'")
-        import torch
+        torch = _torch()
         from torch import nn
 
         limit_threads(1)
@@ -67,13 +130,9 @@ class TorchLearner(TorchNetState):
 
         self.net = mlp()
         self.target_net = mlp()
-        # 2. Adam. fused=True is PyTorch's one-kernel CPU Adam, the kernel the numpy backend
-        # calls (the same arithmetic); False is the default single-tensor Adam, which the numpy
-        # backend's own Adam writes out op for op.
-        self.optimizer = torch.optim.Adam(
-            self.net.parameters(), lr=config.learning_rate, betas=config.adam_betas, eps=config.adam_eps,
-            fused=config.fused_adam,
-        )
+        # 2. Adam, written as the numpy backend writes it (torch.optim.Adam's own kernels fuse
+        # multiply-adds, which numpy cannot do alike)
+        self.optimizer = elementwise_adam(self.net.parameters(), config, self.tdtype)
 
     # 3. acting
     def q(self, X: np.ndarray) -> np.ndarray:
@@ -119,4 +178,4 @@ class TorchLearner(TorchNetState):
         torch_load(self._linears(self.target_net), _LAYERS, params, self.tdtype)
 
 
-__all__ = ["TorchLearner"]
+__all__ = ["TorchLearner", "elementwise_adam"]
