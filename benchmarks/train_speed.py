@@ -57,7 +57,10 @@ def _train_config(steps: int, seed: int, backend: str = "numpy"):
 
 
 def stage_ours(steps: int, seeds: int, backend: str) -> dict:
-    import torch  # noqa: F401 - imported outside the timing, as for SB3
+    try:  # outside the timing, as for SB3 (the torch backend needs it; code before 0.1.0's numpy
+        import torch  # noqa: F401  # Adam imported it for its fused kernel); absent without [torch]
+    except ImportError:
+        pass
 
     from rlbam.agents.dql import limit_threads
     from rlbam.learning.training import make_env, train, train_many

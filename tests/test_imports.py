@@ -93,7 +93,7 @@ LAYERS = (
     ("rlbam.study",),
     ("rlbam.validation",),
     ("rlbam.cross_profile",),
-    ("rlbam.cli",),
+    ("rlbam.cli", "rlbam.__main__"),
 )
 
 

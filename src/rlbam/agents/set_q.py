@@ -32,6 +32,7 @@ from rlbam.agents.dql.core import ReplayAgent
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.files.checks import check_int, is_int
+from rlbam.files.extras import torch_for
 from rlbam.agents.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.world.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
@@ -100,13 +101,12 @@ def initial_params(config: SetQConfig) -> dict[str, np.ndarray]:
 
 
 def _torch() -> Any:
-    import torch  # the reference learner's one heavy import, made only when an agent is built
-
-    return torch
+    # the learner's one heavy import, made only when an agent is built (the [torch] extra)
+    return torch_for("the set network (method 'set')")
 
 
 def _network(config: SetQConfig) -> Any:
-    import torch
+    torch = _torch()
     from torch import nn
 
     class SetQNetwork(nn.Module):
@@ -145,8 +145,7 @@ class _SetLearner(TorchNetState):
     layers = _LAYERS
 
     def __init__(self, config: SetQConfig) -> None:
-        import torch
-
+        torch = _torch()
         limit_threads(1)
         torch.manual_seed(config.seed)  # nothing draws from it; no default may depend on what ran before
         self.config = config

@@ -4,7 +4,8 @@ Each module holds the commands of one stage and registers them on the one ``app`
 ``scenes`` (saliency, simulate, render), ``learning`` (baselines, train, evaluate, export),
 ``study`` (study, report), ``profiles`` (profiles), ``robot`` (run, ros, bag2jsonl, validate); ``common`` holds what
 they share. Where typer is not installed (the ROS venv), ``app`` is
-:func:`rlbam.cli.ros_only.main`: ``rlbam ros`` and ``rlbam bag2jsonl`` only.
+:func:`rlbam.cli.ros_only.main`: ``rlbam ros`` and ``rlbam bag2jsonl`` only. ``rlbam --version``
+prints the version in both.
 """
 
 import importlib.util
@@ -19,5 +20,8 @@ else:
     from rlbam.cli import profiles  # noqa: F401
     from rlbam.cli import robot  # noqa: F401
     from rlbam.cli.common import app
+    from rlbam.cli.version import version_option
+
+    app.callback()(version_option)
 
 __all__ = ["app"]

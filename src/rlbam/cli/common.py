@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import typer
 from rich import box
@@ -10,9 +10,24 @@ from rich.console import Console
 from rich.errors import MarkupError
 from rich.markup import escape
 from rich.table import Table
+from typer.core import TyperGroup
+
+from rlbam.files.extras import MissingExtraError
+
+class _Commands(TyperGroup):
+    """The app's group: a command that needs an extra that is not installed (torch, onnx, ray)
+    ends on one line naming the ``pip install`` instead of a traceback."""
+
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except MissingExtraError as exc:
+            exit_error(str(exc))
+
 
 app = typer.Typer(
     help="rlbam: teach a social robot where to look (RLBAM: reinforcement learning with habituation).",
+    cls=_Commands,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

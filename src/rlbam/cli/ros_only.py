@@ -20,6 +20,11 @@ def app(argv: list[str] | None = None) -> int:
     import importlib
 
     args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["--version"]:
+        from rlbam import __version__
+
+        print(f"rlbam {__version__}")
+        return 0
     if not args or args[0] in ("-h", "--help") or args[0] not in COMMANDS:
         lines = ["usage: rlbam {ros,ros-sim,bag2jsonl} ... (this Python has no typer: the ROS install)", ""]
         lines += [f"  {name:<10} {about}" for name, (_, about) in COMMANDS.items()]

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from rlbam.files.extras import torch_for
+
 #: What the two members may declare, uncompressed: far beyond any gaze DQN, far below a bomb.
 MAX_DATA_BYTES = 16 * 2**20
 MAX_WEIGHTS_BYTES = 256 * 2**20
@@ -116,7 +118,7 @@ def _check_architecture(data: dict[str, Any], path: str | Path, obs_dim: int, n_
 def read_dqn_weights(path: str | Path, obs_dim: int, n_actions: int) -> tuple[list[np.ndarray], list[np.ndarray], list[int]]:
     """The Q-network of an SB3 DQN zip as ``(weights (in, out), biases, net_arch)``, nothing unpickled
     but tensors; :class:`Sb3FileError` names what does not fit."""
-    import torch
+    torch = torch_for("reading an SB3 zip (its weights are a torch file)")
 
     data = read_data(path)
     _check_architecture(data, path, obs_dim, n_actions)

@@ -17,6 +17,7 @@ import numpy as np
 
 from rlbam.agents.registry import checkpoint_learner, load_learner
 from rlbam.files.atomic_io import atomic_write_bytes
+from rlbam.files.extras import import_extra, torch_for
 from rlbam.world.observation import OBS_DIM
 from rlbam.agents.policy_file import MLPPolicy
 from rlbam.world.scene import TARGETS
@@ -103,7 +104,7 @@ def run_meta(train_config: dict[str, Any] | None, profile: Any = None) -> dict[s
 
 def torch_network(policy: MLPPolicy) -> Any:
     """The policy's MLP as a torch ``nn.Sequential`` with the same weights (Linear stores W^T)."""
-    import torch
+    torch = torch_for("the policy as a torch network")
 
     layers: list[Any] = []
     last = len(policy.weights) - 1
@@ -123,7 +124,7 @@ def export_onnx(agent_or_policy: Any, path: str | Path) -> Path:
     import io
     import warnings
 
-    import torch
+    torch = import_extra("torch", "onnx", "ONNX export (--onnx: torch's exporter writes the file)")
 
     policy = agent_or_policy if isinstance(agent_or_policy, MLPPolicy) else to_policy(agent_or_policy)
     if not isinstance(policy, MLPPolicy):

@@ -32,6 +32,7 @@ from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import TorchNetState, torch_load
 from rlbam.agents.dql.replay import NextObs
+from rlbam.files.extras import torch_for
 from rlbam.agents.dql.threads import limit_threads
 from rlbam.world.observation import OBS_DIM
 from rlbam.world.scene import N_ACTIONS
@@ -41,15 +42,8 @@ _LAYERS: tuple[tuple[str, str], ...] = (("W1", "b1"), ("W2", "b2"), ("W3", "b3")
 
 
 def _torch() -> Any:
-    """torch, or an ImportError that says how to install it (it is the ``[torch]`` extra)."""
-    try:
-        import torch
-    except ImportError as e:
-        raise ImportError(
-            "backend: the torch reference learner needs PyTorch, which is not installed; "
-            "install it with pip install 'rlbam[torch]', or use backend 'numpy' (the default)"
-        ) from e
-    return torch
+    """torch (the ``[torch]`` extra), or an error naming the install and the torch-free backend."""
+    return torch_for("backend 'torch' (DQL's torch reference learner; backend 'numpy', the default, needs no torch)")
 
 
 def elementwise_adam(params: Any, config: DQLConfig, dtype: Any) -> Any:
