@@ -168,13 +168,13 @@ def area_orphans(tmp: Path, bar) -> Row:
         driver = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         workers: set[int] = set()
         try:
-            if not _wait_for(lambda: len(workers.update(_children(driver.pid)) or workers) >= 2
+            if not _wait_for(lambda workers=workers, driver=driver, out=out: len(workers.update(_children(driver.pid)) or workers) >= 2
                              and (out / "study.json").exists(), 120):
                 row.bad(f"{sig.name}: the study did not start two workers")
                 continue
             os.kill(driver.pid, sig)  # the driver alone
             driver.wait(timeout=30)
-            if not _wait_for(lambda: not any(_alive(p) for p in workers), 10):
+            if not _wait_for(lambda workers=workers: not any(_alive(p) for p in workers), 10):
                 row.lose(f"{sig.name}: workers {sorted(p for p in workers if _alive(p))} outlived the driver by > 10 s")
         finally:
             for p in workers:
@@ -230,7 +230,7 @@ def area_stops(tmp: Path, bar) -> Row:
             os.close(read)
             try:
                 if how != "seconds":
-                    if not _wait_for(lambda: log.exists() and log.read_text().count('"decision"') >= 5, 60):
+                    if not _wait_for(lambda log=log: log.exists() and log.read_text().count('"decision"') >= 5, 60):
                         row.bad(f"{name}: the run did not start deciding")
                     proc.send_signal(how)
                 try:

@@ -37,7 +37,7 @@ from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.core import CoreConfig, DecisionCore
 from rlbam.runtime.gaze_metrics import reaction_times, switches_per_minute, time_on_target, top_cue_events, true_targets
 from rlbam.runtime.sources import perceive_stream
-from rlbam.runtime.stability import NO_FILTER, OFF, CueFilterConfig, StabilityConfig
+from rlbam.runtime.stability import NO_FILTER, OFF
 from rlbam.world.simulator import RATE_HZ, SCENARIOS, simulate
 from rlbam.validation import DEFAULT_NOISE
 

@@ -71,8 +71,8 @@ def main() -> None:
             path = Path(tmp) / f"log-{n}.jsonl"
             write_log(path, n)
             size = path.stat().st_size / 2**20
-            new_mb, new_s, read = peak(lambda: read_trials(path))
-            old_mb, old_s, kept = peak(lambda: previous_reading(path))
+            new_mb, new_s, read = peak(lambda path=path: read_trials(path))
+            old_mb, old_s, kept = peak(lambda path=path: previous_reading(path))
             print(f"{n:>8,} ticks ({size:6.1f} MiB): streamed peak {new_mb:7.2f} MiB in {new_s:5.2f} s "
                   f"({len(read.results)} trials); previous {old_mb:8.2f} MiB in {old_s:5.2f} s ({kept} trials, one per tick); "
                   f"ratio previous/streamed {old_mb / new_mb:5.1f}x")

@@ -270,7 +270,7 @@ def test_truncation_bootstraps_termination_does_not():
         captured = {}
         original = learner._adam
 
-        def spy():
+        def spy(learner=learner, captured=captured, original=original):  # bound now: called in this iteration
             captured["gb3"] = learner.grads.views[5][0].copy()
             original()
 

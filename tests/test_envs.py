@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from mo_gymnasium.wrappers import LinearReward
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rlbam  # noqa: F401  (registers the environments)
 from rlbam.envs import OBS_DIM, GazeEnv, GazeMOEnv, scene_key, tabular_key
@@ -34,6 +33,7 @@ def test_registered_on_import_and_gymnasium_checker_passes(env_id):
 
 
 def test_stable_baselines3_checker_passes_for_both():
+    sb3_check_env = pytest.importorskip("stable_baselines3.common.env_checker").check_env  # SB3 needs torch
     sb3_check_env(GazeEnv("mix", sim_frames=200), warn=True)
     mo = GazeMOEnv("test")
     assert mo.reward_space.shape == (6,)

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from typer.testing import CliRunner
 
 from rlbam.cli import app
 from rlbam.agents.policy_file import MLPPolicy
 from rlbam.files.sb3_zip import Sb3FileError, read_dqn_weights
+
+torch = pytest.importorskip("torch")  # SB3 zips are torch files: the [torch] extra
 
 runner = CliRunner()
 

@@ -20,7 +20,6 @@ from rlbam.world.profile_file import (
 )
 from rlbam.world.saliency import PAPER, ground_truth, profile_from_dict
 from rlbam.world.scene import Person, Scene, write_jsonl
-from rlbam.world.simulator import sample_frames
 from rlbam.world.user_scenes import SceneFileError, load_part, load_scene_file, scene_file_spec, split_indices
 
 ROOT = Path(__file__).resolve().parents[1]

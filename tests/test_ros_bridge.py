@@ -35,7 +35,7 @@ import pytest
 from rlbam.world.observation import OBS_DIM, SLOT_DIM
 from rlbam.agents.policy_file import MLPPolicy
 from rlbam.runtime.decision import DECISION_FIELDS, ROBOT_FIELDS
-from rlbam.world.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene, target_index
+from rlbam.world.scene import ACTIVITIES, ENVIRONMENT, MAX_PERSONS, Scene
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"

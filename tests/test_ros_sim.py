@@ -14,7 +14,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
 
 from test_ros_bridge import REPO, _loopback_master, _stop, _tail, _wait_for_master, known_policy, ros_python  # noqa: F401
 

@@ -231,7 +231,7 @@ def test_fuzz_generator_knows_what_is_good_and_bad():
         item = parse_line(lines[number - 1], number)
         assert isinstance(item, SkippedFrame), (kind, lines[number - 1])
         assert item.field == field, (kind, item, lines[number - 1])
-    for number, t, _ in good:
+    for number, _, _ in good:
         assert isinstance(parse_line(lines[number - 1], number), Scene)
     assert {k for _, _, k in bad} == set(BAD_KINDS)
 

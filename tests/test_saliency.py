@@ -94,7 +94,7 @@ def test_orientation_and_memory_decide_where_eq_4_alone_would_not():
 def test_eam_keeps_an_ended_cue_for_about_a_second():
     eam, f_prev = 0.0, PAPER.gcs["speaking"]
     trace = []
-    for frame in range(40):
+    for _ in range(40):
         eam = update_eam(eam, f_prev, PAPER.gcs["idle"], PAPER.eam_decay)
         f_prev = PAPER.gcs["idle"]
         trace.append(eam)

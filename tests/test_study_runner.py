@@ -1,11 +1,9 @@
 """The study runner: resumable, never reuses another config's results, same numbers on Ray."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 from typer.testing import CliRunner

@@ -15,7 +15,7 @@ from rlbam.world.data.draws import DRAW_SEEDS, FACTOR_STATES, K, check_draw_seed
 from rlbam.envs.gaze import GazeEnv, Trial
 from rlbam.world.hard_scenes import HARD_RULES, hard_scene, hard_scenes, rule_decides
 from rlbam.world.saliency import deciding_factor, ranking
-from rlbam.world.scene import OBJECT, Person, Scene
+from rlbam.world.scene import OBJECT, Scene
 from rlbam.world.training_distribution import factor_label, summarize, trial_factor
 from rlbam.world.training_scenes import (EMPTY_ROOM_SHARE, HARD_SHARES, PERSON_SHARES, HeldOutIndex, check_hard_shares,
                                    check_held_out_scenes, held_out_named, stratified_scenes)

@@ -142,8 +142,8 @@ def train_command(
     if source != "file" and (test_fraction != 0.2 or split_seed != 0):
         exit_error(f"--test-fraction/--split-seed: apply to --scenes FILE.jsonl only (got --scenes {scenes})")
     if source == "file" and method == "set":
-        exit_error(f"--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
-              f"sources; docs/design.md#crowds-beyond-six)")
+        exit_error("--scenes: a scene file trains dql, vql or mol (got --method set, which trains on the crowd "
+              "sources; docs/design.md#crowds-beyond-six)")
     env.update(env_settings(prof))
     if method == "set" and "profile" in env:  # the crowd evaluation scores with the paper's tables only
         exit_error(f"--profile: an own profile trains dql, vql or mol (got --method set with --profile {profile})")

@@ -23,7 +23,6 @@ from rlbam.cli.common import (
     option_message,
     out_error,
     perception_noise,
-    profile_option,
     require_kind,
     with_default,
     app,

@@ -69,7 +69,7 @@ def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> di
         pools.setdefault(json.dumps(pool, sort_keys=True, default=str), {**train, "method": run.get("method")})
     per_pool: list[dict[str, Any]] = []
     notes: list[str] = []
-    for key, train in pools.items():
+    for train in pools.values():
         try:
             keys = _pool_keys(json.dumps(train, sort_keys=True))
         except (ValueError, TypeError, KeyError) as exc:  # a record this version cannot rebuild

@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 
 #: method -> (config keyword arguments, env kind, steps driven before the save)
 CASES: dict[str, tuple[dict, str, int]] = {
