@@ -25,6 +25,7 @@ from rlbam.world.scene import (
 from rlbam.world.simulator import SCENARIOS, sample_crowd_frames, sample_frames, simulate
 from rlbam.world.tokens import GAZED, TOKEN_DIM, encode_flat, encode_tokens, present_mask
 from rlbam.learning.training import TrainConfig, train
+from optional import needs_torch
 
 SMALL = dict(embed=(16, 16), head=16, warmup_steps=16, batch_size=16, buffer_size=500)
 
@@ -149,6 +150,7 @@ def _observations(n: int = 60, seed: int = 0) -> np.ndarray:
     return np.stack([env.reset(options={"index": k})[0] for k in range(n)])
 
 
+@needs_torch
 def test_set_network_is_permutation_equivariant_masks_absent_targets_and_takes_any_count():
     agent = SetQAgent(SetQConfig(seed=3, **SMALL))
     scene = crowd_scene(9)
@@ -167,6 +169,7 @@ def test_set_network_is_permutation_equivariant_masks_absent_targets_and_takes_a
         assert agent.select(encode_flat(crowd_scene(3, obj=False), 12, gaze=13), 1.0) in (0, 1, 2, 13)
 
 
+@needs_torch
 def test_numpy_forward_equals_torch_within_1e5_with_the_same_argmax():
     agent = SetQAgent(SetQConfig(seed=1, **SMALL))
     for p in agent.net.parameters():  # weights of a trained size, not just the initial law
@@ -182,6 +185,7 @@ def test_numpy_forward_equals_torch_within_1e5_with_the_same_argmax():
     assert np.allclose(policy.q_values(obs[0]), q_np[0])
 
 
+@needs_torch
 def test_set_training_runs_through_the_loop_deterministically_and_checkpoints(tmp_path):
     config = TrainConfig(method="set", mode="hab", seed=2, episodes=40, agent=SMALL,
                          env={"sim_frames": 50, "crowd_frames": 50})
@@ -217,6 +221,7 @@ def test_token_rule_based_controller_scores_a_crowd_by_elicited_attention_withou
 
 
 # ------------------------------------------------------------------ export and the robot
+@needs_torch
 def test_set_policy_file_round_trip_and_loading_refuses_bad_weights(tmp_path):
     policy = SetQAgent(SetQConfig(seed=0, **SMALL)).to_policy()
     path = policy.save(tmp_path / "set.npz")
@@ -234,6 +239,7 @@ def test_set_policy_file_round_trip_and_loading_refuses_bad_weights(tmp_path):
     assert isinstance(load_policy(mlp.save(tmp_path / "mlp.npz")), MLPPolicy)
 
 
+@needs_torch
 def test_decider_with_the_set_policy_names_targets_beyond_six():
     policy = SetQAgent(SetQConfig(seed=0, **SMALL)).to_policy()
     decider = GazeDecider(policy)
@@ -258,6 +264,7 @@ def test_tracker_slots_follow_the_policy_n():
     assert len(SceneTracker().set_tracked([f"b{i}" for i in range(8)], 0.0).ignored) == 2
 
 
+@needs_torch
 def test_rlbam_run_uses_the_set_policy_on_a_crowd_and_refuses_a_crowd_to_the_mlp(tmp_path):
     runner = CliRunner()
     policy = SetQAgent(SetQConfig(seed=0, **SMALL)).to_policy().save(tmp_path / "set.npz")
@@ -281,6 +288,7 @@ def test_rlbam_run_uses_the_set_policy_on_a_crowd_and_refuses_a_crowd_to_the_mlp
     assert isinstance(done.exception, SystemExit)
 
 
+@needs_torch
 def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tmp_path):
     from rlbam.learning.training import load_agent, load_record, train_and_save
 
@@ -305,6 +313,7 @@ def test_a_set_run_is_trained_scored_saved_and_compared_from_the_command_line(tm
     assert done.exit_code == 2 and "rlbam crowd" in done.output
 
 
+@needs_torch
 def test_decider_accepts_minus_infinity_only_at_absent_targets():
     policy = SetQAgent(SetQConfig(seed=0, **SMALL)).to_policy()
     decider = GazeDecider(policy)

@@ -13,6 +13,7 @@ from rlbam.envs import GazeEnv
 from rlbam.learning.export import export_numpy, export_onnx, load_checkpoint, torch_network
 from rlbam.agents.policy_file import MLPPolicy
 from rlbam.learning.training import TrainConfig, save_run, train
+from optional import needs_torch
 
 runner = CliRunner()
 
@@ -44,6 +45,7 @@ def observations():
     return np.stack(obs)
 
 
+@needs_torch
 def test_numpy_policy_equals_the_torch_network(run_dir, tmp_path):
     path = export_numpy(load_checkpoint(checkpoint(run_dir)), tmp_path / "policy.npz")
     policy = MLPPolicy.load(path)
@@ -79,6 +81,7 @@ def test_the_policy_file_runs_without_torch(run_dir, tmp_path):
     assert 0 <= int(out.stdout) < 8
 
 
+@needs_torch
 def test_onnx_export_matches(run_dir, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     agent = load_checkpoint(checkpoint(run_dir))

@@ -20,6 +20,10 @@ from rlbam.agents.baselines import CrowdRuleBasedController, RandomPolicy, RuleB
 from rlbam.agents.policy import Policy
 from rlbam.agents.registry import LEARNERS, METHODS, STUDY_METHODS, learner_spec, load_learner
 from rlbam.learning.export import checkpoint_kind, load_checkpoint
+from optional import needs_torch
+
+# every method, the set network (torch) skipped where torch is not installed
+METHOD_PARAMS = [pytest.param(m, marks=needs_torch) if m == "set" else m for m in METHODS]
 
 LEGACY = Path(__file__).parent / "data" / "legacy_checkpoints"
 
@@ -79,7 +83,7 @@ def test_the_registry_names_every_learner_once():
         learner_spec("sac")
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", METHOD_PARAMS)
 def test_every_registered_learner_is_a_learner_and_counts_its_own_totals(method):
     learner = build(method)
     assert isinstance(learner, Learner) and isinstance(learner, Policy)
@@ -93,7 +97,7 @@ def test_every_registered_learner_is_a_learner_and_counts_its_own_totals(method)
     assert [twin.greedy(twin.q_values(o)) for o in probes(method)] == [learner.act(o) for o in probes(method)]
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", METHOD_PARAMS)
 def test_save_load_and_continue_identically(method, tmp_path):
     """A saved learner (with its replay buffer, where it has one) loads to the same learner,
     which then acts, learns and counts exactly as the original goes on to."""
@@ -107,7 +111,7 @@ def test_save_load_and_continue_identically(method, tmp_path):
     continue_both(method, learner, loaded)
 
 
-@pytest.mark.parametrize("method", ["dql", "set"])
+@pytest.mark.parametrize("method", ["dql", pytest.param("set", marks=needs_torch)])
 def test_without_the_replay_a_loaded_network_acts_the_same_and_warms_up_again(method, tmp_path):
     learner = build(method)
     loaded = type(learner).load(learner.save(tmp_path / "a.npz"))
@@ -158,6 +162,7 @@ def test_every_baseline_is_a_policy_and_not_a_learner(policy):
 
 
 # -- the format ------------------------------------------------------------------------------
+@needs_torch
 def test_one_format_for_every_network_weights_as_in_out(tmp_path):
     from rlbam.world.tokens import TOKEN_DIM
 
@@ -240,7 +245,7 @@ def flat_state(state: dict, prefix: str = "") -> dict:
     return out
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", METHOD_PARAMS)
 def test_checkpoints_of_the_earlier_layout_load_to_exactly_their_stored_state(method):
     """tests/data/legacy_checkpoints/*.npz were written by the code before this format (make.py
     says how), on another machine. Each loads to exactly the arrays, counters and generator it
@@ -270,7 +275,7 @@ def test_checkpoints_of_the_earlier_layout_load_to_exactly_their_stored_state(me
     continue_both(method, load_learner(path), load_learner(path))
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", METHOD_PARAMS)
 def test_checkpoints_of_the_earlier_layout_are_the_learner_todays_code_trains(method, tmp_path):
     """The old file against today's code trained the same way (make.py's drive). The tabular
     learners' arithmetic is Python floats and dict look-ups, the same on every IEEE machine, so

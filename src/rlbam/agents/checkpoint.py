@@ -187,7 +187,7 @@ class Checkpointed:
         overrides fields of the saved config (e.g. DQL's ``backend``)."""
         checkpoint = read(path, cls.name)
         with npz_file.part(path, "meta.config"):
-            agent = cls(cls.config_class(**{**checkpoint.config, **config}))
+            agent = cls(cls.config_class(**{**checkpoint.config, **config}))  # type: ignore[call-arg]  # a mixin: the learner's __init__ takes its config
         state = cls.upgrade_legacy(checkpoint.state) if checkpoint.legacy else checkpoint.state
         with npz_file.part(path, "state"):
             agent.load_state_dict({"agent": checkpoint.learner, "config": checkpoint.config, **state})

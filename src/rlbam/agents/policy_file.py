@@ -242,7 +242,7 @@ class SetPolicy:
                 raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None
             params = {k: npz_file.array(data, k, path) for k in SET_PARAM_NAMES}
         try:
-            policy = cls(params, meta.get("max_persons"),
+            policy = cls(params, meta.get("max_persons"),  # type: ignore[arg-type]  # any JSON value: checked by check_int
                          {k: v for k, v in meta.items() if k not in ("format", "targets", "max_persons")})
         except ValueError as exc:
             raise npz_file.NpzFileError(path, "weights", str(exc).removeprefix("policy: ")) from None

@@ -43,7 +43,7 @@ class LearnerSpec:
     """
 
     method: str
-    agent: type
+    agent: type[Any]  # a Learner class (Protocols do not type classmethods like load)
     config: type
     vector_reward: bool = False
     crowd: bool = False
@@ -53,7 +53,8 @@ class LearnerSpec:
 
 
 LEARNERS: dict[str, LearnerSpec] = {
-    "dql": LearnerSpec("dql", DQLAgent, DQLConfig, batches_with=_dql_batches, batch=DQLBatch),
+    "dql": LearnerSpec("dql", DQLAgent, DQLConfig, batches_with=_dql_batches,
+                       batch=DQLBatch),  # type: ignore[arg-type]  # DQLBatch takes DQLAgents, which batches_with ensures
     "vql": LearnerSpec("vql", VQLAgent, VQLConfig),
     "mol": LearnerSpec("mol", MOLAgent, MOLConfig, vector_reward=True),
     # the crowd extension's set network (docs/design.md#crowds-beyond-six), not in the study

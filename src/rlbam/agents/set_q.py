@@ -118,7 +118,7 @@ def _network(config: SetQConfig) -> Any:
             self.phi = nn.Sequential(nn.Linear(TOKEN_DIM, e1), nn.ReLU(), nn.Linear(e1, e2), nn.ReLU())
             self.rho = nn.Sequential(nn.Linear(4 * e2, config.head), nn.ReLU(), nn.Linear(config.head, 1))
 
-        def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        def forward(self, tokens: Any) -> Any:  # torch.Tensor -> torch.Tensor (torch is imported here only)
             """tokens (B, T, D) -> Q (B, T), -inf at absent targets."""
             mask = tokens[..., 0:3].sum(dim=-1) > 0.5
             m = mask.unsqueeze(-1).to(tokens.dtype)

@@ -48,7 +48,7 @@ class TabularAgent(Checkpointed):
     """
 
     name: ClassVar[str] = "tabular"
-    config_class: ClassVar[type]
+    config_class: ClassVar[type[Any]]
     row_shape: ClassVar[tuple[int, ...]] = (N_ACTIONS,)
 
     def __init__(self, config: Any = None) -> None:

@@ -95,7 +95,7 @@ def _path_to(data: Any, target: Any, path: str = "") -> str | None:
         return path or "document"
     items = data.items() if isinstance(data, dict) else enumerate(data) if isinstance(data, list) else ()
     for key, child in items:
-        found = _path_to(child, target, (f"{path}.{key}" if path else key) if isinstance(data, dict) else f"{path}[{key}]")
+        found = _path_to(child, target, (f"{path}.{key}" if path else str(key)) if isinstance(data, dict) else f"{path}[{key}]")
         if found:
             return found
     return None

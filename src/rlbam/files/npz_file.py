@@ -137,7 +137,8 @@ def write(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any])
     if "meta" in arrays:
         raise ValueError("arrays: 'meta' is the name of the JSON record, not of an array")
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays, meta=np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8))
+    members: dict[str, Any] = {**arrays, "meta": np.frombuffer(jsonio.dumps(meta).encode(), dtype=np.uint8)}
+    np.savez(buffer, **members)  # (numpy's stub types **kwds as allow_pickle's bool)
     return atomic_write_bytes(path, buffer.getvalue())
 
 

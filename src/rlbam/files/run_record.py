@@ -105,7 +105,7 @@ class TrainingRecord:
         first decision was the goal: success in one step) after ``success``, then the others."""
         columns = self.series()
         columns["first_correct"] = [bool(ok) and n == 1 for ok, n in zip(self.success, self.steps)]
-        names = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
+        names: list[str] = [k for k in ("epsilons", "steps", "success", "first_correct") if k in columns]
         names += [k for k in columns if k not in names]
 
         cells = [_cells(columns[k]) for k in names]
@@ -218,7 +218,8 @@ class RunRecord:
         try:
             evaluation = None
             if data.get("metrics") is not None:
-                evaluation = Evaluation(**{k: data.get(k) for k in (*EVALUATION_BLOCKS, "scoring")})
+                blocks: dict[str, Any] = {k: data.get(k) for k in (*EVALUATION_BLOCKS, "scoring")}
+                evaluation = Evaluation(**blocks)
             return cls(name=data["name"], hash=data["hash"], method=data["method"], mode=data["mode"],
                        seed=data["seed"], protocol=data["protocol"], config=data["config"],
                        training=_typed(TrainingRecord, data["training"], "training"),

@@ -144,7 +144,8 @@ class RunStore:
         self.problems.pop(path, None)
         return data
 
-    def _problem(self, path: Path, reason: str) -> None:
+    def _problem(self, path: Path, reason: str) -> dict[str, Any] | None:
+        """Note why ``path`` does not count (its run is then not done): its callers return None."""
         self.problems[path] = reason
         return None
 

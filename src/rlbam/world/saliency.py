@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 from typing import Any
 
@@ -90,10 +91,16 @@ class SaliencyProfile:
         object.__setattr__(self, "gcs", _frozen(self.gcs))
         object.__setattr__(self, "proxemics", _frozen(self.proxemics))
         object.__setattr__(self, "orientation", _frozen(self.orientation))
-        # Derived once (not fields): the scales that normalise F and P(d) in observations and
-        # in the multi-objective rewards.
-        object.__setattr__(self, "gcs_max", max(self.gcs.values()) or 1.0)
-        object.__setattr__(self, "proxemics_max", max(self.proxemics.values()) or 1.0)
+
+    # Derived once (not fields): the scales that normalise F and P(d) in observations and in
+    # the multi-objective rewards.
+    @cached_property
+    def gcs_max(self) -> float:
+        return max(self.gcs.values()) or 1.0
+
+    @cached_property
+    def proxemics_max(self) -> float:
+        return max(self.proxemics.values()) or 1.0
 
     # -- the terms of Eq. 3 ------------------------------------------------------------
     def zone(self, distance: float) -> str:

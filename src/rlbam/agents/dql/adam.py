@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 #: Adam steps between flushes of subnormal first moments.
 ADAM_FLUSH_EVERY = 16
@@ -37,11 +38,14 @@ class AdamConstants:
     step: np.floating  # -lr / (1 - b1^t)
 
 
-def adam_constants(config: Any, t: int, dtype: np.dtype) -> AdamConstants:
+def adam_constants(config: Any, t: int, dtype: DTypeLike) -> AdamConstants:
     """The constants of step ``t`` (1 for the first) for a config with ``adam_betas``,
     ``adam_eps`` and ``learning_rate``, computed in float64 and rounded once to ``dtype``."""
     b1, b2 = config.adam_betas
-    dt = np.dtype(dtype).type
+
+    def dt(x: float) -> np.floating:
+        return cast(np.floating, np.asarray(x, dtype=dtype)[()])  # the dtype's number nearest x
+
     return AdamConstants(
         one_minus_b1=dt(1.0 - b1), b2=dt(b2), one_minus_b2=dt(1.0 - b2),
         bias2_sqrt=dt(math.sqrt(1.0 - b2 ** t)), eps=dt(config.adam_eps),

@@ -49,9 +49,10 @@ class DQLAgent(ReplayAgent):
                          meta={"source": "rlbam DQL", "config": asdict(self.config), "steps": self.steps})
 
     @classmethod
-    def load(cls, path: str | Path, backend: str | None = None) -> DQLAgent:
-        """An agent restored from :meth:`save`'s file (optionally on another backend)."""
-        return super().load(path, **({} if backend is None else {"backend": backend}))
+    def load(cls, path: str | Path, backend: str | None = None, **config: Any) -> DQLAgent:
+        """An agent restored from :meth:`save`'s file (optionally on another backend; ``config``
+        overrides other fields of the saved config)."""
+        return super().load(path, **config, **({} if backend is None else {"backend": backend}))
 
     def __repr__(self) -> str:
         return f"DQLAgent(backend={self.config.backend!r}, seed={self.config.seed}, steps={self.steps}, episodes={self.episodes})"

@@ -57,7 +57,9 @@ def elementwise_adam(params: Any, config: DQLConfig, dtype: Any) -> Any:
     np_dtype = np.float64 if dtype == torch.float64 else np.float32
     tiny = float(np.finfo(np_dtype).tiny)
 
-    class _ElementwiseAdam(torch.optim.Optimizer):  # type: ignore[misc]  # torch's class is untyped here
+    optimizer_base: Any = torch.optim.Optimizer  # torch is imported here only, so untyped
+
+    class _ElementwiseAdam(optimizer_base):
         @torch.no_grad()
         def step(self, closure: Any = None) -> None:
             for group in self.param_groups:

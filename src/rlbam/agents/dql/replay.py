@@ -60,7 +60,8 @@ class Replay:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, rngs: Sequence[np.random.Generator], batch: int) -> tuple[np.ndarray, ...]:
+    def sample(self, rngs: Sequence[np.random.Generator],
+               batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, NextObs, np.ndarray]:
         """A batch per run, each drawn uniformly with replacement with that run's generator:
         obs (R, B, D), actions (R, B), rewards (R, B), next_obs (a :class:`NextObs`),
         terminated (R, B)."""
