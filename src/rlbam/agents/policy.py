@@ -19,7 +19,8 @@ class Policy(Protocol):
     evaluation replays an episode that met no tie instead of playing it again (docs/design.md#metrics).
     """
 
-    name: str
+    @property
+    def name(self) -> str: ...  # read-only: a class attribute or an instance's both fit
 
     def act(self, obs: np.ndarray) -> int: ...
 

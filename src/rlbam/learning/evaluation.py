@@ -151,7 +151,7 @@ def play_episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: n
     conf = margin = cert = None
     if stats:
         conf, margin, cert = (mean_as_numpy(col) for col in zip(*stats))
-    if memo is not None and cache.tie_decisions == ties:
+    if memo is not None and cache is not None and cache.tie_decisions == ties:
         cache.episodes[memo] = (first, success, steps, ret, conf, margin, cert)
     return Episode(label, persons, decided_by, goal, initial, first, success, steps, ret, conf, margin, cert)
 
@@ -255,7 +255,7 @@ def draws_summary(pairs: list[tuple[int, Episode]]) -> dict[str, Any]:
     by_draw: dict[int, list[Episode]] = defaultdict(list)
     for d, e in pairs:
         by_draw[d].append(e)
-    per_draw = []
+    per_draw: list[dict[str, Any]] = []
     for d in sorted(by_draw):
         eps = by_draw[d]
         factors = {f: float(np.mean([e.first_correct for e in eps if e.decided_by == f]))
@@ -268,11 +268,11 @@ def draws_summary(pairs: list[tuple[int, Episode]]) -> dict[str, Any]:
         return {"mean": float(np.mean(values)), "se": float(np.std(values, ddof=1) / np.sqrt(n)) if n > 1 else None,
                 "n": n}
 
-    factors = {f: mean_se([r["by_factor"][f] for r in per_draw if f in r["by_factor"]])
-               for f in FACTORS if any(f in r["by_factor"] for r in per_draw)}
+    by_factor = {f: mean_se([r["by_factor"][f] for r in per_draw if f in r["by_factor"]])
+                 for f in FACTORS if any(f in r["by_factor"] for r in per_draw)}
     return {"draws": len(per_draw), "episodes": len(pairs),
             "first_gaze_accuracy": mean_se([r["first_gaze_accuracy"] for r in per_draw]),
-            "success_rate": mean_se([r["success_rate"] for r in per_draw]), "by_factor": factors, "per_draw": per_draw}
+            "success_rate": mean_se([r["success_rate"] for r in per_draw]), "by_factor": by_factor, "per_draw": per_draw}
 
 
 def _mean(values: list[float | None]) -> float | None:
@@ -476,7 +476,7 @@ def evaluate_for(
                                      progress=report)
         label = "test states"
     episodes = run(policy, progress)
-    random_total = float(sum(e.ret for e in run(RandomPolicy(seed), None)))
+    random_total = float(sum((e.ret for e in run(RandomPolicy(seed), None)), 0.0))
     out = {"policy": policy.name, "iterations": iterations, "seed": seed, "scenes": label, "profile": prof.name,
            **summarize(episodes)}
     overall = out["overall"]

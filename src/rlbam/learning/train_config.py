@@ -159,6 +159,7 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The config as plain JSON data (tuples as lists), what the run record holds."""
+        assert self.exploration is not None  # __post_init__ always sets it
         return json.loads(json.dumps({
             "method": self.method, "mode": self.mode, "seed": self.seed, "episodes": self.episodes,
             "protocol": self.protocol, "scenes": self.scenes, "pool_seed": self.pool_seed,

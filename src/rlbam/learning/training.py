@@ -135,6 +135,7 @@ def make_env(config: TrainConfig) -> GazeEnv:
     shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
     spec = learner_spec(config.method)
+    assert config.scenes is not None and config.pool_seed is not None  # TrainConfig.__post_init__ resolves both
     if spec.crowd:  # token observations of N-slot scenes, N from the agent's config
         from rlbam.envs.crowd import CrowdGazeEnv
 
@@ -348,6 +349,7 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
     out: dict[int, TrainResult] = {}
     start = time.perf_counter()
     obs: Any = [run.begin() for run in live]
+    next_obs: Any  # a tuple of the runs' observations, then their stack or a list
     if stacked:
         obs = np.stack(obs)
     # map and zip, not comprehensions: a tabular step costs ~17 us, so this loop's own work counts
