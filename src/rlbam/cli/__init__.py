@@ -19,9 +19,10 @@ else:
     from rlbam.cli import study  # noqa: F401
     from rlbam.cli import profiles  # noqa: F401
     from rlbam.cli import robot  # noqa: F401
+    from rlbam.cli import common
     from rlbam.cli.common import app
     from rlbam.cli.version import version_option
 
-    app.callback()(version_option)
+    common.app.callback()(version_option)
 
 __all__ = ["app"]

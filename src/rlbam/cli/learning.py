@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 from rlbam.cli.common import (
@@ -152,7 +153,7 @@ def train_command(
         exit_error(f"--max-persons: applies to --method set only (got --max-persons {max_persons} with --method {method})")
     if method == "dql":
         try:
-            agent_config = DQLConfig(backend=backend)  # its seed is set from --seed
+            agent_config: Any = DQLConfig(backend=backend)  # its seed is set from --seed
         except ValueError as exc:
             exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     elif method == "set":
@@ -259,8 +260,9 @@ def train_command(
         table.add_row(f"first-gaze accuracy ({'51 test states' if scored == 'test states' else scored} x 20)",
                       f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
-        s = result.evaluation.stress["overall"]
-        table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
+        if result.evaluation.stress is not None:
+            s = result.evaluation.stress["overall"]
+            table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
         draws = result.evaluation.draws
         if draws is not None:
             fg = draws["first_gaze_accuracy"]

@@ -250,6 +250,8 @@ def run_command(
     if source == "sim:crowd" and max_persons <= MAX_PERSONS:
         _run_fail(f"--source: sim:crowd has more than {MAX_PERSONS} persons; {policy} takes at most {max_persons} "
                   "(export a set-network run: docs/design.md#crowds-beyond-six)")
+    src: Any  # a Source (rlbam.runtime.sources), wrapped below for the live view
+    out: Any  # a sink, likewise
     if is_sim:
         try:
             noise = perception_noise(miss_rate, distance_sigma, activity_confusion, orientation_sigma)
@@ -552,6 +554,7 @@ def validate_command(
                                     initial_gaze=initial_gaze)
     except ValueError as exc:
         exit_error(option_message(str(exc), _VALIDATE_OPTIONS))
+    assert policy is not None  # exactly one of --policy and --trials (checked above), and --trials returned
     gaze_policy = _load_policy(policy, exit_error, profile, allow_profile_mismatch)
     from rlbam.world.profile_file import profile_of
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.markup import escape
@@ -257,6 +259,7 @@ def plot_command(
     from rlbam.study.figures import learning_curves
 
     kind = require_kind(target, "run-or-study", ("run", "study", "run-record"), "RUN_OR_STUDY")
+    runs: Sequence[Mapping[str, Any]]
     try:
         if kind.kind == "study":
             from rlbam.study.runner import load_study
@@ -266,7 +269,7 @@ def plot_command(
             config, _, runs = load_study(target)
             by_protocol = protocols.split(runs, config.protocol)  # one protocol's runs per figure: the main one
             main = next(iter(by_protocol), None)
-            runs = by_protocol.get(main, [])
+            runs = by_protocol[main] if main is not None else []
             default = target / "figures" / "learning_curves.png"
             title = None if len(by_protocol) < 2 else (
                 f"Learning curves, protocol {main} (trailing mean of 100 episodes; mean ± 1 SD over seeds)")

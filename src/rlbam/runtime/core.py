@@ -156,6 +156,7 @@ class DecisionCore:
             stamp = t if t is not None else (clock_s if scene is None else scene.t + (age_s or 0.0))
             decision, latency = self._fallback(stamp, "stale", clock_s, None), None
         else:
+            assert scene is not None  # not stale
             if fresh or self.filtered is None:
                 self.filtered = self.filter.update(scene)
             seen = self.filtered

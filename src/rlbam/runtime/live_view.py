@@ -74,6 +74,13 @@ def view_frame(scene: Scene | None, decision: Any, *, tick: int, truth: str | No
     }
 
 
+
+def _settle(future: Any) -> None:
+    """Resolve ``future`` unless it already is (on its event loop's thread)."""
+    if not future.done():
+        future.set_result(None)
+
+
 class LiveView:
     """The page's server, in its own thread; :meth:`publish` never blocks the caller."""
 
@@ -123,7 +130,7 @@ class LiveView:
         loop, stop = self._loop, self._stop
         if loop is not None and stop is not None:
             try:
-                loop.call_soon_threadsafe(lambda: stop.done() or stop.set_result(None))
+                loop.call_soon_threadsafe(_settle, stop)
             except RuntimeError:
                 pass
         if self._thread is not None:

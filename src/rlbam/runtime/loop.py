@@ -58,7 +58,7 @@ class RuntimeConfig:
 
     rate_hz: float = RATE_HZ
     #: No new frame for this long: perception is stale, fall back to scanning.
-    stale_after_s: float = CoreConfig.stale_after_s
+    stale_after_s: float | None = CoreConfig.stale_after_s
     #: Oversight flag below this softmax confidence (the paper's MIN_CONFIDENCE, Sec. VI.C) ...
     min_confidence: float = MIN_CONFIDENCE
     #: ... or below this Q-margin (best minus second-best Q; the paper's MIN_MARGIN).

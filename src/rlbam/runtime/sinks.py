@@ -74,7 +74,7 @@ class _LineWriter:
         self._fd: int | None = None
         if isinstance(stream_or_path, (str, Path)):
             if str(stream_or_path) == "-":
-                self._stream: IO[str] = sys.stdout
+                self._stream: IO[Any] = sys.stdout  # text, or the binary file below
                 self._owned = False
                 self.name = "<stdout>"
             else:

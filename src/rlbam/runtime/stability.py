@@ -76,6 +76,7 @@ class CueFilter:
         if not c.enabled:
             return scene
         seen = {p.slot: p for p in scene.persons}
+        track: _PersonTrack | None
         for slot in list(self._tracks):
             if slot not in seen:
                 track = self._tracks[slot]

@@ -83,7 +83,8 @@ def is_sweep(run: Mapping[str, Any]) -> bool:
 
 def split_sweep(runs: Iterable[Mapping[str, Any]]) -> tuple[list[Mapping[str, Any]], list[Mapping[str, Any]]]:
     """(the grid's runs, the tau sweep's runs)."""
-    grid, sweep = [], []
+    grid: list[Mapping[str, Any]] = []
+    sweep: list[Mapping[str, Any]] = []
     for run in runs:
         (sweep if is_sweep(run) else grid).append(run)
     return grid, sweep
@@ -331,7 +332,8 @@ def _keep(qid: str, configs: Mapping[str, Any], table: Mapping[str, Any],
             gains.append(KEYS[key])
             parts.append(_part(_find(table, cand, eps, key), cand, eps, key, "better"))
     traces = [tau_trace(r) for r in configs.get(cand, {}).get("runs", {}).values()]
-    numbers = {"gains_of_hab": gains, "tau": {k: stats.describe(t[k] for t in traces) for k in ("mean", "final", "max")}}
+    numbers: dict[str, Any] = {"gains_of_hab": gains,
+                               "tau": {k: stats.describe(t[k] for t in traces) for k in ("mean", "final", "max")}}
     rule = (f"not significantly worse than {hab} on {', '.join(KEYS[k] for k in KEEP_KEYS)} (claims 2-4), and "
             f"better than {eps} on each of them where {hab} is (Table IV); paired by seed, Holm over the AHAB family")
     claim = claims.make_claim(qid, "Adaptive tau keeps what habituation gives DQL", "paper Sec. VI.B, claims (2)-(4)",

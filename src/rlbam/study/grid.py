@@ -144,7 +144,7 @@ class StudyConfig:
             hard_scenes=(dict(self.hard_scenes) or None)
             if protocol != "held-out-2000" and (self.scene_pool or "stratified") == "stratified" else None,
             agent=dict(getattr(self, method)) or None,
-            exploration=exploration or None,
+            exploration=exploration or None,  # type: ignore[arg-type]  # a dict: TrainConfig.__post_init__ builds the ExplorationConfig
             env=dict(self.env),
         )
 

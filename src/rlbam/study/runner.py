@@ -216,7 +216,8 @@ def _run_study_locked(
                 futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job): job for job in jobs}
             else:
                 futures = {executor.submit(job): job for job in jobs}
-            in_flight = list(futures)
+            in_flight: Any = list(futures)  # a list of futures (local) or of Ray object refs
+            finished: Any
             while in_flight:
                 # every job starts on a free worker in submission order: the first `workers` run
                 running = sum(len(futures[f]) for f in in_flight[:workers])

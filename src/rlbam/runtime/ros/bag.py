@@ -189,7 +189,7 @@ def convert(args: argparse.Namespace) -> dict[str, int]:
         nonlocal trials_out
         while pending:
             at, record, live = pending[0]
-            scene = decided_on.get(record.get("t"))
+            scene = decided_on.get(record["t"]) if "t" in record else None
             if scene is None and now is not None and now - at < MATCH_WINDOW_S:
                 return
             pending.popleft()

@@ -93,7 +93,8 @@ def messages(path: str | Path) -> Iterator[BagMessage]:
         types: dict[str, Any] = {}
         for connection in reader.connections:
             if connection.msgtype not in store.types:
-                types.update(get_types_from_msg(getattr(connection.msgdef, "data", connection.msgdef), connection.msgtype))
+                msgdef: Any = connection.msgdef  # a MessageDefinition (its text in .data), a str in older rosbags
+                types.update(get_types_from_msg(getattr(msgdef, "data", msgdef), connection.msgtype))
         store.register({k: v for k, v in types.items() if k not in store.types})
         for connection, stamp, raw in reader.messages():
             yield BagMessage(connection.topic, stamp * 1e-9, store.deserialize_ros1(raw, connection.msgtype))
