@@ -242,7 +242,7 @@ def pick_examples(profiles: Sequence[SaliencyProfile], sets: Mapping[str, Sequen
     queues: list[list[dict[str, Any]]] = []
     for set_name, scenes in sets.items():
         for a, b in pairs(profiles):
-            queue = []
+            queue: list[dict[str, Any]] = []
             for label, scene in scenes:
                 ga, gb = ground_truth(scene, a), ground_truth(scene, b)
                 if ga != gb:
@@ -311,14 +311,14 @@ class CrossProfileEnv(GazeEnv):
 
 
 def cross_scores(policy: Any, observe: SaliencyProfile, score: SaliencyProfile, *, iterations: int, seed: int,
-                 heldout: int) -> dict[str, dict[str, float]]:
+                 heldout: int) -> dict[str, dict[str, Any]]:
     """A policy trained under ``observe`` scored on ``score``'s ground truth: the test states and
     the stress set (``iterations`` passes, as in the study) and ``heldout`` fresh scenes (once
     each). With ``score`` = ``observe`` these are the study's own figures."""
     from rlbam.world.data import load_test_states
     from rlbam.learning.evaluation import run_scene_episodes, run_test_episodes, summarize
 
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for name in ("test", "stress"):
         env = CrossProfileEnv([s.scene for s in load_test_states(name=name)], observe=observe, profile=score)
         summary = summarize(run_test_episodes(policy, iterations=iterations, seed=seed, env=env, test_set=name))

@@ -1,8 +1,16 @@
 """How the reports' figures look: one resolution and one matplotlib style (``rc_context``) for
 the study's figures and the validation report's Fig. 8."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # matplotlib is imported by the figures that use the style, not here
+    from matplotlib.typing import RcKeyType
+
 DPI = 150
-STYLE = {
+
+STYLE: dict[RcKeyType, Any] = {
     "font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "xtick.labelsize": 10,
     "ytick.labelsize": 10, "legend.fontsize": 9.5, "axes.spines.top": False, "axes.spines.right": False,
     "hatch.linewidth": 0.8, "savefig.facecolor": "white",

@@ -9,7 +9,7 @@ rather than failing.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -155,7 +155,7 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
             rb = baseline_overall(baselines, name)
             if rb and stats.num(rb.get("success_rate")) is not None:
                 ax.axhline(rb["success_rate"], color="#333333", linestyle=style, linewidth=1.4, zorder=5)
-                extra.append(Line2D([], [], color="#333333", linestyle=style, linewidth=1.4,
+                extra.append(Line2D([], [], color="#333333", linestyle=style, linewidth=1.4,  # type: ignore[arg-type]  # ":" or "--", two of the stub's Literal styles
                                     label=f"{shown} ({100 * rb['success_rate']:.1f} %)"))
         ax.set_ylabel("Success rate (goal within 50 steps)")
         ax.set_title(f"Fig. 2  Success rate on the test episodes (mean ± 1 SD, {_n_text(groups)})")
@@ -238,10 +238,10 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
     blocks = sorted({c["block"] for c in curves.values()})
     runs_n: set[int] = set()
     tail_top = 0.0
-    for c in curves.values():
-        late = c["episode"] > EPS_FLOOR_EPISODE
+    for curve in curves.values():
+        late = curve["episode"] > EPS_FLOOR_EPISODE
         if late.any():
-            tail_top = max(tail_top, float(np.max((c["mean"] + c["sd"])[late])))
+            tail_top = max(tail_top, float(np.max((curve["mean"] + curve["sd"])[late])))
     with rc_context(STYLE):
         fig = Figure(figsize=(5.0 * len(methods), 7.4), dpi=DPI, layout="constrained")
         FigureCanvasAgg(fig)
@@ -433,7 +433,7 @@ def run_series(run: Mapping[str, Any]) -> dict[str, np.ndarray]:
 
 def learning_curve_data(runs: Runs, window: int = LEARNING_WINDOW) -> dict[tuple[str, str], dict[str, Any]]:
     """Per (method, mode) and series: episode, mean and SD over seeds of the trailing mean."""
-    groups: dict[tuple[str, str], list[dict[str, np.ndarray]]] = {}
+    groups: dict[tuple[Any, Any], list[dict[str, np.ndarray]]] = {}  # (method, mode), as the record names them
     for run in runs:
         method = run.get("method") or (run.get("config") or {}).get("method")
         mode = run.get("mode") or (run.get("config") or {}).get("mode")
@@ -510,7 +510,7 @@ def learning_curves(runs: Runs, path: str | Path, title: str | None = None) -> P
         return save_figure(fig, path)
 
 
-FIGURES = {
+FIGURES: dict[str, Callable[..., Path]] = {
     "fig2_success": fig2_success,
     "fig3_steps": fig3_steps,
     "fig4_confidence": fig4_confidence,

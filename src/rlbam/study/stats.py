@@ -335,7 +335,7 @@ def table_ii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 def table_iii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """HAB runs' habituation resets per run, per method, beside the paper's Table III."""
     groups = group_runs(runs)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for method in methods_in(groups):
         by_seed = groups.get((method, "hab"), {})
         per_run = {k: [training_value(r, k) for r in by_seed.values()]
@@ -375,7 +375,7 @@ def table_iii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- Table IV
 
 
-def cohens_d(a: Sequence[float], b: Sequence[float]) -> float | None:
+def cohens_d(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> float | None:
     """(mean a - mean b) / pooled SD (ddof=1 within groups); None when undefined (n < 2, SD 0)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.size < 2 or b.size < 2:
@@ -458,7 +458,7 @@ def table_iv(runs: Sequence[Mapping[str, Any]], metrics: Iterable[str] | None = 
     """Per method, HAB vs EPS on each metric: paired t, p, Holm-adjusted p, d, d_z, power."""
     groups = group_runs(runs)
     keys = list(metrics) if metrics is not None else list(METRICS)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for method in methods_in(groups):
         eps, hab = groups.get((method, "eps"), {}), groups.get((method, "hab"), {})
         if not eps and not hab:
@@ -467,7 +467,7 @@ def table_iv(runs: Sequence[Mapping[str, Any]], metrics: Iterable[str] | None = 
                              **paired_comparison({}, {}), "note": "no runs of this method"})
             continue
         for key in keys:
-            row = {"method": method, "metric": key, "name": METRICS.get(key, key)}
+            row: dict[str, Any] = {"method": method, "metric": key, "name": METRICS.get(key, key)}
             row.update(paired_comparison(series(eps, key), series(hab, key)))
             rows.append(row)
     # Holm within two families: the paper's own rows and ours (rlbam.study.families)
@@ -534,7 +534,7 @@ def table_v(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- between configurations
 
 
-def welch(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
+def welch(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> dict[str, Any]:
     """Welch's t-test of mean a vs mean b (diff = a - b), degenerate-safe."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     out: dict[str, Any] = {"n_a": int(a.size), "n_b": int(b.size),

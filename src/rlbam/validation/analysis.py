@@ -131,8 +131,8 @@ def confidence_analysis(results: Sequence[TrialResult]) -> dict[str, Any]:
     skipped = len(results) - len(scored)
     if skipped:
         notes.append(f"{skipped} decision(s) without confidence (fallbacks without Q-values) are left out")
-    good = [r.confidence for r in scored if r.correct]
-    bad = [r.confidence for r in scored if not r.correct]
+    good = [c for r in scored if r.correct and (c := r.confidence) is not None]  # (scored: all have one)
+    bad = [c for r in scored if not r.correct and (c := r.confidence) is not None]
     gm = [r.margin for r in scored if r.correct and r.margin is not None]
     bm = [r.margin for r in scored if not r.correct and r.margin is not None]
     out: dict[str, Any] = {"n": len(scored), "without_confidence": skipped,

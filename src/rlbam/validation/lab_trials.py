@@ -165,7 +165,7 @@ class TrialsRead:
 
 
 def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: OversightConfig = OversightConfig(),
-                stale_after_s: float = CoreConfig.stale_after_s, rate_hz: float = RATE_HZ,
+                stale_after_s: float = CoreConfig.stale_after_s, rate_hz: float = RATE_HZ,  # type: ignore[assignment]  # 0.5 s (CoreConfig's field also takes None)
                 min_trial_s: float = 0.5, max_line_bytes: int = jsonio.MAX_LINE_BYTES) -> TrialsRead:
     """A trials file, read line by line (memory grows with the trials, not the ticks or the file).
 
@@ -232,7 +232,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
 
 
 def load_trials_jsonl(path: str | Path, *, skip_malformed: bool = False,
-                      oversight: OversightConfig = OversightConfig(), stale_after_s: float = CoreConfig.stale_after_s,
+                      oversight: OversightConfig = OversightConfig(), stale_after_s: float = CoreConfig.stale_after_s,  # type: ignore[assignment]  # 0.5 s, as above
                       rate_hz: float = RATE_HZ) -> list[TrialResult]:
     """A lab's logged trials: one JSON object per line, blank lines ignored.
 

@@ -82,7 +82,7 @@ def fig8_confusion(results: Sequence[TrialResult], path: str | Path, title: str 
 
 
 def _ci(ci: Sequence[float | None] | None) -> str:
-    if not ci or ci[0] is None:
+    if not ci or ci[0] is None or ci[1] is None:
         return DASH
     return f"[{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] %"
 
@@ -224,7 +224,7 @@ def consistency_notes() -> list[str]:
 
 
 def build_report(analysis: Mapping[str, Any], gap: Mapping[str, Any] | None, config: ValidationConfig | None,
-                 fig_path: Path, source: str | None = None, version: str | None = None,
+                 fig_path: Path, source: str | None = None, version: Mapping[str, Any] | None = None,
                  ticks: Mapping[str, Any] | None = None):
     doc = Doc()
     n = analysis["n"]

@@ -25,6 +25,7 @@ the number of trials, not of ticks.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -245,7 +246,7 @@ class TickGrouper:
         return self._end_stretch(index)
 
 
-def tick_rows(report: dict[str, Any]) -> list[list[str]]:
+def tick_rows(report: Mapping[str, Any]) -> list[list[str]]:
     """The report's rows: tick- and trial-level accuracy side by side, then the fallback checks."""
     def pct(x: float | None) -> str:
         return "-" if x is None else f"{100 * x:.1f} %"
