@@ -5,6 +5,7 @@ RViz files, the package data, py.typed, the licence), and installed alone into a
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -17,10 +18,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    # built from a copy of what the wheel is made of: an in-tree build leaves build/ behind, whose
+    # second launch/gaze.launch roslaunch then refuses ("multiple files named gaze.launch")
+    tree = tmp_path_factory.mktemp("tree")
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
+        shutil.copy2(ROOT / name, tree / name)
+    for folder in ("src", "examples", "launch", "rviz"):
+        shutil.copytree(ROOT / folder, tree / folder, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     out = tmp_path_factory.mktemp("wheel")
     # --no-build-isolation: build with the setuptools installed here, so nothing downloads
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out),
-                    str(ROOT)], check=True, capture_output=True, text=True, timeout=600)
+                    str(tree)], check=True, capture_output=True, text=True, timeout=600)
     (path,) = out.glob("rlbam-*.whl")
     return path
 
