@@ -79,7 +79,7 @@ class LearnerSpec:
     """
 
     method: str
-    agent: Any
+    agent: type[Any]  # a Learner class (Protocols do not type classmethods like load)
     config: type
     name: str = ""
     long_name: str = ""
@@ -108,7 +108,7 @@ class LearnerSpec:
 
 LEARNERS: dict[str, LearnerSpec] = {
     "dql": LearnerSpec("dql", DQLAgent, DQLConfig, name="DQL", long_name="Deep Q-Learning", color="#1f77b4",
-                       cli_options=("backend",), batches_with=_dql_batches, batch=DQLBatch),
+                       cli_options=("backend",), batches_with=_dql_batches, batch=DQLBatch),  # type: ignore[arg-type]  # DQLBatch takes DQLAgents, which batches_with ensures
     "vql": LearnerSpec("vql", VQLAgent, VQLConfig, name="VQL", long_name="Vanilla Q-Learning", color="#ff7f0e"),
     "mol": LearnerSpec("mol", MOLAgent, MOLConfig, name="MOL", long_name="Multi-Objective QL", color="#2ca02c",
                        env=vector_reward_env, vector_reward=True),

@@ -30,6 +30,7 @@ from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.replay import ReplayAgent, check_replay_settings, limit_threads
 from rlbam.agents.replay.torch_state import TorchNetState, linear_init, td_update, torch_load
 from rlbam.files.checks import check_int, is_int
+from rlbam.files.extras import torch_for
 from rlbam.agents.policy_file import SET_PARAM_NAMES  # the numpy forward's parameter names (W as [in, out])
 from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, SLOT_LIMIT
 from rlbam.world.tokens import TOKEN_DIM, as_tokens, n_tokens, present_mask
@@ -92,13 +93,12 @@ def initial_params(config: SetQConfig) -> dict[str, np.ndarray]:
 
 
 def _torch() -> Any:
-    import torch  # the reference learner's one heavy import, made only when an agent is built
-
-    return torch
+    # the learner's one heavy import, made only when an agent is built (the [torch] extra)
+    return torch_for("the set network (method 'set')")
 
 
 def _network(config: SetQConfig) -> Any:
-    import torch
+    torch = _torch()
     from torch import nn
 
     class SetQNetwork(nn.Module):
@@ -110,7 +110,7 @@ def _network(config: SetQConfig) -> Any:
             self.phi = nn.Sequential(nn.Linear(TOKEN_DIM, e1), nn.ReLU(), nn.Linear(e1, e2), nn.ReLU())
             self.rho = nn.Sequential(nn.Linear(4 * e2, config.head), nn.ReLU(), nn.Linear(config.head, 1))
 
-        def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        def forward(self, tokens: Any) -> Any:  # torch.Tensor -> torch.Tensor (torch is imported here only)
             """tokens (B, T, D) -> Q (B, T), -inf at absent targets."""
             mask = tokens[..., 0:3].sum(dim=-1) > 0.5
             m = mask.unsqueeze(-1).to(tokens.dtype)
@@ -137,8 +137,7 @@ class _SetLearner(TorchNetState):
     layers = _LAYERS
 
     def __init__(self, config: SetQConfig) -> None:
-        import torch
-
+        torch = _torch()
         limit_threads(1)
         torch.manual_seed(config.seed)  # nothing draws from it; no default may depend on what ran before
         self.config = config

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 from rlbam.cli.common import (
@@ -164,7 +165,7 @@ def train_command(
     agent_config = None
     if learner.cli_options:
         try:
-            agent_config = learner.config(**{k: given[k][0] for k in learner.cli_options if given[k][0] is not None})
+            agent_config: Any = learner.config(**{k: given[k][0] for k in learner.cli_options if given[k][0] is not None})
         except ValueError as exc:
             exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     shares = None
@@ -258,8 +259,9 @@ def train_command(
         table.add_row(f"first-gaze accuracy ({'51 test states' if scored == 'test states' else scored} x 20)",
                       f"{o['first_gaze_accuracy']:.1%}")
         table.add_row("success rate / stuck", f"{o['success_rate']:.1%} / {o['stuck']}")
-        s = result.evaluation.stress["overall"]
-        table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
+        if result.evaluation.stress is not None:
+            s = result.evaluation.stress["overall"]
+            table.add_row("first-gaze accuracy (51 stress states x 20)", f"{s['first_gaze_accuracy']:.1%}")
         draws = result.evaluation.draws
         if draws is not None:
             fg = draws["first_gaze_accuracy"]

@@ -134,6 +134,7 @@ def make_env(config: TrainConfig) -> GazeEnv:
     does). The scene pools (2,000 simulator frames analysed) are built once per process and
     shared by every env that asks for the same pool (see ``rlbam.envs.gaze``).
     """
+    assert config.scenes is not None and config.pool_seed is not None  # TrainConfig.__post_init__ resolves both
     env: GazeEnv = learner_spec(config.method).env(config.scenes, config.agent, sim_seed=config.pool_seed,
                                                    **run_env_settings(config), **config.env)
     check_run_scenes(config, env)  # no held-out state among the training scenes (docs/design.md#training-scenes)
@@ -341,6 +342,7 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
     out: dict[int, TrainResult] = {}
     start = time.perf_counter()
     obs: Any = [run.begin() for run in live]
+    next_obs: Any  # a tuple of the runs' observations, then their stack or a list
     if stacked:
         obs = np.stack(obs)
     # map and zip, not comprehensions: a tabular step costs ~17 us, so this loop's own work counts
