@@ -162,10 +162,10 @@ def train_command(
             takers = " or ".join(m for m, s in LEARNERS.items() if name in s.cli_options)
             flag = _TRAIN_OPTIONS[name]
             exit_error(f"{flag}: applies to --method {takers} only (got {flag} {value} with --method {method})")
-    agent_config = None
+    agent_config: Any = None
     if learner.cli_options:
         try:
-            agent_config: Any = learner.config(**{k: given[k][0] for k in learner.cli_options if given[k][0] is not None})
+            agent_config = learner.config(**{k: given[k][0] for k in learner.cli_options if given[k][0] is not None})
         except ValueError as exc:
             exit_error(option_message(str(exc), _TRAIN_OPTIONS))
     shares = None

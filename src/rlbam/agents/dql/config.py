@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import InitVar, asdict, dataclass
-from typing import Any
 
 from rlbam.agents.replay.settings import check_replay_settings
 from rlbam.files.checks import check_bool, check_number, is_int

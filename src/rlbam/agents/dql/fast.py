@@ -16,7 +16,6 @@ from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
 from rlbam.agents.replay.buffer import NextObs
-from rlbam.agents.replay.threads import limit_threads
 
 
 
