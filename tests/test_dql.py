@@ -122,9 +122,9 @@ def test_adam_is_the_references_bit_for_bit(dtype):
     import torch
 
     cfg = DQLConfig(seed=3, dtype=dtype, learning_rate=0.01)
-    fast, ref = DQLAgent(cfg)._core.learner, DQLAgent(replace(cfg, backend="torch"))._core.learner
+    fast, ref = DQLAgent(cfg).core.learner, DQLAgent(replace(cfg, backend="torch")).core.learner
     rng = np.random.default_rng(0)
-    linears = ref._linears(ref.net)
+    linears = ref.linear_layers(ref.net)
     tiny = np.finfo(dtype).tiny
     for step in range(40):
         grads = {}
