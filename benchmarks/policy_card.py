@@ -1,7 +1,8 @@
 """The card of a policy to put on a robot: every number computed here, from one training run.
 
     python benchmarks/policy_card.py [--method dql] [--mode hab] [--seed 0] [--episodes 10000]
-        [--scene-pool stratified] [--store DIR] [--out docs/recommended-policy.md] [--other-seeds 1,2]
+        [--scene-pool stratified] [--hard-scenes RULE=SHARE,...] [--store DIR]
+        [--selection selection.json] [--out docs/recommended-policy.md] [--other-seeds 1,2]
 
 Trains the run with ``rlbam train`` (unless ``--store`` already holds it), exports it with
 ``rlbam export`` and writes a Markdown card (docs/design.md#recommended-policy):
@@ -14,6 +15,8 @@ Trains the run with ``rlbam train`` (unless ``--store`` already holds it), expor
   the true target and target switches per minute, over every scenario;
 * decisions per second of that decision core (one core, numpy), measured here;
 * the paper's rule-based controller beside it on the test and stress sets;
+* with ``--selection`` (the JSON of ``benchmarks/select_recommended.py``): the validation scores
+  of every candidate and of the controller, which chose this policy (docs/design.md#validation-set);
 * with ``--other-seeds``: the same command's runs for other seeds (trained beside the store as
   ``STORE-sK`` unless there), their test, stress, further-draw and crowd numbers.
 """
@@ -21,6 +24,7 @@ Trains the run with ``rlbam train`` (unless ``--store`` already holds it), expor
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -86,6 +90,31 @@ def runtime_scores(policy) -> dict[str, float]:
             "ticks": ticks}
 
 
+def selection_lines(path: Path | None) -> list[str]:
+    """The card's account of the choice: every candidate's validation scores and the controller's."""
+    if path is None:
+        return []
+    sel = json.loads(path.read_text(encoding="utf-8"))
+    rule = sel["rule_based"]
+    head = ("Chosen on the validation set (docs/design.md#validation-set; never on the test set, the stress set or "
+            f"the K draws) by `benchmarks/select_recommended.py`, {rule['episodes']:,} episodes per policy. "
+            "Test-like and stress-like: per-factor first-gaze accuracy weighed by the test set's and the stress "
+            "set's composition. ")
+    head += ("The chosen candidate beats the controller on both." if sel["eligible"] else
+             "**No candidate beats the controller on both**: the rule then names the one with the largest smaller "
+             "margin, and it is not above the controller.")
+    out = [head, "", "| candidate | test-like | stress-like | smaller margin over the controller |",
+           "| --- | --- | --- | --- |",
+           f"| rule-based controller | {rule['test_like']:.3f} | {rule['stress_like']:.3f} | — |"]
+    for r in sorted(sel["candidates"], key=lambda r: -r["min_margin"]):
+        name = f"**{r['name']}** (chosen)" if r["name"] == sel["chosen"] else r["name"]
+        if r.get("added_later"):
+            name += " (added after validation scores were seen)"
+        out.append(f"| {name} | {r['scores']['test_like']:.3f} | {r['scores']['stress_like']:.3f} | "
+                   f"{r['min_margin']:+.3f} |")
+    return out + [""]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--method", default="dql", help="dql or set (default dql)")
@@ -93,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=10_000)
     p.add_argument("--scene-pool", default="stratified")
+    p.add_argument("--hard-scenes", default=None, help="as rlbam train --hard-scenes (default: its default)")
+    p.add_argument("--selection", type=Path, default=None,
+                   help="the JSON of benchmarks/select_recommended.py that chose this policy (shown on the card)")
     p.add_argument("--store", type=Path, default=None, help="run store of the run (trained there if it holds none)")
     p.add_argument("--out", type=Path, default=Path("docs/recommended-policy.md"))
     p.add_argument("--other-seeds", default="", help="comma-separated seeds also trained (rlbam train, same settings) "
@@ -103,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     def train_command(seed: int, out: Path) -> list[str]:
         cmd = ["train", "--method", args.method, "--mode", args.mode, "--seed", str(seed),
                "--episodes", str(args.episodes), "--out", str(out)]
+        cmd += ["--hard-scenes", args.hard_scenes] if args.hard_scenes else []
         return cmd + (["--scene-pool", args.scene_pool] if args.method != "set" else [])
 
     train = train_command(args.seed, store)
@@ -129,18 +162,22 @@ def main(argv: list[str] | None = None) -> int:
     test = ev.metrics["first_gaze_accuracy"]
     stress = ev.stress["overall"]["first_gaze_accuracy"]
     draws = ev.draws or {}
+    extra = (f" --episodes {args.episodes}" if args.episodes != 10_000 else "") + \
+        (f" --hard-scenes {args.hard_scenes}" if args.hard_scenes else "")
     lines = [
         "# Recommended policy: card",
         "",
         f"Generated by `python benchmarks/policy_card.py --method {args.method} --mode {args.mode} --seed {args.seed}"
+        + extra + (f" --selection {args.selection.name}" if args.selection else "")
         + (f" --other-seeds {args.other_seeds}" if args.other_seeds else "") + "` "
         "(every number computed by that run; do not edit by hand). docs/design.md#recommended-policy says why this "
         "policy.",
         "",
+        *selection_lines(args.selection),
         "Train and export:",
         "",
         "```bash",
-        f"rlbam train --method {args.method} --mode {args.mode} --seed {args.seed}"
+        f"rlbam train --method {args.method} --mode {args.mode} --seed {args.seed}" + extra
         + (f" --scene-pool {args.scene_pool}" if not crowd else "") + " --out runs/recommended",
         "rlbam export runs/recommended --out recommended.npz",
         "```",

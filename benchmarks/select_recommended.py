@@ -4,7 +4,7 @@
         [--study-store DIR] [--out selection.json]
 
 Each candidate is a training store (``rlbam train --out``) holding one run, or a study store
-(``--study-store``: every DQL run in it is a candidate). Each is exported with ``rlbam export``
+(``--study-store``: every DQL run of its main grid under the held-out protocol is a candidate). Each is exported with ``rlbam export``
 (the numpy policy a robot runs) and scored on the validation set
 (:mod:`rlbam.world.validation_scenes`, never the test set, the stress set or the K draws),
 beside the paper's rule-based controller on the same states. The rule (written before any
@@ -37,7 +37,8 @@ from rlbam.world.training_distribution import FACTORS
 def _cli(args: list[str]) -> None:
     from typer.testing import CliRunner
 
-    from rlbam.cli import app
+    import rlbam.cli  # noqa: F401  (registers every command on the app)
+    from rlbam.cli.common import app
 
     result = CliRunner().invoke(app, args)
     if result.exit_code != 0:
@@ -50,8 +51,8 @@ def _runs(store: Path, dql_only: bool) -> list[tuple[str, Path, dict[str, Any]]]
     rs = RunStore(store)
     out = []
     for spec, data in rs.finished():
-        if dql_only and spec.method != "dql":
-            continue
+        if dql_only and (spec.method != "dql" or spec.protocol != "held-out" or spec.variant):
+            continue  # a study's DQL runs of the main grid on the default (stratified) pool
         out.append((spec.name, rs.checkpoint_path(spec), data))
     if not out:
         raise SystemExit(f"{store}: holds no finished run")
@@ -86,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="a training store holding one run (repeatable)")
     p.add_argument("--study-store", type=Path, action="append", default=[],
                    help="a study store: each DQL run in it is a candidate (repeatable)")
+    p.add_argument("--added-later", action="append", default=[], metavar="NAME",
+                   help="a candidate added after validation scores were seen (marked so; repeatable)")
     p.add_argument("--seed", type=int, default=0, help="seed of the validation episodes' initial gazes")
     p.add_argument("--out", type=Path, default=None, help="write every number and the choice as JSON here")
     args = p.parse_args(argv)
@@ -105,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("no candidate: give --candidate NAME=STORE or --study-store DIR")
 
     print("scoring the rule-based controller on the validation set ...", file=sys.stderr, flush=True)
-    rule = validation_scores(RuleBasedController(), seed=args.seed)
+    controller: Any = RuleBasedController()  # a Policy (its name is a class attribute)
+    rule = validation_scores(controller, seed=args.seed)
     rows, records = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for i, (name, ckpt, data) in enumerate(entries, start=1):
@@ -113,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             policy_path = Path(tmp) / f"{i}.npz"
             _cli(["export", str(ckpt), "--out", str(policy_path)])
             rows.append(_row(name, _train(data), validation_scores(load_policy(policy_path), seed=args.seed), rule))
+            rows[-1]["added_later"] = name in args.added_later
             records[name] = data
     chosen = choose(rows)
 
