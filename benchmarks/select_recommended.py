@@ -2,6 +2,7 @@
 
     python benchmarks/select_recommended.py --candidate NAME=STORE [--candidate ...]
         [--study-store DIR] [--out selection.json]
+    python benchmarks/select_recommended.py --merge A.json B.json ... [--out selection.json]
 
 Each candidate is a training store (``rlbam train --out``) holding one run, or a study store
 (``--study-store``: every DQL run of its main grid under the held-out protocol is a candidate). Each is exported with ``rlbam export``
@@ -15,7 +16,9 @@ lower seed. With no eligible candidate, the one with the largest smaller margin 
 the script says that none beats the controller on validation.
 
 The test, stress and K-draw numbers are read from each run's record only *after* the choice,
-and printed for the chosen one (not used by the rule).
+and printed for the chosen one (not used by the rule). ``--merge`` applies the rule to the
+candidates of earlier runs' JSON (scored on the same validation set: the controller's numbers
+must agree), so a candidate trained later is scored alone and then compared.
 """
 
 from __future__ import annotations
@@ -81,6 +84,43 @@ def choose(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return min(pool, key=key)
 
 
+def _print(rule: dict[str, Any], rows: list[dict[str, Any]], chosen: dict[str, Any]) -> None:
+    print(f"validation set: {rule['episodes']:,} episodes per policy; rule-based controller: test-like "
+          f"{rule['test_like']:.4f}, stress-like {rule['stress_like']:.4f}")
+    head = ["candidate", "test-like", "stress-like", "margin (min)", "eligible"]
+    shown = [f for f in FACTORS if f in rule["by_factor"]]
+    print(" | ".join(head + shown))
+    print(" | ".join(["rule-based", f"{rule['test_like']:.4f}", f"{rule['stress_like']:.4f}", "", ""]
+                     + [f"{rule['by_factor'][f]['first_gaze_accuracy']:.3f}" for f in shown]))
+    for r in sorted(rows, key=lambda r: -r["min_margin"]):
+        s = r["scores"]
+        print(" | ".join([r["name"] + (" (added later)" if r.get("added_later") else ""), f"{s['test_like']:.4f}",
+                          f"{s['stress_like']:.4f}", f"{r['min_margin']:+.4f}", "yes" if r["eligible"] else "no"]
+                         + [f"{s['by_factor'][f]['first_gaze_accuracy']:.3f}" if f in s["by_factor"] else "—"
+                            for f in shown]))
+    verdict = "beats the controller on both validation scores" if chosen["eligible"] else \
+        "NO candidate beats the controller on both validation scores; the best is"
+    print(f"chosen: {chosen['name']} ({verdict})")
+
+
+def merge(paths: list[Path], out: Path | None) -> int:
+    docs = [json.loads(p.read_text(encoding="utf-8")) for p in paths]
+    rule = docs[0]["rule_based"]
+    for p, d in zip(paths, docs):
+        if d["rule_based"] != rule:
+            raise SystemExit(f"{p}: scored on another validation set (the controller's numbers differ)")
+    rows = [r for d in docs for r in d["candidates"]]
+    names = [r["name"] for r in rows]
+    if len(set(names)) != len(names):
+        raise SystemExit(f"--merge: a candidate name occurs twice: {sorted(n for n in set(names) if names.count(n) > 1)}")
+    chosen = choose(rows)
+    _print(rule, rows, chosen)
+    if out:
+        out.write_text(json.dumps({"rule_based": rule, "candidates": rows, "chosen": chosen["name"],
+                                   "eligible": chosen["eligible"]}, indent=1), encoding="utf-8")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--candidate", action="append", default=[], metavar="NAME=STORE",
@@ -90,8 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--added-later", action="append", default=[], metavar="NAME",
                    help="a candidate added after validation scores were seen (marked so; repeatable)")
     p.add_argument("--seed", type=int, default=0, help="seed of the validation episodes' initial gazes")
+    p.add_argument("--merge", type=Path, nargs="+", default=None, metavar="JSON",
+                   help="choose among the candidates of these earlier --out files instead of scoring")
     p.add_argument("--out", type=Path, default=None, help="write every number and the choice as JSON here")
     args = p.parse_args(argv)
+    if args.merge:
+        return merge(args.merge, args.out)
 
     entries: list[tuple[str, Path, dict[str, Any]]] = []
     for c in args.candidate:
@@ -121,22 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             records[name] = data
     chosen = choose(rows)
 
-    print(f"validation set: {rule['episodes']:,} episodes per policy; rule-based controller: test-like "
-          f"{rule['test_like']:.4f}, stress-like {rule['stress_like']:.4f}")
-    head = ["candidate", "test-like", "stress-like", "margin (min)", "eligible"]
-    shown = [f for f in FACTORS if f in rule["by_factor"]]
-    print(" | ".join(head + shown))
-    print(" | ".join(["rule-based", f"{rule['test_like']:.4f}", f"{rule['stress_like']:.4f}", "", ""]
-                     + [f"{rule['by_factor'][f]['first_gaze_accuracy']:.3f}" for f in shown]))
-    for r in sorted(rows, key=lambda r: -r["min_margin"]):
-        s = r["scores"]
-        print(" | ".join([r["name"], f"{s['test_like']:.4f}", f"{s['stress_like']:.4f}", f"{r['min_margin']:+.4f}",
-                          "yes" if r["eligible"] else "no"]
-                         + [f"{s['by_factor'][f]['first_gaze_accuracy']:.3f}" if f in s["by_factor"] else "—"
-                            for f in shown]))
-    verdict = "beats the controller on both validation scores" if chosen["eligible"] else \
-        "NO candidate beats the controller on both validation scores; the best is"
-    print(f"chosen: {chosen['name']} ({verdict})")
+    _print(rule, rows, chosen)
     # only now, for the chosen run: what its record says on the scoring sets (not used above)
     ev = records[chosen["name"]]
     print(f"its record (scored at training, not used by the rule): test {ev['metrics']['first_gaze_accuracy']:.4f}, "
