@@ -96,7 +96,8 @@ def part_misses(store: Path) -> dict[str, Any]:
     from rlbam.world.observation import scene_key
 
     spec, _ = next((s, d) for s, d in _study_runs(store) if s.mode == "hab" and s.seed == 0)
-    agent = learner_spec("dql").agent.load(RunStore(store).checkpoint_path(spec))
+    agent_class: Any = learner_spec("dql").agent
+    agent = agent_class.load(RunStore(store).checkpoint_path(spec))
     pool_keys = {scene_key(t.base_obs) for t in _pool_env(0).trials}
     env, _ = _draws_env(K)
     in_pool = [scene_key(t.base_obs) in pool_keys for t in env.trials]
@@ -201,7 +202,8 @@ def part_curve(budgets: list[int], seed: int = 0) -> dict[str, Any]:
     train_cpu = time.process_time() - t0
     out = {}
     for n, res in zip(budgets, results):
-        ev = evaluate(res.agent, iterations=20, seed=0, stress=True, draws=K)
+        agent: Any = res.agent  # a Policy
+        ev = evaluate(agent, iterations=20, seed=0, stress=True, draws=K)
         out[str(n)] = {"steps": res.training.steps_total,
                        "test": ev["overall"]["first_gaze_accuracy"],
                        "test_by_persons": {b: r["first_gaze_accuracy"] for b, r in ev["by_persons"].items()},

@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from rlbam.agents.baselines import RuleBasedController
 from rlbam.learning.crowd_evaluation import crowd_scores, paper_scene_scores
@@ -56,7 +57,8 @@ def _pct(x: float | None) -> str:
 def _cli(args: list[str]) -> None:
     from typer.testing import CliRunner
 
-    from rlbam.cli import app
+    import rlbam.cli  # noqa: F401  (registers every command on the app)
+    from rlbam.cli.common import app
 
     result = CliRunner().invoke(app, args)
     if result.exit_code != 0:
@@ -147,14 +149,17 @@ def main(argv: list[str] | None = None) -> int:
     policy_path = store.parent / f"{store.name}-policy.npz"
     _cli(["export", str(store), "--out", str(policy_path)])
     record = load_record(store)
-    ev = record.evaluation
-    policy = load_policy(policy_path)
+    ev: Any = record.evaluation  # scored: rlbam train evaluates by default
+    if ev is None:
+        raise SystemExit(f"{store}: the run was not scored (trained with --no-evaluate); train it again scored")
+    policy: Any = load_policy(policy_path)
     crowd = args.method == "set"
     print("scoring fresh scenes, crowds, the runtime ...", file=sys.stderr, flush=True)
     fresh = paper_scene_scores(policy, crowd=crowd, iterations=1, scenes=FRESH, seed=args.seed)["heldout"]
     crowds = crowd_scores(policy, max_persons=policy.max_persons, scenes=1000, seed=args.seed) if crowd else None
     runtime = runtime_scores(policy)
-    rule = evaluate(RuleBasedController(), stress=True, iterations=20, seed=args.seed, draws=K, heldout=FRESH)
+    controller: Any = RuleBasedController()  # a Policy (its name is a class attribute)
+    rule = evaluate(controller, stress=True, iterations=20, seed=args.seed, draws=K, heldout=FRESH)
     from rlbam.validation import OraclePolicy
 
     oracle = runtime_scores(OraclePolicy())
@@ -237,10 +242,11 @@ def main(argv: list[str] | None = None) -> int:
             if not is_complete(other):
                 print(f"training seed {seed} ...", file=sys.stderr, flush=True)
                 _cli(train_command(seed, other))
-            e = load_record(other).evaluation
-            d = (e.draws or {}).get("first_gaze_accuracy") or {}
-            c = (e.crowd or {}).get("overall", {}).get("first_gaze_accuracy")
-            lines.append(f"| {seed} | {_pct(e.metrics['first_gaze_accuracy'])} | {_pct(e.stress['overall']['first_gaze_accuracy'])} | "
+            oe: Any = load_record(other).evaluation
+            d = (oe.draws or {}).get("first_gaze_accuracy") or {}
+            c = (oe.crowd or {}).get("overall", {}).get("first_gaze_accuracy")
+            lines.append(f"| {seed} | {_pct(oe.metrics['first_gaze_accuracy'])} | "
+                         f"{_pct(oe.stress['overall']['first_gaze_accuracy'])} | "
                          + (f"{d['mean']:.3f} ± {d['se']:.3f}" if d else "—") + f" | {_pct(c)} |")
         lines.append("")
     args.out.write_text("\n".join(lines), encoding="utf-8")
