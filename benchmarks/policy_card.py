@@ -92,11 +92,10 @@ def runtime_scores(policy) -> dict[str, float]:
             "ticks": ticks}
 
 
-def selection_lines(path: Path | None) -> list[str]:
+def selection_lines(sel: dict[str, Any] | None) -> list[str]:
     """The card's account of the choice: every candidate's validation scores and the controller's."""
-    if path is None:
+    if sel is None:
         return []
-    sel = json.loads(path.read_text(encoding="utf-8"))
     rule = sel["rule_based"]
     head = ("Chosen on the validation set (docs/design.md#validation-set; never on the test set, the stress set or "
             f"the K draws) by `benchmarks/select_recommended.py`, {rule['episodes']:,} episodes per policy. "
@@ -132,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--other-seeds", default="", help="comma-separated seeds also trained (rlbam train, same settings) "
                    "and shown from their run records: how much the numbers move with the seed")
     args = p.parse_args(argv)
+    # read before the long scoring: a missing or broken file fails at once
+    selection = json.loads(args.selection.read_text(encoding="utf-8")) if args.selection else None
 
     store = args.store or Path(tempfile.mkdtemp(prefix="rlbam-card-")) / "run"
     def train_command(seed: int, out: Path) -> list[str]:
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         "(every number computed by that run; do not edit by hand). docs/design.md#recommended-policy says why this "
         "policy.",
         "",
-        *selection_lines(args.selection),
+        *selection_lines(selection),
         "Train and export:",
         "",
         "```bash",
