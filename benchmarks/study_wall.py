@@ -9,6 +9,11 @@ held-out, 10,000 episodes each, 51 x 20 test episodes and 51 x 20 stress episode
 60 s on a 2-core machine. The paper: about 45 minutes per run,
 40.5 hours in all. Baselines, statistics, figures and the report are timed separately.
 
+Where the time goes (issue 23): the workers' CPU by part (start-up: a worker's imports before
+its first job; pools: the training scene pools; DQL training; tabular training; evaluation),
+then the report's wall time split into the baselines and the rest. Run it with
+``PYTHONPATH=OLD/src`` to time an older commit (its runner reports no split).
+
 Target (issue 13, docs/design.md#adaptive-habituation): the 81-run AHAB study (--modes
 eps,hab,ahab) plus MOL's tau sweep (--tau 10,30,50: 18 more runs) within 2x the 54-run study's
 wall time. ``--ahab`` times the two back to back, each from an empty directory, and prints the
@@ -18,6 +23,7 @@ load average beside them (the ratio is what to read on a shared machine).
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import platform
 import resource
@@ -60,15 +66,25 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
           f"{config.episodes:,} episodes each, {workers} workers, python {platform.python_version()}, "
           f"{platform.machine()}, into {out}")
     load0 = os.getloadavg()
+    parts: dict[str, float] = {}
+
+    def add(job: dict[str, float]) -> None:
+        for name, seconds in job.items():
+            parts[name] = parts.get(name, 0.0) + seconds
+
+    # an older runner (``PYTHONPATH=OLD/src``) reports no split: wall and CPU only
+    split = "phases" in inspect.signature(run_study).parameters
     wall0, (driver0, workers0) = time.perf_counter(), cpu_split()
-    results = run_study(config, out, workers=workers)
+    results = run_study(config, out, workers=workers, **({"phases": add} if split else {}))
     driver1, workers1 = cpu_split()
     wall_runs, cpu_runs = time.perf_counter() - wall0, driver1 + workers1 - driver0 - workers0
     load1 = os.getloadavg()
     t1 = time.perf_counter()
     base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
+    t2 = time.perf_counter()
     write_report(out, results, base, config.to_dict())
     wall_report = time.perf_counter() - t1
+    wall_baselines, wall_write = t2 - t1, time.perf_counter() - t2
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     per_run = [r["timing"]["peak_memory_mb"] for r in results]
@@ -76,7 +92,12 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     print(f"wall time, runs        {wall_runs:8.1f} s")
     print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average; "
           f"workers {workers1 - workers0:.1f} s, driver {driver1 - driver0:.1f} s)")
-    print(f"wall time, report      {wall_report:8.1f} s   (baselines, statistics, figures, report)")
+    if parts:
+        named = sum(parts.values())
+        print("CPU time, by part      " + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in sorted(
+            parts.items(), key=lambda kv: -kv[1])) + f"; the rest {cpu_runs - named:.1f} s (driver, worker exits, packaging)")
+    print(f"wall time, report      {wall_report:8.1f} s   (baselines {wall_baselines:.1f} s; statistics, figures and "
+          f"report {wall_write:.1f} s)")
     print(f"load average           {load0[0]:.2f} at the start, {load1[0]:.2f} at the end (1-minute; "
           f"{os.cpu_count()} cores)")
     print(f"peak memory            driver {me:.0f} MB, largest worker {kids:.0f} MB, "

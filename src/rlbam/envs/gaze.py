@@ -324,10 +324,28 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         return self._gaze
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        trial = self._start(seed, options or {})
+        base = trial.base_obs
+        if not self._noise_free():
+            base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
+        self._obs = base.copy()
+        self._obs[GAZE_OFFSET + self._gaze] = 1.0
+        return self._obs.copy(), {"gaze": TARGETS[self._gaze], "source": trial.source}
+
+    def begin_trial(self, seed: int | None = None) -> Trial | None:
+        """``reset(seed=seed)``'s draws and state without building the observation, for a
+        batched env that steps the trial itself (:class:`rlbam.envs.batch.GazeBatch`): the drawn
+        trial (its ``base_obs`` is the scene the robot sees), or ``None`` when perception noise
+        makes the observation a draw too (then call :meth:`reset`)."""
+        if not self._noise_free():
+            return None
+        return self._start(seed, {})
+
+    def _start(self, seed: int | None, options: dict[str, Any]) -> Trial:
+        """The draws of a reset: the trial and the initial gaze, set as the env's state."""
         super().reset(seed=seed)
         if seed is not None and self._pool_follows_reset:
             self._reseed_pool(int(seed))
-        options = options or {}
         if "scene" in options:
             trial = Trial.of(options["scene"], self.profile)
         elif "index" in options:
@@ -344,12 +362,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
                 raise ValueError(f"options.gaze: must be 0..7 or a target name (got {gaze!r})")
         self._trial = trial
         self._steps = 0
-        base = trial.base_obs
-        if not self._noise_free():
-            base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
-        self._obs = base.copy()
-        self._obs[GAZE_OFFSET + self._gaze] = 1.0
-        return self._obs.copy(), {"gaze": TARGETS[self._gaze], "source": trial.source}
+        return trial
 
     def _noise_free(self) -> bool:
         """``self.noise.is_zero``, read once per noise setting (it is frozen) rather than every reset."""

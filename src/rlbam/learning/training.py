@@ -49,7 +49,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -180,8 +180,11 @@ class _Run:
         c = self.config
         return len(self.series["steps"]) >= c.episodes or (c.max_steps is not None and self.total_steps >= c.max_steps)
 
-    def begin(self) -> np.ndarray:
-        obs, _ = self.env.reset(seed=self.config.seed if self._first else None)
+    def begin(self, reset: Callable[[int | None], Any] | None = None) -> Any:
+        """Start an episode: the env's reset, its first observation (or ``reset(seed)``'s
+        result: a batched env's reset of this run's row)."""
+        seed = self.config.seed if self._first else None
+        obs = self.env.reset(seed=seed)[0] if reset is None else reset(seed)
         self._first = False
         self.exploration.begin_episode()
         self._ep_steps = 0
@@ -281,14 +284,31 @@ def train(config: TrainConfig, progress: Callable[[Progress], None] | None = Non
     return _train_lockstep([config], [0], progress)[0]
 
 
+def _tabular(config: TrainConfig) -> bool:
+    """Whether the run trains in the tabular lockstep (:func:`_train_tabular`): a tabular
+    learner on a plain GazeEnv / GazeMOEnv."""
+    from rlbam.agents.tabular import TabularAgent
+
+    spec = learner_spec(config.method)
+    return issubclass(spec.agent, TabularAgent) and not spec.crowd
+
+
 def _groups(configs: Sequence[TrainConfig], batch: bool, max_batch: int | None) -> list[list[int]]:
     """Which configs are trained together: with ``batch``, those whose learners stack (the
     registry's ``batches_with``, e.g. numpy DQL differing only in seed) with a group's first,
-    at most ``max_batch``; every other config alone (a one-row batch)."""
+    and the tabular runs of one method (any seeds and settings: :func:`_train_tabular`), at
+    most ``max_batch``; every other config alone (a one-row batch)."""
     groups: list[list[int]] = []
     for i, c in enumerate(configs):
         batches_with = learner_spec(c.method).batches_with
-        if batch and batches_with is not None:
+        if batch and _tabular(c):
+            for g in groups:
+                if configs[g[0]].method == c.method and _tabular(configs[g[0]]) and (max_batch is None or len(g) < max_batch):
+                    g.append(i)
+                    break
+            else:
+                groups.append([i])
+        elif batch and batches_with is not None:
             for g in groups:
                 first = configs[g[0]]
                 if (first.method == c.method and batches_with(first.agent, c.agent)
@@ -317,7 +337,9 @@ def train_many(
     limit_threads(1)
     results: list[TrainResult | None] = [None] * len(configs)
     for g in _groups(configs, batch, max_batch):
-        for i, res in zip(g, _train_lockstep([configs[i] for i in g], g, progress)):
+        group = [configs[i] for i in g]
+        loop = _train_tabular if batch and _tabular(group[0]) else _train_lockstep
+        for i, res in zip(g, loop(group, g, progress)):
             results[i] = res
     return [r for r in results if r is not None]
 
@@ -381,6 +403,84 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             keep = [row for row in range(len(live)) if row not in finished_rows]
             live = [live[row] for row in keep]
             obs = obs[keep] if stacked else [obs[row] for row in keep]
+    return [out[id(run)] for run in runs]
+
+
+def _train_tabular(configs: list[TrainConfig], indices: list[int],
+                   progress: Callable[[Progress], None] | None) -> list[TrainResult]:
+    """The lockstep loop of tabular runs (docs/design.md#tabular-lockstep): the envs' step state
+    in a :class:`~rlbam.envs.batch.GazeBatch`, the learners' tables in a
+    :class:`~rlbam.agents.tabular_batch.TabularBatch`, one array operation per step for all
+    rows. Each run gets what :func:`_train_lockstep` gives it alone, bit for bit (tested): the
+    same draws in the same order per run, the same IEEE operations, and the exploration
+    schedule told of every step that can change it (past tau, or the last of an episode)."""
+    from rlbam.agents.tabular import TabularAgent
+    from rlbam.agents.tabular_batch import TabularBatch
+    from rlbam.envs.batch import GazeBatch
+
+    runs = [_Run(c, i) for c, i in zip(configs, indices)]
+    batch = TabularBatch([cast(TabularAgent, make_agent(c)) for c in configs])
+    envs = GazeBatch([run.env for run in runs])
+    live = runs[:]
+    out: dict[int, TrainResult] = {}
+    start = time.perf_counter()
+    max_steps = np.array([run.max_steps for run in runs])
+    limited = bool(np.isfinite(max_steps).any())
+
+    def begin(row: int) -> None:
+        scene, trial = live[row].begin(lambda seed: envs.reset(row, seed))
+        batch.begin(row, scene, None if trial is None else id(trial))
+        tau[row] = live[row].exploration.threshold()  # fixed within an episode (AHAB adapts it between)
+        ep_return[row] = 0.0
+
+    tau = np.zeros(len(runs), dtype=np.int64)
+    ep_return = np.zeros(len(runs))
+    total = np.zeros(len(runs), dtype=np.int64)
+    for run in runs:  # every scene of a pool keyed at once (the trials live as long as the pools)
+        trials = run.env.trials
+        batch.prime([id(t) for t in trials], np.stack([t.base_obs for t in trials]))
+    for row in range(len(live)):
+        begin(row)
+    epsilons = np.array([run.exploration.epsilon for run in live])
+    while live:
+        gaze = envs.gaze
+        actions = batch.select(gaze, epsilons)
+        previous, vector, scalar, terminated, truncated = envs.step(actions)
+        batch.observe(previous, actions, vector if vector is not None and batch.vector else scalar, terminated)
+        ep_return += scalar  # elementwise: each run's own running sum, as alone
+        total += 1
+        steps = envs.steps
+        ended = terminated | truncated
+        stop = total >= max_steps if limited else ended & False
+        tell = ((steps > tau) & ~terminated) | ended | stop  # the steps after_step can act on
+        if not tell.any():
+            continue
+        finished_rows = []
+        for row in np.flatnonzero(tell).tolist():
+            run = live[row]
+            run._ep_steps, run.total_steps = int(steps[row]), int(total[row])
+            run.exploration.after_step(run._ep_steps, bool(terminated[row]))
+            if ended[row]:
+                run._ep_return = float(ep_return[row])
+                run.end(bool(terminated[row]))
+                if progress is not None:
+                    progress(run.progress())
+                if run.done:
+                    finished_rows.append(row)
+                else:
+                    begin(row)
+            elif run.done:  # max_steps reached mid-episode
+                finished_rows.append(row)
+            epsilons[row] = run.exploration.epsilon
+        if finished_rows:
+            wall = time.perf_counter() - start
+            keep = [row for row in range(len(live)) if row not in finished_rows]
+            for row, agent in zip(finished_rows, batch.keep(keep)):
+                out[id(live[row])] = live[row].result(agent, wall, batched_with=len(runs))
+            live = [live[row] for row in keep]
+            envs.keep(keep)
+            epsilons = epsilons[keep]
+            tau, ep_return, total, max_steps = tau[keep], ep_return[keep], total[keep], max_steps[keep]
     return [out[id(run)] for run in runs]
 
 

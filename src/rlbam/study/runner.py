@@ -3,7 +3,7 @@
 Every run is trained under its protocol (docs/design.md#study-protocols) and scored on the test
 set, the stress set and fresh held-out scenes. Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
 share in lockstep with stacked weights (``training.train_many``, identical to training each run
-alone); the VQL and MOL runs that share a scene pool (a seed) make one job. A job trains, evaluates (51 test states x
+alone); the VQL and MOL runs make one job per worker (consecutive seeds), trained in the tabular lockstep. A job trains, evaluates (51 test states x
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
@@ -64,10 +64,10 @@ def _pool_seed(spec: RunSpec) -> int:
 def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     """DQL runs split into ``workers`` lockstep groups of near-equal size, each seed's runs kept
     together where the sizes allow (a worker builds a seed's scene pools once for all the runs
-    it serves); the other runs grouped by their scene pool's seed. When those groups do not
-    share evenly among the workers, the last ones are split by method, so that the study's
-    tail is short jobs and no worker idles while another finishes a whole seed. The grouping
-    changes no number: a run trains alike alone and in any lockstep group."""
+    it serves); the other runs split into ``workers`` jobs of consecutive scene-pool seeds (a
+    seed's runs in one job), so that each job's tabular runs train in one lockstep
+    (docs/design.md#tabular-lockstep). The grouping changes no number: a run trains alike alone
+    and in any lockstep group."""
     workers = max(1, workers)
     dql = sorted((s for s in specs if s.method == "dql"), key=lambda s: (_pool_seed(s), s.seed))  # stable
     groups, start = [], 0
@@ -79,30 +79,44 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     for s in specs:
         if s.method != "dql":
             by_pool.setdefault(_pool_seed(s), []).append(s)
-    rest = list(by_pool.values())
-    tail = len(rest) % workers
-    if tail:
-        for group in rest[len(rest) - tail:]:
-            by_method: dict[str, list[RunSpec]] = {}
-            for s in group:
-                by_method.setdefault(s.method, []).append(s)
-            rest.remove(group)
-            rest.extend(by_method.values())
+    pools = list(by_pool.values())
+    rest, start = [], 0
+    for i in range(min(workers, len(pools))):
+        size = len(pools) // workers + (i < len(pools) % workers)
+        rest.append([s for pool in pools[start:start + size] for s in pool])
+        start += size
     return [g for g in groups if g] + rest
+
+
+_STARTED = [False]  # whether this process has run a job (its first job also reports the start-up)
 
 
 def run_job(specs: list[RunSpec]) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task):
-    each run's record (as its file's content) and its checkpoint's bytes."""
-    from rlbam.learning.training import TrainConfig, checkpoint_bytes, evaluate_run, train_many
+    each run's record (as its file's content) and its checkpoint's bytes. The first entry also
+    carries ``"phases"``: the job's CPU seconds per part (start-up, the worker's imports before
+    its first job; pools; DQL or tabular training; evaluation), what ``benchmarks/study_wall.py`` prints."""
+    cpu0 = time.process_time()
+    phases = {"start-up": 0.0 if _STARTED[0] else cpu0}
+    _STARTED[0] = True
+    from rlbam.learning.training import TrainConfig, checkpoint_bytes, evaluate_run, make_env, train_many
 
     configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
+    for c in configs:  # the training scene pools, built (or found in this process's cache) once
+        make_env(c)
+    cpu1 = time.process_time()
     results = train_many(configs)
+    cpu2 = time.process_time()
     out = []
     for spec, result in zip(specs, results):
         evaluate_run(result, iterations=spec.config["iterations"], seed=spec.seed, heldout=spec.config["heldout"],
                      stress=spec.config.get("stress", False), draws=spec.config.get("draws", 0))
         out.append({"record": result.record(spec).to_dict(), "checkpoint": checkpoint_bytes(result.agent)})
+    kind = "DQL training" if all(s.method == "dql" for s in specs) else "tabular training"
+    phases.update({"pools": cpu1 - cpu0, kind: cpu2 - cpu1,
+                   "evaluation": time.process_time() - cpu2})
+    if out:
+        out[0]["phases"] = phases
     return out
 
 
@@ -160,8 +174,10 @@ def run_study(
     address: str | None = None,
     progress: Callable[[StudyProgress], None] | None = None,
     warn: Callable[[str], None] | None = None,
+    phases: Callable[[dict[str, float]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every pending run of ``config`` into ``study_dir``; return all the study's results.
+    ``phases`` hears each finished job's CPU seconds per part (:func:`run_job`).
 
     Holds the directory's lock throughout (a second study there raises
     :class:`~rlbam.study.lock.StudyLockedError`); SIGINT and SIGTERM raise
@@ -170,7 +186,7 @@ def run_study(
     with study_lock(study_dir), signals_interrupt():
         remove_stale_parts(study_dir)
         return _run_study_locked(config, study_dir, workers=workers, backend=backend, address=address,
-                                 progress=progress, warn=warn)
+                                 progress=progress, warn=warn, phases=phases)
 
 
 def _run_study_locked(
@@ -182,6 +198,7 @@ def _run_study_locked(
     address: str | None,
     progress: Callable[[StudyProgress], None] | None,
     warn: Callable[[str], None] | None,
+    phases: Callable[[dict[str, float]], None] | None = None,
 ) -> list[dict[str, Any]]:
     if backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {backend!r})")
@@ -228,6 +245,8 @@ def _run_study_locked(
                     finished, in_flight = executor.wait(in_flight, timeout=0.5)
                 for fut in finished:
                     results = fut.result() if isinstance(fut, Future) else executor.result(fut)
+                    if phases is not None and results and "phases" in results[0]:
+                        phases(results[0]["phases"])
                     for spec, result in zip(futures[fut], results):
                         _store(store, spec, result)
                         done += 1
