@@ -44,16 +44,16 @@ def test_a_changed_config_gets_new_hashes_and_never_reuses_results(tmp_path):
     assert store.stale(b) == [store.path(a[0])] or a[0].hash == b[0].hash
 
 
-def test_jobs_batch_dql_per_worker_and_the_tabular_runs_by_consecutive_seeds():
+def test_jobs_batch_dql_per_worker_and_the_tabular_runs_by_method():
     specs = StudyConfig(**{**TINY, "seeds": (0, 1, 2)}).specs()
     jobs = plan_jobs(specs, 2)
     dql_jobs = [j for j in jobs if j[0].method == "dql"]
     assert len(dql_jobs) == 2 and sum(map(len, dql_jobs)) == 6
     assert [len({s.seed for s in j}) for j in dql_jobs] == [2, 2]  # seeds 0, 1 (+ one of 1) | 1 (the other), 2
     rest = [j for j in jobs if j[0].method != "dql"]
-    # one job per worker, consecutive seeds, a seed's runs in one job (they train in one lockstep)
-    assert [sorted({s.seed for s in j}) for j in rest] == [[0, 1], [2]]
-    assert [len(j) for j in rest] == [8, 4]
+    # one job per method, every seed in it (its runs train in one lockstep)
+    assert [(j[0].method, len(j), sorted({s.seed for s in j})) for j in rest] == [("vql", 6, [0, 1, 2]), ("mol", 6, [0, 1, 2])]
+    assert all(len({s.method for s in j}) == 1 for j in rest)
     assert sorted(s.name for j in jobs for s in j) == sorted(s.name for s in specs)
 
 

@@ -29,8 +29,9 @@ def test_draws_give_each_generator_its_own_numbers_and_end_state():
         if kind == 0:
             assert draws.random(rows).tolist() == [real[r].random() for r in rows]
         else:
-            n = plan.integers(1, 9, size=rows.size) if kind == 1 else np.full(rows.size, 3_000_000_000)  # rejections
+            n = plan.integers(2, 9, size=rows.size) if kind == 1 else np.full(rows.size, 3_000_000_000)  # rejections
             assert draws.integers(rows, n).tolist() == [int(real[r].integers(int(k))) for r, k in zip(rows, n)]
+            assert draws.integers(rows, 8).tolist() == [int(real[r].integers(8)) for r in rows]
     draws.keep([0, 2])  # rows 1, 3, 4 leave: handed back as their draws left them
     for r in (1, 3, 4):
         assert mine[r].bit_generator.state == real[r].bit_generator.state

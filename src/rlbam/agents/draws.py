@@ -67,22 +67,24 @@ class Draws:
 
     def _raw(self, rows: np.ndarray) -> np.ndarray:
         """The next raw output of each of ``rows`` (distinct rows)."""
-        full = rows[self._used[rows] >= BLOCK]
-        for r in full.tolist():
-            self._refill(r)
-        out = self._block[rows, self._used[rows]]
-        self._used[rows] += 1
-        return out
+        used = self._used[rows]
+        if used.max() >= BLOCK:
+            for r in rows[used >= BLOCK].tolist():
+                self._refill(r)
+            used = self._used[rows]
+        self._used[rows] = used + 1
+        return self._block[rows, used]
 
     def random(self, rows: np.ndarray) -> np.ndarray:
         """``rngs[r].random()`` for each of ``rows`` (distinct, any order)."""
         return (self._raw(rows) >> np.uint64(11)).astype(np.float64) * _DOUBLE
 
     def _uint32(self, rows: np.ndarray) -> np.ndarray:
-        out = self._half[rows].copy()
-        fresh = ~self._has32[rows]
-        if fresh.any():
-            new = rows[fresh]
+        kept = self._has32[rows]
+        out = self._half[rows]
+        fresh = ~kept
+        new = rows[fresh]
+        if new.size:
             raw = self._raw(new)
             out[fresh] = raw & _LOW
             self._half[new] = raw >> _SHIFT
@@ -90,24 +92,21 @@ class Draws:
         return out
 
     def integers(self, rows: np.ndarray, n: np.ndarray | int) -> np.ndarray:
-        """``rngs[r].integers(n_r)`` for each of ``rows`` (distinct; 1 <= n <= 2**32)."""
-        n = np.broadcast_to(np.asarray(n, dtype=np.uint64), rows.shape)
-        out = np.zeros(rows.shape, dtype=np.uint64)
-        # n == 1: numpy returns 0 without a draw
-        todo = np.flatnonzero(n > 1)
-        if todo.size:
-            excl = n[todo]
-            threshold = (np.uint64(0xFFFFFFFF) - (excl - np.uint64(1))) % excl  # (UINT32_MAX - rng) % rng_excl
-            m = self._uint32(rows[todo]) * excl
-            out[todo] = m >> _SHIFT
-            again = (m & _LOW) < threshold
-            while again.any():  # numpy's rejection: draw again
-                idx = np.flatnonzero(again)
-                m_new = self._uint32(rows[todo[idx]]) * excl[idx]
-                out[todo[idx]] = m_new >> _SHIFT
-                again_new = (m_new & _LOW) < threshold[idx]
-                again = np.zeros_like(again)
-                again[idx] = again_new
+        """``rngs[r].integers(n_r)`` for each of ``rows`` (distinct; 2 <= n <= 2**32: numpy
+        returns 0 for n = 1 without a draw, which callers never ask for)."""
+        excl = np.asarray(n, dtype=np.uint64)
+        m = self._uint32(rows) * excl
+        out = m >> _SHIFT
+        if not excl.ndim and int(excl) & (int(excl) - 1) == 0:
+            return out.astype(np.int64)  # a power of two: the threshold is 0, never a rejection
+        if excl.ndim == 0:
+            excl = np.full(rows.shape, excl)
+        threshold = (_LOW - (excl - np.uint64(1))) % excl  # numpy's (UINT32_MAX - rng) % rng_excl
+        again = np.flatnonzero((m & _LOW) < threshold)
+        while again.size:  # numpy's rejection: draw again
+            m_new = self._uint32(rows[again]) * excl[again]
+            out[again] = m_new >> _SHIFT
+            again = again[(m_new & _LOW) < threshold[again]]
         return out.astype(np.int64)
 
     def sync(self, rows: Sequence[int] | None = None) -> None:

@@ -144,8 +144,8 @@ class TabularBatch:
         """:func:`~rlbam.agents.policy.greedy_random_ties` of each of ``rows``: the first
         maximum, or on a tie of n actions the ``rng.integers(n)``-th of them in index order
         (the row's own generator, drawn only on a tie)."""
-        best = q.argmax(axis=1)
-        tied = q == q[np.arange(len(q)), best][:, None]
+        tied = q == q.max(axis=1)[:, None]
+        best = tied.argmax(axis=1)  # the first maximum, argmax's (the tables hold no NaN)
         counts = tied.sum(axis=1)
         tie_rows = np.flatnonzero(counts > 1)
         if tie_rows.size:

@@ -3,7 +3,7 @@
 Every run is trained under its protocol (docs/design.md#study-protocols) and scored on the test
 set, the stress set and fresh held-out scenes. Work is split into *jobs*: the DQL runs are spread over the workers, each worker training its
 share in lockstep with stacked weights (``training.train_many``, identical to training each run
-alone); the VQL and MOL runs make one job per worker (consecutive seeds), trained in the tabular lockstep. A job trains, evaluates (51 test states x
+alone); the VQL runs make one job and the MOL runs another, each trained in the tabular lockstep. A job trains, evaluates (51 test states x
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
@@ -64,10 +64,10 @@ def _pool_seed(spec: RunSpec) -> int:
 def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     """DQL runs split into ``workers`` lockstep groups of near-equal size, each seed's runs kept
     together where the sizes allow (a worker builds a seed's scene pools once for all the runs
-    it serves); the other runs split into ``workers`` jobs of consecutive scene-pool seeds (a
-    seed's runs in one job), so that each job's tabular runs train in one lockstep
-    (docs/design.md#tabular-lockstep). The grouping changes no number: a run trains alike alone
-    and in any lockstep group."""
+    it serves); the other runs make one job per method, every seed in it, so that a job's
+    tabular runs train in one lockstep (docs/design.md#tabular-lockstep): the more rows, the
+    cheaper each row's step. The grouping changes no number: a run trains alike alone and in
+    any lockstep group."""
     workers = max(1, workers)
     dql = sorted((s for s in specs if s.method == "dql"), key=lambda s: (_pool_seed(s), s.seed))  # stable
     groups, start = [], 0
@@ -75,16 +75,11 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
         size = len(dql) // workers + (i < len(dql) % workers)
         groups.append(dql[start:start + size])
         start += size
-    by_pool: dict[Any, list[RunSpec]] = {}
+    by_method: dict[str, list[RunSpec]] = {}
     for s in specs:
         if s.method != "dql":
-            by_pool.setdefault(_pool_seed(s), []).append(s)
-    pools = list(by_pool.values())
-    rest, start = [], 0
-    for i in range(min(workers, len(pools))):
-        size = len(pools) // workers + (i < len(pools) % workers)
-        rest.append([s for pool in pools[start:start + size] for s in pool])
-        start += size
+            by_method.setdefault(s.method, []).append(s)
+    rest = list(by_method.values())
     return [g for g in groups if g] + rest
 
 
