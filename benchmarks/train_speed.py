@@ -24,6 +24,10 @@ time and on the process's CPU time; on a shared machine the CPU-time figure is t
     python benchmarks/train_speed.py --steps 5000 --seeds 4 --no-torch
     python benchmarks/train_speed.py --previous /tmp/old/src   # also (b) and (c) of another checkout
 
+Last, the DQL update's FLOP rate (from the layer shapes, batch and passes: flops_per_step) beside
+this machine's float32 matrix-product rate at those shapes and at 1024 x 1024, measured in the same
+run, and their ratio: how far from the hardware the learner is.
+
 With ``--previous SRC`` (the ``src/`` of another checkout, e.g. ``git worktree add /tmp/old
 HEAD~1``), (b) and (c) are also run on that code, in the same run, and the ratio of this code's
 CPU rates to the previous code's is printed.
@@ -62,7 +66,10 @@ def stage_ours(steps: int, seeds: int, backend: str) -> dict:
     except ImportError:
         pass
 
-    from rlbam.agents.replay import limit_threads
+    try:
+        from rlbam.agents.replay import limit_threads
+    except ImportError:  # --previous code from before the replay layer left agents/dql
+        from rlbam.agents.dql import limit_threads
     from rlbam.learning.training import make_env, train, train_many
 
     limit_threads(1)
@@ -113,6 +120,62 @@ def stage_sb3(steps: int, warmup: int, target_interval: int, exploration_fractio
             "target_update_interval": target_interval, "exploration_fraction": exploration_fraction}
 
 
+def _layers() -> list[tuple[int, int]]:
+    """(inputs, outputs) of the DQL network's three layers, from the learner's own config."""
+    from rlbam.agents.dql import DQLConfig
+    from rlbam.world.observation import OBS_DIM
+    from rlbam.world.scene import N_ACTIONS
+
+    h1, h2 = DQLConfig().hidden
+    return [(OBS_DIM, h1), (h1, h2), (h2, N_ACTIONS)]
+
+
+def flops_per_step() -> dict:
+    """Floating-point operations of one env step of DQL after warm-up, from the layer shapes:
+    acting (a forward pass on 1 row), then one update on a batch of B: the online network's
+    forward pass, the target network's (counted on all B rows: an upper bound, terminal rows
+    skip it), and the backward pass (the weight gradients of every layer, the input gradients
+    of all but the first). A multiply-add counts 2; the elementwise work (ReLU, Huber, Adam) is
+    left out, being a few per parameter against B per parameter."""
+    from rlbam.agents.dql import DQLConfig
+
+    batch = DQLConfig().batch_size
+    layers = _layers()
+    mac = sum(i * o for i, o in layers)
+    acting = 2 * mac
+    forward = 2 * batch * mac
+    backward = 2 * batch * mac + 2 * batch * sum(i * o for i, o in layers[1:])
+    return {"batch": batch, "layers": layers, "per_step": acting + 2 * forward + backward}
+
+
+def stage_matmul(runs: int) -> dict:
+    """This machine's float32 matrix-product rate, one thread: at the DQL update's shapes (B x
+    in @ in x out for each layer, stacked over ``runs`` as the batched learner multiplies) and
+    at a large square (1024 x 1024), each the best of several timed repeats."""
+    import numpy as np
+
+    from rlbam.agents.replay import limit_threads
+
+    limit_threads(1)
+    rng = np.random.default_rng(0)
+    batch = flops_per_step()["batch"]
+
+    def rate(shapes: list[tuple[tuple[int, ...], tuple[int, ...]]], repeats: int) -> float:
+        pairs = [(rng.standard_normal(a, dtype=np.float32), rng.standard_normal(b, dtype=np.float32)) for a, b in shapes]
+        flops = sum(2 * x.size * y.shape[-1] for x, y in pairs)
+        best = float("inf")
+        for _ in range(5):
+            t = time.perf_counter()
+            for _ in range(repeats):
+                for x, y in pairs:
+                    np.matmul(x, y)
+            best = min(best, (time.perf_counter() - t) / repeats)
+        return flops / best
+
+    layer_shapes = [((runs, batch, i), (runs, i, o)) if runs > 1 else ((batch, i), (i, o)) for i, o in _layers()]
+    return {"runs": runs, "update_shapes": rate(layer_shapes, 200), "square_1024": rate([((1024, 1024), (1024, 1024))], 3)}
+
+
 def _run_stage(args: list[str], src: str | None = None) -> dict:
     env = dict(os.environ)
     if src is not None:  # another checkout's code (--previous)
@@ -143,6 +206,8 @@ def main() -> None:
         kind = args.stage[0]
         if kind == "ours":
             result = stage_ours(int(args.stage[1]), int(args.stage[2]), args.stage[3])
+        elif kind == "matmul":
+            result = stage_matmul(int(args.stage[1]))
         else:
             result = stage_sb3(int(args.stage[1]), int(args.stage[2]), int(args.stage[3]), float(args.stage[4]))
         print(json.dumps(result))
@@ -194,9 +259,30 @@ def main() -> None:
             if now in rows and before in rows:
                 print(f"{now[:3]} this code / previous code: {rows[now]['cpu_steps_per_s'] / rows[before]['cpu_steps_per_s']:.2f}x "
                       f"(CPU steps/s), {rows[now]['steps_per_s'] / rows[before]['steps_per_s']:.2f}x (wall)")
+    machine = _flop_rates(rows, args.seeds)
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"steps": args.steps, "seeds": args.seeds, "results": rows}, handle, indent=2)
+            json.dump({"steps": args.steps, "seeds": args.seeds, "results": rows, "flops": machine}, handle, indent=2)
+
+
+def _flop_rates(rows: dict[str, dict], seeds: int) -> dict:
+    """How far the DQL update is from this machine's own matrix-product limit, measured now."""
+    count = flops_per_step()
+    shapes = " ".join(f"{i}x{o}" for i, o in count["layers"])
+    print(f"\nDQL FLOPs per env step (layers {shapes}, batch {count['batch']}: acting, online and target "
+          f"forward, backward): {count['per_step'] / 1e6:.2f} MFLOP")
+    out: dict = {"per_step": count["per_step"]}
+    for name, runs in (("(b) rlbam DQL, 1 run, numpy", 1), (f"(c) rlbam DQL, {seeds} runs batched", seeds)):
+        if name not in rows:
+            continue
+        m = _run_stage(["matmul", str(runs)])
+        ours = rows[name]["cpu_steps_per_s"] * count["per_step"]
+        out[name] = {"ours_gflops": ours / 1e9, "machine_update_shapes_gflops": m["update_shapes"] / 1e9,
+                     "machine_square_gflops": m["square_1024"] / 1e9}
+        print(f"{name[:3]} {runs} run(s): DQL {ours / 1e9:.2f} GFLOP/s (CPU); float32 matmul at the update's forward shapes "
+              f"{m['update_shapes'] / 1e9:.2f} GFLOP/s, at 1024x1024 {m['square_1024'] / 1e9:.2f} GFLOP/s; "
+              f"ratio {ours / m['update_shapes']:.0%} of the shapes' rate, {ours / m['square_1024']:.0%} of the square's")
+    return out
 
 
 if __name__ == "__main__":
