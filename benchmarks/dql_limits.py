@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from rlbam.files.run_record import Evaluation
 from rlbam.files.run_store import RunStore
 from rlbam.world.training_distribution import FACTORS
 
@@ -43,10 +44,12 @@ def _pct(x: float | None) -> str:
     return "—" if x is None else f"{100 * x:.1f} %"
 
 
-def _study_runs(store: Path) -> list[tuple[Any, dict[str, Any]]]:
+def _study_runs(store: Path) -> list[tuple[Any, Evaluation]]:
+    """(spec, evaluation) of the store's scored DQL runs of the main grid."""
     rs = RunStore(store)
-    return [(spec, data) for spec, data in rs.finished()
-            if spec.method == "dql" and spec.protocol == "held-out" and not spec.variant]
+    return [(spec, record.evaluation) for spec, record in rs.finished()
+            if spec.method == "dql" and spec.protocol == "held-out" and not spec.variant
+            and record.evaluation is not None]
 
 
 def part_seeds(store: Path) -> dict[str, Any]:
@@ -62,18 +65,20 @@ def part_seeds(store: Path) -> dict[str, Any]:
             vals = [v for v in values if v is not None]
             return float(np.mean(vals)) if vals else None
 
-        buckets = sorted({b for d in rows for b in d.get("by_persons", {})})
+        buckets = sorted({b for d in rows for b in d.by_persons})
+        draws = [d.draws or {} for d in rows]
+        stress = [d.stress or {} for d in rows]
         out[mode] = {
             "seeds": len(rows),
-            "test": mean([d["metrics"]["first_gaze_accuracy"] for d in rows]),
-            "test_by_persons": {b: mean([d["by_persons"].get(b, {}).get("first_gaze_accuracy") for d in rows])
+            "test": mean([d.metrics["first_gaze_accuracy"] for d in rows]),
+            "test_by_persons": {b: mean([d.by_persons.get(b, {}).get("first_gaze_accuracy") for d in rows])
                                 for b in buckets},
-            "draws": mean([d["draws"]["first_gaze_accuracy"]["mean"] for d in rows]),
-            "draws_by_factor": {f: mean([d["draws"]["by_factor"].get(f, {}).get("mean") for d in rows])
-                                for f in FACTORS if any(f in d["draws"]["by_factor"] for d in rows)},
-            "stress": mean([d["stress"]["overall"]["first_gaze_accuracy"] for d in rows]),
-            "stress_by_factor": {f: mean([d["stress"]["by_decided_by"].get(f, {}).get("first_gaze_accuracy")
-                                          for d in rows])
+            "draws": mean([d["first_gaze_accuracy"]["mean"] for d in draws]),
+            "draws_by_factor": {f: mean([d["by_factor"].get(f, {}).get("mean") for d in draws])
+                                for f in FACTORS if any(f in d["by_factor"] for d in draws)},
+            "stress": mean([d["overall"]["first_gaze_accuracy"] for d in stress]),
+            "stress_by_factor": {f: mean([d["by_decided_by"].get(f, {}).get("first_gaze_accuracy")
+                                          for d in stress])
                                  for f in ("ea", "priority", "eam", "orientation", "distance")},
         }
     return out

@@ -901,8 +901,9 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _comparable(runs: list[dict]) -> dict:
-    return {r["hash"]: {k: v for k, v in r.items() if k not in ("timing", "results_hash")} for r in runs}
+def _comparable(runs: list) -> dict:
+    """{hash: the record's content but its timing} of run records (rlbam.files.run_record.RunRecord)."""
+    return {r.hash: {k: v for k, v in r.to_dict().items() if k != "timing"} for r in runs}
 
 
 def area_store(rng: random.Random, tmp: Path, bar) -> Row:

@@ -32,6 +32,7 @@ from typing import Any
 
 from rlbam.agents.baselines import RuleBasedController
 from rlbam.agents.policy_file import load_policy
+from rlbam.files.run_record import RunRecord
 from rlbam.files.run_store import RunStore
 from rlbam.learning.validation_scores import validation_scores
 from rlbam.world.training_distribution import FACTORS
@@ -49,7 +50,7 @@ def _cli(args: list[str]) -> None:
         raise SystemExit(f"rlbam {' '.join(args)} failed")
 
 
-def _runs(store: Path, dql_only: bool) -> list[tuple[str, Path, dict[str, Any]]]:
+def _runs(store: Path, dql_only: bool) -> list[tuple[str, Path, RunRecord]]:
     """(run name, checkpoint, record) of every finished run in ``store``."""
     rs = RunStore(store)
     out = []
@@ -62,8 +63,8 @@ def _runs(store: Path, dql_only: bool) -> list[tuple[str, Path, dict[str, Any]]]
     return out
 
 
-def _train(data: dict[str, Any]) -> dict[str, Any]:
-    return data["config"]["train"]
+def _train(record: RunRecord) -> dict[str, Any]:
+    return record.config["train"]
 
 
 def _row(name: str, train: dict[str, Any], scores: dict[str, Any], rule: dict[str, Any]) -> dict[str, Any]:
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.merge:
         return merge(args.merge, args.out)
 
-    entries: list[tuple[str, Path, dict[str, Any]]] = []
+    entries: list[tuple[str, Path, RunRecord]] = []
     for c in args.candidate:
         label, _, store = c.partition("=")
         if not store:
@@ -167,9 +168,10 @@ def main(argv: list[str] | None = None) -> int:
 
     _print(rule, rows, chosen)
     # only now, for the chosen run: what its record says on the scoring sets (not used above)
-    ev = records[chosen["name"]]
-    print(f"its record (scored at training, not used by the rule): test {ev['metrics']['first_gaze_accuracy']:.4f}, "
-          f"stress {ev['stress']['overall']['first_gaze_accuracy']:.4f}")
+    ev = records[chosen["name"]].evaluation
+    assert ev is not None and ev.stress is not None, "a study run is scored on the test and stress sets"
+    print(f"its record (scored at training, not used by the rule): test {ev.metrics['first_gaze_accuracy']:.4f}, "
+          f"stress {ev.stress['overall']['first_gaze_accuracy']:.4f}")
     if args.out:
         args.out.write_text(json.dumps({"rule_based": rule, "candidates": rows, "chosen": chosen["name"],
                                         "eligible": chosen["eligible"]}, indent=1), encoding="utf-8")

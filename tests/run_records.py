@@ -1,8 +1,11 @@
 """Run records for tests, built from the dataclasses of :mod:`rlbam.files.run_record` (never written
 by hand as dicts), so that a renamed or dropped field of the record breaks the tests that read it.
 
-    from run_records import make_record, run_dict
-    run = run_dict("dql", "hab", 0, metrics={...}, training={"reset_episodes": 45, "epsilons": [...]})
+    from run_records import make_record
+    run = make_record("dql", "hab", 0, metrics={...}, training={"reset_episodes": 45, "epsilons": [...]})
+
+The statistics, the report and the figures read these records by their fields, as the run store
+hands them over (rlbam.files.run_store.RunStore.records).
 """
 
 from __future__ import annotations
@@ -64,8 +67,3 @@ def make_record(method: str, mode: str, seed: int, *, metrics: dict[str, Any] | 
     return RunRecord(name=spec.name, hash=spec.hash, method=spec.method, mode=spec.mode, seed=spec.seed,
                      protocol=spec.protocol, variant=spec.variant, config=spec.config,
                      training=training_record(n, **t), timing=Timing(**timing_values), evaluation=evaluation)
-
-
-def run_dict(*args: Any, **kwargs: Any) -> dict[str, Any]:
-    """:func:`make_record` as its file's content: what the store hands the statistics."""
-    return make_record(*args, **kwargs).to_dict()

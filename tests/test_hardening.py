@@ -331,9 +331,9 @@ def test_a_damaged_run_file_is_named_and_counts_as_not_done(tmp_path, damage):
     store = RunStore(tmp_path)
     spec = _spec()
     path = store.write(spec, _record(spec))
-    assert store.load(spec)["metrics"]["first_gaze_accuracy"] == 0.988 and not store.problems
+    assert store.read(spec).evaluation.metrics["first_gaze_accuracy"] == 0.988 and not store.problems
     path.write_bytes(damage(path.read_bytes()))
-    assert store.load(spec) is None and store.pending([spec]) == [spec]
+    assert store.read(spec) is None and store.pending([spec]) == [spec]
     assert list(store.problems) == [path]
     store.write(spec, _record(spec))  # recomputed
     assert store.is_done(spec) and not store.problems

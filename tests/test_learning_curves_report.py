@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from rlbam.cli import app
 from rlbam.study import figures, report, stats
 from rlbam.learning.training import TrainConfig, train_and_save
-from run_records import run_dict
+from run_records import make_record
 from test_study_report import BASELINES, CONFIG, synthetic_study
 
 runner = CliRunner()
@@ -20,7 +20,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def _run(method, mode, seed, success, steps):
-    return run_dict(method, mode, seed, training={"success": success, "steps": steps, "epsilons": [1.0] * len(steps)})
+    return make_record(method, mode, seed, training={"success": success, "steps": steps, "epsilons": [1.0] * len(steps)})
 
 
 def test_learning_curves_are_trailing_means_over_seeds():
@@ -37,12 +37,16 @@ def test_learning_curves_are_trailing_means_over_seeds():
 
 
 def test_a_v1_study_run_file_gives_the_same_series_as_its_v2_record():
-    from rlbam.files.run_record import from_v1
+    from rlbam.files.run_record import RunRecord, from_v1
 
-    record = run_dict("vql", "hab", 0, training={"success": [True, True], "steps": [1, 4], "epsilons": [1.0, 0.5]})
-    v1 = {**{k: v for k, v in record.items() if k not in ("name", "scoring")}, "format": "rlbam-run/1",
-          "training": {k: record["training"][k] for k in ("episodes", "reset_episodes", "epsilons", "steps", "success")}}
-    for run in (record, from_v1(v1, "v1.json")):
+    record = make_record("vql", "hab", 0, training={"success": [True, True], "steps": [1, 4], "epsilons": [1.0, 0.5]})
+    data = record.to_dict()
+    v1_training = ("episodes", "steps_total", "mean_steps", "success_rate", "test_scene_episodes", "stress_in_pool",
+                   "reset_episodes", "reset_episodes_test", "reset_episodes_fresh", "total_resets", "epsilons",
+                   "thresholds", "steps", "success")
+    v1 = {**{k: v for k, v in data.items() if k not in ("name", "scoring")}, "format": "rlbam-run/1",
+          "training": {k: data["training"][k] for k in v1_training}}
+    for run in (record, RunRecord.from_dict(from_v1(v1, "v1.json"), "v1.json")):
         series = figures.run_series(run)
         assert series["first_correct"].tolist() == [1.0, 0.0] and series["epsilons"].tolist() == [1.0, 0.5]
         assert set(figures.learning_curve_data([run])) == {("vql", "hab")}
@@ -63,7 +67,7 @@ def test_plot_draws_a_run_and_a_study(tmp_path):
 def test_the_report_reads_wall_time_from_timing_and_has_learning_curves(tmp_path):
     runs = synthetic_study(seeds=3, episodes=200)
     for r in runs:  # as the runner stores them: wall time under "timing"
-        r["timing"]["wall_time_s"] = 12.0
+        r.timing.wall_time_s = 12.0
     md, _ = report.write_report(tmp_path, runs, BASELINES, CONFIG)
     text = md.read_text()
     assert re.search(r"\| Training wall time \| 216\.0 s in total, 12\.0 s per run \|", text)

@@ -194,12 +194,12 @@ def test_train_evaluate_export_run_with_own_scenes_and_profile(tmp_path, scene_f
 
     store = RunStore(run_dir)
     spec, record = store.only()
-    train_config = record["config"]["train"]
+    train_config = record.config["train"]
     assert train_config["scenes"] == "file"
     assert train_config["env"]["scene_file"]["sha256"] == load_scene_file(scene_file).sha256
     assert train_config["env"]["profile"]["name"] == "lab"
     n_test = len(load_part(train_config["env"]["scene_file"], "test"))
-    assert record["metrics"]["episodes"] == 20 * n_test and record["scoring"]["profile"] == "lab"
+    assert record.evaluation.metrics["episodes"] == 20 * n_test and record.evaluation.scoring["profile"] == "lab"
     csv = store.csv_path(spec).read_text().splitlines()
     assert csv[0].startswith("episode,epsilons,steps,success,first_correct") and len(csv) == 401
 

@@ -38,7 +38,7 @@ def _markdown(tmp_path, runs, config=CONFIG):
 def _own(runs):
     out = copy.deepcopy(runs)
     for r in out:
-        r["config"]["train"]["env"] = {
+        r.config["train"]["env"] = {
             "scene_file": {"path": "/lab/data/lab_scenes.jsonl", "sha256": "0" * 64, "test_fraction": 0.2,
                            "split_seed": 0, "split": "group"},
             "profile": {"name": "lab-tokyo"}}

@@ -43,11 +43,13 @@ def test_a_record_goes_through_the_store_unchanged(tmp_path):
     assert store.csv_path(spec).read_text() == record.training.csv() and store.checkpoint_path(spec).read_bytes() == b"checkpoint"
     assert record.training.csv().splitlines()[:2] == ["episode,epsilons,steps,success,first_correct,resets,test_scene,returns",
                                                      "1,1.0,4,1,0,0,0,0.0"]
-    assert store.record(spec) == record
+    assert store.read(spec) == record  # typed: the store hands back RunRecord objects
     data = json.loads(path.read_text())
     assert data["format"] == RUN_FORMAT and path.read_text().count("\n") == 1  # one line, its format first
     assert [k for k in data][:9] == ["format", "name", "hash", "method", "mode", "seed", "protocol", "config", "metrics"]
-    assert store.finished() == [(spec, store.load(spec))]
+    assert store.finished() == [(spec, record)] and store.only() == (spec, record)
+    other = spec_for("dql", "hab", 1)
+    assert store.records([other, spec]) == [record] and store.pending([other, spec]) == [other]
 
 
 def test_train_and_the_study_name_their_runs_alike():
@@ -60,24 +62,31 @@ def test_train_and_the_study_name_their_runs_alike():
 def test_a_v1_study_run_file_is_read_converted(tmp_path):
     store, spec = RunStore(tmp_path), spec_for("dql", "hab", 0)
     store.write(spec, _record())
-    v2 = store.load(spec)
-    store.path(spec).write_text(jsonio.dumps(_as_v1(v2)))
-    old = store.load(spec)
+    v2 = store.read(spec)
+    v1 = _as_v1(jsonio.load(store.path(spec)))
+    v1["training"]["wall_time_s"] = 12.5  # some v1 files kept the wall time with the training
+    del v1["timing"]
+    v1["results_hash"] = results_hash(v1)
+    store.path(spec).write_text(jsonio.dumps(v1))
+    old = store.read(spec)
     assert old is not None and not store.problems
-    for key in ("metrics", "stress", "generalisation", "config", "method", "mode", "seed", "protocol", "name"):
-        assert old[key] == v2[key], key
-    t = store.record(spec).training  # typed; what v1 did not keep is None, what it implies is counted
+    assert old.evaluation.metrics == v2.evaluation.metrics and old.evaluation.stress == v2.evaluation.stress
+    assert old.evaluation.generalisation == v2.evaluation.generalisation
+    for key in ("config", "method", "mode", "seed", "protocol", "name"):
+        assert getattr(old, key) == getattr(v2, key), key
+    t = old.training  # typed; what v1 did not keep is None, what it implies is counted
     assert (t.reset_episodes, t.epsilons, t.successes) == (3, [1.0, 0.5, 1.0], 2)
     assert t.final_epsilon is None and t.returns is None
+    assert old.timing.wall_time_s == 12.5 and old.timing.batched_with == 1
 
 
 def test_a_damaged_v1_file_is_named_and_counts_as_not_done(tmp_path):
     store, spec = RunStore(tmp_path), spec_for("dql", "hab", 0)
     store.write(spec, _record())
-    v1 = _as_v1(store.load(spec))
+    v1 = _as_v1(jsonio.load(store.path(spec)))
     v1["metrics"]["first_gaze_accuracy"] = 0.99
     store.path(spec).write_text(jsonio.dumps(v1))
-    assert store.load(spec) is None and "do not match their hash" in store.problems[store.path(spec)]
+    assert store.read(spec) is None and "do not match their hash" in store.problems[store.path(spec)]
 
 
 def test_a_record_missing_a_field_is_refused_naming_it(tmp_path):
@@ -89,7 +98,14 @@ def test_a_record_missing_a_field_is_refused_naming_it(tmp_path):
     data["results_hash"] = results_hash(data)
     store.runs_dir.mkdir()
     store.path(spec).write_text(jsonio.dumps(data))
-    assert store.load(spec) is None and "training.reset_episodes_fresh" in store.problems[store.path(spec)]
+    assert store.read(spec) is None and "training.reset_episodes_fresh" in store.problems[store.path(spec)]
+    assert store.records([spec]) == [] and not store.is_done(spec)
+
+
+def test_a_record_whose_config_is_not_an_object_is_refused():
+    data = {**_record().to_dict(), "config": ["not", "an", "object"]}
+    with pytest.raises(RecordError, match=r"^x\.json: not a run record \(config: not an object\)"):
+        RunRecord.from_dict(data, "x.json")
 
 
 def test_a_record_of_another_name_is_not_written(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 from rlbam.study import adaptive, claims, report, stats
 from rlbam.study.grid import StudyConfig, build_config, load_toml
-from run_records import make_record, run_dict, spec_for
+from run_records import make_record, spec_for
 
 SEEDS = 9
 # per (method, mode, tau): metric means; every run adds the same per-seed noise (so pairs are paired)
@@ -29,7 +29,7 @@ def make_run(method, mode, seed, values, tau=10, variant="", steps=None):
     steps = steps or [seed, 2, 3]
     spec = spec_for(method, mode, seed, variant=variant,
                     config={"train": {"exploration": {"mode": mode, "tau": tau}}})
-    return run_dict(method, mode, seed, spec=spec, metrics=metrics, generalisation={"first_gaze_accuracy": v["gen"]},
+    return make_record(method, mode, seed, spec=spec, metrics=metrics, generalisation={"first_gaze_accuracy": v["gen"]},
                     training={"episodes": 10000, "reset_episodes": resets, "mean_steps": v["train_steps"],
                               "success_rate": min(1.0, v["train_success"]), "steps": steps,
                               "success": [True] * len(steps), "epsilons": [1.0, 0.995, 0.99][:len(steps)],
@@ -124,7 +124,7 @@ def test_a_threshold_that_never_fires_is_recognised_as_eps():
     runs += [make_run("mol", "hab", s, BASE, tau=50, variant="tau50", steps=[3, 4, s]) for s in range(3)]
     q = question(adaptive.summary(runs), "T50")
     assert q["numbers"]["trained_as_eps"] is True and "never fires" in q["context"]
-    runs[-1]["training"]["steps"] = [3, 5, 2]
+    runs[-1].training.steps = [3, 5, 2]
     assert question(adaptive.summary(runs), "T50")["numbers"]["trained_as_eps"] is False
 
 
@@ -188,7 +188,7 @@ def test_store_records_the_variant(tmp_path):
     spec = next(s for s in StudyConfig(tau_sweep=(30,), seeds=(0,)).specs() if s.variant)
     store = RunStore(tmp_path)
     store.write(spec, make_record("mol", "hab", 0, spec=spec))
-    assert store.load(spec)["variant"] == "tau30" and store.record(spec).variant == "tau30"
+    assert store.read(spec).variant == "tau30"
     assert json.loads(store.path(spec).read_text())["variant"] == "tau30"
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from rlbam.reporting import paper
 from rlbam.study import claims, stats
 from rlbam.study.claims import FAILS, HOLDS, NOT_SIGNIFICANT, NOT_TESTABLE, ClaimData
+from run_records import make_record
 
 EPS_STEPS = [3.0, 3.2, 3.1, 3.3, 3.05, 3.15]
 FEWER_STEPS = [2.0, 2.1, 2.05, 2.2, 1.9, 2.15]  # paired with EPS_STEPS: lower by about 1 each
@@ -86,7 +87,8 @@ def vql_data(eps: dict[str, list[float]], hab: dict[str, list[float]]) -> ClaimD
     """VQL runs by seed with the given metric values (the equivalence tests read the runs)."""
     def runs(values: dict[str, list[float]]) -> dict:
         n = len(next(iter(values.values())))
-        return {seed: {"metrics": {k: v[seed] for k, v in values.items()}} for seed in range(n)}
+        return {seed: make_record("vql", "eps", seed, metrics={k: v[seed] for k, v in values.items()})
+                for seed in range(n)}
     return ClaimData(groups={("vql", "eps"): runs(eps), ("vql", "hab"): runs(hab)}, table_iv={}, table_v={"rows": []})
 
 

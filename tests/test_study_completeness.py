@@ -8,11 +8,14 @@ from rlbam.world.observation import scene_key
 from rlbam.reporting.document import Doc, render_markdown
 from rlbam.study import completeness
 from rlbam.learning.train_config import TrainConfig
+from run_records import make_record, spec_for
 
 
 def runs_of(seeds, methods=("dql", "vql", "mol")):
-    return [{"method": m, "mode": "eps", "seed": s, "config": {"train": TrainConfig(method=m, seed=s, episodes=10).to_dict()},
-             "training": {"stress_in_pool": ["s01-empty-room"] if s != 1 else []}} for s in seeds for m in methods]
+    def run(m, s):
+        spec = spec_for(m, "eps", s, config={"train": TrainConfig(method=m, seed=s, episodes=10).to_dict()})
+        return make_record(m, "eps", s, spec=spec, training={"stress_in_pool": ["s01-empty-room"] if s != 1 else []})
+    return [run(m, s) for s in seeds for m in methods]
 
 
 def test_the_key_overlap_counts_test_states_whose_key_a_training_frame_has_per_person_count():

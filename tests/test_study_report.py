@@ -5,13 +5,14 @@ from __future__ import annotations
 import html
 import json
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from rlbam.reporting import paper
 from rlbam.study import claims, figures, report
-from run_records import run_dict
+from run_records import make_record
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -67,7 +68,7 @@ def synthetic_study(seeds=9, episodes=400, configs=None, rng_seed=0):
             gen = {k: x for k, x in metrics.items() if k not in ("normalised_reward", "transfer_score")}
             gen["first_gaze_accuracy"] = v["gen"]
             r = int(round(v["resets"]))
-            runs.append(run_dict(method, mode, seed, metrics=metrics, generalisation=gen,
+            runs.append(make_record(method, mode, seed, metrics=metrics, generalisation=gen,
                                  training={"episodes": 10000, "reset_episodes": r, "reset_episodes_test": r // 2,
                                            "reset_episodes_fresh": r - r // 2, "total_resets": r, "epsilons": eps,
                                            "steps": [2] * episodes, "success": [True] * episodes, "mean_steps": 2.0},
@@ -101,8 +102,8 @@ def test_every_figure_is_a_valid_png(written):
 def test_zero_resets_are_plotted_plus_one(tmp_path):
     runs = synthetic_study(configs=[("dql", "hab"), ("vql", "hab")])
     for r in runs:
-        if r["method"] == "dql":
-            r["training"]["reset_episodes"] = 0
+        if r.method == "dql":
+            r.training.reset_episodes = 0
     assert _is_png(figures.fig6_resets(runs, tmp_path / "f6.png"))
 
 
@@ -224,15 +225,15 @@ def test_two_protocols_give_a_sensitivity_section_that_names_what_flips(tmp_path
     held = synthetic_study(seeds=4, rng_seed=1)
     seen = []
     for run in synthetic_study(seeds=4, rng_seed=2):
-        run = {**run, "protocol": "seen", "metrics": dict(run["metrics"])}
-        if run["method"] == "dql":  # under seen the test states are memorised: DQL succeeds always
-            run["metrics"]["success_rate"] = 1.0
+        run = replace(run, protocol="seen", evaluation=replace(run.evaluation, metrics=dict(run.evaluation.metrics)))
+        if run.method == "dql":  # under seen the test states are memorised: DQL succeeds always
+            run.evaluation.metrics["success_rate"] = 1.0
         else:  # and the tabular learners look far better
-            run["metrics"]["first_gaze_accuracy"] = 0.99
+            run.evaluation.metrics["first_gaze_accuracy"] = 0.99
         seen.append(run)
     for run in held:
-        if run["method"] == "dql":
-            run["metrics"]["success_rate"] = 0.9
+        if run.method == "dql":
+            run.evaluation.metrics["success_rate"] = 0.9
     config = {"protocol": ["held-out", "seen"]}
     md, _ = report.write_report(tmp_path, held + seen, BASELINES, config)
     text = md.read_text()

@@ -12,15 +12,17 @@ from rlbam.cli import app
 from rlbam.study.grid import StudyConfig, build_config, load_toml
 from rlbam.study.runner import plan_jobs, run_study
 from rlbam.files.run_store import RunStore
+from rlbam.files.run_record import RunRecord
 from run_records import make_record
 
 TINY = dict(methods=("dql", "vql", "mol"), modes=("eps", "hab"), seeds=(0,), episodes=40, iterations=1, heldout=0)
 
 
 def comparable(results):
-    """Run results without what legitimately differs between invocations (timing, hence the
-    hash that covers it)."""
-    return {r["hash"]: {k: v for k, v in r.items() if k not in ("timing", "results_hash")} for r in results}
+    """Run records (as run_study returns them, or run files' content) without what legitimately
+    differs between invocations (timing, hence the hash that covers it)."""
+    data = [r.to_dict() if isinstance(r, RunRecord) else r for r in results]
+    return {r["hash"]: {k: v for k, v in r.items() if k not in ("timing", "results_hash")} for r in data}
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +59,7 @@ def test_jobs_batch_dql_per_worker_and_the_tabular_runs_by_method():
 
 def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(reference, tmp_path):
     out, results = reference
-    assert len(results) == 6 and {r["method"] for r in results} == {"dql", "vql", "mol"}
+    assert len(results) == 6 and {r.method for r in results} == {"dql", "vql", "mol"}
     seen = []
     again = run_study(StudyConfig(**TINY), out, workers=2, progress=seen.append)
     assert seen[-1].skipped == 6 and comparable(again) == comparable(results)
@@ -141,10 +143,10 @@ def test_the_protocol_is_a_recorded_setting_of_every_run(reference, tmp_path):
     assert all(s.name.endswith("-" + s.protocol) for s in both)
     out, results = reference
     for r in results:  # every stored run says how it was trained and how it was scored
-        assert r["protocol"] == "held-out" and r["config"]["train"]["scenes"] == "sim"
-        assert r["config"]["train"]["pool_seed"] == r["seed"]
-        assert r["stress"]["overall"]["episodes"] == 51 and r["training"]["test_scene_episodes"] == 0
-        assert r["training"]["stress_in_pool"] == ["s01-empty-room"]
+        assert r.protocol == "held-out" and r.config["train"]["scenes"] == "sim"
+        assert r.config["train"]["pool_seed"] == r.seed
+        assert r.evaluation.stress["overall"]["episodes"] == 51 and r.training.test_scene_episodes == 0
+        assert r.training.stress_in_pool == ["s01-empty-room"]
     with pytest.raises(ValueError, match="protocol: must be a non-empty list of held-out, seen"):
         StudyConfig(**{**TINY, "protocol": ("mix",)})
     toml = tmp_path / "s.toml"

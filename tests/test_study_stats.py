@@ -11,7 +11,7 @@ from scipy import stats as sps
 
 from rlbam.reporting import paper
 from rlbam.study import baselines, claims, differences, stats, summary
-from run_records import make_record, run_dict
+from run_records import make_record
 
 # --------------------------------------------------------------------------- synthetic runs
 
@@ -58,7 +58,7 @@ def make_run(method, mode, seed, values, episodes=200):
     gen["first_gaze_accuracy"] = values["gen"]
     resets = int(values["resets"])
     eps = np.maximum(0.01, 0.995 ** np.arange(episodes))
-    return run_dict(method, mode, seed, metrics=metrics, generalisation=gen,
+    return make_record(method, mode, seed, metrics=metrics, generalisation=gen,
                     training={"episodes": 10000, "reset_episodes": resets, "reset_episodes_test": resets // 2,
                               "reset_episodes_fresh": resets - resets // 2, "total_resets": resets + resets // 3,
                               "epsilons": eps.tolist(), "steps": [2] * episodes, "success": [True] * episodes,
@@ -128,12 +128,12 @@ def test_table_ii_mean_sd_and_paper_beside():
     t2 = stats.table_ii(runs)
     assert [r["label"] for r in t2["rows"]] == ["DQL-EPS", "DQL-HAB", "VQL-EPS", "VQL-HAB", "MOL-EPS", "MOL-HAB"]
     r = next(r for r in t2["rows"] if r["label"] == "MOL-HAB")
-    steps = [x["metrics"]["avg_steps"] for x in runs if (x["method"], x["mode"]) == ("mol", "hab")]
+    steps = [x.evaluation.metrics["avg_steps"] for x in runs if (x.method, x.mode) == ("mol", "hab")]
     v = r["values"]["avg_steps"]
     assert v["n"] == 9 and v["mean"] == pytest.approx(np.mean(steps)) and v["sd"] == pytest.approx(np.std(steps, ddof=1))
     assert v["paper"] == paper.TABLE_II[("mol", "hab")]["steps"]
     assert r["values"]["certainty"]["paper"] is None  # the paper has no certainty column
-    gen = [x["generalisation"]["first_gaze_accuracy"] for x in runs if (x["method"], x["mode"]) == ("mol", "hab")]
+    gen = [x.evaluation.generalisation["first_gaze_accuracy"] for x in runs if (x.method, x.mode) == ("mol", "hab")]
     assert r["values"]["gen_first_gaze_accuracy"]["mean"] == pytest.approx(np.mean(gen))
     json.dumps(t2, allow_nan=False)
 
@@ -142,8 +142,8 @@ def test_table_iii_resets_ratio_share_and_paper():
     runs = make_study()
     t3 = stats.table_iii(runs)
     rows = {r["method"]: r for r in t3["rows"]}
-    dql = [x["training"]["reset_episodes"] for x in runs if (x["method"], x["mode"]) == ("dql", "hab")]
-    mol = [x["training"]["reset_episodes"] for x in runs if (x["method"], x["mode"]) == ("mol", "hab")]
+    dql = [x.training.reset_episodes for x in runs if (x.method, x.mode) == ("dql", "hab")]
+    mol = [x.training.reset_episodes for x in runs if (x.method, x.mode) == ("mol", "hab")]
     assert rows["dql"]["reset_episodes"]["mean"] == pytest.approx(np.mean(dql))
     assert rows["mol"]["ratio_to_dql"] == pytest.approx(np.mean(mol) / np.mean(dql))
     assert rows["mol"]["share"]["mean"] == pytest.approx(np.mean(mol) / 10000)
@@ -457,19 +457,22 @@ def test_paper_quoted_tables_are_complete():
 def test_training_values_are_read_from_the_record_fields():
     record = make_record("dql", "hab", 0, metrics={"first_gaze_accuracy": 0.9},
                          training={"reset_episodes": 7, "reset_episodes_fresh": 3, "epsilons": [1.0, 0.5]})
-    run = record.to_dict()
-    assert stats.training_value(run, "reset_episodes") == record.training.reset_episodes == 7
-    assert stats.training_value(run, "reset_episodes_fresh") == record.training.reset_episodes_fresh == 3
-    assert stats.training_series(run, "epsilons") == record.training.epsilons == [1.0, 0.5]
-    assert stats.metric_value(run, "first_gaze_accuracy") == record.evaluation.metrics["first_gaze_accuracy"]
-    assert stats.training_value({"training": None}, "reset_episodes") is None
-    assert stats.training_series(run, "thresholds") == []  # tau fixed: no series
+    assert stats.training_value(record, "reset_episodes") == record.training.reset_episodes == 7
+    assert stats.training_value(record, "reset_episodes_fresh") == record.training.reset_episodes_fresh == 3
+    assert stats.training_series(record, "epsilons") == record.training.epsilons == [1.0, 0.5]
+    assert stats.metric_value(record, "first_gaze_accuracy") == record.evaluation.metrics["first_gaze_accuracy"]
+    assert stats.training_value(make_record("dql", "hab", 0, training={"final_epsilon": None}), "final_epsilon") is None
+    assert stats.training_value(record, "no_such_field") is None
+    assert stats.training_series(record, "thresholds") == []  # tau fixed: no series
 
 
 def test_runs_scored_before_steps_counted_failures_are_read_in_todays_sense():
-    old = {"metrics": {"success_rate": 0.9, "avg_steps": 1.0}}  # success-only, as rlbam wrote it before
+    def scored(**metrics):
+        return make_record("dql", "eps", 0, metrics=metrics)
+
+    old = scored(success_rate=0.9, avg_steps=1.0)  # success-only, as rlbam wrote it before
     assert stats.metric_value(old, "avg_steps_success") == 1.0
     assert stats.metric_value(old, "avg_steps") == pytest.approx(0.9 * 1.0 + 0.1 * 50)
-    assert stats.metric_value({"metrics": {"success_rate": 0.0, "avg_steps": None}}, "avg_steps") == 50.0
-    new = {"metrics": {"success_rate": 0.9, "avg_steps": 5.9, "avg_steps_success": 1.0}}
+    assert stats.metric_value(scored(success_rate=0.0, avg_steps=None), "avg_steps") == 50.0
+    new = scored(success_rate=0.9, avg_steps=5.9, avg_steps_success=1.0)
     assert stats.metric_value(new, "avg_steps") == 5.9 and stats.metric_value(new, "avg_steps_success") == 1.0

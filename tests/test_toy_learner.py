@@ -113,9 +113,9 @@ def test_a_toy_learner_runs_a_two_seed_study_to_its_report(toy, tmp_path):
     assert study.to_dict()["toy"] == {"step": 0.3}
     assert StudyConfig.from_dict(study.to_dict()) == study
     results = run_study(study, tmp_path, workers=2)  # spawned workers: the registration travels with the jobs
-    assert sorted((r["method"], r["mode"], r["seed"]) for r in results) == [
+    assert sorted((r.method, r.mode, r.seed) for r in results) == [
         ("toy", "eps", 0), ("toy", "eps", 1), ("toy", "hab", 0), ("toy", "hab", 1)]
-    assert all(r["config"]["train"]["agent"]["step"] == 0.3 for r in results)
+    assert all(r.config["train"]["agent"]["step"] == 0.3 for r in results)
     assert len(RunStore(tmp_path).finished()) == 4
     md, _ = write_report(tmp_path, results, None, study.to_dict())
     text = Path(md).read_text()

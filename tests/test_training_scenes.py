@@ -252,7 +252,7 @@ def test_a_study_report_shows_the_training_scenes_the_draws_and_both_pools(tmp_p
     config = build_config("quick", seeds=(0,), episodes=60, methods=("vql",), iterations=1, heldout=40, draws=2,
                           protocol=("held-out", "held-out-2000"))
     runs = run_study(config, tmp_path, workers=1)
-    assert {r["protocol"] for r in runs} == {"held-out", "held-out-2000"}
+    assert {r.protocol for r in runs} == {"held-out", "held-out-2000"}
     base = baselines(iterations=1, heldout=40, draws=2)["policies"]
     md, _ = write_report(tmp_path, runs, base, config.to_dict())
     text = md.read_text()

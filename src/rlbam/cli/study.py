@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import typer
 from rich.markup import escape
@@ -22,6 +22,9 @@ from rlbam.cli.common import (
     console,
     out_error,
 )
+
+if TYPE_CHECKING:
+    from rlbam.files.run_record import RunRecord
 
 
 def print_warning(message: str) -> None:
@@ -259,7 +262,7 @@ def plot_command(
     from rlbam.study.figures import learning_curves
 
     kind = require_kind(target, "run-or-study", ("run", "study", "run-record"), "RUN_OR_STUDY")
-    runs: Sequence[Mapping[str, Any]]
+    runs: Sequence[RunRecord]
     try:
         if kind.kind == "study":
             from rlbam.study.runner import load_study
@@ -275,18 +278,19 @@ def plot_command(
                 f"Learning curves, protocol {main} (trailing mean of 100 episodes; mean ± 1 SD over seeds)")
         else:
             from rlbam.files import jsonio
-            from rlbam.files.run_record import V1_FORMAT, from_v1
+            from rlbam.files.run_record import V1_FORMAT, RunRecord, from_v1
             from rlbam.files.run_store import RunStore
 
             if kind.kind == "run":
                 runs = [RunStore(target).only()[1]]
             else:
                 record = jsonio.load(target)
-                runs = [from_v1(record, target) if isinstance(record, dict) and record.get("format") == V1_FORMAT
-                        else record]
+                if isinstance(record, dict) and record.get("format") == V1_FORMAT:
+                    record = from_v1(record, target)
+                runs = [RunRecord.from_dict(record, target)]  # RecordError (a ValueError) names the field
             default = (target if kind.kind == "run" else target.parent) / (
                 "learning_curves.png" if kind.kind == "run" else f"{target.stem}.learning_curves.png")
-            title = f"Learning curves of {runs[0].get('name') or target.stem} (trailing mean of 100 episodes)"
+            title = f"Learning curves of {runs[0].name or target.stem} (trailing mean of 100 episodes)"
     except (OSError, ValueError) as exc:
         exit_error(f"RUN_OR_STUDY: cannot read {target} ({exc})")
     if not runs:

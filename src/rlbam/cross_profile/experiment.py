@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from rlbam.files.checks import check_int
+from rlbam.files.run_record import RunRecord
 from rlbam.envs.gaze import GazeEnv
 from rlbam.world.observation import encode_scene
 from rlbam.world.profile_file import env_settings, resolve_profile, same_tables
@@ -349,7 +350,7 @@ def cross_matrix(config: ProfilesStudyConfig, out_dir: Path,
     for trained in profiles:
         store = RunStore(out_dir / slug(trained.name))
         for spec in config.study_config(trained).specs():
-            if store.load(spec) is None:
+            if not store.is_done(spec):
                 continue
             agent = load_learner(store.checkpoint_path(spec))
             for scored in profiles:
@@ -417,9 +418,9 @@ def policy_disagreement(rows: Sequence[Mapping[str, Any]], profiles: Sequence[Sa
 
 def run_profiles(config: ProfilesStudyConfig, out_dir: str | Path, *, workers: int | None = None,
                  progress: Callable[[str, Any], None] | None = None,
-                 warn: Callable[[str], None] | None = None) -> dict[str, list[dict[str, Any]]]:
-    """Run each profile's DQL study into ``out_dir/<profile>`` (each resumable, as ``rlbam study``);
-    ``progress(profile name, StudyProgress)``."""
+                 warn: Callable[[str], None] | None = None) -> dict[str, list[RunRecord]]:
+    """Run each profile's DQL study into ``out_dir/<profile>`` (each resumable, as ``rlbam study``):
+    {profile name: its run records}; ``progress(profile name, StudyProgress)``."""
     from rlbam.study.runner import run_study
 
     out_dir = Path(out_dir)

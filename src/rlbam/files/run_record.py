@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -215,6 +215,8 @@ class RunRecord:
             raise RecordError(f"{source}: not a run record (a JSON {type(data).__name__})")
         if data.get("format") != RUN_FORMAT:
             raise RecordError(f"{source}: format {data.get('format')!r}, expected {RUN_FORMAT!r}")
+        if "config" in data and not isinstance(data["config"], dict):
+            raise RecordError(f"{source}: not a run record (config: not an object)")
         try:
             evaluation = None
             if data.get("metrics") is not None:
@@ -229,6 +231,25 @@ class RunRecord:
             raise RecordError(f"{source}: not a run record (no field {exc})") from None
         except (TypeError, ValueError) as exc:
             raise RecordError(f"{source}: not a run record ({exc})") from None
+
+
+def value_at(record: Any, path: str) -> Any:
+    """The value at a dotted field path of a record, e.g. ``training.mean_steps`` or
+    ``evaluation.metrics.success_rate``: a record part's field by its name, an evaluation
+    block's entry by its key; None where a step is missing (an unscored run, an older record)."""
+    value = record
+    for name in path.split("."):
+        if isinstance(value, dict):
+            value = value.get(name)
+        elif is_dataclass(value) and not isinstance(value, type) and name in _field_names(type(value)):
+            value = getattr(value, name)
+        else:
+            return None
+    return value
+
+
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in fields(cls))
 
 
 def _fields(obj: Any) -> dict[str, Any]:
@@ -276,6 +297,8 @@ def from_v1(data: dict[str, Any], source: str | Path) -> dict[str, Any]:
     for key in ("final_epsilon", "final_tau", "learner", "resets", "test_scene", "returns"):
         t.setdefault(key, None)
     timing = dict(data.get("timing") or {})
+    if "wall_time_s" in t:  # some v1 study files kept their wall time with the training
+        timing.setdefault("wall_time_s", t.pop("wall_time_s"))
     for key in ("wall_time_s", "peak_memory_mb"):
         timing.setdefault(key, 0.0)
     for key in ("steps_per_s", "episodes_per_s", "evaluation_s"):
@@ -299,4 +322,4 @@ def _train_command(config: Any, out: Path) -> str:
 
 
 __all__ = ["EVALUATION_BLOCKS", "RESULTS_HASH", "RUN_FORMAT", "V1_FORMAT", "Evaluation", "RecordError", "RunRecord",
-           "Timing", "TrainingRecord", "content_hash", "from_v1", "results_hash", "run_name"]
+           "Timing", "TrainingRecord", "content_hash", "from_v1", "results_hash", "run_name", "value_at"]

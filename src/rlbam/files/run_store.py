@@ -79,10 +79,9 @@ class RunSpec:
         return f"{self.name}-{self.hash}"
 
 
-def spec_of(record: dict[str, Any]) -> RunSpec:
+def spec_of(record: RunRecord) -> RunSpec:
     """The spec a (read) record was made for."""
-    return RunSpec(record["method"], record["mode"], record["seed"], record["config"], record["protocol"],
-                   record.get("variant", ""))
+    return RunSpec(record.method, record.mode, record.seed, record.config, record.protocol, record.variant)
 
 
 class RunStore:
@@ -108,19 +107,13 @@ class RunStore:
         return self.agents_dir / f"{spec.stem}.npz"
 
     # -- reading ----------------------------------------------------------------------------
-    def load(self, spec: RunSpec) -> dict[str, Any] | None:
-        """The stored record of ``spec`` (its file's content, an ``rlbam-run/1`` study file
-        converted), or None when there is none or it cannot be trusted (unreadable, not a run
-        record, another config, results that do not match their hash; each such file is
-        recorded in :attr:`problems`)."""
+    def read(self, spec: RunSpec) -> RunRecord | None:
+        """The stored record of ``spec`` (an ``rlbam-run/1`` study file converted), or None when
+        there is none or it cannot be trusted (unreadable, not a run record, another config,
+        results that do not match their hash; each such file is recorded in :attr:`problems`)."""
         return self._read(self.path(spec), spec.hash)
 
-    def record(self, spec: RunSpec) -> RunRecord | None:
-        """:meth:`load` as a typed :class:`~rlbam.files.run_record.RunRecord`."""
-        data = self.load(spec)
-        return None if data is None else RunRecord.from_dict(data, self.path(spec))
-
-    def _read(self, path: Path, expected_hash: str | None) -> dict[str, Any] | None:
+    def _read(self, path: Path, expected_hash: str | None) -> RunRecord | None:
         try:
             data = jsonio.load(path)
         except FileNotFoundError:
@@ -138,30 +131,30 @@ class RunStore:
         try:
             if data["format"] == V1_FORMAT:
                 data = from_v1(data, path)
-            RunRecord.from_dict(data, path)  # every field there, of its type
+            record = RunRecord.from_dict(data, path)  # every field there, of its type
         except (RecordError, KeyError) as exc:
             return self._problem(path, str(exc).removeprefix(f"{path}: "))
         self.problems.pop(path, None)
-        return data
+        return record
 
-    def _problem(self, path: Path, reason: str) -> dict[str, Any] | None:
+    def _problem(self, path: Path, reason: str) -> RunRecord | None:
         """Note why ``path`` does not count (its run is then not done): its callers return None."""
         self.problems[path] = reason
         return None
 
     def is_done(self, spec: RunSpec) -> bool:
-        return self.load(spec) is not None
+        return self.read(spec) is not None
 
     def pending(self, specs: Iterable[RunSpec]) -> list[RunSpec]:
         return [s for s in specs if not self.is_done(s)]
 
-    def results(self, specs: Iterable[RunSpec]) -> list[dict[str, Any]]:
+    def records(self, specs: Iterable[RunSpec]) -> list[RunRecord]:
         """The stored records of the finished specs, in the specs' order."""
         out = []
         for spec in specs:
-            data = self.load(spec)
-            if data is not None:
-                out.append(data)
+            record = self.read(spec)
+            if record is not None:
+                out.append(record)
         return out
 
     def stale(self, specs: Iterable[RunSpec]) -> list[Path]:
@@ -171,22 +164,22 @@ class RunStore:
             return []
         return sorted(p for p in self.runs_dir.glob("*.json") if p.name not in wanted)
 
-    def finished(self) -> list[tuple[RunSpec, dict[str, Any]]]:
+    def finished(self) -> list[tuple[RunSpec, RunRecord]]:
         """Every trusted record in the directory, whatever grid it belongs to (a file whose
-        name is not its config's is a problem, as in :meth:`load`)."""
+        name is not its config's is a problem, as in :meth:`read`)."""
         out = []
         for path in sorted(self.runs_dir.glob("*.json")) if self.runs_dir.is_dir() else []:
-            data = self._read(path, None)
-            if data is None:
+            record = self._read(path, None)
+            if record is None:
                 continue
-            spec = spec_of(data)
+            spec = spec_of(record)
             if spec.filename != path.name:
                 self._problem(path, "its config does not match its name (edited)")
                 continue
-            out.append((spec, data))
+            out.append((spec, record))
         return out
 
-    def only(self) -> tuple[RunSpec, dict[str, Any]]:
+    def only(self) -> tuple[RunSpec, RunRecord]:
         """The one finished run of a training store (``rlbam train --out``): its spec and record.
 
         FileNotFoundError when it holds none; ValueError when it holds several (naming their

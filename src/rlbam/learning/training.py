@@ -563,9 +563,7 @@ def is_complete(out_dir: str | Path) -> bool:
 
 def load_record(out_dir: str | Path) -> RunRecord:
     """The run record of a training store's one finished run (:meth:`RunStore.only`)."""
-    store = RunStore(out_dir)
-    spec, data = store.only()
-    return RunRecord.from_dict(data, store.path(spec))
+    return RunStore(out_dir).only()[1]
 
 
 def load_agent(out_dir: str | Path) -> Learner:

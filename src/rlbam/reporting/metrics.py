@@ -5,7 +5,7 @@ comparison, the report, the figures, the paper comparison and the differences ne
 its key, its label, how many decimals it is shown with, whether higher or lower is better,
 the paper's Table II key (if the paper reports it), the Holm family of Table IV's HAB-vs-EPS
 tests it belongs to (``None``: not tested there), and where a run record holds it (its
-section and key). The modules that show metrics read the views below; none keeps its own list.
+field path). The modules that show metrics read the views below; none keeps its own list.
 """
 
 from __future__ import annotations
@@ -31,8 +31,10 @@ class Metric:
             when the paper does not report it.
         family: the Holm family of Table IV it is tested in (:data:`TABLE_IV`), None when Table
             IV leaves it out (the training figures).
-        source: (section, key) of the run record that holds it: ``metrics`` (the test set's
-            scores), ``generalisation`` (fresh held-out scenes) or ``training`` (the totals).
+        source: its field path in a run record (rlbam.files.run_record.RunRecord, read with
+            ``value_at``): ``evaluation.metrics.KEY`` (the test set's scores, the default),
+            ``evaluation.generalisation.KEY`` (fresh held-out scenes) or ``training.FIELD``
+            (the training totals).
         table_ii: shown in Table II (mean +- SD per configuration).
     """
 
@@ -42,14 +44,14 @@ class Metric:
     better: Literal["higher", "lower"]
     paper_key: str | None = None
     family: str | None = TABLE_IV
-    source: tuple[str, str] = ("metrics", "")
+    source: str = ""
     table_ii: bool = True
 
     def __post_init__(self) -> None:
         if self.better not in ("higher", "lower"):
             raise ValueError(f"better: must be 'higher' or 'lower' (got {self.better!r}) for metric {self.key!r}")
-        if not self.source[1]:
-            object.__setattr__(self, "source", (self.source[0], self.key))
+        if not self.source:
+            object.__setattr__(self, "source", f"evaluation.metrics.{self.key}")
 
     @property
     def lower_is_better(self) -> bool:
@@ -68,14 +70,14 @@ TABLE: tuple[Metric, ...] = (
     Metric("transfer_score", "Transfer score", 3, "higher", paper_key="transfer"),
     Metric("normalised_reward", "Normalised reward", 3, "higher"),
     Metric("gen_first_gaze_accuracy", "Generalisation first-gaze accuracy", 3, "higher",
-           source=("generalisation", "first_gaze_accuracy")),
+           source="evaluation.generalisation.first_gaze_accuracy"),
     # from training: the paper does not say whether its step figures are test or training
     # episode lengths, so Table II shows both; not in Table IV's family
-    Metric("train_mean_steps", "Training episode length", 2, "lower", family=None, source=("training", "mean_steps")),
+    Metric("train_mean_steps", "Training episode length", 2, "lower", family=None, source="training.mean_steps"),
     # the adaptive-habituation comparison's (docs/design.md#adaptive-habituation)
     Metric("train_success_rate", "Training success rate", 3, "higher", family=None,
-           source=("training", "success_rate"), table_ii=False),
-    Metric("reset_episodes", "Reset episodes / run", 1, "lower", family=None, source=("training", "reset_episodes"),
+           source="training.success_rate", table_ii=False),
+    Metric("reset_episodes", "Reset episodes / run", 1, "lower", family=None, source="training.reset_episodes",
            table_ii=False),
 )
 BY_KEY: dict[str, Metric] = {m.key: m for m in TABLE}
@@ -104,8 +106,8 @@ DECIMALS: dict[str, int] = {m.key: m.decimals for m in TABLE}
 LOWER_IS_BETTER: frozenset[str] = frozenset(m.key for m in TABLE if m.lower_is_better)
 #: {key: the paper's Table II key} of the metrics the paper reports, in order.
 PAPER_KEYS: dict[str, str] = {m.key: m.paper_key for m in TABLE if m.paper_key is not None}
-#: {key: (section, key)}: where a run record holds each metric.
-SOURCES: dict[str, tuple[str, str]] = {m.key: m.source for m in TABLE}
+#: {key: field path}: where a run record holds each metric.
+SOURCES: dict[str, str] = {m.key: m.source for m in TABLE}
 
 
 __all__ = ["BY_KEY", "DECIMALS", "LOWER_IS_BETTER", "Metric", "PAPER_KEYS", "SOURCES", "TABLE", "TABLE_II_TRAINING",

@@ -50,6 +50,7 @@ from typing import Any
 
 from statsmodels.stats.multitest import multipletests
 
+from rlbam.files.run_record import RunRecord
 from rlbam.learning.exploration import ADAPTIVE_FIELDS
 from rlbam.reporting import metrics as metric_table
 from rlbam.reporting.numbers import fmt_num
@@ -71,39 +72,39 @@ TABLE_KEYS = ("reset_episodes", "train_success_rate", "train_mean_steps", "succe
 # ----------------------------------------------------------------------------- runs
 
 
-def is_sweep(run: Mapping[str, Any]) -> bool:
+def is_sweep(run: RunRecord) -> bool:
     """A run of the tau sweep (its record names a ``variant``), not of the grid."""
-    return bool(run.get("variant"))
+    return bool(run.variant)
 
 
-def split_sweep(runs: Iterable[Mapping[str, Any]]) -> tuple[list[Mapping[str, Any]], list[Mapping[str, Any]]]:
+def split_sweep(runs: Iterable[RunRecord]) -> tuple[list[RunRecord], list[RunRecord]]:
     """(the grid's runs, the tau sweep's runs)."""
-    grid: list[Mapping[str, Any]] = []
-    sweep: list[Mapping[str, Any]] = []
+    grid: list[RunRecord] = []
+    sweep: list[RunRecord] = []
     for run in runs:
         (sweep if is_sweep(run) else grid).append(run)
     return grid, sweep
 
 
-def run_tau(run: Mapping[str, Any]) -> int | None:
+def run_tau(run: RunRecord) -> int | None:
     """The fixed tau a run was configured with (AHAB: its starting tau)."""
     try:
-        return int(run["config"]["train"]["exploration"]["tau"])
+        return int(run.config["train"]["exploration"]["tau"])
     except (KeyError, TypeError, ValueError):
         return None
 
 
-def value(run: Mapping[str, Any], key: str) -> float | None:
+def value(run: RunRecord, key: str) -> float | None:
     """A run's value for a key of :data:`KEYS` (where the metric table's ``source`` says)."""
     return stats.metric_value(run, key)
 
 
-def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str) -> dict[Any, float]:
+def series(by_seed: Mapping[Any, RunRecord], key: str) -> dict[Any, float]:
     """{seed: value} of a key of :data:`KEYS` over runs (stats.series with this module's reader)."""
     return stats.series(by_seed, key, value)
 
 
-def tau_trace(run: Mapping[str, Any]) -> dict[str, float | None]:
+def tau_trace(run: RunRecord) -> dict[str, float | None]:
     """An AHAB run's tau: mean over its episodes, final, highest (None when not recorded)."""
     taus = stats.training_series(run, "thresholds")
     if not taus:
@@ -111,15 +112,15 @@ def tau_trace(run: Mapping[str, Any]) -> dict[str, float | None]:
     return {"mean": sum(taus) / len(taus), "final": float(taus[-1]), "max": float(max(taus))}
 
 
-def configurations(grid: Sequence[Mapping[str, Any]], sweep: Sequence[Mapping[str, Any]] = ()) -> dict[str, dict[str, Any]]:
+def configurations(grid: Sequence[RunRecord], sweep: Sequence[RunRecord] = ()) -> dict[str, dict[str, Any]]:
     """{label: {method, mode, tau, runs by seed}}: EPS, HAB at the grid's tau, HAB at each swept
     tau, AHAB, per method (those with runs)."""
     groups = stats.group_runs(grid)
-    swept: dict[tuple[str, int], dict[Any, Mapping[str, Any]]] = {}
+    swept: dict[tuple[str, int], dict[Any, RunRecord]] = {}
     for run in sweep:
         tau = run_tau(run)
         if tau is not None:
-            swept.setdefault((str(run["method"]).lower(), tau), {}).setdefault(run.get("seed"), run)
+            swept.setdefault((run.method.lower(), tau), {}).setdefault(run.seed, run)
     out: dict[str, dict[str, Any]] = {}
     for method in stats.methods_in(groups) + sorted({m for m, _ in swept} - set(stats.methods_in(groups))):
         hab = groups.get((method, "hab"), {})
@@ -253,7 +254,7 @@ def _part(row: Mapping[str, Any] | None, cand: str, ref: str, key: str, kind: st
     return {"part": name, "verdict": verdict, "evidence": f"{name}: {_evidence(row, key)}"}
 
 
-def _harm_rows(grid: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], Mapping[str, Any]]:
+def _harm_rows(grid: Sequence[RunRecord]) -> dict[tuple[str, str], Mapping[str, Any]]:
     """HAB vs EPS per method: Table IV's test, the training episode length added to its family."""
     iv = stats.table_iv(grid, metrics=list(stats.METRICS) + ["train_mean_steps"])
     return {(r["method"], r["metric"]): r for r in iv["rows"]}
@@ -299,7 +300,7 @@ def _rescue(qid: str, text: str, method: str, cand: str, configs: Mapping[str, A
     return claim
 
 
-def _same_training(cand: Mapping[Any, Mapping[str, Any]], eps: Mapping[Any, Mapping[str, Any]]) -> bool:
+def _same_training(cand: Mapping[Any, RunRecord], eps: Mapping[Any, RunRecord]) -> bool:
     """Every candidate run has no reset and the same per-episode steps and epsilons as EPS's run of its seed."""
     if not cand or set(cand) - set(eps):
         return False
@@ -338,7 +339,7 @@ def _keep(qid: str, configs: Mapping[str, Any], table: Mapping[str, Any],
     return claim
 
 
-def questions(grid: Sequence[Mapping[str, Any]], configs: Mapping[str, Any], ahab: Mapping[str, Any],
+def questions(grid: Sequence[RunRecord], configs: Mapping[str, Any], ahab: Mapping[str, Any],
               sweep: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The paper's question about habituation's threshold, answered with verdicts (module doc)."""
     harm = _harm_rows(grid)
@@ -355,17 +356,17 @@ def questions(grid: Sequence[Mapping[str, Any]], configs: Mapping[str, Any], aha
     return out
 
 
-def summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
+def summary(runs: Sequence[RunRecord]) -> dict[str, Any] | None:
     """Everything above for one protocol's runs (grid and sweep); None without AHAB or sweep runs."""
     grid, sweep = split_sweep(runs)
-    if not sweep and not any(str(r.get("mode", "")).lower() == "ahab" for r in grid):
+    if not sweep and not any(r.mode.lower() == "ahab" for r in grid):
         return None
     configs = configurations(grid, sweep)
     ahab, swept = ahab_tests(configs), sweep_tests(configs)
-    first = next((r for r in grid if str(r.get("mode", "")).lower() == "ahab"), None)
+    first = next((r for r in grid if r.mode.lower() == "ahab"), None)
     settings = None
     if first is not None:
-        exploration = (first.get("config") or {}).get("train", {}).get("exploration") or {}
+        exploration = first.config.get("train", {}).get("exploration") or {}
         settings = {k: exploration.get(k) for k in ("tau", *ADAPTIVE_FIELDS)}
     return {
         "settings": settings,

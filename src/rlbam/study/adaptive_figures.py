@@ -4,18 +4,19 @@ reset episodes per run (HAB at each tau, AHAB)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib import rc_context
 
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting.figure_style import STYLE
 from rlbam.study import adaptive, stats
 from rlbam.study.figures import MAX_POINTS, block_means, color, new_figure, save_figure, seeds_text, shade
 
-Runs = Sequence[Mapping[str, Any]]
+Runs = Sequence[RunRecord]
 
 
 def tau_curves(runs: Runs) -> dict[str, dict[str, Any]]:

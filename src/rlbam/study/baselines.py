@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rlbam.files.run_record import RunRecord, value_at
 from rlbam.reporting import paper
 from rlbam.study.stats import configs_in, describe, group_runs, label, num, steps_of
 
@@ -64,7 +65,7 @@ def baselines_table(baselines: Mapping[str, Any] | None) -> dict[str, Any]:
     return {"rows": rows}
 
 
-def stress_table(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def stress_table(runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """First-gaze accuracy on the stress set per deciding factor: every configuration (mean +- SD
     over seeds) and the baselines (one evaluation each)."""
     from rlbam.world.data import DECIDERS, load_test_states
@@ -84,7 +85,7 @@ def stress_table(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any]
         if not by_seed:
             continue
         rows.append({"label": label(method, mode), "n": len(by_seed),
-                     "values": {f: describe(value(r.get("stress"), f) for r in by_seed.values()) for f in factors}})
+                     "values": {f: describe(value(value_at(r, "evaluation.stress"), f) for r in by_seed.values()) for f in factors}})
     for name in BASELINES:
         block = _baseline_block(baselines, name, "stress")
         if block is not None:

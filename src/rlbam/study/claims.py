@@ -55,6 +55,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting import paper
 from rlbam.reporting.numbers import fmt_num, p_equals, p_text, paper_p
 from rlbam.study import stats
@@ -208,13 +209,13 @@ class ClaimData:
     """What the claims are tested on: the runs by configuration and seed, Table IV's rows by
     (method, metric), Table V and the baselines."""
 
-    groups: Mapping[tuple[str, str], Mapping[Any, Mapping[str, Any]]]
+    groups: Mapping[tuple[str, str], Mapping[Any, RunRecord]]
     table_iv: Mapping[tuple[str, str], Mapping[str, Any]]
     table_v: Mapping[str, Any]
     baselines: Mapping[str, Any] | None = None
 
     @classmethod
-    def of(cls, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None,
+    def of(cls, runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None,
            tables: Mapping[str, Any] | None = None) -> ClaimData:
         """From the runs; ``tables`` may hold already computed ``table_iv`` / ``table_v`` of them."""
         tables = tables or {}
@@ -222,7 +223,7 @@ class ClaimData:
         return cls(groups=stats.group_runs(runs), table_iv={(r["method"], r["metric"]): r for r in iv["rows"]},
                    table_v=tables.get("table_v") or stats.table_v(runs), baselines=baselines)
 
-    def runs(self, method: str, mode: str) -> Mapping[Any, Mapping[str, Any]]:
+    def runs(self, method: str, mode: str) -> Mapping[Any, RunRecord]:
         return self.groups.get((method, mode), {})
 
     def values(self, method: str, mode: str, key: str) -> list[float]:
@@ -245,12 +246,12 @@ def dql_perfect_success(data: ClaimData) -> dict[str, Any]:
         rates = [stats.metric_value(r, "success_rate") for r in by_seed.values()]
         failed = 0
         for r in by_seed.values():
-            m = r.get("metrics") or {}
+            m = stats.scores(r)
             stuck = num(m.get("stuck"))
             if stuck is None and num(m.get("success_rate")) is not None and num(m.get("episodes")):
                 stuck = round((1 - m["success_rate"]) * m["episodes"])
             failed += int(stuck or 0)
-        episodes = sum(int(num((r.get("metrics") or {}).get("episodes")) or 0) for r in by_seed.values())
+        episodes = sum(int(num(stats.scores(r).get("episodes")) or 0) for r in by_seed.values())
         ok = all(x is not None and x >= 1.0 for x in rates) and failed == 0
         st = describe(rates)
         numbers[mode] = {"runs": len(by_seed), "episodes": episodes, "failed_episodes": failed,
@@ -457,7 +458,7 @@ CLAIMS: tuple[Callable[[ClaimData], dict[str, Any]], ...] = (
 )
 
 
-def claims(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None, *,
+def claims(runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None, *,
            tables: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every claim of :data:`CLAIMS` with its verdict (rules: module docstring).
 

@@ -18,17 +18,18 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.study import stats
 
 TABULAR = ("vql", "mol")
 
 
-def stress_in_pool(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def stress_in_pool(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """Per stress state in any run's pool: how many runs have it there, of the runs with a record."""
-    counted = [r for r in runs if isinstance((r.get("training") or {}).get("stress_in_pool"), list)]
+    counted = [r for r in runs if isinstance(r.training.stress_in_pool, list)]
     states: dict[str, int] = {}
     for run in counted:
-        for sid in run["training"]["stress_in_pool"]:
+        for sid in run.training.stress_in_pool:
             states[sid] = states.get(sid, 0) + 1
     return {"runs": len(counted), "states": dict(sorted(states.items()))}
 
@@ -50,7 +51,7 @@ def _pool_keys(train_json: str) -> frozenset[Any]:
     return frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
 
 
-def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> dict[str, Any]:
+def key_overlap(runs: Sequence[RunRecord], test_set: str = "test") -> dict[str, Any]:
     """Test states whose tabular key is also a training frame's, per person bucket, over the
     distinct training pools of the paper's methods' runs (one per seed, shared by the methods)."""
     from rlbam.world.data import PERSON_BUCKETS, load_test_states
@@ -61,12 +62,12 @@ def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> di
     states = load_test_states(name=test_set)
     pools: dict[str, Mapping[str, Any]] = {}
     for run in runs:
-        train = ((run.get("config") or {}).get("train") or {})
-        if str(run.get("method", "")).lower() not in stats.METHODS or not train:
+        train = run.config.get("train") or {}
+        if run.method.lower() not in stats.METHODS or not train:
             continue
         pool = {k: train.get(k) for k in ("scenes", "protocol", "pool_seed", "seed", "env")}
         pool["method"] = "dql"  # the pool is the same for every method of a seed; DQL's env is the scalar one
-        pools.setdefault(json.dumps(pool, sort_keys=True, default=str), {**train, "method": run.get("method")})
+        pools.setdefault(json.dumps(pool, sort_keys=True, default=str), {**train, "method": run.method})
     per_pool: list[dict[str, Any]] = []
     notes: list[str] = []
     for train in pools.values():
@@ -90,7 +91,7 @@ def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> di
             "overall": stats.describe(totals), "per_pool": per_pool, "notes": notes}
 
 
-def completeness(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def completeness(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """Everything of this module for one protocol's runs (``statistics.json``'s ``completeness``)."""
     return {"stress_in_pool": stress_in_pool(runs), "key_overlap": key_overlap(runs)}
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from rlbam.files.run_record import RunRecord, value_at
 from rlbam.reporting.document import Doc, Heading, Para, Table
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_pct
 from rlbam.study import protocols, stats
@@ -50,10 +51,10 @@ def _mean_se(values: Sequence[float]) -> dict[str, Any]:
     return {"mean": float(np.mean(vals)), "se": se, "n": len(vals)}
 
 
-def _draws_of(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
+def _draws_of(runs: Sequence[RunRecord]) -> dict[str, Any] | None:
     """Mean ± SE over the K draws of each draw's first-gaze accuracy averaged over ``runs``
     (overall and per factor); None when no run holds draws."""
-    per_run = [r["draws"]["per_draw"] for r in runs if _get(r, "draws", "per_draw")]
+    per_run = [p for r in runs if (p := value_at(r, "evaluation.draws.per_draw"))]
     if not per_run:
         return None
     k = min(len(p) for p in per_run)
@@ -72,7 +73,7 @@ def _draws_of(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
     return out
 
 
-def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None,
+def summary(runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None,
             order: Sequence[str] = ()) -> dict[str, Any]:
     """Everything the three sections show (also what ``statistics.json`` keeps under ``coverage``)."""
     from rlbam.world.data import load_test_states
@@ -93,24 +94,24 @@ def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | No
             mode = next(mode for m, mode in groups if m == method)
             seed = sorted(groups[(method, mode)], key=stats.seed_key)[0]
             run = groups[(method, mode)][seed]
-            d = _get(run, "training", "distribution")
+            d = run.training.distribution
             if d:
-                dist_rows.append({"run": run.get("name") or f"{method}-{mode}-s{seed}", "method": method,
+                dist_rows.append({"run": run.name or f"{method}-{mode}-s{seed}", "method": method,
                                   "distribution": d})
         distributions[p] = dist_rows
         rows, drows = [], []
         for (method, mode), by_seed in groups.items():
             group = list(by_seed.values())
             row = {"label": stats.label(method, mode), "n": len(group),
-                   "test": _mean_sd([_get(r, "metrics", "first_gaze_accuracy") for r in group]),
-                   "stress": _mean_sd([_get(r, "stress", "overall", "first_gaze_accuracy") for r in group])}
+                   "test": _mean_sd([value_at(r, "evaluation.metrics.first_gaze_accuracy") for r in group]),
+                   "stress": _mean_sd([value_at(r, "evaluation.stress.overall.first_gaze_accuracy") for r in group])}
             for f in STRESS_FACTORS:
-                row[f"stress_{f}"] = _mean_sd([_get(r, "stress", "by_decided_by", f, "first_gaze_accuracy") for r in group])
-            row["draws"] = _mean_sd([_get(r, "draws", "first_gaze_accuracy", "mean") for r in group])
+                row[f"stress_{f}"] = _mean_sd([value_at(r, f"evaluation.stress.by_decided_by.{f}.first_gaze_accuracy") for r in group])
+            row["draws"] = _mean_sd([value_at(r, "evaluation.draws.first_gaze_accuracy.mean") for r in group])
             for bucket in ("3", "4-6"):
-                row[f"fresh_{bucket}"] = _mean_sd([_get(r, "generalisation", "by_persons", bucket, "first_gaze_accuracy")
+                row[f"fresh_{bucket}"] = _mean_sd([value_at(r, f"evaluation.generalisation.by_persons.{bucket}.first_gaze_accuracy")
                                                   for r in group])
-            row["fresh"] = _mean_sd([_get(r, "generalisation", "first_gaze_accuracy") for r in group])
+            row["fresh"] = _mean_sd([value_at(r, "evaluation.generalisation.first_gaze_accuracy") for r in group])
             rows.append(row)
             dr = _draws_of(group)
             if dr:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting.numbers import fmt_num, p_equals, paper_p, printed_decimals
 from rlbam.study import stats
 from rlbam.study.baselines import baselines_table
@@ -19,7 +20,7 @@ from rlbam.reporting.metrics import TESTED as METRICS
 from rlbam.study.stats import ALPHA, METHOD_NAMES, MODE_NAMES, label
 
 
-def differences(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None, *,
+def differences(runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None, *,
                 tables: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """Every difference from the paper (module docstring); each item has ``text``, worded as a
     finding. ``tables`` may hold already computed tables II-V of the same runs."""

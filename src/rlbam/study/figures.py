@@ -1,4 +1,4 @@
-"""Figures 2-7 of the paper, drawn from stored run results (matplotlib, Agg, object API, PNG).
+"""Figures 2-7 of the paper, drawn from stored run records (matplotlib, Agg, object API, PNG).
 
 One colour per method (DQL blue, VQL orange, MOL green); EPS is the solid colour, HAB a lighter
 shade of it with hatching (bars) or a diamond marker (Fig. 7). Error bars are +-1 SD over the
@@ -23,6 +23,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.agents.registry import SpecField
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting import metrics as metric_table
 from rlbam.reporting import paper
 from rlbam.reporting.figure_style import DPI, STYLE
@@ -36,7 +37,7 @@ OTHER_COLOR = "#7f7f7f"  # a method no learner of the registry names
 HAB_HATCH = "///"
 MAX_POINTS = 500  # Fig. 5: at most this many points per curve (block means)
 
-Runs = Sequence[Mapping[str, Any]]
+Runs = Sequence[RunRecord]
 
 
 def color(method: str) -> str:
@@ -428,7 +429,7 @@ def _trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)
 
 
-def run_series(run: Mapping[str, Any]) -> dict[str, np.ndarray]:
+def run_series(run: RunRecord) -> dict[str, np.ndarray]:
     """A run's per-episode series for learning curves: first decision correct (success in one
     step), steps, epsilon; from a run record (a study's or rlbam train's: docs/design.md#run-records)."""
     success = np.asarray(stats.training_series(run, "success"), dtype=bool)
@@ -443,9 +444,7 @@ def learning_curve_data(runs: Runs, window: int = LEARNING_WINDOW) -> dict[tuple
     """Per (method, mode) and series: episode, mean and SD over seeds of the trailing mean."""
     groups: dict[tuple[Any, Any], list[dict[str, np.ndarray]]] = {}  # (method, mode), as the record names them
     for run in runs:
-        method = run.get("method") or (run.get("config") or {}).get("method")
-        mode = run.get("mode") or (run.get("config") or {}).get("mode")
-        groups.setdefault((method, mode), []).append(run_series(run))
+        groups.setdefault((run.method, run.mode), []).append(run_series(run))
     out: dict[tuple[str, str], dict[str, Any]] = {}
     for key, series in groups.items():
         curves: dict[str, Any] = {"runs": len(series)}

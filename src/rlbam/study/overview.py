@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting import paper
 from rlbam.study import claims, stats
 
@@ -26,17 +27,17 @@ EQUIVALENT = "equivalent"
 COUNTED = (claims.HOLDS, EQUIVALENT, claims.NOT_SIGNIFICANT, claims.FAILS, claims.INCONCLUSIVE, claims.NOT_TESTABLE)
 
 
-def _train_config(run: Mapping[str, Any]) -> Mapping[str, Any]:
-    return ((run.get("config") or {}).get("train") or {}) if isinstance(run.get("config"), Mapping) else {}
+def _train_config(run: RunRecord) -> Mapping[str, Any]:
+    return run.config.get("train") or {}
 
 
-def scale(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def scale(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """Seeds per configuration, training and test episodes per run, and whether that is the
     paper's scale (at least its seeds, training episodes and test episodes)."""
     groups = stats.group_runs(runs)
     seeds = min((len(by_seed) for by_seed in groups.values()), default=0)
     train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
-    test = sorted({int(v) for r in runs if (v := stats.num((r.get("metrics") or {}).get("episodes"))) is not None})
+    test = sorted({int(v) for r in runs if (v := stats.num(stats.scores(r).get("episodes"))) is not None})
     at_paper = (bool(runs) and seeds >= paper.SEEDS and min(train, default=0) >= paper.TRAINING_EPISODES
                 and min(test, default=0) >= paper.TEST_EPISODES)
     return {"seeds": seeds, "training_episodes": train, "test_episodes": test, "paper_scale": at_paper,
@@ -44,7 +45,7 @@ def scale(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                       "test_episodes": paper.TEST_EPISODES}}
 
 
-def sources(runs: Sequence[Mapping[str, Any]], config: Any = None) -> dict[str, Any]:
+def sources(runs: Sequence[RunRecord], config: Any = None) -> dict[str, Any]:
     """Where the runs' scenes and saliency tables came from: the simulator or a scene file (its
     name, path and split), the paper's profile or a lab's (its name)."""
     cfg = config if isinstance(config, Mapping) else {}
@@ -151,7 +152,7 @@ def largest_differences(diffs: Sequence[Mapping[str, Any]], sc: Mapping[str, Any
              "reasons": likely_reasons(d, sc, src)} for _, d in ranked]
 
 
-def overview(runs: Sequence[Mapping[str, Any]], results: Mapping[str, Any], config: Any = None) -> dict[str, Any]:
+def overview(runs: Sequence[RunRecord], results: Mapping[str, Any], config: Any = None) -> dict[str, Any]:
     """The summary of one protocol's runs and their :func:`rlbam.study.summary.summary`."""
     sc = scale(runs)
     src = sources(runs, config)

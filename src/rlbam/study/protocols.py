@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.study import stats
 
 DEFAULT_PROTOCOL = "held-out"
@@ -16,14 +17,14 @@ PROTOCOL_NAMES = {
 }
 
 
-def protocol_of(run: Mapping[str, Any]) -> str:
+def protocol_of(run: RunRecord) -> str:
     """The protocol a run was trained under (its record's ``protocol``)."""
-    return str(run.get("protocol") or DEFAULT_PROTOCOL)
+    return run.protocol or DEFAULT_PROTOCOL
 
 
-def split(runs: Iterable[Mapping[str, Any]], order: Sequence[str] = ()) -> dict[str, list[Mapping[str, Any]]]:
+def split(runs: Iterable[RunRecord], order: Sequence[str] = ()) -> dict[str, list[RunRecord]]:
     """{protocol: runs}, protocols in ``order`` first (those with runs), then any other."""
-    out: dict[str, list[Mapping[str, Any]]] = {p: [] for p in order}
+    out: dict[str, list[RunRecord]] = {p: [] for p in order}
     for run in runs:
         out.setdefault(protocol_of(run), []).append(run)
     return {p: rs for p, rs in out.items() if rs}

@@ -17,6 +17,7 @@ from typing import Any
 
 from rlbam.reporting import paper
 from rlbam.files.atomic_io import write_json
+from rlbam.files.run_record import RunRecord
 from rlbam.reporting.document import Banner, Bullets, Doc, Heading, Para, Table, relative_image, write_documents
 from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct, fmt_quoted
 from rlbam.reporting.provenance import code_version, describe_numerics
@@ -48,7 +49,7 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
     return [(prefix.rstrip("."), text)]
 
 
-def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, issues: list[str],
+def _config_section(doc: Doc, runs: Sequence[RunRecord], config: Any, issues: list[str],
                     src: Mapping[str, Any] | None = None) -> None:
     groups = stats.group_runs(runs)  # every protocol together: methods, modes and seeds present
     methods = sorted({m for m, _ in groups}, key=lambda m: (stats.METHODS + (m,)).index(m))
@@ -60,10 +61,8 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
     n_runs = len(runs)
     expected *= max(1, len(protocols.split(runs)))
     train = sorted({int(v) for r in runs if (v := stats.training_value(r, "episodes")) is not None})
-    tests = sorted({int(v) for r in runs if (v := stats.num((r.get("metrics") or {}).get("episodes"))) is not None})
-    # the runs keep their wall time under "timing" (older records: under "training")
-    wall = [v for r in runs if (v := stats.num((r.get("timing") or {}).get("wall_time_s"))
-                                 or stats.training_value(r, "wall_time_s")) is not None]
+    tests = sorted({int(v) for r in runs if (v := stats.num(stats.scores(r).get("episodes"))) is not None})
+    wall = [v for r in runs if (v := stats.num(r.timing.wall_time_s))]  # a 0 s (unknown) wall time left out
     version = code_version()
     code = f"rlbam {version['version']}"
     if version["commit"]:
@@ -100,13 +99,13 @@ def _config_section(doc: Doc, runs: Sequence[Mapping[str, Any]], config: Any, is
         doc.add(Para("No study configuration was given."))
 
 
-def _numerics_row(runs: Sequence[Mapping[str, Any]]) -> str:
+def _numerics_row(runs: Sequence[RunRecord]) -> str:
     """What computed the runs (numpy, BLAS and its kernel, torch, CPU), from their records: one
     line when every run says the same, else each with its count (numbers are bit-identical only
     on one kernel and build: docs/design.md#identical-numbers)."""
     counts: dict[str, int] = {}
     for r in runs:
-        numerics = (r.get("provenance") or {}).get("numerics")
+        numerics = (r.provenance or {}).get("numerics")
         key = describe_numerics(numerics) if numerics else "not recorded (an older run record)"
         counts[key] = counts.get(key, 0) + 1
     if len(counts) <= 1:
@@ -115,9 +114,9 @@ def _numerics_row(runs: Sequence[Mapping[str, Any]]) -> str:
         " (runs computed under different numeric stacks may differ in their last bits)"
 
 
-def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[Mapping[str, Any]], protocol: str,
+def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[RunRecord], protocol: str,
                       random_success: float | None = None) -> None:
-    counts = sorted({int(r["metrics"]["episodes"]) for r in runs if r.get("metrics", {}).get("episodes")})
+    counts = sorted({int(v) for r in runs if (v := stats.num(stats.scores(r).get("episodes")))})
     episodes = " or ".join(f"{n:,}" for n in counts) or "the"
     doc.add(Heading(2, "2. Table II: results per method and mode"),
             Para("Mean ± SD (ddof = 1) over the seeds; *paper* is the paper's Table II mean (over 1,020 test "
@@ -471,7 +470,7 @@ def _differences_section(doc: Doc, diffs: Sequence[Mapping[str, Any]], ov: Mappi
 # ----------------------------------------------------------------------------- the summary
 
 
-def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None, config: Any,
+def build(study_dir: Path, runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None, config: Any,
           summaries: Mapping[str, Mapping[str, Any]], figs: Mapping[str, Path],
           adaptive_summary: Mapping[str, Any] | None = None, adaptive_figs: Mapping[str, Path] | None = None,
           coverage_summary: Mapping[str, Any] | None = None) -> Doc:
@@ -515,7 +514,7 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
     return doc
 
 
-def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None,
+def write_report(study_dir: str | Path, runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None,
                  config: Any = None) -> tuple[Path, Path]:
     """Write ``report.md``, ``report.html``, ``statistics.json`` and ``figures/`` into ``study_dir``.
 

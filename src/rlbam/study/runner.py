@@ -176,8 +176,8 @@ def run_study(
     progress: Callable[[StudyProgress], None] | None = None,
     warn: Callable[[str], None] | None = None,
     phases: Callable[[dict[str, float]], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Run every pending run of ``config`` into ``study_dir``; return all the study's results.
+) -> list[RunRecord]:
+    """Run every pending run of ``config`` into ``study_dir``; return all the study's run records (in the grid's order).
     ``phases`` hears each finished job's CPU seconds per part (:func:`run_job`).
 
     Holds the directory's lock throughout (a second study there raises
@@ -200,7 +200,7 @@ def _run_study_locked(
     progress: Callable[[StudyProgress], None] | None,
     warn: Callable[[str], None] | None,
     phases: Callable[[dict[str, float]], None] | None = None,
-) -> list[dict[str, Any]]:
+) -> list[RunRecord]:
     if backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {backend!r})")
     workers = workers or default_workers()
@@ -265,7 +265,7 @@ def _run_study_locked(
                 executor.shutdown()
     running = 0
     report()
-    return store.results(specs)
+    return store.records(specs)
 
 
 def _stop_workers(executor: ProcessPoolExecutor) -> None:
@@ -294,7 +294,7 @@ def _store(store: RunStore, spec: RunSpec, result: dict[str, Any]) -> None:
 
 
 def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
-               ) -> tuple[StudyConfig, list[RunSpec], list[dict[str, Any]]]:
+               ) -> tuple[StudyConfig, list[RunSpec], list[RunRecord]]:
     """The config, the grid and the finished results of a study directory (stored data only);
     a damaged run file is left out and named to ``warn``. A bad ``study.json`` is a ValueError."""
     study_dir = Path(study_dir)
@@ -313,6 +313,6 @@ def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
         raise ValueError(f"study: {path}: config: {exc}") from None
     specs = config.specs()
     store = RunStore(study_dir)
-    results = store.results(specs)
+    results = store.records(specs)
     _report_problems(store, warn, "left out (rlbam study on this directory recomputes it)")
     return config, specs, results

@@ -1,8 +1,10 @@
 """Statistics of the ablation study from stored run results (docs/design.md#statistics; paper Sec. V, VI.B, VII).
 
-Input: a list of run results (dicts, as stored in JSON) with ``method``, ``mode``, ``seed``,
-``metrics`` (greedy evaluation on the test states, 1,020 episodes at paper scale), ``generalisation`` (fresh held-out
-scenes) and ``training`` (reset counts, epsilon per episode, ...). The baselines' tables are in
+Input: a list of run records (:class:`rlbam.files.run_record.RunRecord`, as the run store reads
+them), read by their fields: ``method``, ``mode``, ``seed``, ``evaluation.metrics`` (greedy
+evaluation on the test states, 1,020 episodes at paper scale), ``evaluation.generalisation``
+(fresh held-out scenes) and ``training`` (reset counts, epsilon per episode, ...); a metric is
+read at its field path in the metric table (:mod:`rlbam.reporting.metrics`). The baselines' tables are in
 :mod:`rlbam.study.baselines`.
 
 Every function returns plain dicts and lists of str / int / float / bool / None (JSON-ready; no
@@ -55,6 +57,7 @@ import numpy as np
 from scipy import stats as sps
 from statsmodels.stats.power import TTestPower
 
+from rlbam.files.run_record import RunRecord, value_at
 from rlbam.reporting import metrics as metric_table
 from rlbam.reporting import paper
 from rlbam.agents.registry import STUDY_METHODS, SpecField
@@ -73,8 +76,8 @@ METRICS: dict[str, str] = metric_table.TESTED
 #: Table II also shows these, taken from training: the paper does not say whether its step
 #: figures are test or training episode lengths, so both are shown. Not in Table IV's family.
 TRAINING_METRICS: dict[str, str] = metric_table.TABLE_II_TRAINING
-#: Where a metric lives in a run result: (section, key).
-METRIC_SOURCES: dict[str, tuple[str, str]] = metric_table.SOURCES
+#: Where a metric lives in a run record: its field path (rlbam.files.run_record.value_at).
+METRIC_SOURCES: dict[str, str] = metric_table.SOURCES
 #: Metrics where lower is better.
 LOWER_IS_BETTER: frozenset[str] = metric_table.LOWER_IS_BETTER
 #: Decimals for display.
@@ -179,32 +182,32 @@ def _quiet(fn, *args, **kwargs):
 
 
 
-def check_runs(runs: Iterable[Mapping[str, Any]]) -> list[str]:
+def check_runs(runs: Iterable[RunRecord]) -> list[str]:
     """Problems with the run set, in words: duplicates, runs without method/mode/metrics."""
     issues: list[str] = []
     seen: set[tuple[str, str, Any]] = set()
     for k, run in enumerate(runs):
-        method, mode = str(run.get("method", "")).lower(), str(run.get("mode", "")).lower()
+        method, mode = run.method.lower(), run.mode.lower()
         if not method or not mode:
             issues.append(f"run #{k} has no method or mode: left out")
             continue
-        key = (method, mode, run.get("seed"))
+        key = (method, mode, run.seed)
         if key in seen:
-            issues.append(f"{label(method, mode)} seed {run.get('seed')!r} appears more than once: the first is used")
+            issues.append(f"{label(method, mode)} seed {run.seed!r} appears more than once: the first is used")
         seen.add(key)
-        if not isinstance(run.get("metrics"), Mapping):
-            issues.append(f"{label(method, mode)} seed {run.get('seed')!r} has no metrics")
+        if run.evaluation is None or not isinstance(run.evaluation.metrics, Mapping):
+            issues.append(f"{label(method, mode)} seed {run.seed!r} has no metrics")
     return issues
 
 
-def group_runs(runs: Iterable[Mapping[str, Any]]) -> dict[tuple[str, str], dict[Any, Mapping[str, Any]]]:
+def group_runs(runs: Iterable[RunRecord]) -> dict[tuple[str, str], dict[Any, RunRecord]]:
     """{(method, mode): {seed: run}}, method and mode lower-cased; the first of duplicates wins."""
-    groups: dict[tuple[str, str], dict[Any, Mapping[str, Any]]] = {}
+    groups: dict[tuple[str, str], dict[Any, RunRecord]] = {}
     for run in runs:
-        method, mode = str(run.get("method", "")).lower(), str(run.get("mode", "")).lower()
+        method, mode = run.method.lower(), run.mode.lower()
         if not method or not mode:
             continue
-        groups.setdefault((method, mode), {}).setdefault(run.get("seed"), run)
+        groups.setdefault((method, mode), {}).setdefault(run.seed, run)
     for key, by_seed in groups.items():
         groups[key] = dict(sorted(by_seed.items(), key=lambda kv: seed_key(kv[0])))
     return groups
@@ -239,33 +242,36 @@ def steps_of(block: Mapping[str, Any], name: str, t_max: int = 50) -> float | No
     return rate * success_only + (1.0 - rate) * t_max
 
 
-def metric_value(run: Mapping[str, Any], key: str) -> float | None:
-    """A run's value for a metric key of :data:`METRICS` (None when absent or undefined)."""
-    section, name = METRIC_SOURCES.get(key, ("metrics", key))
-    block = run.get(section)
-    if not isinstance(block, Mapping):
-        return None
-    if name in ("avg_steps", "avg_steps_success"):
-        t_max = ((((run.get("config") or {}).get("train") or {}).get("env") or {}).get("t_max")) or 50
+def metric_value(run: RunRecord, key: str) -> float | None:
+    """A run's value for a metric key of :data:`METRICS`, read at the metric table's field path
+    (None when absent or undefined)."""
+    path = METRIC_SOURCES.get(key, f"evaluation.metrics.{key}")
+    where, name = path.rsplit(".", 1)
+    block = value_at(run, where)
+    if name in ("avg_steps", "avg_steps_success") and isinstance(block, Mapping):
+        t_max = (((run.config.get("train") or {}).get("env") or {}).get("t_max")) or 50
         return steps_of(block, name, int(t_max))
-    return num(block.get(name))
+    return num(value_at(block, name))
 
 
-def training_value(run: Mapping[str, Any], key: str) -> float | None:
-    """A number from a run record's ``training`` block (rlbam.files.run_record.TrainingRecord), None when absent."""
-    block = run.get("training")
-    return num(block.get(key)) if isinstance(block, Mapping) else None
+def scores(run: RunRecord) -> Mapping[str, Any]:
+    """A run's scores on the test set (its ``evaluation.metrics``); {} for a run never scored."""
+    return run.evaluation.metrics if run.evaluation is not None else {}
 
 
-def training_series(run: Mapping[str, Any], key: str) -> list[Any]:
-    """A per-episode list from a run record's ``training`` block; [] when absent."""
-    block = run.get("training")
-    value = block.get(key) if isinstance(block, Mapping) else None
+def training_value(run: RunRecord, key: str) -> float | None:
+    """A number of a run's training totals (a field of rlbam.files.run_record.TrainingRecord), None when absent."""
+    return num(value_at(run.training, key))
+
+
+def training_series(run: RunRecord, key: str) -> list[Any]:
+    """A per-episode series of a run's training (a TrainingRecord field); [] when absent."""
+    value = value_at(run.training, key)
     return value if isinstance(value, list) else []
 
 
-def series(by_seed: Mapping[Any, Mapping[str, Any]], key: str,
-           value: Callable[[Mapping[str, Any], str], float | None] | None = None) -> dict[Any, float]:
+def series(by_seed: Mapping[Any, RunRecord], key: str,
+           value: Callable[[RunRecord, str], float | None] | None = None) -> dict[Any, float]:
     """{seed: value} of a metric over runs, leaving out runs where it is undefined; ``value``
     reads a run's value of ``key`` (default :func:`metric_value`)."""
     read = value or metric_value
@@ -286,7 +292,7 @@ def paper_ii(method: str, mode: str, key: str) -> float | None:
 # ----------------------------------------------------------------------------- Table II
 
 
-def table_ii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def table_ii(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """Mean +- SD (ddof=1) of every metric per method x mode, with n and the paper's mean."""
     groups = group_runs(runs)
     rows = []
@@ -315,7 +321,7 @@ def table_ii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- Table III
 
 
-def table_iii(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def table_iii(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """HAB runs' habituation resets per run, per method, beside the paper's Table III."""
     groups = group_runs(runs)
     rows: list[dict[str, Any]] = []
@@ -437,7 +443,7 @@ def paired_comparison(eps: Mapping[Any, float], hab: Mapping[Any, float]) -> dic
     return row
 
 
-def table_iv(runs: Sequence[Mapping[str, Any]], metrics: Iterable[str] | None = None) -> dict[str, Any]:
+def table_iv(runs: Sequence[RunRecord], metrics: Iterable[str] | None = None) -> dict[str, Any]:
     """Per method, HAB vs EPS on each metric: paired t, p, Holm-adjusted p, d, d_z, power."""
     groups = group_runs(runs)
     keys = list(metrics) if metrics is not None else list(METRICS)
@@ -497,7 +503,7 @@ def anova(groups: Mapping[str, Sequence[float]]) -> dict[str, Any]:
     return out
 
 
-def table_v(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def table_v(runs: Sequence[RunRecord]) -> dict[str, Any]:
     """One-way ANOVA across methods within each mode, per metric, beside the paper's Table V."""
     groups = group_runs(runs)
     methods = methods_in(groups)

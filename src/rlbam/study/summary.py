@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rlbam.files.run_record import RunRecord
 from rlbam.study import stats
 from rlbam.study.baselines import baselines_table, stress_table
 from rlbam.study.claims import claims
@@ -15,7 +16,7 @@ from rlbam.study.completeness import completeness
 from rlbam.study.differences import differences
 
 
-def summary(runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def summary(runs: Sequence[RunRecord], baselines: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Every table, claim and difference of the runs in one JSON-ready dict."""
     runs = list(runs)
     tables = {"table_ii": stats.table_ii(runs), "table_iii": stats.table_iii(runs), "table_iv": stats.table_iv(runs),
