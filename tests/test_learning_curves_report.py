@@ -1,6 +1,7 @@
 """Seeing it learn: learning curves, `rlbam plot`, the report's wall time and paper markers,
 and plain text when the output is not a terminal."""
 
+import json
 import re
 
 import numpy as np
@@ -50,6 +51,21 @@ def test_a_v1_study_run_file_gives_the_same_series_as_its_v2_record():
         series = figures.run_series(run)
         assert series["first_correct"].tolist() == [1.0, 0.0] and series["epsilons"].tolist() == [1.0, 0.5]
         assert set(figures.learning_curve_data([run])) == {("vql", "hab")}
+
+
+def test_plot_of_a_run_record_file_reads_it_as_a_record(tmp_path):
+    record = make_record("vql", "hab", 0, training={"success": [True, False], "steps": [1, 50], "epsilons": [1.0, 0.5]})
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(record.to_dict()))
+    result = runner.invoke(app, ["plot", str(good)])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "good.learning_curves.png").read_bytes()[:8] == PNG
+    data = record.to_dict()
+    del data["training"]["steps"]  # a record missing a field is refused, naming it
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    result = runner.invoke(app, ["plot", str(bad)])
+    assert result.exit_code == 2 and "no field training.steps" in " ".join(result.output.split())
 
 
 def test_plot_draws_a_run_and_a_study(tmp_path):
