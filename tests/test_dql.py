@@ -349,3 +349,39 @@ def test_short_training_beats_chance_by_far(test_env):
     episodes = run_test_episodes(result.agent, iterations=2, seed=0, env=test_env)
     accuracy = np.mean([e.first_action == e.goal for e in episodes])
     assert accuracy > 0.8, accuracy
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_the_compiled_adam_step_is_the_numpy_reference_bit_for_bit(dtype):
+    """The learner's one-pass compiled Adam (agents/dql/adam.py) gives the bits of the readable
+    twelve-pass numpy step: weights and both moments, over steps with zero gradients, moments
+    sinking into the subnormal range and flushed, huge and tiny gradients, at buffer lengths that
+    end in a vector body and in a scalar tail, and for a run at any offset of a larger buffer
+    (a batched run's bits are its own)."""
+    from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants, adam_step, numpy_adam_step
+
+    cfg = DQLConfig(dtype=dtype, learning_rate=0.01)
+    rng = np.random.default_rng(5)
+    tiny = np.finfo(dtype).tiny
+    for n in (1, 7, 8, 9, 31, 1000, 25_672):
+        a = [rng.normal(size=n).astype(dtype), np.zeros(n, dtype), np.zeros(n, dtype)]  # p, m, v
+        b = [x.copy() for x in a]
+        for t in range(1, 41):
+            g = (rng.normal(size=n) * 10.0 ** rng.integers(-30, 3, size=n)).astype(dtype)
+            g[rng.random(n) < 0.3] = 0.0
+            g[:3] = 0.0 if t >= 3 else 5 * tiny  # first moments that decay into the subnormals
+            c = adam_constants(cfg, t, dtype)
+            flush = t % ADAM_FLUSH_EVERY == 0
+            numpy_adam_step(a[0], g, a[1], a[2], c, flush)
+            adam_step(b[0], g, b[1], b[2], c, flush)
+            for x, y in zip(a, b):
+                assert x.tobytes() == y.tobytes(), (n, t)
+        assert (b[1][:3] == 0).all()  # the flush acted
+    # a run inside a larger buffer gets the bits it gets alone
+    p, g = rng.normal(size=1003).astype(dtype), rng.normal(size=1003).astype(dtype)
+    whole = [p.copy(), np.zeros_like(p), np.zeros_like(p)]
+    part = [p[5:405].copy(), np.zeros(400, dtype), np.zeros(400, dtype)]
+    c = adam_constants(cfg, 1, dtype)
+    adam_step(whole[0], g, whole[1], whole[2], c, False)
+    adam_step(part[0], g[5:405].copy(), part[1], part[2], c, False)
+    assert whole[0][5:405].tobytes() == part[0].tobytes()

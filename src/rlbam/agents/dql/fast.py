@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants
+from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants, adam_step
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
 from rlbam.agents.replay.buffer import NextObs
@@ -101,10 +101,6 @@ class NumpyLearner:
 
     def _alloc(self) -> None:
         """Scratch buffers and index helpers (after the stacks change)."""
-        self._tmp = np.empty_like(self.params.flat)
-        self._tmp2 = np.empty_like(self.params.flat)
-        self._mask = np.empty(self.params.flat.shape, dtype=bool)
-        self._tiny = self.dtype.type(np.finfo(self.dtype).tiny)
         self._ri = np.arange(self.R)[:, None]
         self._bi = np.arange(self.config.batch_size)[None, :]
         self._ones = np.ones((self.R, 1, self.config.batch_size), dtype=self.dtype)  # bias grads as GEMMs
@@ -244,47 +240,18 @@ class NumpyLearner:
                 view *= coef.reshape((self.R,) + (1,) * (view.ndim - 1))
 
     def _adam(self) -> None:
-        """Adam's step on the whole flat buffer (every run at once), in numpy.
-
-        Twelve elementwise passes, each an IEEE operation correctly rounded in the dtype, in the
-        order torch.optim.Adam's single-tensor step writes them (without its FMAs); the
-        reference learner's :func:`~rlbam.agents.dql.reference.elementwise_adam` does the same
-        operations in torch, so the two agree bit for bit on the same gradients. Elementwise
-        and correctly rounded, an element's result cannot depend on where its run sits in the
-        flat buffer (SIMD body or scalar tail), so a run batched with others gets the bits it
-        gets alone (docs/design.md#identical-numbers).
-        """
-        cfg = self.config
-        b1, b2 = cfg.adam_betas
+        """Adam's step on the whole flat buffer (every run at once): :func:`~rlbam.agents.dql.adam.adam_step`,
+        one compiled pass of the operations, each an IEEE operation correctly rounded in the
+        dtype, in the order torch.optim.Adam's single-tensor step writes them (without its FMAs);
+        the reference learner's :func:`~rlbam.agents.dql.reference.elementwise_adam` does the same
+        operations in torch, so the two agree bit for bit on the same gradients. Elementwise and
+        correctly rounded, an element's result cannot depend on where its run sits in the flat
+        buffer (SIMD body or scalar tail), so a run batched with others gets the bits it gets
+        alone (docs/design.md#identical-numbers)."""
         self.t += 1
-        m, g, v, p = self.m.flat, self.grads.flat, self.v.flat, self.params.flat
-        tmp, tmp2 = self._tmp, self._tmp2
-        c = adam_constants(cfg, self.t, self.dtype)
-        # m += (1 - b1) (g - m)
-        np.subtract(g, m, out=tmp)
-        tmp *= c.one_minus_b1
-        m += tmp
-        # v = b2 v + ((1 - b2) g) g
-        v *= c.b2
-        np.multiply(g, c.one_minus_b2, out=tmp)
-        tmp *= g
-        v += tmp
-        # denom = sqrt(v) / sqrt(1 - b2^t) + eps ; p += (-lr / (1 - b1^t)) (m / denom)
-        np.sqrt(v, out=tmp2)
-        tmp2 /= c.bias2_sqrt
-        tmp2 += c.eps
-        np.divide(m, tmp2, out=tmp)
-        tmp *= c.step
-        p += tmp
-        # Where a gradient is exactly 0 (an input feature that is never on, a dead unit) m
-        # decays geometrically into the subnormal range, and subnormal arithmetic is ~50x
-        # slower on x86 (one Adam step took 250 us instead of 50). Flush those to 0 every few
-        # steps: the update they would make, lr * m / (sqrt(v) + eps) < 1e-30, is below the
-        # resolution of any weight, so the weights do not change by a bit.
-        if self.t % ADAM_FLUSH_EVERY == 0:
-            np.abs(m, out=self._tmp)
-            np.less(self._tmp, self._tiny, out=self._mask)
-            m[self._mask] = 0
+        c = adam_constants(self.config, self.t, self.dtype)
+        adam_step(self.params.flat, self.grads.flat, self.m.flat, self.v.flat, c,
+                  flush=self.t % ADAM_FLUSH_EVERY == 0)
 
     def sync_target(self, r: int) -> None:
         for mine, theirs in zip(self.target.views, self.params.views):
