@@ -16,7 +16,7 @@ Two interchangeable backends compute the same thing (``DQLConfig.backend``):
 * ``"numpy"`` (default) -- the fast path: the same MLP forward/backward written out in
   numpy, with the weights of R runs stacked as ``[R, in, out]`` so that :class:`DQLBatch`
   trains several seeds in lockstep in one process; a single :class:`DQLAgent` is the R = 1
-  case of exactly the same code. Adam is written out in numpy (:mod:`.adam`); the torch
+  case of exactly the same code. Adam is one numba-compiled pass, bit for bit its readable numpy reference (:mod:`.adam`); the torch
   backend takes the same step with the same elementwise torch operations, and the numpy
   backend needs no torch at all (torch is the ``[torch]`` extra).
   The numpy path is tested to equal the torch path (same initial weights, same batches ->
