@@ -185,7 +185,7 @@ def test_the_mo_envs_fast_reward_is_objective_rewards_to_the_bit():
             env.reset(seed=k, options={"index": k})
             for previous in range(N_ACTIONS):
                 for a in range(N_ACTIONS):
-                    fast = env._reward(trial, previous, a)
+                    fast = env.reward(trial, previous, a)
                     assert fast.dtype == np.float32 and fast.tobytes() == objective_rewards(trial, previous, a, env.profile).tobytes()
 
 

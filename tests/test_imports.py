@@ -301,11 +301,8 @@ FOREIGN_CONVENTIONS = {
 #: (module, private name) -> why the reach stays. The entries of other issues' modules are for
 #: the lead to remove once those branches merge; an entry that matches nothing fails the test.
 ALLOWED_REACHES = {
-    **{("rlbam.envs.crowd", n): "being removed by issue 23 (CrowdGazeEnv on GazeEnv's hooks)"
-       for n in ("_draw", "_draw_from", "_gaze", "_obs", "_reward", "_sim", "_steps", "_test", "_trial")},
     # tests: white-box checks whose point is the private part itself
     ("tests.test_dql", "_adam"): "a spy on the Adam step reads the gradient of the TD target (Eq. 1)",
-    ("tests.test_envs", "_reward"): "the env's fast reward path equals objective_rewards bit for bit",
     ("tests.test_learning_curves_report", "_bars"): "one figure helper's paper markers, without a whole figure",
     ("tests.test_option_table", "_actions"): "argparse lists a parser's options nowhere public",
 }

@@ -29,14 +29,13 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from rlbam.files.checks import check_int
 from rlbam.world.data import TEST_SETS, load_test_states
 from rlbam.world.data.draw import RUN_SEED_LIMIT
 from rlbam.envs.gaze import HELDOUT_SIM_SEED, GazeEnv, Trial
 from rlbam.world.saliency import PROFILES, SaliencyProfile
-from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, Scene, check_max_persons, target_index
+from rlbam.world.scene import CROWD_MAX_PERSONS, MAX_PERSONS, Scene, check_max_persons
 from rlbam.world.tokens import GAZED, TOKEN_DIM, encode_tokens, n_tokens
 
 CROWD_SOURCES: tuple[str, ...] = ("sim", "crowd", "heldout", "crowd-heldout", "test", "stress")
@@ -114,76 +113,38 @@ class CrowdGazeEnv(GazeEnv):
         if isinstance(scenes, str) and scenes not in CROWD_SOURCES:
             raise ValueError(f"scenes: unknown crowd source {scenes!r}; expected one of {', '.join(CROWD_SOURCES)}")
         self._crowd_args = (sim_frames, crowd_frames, sim_seed)
-        # GazeEnv checks the shared settings and builds its pools through trial_pools (below).
+        # GazeEnv checks the shared settings, builds its pools through trial_pools and sizes its
+        # actions and observations through the hooks below; reset and step are GazeEnv's.
         super().__init__(scenes, mix_fraction=crowd_fraction, sim_frames=sim_frames, sim_seed=sim_seed, **kwargs)
-        self.source = scenes if isinstance(scenes, str) else "given"
-        self.n_actions = n_tokens(self.max_persons)
-        self.targets = Scene(max_persons=self.max_persons).targets
-        self.observation_space = spaces.Box(0.0, 1.0, shape=(self.n_actions * TOKEN_DIM,), dtype=np.float32)
-        self.action_space = spaces.Discrete(self.n_actions)
-        self._obs = np.zeros(self.n_actions * TOKEN_DIM, dtype=np.float32)
-        self._gaze = self.n_actions - 1
+
+    # -- GazeEnv's hooks: N slots, tokens --------------------------------------------------
+    def person_slots(self) -> int:
+        return self.max_persons
+
+    def observation_size(self) -> int:
+        return n_tokens(self.max_persons) * TOKEN_DIM
+
+    def encode(self, scene: Scene) -> np.ndarray:
+        return encode_tokens(scene, self.max_persons, self.profile).reshape(-1)
+
+    def make_trial(self, scene: Scene, source: str = "given") -> Trial:
+        return crowd_trial(scene, self.max_persons, self.profile, source)
+
+    def gaze_flag(self, action: int) -> int:
+        return action * TOKEN_DIM + GAZED  # the gazed column of the action's token
+
+    def draw_trial(self) -> Trial:
+        # GazeEnv's draw with the crowd pool first: mix_fraction is crowd_fraction here
+        return self.draw_between(self.sim_trials, self.test_trials)
 
     def trial_pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
+        if not isinstance(scenes, str):  # a Scene or a sequence: GazeEnv's checks, our make_trial
+            return super().trial_pools(scenes, sim_frames, sim_seed)
         n, profile = self.max_persons, self.profile
-        if isinstance(scenes, Scene):
-            return [crowd_trial(scenes, n, profile)], []
-        if isinstance(scenes, str):
-            frames, crowd_frames, seed = self._crowd_args
-            if scenes == "sim":  # the paper's pool (the run's scene pool) and the crowd pool; _draw mixes them
-                hard = tuple(sorted(self.hard_scenes.items()))
-                return (list(_crowd_pool("sim", frames, seed, n, profile, self.scene_pool, hard)),
-                        list(_crowd_pool("crowd", crowd_frames, seed, n, profile)) if n > MAX_PERSONS else [])
-            size = {"crowd": crowd_frames, "crowd-heldout": crowd_frames}.get(scenes, frames)
-            return list(_crowd_pool(scenes, size, seed, n, profile)), []
-        scenes = list(scenes)
-        if not scenes or not all(isinstance(s, Scene) for s in scenes):
-            raise ValueError("scenes: a given sequence must hold at least one Scene, and only scenes")
-        return [crowd_trial(s, n, profile) for s in scenes], []
-
-    def _draw(self) -> Trial:
-        # GazeEnv's draw with the crowd pool first: mix_fraction is crowd_fraction here
-        return self._draw_from(self._sim, self._test)
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        super(GazeEnv, self).reset(seed=seed)
-        options = options or {}
-        if "scene" in options:
-            trial = crowd_trial(options["scene"], self.max_persons, self.profile)
-        elif "index" in options:
-            trials = self.trials
-            trial = trials[int(options["index"]) % len(trials)]
-        else:
-            trial = self._draw()
-        gaze = options.get("gaze")
-        if gaze is None:  # uniform over every action, as GazeEnv (the same draw when N = 6)
-            self._gaze = int(self.np_random.integers(self.n_actions))
-        else:
-            self._gaze = target_index(gaze, self.max_persons) if isinstance(gaze, str) else int(gaze)
-            if not 0 <= self._gaze < self.n_actions:
-                raise ValueError(f"options.gaze: must be 0..{self.n_actions - 1} or a target name (got {gaze!r})")
-        self._trial = trial
-        self._steps = 0
-        base = trial.base_obs
-        if not self.noise.is_zero:
-            perceived = self.noise.perceive(trial.scene, self.np_random)
-            base = encode_tokens(perceived, self.max_persons, self.profile).reshape(-1)
-        self._obs = base.copy()
-        self._obs[self._gaze * TOKEN_DIM + GAZED] = 1.0
-        return self._obs.copy(), {"gaze": self.targets[self._gaze], "source": trial.source}
-
-    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict]:
-        trial = self.trial
-        a = int(action)
-        if not 0 <= a < self.n_actions:
-            raise ValueError(f"action: must be 0..{self.n_actions - 1} (got {action!r})")
-        previous = self._gaze
-        self._obs[previous * TOKEN_DIM + GAZED] = 0.0
-        self._obs[a * TOKEN_DIM + GAZED] = 1.0
-        self._gaze = a
-        self._steps += 1
-        success = a == trial.goal
-        reward = self._reward(trial, previous, a)
-        truncated = not success and self._steps >= self.t_max
-        info = {"gaze": self.targets[a], "success": success, "steps": self._steps}
-        return self._obs.copy(), reward, success, truncated, info
+        frames, crowd_frames, seed = self._crowd_args
+        if scenes == "sim":  # the paper's pool (the run's scene pool) and the crowd pool; draw_trial mixes them
+            hard = tuple(sorted(self.hard_scenes.items()))
+            return (list(_crowd_pool("sim", frames, seed, n, profile, self.scene_pool, hard)),
+                    list(_crowd_pool("crowd", crowd_frames, seed, n, profile)) if n > MAX_PERSONS else [])
+        size = {"crowd": crowd_frames, "crowd-heldout": crowd_frames}.get(scenes, frames)
+        return list(_crowd_pool(scenes, size, seed, n, profile)), []

@@ -39,7 +39,7 @@ from rlbam.world.data import TEST_SETS, load_test_states
 from rlbam.world.observation import GAZE_OFFSET, OBS_DIM, encode_scene
 from rlbam.world.perception import PerceptionNoise
 from rlbam.world.saliency import PAPER, PROFILES, SaliencyProfile, best, get_profile, saliencies
-from rlbam.world.scene import ENVIRONMENT, N_ACTIONS, TARGETS, Scene, target_index, wrap_deg_mod
+from rlbam.world.scene import MAX_PERSONS, Scene, target_index, targets, wrap_deg_mod
 
 SOURCES = ("test", "stress", "sim", "mix", "heldout", "file")  # "file": a lab's scene file (rlbam.world.user_scenes)
 OBJECTIVES: tuple[str, ...] = (
@@ -246,19 +246,56 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             check_file_held_out(scene_file, self.profile)  # no test-part scene, or its near twin, is trained on
             scenes = load_part(scene_file, "train")
         self._test, self._sim = self.trial_pools(scenes, sim_frames, sim_seed)
-        self.observation_space = spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
-        self.action_space = spaces.Discrete(N_ACTIONS)
+        #: the gaze targets in action order: persons by slot, the object, the environment (last)
+        self.targets: tuple[str, ...] = targets(self.person_slots())
+        self.n_actions = len(self.targets)
+        self._flags = tuple(self.gaze_flag(a) for a in range(self.n_actions))  # step reads them every step
+        size = self.observation_size()
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(size,), dtype=np.float32)
+        self.action_space = spaces.Discrete(self.n_actions)
         self._trial: Trial | None = None
-        self._obs = np.zeros(OBS_DIM, dtype=np.float32)
-        self._gaze = ENVIRONMENT
+        self._obs = np.zeros(size, dtype=np.float32)
+        self._gaze = self.n_actions - 1  # the environment
         self._steps = 0
+
+    # -- the hooks a subclass overrides (CrowdGazeEnv: N slots, tokens) ---------------------
+    def person_slots(self) -> int:
+        """The person slots of every scene: the paper's six (the actions are these, the object and the environment)."""
+        return MAX_PERSONS
+
+    def observation_size(self) -> int:
+        """Length of an observation (the 131 values of docs/design.md#observation)."""
+        return OBS_DIM
+
+    def encode(self, scene: Scene) -> np.ndarray:
+        """The observation of ``scene`` without its gaze flag (a perceived scene's, under noise)."""
+        return encode_scene(scene, self.profile)
+
+    def make_trial(self, scene: Scene, source: str = "given") -> Trial:
+        """The trial of a scene given to the env (a reset's ``scene`` option, a given sequence)."""
+        return Trial.of(scene, self.profile, source)
+
+    def gaze_flag(self, action: int) -> int:
+        """Index of the observation's value that says the gaze is on ``action`` (1.0 there, 0.0
+        at every other action's flag)."""
+        return GAZE_OFFSET + action
+
+    def draw_trial(self) -> Trial:
+        """The trial of a reset without options: from the test pool with probability
+        ``mix_fraction`` (when both pools hold some), else from the simulated one."""
+        return self.draw_between(self._test, self._sim)
+
+    def reward(self, trial: Trial, previous: int, action: int) -> Any:
+        """The reward of gazing at ``action`` from ``previous`` in ``trial``
+        (docs/design.md#the-trial-and-its-reward); a step's, and the episode runner's."""
+        return float(scalar_reward(trial, action, self.ea_scale, self.mis_gaze_penalty))
 
     # -- scene pools ----------------------------------------------------------------------
     def trial_pools(self, scenes: Any, sim_frames: int, sim_seed: int) -> tuple[list[Trial], list[Trial]]:
         """The (test, simulated) trial pools of ``scenes``, built once at construction: the hook a
         subclass overrides to build or re-encode its trials (crowds, cross-profile scoring)."""
         if isinstance(scenes, Scene):
-            return [Trial.of(scenes, self.profile)], []
+            return [self.make_trial(scenes)], []
         if isinstance(scenes, str):
             if scenes not in SOURCES:
                 raise ValueError(f"scenes: unknown source {scenes!r}; expected one of {', '.join(SOURCES)}")
@@ -273,7 +310,7 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         if not scenes or not all(isinstance(s, Scene) for s in scenes):
             raise ValueError("scenes: a given sequence must hold at least one Scene, and only scenes")
         source = "file" if self.source == "file" else "given"
-        return [Trial.of(s, self.profile, source) for s in scenes], []
+        return [self.make_trial(s, source) for s in scenes], []
 
     def _sim_pool(self, scenes: str, sim_frames: int, sim_seed: int) -> list[Trial]:
         check_int("sim_frames", sim_frames, 1)
@@ -295,10 +332,17 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         """Every trial the env can draw, test states first."""
         return self._test + self._sim
 
-    def _draw(self) -> Trial:
-        return self._draw_from(self._test, self._sim)
+    @property
+    def test_trials(self) -> list[Trial]:
+        """The trials of test states (or given scenes): the first part of :attr:`trials`."""
+        return self._test
 
-    def _draw_from(self, first: list[Trial], second: list[Trial]) -> Trial:
+    @property
+    def sim_trials(self) -> list[Trial]:
+        """The simulated trials (for a crowd env's ``"sim"``, the crowd pool): the rest of :attr:`trials`."""
+        return self._sim
+
+    def draw_between(self, first: list[Trial], second: list[Trial]) -> Trial:
         """A trial of ``first`` with probability ``mix_fraction`` (when both pools hold some), else
         of ``second``; then uniformly within the pool."""
         if first and second:
@@ -329,10 +373,10 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         trial = self._start(seed, options or {})
         base = trial.base_obs
         if not self._noise_free():
-            base = encode_scene(self.noise.perceive(trial.scene, self.np_random), self.profile)
+            base = self.encode(self.noise.perceive(trial.scene, self.np_random))
         self._obs = base.copy()
-        self._obs[GAZE_OFFSET + self._gaze] = 1.0
-        return self._obs.copy(), {"gaze": TARGETS[self._gaze], "source": trial.source}
+        self._obs[self._flags[self._gaze]] = 1.0
+        return self._obs.copy(), {"gaze": self.targets[self._gaze], "source": trial.source}
 
     def begin_trial(self, seed: int | None = None) -> Trial | None:
         """``reset(seed=seed)``'s draws and state without building the observation, for a
@@ -349,19 +393,20 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         if seed is not None and self._pool_follows_reset:
             self._reseed_pool(int(seed))
         if "scene" in options:
-            trial = Trial.of(options["scene"], self.profile)
+            trial = self.make_trial(options["scene"])
         elif "index" in options:
             trials = self.trials
             trial = trials[int(options["index"]) % len(trials)]
         else:
-            trial = self._draw()
+            trial = self.draw_trial()
         gaze = options.get("gaze")
-        if gaze is None:
-            self._gaze = int(self.np_random.integers(N_ACTIONS))
+        n = self.n_actions
+        if gaze is None:  # uniform over every action
+            self._gaze = int(self.np_random.integers(n))
         else:
-            self._gaze = target_index(gaze) if isinstance(gaze, str) else int(gaze)
-            if not 0 <= self._gaze < N_ACTIONS:
-                raise ValueError(f"options.gaze: must be 0..7 or a target name (got {gaze!r})")
+            self._gaze = target_index(gaze, self.person_slots()) if isinstance(gaze, str) else int(gaze)
+            if not 0 <= self._gaze < n:
+                raise ValueError(f"options.gaze: must be 0..{n - 1} or a target name (got {gaze!r})")
         self._trial = trial
         self._steps = 0
         return trial
@@ -379,21 +424,19 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         if trial is None:
             raise RuntimeError("call reset() first")
         a = int(action)
-        if not 0 <= a < N_ACTIONS:
-            raise ValueError(f"action: must be 0..{N_ACTIONS - 1} (got {action!r})")
+        if not 0 <= a < self.n_actions:
+            raise ValueError(f"action: must be 0..{self.n_actions - 1} (got {action!r})")
         previous = self._gaze
-        self._obs[GAZE_OFFSET + previous] = 0.0
-        self._obs[GAZE_OFFSET + a] = 1.0
+        flags = self._flags
+        self._obs[flags[previous]] = 0.0
+        self._obs[flags[a]] = 1.0
         self._gaze = a
         self._steps += 1
         success = a == trial.goal
-        reward = self._reward(trial, previous, a)
+        reward = self.reward(trial, previous, a)
         truncated = not success and self._steps >= self.t_max
-        info = {"gaze": TARGETS[a], "success": success, "steps": self._steps}
+        info = {"gaze": self.targets[a], "success": success, "steps": self._steps}
         return self._obs.copy(), reward, success, truncated, info
-
-    def _reward(self, trial: Trial, previous: int, a: int) -> Any:
-        return float(scalar_reward(trial, a, self.ea_scale, self.mis_gaze_penalty))
 
 
 def scalar_reward(trial: Trial, a: int, ea_scale: float = 100.0, penalty: float = 3.0) -> float:
@@ -429,7 +472,8 @@ class GazeMOEnv(GazeEnv):
         self.reward_dim = N_OBJECTIVES
         self._lists: tuple[Trial | None, Any] = (None, None)
 
-    def _reward(self, trial: Trial, previous: int, a: int) -> Any:
+    def reward(self, trial: Trial, previous: int, action: int) -> Any:
+        a = action
         # objective_rewards on Python floats: the trial's arrays as lists once per trial
         # (the same IEEE operations as on numpy's scalars, so the same values; tested)
         if self._lists[0] is not trial:
