@@ -91,7 +91,7 @@ def _pool_env(seed: int = 0, frames: int | None = None) -> Any:
 def part_misses(store: Path) -> dict[str, Any]:
     """DQL-HAB s0 on the K draws by persons x factor, with the share of tabular keys in its pool."""
     from rlbam.agents.registry import learner_spec
-    from rlbam.learning.evaluation import _draws_env, run_draw_episodes
+    from rlbam.learning.evaluation import draws_env, run_draw_episodes
     from rlbam.world.data.draws import K
     from rlbam.world.observation import scene_key
 
@@ -99,7 +99,7 @@ def part_misses(store: Path) -> dict[str, Any]:
     agent_class: Any = learner_spec("dql").agent
     agent = agent_class.load(RunStore(store).checkpoint_path(spec))
     pool_keys = {scene_key(t.base_obs) for t in _pool_env(0).trials}
-    env, _ = _draws_env(K)
+    env, _ = draws_env(K)
     in_pool = [scene_key(t.base_obs) in pool_keys for t in env.trials]
     cells: dict[tuple[int, str], list[tuple[bool, bool]]] = defaultdict(list)
     for k, (_, e) in enumerate(run_draw_episodes(agent, draws=K, seed=0)):

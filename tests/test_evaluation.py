@@ -40,6 +40,26 @@ def test_decision_confidence_arithmetic():
     assert conf == pytest.approx(1 / 8) and margin == 0 and cert == pytest.approx(0, abs=1e-12)
 
 
+def test_the_fast_confidence_is_the_readable_one_to_the_bit():
+    from rlbam.agents.confidence import decision_confidence_reference
+
+    rng = np.random.default_rng(5)
+    cases = [np.zeros(8), -np.zeros(8), np.array([0.0, -0.0] * 4), np.array([-0.0, 0.0, -1, -2, -3, -4, -5, -6]),
+             np.array([np.inf, 1, 2, 3, 4, 5, 6, 7]), np.array([np.nan, 1, 2, 3, 4, 5, 6, 7]),
+             np.array([-np.inf] * 7 + [1.0]), np.full(14, -3.0), np.array([1e300, -1e300] * 4)]
+    for n in (8, 14):
+        for _ in range(300):
+            q = np.round(rng.normal(size=n) * 10.0 ** rng.integers(-3, 4), rng.integers(0, 3))  # ties now and then
+            cases.append(q)
+            cases.append(q.astype(np.float32))
+    with np.errstate(invalid="ignore", over="ignore"):
+        for q in cases:
+            for action in (0, int(np.argmax(q)), len(q) - 1):
+                fast, slow = decision_confidence(q, action), decision_confidence_reference(q, action)
+                assert np.array_equal(fast, slow, equal_nan=True), (q, action)
+                assert [math.copysign(1.0, v) for v in fast] == [math.copysign(1.0, v) for v in slow], (q, action)
+
+
 def test_a_perfect_q_function_scores_the_scale_spec_4_promises():
     env = GazeEnv("test")
     result = evaluate(Oracle(env), iterations=2, seed=0, env=env)["overall"]
@@ -76,7 +96,7 @@ def test_generalisation_is_scored_on_fresh_scenes_with_somebody_present():
 def test_recurring_observations_reuse_their_q_values_and_change_no_number():
     """play() computes each distinct observation's Q once per episode; a readable reference that
     asks every step gives the same episodes, on the stress set where many episodes are stuck."""
-    from rlbam.learning.evaluation import play
+    from rlbam.learning.episode_runner import play
 
     class Counting:
         name = "stuck-ish"
@@ -119,11 +139,12 @@ def test_recurring_observations_reuse_their_q_values_and_change_no_number():
 
 
 def test_the_episode_mean_is_numpys_to_the_last_bit():
-    from rlbam.learning.evaluation import mean_as_numpy
+    from rlbam.learning.episode_runner import mean_as_numpy
 
     rng = np.random.default_rng(11)
-    cases = [(-0.0,), (0.0, -0.0), (1e16, 1.0, 1.0), (float("inf"), 1.0), (float("nan"), 2.0)]
-    for n in range(1, 60):  # episodes are 1..50 decisions long
+    cases = [(-0.0,), (0.0, -0.0), (1e16, 1.0, 1.0), (float("inf"), 1.0), (float("nan"), 2.0), (-0.0,) * 8, (-0.0,) * 13,
+             (-0.0,) * 16, (float("inf"),) * 4 + (-float("inf"),) * 5, (1e16,) + (1.0,) * 20, (float("nan"),) + (1.0,) * 9]
+    for n in list(range(1, 140)) + [200]:  # episodes are 1..t_max (50) decisions long
         for _ in range(60):
             cases.append(tuple((rng.normal(size=n) * 10.0 ** rng.integers(-3, 17, size=n)).tolist()))
     for values in cases:
@@ -151,7 +172,7 @@ class _Counting:
 def _played_one_by_one(policy, test_set, iterations, seed):
     """The readable evaluation: every episode played, none replayed."""
     from rlbam.world.data import load_test_states
-    from rlbam.learning.evaluation import Episode, play
+    from rlbam.learning.episode_runner import Episode, play
 
     env = GazeEnv(test_set)
     env.reset(seed=seed)

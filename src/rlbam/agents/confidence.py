@@ -24,7 +24,29 @@ def confidence_and_margin(q: np.ndarray, action: int) -> tuple[float, float]:
 
 
 def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float]:
-    """Softmax confidence at ``action``, Q-margin, and action certainty 1 - H(softmax) / log(n)."""
+    """Softmax confidence at ``action``, Q-margin, and action certainty 1 - H(softmax) / log(n).
+
+    Evaluation asks this once per distinct decision (thousands per run), so it spends no numpy
+    call it can spare: the same operations as :func:`decision_confidence_reference` on the
+    same values (the normaliser from a list of the same floats, the two largest values from a
+    sort when they differ), hence the same bits (tested).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    best = q.max()
+    e = np.exp(q - best)
+    p = e / math.fsum(e.tolist())
+    top = sorted(q.tolist())[-2:] if q.size >= 2 and best == best else []  # (no NaN: max is NaN with one)
+    if len(top) == 2 and top[0] < top[1]:  # two distinct largest values: the sort's are partition's
+        margin = top[1] - top[0]
+    else:  # equal (the sign of a zero difference is partition's), NaN, or a single value
+        top2 = np.partition(q, -2)[-2:]
+        margin = float(top2[1] - top2[0])
+    entropy = -float((p * np.log(np.maximum(p, 1e-300))).sum())
+    return float(p[action]), margin, 1.0 - entropy / math.log(len(p))
+
+
+def decision_confidence_reference(q: np.ndarray, action: int) -> tuple[float, float, float]:
+    """The readable form of :func:`decision_confidence` (the same three values, to the bit)."""
     p = softmax(q)
     top2 = np.partition(np.asarray(q, dtype=np.float64), -2)[-2:]
     entropy = -float(np.sum(p * np.log(np.clip(p, 1e-300, None))))

@@ -316,7 +316,8 @@ def cross_scores(policy: Any, observe: SaliencyProfile, score: SaliencyProfile, 
     the stress set (``iterations`` passes, as in the study) and ``heldout`` fresh scenes (once
     each). With ``score`` = ``observe`` these are the study's own figures."""
     from rlbam.world.data import load_test_states
-    from rlbam.learning.evaluation import run_scene_episodes, run_test_episodes, summarize
+    from rlbam.learning.episode_runner import run_episodes, scene_labels
+    from rlbam.learning.evaluation import run_test_episodes, summarize
 
     out: dict[str, dict[str, Any]] = {}
     for name in ("test", "stress"):
@@ -329,7 +330,7 @@ def cross_scores(policy: Any, observe: SaliencyProfile, score: SaliencyProfile, 
     if heldout:
         fresh = [t.scene for t in GazeEnv("heldout", sim_frames=heldout, sim_seed=seed, profile=observe).trials]
         env = CrossProfileEnv(fresh, observe=observe, profile=score)
-        overall = summarize(run_scene_episodes(policy, env, iterations=1, seed=seed))["overall"]
+        overall = summarize(run_episodes(policy, env, scene_labels(env), seed=seed))["overall"]
         out["fresh"] = {"first_gaze_accuracy": overall["first_gaze_accuracy"], "success_rate": overall["success_rate"]}
     return out
 

@@ -27,7 +27,8 @@ from rlbam.agents.policy import Policy
 from rlbam.envs.crowd import CrowdGazeEnv
 from rlbam.envs.gaze import GazeEnv
 from rlbam.world.data import DECIDERS, PERSON_BUCKETS
-from rlbam.learning.evaluation import ITERATIONS, Episode, episode_rates, play_episode, run_test_episodes
+from rlbam.learning.episode_runner import Episode, count_labels, run_episodes
+from rlbam.learning.evaluation import ITERATIONS, episode_rates, run_test_episodes
 from rlbam.world.scene import MAX_PERSONS
 
 HELDOUT_SCENES = 1000
@@ -56,17 +57,10 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
             "by_decided_by": _grouped(episodes, lambda e: e.decided_by, DECIDERS)}
 
 
-def run_scene_episodes(policy: Policy, env: GazeEnv, *, seed: int = 0,
-                       progress: Callable[[int], None] | None = None) -> list[Episode]:
+def run_pool_once(policy: Policy, env: GazeEnv, *, seed: int = 0,
+                  progress: Callable[[int], None] | None = None) -> list[Episode]:
     """One greedy episode on each scene of ``env``'s pool, labelled by its person count."""
-    env.reset(seed=seed)  # seeds the initial gazes; the pool is walked in order
-    episodes = []
-    for k, trial in enumerate(env.trials):
-        obs, _ = env.reset(options={"index": k})
-        episodes.append(play_episode(f"{env.source}-{k}", str(len(trial.scene.persons)), "-", env, obs, policy))
-        if progress is not None:
-            progress(1)
-    return episodes
+    return run_episodes(policy, env, count_labels(env, env.source), seed=seed, progress=progress)
 
 
 def _by_count(episodes: list[Episode]) -> dict[str, Any]:
@@ -78,7 +72,7 @@ def crowd_scores(policy: Policy, *, max_persons: int, scenes: int = HELDOUT_SCEN
                  progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """``policy`` on ``scenes`` held-out crowd scenes of ``max_persons`` slots (7+ persons present)."""
     env = CrowdGazeEnv("crowd-heldout", max_persons=max_persons, crowd_frames=scenes, sim_seed=seed)
-    return _by_count(run_scene_episodes(policy, env, seed=seed, progress=progress))
+    return _by_count(run_pool_once(policy, env, seed=seed, progress=progress))
 
 
 def paper_scene_scores(policy: Policy, *, crowd: bool, iterations: int = ITERATIONS, scenes: int = HELDOUT_SCENES,
@@ -94,7 +88,7 @@ def paper_scene_scores(policy: Policy, *, crowd: bool, iterations: int = ITERATI
                                      test_set=name)
         out[name] = summarize(episodes)
     if scenes:
-        held = run_scene_episodes(policy, env("heldout", sim_frames=scenes, sim_seed=seed), seed=seed, progress=progress)
+        held = run_pool_once(policy, env("heldout", sim_frames=scenes, sim_seed=seed), seed=seed, progress=progress)
         out["heldout"] = _by_count(held)
     return out
 

@@ -10,150 +10,20 @@ episodes (truncated) are reported beside it, overall and per category.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlbam.agents.policy import Policy, has_tie
-from rlbam.agents.confidence import decision_confidence
-from rlbam.world.data import DEFAULT_SET, check_set, load_test_states
+from rlbam.agents.policy import Policy
 from rlbam.envs.gaze import GazeEnv
+from rlbam.learning.episode_runner import DecisionCache, Episode, Label, run_episodes, scene_labels
+from rlbam.world.data import DEFAULT_SET, check_set, load_test_states
 from rlbam.world.scene import TARGETS
 
 ITERATIONS = 20
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One greedy test episode."""
-
-    state: str  # test-state id
-    persons: str  # person bucket: nobody, 1, 2, 3, 4-6
-    decided_by: str
-    goal: int
-    initial_gaze: int
-    first_action: int
-    success: bool
-    steps: int
-    ret: float
-    # Means over the episode's decisions; None for a policy without Q-values.
-    confidence: float | None = None
-    margin: float | None = None
-    certainty: float | None = None
-
-    @property
-    def first_correct(self) -> bool:
-        return self.first_action == self.goal
-
-
-class DecisionCache:
-    """Q-values and confidences of observations already seen by one fixed policy.
-
-    An observation recurs whenever a scene and a gaze do: within an episode (a stuck policy
-    cycles for up to 50 steps) and across the 20 passes over the same 51 states. Evaluation's
-    policy does not change, so each distinct observation's Q-values (and each decision's
-    confidence, a function of the Q-values and the action) are computed once per evaluation;
-    the numbers are the same as computing them every step.
-
-    Whole episodes recur too (a state starts from one of 8 gazes in each of the 20 passes): an
-    episode none of whose decisions met a tie is a function of its trial and first observation
-    (greedy draws only on ties, :class:`~rlbam.agents.policy.Policy`), so its outcome is kept
-    and a recurrence takes it without playing; an episode with a tie draws, and is played.
-    """
-
-    def __init__(self) -> None:
-        self.q: dict[bytes, np.ndarray] = {}
-        self.scored: dict[tuple[bytes, int], tuple[float, float, float]] = {}
-        self.by_q: dict[tuple[bytes, int], tuple[float, float, float]] = {}  # the same, by the Q-values
-        self.tied: set[bytes] = set()  # observations whose Q-values share their maximum
-        self.tie_decisions = 0  # decisions made on those so far
-        self.episodes: dict[tuple[int, bytes], tuple] = {}  # (id(trial), first obs) -> outcome
-
-
-def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | None = None,
-         ) -> tuple[int, bool, int, float, list[tuple[float, float, float]]]:
-    """Play one episode from ``obs`` greedily: first action, success, steps, return, confidences.
-
-    ``cache`` may be shared by every episode of one evaluation of one policy (default: this
-    episode's own).
-    """
-    q_values = getattr(policy, "q_values", None)
-    greedy = getattr(policy, "greedy", None)
-    first, ret, steps = -1, 0.0, 0
-    stats: list[tuple[float, float, float]] = []
-    cache = cache if cache is not None else DecisionCache()
-    seen, scored, tied = cache.q, cache.scored, cache.tied
-    while True:
-        if q_values is None:
-            action = int(policy.act(obs))
-        else:
-            # one Q evaluation per decision: the action (greedy, as act would choose) and its confidence
-            key = obs.tobytes()
-            q = seen.get(key)
-            if q is None:
-                q = seen[key] = np.asarray(q_values(obs), dtype=np.float64)
-                if has_tie(q):
-                    tied.add(key)
-            if key in tied:
-                cache.tie_decisions += 1
-            action = int(greedy(q)) if greedy is not None else int(policy.act(obs))
-            conf = scored.get((key, action))
-            if conf is None:
-                # many observations share their Q-values (a table's state, or an unseen one)
-                by_q = (q.tobytes(), action)
-                conf = cache.by_q.get(by_q)
-                if conf is None:
-                    conf = cache.by_q[by_q] = decision_confidence(q, action)
-                scored[key, action] = conf
-            stats.append(conf)
-        if first < 0:
-            first = action
-        obs, reward, terminated, truncated, _ = env.step(action)
-        if type(reward) is float:  # the scalar env's reward; np.ndim costs more than the rest of the step
-            ret += reward
-        else:
-            ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
-        steps += 1
-        if terminated or truncated:
-            return first, bool(terminated), steps, ret, stats
-
-
-def mean_as_numpy(values: Sequence[float]) -> float:
-    """``float(np.mean(values))``, to the last bit, without building an array for short episodes.
-
-    numpy adds fewer than 8 values one after the other from 0.0 (its pairwise sum starts
-    there) and divides by the count; longer sequences go to numpy itself. Tested equal.
-    """
-    n = len(values)
-    if n >= 8:
-        return float(np.mean(values))
-    total = 0.0
-    for v in values:
-        total += v
-    return total / n
-
-
-def play_episode(label: str, persons: str, decided_by: str, env: GazeEnv, obs: np.ndarray, policy: Policy,
-             cache: DecisionCache | None = None) -> Episode:
-    goal, initial = env.goal, env.gaze
-    memo = None
-    if cache is not None and getattr(policy, "q_values", None) is not None and getattr(policy, "greedy", None) is not None:
-        memo = (id(env.trial), obs.tobytes())  # the env holds its trials: ids stay theirs
-        known = cache.episodes.get(memo)
-        if known is not None:  # the same trial from the same observation, and no tie on the way
-            return Episode(label, persons, decided_by, goal, initial, *known)
-        ties = cache.tie_decisions
-    first, success, steps, ret, stats = play(policy, env, obs, cache)
-    conf = margin = cert = None
-    if stats:
-        conf, margin, cert = (mean_as_numpy(col) for col in zip(*stats))
-    if memo is not None and cache is not None and cache.tie_decisions == ties:
-        cache.episodes[memo] = (first, success, steps, ret, conf, margin, cert)
-    return Episode(label, persons, decided_by, goal, initial, first, success, steps, ret, conf, margin, cert)
 
 
 def run_test_episodes(
@@ -164,45 +34,28 @@ def run_test_episodes(
     env: GazeEnv | None = None,
     progress: Callable[[int], None] | None = None,
     test_set: str = DEFAULT_SET,
+    cache: DecisionCache | None = None,
 ) -> list[Episode]:
     """Run ``iterations`` passes over the states of ``test_set``; the same seed gives the same episodes.
 
     A given ``env`` must hold the states of ``test_set`` (e.g. a noisy ``GazeEnv("test", noise=...)``).
     """
-    if iterations < 1:
-        raise ValueError(f"iterations: must be >= 1 (got {iterations!r})")
     states = load_test_states(name=check_set(test_set))
-    env = env if env is not None else GazeEnv(test_set)
-    env.reset(seed=seed)  # seeds the initial gazes; each pass then walks the states in order
-    episodes: list[Episode] = []
-    cache = DecisionCache()
-    for _ in range(iterations):
-        for k, state in enumerate(states):
-            obs, _ = env.reset(options={"index": k})
-            episodes.append(play_episode(state.id, state.persons, state.decided_by, env, obs, policy, cache))
-            if progress is not None:
-                progress(1)
-    return episodes
+    labels = [Label(s.id, s.persons, s.decided_by) for s in states]
+    return run_episodes(policy, env if env is not None else GazeEnv(test_set), labels, passes=iterations, seed=seed,
+                        cache=cache, progress=progress)
 
 
 def run_heldout_episodes(
     policy: Policy, *, scenes: int = 1020, seed: int = 0, progress: Callable[[int], None] | None = None,
-    profile: Any = "paper",
+    profile: Any = "paper", cache: DecisionCache | None = None,
 ) -> list[Episode]:
     """One episode on each fresh simulator scene never used in training (generalisation)."""
     from rlbam.world.data import person_bucket
 
     env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed, profile=profile)
-    env.reset(seed=seed)
-    episodes = []
-    cache = DecisionCache()
-    for k, trial in enumerate(env.trials):
-        obs, _ = env.reset(options={"index": k})
-        label = f"heldout-{k}"
-        episodes.append(play_episode(label, person_bucket(len(trial.scene.persons)), "-", env, obs, policy, cache))
-        if progress is not None:
-            progress(1)
-    return episodes
+    labels = [Label(f"heldout-{k}", person_bucket(len(t.scene.persons)), "-") for k, t in enumerate(env.trials)]
+    return run_episodes(policy, env, labels, seed=seed, cache=cache, progress=progress)
 
 
 #: Passes over each K-draw state (a random initial gaze each): docs/design.md#further-draws.
@@ -212,9 +65,9 @@ DRAW_PASSES = 2
 
 
 @lru_cache(maxsize=4)
-def _draws_env(k: int, crowd: bool = False) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
+def draws_env(k: int, crowd: bool = False) -> tuple[GazeEnv, tuple[tuple[int, str, str, str], ...]]:
     """An env holding the first ``k`` draws' states (``crowd``: as tokens, for the set network, in
-    six slots), and each state's (draw, id, persons, factor)."""
+    six slots), and each state's (draw, id, persons, factor); kept for the next run's scoring."""
     from rlbam.world.data.draws import load_draws
     from rlbam.world.training_distribution import factor_of_state
 
@@ -233,19 +86,14 @@ def _draws_env(k: int, crowd: bool = False) -> tuple[GazeEnv, tuple[tuple[int, s
 
 
 def run_draw_episodes(policy: Policy, *, draws: int, seed: int = 0, passes: int = DRAW_PASSES,
-                      crowd: bool = False) -> list[tuple[int, Episode]]:
+                      crowd: bool = False, cache: DecisionCache | None = None) -> list[tuple[int, Episode]]:
     """``passes`` greedy episodes on each state of the first ``draws`` K draws, as (draw, episode);
     an episode's ``decided_by`` is its state's factor (the object and environment targets apart).
     ``crowd``: the policy reads tokens (the set network)."""
-    env, labels = _draws_env(draws, crowd)
-    env.reset(seed=seed)
-    cache = DecisionCache()
-    out = []
-    for _ in range(passes):
-        for k, (d, sid, persons, factor) in enumerate(labels):
-            obs, _ = env.reset(options={"index": k})
-            out.append((d, play_episode(sid, persons, factor, env, obs, policy, cache)))
-    return out
+    env, states = draws_env(draws, crowd)
+    labels = [Label(sid, persons, factor) for _, sid, persons, factor in states]
+    episodes = run_episodes(policy, env, labels, passes=passes, seed=seed, cache=cache)
+    return [(states[k % len(states)][0], e) for k, e in enumerate(episodes)]
 
 
 def draws_summary(pairs: list[tuple[int, Episode]]) -> dict[str, Any]:
@@ -386,47 +234,25 @@ def evaluate(
     ``draws`` > 0, ``draws`` holds the first ``draws`` K draws' :func:`draws_summary`
     (:data:`DRAW_PASSES` passes each).
     """
+    cache = DecisionCache()  # one policy's decisions, met again across the sets
     episodes = run_test_episodes(policy, iterations=iterations, seed=seed, env=env, progress=progress,
-                                 test_set=test_set)
+                                 test_set=test_set, cache=cache)
     out = {"policy": policy.name, "test_set": test_set, "iterations": iterations, "seed": seed, **summarize(episodes)}
     overall = out["overall"]
     overall["normalised_reward"] = normalised_reward(episodes, random_return(iterations, seed, test_set))
     overall["transfer_score"] = transfer_score(overall)
     if stress:
-        hard = run_test_episodes(policy, iterations=iterations, seed=seed, progress=progress, test_set="stress")
+        hard = run_test_episodes(policy, iterations=iterations, seed=seed, progress=progress, test_set="stress",
+                                 cache=cache)
         out["stress"] = summarize(hard)
     if draws:
-        out["draws"] = draws_summary(run_draw_episodes(policy, draws=draws, seed=seed))
+        out["draws"] = draws_summary(run_draw_episodes(policy, draws=draws, seed=seed, cache=cache))
     if heldout:
-        held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress)
+        held = run_heldout_episodes(policy, scenes=heldout, seed=seed, progress=progress, cache=cache)
         from rlbam.world.data import PERSON_BUCKETS
 
         out["generalisation"] = {**episode_rates(held), "by_persons": _grouped(held, lambda e: e.persons, PERSON_BUCKETS)}
     return out
-
-
-def run_scene_episodes(
-    policy: Policy, env: GazeEnv, *, iterations: int = ITERATIONS, seed: int = 0,
-    progress: Callable[[int], None] | None = None,
-) -> list[Episode]:
-    """``iterations`` passes over every trial of ``env`` (e.g. a lab's test scenes), as for the
-    test states: categories from the scene's person count and what decided its target."""
-    from rlbam.world.data import person_bucket
-    from rlbam.world.saliency import deciding_factor
-
-    if iterations < 1:
-        raise ValueError(f"iterations: must be >= 1 (got {iterations!r})")
-    trials = env.trials
-    labels = [(person_bucket(len(t.scene.persons)), deciding_factor(t.scene, env.profile)) for t in trials]
-    env.reset(seed=seed)
-    episodes: list[Episode] = []
-    for _ in range(iterations):
-        for k, (persons, decided_by) in enumerate(labels):
-            obs, _ = env.reset(options={"index": k})
-            episodes.append(play_episode(f"scene-{k}", persons, decided_by, env, obs, policy))
-            if progress is not None:
-                progress(1)
-    return episodes
 
 
 def evaluate_for(
@@ -466,8 +292,8 @@ def evaluate_for(
         test_scenes = load_part(scene_file, scene_part)
 
         def run(p: Policy, report: Callable[[int], None] | None) -> list[Episode]:
-            return run_scene_episodes(p, GazeEnv(test_scenes, profile=prof), iterations=iterations, seed=seed,
-                                      progress=report)
+            env = GazeEnv(test_scenes, profile=prof)
+            return run_episodes(p, env, scene_labels(env), passes=iterations, seed=seed, progress=report)
         which = "every scene" if scene_part == "all" else f"{scene_part} part"
         label = f"{which} of {Path(scene_file['path']).name} ({len(test_scenes)} scenes)"
     else:

@@ -16,7 +16,7 @@ import numpy as np
 
 from rlbam.agents.policy import Policy
 from rlbam.envs.gaze import GazeEnv
-from rlbam.learning.evaluation import DecisionCache, Episode, play_episode
+from rlbam.learning.episode_runner import Episode, Label, run_episodes
 from rlbam.world.training_distribution import FACTORS
 from rlbam.world.validation_scenes import DRAWS, HARD_PER_RULE, PARTS, set_composition, validation_states
 
@@ -49,14 +49,9 @@ def validation_episodes(policy: Policy, *, seed: int = 0, passes: int = PASSES, 
     ``decided_by`` is its state's factor. The same seed gives the same initial gazes."""
     states = validation_states(draws, hard_per_rule)
     env = _env(is_set_policy(policy), draws, hard_per_rule)
-    env.reset(seed=seed)
-    cache = DecisionCache()
-    out = []
-    for _ in range(passes):
-        for k, s in enumerate(states):
-            obs, _ = env.reset(options={"index": k})
-            out.append((s.part, play_episode(s.id, str(s.persons), s.factor, env, obs, policy, cache)))
-    return out
+    episodes = run_episodes(policy, env, [Label(s.id, str(s.persons), s.factor) for s in states], passes=passes,
+                            seed=seed)
+    return [(states[k % len(states)].part, e) for k, e in enumerate(episodes)]
 
 
 def _acc(episodes: list[Episode]) -> dict[str, Any]:

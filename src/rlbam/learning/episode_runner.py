@@ -1,0 +1,361 @@
+"""The one episode runner: every evaluation plays its greedy episodes here (docs/design.md#the-episode-runner).
+
+:func:`run_episodes` plays a policy over the trials of an env, each under its :class:`Label`,
+``passes`` times, with one :class:`DecisionCache`: the test and stress sets, the K draws, the
+held-out scenes, a lab's scenes, the crowds and the validation set all go through it (their
+functions in :mod:`rlbam.learning.evaluation`, :mod:`rlbam.learning.crowd_evaluation` and
+:mod:`rlbam.learning.validation_scores` only say which env and which labels).
+
+An episode is a walk over the trial's gazes: the observation of gaze ``g`` is the reset's with
+its gaze flag (:meth:`~rlbam.envs.gaze.GazeEnv.gaze_flag`) moved to ``g``, the reward is the
+env's :meth:`~rlbam.envs.gaze.GazeEnv.reward`, and the episode ends on the goal or after
+``t_max`` decisions: what ``GazeEnv.step`` does, without copying an observation and building
+an info dict per step (an env whose class has its own ``step`` is played through it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rlbam.agents.confidence import decision_confidence
+from rlbam.agents.policy import Policy, has_tie
+from rlbam.envs.gaze import GazeEnv
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One greedy test episode."""
+
+    state: str  # test-state id
+    persons: str  # person bucket: nobody, 1, 2, 3, 4-6
+    decided_by: str
+    goal: int
+    initial_gaze: int
+    first_action: int
+    success: bool
+    steps: int
+    ret: float
+    # Means over the episode's decisions; None for a policy without Q-values.
+    confidence: float | None = None
+    margin: float | None = None
+    certainty: float | None = None
+
+    @property
+    def first_correct(self) -> bool:
+        return self.first_action == self.goal
+
+
+@dataclass(frozen=True)
+class Label:
+    """What an episode is reported under: its state's (or scene's) id, person bucket and deciding factor."""
+
+    state: str
+    persons: str
+    decided_by: str
+
+
+class Decision:
+    """A fixed policy's decision at one observation: its Q-values, whether their maximum is
+    shared (then greedy draws), the action when it is not, and each action's confidence."""
+
+    __slots__ = ("action", "q", "scores", "tied")
+
+    def __init__(self, q: np.ndarray, tied: bool, action: int) -> None:
+        self.q, self.tied, self.action = q, tied, action
+        self.scores: dict[int, tuple[float, float, float]] = {}
+
+
+class DecisionCache:
+    """Decisions of observations already seen by one fixed policy, and episodes already played.
+
+    An observation recurs whenever a scene and a gaze do: within an episode (a stuck policy
+    cycles for up to 50 steps), across the passes over the same states, and across the sets
+    of one evaluation. Evaluation's policy does not change, so each distinct observation's
+    Q-values (and each decision's confidence, a function of the Q-values and the action) are
+    computed once; the numbers are the same as computing them every step. One cache may serve
+    every env of one evaluation of one policy (its keys are observations, envs and trials).
+
+    Whole episodes recur too (a state starts from one of 8 gazes in each of the 20 passes): an
+    episode none of whose decisions met a tie is a function of its env, trial and first
+    observation (greedy draws only on ties, :class:`~rlbam.agents.policy.Policy`), so its
+    outcome is kept and a recurrence takes it without playing; an episode with a tie draws,
+    and is played.
+    """
+
+    def __init__(self) -> None:
+        self.decisions: dict[bytes, Decision] = {}  # observation -> decision
+        self.walks: dict[bytes, list[Decision | None]] = {}  # observation without its gaze -> decision per gaze
+        self.by_q: dict[tuple[bytes, int], tuple[float, float, float]] = {}  # (Q-values, action) -> confidences
+        self.tie_decisions = 0  # decisions made on a tie so far
+        self.episodes: dict[tuple[int, int, bytes], tuple] = {}  # (id(env), id(trial), first obs) -> outcome
+        self.rewards: dict[tuple[int, int], dict[int, Any]] = {}  # (id(env), id(trial)) -> {previous * n + action: reward}
+        self._alive: dict[int, Any] = {}  # the envs and trials whose ids key the dicts above (ids stay theirs)
+
+    def decision(self, policy: Any, obs: np.ndarray) -> Decision:
+        """The decision at ``obs`` (Q-values computed on its first sight)."""
+        key = obs.tobytes()
+        found = self.decisions.get(key)
+        if found is None:
+            q = np.asarray(policy.q_values(obs), dtype=np.float64)
+            tied = has_tie(q)
+            greedy = getattr(policy, "greedy", None)
+            # a function of q alone without a tie: asked once (with a tie it draws, every decision)
+            action = int(greedy(q)) if greedy is not None and not tied else -1
+            found = self.decisions[key] = Decision(q, tied, action)
+        return found
+
+    def scores(self, decision: Decision, action: int) -> tuple[float, float, float]:
+        """Softmax confidence, Q-margin and certainty of ``action`` at ``decision``."""
+        found = decision.scores.get(action)
+        if found is None:
+            # many observations share their Q-values (a table's state, or an unseen one)
+            by_q = (decision.q.tobytes(), action)
+            found = self.by_q.get(by_q)
+            if found is None:
+                found = self.by_q[by_q] = decision_confidence(decision.q, action)
+            decision.scores[action] = found
+        return found
+
+    def memo_key(self, env: GazeEnv, obs: np.ndarray) -> tuple[int, int, bytes]:
+        trial = env.trial
+        self._alive.setdefault(id(env), env)
+        self._alive.setdefault(id(trial), trial)
+        return id(env), id(trial), obs.tobytes()
+
+    def rewards_of(self, env: GazeEnv, trial: Any) -> dict[int, Any]:
+        """The rewards of ``env``'s steps in ``trial`` met so far (a function of the gaze and the action)."""
+        self._alive.setdefault(id(env), env)
+        self._alive.setdefault(id(trial), trial)
+        return self.rewards.setdefault((id(env), id(trial)), {})
+
+
+Outcome = tuple[int, bool, int, float, list[tuple[float, float, float]]]
+
+
+class EpisodeRunner:
+    """Plays one policy's greedy episodes on one env, with one :class:`DecisionCache`.
+
+    What every episode asks of the policy and the env (its verbs, the gaze flags, ``t_max``)
+    is read once here; :meth:`run` plays labelled trials pass after pass, :meth:`episode`
+    one :class:`Episode`, :meth:`play` one episode's outcome.
+    """
+
+    def __init__(self, policy: Policy, env: GazeEnv, cache: DecisionCache | None = None) -> None:
+        self.policy, self.env = policy, env
+        self.cache = cache if cache is not None else DecisionCache()
+        self.q_policy = getattr(policy, "q_values", None) is not None
+        self.greedy: Callable[[np.ndarray], Any] | None = getattr(policy, "greedy", None) if self.q_policy else None
+        self.flags = [env.gaze_flag(a) for a in range(env.n_actions)]
+        # an env whose class has a step of its own is played through it
+        self.own_step = type(env).step is not GazeEnv.step
+
+    def run(self, labels: Sequence[Label], *, passes: int = 1, seed: int = 0,
+            progress: Callable[[int], None] | None = None) -> list[Episode]:
+        """:func:`run_episodes` (see there)."""
+        env = self.env
+        if passes < 1:
+            raise ValueError(f"iterations: must be >= 1 (got {passes!r})")
+        if len(labels) > len(env.trials):
+            raise ValueError(f"labels: {len(labels)} for an env of {len(env.trials)} trials; give one per trial")
+        env.reset(seed=seed)  # seeds the initial gazes; each pass then walks the trials in order
+        episodes: list[Episode] = []
+        for _ in range(passes):
+            for k, label in enumerate(labels):
+                obs, _ = env.reset(options={"index": k})
+                episodes.append(self.episode(label, obs))
+                if progress is not None:
+                    progress(1)
+        return episodes
+
+    def episode(self, label: Label, obs: np.ndarray) -> Episode:
+        """One greedy episode of the env (just reset to ``obs``) as an :class:`Episode` under ``label``."""
+        env, cache = self.env, self.cache
+        goal, initial = env.goal, env.gaze
+        memo = None
+        if self.greedy is not None:
+            memo = cache.memo_key(env, obs)
+            known = cache.episodes.get(memo)
+            if known is not None:  # the same trial from the same observation, and no tie on the way
+                return Episode(label.state, label.persons, label.decided_by, goal, initial, *known)
+            ties = cache.tie_decisions
+        first, success, steps, ret, stats = self.play(obs)
+        conf = margin = cert = None
+        if stats:
+            conf, margin, cert = (mean_as_numpy(col) for col in zip(*stats))
+        if memo is not None and cache.tie_decisions == ties:
+            cache.episodes[memo] = (first, success, steps, ret, conf, margin, cert)
+        return Episode(label.state, label.persons, label.decided_by, goal, initial, first, success, steps, ret, conf,
+                       margin, cert)
+
+    def play(self, obs: np.ndarray) -> Outcome:
+        """One episode from ``obs`` (the env just reset to it): first action, success, steps,
+        return, and each decision's confidences (none for a policy without Q-values)."""
+        env, flags = self.env, self.flags
+        gaze = env.gaze
+        base = obs.copy()
+        base[flags[gaze]] = 0.0
+        if self.greedy is not None and not self.own_step and not base[flags].any():
+            # the decisions along this scene's gazes, shared by every episode that sees it
+            key = base.tobytes()
+            walk = self.cache.walks.get(key)
+            if walk is None:
+                walk = self.cache.walks[key] = [None] * env.n_actions
+            return self._walk(env.trial, gaze, base, walk)
+        return self._through_step(obs)
+
+    def _walk(self, trial: Any, gaze: int, base: np.ndarray, walk: list[Decision | None]) -> Outcome:
+        """The episode as a walk over the trial's gazes: each decision is its gaze's in ``walk``
+        (made on the first visit), each reward the env's (kept per trial), the end GazeEnv.step's
+        (the goal, or ``t_max`` decisions); tested equal to playing through the env's step."""
+        env, cache, greedy, flags = self.env, self.cache, self.greedy, self.flags
+        assert greedy is not None
+        goal, t_max, n = trial.goal, env.t_max, env.n_actions
+        rewards = cache.rewards_of(env, trial)
+        first, ret, steps = -1, 0.0, 0
+        stats: list[tuple[float, float, float]] = []
+        while True:
+            decision = walk[gaze]
+            if decision is None:
+                obs = base.copy()
+                obs[flags[gaze]] = 1.0
+                decision = walk[gaze] = cache.decision(self.policy, obs)
+            if decision.tied:
+                cache.tie_decisions += 1
+                action = int(greedy(decision.q))
+                if not 0 <= action < n:
+                    raise ValueError(f"action: must be 0..{n - 1} (got {action!r})")
+            else:
+                action = decision.action
+            conf = decision.scores.get(action)
+            stats.append(conf if conf is not None else cache.scores(decision, action))
+            if first < 0:
+                first = action
+            key = gaze * n + action
+            reward = rewards.get(key)
+            if reward is None:
+                reward = rewards[key] = env.reward(trial, gaze, action)
+            if type(reward) is float:  # the scalar env's reward; np.ndim costs more than the rest of the step
+                ret += reward
+            else:
+                ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
+            steps += 1
+            if action == goal:
+                return first, True, steps, ret, stats
+            if steps >= t_max:
+                return first, False, steps, ret, stats
+            gaze = action
+
+    def _through_step(self, obs: np.ndarray) -> Outcome:
+        """The episode through ``env.step`` (a baseline's act reads every observation; an env
+        with a step of its own)."""
+        env, cache, policy, greedy = self.env, self.cache, self.policy, self.greedy
+        first, ret, steps = -1, 0.0, 0
+        stats: list[tuple[float, float, float]] = []
+        while True:
+            if not self.q_policy:
+                action = int(policy.act(obs))
+            else:
+                decision = cache.decision(policy, obs)
+                if decision.tied:
+                    cache.tie_decisions += 1
+                if greedy is None:  # Q-values without greedy: act decides
+                    action = int(policy.act(obs))
+                else:
+                    action = int(greedy(decision.q)) if decision.tied else decision.action
+                stats.append(cache.scores(decision, action))
+            if first < 0:
+                first = action
+            obs, reward, terminated, truncated, _ = env.step(action)
+            if type(reward) is float:
+                ret += reward
+            else:
+                ret += float(np.sum(reward)) if np.ndim(reward) else float(reward)
+            steps += 1
+            if terminated or truncated:
+                return first, bool(terminated), steps, ret, stats
+
+
+def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | None = None) -> Outcome:
+    """Play one episode of ``env`` (just reset to ``obs``) greedily: first action, success,
+    steps, return, and each decision's confidences (none for a policy without Q-values).
+
+    ``cache`` may be shared by every episode of one evaluation of one policy (default: this
+    episode's own).
+    """
+    return EpisodeRunner(policy, env, cache).play(obs)
+
+
+def mean_as_numpy(values: Sequence[float]) -> float:
+    """``float(np.mean(values))``, to the last bit, without building an array (an episode has
+    at most ``t_max`` decisions).
+
+    numpy's pairwise sum adds fewer than 8 values one after the other; up to 128 it keeps 8
+    running sums (values ``j``, ``j + 8``, ...), adds them as ((0+1)+(2+3))+((4+5)+(6+7)),
+    then the tail one after the other; the reduction starts from 0.0, and the mean divides by
+    the count. Longer sequences go to numpy itself. Tested equal, ``-0.0`` and NaN included.
+    """
+    n = len(values)
+    if n > 128:
+        return float(np.mean(values))
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total / n
+    r0, r1, r2, r3, r4, r5, r6, r7 = values[:8]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        r0 += values[i]
+        r1 += values[i + 1]
+        r2 += values[i + 2]
+        r3 += values[i + 3]
+        r4 += values[i + 4]
+        r5 += values[i + 5]
+        r6 += values[i + 6]
+        r7 += values[i + 7]
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(end, n):
+        res += values[i]
+    return (0.0 + res) / n
+
+
+def play_episode(label: Label, env: GazeEnv, obs: np.ndarray, policy: Policy,
+                 cache: DecisionCache | None = None) -> Episode:
+    """One greedy episode of ``env`` (just reset to ``obs``) as an :class:`Episode` under ``label``."""
+    return EpisodeRunner(policy, env, cache).episode(label, obs)
+
+
+def run_episodes(policy: Policy, env: GazeEnv, labels: Sequence[Label], *, passes: int = 1, seed: int = 0,
+                 cache: DecisionCache | None = None, progress: Callable[[int], None] | None = None) -> list[Episode]:
+    """``passes`` greedy episodes on each of the first ``len(labels)`` trials of ``env`` (trial
+    ``k`` under ``labels[k]``), pass after pass; the env is reset with ``seed`` first, so the
+    same seed gives the same initial gazes (and every policy scored alike meets the same ones).
+
+    ``cache``: one :class:`DecisionCache` for every set of one evaluation of one policy
+    (default: this call's own).
+    """
+    return EpisodeRunner(policy, env, cache).run(labels, passes=passes, seed=seed, progress=progress)
+
+
+def scene_labels(env: GazeEnv, name: str = "scene") -> list[Label]:
+    """A label per trial of ``env`` from its scene: ``{name}-{k}``, the person bucket, and
+    the factor that decided its target under the env's profile."""
+    from rlbam.world.data import person_bucket
+    from rlbam.world.saliency import deciding_factor
+
+    return [Label(f"{name}-{k}", person_bucket(len(t.scene.persons)), deciding_factor(t.scene, env.profile))
+            for k, t in enumerate(env.trials)]
+
+
+def count_labels(env: GazeEnv, name: str) -> list[Label]:
+    """A label per trial of ``env``: ``{name}-{k}``, its person count (crowds are counted, not
+    bucketed) and ``decided_by`` ``"-"``."""
+    return [Label(f"{name}-{k}", str(len(t.scene.persons)), "-") for k, t in enumerate(env.trials)]
+
+
+__all__ = ["Decision", "DecisionCache", "Episode", "EpisodeRunner", "Label", "count_labels", "mean_as_numpy", "play", "play_episode",
+           "run_episodes", "scene_labels"]

@@ -1,0 +1,99 @@
+"""The one episode runner (docs/design.md#the-episode-runner): its walk is GazeEnv.step's episode."""
+
+import numpy as np
+import pytest
+
+from rlbam.agents import RandomPolicy, RuleBasedController
+from rlbam.agents.baselines import CrowdRuleBasedController
+from rlbam.agents.confidence import decision_confidence
+from rlbam.agents.policy import greedy_random_ties
+from rlbam.envs import GazeEnv, GazeMOEnv
+from rlbam.envs.crowd import CrowdGazeEnv
+from rlbam.learning.episode_runner import DecisionCache, Label, play, run_episodes
+from rlbam.world.perception import PerceptionNoise
+
+
+class Rounded:
+    """Q-values rounded so that many share their maximum: greedy draws often (the tie path)."""
+
+    name = "rounded"
+
+    def __init__(self, obs_dim, n_actions, seed):
+        self.w = np.random.default_rng(0).normal(size=(obs_dim, n_actions))
+        self.rng = np.random.default_rng(seed)
+
+    def q_values(self, obs):
+        return np.round(obs @ self.w)
+
+    def greedy(self, q):
+        return greedy_random_ties(q, self.rng)
+
+    def act(self, obs):
+        return self.greedy(self.q_values(obs))
+
+
+def through_step(policy, env, obs):
+    """The readable episode: every decision asked of the policy, every step through env.step."""
+    first, ret, steps, stats = -1, 0.0, 0, []
+    while True:
+        if hasattr(policy, "q_values"):
+            q = np.asarray(policy.q_values(obs), dtype=np.float64)
+            action = int(policy.greedy(q))
+            stats.append(decision_confidence(q, action))
+        else:
+            action = int(policy.act(obs))
+        first = action if first < 0 else first
+        obs, reward, terminated, truncated, _ = env.step(action)
+        ret, steps = ret + float(np.sum(reward)), steps + 1
+        if terminated or truncated:
+            return first, bool(terminated), steps, ret, stats
+
+
+ENVS = {
+    "test": lambda: GazeEnv("test"),
+    "stress": lambda: GazeEnv("stress", t_max=20),
+    "noisy": lambda: GazeEnv("test", noise=PerceptionNoise(miss_rate=0.2, distance_sigma_m=0.3, activity_confusion=0.1, orientation_sigma_deg=20.0)),
+    "mo": lambda: GazeMOEnv("stress"),
+    "crowd-six": lambda: CrowdGazeEnv("test", max_persons=6),
+    "crowd": lambda: CrowdGazeEnv("crowd-heldout", max_persons=12, crowd_frames=40),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ENVS))
+def test_the_runner_s_walk_is_the_episode_env_step_plays(name):
+    env_a, env_b = ENVS[name](), ENVS[name]()
+    size = env_a.observation_space.shape[0]
+    policies = [(Rounded(size, env_a.n_actions, 4), Rounded(size, env_a.n_actions, 4)), (RandomPolicy(2), RandomPolicy(2))]
+    policies.append((CrowdRuleBasedController(), CrowdRuleBasedController()) if name.startswith("crowd")
+                    else (RuleBasedController(), RuleBasedController()))
+    for fast, slow in policies:
+        env_a.reset(seed=3), env_b.reset(seed=3)
+        cache = DecisionCache()
+        for k in range(3 * len(env_a.trials)):  # each trial again from other gazes, the cache shared
+            a = play(fast, env_a, env_a.reset(options={"index": k})[0], cache)
+            b = through_step(slow, env_b, env_b.reset(options={"index": k})[0])
+            assert a == b, (name, fast.name, k)
+        if hasattr(fast, "rng"):  # the same draws, in the same order
+            assert fast.rng.bit_generator.state == slow.rng.bit_generator.state
+        if isinstance(fast, Rounded):  # the walk met ties (and drew on them) as well as plain decisions
+            assert cache.tie_decisions > 0 and any(not d.tied for d in cache.decisions.values())
+
+
+def test_one_cache_across_sets_changes_no_episode():
+    policy_a, policy_b = Rounded(131, 8, 1), Rounded(131, 8, 1)
+    shared = DecisionCache()
+    stress = GazeEnv("stress")
+    labels = [Label(f"s{k}", "-", "-") for k in range(len(stress.trials))]
+    run_episodes(policy_a, GazeEnv("test"), [Label(f"t{k}", "-", "-") for k in range(51)], passes=2, cache=shared)
+    run_episodes(policy_b, GazeEnv("test"), [Label(f"t{k}", "-", "-") for k in range(51)], passes=2)
+    assert run_episodes(policy_a, stress, labels, passes=3, seed=2, cache=shared) == \
+        run_episodes(policy_b, GazeEnv("stress"), labels, passes=3, seed=2)
+    assert policy_a.rng.bit_generator.state == policy_b.rng.bit_generator.state
+
+
+def test_the_runner_names_what_is_wrong():
+    env = GazeEnv("test")
+    with pytest.raises(ValueError, match="iterations"):
+        run_episodes(RandomPolicy(0), env, [Label("a", "-", "-")], passes=0)
+    with pytest.raises(ValueError, match="labels: 52 for an env of 51 trials"):
+        run_episodes(RandomPolicy(0), env, [Label("a", "-", "-")] * 52)
