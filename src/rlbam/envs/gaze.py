@@ -394,9 +394,10 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
             self._reseed_pool(int(seed))
         if "scene" in options:
             trial = self.make_trial(options["scene"])
-        elif "index" in options:
-            trials = self.trials
-            trial = trials[int(options["index"]) % len(trials)]
+        elif "index" in options:  # into test + sim, without building that list every reset
+            test, sim = self._test, self._sim
+            k = int(options["index"]) % (len(test) + len(sim))
+            trial = test[k] if k < len(test) else sim[k - len(test)]
         else:
             trial = self.draw_trial()
         gaze = options.get("gaze")
