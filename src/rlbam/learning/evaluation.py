@@ -4,7 +4,8 @@ The states are those of a named test set (docs/design.md#test-sets): ``test``, d
 simulator (the default, the headline), or ``stress``, the hand-built hard cases. Every test episode is one trial with a random initial gaze; the policy acts greedily. The
 headline is first-gaze accuracy (the first decision is the goal: the sense of the paper's
 baselines and of its 448-trial accuracy); success rate (goal reached within T_max) and stuck
-episodes (truncated) are reported beside it, overall and per category.
+episodes (truncated) are reported beside it, overall and per category. Each set says which env
+and which labels; :mod:`rlbam.learning.episode_runner` plays its episodes (docs/design.md#the-episode-runner).
 """
 
 from __future__ import annotations
