@@ -35,7 +35,8 @@ def main() -> None:
 
     from rlbam.agents.policy_file import load_policy
     from rlbam.envs.gaze import GazeEnv
-    from rlbam.learning.evaluation import episode_rates, run_scene_episodes
+    from rlbam.learning.episode_runner import run_episodes, scene_labels
+    from rlbam.learning.evaluation import episode_rates
     from rlbam.world.profile_file import resolve_profile
     from rlbam.world.user_scenes import load_part, scene_file_spec
 
@@ -57,7 +58,8 @@ def main() -> None:
     profile_args = [] if args.profile == "paper" else ["--profile", str(args.profile)]
     subprocess.run(["rlbam", "export", "--from-sb3", str(zip_path), "--out", str(policy_path), *profile_args],
                    check=True)
-    rates = episode_rates(run_scene_episodes(load_policy(policy_path), scored, iterations=5, seed=args.seed))
+    episodes = run_episodes(load_policy(policy_path), scored, scene_labels(scored), passes=5, seed=args.seed)
+    rates = episode_rates(episodes)
     print(f"{policy_path}: on {what} ({rates['episodes']} greedy episodes): first-gaze accuracy "
           f"{rates['first_gaze_accuracy']:.1%}, success {rates['success_rate']:.1%}, avg steps {rates['avg_steps']:.2f}")
 
