@@ -24,7 +24,16 @@ Two measurements, numpy only (what the robot has):
    busy core beside; jitter and deadline misses of both, and their ratio.
 
     python benchmarks/runtime_latency.py [--seconds 10] [--decisions 20000] [--policy POLICY.npz]
-        [--set-policy SET.npz] [--no-realtime] [--view]
+        [--set-policy SET.npz] [--no-realtime] [--view] [--previous SRC]
+
+With ``--previous SRC`` (the ``src/`` of another checkout, e.g. ``git worktree add /tmp/lat85
+85f7d31``, SRC = /tmp/lat85/src; the flat layout before the re-layout is understood), 1. is also
+run on that code, side by side in the same run: one worker process per code version, both pinned
+to the runtime core, deciding the same scenes (written here, read back by each version's
+``Scene.from_dict``) with the same random weights, in alternating rounds so that both see the same
+machine load; p50/p99 of each and their ratio are printed, for ``GazeDecider.decide`` and for the
+runtime's whole tick on a fresh frame (``DecisionCore.step``: cue filter, policy, dwell rule,
+oversight; code without a DecisionCore had its loop call ``decide``, and that is timed instead).
 
 Without ``--policy`` it uses an MLP of the exported DQL's shape with seeded random weights, and
 without ``--set-policy`` a set network of the default shape with seeded random weights
@@ -34,6 +43,7 @@ without ``--set-policy`` a set network of the default shape with seeded random w
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -177,6 +187,74 @@ def bench_view(policy, seconds: float, load: str) -> None:
         print(f"   jitter {key}: {a:.3f} -> {b:.3f} ms (x{b / a:.2f} with the view)" if a else f"   jitter {key}: {a} -> {b}")
 
 
+# ------------------------------------------------------------------- --previous: side by side
+
+
+def _worker(src: str | None, scenes_path: str, core: int) -> tuple[subprocess.Popen, str]:
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    stage = os.path.join(os.path.dirname(os.path.abspath(__file__)), "latency_stage.py")
+    proc = subprocess.Popen([sys.executable, stage, scenes_path, str(core)], env=env,
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()
+    if not first:
+        proc.wait()
+        raise SystemExit(f"the latency worker for {src or 'this code'} failed (exit {proc.returncode})")
+    return proc, json.loads(first)["tick"]
+
+
+def _ask(proc: subprocess.Popen, mode: str, n: int) -> np.ndarray:
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write(f"{mode} {n}\n")
+    proc.stdin.flush()
+    return np.asarray(json.loads(proc.stdout.readline()))
+
+
+def bench_previous(previous: str, decisions: int, core: int, rounds: int = 20) -> None:
+    """1. on this code and on ``previous``'s, alternately in rounds, in one run."""
+    import tempfile
+
+    scenes = scenes_with_people(min(decisions, 5000))
+    with tempfile.NamedTemporaryFile("w", suffix=".jsonl", delete=False) as handle:
+        for scene in scenes:
+            handle.write(json.dumps(scene.to_dict()) + "\n")
+        scenes_path = handle.name
+    workers: list[tuple[str, subprocess.Popen, str]] = []
+    try:
+        for label, src in (("this code", None), (f"previous ({previous})", previous)):
+            proc, tick_what = _worker(src, scenes_path, core)
+            workers.append((label, proc, tick_what))
+        per_round = max(1, decisions // rounds)
+        for mode, what in (("decide", "GazeDecider.decide"), ("tick", "the runtime's tick on a fresh frame")):
+            times: dict[str, list[np.ndarray]] = {label: [] for label, _, _ in workers}
+            for r in range(rounds):
+                order = workers if r % 2 == 0 else workers[::-1]  # neither always goes first
+                for label, proc, _ in order:
+                    times[label].append(_ask(proc, mode, per_round))
+            print()
+            print(f"1{'p' if mode == 'decide' else 't'}. {what}, side by side: {rounds} alternating rounds of "
+                  f"{per_round} decisions each, both pinned to core {core}, the same {len(scenes)} scenes and weights")
+            p50s = {}
+            for label, _, tick_what in workers:
+                lat = np.concatenate(times[label])
+                p50, p99, worst, mean = pct(lat)
+                p50s[label] = (p50, p99)
+                timed = f" [{tick_what}]" if mode == "tick" else ""
+                print(f"   {label:<{max(len(w[0]) for w in workers)}}  p50 {p50:.4f} ms   p99 {p99:.4f} ms   "
+                      f"max {worst:.4f} ms   mean {mean:.4f} ms{timed}")
+            (now50, now99), (old50, old99) = p50s[workers[0][0]], p50s[workers[1][0]]
+            print(f"   this code / previous: p50 x{now50 / old50:.3f}   p99 x{now99 / old99:.3f}"
+                  f"   (p50 {'at or below' if now50 <= old50 else 'ABOVE'} the previous code's)")
+    finally:
+        for _, proc, _ in workers:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            proc.wait(30)
+        os.unlink(scenes_path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="length of the 30 Hz loop run (default 10)")
@@ -185,6 +263,11 @@ def main() -> None:
     parser.add_argument("--set-policy", default=None, help="an exported set-network policy .npz (default: random weights, N = 12)")
     parser.add_argument("--no-realtime", action="store_true", help="skip the second loop run under SCHED_FIFO")
     parser.add_argument("--view", action="store_true", help="also measure the live view's effect on the loop (3.)")
+    parser.add_argument("--previous", metavar="SRC",
+                        help="the src/ of another checkout (e.g. of 85f7d31): time 1. on it too, side by side "
+                             "in alternating rounds, and print the ratio")
+    parser.add_argument("--latency-only", action="store_true",
+                        help="only the decision latencies (1., 1b. and, with --previous, the side by side)")
     args = parser.parse_args()
 
     policy = MLPPolicy.load(args.policy) if args.policy else random_policy()
@@ -206,6 +289,9 @@ def main() -> None:
     print(f"   target p99 < {LATENCY_TARGET_MS} ms: {'MET' if p99 < LATENCY_TARGET_MS else 'NOT MET'}"
           f"   p99 / 33.3 ms budget = {p99 / BUDGET_MS:.2%} (budget / p99 = {BUDGET_MS / p99:,.0f}x)")
 
+    if args.previous:
+        bench_previous(args.previous, args.decisions, runtime_core)
+
     set_policy = SetPolicy.load(args.set_policy) if args.set_policy else random_set_policy()
     if set_policy.max_persons < CROWD:
         parser.error(f"--set-policy: {args.set_policy} takes {set_policy.max_persons} persons; this run needs {CROWD}")
@@ -217,6 +303,8 @@ def main() -> None:
     print(f"   p50 {p50:.4f} ms   p99 {p99:.4f} ms   max {worst:.4f} ms   mean {mean:.4f} ms")
     print(f"   target p99 < {SET_LATENCY_TARGET_MS} ms: {'MET' if p99 < SET_LATENCY_TARGET_MS else 'NOT MET'}"
           f"   p99 / 33.3 ms budget = {p99 / BUDGET_MS:.2%} (budget / p99 = {BUDGET_MS / p99:,.0f}x)")
+    if args.latency_only:
+        return
 
     busy = None
     busy_core = next((c for c in available if c != runtime_core), None)

@@ -19,8 +19,17 @@ def softmax(q: np.ndarray) -> np.ndarray:
 
 def confidence_and_margin(q: np.ndarray, action: int) -> tuple[float, float]:
     """Softmax probability of ``action`` and the Q-margin (best minus second-best Q)."""
-    top2 = np.partition(np.asarray(q, dtype=np.float64), -2)[-2:]
-    return float(softmax(q)[action]), float(top2[1] - top2[0])
+    q64 = np.asarray(q, dtype=np.float64)
+    values = q64.tolist() if q64.ndim == 1 else []
+    if len(values) < 2 or any(v != v for v in values):  # NaN (or no second Q): numpy's own ordering
+        top2 = np.partition(q64, -2)[-2:]
+        return float(softmax(q)[action]), float(top2[1] - top2[0])
+    # The robot's every decision comes here: the same numbers as above, in plain Python where
+    # numpy's per-call cost would dominate 8 values (one np.exp of the same array, the same
+    # exactly rounded sum, one IEEE division; the two largest by sorting).
+    p = np.exp(q64 - max(values))
+    second, best = sorted(values)[-2:]
+    return float(p[action]) / math.fsum(p.tolist()), best - second
 
 
 def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float]:

@@ -89,7 +89,8 @@ class MLPPolicy:
         x = np.asarray(obs, dtype=np.float64)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = x @ w + b
+            x = x @ w
+            x += b  # in place: the robot's every decision, one array fewer per layer
             if i < last:
                 np.maximum(x, 0.0, out=x)
         return x

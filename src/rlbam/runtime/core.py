@@ -173,7 +173,7 @@ class DecisionCore:
                     proposal = int(q.argmax())
                     self.hold.observe(seen, clock_s)
                     action = self.hold.choose(q, proposal, seen, clock_s)
-                    decision = self.decider.commit(seen, q, action)
+                    decision = self.decider.commit(seen, q, action, proposal)
                 if stamp != seen.t:
                     decision = replace(decision, t=stamp)
                 latency = self.timer() - start

@@ -120,6 +120,9 @@ def usable_q(q: np.ndarray, absent: np.ndarray | None = None) -> bool:
     """Q-values a decision can rest on: one real, finite value per target. ``absent`` (a
     masked policy, the set network: docs/design.md#crowds-beyond-six) marks the targets whose
     Q must be -inf instead; then there is one value per target of the policy (N + 2)."""
+    if absent is None and type(q) is np.ndarray and q.dtype == np.float64:
+        # every MLP decision: 8 floats, checked in Python at a fraction of numpy's per-call cost
+        return q.shape == (len(TARGETS),) and all(map(math.isfinite, q.tolist()))
     n = len(TARGETS) if absent is None else len(absent)
     if q.shape != (n,) or not np.isrealobj(q):
         return False
@@ -178,11 +181,14 @@ class GazeDecider:
         q = self.q_values(scene)
         if not self.usable(q, scene):
             return self.invalid_q(scene)
-        return self.commit(scene, q, int(np.argmax(q)))
+        proposal = int(q.argmax())
+        return self.commit(scene, q, proposal, proposal)
 
-    def commit(self, scene: Scene, q: np.ndarray, action: int) -> Decision:
-        """The decision to look at ``action`` (the policy's argmax of ``q``, or a held target)."""
-        proposal = int(np.argmax(q))
+    def commit(self, scene: Scene, q: np.ndarray, action: int, proposal: int | None = None) -> Decision:
+        """The decision to look at ``action`` (the policy's argmax of ``q``, or a held target);
+        ``proposal``: that argmax, when the caller has it already."""
+        if proposal is None:
+            proposal = int(q.argmax())
         confidence, margin = confidence_and_margin(q, action)
         flagged = self.oversight.flags(confidence, margin)
         self.gaze = action

@@ -19,7 +19,8 @@ Plain Python and numpy, no clock of their own: the caller passes the time.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+import operator
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from rlbam.world.scene import ACTIVITIES, Person, Scene, wrap_deg
 
 
 # ------------------------------------------------------------------------------ cue filter
+
+
+_slot_of = operator.attrgetter("slot")
 
 
 @dataclass(frozen=True)
@@ -75,23 +79,27 @@ class CueFilter:
         c = self.config
         if not c.enabled:
             return scene
-        seen = {p.slot: p for p in scene.persons}
+        tracks = self._tracks
+        persons = scene.persons  # one per slot, in slot order (Scene sees to it)
         track: _PersonTrack | None
-        for slot in list(self._tracks):
-            if slot not in seen:
-                track = self._tracks[slot]
-                track.missing += 1
-                if track.missing > c.coast_frames:
-                    del self._tracks[slot]
-        for slot, p in seen.items():
-            track = self._tracks.get(slot)
-            if track is None or math.hypot(p.x - track.shown.x, p.y - track.shown.y) > c.reset_jump_m:
-                self._tracks[slot] = _PersonTrack(shown=p)
+        seen = set(map(_slot_of, persons))
+        for slot in [slot for slot in tracks if slot not in seen]:
+            track = tracks[slot]
+            track.missing += 1
+            if track.missing > c.coast_frames:
+                del tracks[slot]
+        a = c.position_alpha
+        jump = c.reset_jump_m
+        for p in persons:
+            slot = p.slot
+            track = tracks.get(slot)
+            if track is None or math.hypot(p.x - track.shown.x, p.y - track.shown.y) > jump:
+                tracks[slot] = _PersonTrack(shown=p)
                 continue
             track.missing = 0
             old = track.shown
             activity = old.activity
-            if p.activity == old.activity:
+            if p.activity == activity:
                 track.pending, track.pending_count = None, 0
             else:
                 if p.activity == track.pending:
@@ -100,17 +108,17 @@ class CueFilter:
                     track.pending, track.pending_count = p.activity, 1
                 if track.pending_count >= c.confirm_frames:
                     activity, track.pending, track.pending_count = p.activity, None, 0
-            a = c.position_alpha
             track.shown = Person(
-                slot=slot,
-                x=old.x + a * (p.x - old.x),
-                y=old.y + a * (p.y - old.y),
-                activity=activity,
-                theta_deg=wrap_deg(old.theta_deg + a * wrap_deg(p.theta_deg - old.theta_deg)),
-                eam=p.eam,  # the memory is the tracker's own, already a filter of the cues
+                slot,
+                old.x + a * (p.x - old.x),
+                old.y + a * (p.y - old.y),
+                activity,
+                wrap_deg(old.theta_deg + a * wrap_deg(p.theta_deg - old.theta_deg)),
+                p.eam,  # the memory is the tracker's own, already a filter of the cues
             )
-        persons = tuple(track.shown for _, track in sorted(self._tracks.items()))
-        return replace(scene, persons=persons)
+        shown = tuple(tracks[slot].shown for slot in sorted(tracks))
+        # (Scene(...) rather than dataclasses.replace: the same scene, at a fraction of the cost)
+        return Scene(shown, scene.object, scene.gaze, scene.t, scene.max_persons)
 
 
 # -------------------------------------------------------------------------------- gaze hold

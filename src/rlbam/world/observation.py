@@ -50,18 +50,32 @@ def eam_level(eam: float) -> int:
     return 1 if eam < EAM_HIGH else 2
 
 
+_ACTIVITY_INDEX = {a: i for i, a in enumerate(ACTIVITIES)}
+_ZONE_INDEX = {z: i for i, z in enumerate(ZONES)}
+_ORIENT_INDEX = {o: i for i, o in enumerate(ORIENTATION_LEVELS)}
+
+
+def _write_person(person: Person, obs: np.ndarray, base: int, profile: SaliencyProfile) -> None:
+    """One person's ``SLOT_DIM`` values at ``obs[base:]`` (zeros on entry), element by element at
+    flat indices: the runtime encodes a scene on every decision, and numpy's views of a row's
+    parts would cost more than the writes."""
+    d = person.distance
+    theta = person.theta_deg
+    eam = person.eam
+    obs[base] = 1.0
+    obs[base + ACT.start + _ACTIVITY_INDEX[person.activity]] = 1.0
+    obs[base + DIST] = min(d / D_MAX, 1.0)
+    obs[base + ZONE.start + _ZONE_INDEX[profile.zone(d)]] = 1.0
+    obs[base + THETA] = abs(theta) / 180.0
+    obs[base + ORIENT.start + _ORIENT_INDEX[profile.orientation_level(theta)]] = 1.0
+    obs[base + EAM] = min(eam / profile.gcs_max, 1.0)
+    obs[base + EAMLVL.start + eam_level(eam)] = 1.0
+
+
 def encode_person(person: Person, row: np.ndarray, profile: SaliencyProfile = PAPER) -> None:
     """Write one person's ``SLOT_DIM`` values into ``row`` (zeros on entry); shared by the
     observation vector and the crowd tokens (rlbam.world.tokens)."""
-    d = person.distance
-    row[0] = 1.0
-    row[ACT][ACTIVITIES.index(person.activity)] = 1.0
-    row[DIST] = min(d / D_MAX, 1.0)
-    row[ZONE][ZONES.index(profile.zone(d))] = 1.0
-    row[THETA] = abs(person.theta_deg) / 180.0
-    row[ORIENT][ORIENTATION_LEVELS.index(profile.orientation_level(person.theta_deg))] = 1.0
-    row[EAM] = min(person.eam / profile.gcs_max, 1.0)
-    row[EAMLVL][eam_level(person.eam)] = 1.0
+    _write_person(person, row, 0, profile)
 
 
 def encode_scene(scene: Scene, profile: SaliencyProfile = PAPER) -> np.ndarray:
@@ -71,7 +85,7 @@ def encode_scene(scene: Scene, profile: SaliencyProfile = PAPER) -> np.ndarray:
         if person.slot > MAX_PERSONS:  # a crowd scene: the set network's tokens take it (rlbam.world.tokens)
             raise ValueError(f"persons: slot {person.slot} does not fit the {MAX_PERSONS}-slot observation "
                              "(docs/design.md#crowds-beyond-six)")
-        encode_person(person, obs[(person.slot - 1) * SLOT_DIM : person.slot * SLOT_DIM], profile)
+        _write_person(person, obs, (person.slot - 1) * SLOT_DIM, profile)
     if scene.object is not None:
         attending = sum(1 for p in scene.persons if p.activity == "passive")
         obs[OBJECT_OFFSET] = 1.0

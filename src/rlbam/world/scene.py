@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +58,9 @@ N_ACTIONS = len(TARGETS)
 CROWD_MAX_PERSONS = 12
 #: No scene has more slots than this (a bound on memory, far beyond any tracker's crowd).
 SLOT_LIMIT = 64
+
+
+_slot_of = operator.attrgetter("slot")
 
 
 @functools.lru_cache(maxsize=None)
@@ -161,6 +165,13 @@ class Person(_Located):
         # JSON path; this names the attribute).
         # The scene's capacity (6 unless told otherwise) is checked by Scene; here only the
         # bound of every capacity (docs/design.md#crowds-beyond-six).
+        # (One expression for the common case first: the runtime's cue filter builds persons on
+        # every frame, and the loop below costs more than the decision's policy.)
+        isfinite = math.isfinite
+        if type(self.slot) is int and 1 <= self.slot <= SLOT_LIMIT and self.activity in ACTIVITIES \
+                and isfinite(self.x) and isfinite(self.y) and isfinite(self.theta_deg) and isfinite(self.eam) \
+                and self.eam >= 0:
+            return
         if not is_int(self.slot) or not 1 <= self.slot <= SLOT_LIMIT:
             raise SceneError("slot", self.slot, "must be an integer 1..6 (1..N in a scene of N slots)")
         if self.activity not in ACTIVITIES:
@@ -206,20 +217,24 @@ class Scene:
     _by_slot: dict[int, Person] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        n = check_max_persons(self.max_persons)
-        persons = tuple(sorted(self.persons, key=lambda p: p.slot))
+        n = self.max_persons
+        if type(n) is not int or not 1 <= n <= SLOT_LIMIT:  # (the check's call only when it fails: every frame builds scenes)
+            n = check_max_persons(n)
+        persons = tuple(sorted(self.persons, key=_slot_of))
         if len(persons) > n:
             raise SceneError("persons", f"{len(persons)} persons", f"at most {n} persons (slots 1..{n})")
-        for p in persons:
-            if p.slot > n:
-                raise SceneError("slot", p.slot, f"must be an integer 1..{n}")
-        if len({p.slot for p in persons}) != len(persons):
+        if persons and persons[-1].slot > n:  # (sorted: the last has the largest slot)
+            for p in persons:
+                if p.slot > n:
+                    raise SceneError("slot", p.slot, f"must be an integer 1..{n}")
+        by_slot = {p.slot: p for p in persons}
+        if len(by_slot) != len(persons):
             raise SceneError("persons", [p.slot for p in persons], "duplicate slot")
         names = targets(n)
         if self.gaze not in names:
             raise SceneError("gaze", self.gaze, f"must be one of {', '.join(names)}")
         object.__setattr__(self, "persons", persons)
-        object.__setattr__(self, "_by_slot", {p.slot: p for p in persons})
+        object.__setattr__(self, "_by_slot", by_slot)
 
     def person(self, slot: int) -> Person | None:
         return self._by_slot.get(slot)
