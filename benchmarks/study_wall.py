@@ -11,7 +11,10 @@ held-out, 10,000 episodes each, 51 x 20 test episodes and 51 x 20 stress episode
 
 Where the time goes (issue 23): the workers' CPU by part (start-up: a worker's imports before
 its first job; pools: the training scene pools; DQL training; tabular training; evaluation),
-then the report's wall time split into the baselines and the rest. Run it with
+then the report's wall time split into the baselines and the rest, and the rest by part (the
+report's process waiting for the training pools that the completeness statistics rebuild, the
+statistics, waiting for the figures, the documents) beside the CPU seconds of the figures and
+pools in the report's workers (rlbam.study.parallel). Run it with
 ``PYTHONPATH=OLD/src`` to time an older commit (its runner reports no split).
 
 Target (issue 13, docs/design.md#adaptive-habituation): the 81-run AHAB study (--modes
@@ -82,7 +85,14 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     t1 = time.perf_counter()
     base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
     t2 = time.perf_counter()
-    write_report(out, results, base, config.to_dict())
+    report_parts: dict[str, float] = {}
+    cpu_driver = time.process_time()
+    # an older report (``PYTHONPATH=OLD/src``) takes no timings: its total only
+    if "timings" in inspect.signature(write_report).parameters:
+        write_report(out, results, base, config.to_dict(), timings=report_parts)
+    else:
+        write_report(out, results, base, config.to_dict())
+    cpu_driver = time.process_time() - cpu_driver
     wall_report = time.perf_counter() - t1
     wall_baselines, wall_write = t2 - t1, time.perf_counter() - t2
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -98,6 +108,15 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
             parts.items(), key=lambda kv: -kv[1])) + f"; the rest {cpu_runs - named:.1f} s (driver, worker exits, packaging)")
     print(f"wall time, report      {wall_report:8.1f} s   (baselines {wall_baselines:.1f} s; statistics, figures and "
           f"report {wall_write:.1f} s)")
+    if report_parts:
+        p = report_parts
+        workers = int(p.get("workers", 0))
+        print(f"report, by part        wall: waiting for the training pools {p['waiting for the pools']:.1f} s, "
+              f"statistics {p['statistics']:.1f} s, waiting for the figures {p['waiting for the figures']:.1f} s, "
+              f"report.md/.html and statistics.json {p['documents']:.1f} s, the rest {p['start']:.1f} s")
+        print(f"report, CPU            figures {p.get('cpu figures', 0.0):.1f} s, training pools {p.get('cpu pools', 0.0):.1f} s"
+              + (f" (in {workers} forked workers)" if workers else " (in this process: no workers)")
+              + f"; this process {cpu_driver:.1f} s" + (" (figures and pools included)" if not workers else ""))
     print(f"load average           {load0[0]:.2f} at the start, {load1[0]:.2f} at the end (1-minute; "
           f"{os.cpu_count()} cores)")
     print(f"peak memory            driver {me:.0f} MB, largest worker {kids:.0f} MB, "

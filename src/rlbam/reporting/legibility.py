@@ -24,7 +24,9 @@ KEY = "rlbam:smallest-text-pt"  # the PNG text chunk holding the smallest font s
 
 def smallest_font_pt(fig: Any) -> float:
     """The smallest font size (points) of any visible, non-empty text of ``fig`` once drawn."""
-    fig.canvas.draw()  # lays out (constrained layout, tick labels) as the PNG will have it
+    # lays out (constrained layout, tick labels) as the PNG will have it, without rasterising
+    # (the PNG is drawn by savefig: the same layout, the same bytes, one raster fewer)
+    fig.draw_without_rendering()
     sizes = [t.get_fontsize() for t in fig.findobj(Text)
              if t.get_visible() and t.get_text().strip() and _shown(t)]
     return float(min(sizes)) if sizes else float("inf")

@@ -5,6 +5,7 @@ reset episodes per run (HAB at each tau, AHAB)."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -93,7 +94,18 @@ def fig_adaptive_resets(runs: Runs, path: str | Path) -> Path:
 FIGURES = {"fig_adaptive_tau": fig_adaptive_tau, "fig_adaptive_resets": fig_adaptive_resets}
 
 
+def draw(name: str, runs: Runs, out_dir: str | Path) -> Path:
+    """Draw figure ``name`` of :data:`FIGURES` into ``out_dir`` as ``<name>.png``."""
+    return FIGURES[name](runs, Path(out_dir) / f"{name}.png")
+
+
+def submit_all(jobs: Any, runs: Runs, out_dir: str | Path) -> dict[str, Future[Path]]:
+    """Both figures as jobs of ``jobs`` (a :class:`rlbam.study.parallel.ReportJobs`); {name: future of its path}."""
+    runs = list(runs)
+    return {name: jobs.submit("figures", draw, name, runs, out_dir) for name in FIGURES}
+
+
 def make_all(runs: Runs, out_dir: str | Path) -> dict[str, Path]:
     """Draw both figures into ``out_dir`` as ``<name>.png``; {name: path}."""
     runs = list(runs)
-    return {name: fn(runs, Path(out_dir) / f"{name}.png") for name, fn in FIGURES.items()}
+    return {name: draw(name, runs, out_dir) for name in FIGURES}

@@ -13,7 +13,6 @@ Both go into ``statistics.json`` (``completeness``) and the report (docs/design.
 
 from __future__ import annotations
 
-import functools
 import json
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -41,13 +40,55 @@ def _pool_of(train: Mapping[str, Any]) -> list[Any]:
     return make_env(TrainConfig.from_dict(dict(train))).trials
 
 
-@functools.lru_cache(maxsize=64)
-def _pool_keys(train_json: str) -> frozenset[Any]:
-    """The tabular keys of a run config's training pool (given as JSON), computed once per process:
-    the report and the statistics ask for the same pools again and again."""
-    from rlbam.world.observation import scene_key
+#: Pools' keys already computed (by :func:`pool_keys`, or in a report's worker and handed over
+#: with :func:`remember_pool_keys`): the report and the statistics ask for the same pools again
+#: and again.
+_KEYS: dict[str, frozenset[Any]] = {}
+_KEYS_KEPT = 64
 
-    return frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
+
+def pool_keys(train_json: str) -> frozenset[Any]:
+    """The tabular keys of a run config's training pool (given as JSON, as :func:`pool_jsons`
+    gives it), computed once per process."""
+    keys = _KEYS.get(train_json)
+    if keys is None:
+        from rlbam.world.observation import scene_key
+
+        keys = frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
+        remember_pool_keys(train_json, keys)
+    return keys
+
+
+def remember_pool_keys(train_json: str, keys: frozenset[Any]) -> None:
+    """Keep ``keys`` as :func:`pool_keys`' answer for ``train_json`` (computed elsewhere)."""
+    if len(_KEYS) >= _KEYS_KEPT:
+        del _KEYS[next(iter(_KEYS))]  # the oldest
+    _KEYS[train_json] = keys
+
+
+def forget_pool_keys() -> None:
+    """Forget every pool's keys (the next :func:`pool_keys` rebuilds its pool)."""
+    _KEYS.clear()
+
+
+def _distinct_pools(runs: Sequence[Mapping[str, Any]]) -> dict[str, Mapping[str, Any]]:
+    """The distinct training pools of the paper's methods' runs (one per seed, shared by the
+    methods): {identity: a run's train config}."""
+    pools: dict[str, Mapping[str, Any]] = {}
+    for run in runs:
+        train = ((run.get("config") or {}).get("train") or {})
+        if str(run.get("method", "")).lower() not in stats.METHODS or not train:
+            continue
+        pool = {k: train.get(k) for k in ("scenes", "protocol", "pool_seed", "seed", "env")}
+        pool["method"] = "dql"  # the pool is the same for every method of a seed; DQL's env is the scalar one
+        pools.setdefault(json.dumps(pool, sort_keys=True, default=str), {**train, "method": run.get("method")})
+    return pools
+
+
+def pool_jsons(runs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The arguments of :func:`pool_keys` that :func:`key_overlap` of ``runs`` asks for (a report
+    computes them in its workers beforehand)."""
+    return [json.dumps(train, sort_keys=True) for train in _distinct_pools(runs).values()]
 
 
 def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> dict[str, Any]:
@@ -59,19 +100,11 @@ def key_overlap(runs: Sequence[Mapping[str, Any]], test_set: str = "test") -> di
     from rlbam.world.saliency import get_profile
 
     states = load_test_states(name=test_set)
-    pools: dict[str, Mapping[str, Any]] = {}
-    for run in runs:
-        train = ((run.get("config") or {}).get("train") or {})
-        if str(run.get("method", "")).lower() not in stats.METHODS or not train:
-            continue
-        pool = {k: train.get(k) for k in ("scenes", "protocol", "pool_seed", "seed", "env")}
-        pool["method"] = "dql"  # the pool is the same for every method of a seed; DQL's env is the scalar one
-        pools.setdefault(json.dumps(pool, sort_keys=True, default=str), {**train, "method": run.get("method")})
     per_pool: list[dict[str, Any]] = []
     notes: list[str] = []
-    for train in pools.values():
+    for train in _distinct_pools(runs).values():
         try:
-            keys = _pool_keys(json.dumps(train, sort_keys=True))
+            keys = pool_keys(json.dumps(train, sort_keys=True))
         except (ValueError, TypeError, KeyError) as exc:  # a record this version cannot rebuild
             notes.append(f"pool of {train.get('method')} seed {train.get('seed')} not rebuilt: {exc}")
             continue

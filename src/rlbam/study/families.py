@@ -18,6 +18,7 @@ statsmodels' ``multipletests(method="holm")`` adjusts; this module only says who
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Mapping, MutableMapping, Sequence
 from typing import Any
 
@@ -35,7 +36,16 @@ def holm(ps: Sequence[float], alpha: float = 0.05) -> list[float]:
     """Holm-adjusted p-values of one family, in order (statsmodels)."""
     if not ps:
         return []
-    return [float(p) for p in multipletests(list(ps), alpha=alpha, method="holm")[1]]
+    # statsmodels' Holm ends with a full gc.collect(); with a study's runs in memory that walks
+    # millions of objects, a quarter of a second a call (most of the statistics' time). Frozen
+    # objects are left out of a collection: the same p-values, without the walk.
+    ours = gc.get_freeze_count() == 0  # (objects someone else froze stay frozen)
+    gc.freeze()
+    try:
+        return [float(p) for p in multipletests(list(ps), alpha=alpha, method="holm")[1]]
+    finally:
+        if ours:
+            gc.unfreeze()
 
 
 def table_iv_family(method: str, metric: str) -> str:

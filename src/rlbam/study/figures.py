@@ -10,6 +10,7 @@ rather than failing.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -529,12 +530,29 @@ FIGURES: dict[str, Callable[..., Path]] = {
 }
 
 
+#: The slowest figures first, so that in parallel (rlbam.study.parallel) they start first.
+SLOWEST_FIRST = ("learning_curves", "fig5_epsilon", "fig4_confidence", "fig6_resets", "fig2_success", "fig3_steps",
+                 "fig7_transfer")
+
+
+def draw(name: str, runs: Runs, out_dir: str | Path, baselines: Mapping[str, Any] | None = None) -> Path:
+    """Draw figure ``name`` of :data:`FIGURES` into ``out_dir`` as ``<name>.png``."""
+    target = Path(out_dir) / f"{name}.png"
+    fn = FIGURES[name]
+    return fn(runs, target, baselines) if name == "fig2_success" else fn(runs, target)
+
+
+def submit_all(jobs: Any, runs: Runs, out_dir: str | Path,
+               baselines: Mapping[str, Any] | None = None) -> dict[str, Future[Path]]:
+    """Every figure as a job of ``jobs`` (a :class:`rlbam.study.parallel.ReportJobs`); {name:
+    future of its path}, in :data:`FIGURES` order."""
+    runs = list(runs)
+    order = [n for n in SLOWEST_FIRST if n in FIGURES] + [n for n in FIGURES if n not in SLOWEST_FIRST]
+    futures = {name: jobs.submit("figures", draw, name, runs, out_dir, baselines) for name in order}
+    return {name: futures[name] for name in FIGURES}
+
+
 def make_all(runs: Runs, out_dir: str | Path, baselines: Mapping[str, Any] | None = None) -> dict[str, Path]:
     """Draw every figure into ``out_dir`` as ``<name>.png``; {name: path}."""
-    out_dir = Path(out_dir)
     runs = list(runs)
-    paths = {}
-    for name, fn in FIGURES.items():
-        target = out_dir / f"{name}.png"
-        paths[name] = fn(runs, target, baselines) if name == "fig2_success" else fn(runs, target)
-    return paths
+    return {name: draw(name, runs, out_dir, baselines) for name in FIGURES}

@@ -11,6 +11,7 @@ study directory gets ``figures/*.png`` and ``statistics.json`` (everything
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from rlbam.reporting.numbers import DASH, fmt_cell, fmt_mean_sd, fmt_p, fmt_pct,
 from rlbam.reporting.provenance import code_version, describe_numerics
 from rlbam.study import (adaptive, adaptive_figures, claims, completeness, coverage, families, figures, overview,
                          protocols, stats)
+from rlbam.study.parallel import ReportJobs
 from rlbam.study.report_summary import (differences_kind, profile_text, protocol_text, scale_banner, scenes_text,
                                         sources_phrase, summary_section)
 from rlbam.study.summary import summary
@@ -516,26 +518,49 @@ def build(study_dir: Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping
 
 
 def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], baselines: Mapping[str, Any] | None = None,
-                 config: Any = None) -> tuple[Path, Path]:
+                 config: Any = None, *, jobs: int | None = None,
+                 timings: dict[str, float] | None = None) -> tuple[Path, Path]:
     """Write ``report.md``, ``report.html``, ``statistics.json`` and ``figures/`` into ``study_dir``.
 
     Runs are split by protocol (the config's order first); tables and figures are those of the
     main protocol, ``statistics.json`` holds every protocol's summary and their comparison.
+    The figures and the training pools of the completeness statistics are drawn and rebuilt in
+    ``jobs`` worker processes (default: every core; :mod:`rlbam.study.parallel`) while this process
+    computes the statistics. ``timings``, when given, gets the wall seconds of each part and the
+    workers' CPU seconds (``benchmarks/study_wall.py`` prints them).
     """
+    clock = time.perf_counter
+    start = clock()
     study_dir = Path(study_dir)
     study_dir.mkdir(parents=True, exist_ok=True)
     # the tau sweep's runs (docs/design.md#adaptive-habituation) stay out of the paper's tables
     runs, sweep = adaptive.split_sweep(runs)
     order = tuple((config or {}).get("protocol") or ()) if isinstance(config, Mapping) else ()
     by_protocol = protocols.split(runs, order) or {(order or (protocols.DEFAULT_PROTOCOL,))[0]: []}
-    summaries = {p: summary(rs, baselines) for p, rs in by_protocol.items()}
-    main = next(iter(summaries))
-    figs = figures.make_all(by_protocol[main], study_dir / "figures", baselines)
+    main = next(iter(by_protocol))
     main_sweep = protocols.split(sweep).get(main, [])
-    adaptive_summary = adaptive.summary(list(by_protocol[main]) + main_sweep)
-    adaptive_figs = (adaptive_figures.make_all(list(by_protocol[main]) + main_sweep, study_dir / "figures")
-                     if adaptive_summary else {})
-    cov = coverage.summary(runs, baselines, list(summaries))
+    adaptive_runs = list(by_protocol[main]) + main_sweep
+    with ReportJobs(jobs) as work:
+        # the pools first: the statistics below wait for them, the figures are wanted only at the end
+        pools = {js: work.submit("pools", completeness.pool_keys, js)
+                 for js in dict.fromkeys(js for rs in by_protocol.values() for js in completeness.pool_jsons(rs))}
+        fig_jobs = figures.submit_all(work, by_protocol[main], study_dir / "figures", baselines)
+        adaptive_summary = adaptive.summary(adaptive_runs)
+        adaptive_jobs = adaptive_figures.submit_all(work, adaptive_runs, study_dir / "figures") if adaptive_summary else {}
+        submitted = clock()
+        for js, job in pools.items():
+            try:
+                completeness.remember_pool_keys(js, job.result())
+            except (ValueError, TypeError, KeyError):  # a record this version cannot rebuild: key_overlap notes it
+                pass
+        pooled = clock()
+        summaries = {p: summary(rs, baselines) for p, rs in by_protocol.items()}
+        cov = coverage.summary(runs, baselines, list(summaries))
+        computed = clock()
+        figs = {name: job.result() for name, job in fig_jobs.items()}
+        adaptive_figs = {name: job.result() for name, job in adaptive_jobs.items()}
+        drawn = clock()
+        workers = work.jobs if work.parallel else 0
     doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs, cov)
     md_path, html_path = write_documents(doc, "RLBAM ablation study: report", study_dir)
     extra: dict[str, Any] = {"protocol": main, "coverage": cov,
@@ -548,4 +573,9 @@ def write_report(study_dir: str | Path, runs: Sequence[Mapping[str, Any]], basel
     write_json(study_dir / "statistics.json", {"paper": {"table_ii": {f"{m}-{mode}": v for (m, mode), v in paper.TABLE_II.items()},
                                                          "table_iii_resets": paper.TABLE_III_RESETS},
                                                **summaries[main], **extra}, nonfinite="null")  # an undefined statistic is null
+    if timings is not None:
+        timings.update({"start": submitted - start, "waiting for the pools": pooled - submitted,
+                        "statistics": computed - pooled, "waiting for the figures": drawn - computed,
+                        "documents": clock() - drawn, "total": clock() - start, "workers": float(workers),
+                        **{f"cpu {kind}": seconds for kind, seconds in work.cpu.items()}})
     return md_path, html_path
