@@ -87,12 +87,14 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     t2 = time.perf_counter()
     report_parts: dict[str, float] = {}
     cpu_driver = time.process_time()
+    report_cpu0 = cpu_split()
     # an older report (``PYTHONPATH=OLD/src``) takes no timings: its total only
     if "timings" in inspect.signature(write_report).parameters:
         write_report(out, results, base, config.to_dict(), timings=report_parts)
     else:
         write_report(out, results, base, config.to_dict())
     cpu_driver = time.process_time() - cpu_driver
+    report_cpu = [b - a for a, b in zip(report_cpu0, cpu_split())]  # this process, its (reaped) workers
     wall_report = time.perf_counter() - t1
     wall_baselines, wall_write = t2 - t1, time.perf_counter() - t2
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -108,6 +110,8 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
             parts.items(), key=lambda kv: -kv[1])) + f"; the rest {cpu_runs - named:.1f} s (driver, worker exits, packaging)")
     print(f"wall time, report      {wall_report:8.1f} s   (baselines {wall_baselines:.1f} s; statistics, figures and "
           f"report {wall_write:.1f} s)")
+    print(f"CPU time, report       {sum(report_cpu):8.1f} s   (statistics, figures and report: this process "
+          f"{report_cpu[0]:.1f} s, its workers {report_cpu[1]:.1f} s)")
     if report_parts:
         p = report_parts
         workers = int(p.get("workers", 0))
