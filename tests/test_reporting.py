@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import base64
+import json
 import re
+import subprocess
+import sys
 
 import rlbam
 from rlbam.reporting.document import (
@@ -101,3 +104,15 @@ def test_code_version_names_the_package_version_and_a_commit_or_none():
     assert info["version"] == rlbam.__version__
     assert info["commit"] is None or re.fullmatch(r"[0-9a-f]{40}", info["commit"])
     assert info["dirty"] in (None, True, False)
+
+
+def test_a_runs_blas_provenance_does_not_depend_on_what_the_process_imported_before():
+    """A run record names numpy's BLAS, whatever else is loaded: a worker that trained DQL has
+    imported numba, which imports scipy and its own OpenBLAS; the next run in that worker must
+    record the same provenance as in a fresh one (the resumed-study test compares them)."""
+    script = ("import json; from rlbam.reporting.provenance import blas_libraries as b; first = b(); "
+              "import scipy.linalg, numba; print(json.dumps([first, b()]))")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    before, after = json.loads(out.stdout)
+    assert before == after and len(before) >= 1
+    assert all(lib["library"] and lib["file"] for lib in before)

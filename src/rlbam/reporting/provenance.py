@@ -49,15 +49,28 @@ def _cpu_model() -> str | None:
 
 
 def blas_libraries() -> list[dict[str, Any]]:
-    """The BLAS libraries this process has loaded (threadpoolctl): library, version, the kernel
-    it runs (OpenBLAS's core type, e.g. Haswell) and its threading layer."""
-    import numpy  # noqa: F401 - loads numpy's BLAS, so that threadpoolctl sees it
+    """numpy's BLAS libraries (threadpoolctl): library, version, the kernel it runs (OpenBLAS's
+    core type, e.g. Haswell) and its threading layer.
+
+    Only numpy's: a run's numbers are computed by numpy's BLAS, and other BLAS libraries come and
+    go with what else the process imported (scipy's OpenBLAS is loaded once anything imports
+    scipy, numba does), so listing every loaded one made a run's provenance depend on what ran
+    before it in its worker. numpy's are the ones in its wheel (``numpy.libs``, or its package);
+    a numpy built against a system BLAS has none there, and then every loaded BLAS is named, in
+    file-name order."""
+    import numpy
     import threadpoolctl
 
+    home = Path(numpy.__file__).resolve().parent
+    mine = (home, home.parent / "numpy.libs")
+    loaded = sorted((info for info in threadpoolctl.threadpool_info() if info.get("user_api") == "blas"),
+                    key=lambda info: Path(str(info.get("filepath", ""))).name)
+    own = [info for info in loaded
+           if any(Path(str(info.get("filepath", ""))).resolve().is_relative_to(d) for d in mine)]
     return [{"library": info.get("internal_api"), "version": info.get("version"),
              "kernel": info.get("architecture"), "threading": info.get("threading_layer"),
              "file": Path(str(info.get("filepath", ""))).name or None}
-            for info in threadpoolctl.threadpool_info() if info.get("user_api") == "blas"]
+            for info in (own or loaded)]
 
 
 def numerics() -> dict[str, Any]:
