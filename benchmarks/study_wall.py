@@ -31,10 +31,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from rlbam.learning.evaluation import baselines
 from rlbam.study.grid import build_config
-from rlbam.study.report import write_report
 from rlbam.study.runner import default_workers, run_study
+
+# The report's modules (matplotlib, scipy, statsmodels: ~1.7 s of imports) are imported where the
+# report is written, not here: a spawned worker re-imports this script (multiprocessing's spawn
+# runs the parent's main module), and would pay them on start-up for nothing.
 
 PAPER_HOURS = 40.5
 TARGET_S = 60.0
@@ -80,6 +82,9 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     wall_runs, cpu_runs = time.perf_counter() - wall0, driver1 + workers1 - driver0 - workers0
     load1 = os.getloadavg()
     t1 = time.perf_counter()
+    from rlbam.learning.evaluation import baselines
+    from rlbam.study.report import write_report
+
     base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
     t2 = time.perf_counter()
     write_report(out, results, base, config.to_dict())

@@ -68,6 +68,18 @@ def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(refere
     assert runner.invoke(app, ["report", str(tmp_path)]).exit_code == 2  # not a study directory
 
 
+def test_a_study_shares_its_scene_pools_on_disk_and_a_study_reading_them_gives_the_same_numbers(reference, tmp_path):
+    import shutil
+
+    from rlbam.study.runner import POOL_CACHE
+
+    out, results = reference
+    cached = sorted(p.name for p in (out / POOL_CACHE).glob("*.npz"))
+    assert [name.split("-")[:2] for name in cached] == [["sim", "0"]]  # seed 0's training pool, written once
+    shutil.copytree(out / POOL_CACHE, tmp_path / POOL_CACHE)  # every worker of this study reads it
+    assert comparable(run_study(StudyConfig(**TINY), tmp_path, workers=2)) == comparable(results)
+
+
 @pytest.mark.blas_equality
 def test_ray_backend_gives_identical_results(reference, tmp_path):
     pytest.importorskip("ray")

@@ -123,6 +123,14 @@ def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyPr
                 hard: tuple[tuple[str, float], ...] = ()) -> tuple[Trial, ...]:
     if source in TEST_SETS:
         return tuple(Trial.of(s.scene, profile, source) for s in load_test_states(name=source))
+    from rlbam.envs import pool_cache  # a study's processes share their simulator pools on disk
+
+    key = pool_cache.pool_key(source, sim_frames, sim_seed, profile.to_dict(), scene_pool, hard)
+    return pool_cache.cached(key, lambda: _simulate_pool(source, sim_frames, sim_seed, profile, scene_pool, hard))
+
+
+def _simulate_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile, scene_pool: str,
+                   hard: tuple[tuple[str, float], ...]) -> tuple[Trial, ...]:
     from rlbam.world.simulator import sample_frames
 
     seed = HELDOUT_SIM_SEED + sim_seed if source == "heldout" else sim_seed

@@ -25,7 +25,7 @@ from pathlib import Path
 
 LOCK_FILE = ".lock"
 #: Folders of a study directory that atomic writes put temp files in.
-PART_DIRS = (".", "runs", "agents", "figures")
+PART_DIRS = (".", "runs", "agents", "figures", "cache/pools")
 
 
 class StudyLockedError(RuntimeError):

@@ -39,6 +39,9 @@ from rlbam.files.run_store import RunSpec, RunStore
 BACKENDS = ("local", "ray")
 STUDY_FILE = "study.json"
 BASELINES_FILE = "baselines.json"
+#: Where a study's workers keep the simulator scene pools they build, for each other
+#: (:mod:`rlbam.envs.pool_cache`; docs/design.md#scene-pool-cache). Safe to delete.
+POOL_CACHE = Path("cache") / "pools"
 
 
 @dataclass
@@ -87,32 +90,41 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
 _STARTED = [False]  # whether this process has run a job (its first job also reports the start-up)
 
 
-def run_job(specs: list[RunSpec], learners: Sequence[LearnerSpec] = ()) -> list[dict[str, Any]]:
+def run_job(specs: list[RunSpec], learners: Sequence[LearnerSpec] = (),
+            pool_cache: str | None = None) -> list[dict[str, Any]]:
     """Train, evaluate and package one job's runs (runs in a worker process or a Ray task):
     each run's record (as its file's content) and its checkpoint's bytes. The first entry also
     carries ``"phases"``: the job's CPU seconds per part (start-up, the worker's imports before
     its first job; pools; DQL or tabular training; evaluation), what ``benchmarks/study_wall.py`` prints.
     ``learners``: the learners the driver registered beyond the built-in ones (a spawned worker
-    starts with the built-in registry), registered here first."""
+    starts with the built-in registry), registered here first. ``pool_cache``: the folder where
+    the study's processes share their simulator pools (used only if it exists here: a Ray node
+    without the driver's disk builds its own)."""
     cpu0 = time.process_time()
     phases = {"start-up": 0.0 if _STARTED[0] else cpu0}
     _STARTED[0] = True
     for extra in learners:
         if extra.method not in LEARNERS:
             register(extra)
+    from rlbam.envs import pool_cache as pools
     from rlbam.learning.training import TrainConfig, checkpoint_bytes, evaluate_run, make_env, train_many
 
-    configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
-    for c in configs:  # the training scene pools, built (or found in this process's cache) once
-        make_env(c)
-    cpu1 = time.process_time()
-    results = train_many(configs)
-    cpu2 = time.process_time()
-    out = []
-    for spec, result in zip(specs, results):
-        evaluate_run(result, iterations=spec.config["iterations"], seed=spec.seed, heldout=spec.config["heldout"],
-                     stress=spec.config.get("stress", False), draws=spec.config.get("draws", 0))
-        out.append({"record": result.record(spec).to_dict(), "checkpoint": checkpoint_bytes(result.agent)})
+    before = pools.folder()
+    pools.use(pool_cache if pool_cache is not None and Path(pool_cache).is_dir() else None)
+    try:
+        configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
+        for c in configs:  # the training scene pools, built (or found in this process's or the disk cache) once
+            make_env(c)
+        cpu1 = time.process_time()
+        results = train_many(configs)
+        cpu2 = time.process_time()
+        out = []
+        for spec, result in zip(specs, results):
+            evaluate_run(result, iterations=spec.config["iterations"], seed=spec.seed, heldout=spec.config["heldout"],
+                         stress=spec.config.get("stress", False), draws=spec.config.get("draws", 0))
+            out.append({"record": result.record(spec).to_dict(), "checkpoint": checkpoint_bytes(result.agent)})
+    finally:
+        pools.use(before)
     kind = "DQL training" if all(learner_spec(s.method).batches for s in specs) else "tabular training"
     phases.update({"pools": cpu1 - cpu0, kind: cpu2 - cpu1,
                    "evaluation": time.process_time() - cpu2})
@@ -148,8 +160,8 @@ class _RayExecutor:
             ray.init(num_cpus=workers, include_dashboard=False, runtime_env=env, log_to_driver=False)
         self._remote = ray.remote(num_cpus=1)(run_job)
 
-    def submit(self, specs: list[RunSpec]) -> Any:
-        return self._remote.remote(specs, extra_learners())
+    def submit(self, specs: list[RunSpec], pool_cache: str | None = None) -> Any:
+        return self._remote.remote(specs, extra_learners(), pool_cache)
 
     def wait(self, pending: list[Any], timeout: float) -> tuple[list[Any], list[Any]]:
         done, rest = self.ray.wait(pending, num_returns=1, timeout=timeout)
@@ -224,6 +236,8 @@ def _run_study_locked(
     report()
     if pending:
         jobs = plan_jobs(pending, workers)
+        cache = study_dir / POOL_CACHE
+        cache.mkdir(parents=True, exist_ok=True)
         if backend == "local":
             executor: Any = _local_executor(min(workers, len(jobs)))
         else:
@@ -231,10 +245,10 @@ def _run_study_locked(
         finished_cleanly = False
         try:
             if backend == "local":
-                futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job, extra_learners()): job
+                futures: dict[Any, list[RunSpec]] = {executor.submit(run_job, job, extra_learners(), str(cache)): job
                                                      for job in jobs}
             else:
-                futures = {executor.submit(job): job for job in jobs}
+                futures = {executor.submit(job, str(cache)): job for job in jobs}
             in_flight: Any = list(futures)  # a list of futures (local) or of Ray object refs
             finished: Any
             while in_flight:
