@@ -11,6 +11,7 @@ from rlbam.agents.mol import MOLConfig
 from rlbam.agents.tabular_batch import scene_keys
 from rlbam.agents.vql import VQLConfig
 from rlbam.envs.batch import GazeBatch
+from rlbam.envs.buffered_draws import BufferedDraws
 from rlbam.envs.gaze import GazeEnv, GazeMOEnv
 from rlbam.learning.training import TrainConfig, checkpoint_bytes, train, train_many
 from rlbam.world.observation import scene_key
@@ -71,6 +72,47 @@ def test_the_batched_env_steps_as_the_env_does(env_class):
                 else:
                     assert reward == scalar[r]
                 done[r] = term or trunc
+
+
+def test_buffered_draws_give_the_generators_numbers_and_end_state():
+    plan = np.random.default_rng(7)
+    for seed in range(40):
+        real, mine = np.random.default_rng(seed), np.random.default_rng(seed)
+        if seed % 3 == 0:  # a generator holding a kept 32-bit half
+            real.integers(5), mine.integers(5)
+        draws = BufferedDraws(mine)
+        for _ in range(int(plan.integers(1, 300))):  # across block refills
+            kind = int(plan.integers(4))
+            if kind == 0:
+                assert draws.random() == real.random()
+            else:
+                n = (int(plan.choice([1, 2, 3, 8, 1999, 2000])), int(plan.integers(1, 2**32 - 1)),
+                     int(plan.choice([2**31 + 1, 3 * 2**30 + 7, 2**32 - 1])))[kind - 1]  # the last: rejections
+                assert draws.integers(n) == real.integers(n)
+        assert draws.release().bit_generator.state == real.bit_generator.state
+    with pytest.raises(TypeError, match="PCG64"):
+        BufferedDraws(np.random.Generator(np.random.MT19937(0)))
+
+
+def test_the_batched_env_draws_its_scenes_as_the_env_alone_and_hands_its_generator_back():
+    kwargs = [dict(scenes="sim", sim_seed=1), dict(scenes="mix", sim_seed=2),
+              dict(scenes="sim", sim_seed=3, noise={"miss_rate": 0.2})]  # noise: the env's own generator
+    alone = [GazeEnv(**kw) for kw in kwargs]
+    batch = GazeBatch([GazeEnv(**kw) for kw in kwargs])
+    for episode in range(300):
+        seed = 11 if episode in (0, 150) else None  # a seeded reset again mid-way
+        for r, env in enumerate(alone):
+            obs = env.reset(seed=None if seed is None else seed + r)[0]
+            scene, _ = batch.reset(r, seed=None if seed is None else seed + r)
+            assert batch.envs[r].trial is not None and batch.envs[r].trial.scene == env.trial.scene
+            assert batch.gaze[r] == env.gaze and np.array_equal(obs[:-8], scene[:-8])
+    envs = batch.envs
+    batch.keep([1])
+    assert [envs[r].np_random.bit_generator.state for r in (0, 2)] == [alone[r].np_random.bit_generator.state
+                                                                       for r in (0, 2)]
+    batch.keep([])
+    assert envs[1].np_random.bit_generator.state == alone[1].np_random.bit_generator.state
+    assert all(isinstance(env.np_random, np.random.Generator) for env in envs)
 
 
 def _runs():

@@ -8,16 +8,22 @@ azimuth and social values) and :meth:`GazeBatch.step` computes every row's rewar
 termination and truncation with elementwise array operations, the same IEEE operations as
 ``GazeEnv.step`` on one row (so the same bits; tested). The rows' envs are not stepped: their
 own gaze and step counter stay as the reset left them, and only :attr:`GazeEnv.trial` is read.
+
+After a row's first reset its env draws from a :class:`~rlbam.envs.buffered_draws.BufferedDraws`
+of its own generator (noise-free envs: perception noise draws other distributions), which
+gives the same numbers for a fraction of a ``Generator`` call; :meth:`GazeBatch.keep` gives a
+leaving row's env its generator back, in the state drawing alone leaves it in.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from rlbam.envs.buffered_draws import BufferedDraws, accepts
 from rlbam.envs.gaze import N_OBJECTIVES, GazeEnv, GazeMOEnv, Trial
 from rlbam.world.scene import N_ACTIONS
 
@@ -52,6 +58,7 @@ class GazeBatch:
         self.social = np.zeros((n, N_ACTIONS))
         self.alignment = np.zeros((n, N_ACTIONS))  # the gaze-alignment objective of each action
         self._rows = np.arange(n)
+        self._buffered: list[BufferedDraws | None] = [None] * n  # each row's env's draws, once taken over
 
     @property
     def R(self) -> int:
@@ -62,6 +69,8 @@ class GazeBatch:
         row sees (the observation without the gaze one-hot) and the trial when that scene is
         the trial's own (no perception noise; ``None`` otherwise)."""
         env = self.envs[row]
+        if seed is not None:  # a seeded reset makes the env a new generator: hand back the old one
+            self._release(row)
         trial = env.begin_trial(seed)
         if trial is None:  # perception noise: the observation is drawn too
             obs, _ = env.reset(seed=seed)
@@ -80,12 +89,26 @@ class GazeBatch:
             # math.cos, as GazeMOEnv's reward: numpy's cos may differ from libm's in the last bit
             az = trial.azimuth.tolist()
             self.alignment[row] = [(math.cos(math.radians(az[a] - az[g])) - 1.0) / 2.0 for a in range(N_ACTIONS)]
+        if self._buffered[row] is None and env.noise.is_zero and accepts(env.np_random):
+            buffered = self._buffered[row] = BufferedDraws(env.np_random)
+            env.np_random = cast(Any, buffered)  # the env's draws use random() and integers(n) only
         return scene, trial if scene is trial.base_obs else None
+
+    def _release(self, row: int) -> None:
+        """Row ``row``'s env draws from its own generator again, in the state the draws left it."""
+        buffered = self._buffered[row]
+        if buffered is not None:
+            self.envs[row].np_random = buffered.release()
+            self._buffered[row] = None
 
     def keep(self, rows: Sequence[int]) -> None:
         """Drop every row not in ``rows`` (finished runs), keeping their order."""
         keep = list(rows)
+        for r in range(len(self.envs)):
+            if r not in keep:
+                self._release(r)
         self.envs = [self.envs[r] for r in keep]
+        self._buffered = [self._buffered[r] for r in keep]
         for name in ("vector", "t_max", "ea_scale", "penalty", "p_max", "f_max", "gaze", "steps", "goal", "ea",
                      "proxemics", "azimuth", "social", "alignment"):
             setattr(self, name, getattr(self, name)[keep])
