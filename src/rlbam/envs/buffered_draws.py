@@ -21,6 +21,7 @@ fails loudly instead of drawing something else; such envs are not given one.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -45,7 +46,7 @@ class BufferedDraws:
         self._bitgen = rng.bit_generator
         state = self._bitgen.state
         self._has32, self._half = bool(state["has_uint32"]), int(state["uinteger"])
-        self._start: dict[str, Any] = state  # the generator's state at the block's start
+        self._start: Mapping[str, Any] = state  # the generator's state at the block's start
         self._block: list[int] = self._bitgen.random_raw(BLOCK).tolist()
         self._used = 0
 
