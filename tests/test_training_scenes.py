@@ -5,6 +5,7 @@ K further draws, the run's training distribution and their report sections."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections import Counter
 
 import numpy as np
@@ -16,7 +17,7 @@ from rlbam.envs.gaze import GazeEnv, Trial
 from rlbam.world.hard_scenes import HARD_RULES, hard_scene, hard_scenes, rule_decides
 from rlbam.world.saliency import deciding_factor, ranking
 from rlbam.world.scene import OBJECT, Scene
-from rlbam.world.training_distribution import factor_label, summarize, trial_factor
+from rlbam.world.training_distribution import factor_label, summarize, summarize_pool, trial_factor
 from rlbam.world.training_scenes import (EMPTY_ROOM_SHARE, HARD_SHARES, PERSON_SHARES, HeldOutIndex, check_hard_shares,
                                    check_held_out_scenes, held_out_named, stratified_scenes)
 
@@ -57,6 +58,21 @@ def test_hard_scenes_are_deterministic_and_refuse_impossible_casts():
 
 
 # -- the stratified pool ---------------------------------------------------------------------------
+def test_a_runs_distribution_from_its_pools_kept_facts_equals_summarize():
+    env = GazeEnv("sim", sim_frames=400, sim_seed=5)
+    pool = env.trials
+    other = Trial.of(Scene())  # not of the pool: summarize itself
+    plan = np.random.default_rng(3)
+    for _ in range(4):  # runs on one pool: the second on reuse the pool's facts
+        chosen = plan.choice(len(pool), size=250, replace=False)
+        pairs = [(pool[int(i)], int(plan.integers(0, 30))) for i in chosen]  # episodes 0 too
+        same = lambda a, b: json.dumps(a) == json.dumps(b)  # noqa: E731 (key order too: the record's bytes)
+        assert same(summarize_pool(pool, pairs), summarize([t for t, _ in pairs], [n for _, n in pairs]))
+        assert same(summarize_pool(list(pool), pairs + [(other, 2)]),
+                    summarize([t for t, _ in pairs] + [other], [n for _, n in pairs] + [2]))
+    assert json.dumps(summarize_pool(pool, [])) == json.dumps(summarize([], []))
+
+
 def test_the_stratified_pool_follows_its_shares_and_no_frame_dominates(pool):
     assert len(pool) == 2000
     trials = [Trial.of(s) for s in pool]

@@ -9,7 +9,7 @@ largest share of any one frame and of any one observation. The same summary of a
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 
@@ -118,6 +118,82 @@ def summarize(trials: Sequence[TrialLike], counts: Sequence[int] | None = None,
     }
 
 
+class PoolFacts:
+    """What :func:`summarize` reads of each trial of one pool (person count, deciding factor,
+    frame and observation), found once and shared by every run that trains on the pool: a
+    study trains up to 2 x 9 runs per pool in one process, each on most of its 2,000 trials."""
+
+    def __init__(self, trials: Sequence[TrialLike], profile: SaliencyProfile) -> None:
+        self.trials = tuple(trials)  # held, so that the ids below stay theirs
+        self.profile = profile
+        self.index = {id(t): i for i, t in enumerate(self.trials)}
+        self.persons = [len(t.scene.persons) for t in self.trials]
+        self._crowd = any(n > MAX_PERSONS for n in self.persons)  # summarize adds counts past 6 as met
+        self.labels: list[str | None] = [None] * len(self.trials)  # found when first met
+        frames: dict[tuple, int] = {}
+        observations: dict[bytes, int] = {}
+        self.frame = [frames.setdefault(t.scene.content, len(frames)) for t in self.trials]
+        self.observation = [observations.setdefault(t.base_obs.tobytes(), len(observations)) for t in self.trials]
+
+    def summarize(self, pairs: Sequence[tuple[TrialLike, int]]) -> dict[str, Any] | None:
+        """:func:`summarize` of the (trial, episodes) ``pairs`` (the same numbers, integer sums),
+        or None when one of the trials is not of this pool."""
+        rows = [self.index.get(id(t)) for t, _ in pairs]
+        if self._crowd or any(r is None for r in rows):
+            return None
+        total = 0
+        persons = dict.fromkeys(range(MAX_PERSONS + 1), 0)
+        factors = dict.fromkeys(FACTORS, 0)
+        frames: dict[int, int] = {}
+        observations: dict[int, int] = {}
+        for (trial, w), r in zip(pairs, cast(list[int], rows)):
+            w = int(w)
+            total += w
+            if w <= 0:
+                continue
+            label = self.labels[r]
+            if label is None:
+                label = self.labels[r] = trial_factor(trial, self.profile)
+            persons[self.persons[r]] += w
+            factors[label] = factors.get(label, 0) + w
+            frames[self.frame[r]] = frames.get(self.frame[r], 0) + w
+            observations[self.observation[r]] = observations.get(self.observation[r], 0) + w
+
+        def share(table: Mapping[Any, int]) -> dict[str, float]:
+            return {str(k): (v / total if total else 0.0) for k, v in table.items()}
+
+        return {
+            "episodes": total,
+            "persons": share(persons),
+            "factors": share(factors),
+            "distinct_frames": len(frames),
+            "distinct_observations": len(observations),
+            "largest_frame_share": max(frames.values()) / total if total else 0.0,
+            "largest_observation_share": max(observations.values()) / total if total else 0.0,
+        }
+
+
+_POOL_FACTS: dict[tuple, PoolFacts] = {}
+_POOL_FACTS_MAX = 64  # pools whose facts are kept (a worker trains up to 9 seeds' pools)
+
+
+def summarize_pool(pool: Sequence[TrialLike], pairs: Iterable[Sequence[Any]],
+                   profile: SaliencyProfile = PAPER) -> dict[str, Any]:
+    """:func:`summarize` of the (trial, episodes) ``pairs`` of a run that drew them from
+    ``pool``, with the pool's :class:`PoolFacts` kept for the next run on it."""
+    rows: list[tuple[TrialLike, int]] = [(t, n) for t, n in pairs]
+    key = (id(profile), *map(id, pool))
+    facts = _POOL_FACTS.get(key)
+    if facts is None or facts.profile is not profile:
+        if len(_POOL_FACTS) >= _POOL_FACTS_MAX:
+            _POOL_FACTS.pop(next(iter(_POOL_FACTS)))
+        facts = _POOL_FACTS[key] = PoolFacts(pool, profile)
+    out = facts.summarize(rows)
+    if out is None:
+        return summarize([t for t, _ in rows], [n for _, n in rows], profile)
+    return out
+
+
 def of_states(states: Iterable[Any], profile: SaliencyProfile = PAPER) -> dict[str, Any]:
     """The same summary of test states (each once), from their labels."""
     from rlbam.world.observation import encode_scene
@@ -133,4 +209,5 @@ def of_states(states: Iterable[Any], profile: SaliencyProfile = PAPER) -> dict[s
     return summarize([_T(s) for s in rows], profile=profile, labels=labels)
 
 
-__all__ = ["FACTORS", "factor_label", "factor_of_state", "of_states", "summarize", "trial_factor"]
+__all__ = ["FACTORS", "PoolFacts", "factor_label", "factor_of_state", "of_states", "summarize", "summarize_pool",
+           "trial_factor"]

@@ -291,10 +291,9 @@ def check_run_scenes(config: Any, env: Any) -> None:
 def training_distribution(config: Any, env: Any, trained: Iterable[Sequence[Any]]) -> dict[str, Any]:
     """The run record's training distribution: :func:`rlbam.world.training_distribution.summarize` of
     the (trial, episodes) pairs a run trained on, with the pool it drew them from."""
-    from rlbam.world.training_distribution import summarize
+    from rlbam.world.training_distribution import summarize_pool
 
-    pairs = list(trained)
-    out = summarize([t for t, _ in pairs], [n for _, n in pairs], env.profile)
+    out = summarize_pool(env.trials, trained, env.profile)  # the pool's per-trial facts kept for its next run
     return {"scene_pool": config.scene_pool if config.scenes in ("sim", "mix") else config.scenes,
             "hard_scenes": config.hard_scenes, "pool_frames": len(env.trials), **out}
 
