@@ -7,12 +7,21 @@ import numpy as np
 import pytest
 
 from rlbam.envs import pool_cache
-from rlbam.envs.gaze import _build_pool
+from rlbam.envs.gaze import GazeEnv, Trial
 from rlbam.files import npz_file
-from rlbam.world.saliency import PAPER
+from rlbam.world.saliency import PAPER, profile_from_dict
 from rlbam.world.training_scenes import HARD_SHARES
 
 HARD = tuple(sorted(HARD_SHARES.items()))
+#: The paper's profile under a name of its own: an unregistered profile's pools are built each
+#: time an env asks (no in-process cache), so every call below goes to the disk cache.
+PROFILE = profile_from_dict({**PAPER.to_dict(), "name": "pool-cache-test"})
+
+
+def _build_pool(source, frames, seed, profile, scene_pool, hard):
+    assert profile is PAPER
+    return GazeEnv(source, sim_frames=frames, sim_seed=seed, profile=PROFILE, scene_pool=scene_pool,
+                   hard_scenes=dict(hard)).trials
 
 
 @pytest.fixture
@@ -51,7 +60,7 @@ def test_a_cached_pool_reads_back_as_the_pool_built(cache, source, frames, scene
     pool_cache.use(cache)
     first = _build_pool(source, frames, 7, PAPER, scene_pool, HARD)  # built, then written
     path = _only_file(cache)
-    loaded = pool_cache.load(path, npz_file.meta(np.load(path), path)["key"])
+    loaded = pool_cache.load(path, npz_file.meta(np.load(path), path)["key"], Trial)
     assert loaded is not None
     _assert_same(built, first)
     _assert_same(built, loaded)
@@ -94,10 +103,10 @@ def test_a_damaged_or_stale_file_is_rebuilt_never_used(cache, spoil):
     path = _only_file(cache)
     key = npz_file.meta(np.load(path), path)["key"]
     spoil(path)
-    assert pool_cache.load(path, key) is None
+    assert pool_cache.load(path, key, Trial) is None
     again = _build_pool("sim", 150, 7, PAPER, "stratified", HARD)
     _assert_same(built, again)
-    rewritten = pool_cache.load(path, key)  # rewritten whole
+    rewritten = pool_cache.load(path, key, Trial)  # rewritten whole
     assert rewritten is not None
     _assert_same(built, rewritten)
 

@@ -73,12 +73,19 @@ class BufferedDraws:
 
     def integers(self, n: int) -> int:
         """``Generator.integers(n)`` for ``1 <= n <= 2**32 - 1`` (a Python int)."""
-        n = int(n)
-        if n == 1:
-            return 0
-        if not 1 < n < 2**32:
+        if type(n) is not int:  # a numpy integer would overflow the 64-bit product
+            n = int(n)
+        if not 1 < n < 4294967296:
+            if n == 1:
+                return 0  # numpy draws nothing for a single value
             raise ValueError(f"integers: 1 <= n < 2**32 (got {n})")
-        m = self._uint32() * n
+        if self._has32:  # next_uint32, inline (one call per episode counts)
+            self._has32 = False
+            m = self._half * n
+        else:
+            raw = self._raw()
+            self._has32, self._half = True, raw >> 32
+            m = (raw & _LOW) * n
         leftover = m & _LOW
         if leftover < n:
             threshold = (_LOW - (n - 1)) % n

@@ -126,7 +126,7 @@ def _build_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyPr
     from rlbam.envs import pool_cache  # a study's processes share their simulator pools on disk
 
     key = pool_cache.pool_key(source, sim_frames, sim_seed, profile.to_dict(), scene_pool, hard)
-    return pool_cache.cached(key, lambda: _simulate_pool(source, sim_frames, sim_seed, profile, scene_pool, hard))
+    return pool_cache.cached(key, lambda: _simulate_pool(source, sim_frames, sim_seed, profile, scene_pool, hard), Trial)
 
 
 def _simulate_pool(source: str, sim_frames: int, sim_seed: int, profile: SaliencyProfile, scene_pool: str,

@@ -24,15 +24,14 @@ import json
 import platform
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from rlbam.files import npz_file
 from rlbam.world.scene import ACTIVITIES, Person, Scene, SceneObject, targets
 
-if TYPE_CHECKING:
-    from rlbam.envs.gaze import Trial
+Trial = Any  # rlbam.envs.gaze.Trial (which imports this module: given to it, not imported)
 
 #: The format of a cached pool; bump it when the arrays below change.
 FORMAT = 1
@@ -57,14 +56,13 @@ def code_version() -> str:
     (the trial), rlbam's, numpy's and Python's versions and the machine (a changed file makes
     every cached pool stale)."""
     import rlbam
-    import rlbam.envs.gaze as gaze
     import rlbam.world as world
 
     digest = hashlib.sha256(json.dumps([rlbam.__version__, np.__version__, platform.python_version(),
                                         platform.machine(), FORMAT]).encode())
     root = Path(world.__file__).parent
     files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".json"))
-    for path in [*files, Path(gaze.__file__)]:
+    for path in [*files, Path(__file__).with_name("gaze.py")]:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -80,16 +78,17 @@ def pool_key(source: str, frames: int, seed: int, profile: dict[str, Any], scene
     return key
 
 
-def cached(key: dict[str, Any], build: Callable[[], tuple[Trial, ...]]) -> tuple[Trial, ...]:
-    """The pool of ``key``: read from the cache folder when a file there matches it, else
-    ``build()`` (then written there). Without a cache folder, ``build()``."""
+def cached(key: dict[str, Any], build: Callable[[], tuple[Trial, ...]], trial: Callable[..., Trial]) -> tuple[Trial, ...]:
+    """The pool of ``key``: read from the cache folder when a file there matches it (its trials
+    made by ``trial``, the Trial class), else ``build()`` (then written there). Without a cache
+    folder, ``build()``."""
     where = _FOLDER[0]
     if where is None:
         return build()
     text = json.dumps(key, sort_keys=True)
     name = hashlib.sha256(text.encode()).hexdigest()[:24]
     path = where / f"{key['source']}-{key['seed']}-{name}.npz"
-    found = load(path, text)
+    found = load(path, text, trial)
     if found is not None:
         return found
     trials = build()
@@ -102,7 +101,7 @@ def cached(key: dict[str, Any], build: Callable[[], tuple[Trial, ...]]) -> tuple
     return trials
 
 
-def load(path: Path, key_text: str) -> tuple[Trial, ...] | None:
+def load(path: Path, key_text: str, trial: Callable[..., Trial]) -> tuple[Trial, ...] | None:
     """The trials stored at ``path`` if the file is whole and made for ``key_text``; else None."""
     if not path.is_file():
         return None
@@ -114,7 +113,7 @@ def load(path: Path, key_text: str) -> tuple[Trial, ...] | None:
             arrays = {name: npz_file.array(data, name, path, finite=False) for name in (*_INT, *_FLOAT)}
         if meta.get("digest") != _digest(arrays):
             return None
-        return _trials(arrays, str(meta["source"]))
+        return _trials(arrays, str(meta["source"]), trial)
     except (npz_file.NpzFileError, ValueError, TypeError, KeyError, IndexError):
         return None  # damaged: rebuilt by the caller
 
@@ -161,10 +160,8 @@ def _arrays(trials: Sequence[Trial]) -> dict[str, np.ndarray] | None:
     }
 
 
-def _trials(a: dict[str, np.ndarray], source: str) -> tuple[Trial, ...]:
+def _trials(a: dict[str, np.ndarray], source: str, trial: Callable[..., Trial]) -> tuple[Trial, ...]:
     """The trials of :func:`_arrays`' arrays (ValueError, IndexError or SceneError when they disagree)."""
-    from rlbam.envs.gaze import Trial
-
     n = len(a["n_persons"])
     if a["object_xy"].shape != (n, 2) or any(len(a[k]) != n for k in ("has_object", "gaze", "t", "max_persons",
                                                                        "goal", "ea", "base_obs")):
@@ -183,7 +180,7 @@ def _trials(a: dict[str, np.ndarray], source: str) -> tuple[Trial, ...]:
         i += counts[k]
         scene = Scene(persons=persons, object=SceneObject(*obj[k]) if has_obj[k] else None,
                       gaze=targets(cap[k])[gaze[k]], t=t[k], max_persons=cap[k])
-        out.append(Trial(scene=scene, goal=goal[k], ea=a["ea"][k].copy(), azimuth=a["azimuth"][k].copy(),
+        out.append(trial(scene=scene, goal=goal[k], ea=a["ea"][k].copy(), azimuth=a["azimuth"][k].copy(),
                          proxemics=a["proxemics"][k].copy(), social=a["social"][k].copy(),
                          base_obs=a["base_obs"][k].copy(), source=source))
     return tuple(out)

@@ -450,14 +450,16 @@ def _train_tabular(configs: list[TrainConfig], indices: list[int],
         tell = ((steps > tau) & ~terminated) | ended | stop  # the steps after_step can act on
         if not tell.any():
             continue
-        finished_rows = []
-        for row in np.flatnonzero(tell).tolist():
+        finished_rows, told = [], np.flatnonzero(tell)  # the told rows' values read out once, below
+        told_steps, told_total = steps[told].tolist(), total[told].tolist()
+        told_goal, told_ended, told_return = terminated[told].tolist(), ended[told].tolist(), ep_return[told].tolist()
+        for k, row in enumerate(told.tolist()):
             run = live[row]
-            run._ep_steps, run.total_steps = int(steps[row]), int(total[row])
-            run.exploration.after_step(run._ep_steps, bool(terminated[row]))
-            if ended[row]:
-                run._ep_return = float(ep_return[row])
-                run.end(bool(terminated[row]))
+            run._ep_steps, run.total_steps = told_steps[k], told_total[k]
+            run.exploration.after_step(run._ep_steps, told_goal[k])
+            if told_ended[k]:
+                run._ep_return = told_return[k]
+                run.end(told_goal[k])
                 if progress is not None:
                     progress(run.progress())
                 if run.done:
