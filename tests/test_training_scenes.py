@@ -298,3 +298,29 @@ def test_rlbam_train_takes_the_pool_and_the_hard_shares(tmp_path):
     old = runner.invoke(app, ["train", "--method", "vql", "--episodes", "5", "--scene-pool", "pool-2000",
                               "--hard-scenes", "memory=0.3", "--out", str(tmp_path / "old")])
     assert old.exit_code != 0 and "hard_scenes" in old.output
+
+
+def test_the_training_pool_s_size_is_a_recorded_setting(tmp_path):
+    """--sim-frames sets the run's env.sim_frames: the pool trained on has that many frames, the
+    record holds it and its hash differs from the default pool's (docs/design.md#what-limits-dql)."""
+    from typer.testing import CliRunner
+
+    from rlbam.cli import app
+    from rlbam.learning.training import TrainConfig, load_record
+
+    runner = CliRunner()
+    runs = {}
+    for frames in (None, 500):
+        out = tmp_path / f"run{frames}"
+        args = ["train", "--method", "vql", "--episodes", "40", "--no-evaluate", "--out", str(out)]
+        result = runner.invoke(app, args + (["--sim-frames", str(frames)] if frames else []))
+        assert result.exit_code == 0, result.output
+        runs[frames] = load_record(out)
+    assert runs[500].config["train"]["env"]["sim_frames"] == 500
+    assert runs[500].training.distribution["pool_frames"] == 500
+    assert runs[None].training.distribution["pool_frames"] == 2000 and "sim_frames" not in runs[None].config["train"]["env"]
+    assert runs[500].hash != runs[None].hash
+    with pytest.raises(ValueError, match="env.sim_frames"):
+        TrainConfig(env={"sim_frames": 0})
+    bad = runner.invoke(app, ["train", "--method", "vql", "--episodes", "5", "--sim-frames", "0", "--out", str(tmp_path / "bad")])
+    assert bad.exit_code != 0 and "--sim-frames" in bad.output

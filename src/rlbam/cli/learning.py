@@ -105,7 +105,8 @@ def baselines(
 
 _TRAIN_OPTIONS = {"method": "--method", "mode": "--mode", "seed": "--seed", "episodes": "--episodes",
                   "protocol": "--protocol", "scenes": "--scenes", "pool_seed": "--pool-seed", "backend": "--backend",
-                  "max_persons": "--max-persons", "scene_pool": "--scene-pool", "hard_scenes": "--hard-scenes"}
+                  "max_persons": "--max-persons", "scene_pool": "--scene-pool", "hard_scenes": "--hard-scenes",
+                  "env.sim_frames": "--sim-frames"}
 
 
 @app.command("train")
@@ -118,6 +119,7 @@ def train_command(
     protocol: str = typer.Option("held-out", "--protocol", help="held-out (the paper's: train on simulator scenes only, never on a held-out state, checked), seen (the earlier mix of test states and simulator frames, for comparison) or held-out-2000 (held-out on the earlier 2,000-frame pool); docs/design.md#study-protocols."),
     scene_pool: str | None = typer.Option(None, "--scene-pool", metavar="stratified|pool-2000", help="Simulator frames trained on (default: the protocol's): stratified (person counts at the test set's shares, distinct frames, 4 % each of scenes where priority, memory, orientation, distance or the object decides) or pool-2000 (the earlier pool); docs/design.md#training-scenes."),
     scenes: str | None = typer.Option(None, "--scenes", metavar="SOURCE|FILE.jsonl", help="Training scenes (default: the protocol's): sim under held-out; mix (half the 51 test states, half simulator frames), test, stress or sim under seen; or a FILE.jsonl of your own scenes under either (scene JSON per line; its train part is trained on, its held-out test part scored; see --test-fraction, --split-seed)."),
+    sim_frames: int | None = typer.Option(None, "--sim-frames", metavar="N", help="Simulator frames in the training pool (default 2,000; recorded as the run's env.sim_frames, in its config hash). A larger pool shows the learner more distinct scenes at the same episode budget; docs/design.md#what-limits-dql."),
     hard_scenes: str | None = typer.Option(None, "--hard-scenes", metavar="RULE=SHARE,...", help="With the stratified pool: the share of scenes where each hard rule decides, e.g. priority=0.04,memory=0.08 (rules: priority, memory, orientation, distance, object; a rule left out gets none; default 0.04 each)."),
     test_fraction: float = TEST_FRACTION_OPTION,
     split_seed: int = SPLIT_SEED_OPTION,
@@ -151,6 +153,10 @@ def train_command(
         exit_error(f"--scenes: a scene file trains {own} (got --method {method}, which trains on the crowd "
               f"sources; docs/design.md#crowds-beyond-six)")
     env.update(env_settings(prof))
+    if sim_frames is not None:
+        if source == "file":
+            exit_error(f"--sim-frames: applies to simulator scenes, not to --scenes {scenes} (got --sim-frames {sim_frames})")
+        env["sim_frames"] = sim_frames
     if learner.crowd and "profile" in env:  # the crowd evaluation scores with the paper's tables only
         exit_error(f"--profile: an own profile trains {own} (got --method {method} with --profile {profile})")
 

@@ -60,7 +60,9 @@ class TrainConfig:
             :class:`MOLConfig`; default: that class's defaults).
         exploration: the :class:`ExplorationConfig` (its ``mode`` is always set to ``mode``).
         env: keyword arguments for the env (``mix_fraction``, ``sim_frames``, ``noise``,
-            ``t_max``, ...), JSON-serialisable.
+            ``t_max``, ...), JSON-serialisable. ``sim_frames`` is the size of the simulator
+            pool trained on (default 2,000; ``rlbam train --sim-frames``,
+            docs/design.md#what-limits-dql).
     """
 
     method: str = "dql"
@@ -118,6 +120,9 @@ class TrainConfig:
         for key in ("scene_pool", "hard_scenes"):
             if key in self.env:
                 raise ValueError(f"env.{key}: set it as the run's {key} (TrainConfig.{key})")
+        if "sim_frames" in self.env:  # the training pool's size: part of the config, so of its hash
+            self.env = {**self.env, "sim_frames": int(check_int("env.sim_frames", self.env["sim_frames"], lo=1, numpy=True,
+                                                                 expected="an integer >= 1 (frames in the training pool)"))}
         if "sim_seed" in self.env:
             raise ValueError("env.sim_seed: set the pool's seed with pool_seed (default: the run seed)")
         if "profile" in self.env:  # a profile object or a TOML file travels as its data (docs/design.md#own-saliency-profile)
