@@ -2,6 +2,7 @@
 
     python benchmarks/dql_pool_size.py [--frames 2000,10000,20000,100000] [--modes eps,hab]
         [--seeds 0] [--episodes 10000] [--root DIR] [--out dql_pool_size.json]
+    python benchmarks/dql_pool_size.py --summarize A.json B.json ...
 
 Only the pool's size changes (``rlbam train --sim-frames N``): the learner, its
 hyperparameters, the episode budget and the pool's composition are the paper's and the study's.
@@ -154,6 +155,43 @@ def table(rows: list[dict[str, Any]], pools: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
+def mean_table(rows: list[dict[str, Any]]) -> str:
+    """Per mode and pool size: the mean over the seeds (and the seeds' range of the K-draw mean)."""
+    groups: dict[tuple[str, int], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["mode"], r["frames"])].append(r)
+    out = ["| mode | pool | seeds | test | K draws (range over seeds) | draws: priority / memory / orientation / distance | "
+           "stress | stress: " + " / ".join(STRESS_FACTORS) + " | fresh 3+ persons | run CPU s |", "| --- " * 10 + "|"]
+
+    def m(values: list[float | None]) -> float | None:
+        vals = [v for v in values if v is not None]
+        return float(np.mean(vals)) if vals else None
+
+    for (mode, frames), rs in sorted(groups.items()):
+        draws = [r["draws"]["mean"] for r in rs]
+        out.append(
+            f"| {mode} | {frames:,} | {len(rs)} | {_f(m([r['test'] for r in rs]))} | {_f(m(draws))} "
+            f"({min(draws):.3f}-{max(draws):.3f}) | "
+            + " / ".join(_f(m([r["draws_by_factor"].get(f, {}).get("mean") for r in rs]), 2)
+                         for f in ("priority", "memory", "orientation", "distance"))
+            + f" | {_f(m([r['stress'] for r in rs]))} | "
+            + " / ".join(_f(m([r["stress_by_factor"].get(f) for r in rs]), 2) for f in STRESS_FACTORS)
+            + f" | {_f(m([r['fresh']['three_or_more']['accuracy'] for r in rs]))} | "
+            f"{m([r['process_cpu_s'] for r in rs]):.0f} |")
+    return "\n".join(out)
+
+
+def summarize(paths: list[Path]) -> int:
+    """The per-run and the mean tables of earlier ``--out`` files (no training, no pool built)."""
+    docs = [json.loads(p.read_text(encoding="utf-8")) for p in paths]
+    pools = {k: v for d in docs for k, v in d["pools"].items()}
+    rows = sorted((r for d in docs for r in d["runs"]), key=lambda r: (r["frames"], r["mode"], r["seed"]))
+    print(table(rows, pools))
+    print()
+    print(mean_table(rows))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", default="2000,10000,20000,100000", help="pool sizes (comma-separated)")
@@ -162,7 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=10_000)
     p.add_argument("--root", type=Path, default=Path("runs/dql-pool-size"), help="where the runs are kept")
     p.add_argument("--out", type=Path, default=None, help="write every number as JSON here")
+    p.add_argument("--summarize", type=Path, nargs="+", default=None, metavar="JSON",
+                   help="print the tables of earlier --out files (per run, and the mean over seeds) instead")
     args = p.parse_args(argv)
+    if args.summarize:
+        return summarize(args.summarize)
     sizes = [int(x) for x in args.frames.split(",") if x.strip()]
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
@@ -178,8 +220,9 @@ def main(argv: list[str] | None = None) -> int:
                 store = train(mode, seed, frames, args.episodes, args.root)
                 rows.append({"mode": mode, "seed": seed, "frames": frames, **run_row(store)})
                 print(table(rows[-1:], pools).splitlines()[-1], file=sys.stderr, flush=True)
-    text = table(rows, pools)
-    print(text)
+    print(table(rows, pools))
+    print()
+    print(mean_table(rows))
     if args.out:
         args.out.write_text(json.dumps({"pools": pools, "runs": rows, "fresh": {"frames": FRESH, "seed": FRESH_SEED},
                                         "episodes": args.episodes}, indent=1), encoding="utf-8")

@@ -69,7 +69,8 @@ def _train(data: dict[str, Any]) -> dict[str, Any]:
 def _row(name: str, train: dict[str, Any], scores: dict[str, Any], rule: dict[str, Any]) -> dict[str, Any]:
     margins = (scores["test_like"] - rule["test_like"], scores["stress_like"] - rule["stress_like"])
     return {"name": name, "method": train["method"], "mode": train["mode"], "seed": train["seed"],
-            "episodes": train["episodes"], "hard_scenes": train.get("hard_scenes"), "scores": scores,
+            "episodes": train["episodes"], "hard_scenes": train.get("hard_scenes"),
+            "sim_frames": (train.get("env") or {}).get("sim_frames", 2000), "scores": scores,
             "margin_test_like": margins[0], "margin_stress_like": margins[1], "min_margin": min(margins),
             "eligible": margins[0] > 0 and margins[1] > 0}
 
