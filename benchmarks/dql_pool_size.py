@@ -156,16 +156,30 @@ def table(rows: list[dict[str, Any]], pools: dict[str, Any]) -> str:
 
 
 def mean_table(rows: list[dict[str, Any]]) -> str:
-    """Per mode and pool size: the mean over the seeds (and the seeds' range of the K-draw mean)."""
+    """Per mode and pool size: the mean over the seeds (and the seeds' range of the K-draw mean),
+    and the change from the 2,000-frame pool of the same seeds with a paired t-test (scipy)."""
     groups: dict[tuple[str, int], list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         groups[(r["mode"], r["frames"])].append(r)
     out = ["| mode | pool | seeds | test | K draws (range over seeds) | draws: priority / memory / orientation / distance | "
-           "stress | stress: " + " / ".join(STRESS_FACTORS) + " | fresh 3+ persons | run CPU s |", "| --- " * 10 + "|"]
+           "stress | stress: " + " / ".join(STRESS_FACTORS) + " | fresh 3+ persons | run CPU s | K draws against 2,000 (paired) | fresh 3+ against 2,000 (paired) |",
+           "| --- " * 12 + "|"]
 
     def m(values: list[float | None]) -> float | None:
         vals = [v for v in values if v is not None]
         return float(np.mean(vals)) if vals else None
+
+    def paired(mode: str, frames: int, get: Any) -> str:
+        """Mean change from the 2,000-frame pool over the seeds both hold, and a paired t-test's p."""
+        from scipy import stats
+
+        base = {r["seed"]: get(r) for r in groups.get((mode, 2000), [])}
+        big = {r["seed"]: get(r) for r in groups[(mode, frames)]}
+        seeds = sorted(set(base) & set(big))
+        if frames == 2000 or len(seeds) < 2:
+            return "—"
+        a, b = [big[k] for k in seeds], [base[k] for k in seeds]
+        return f"{np.mean(a) - np.mean(b):+.3f} (p {stats.ttest_rel(a, b).pvalue:.3f})"
 
     for (mode, frames), rs in sorted(groups.items()):
         draws = [r["draws"]["mean"] for r in rs]
@@ -177,7 +191,8 @@ def mean_table(rows: list[dict[str, Any]]) -> str:
             + f" | {_f(m([r['stress'] for r in rs]))} | "
             + " / ".join(_f(m([r["stress_by_factor"].get(f) for r in rs]), 2) for f in STRESS_FACTORS)
             + f" | {_f(m([r['fresh']['three_or_more']['accuracy'] for r in rs]))} | "
-            f"{m([r['process_cpu_s'] for r in rs]):.0f} |")
+            f"{m([r['process_cpu_s'] for r in rs]):.0f} | {paired(mode, frames, lambda r: r['draws']['mean'])} | "
+            f"{paired(mode, frames, lambda r: r['fresh']['three_or_more']['accuracy'])} |")
     return "\n".join(out)
 
 
