@@ -104,7 +104,8 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
     wall_baselines, wall_write = t2 - t1, time.perf_counter() - t2
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    per_run = [r["timing"]["peak_memory_mb"] for r in results]
+    # run records (this code) or their dicts (an older one, PYTHONPATH=OLD/src)
+    per_run = [r.timing.peak_memory_mb if hasattr(r, "timing") else r["timing"]["peak_memory_mb"] for r in results]
     print(f"runs finished          {len(results)} of {runs}")
     print(f"wall time, runs        {wall_runs:8.1f} s")
     print(f"CPU time, runs         {cpu_runs:8.1f} s   ({cpu_runs / wall_runs:.2f} cores busy on average; "

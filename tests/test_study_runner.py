@@ -82,6 +82,37 @@ def test_a_study_shares_its_scene_pools_on_disk_and_a_study_reading_them_gives_t
     assert comparable(run_study(StudyConfig(**TINY), tmp_path, workers=2)) == comparable(results)
 
 
+# A fresh process whose simulator cannot build a pool: the report must read the study's pools from
+# the study's cache (the runs wrote them there), in its own process and in its forked workers.
+REPORT_WITHOUT_SIMULATING = """
+import sys
+import rlbam.envs.gaze as gaze
+from rlbam.study.report import write_report
+from rlbam.study.runner import load_study
+
+def no_simulation(*args, **kwargs):
+    raise RuntimeError("the report simulated a pool the study had cached")
+
+gaze._simulate_pool = no_simulation
+config, _, runs = load_study(sys.argv[1])
+write_report(sys.argv[1], runs, None, config.to_dict(), jobs=int(sys.argv[2]))
+"""
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_the_report_reads_the_study_s_training_pools_from_its_pool_cache(reference, tmp_path, jobs):
+    import shutil
+
+    out, _ = reference
+    study = tmp_path / "study"
+    shutil.copytree(out, study)
+    done = subprocess.run([sys.executable, "-c", REPORT_WITHOUT_SIMULATING, str(study), str(jobs)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (study / "report.md").exists()
+    assert '"pools": 1' in (study / "statistics.json").read_text(encoding="utf-8")  # seed 0's pool, read, not rebuilt
+
+
 @pytest.mark.blas_equality
 def test_ray_backend_gives_identical_results(reference, tmp_path):
     pytest.importorskip("ray")

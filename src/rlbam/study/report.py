@@ -16,6 +16,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from rlbam.envs import pool_cache
 from rlbam.reporting import paper
 from rlbam.files.atomic_io import write_json
 from rlbam.files.run_record import RunRecord
@@ -25,6 +26,7 @@ from rlbam.reporting.provenance import code_version, describe_numerics
 from rlbam.study import (adaptive, adaptive_figures, claims, completeness, coverage, families, figures, overview,
                          protocols, stats)
 from rlbam.study.parallel import ReportJobs
+from rlbam.study.runner import POOL_CACHE
 from rlbam.study.report_summary import (differences_kind, profile_text, protocol_text, scale_banner, scenes_text,
                                         sources_phrase, summary_section)
 from rlbam.study.summary import summary
@@ -539,27 +541,36 @@ def write_report(study_dir: str | Path, runs: Sequence[RunRecord], baselines: Ma
     main = next(iter(by_protocol))
     main_sweep = protocols.split(sweep).get(main, [])
     adaptive_runs = list(by_protocol[main]) + main_sweep
-    with ReportJobs(jobs) as work:
-        # the pools first: the statistics below wait for them, the figures are wanted only at the end
-        pools = {js: work.submit("pools", completeness.pool_keys, js)
-                 for js in dict.fromkeys(js for rs in by_protocol.values() for js in completeness.pool_jsons(rs))}
-        fig_jobs = figures.submit_all(work, by_protocol[main], study_dir / "figures", baselines)
-        adaptive_summary = adaptive.summary(adaptive_runs)
-        adaptive_jobs = adaptive_figures.submit_all(work, adaptive_runs, study_dir / "figures") if adaptive_summary else {}
-        submitted = clock()
-        for js, job in pools.items():
-            try:
-                completeness.remember_pool_keys(js, job.result())
-            except (ValueError, TypeError, KeyError):  # a record this version cannot rebuild: key_overlap notes it
-                pass
-        pooled = clock()
-        summaries = {p: summary(rs, baselines) for p, rs in by_protocol.items()}
-        cov = coverage.summary(runs, baselines, list(summaries))
-        computed = clock()
-        figs = {name: job.result() for name, job in fig_jobs.items()}
-        adaptive_figs = {name: job.result() for name, job in adaptive_jobs.items()}
-        drawn = clock()
-        workers = work.jobs if work.parallel else 0
+    # The pools the completeness statistics rebuild are the study's training pools: read them from
+    # the study's pool cache when its runs left one there (docs/design.md#scene-pool-cache). Set
+    # before the workers fork, so that they read it too.
+    kept_pools = pool_cache.folder()
+    if (study_dir / POOL_CACHE).is_dir():
+        pool_cache.use(study_dir / POOL_CACHE)
+    try:
+        with ReportJobs(jobs) as work:
+            # the pools first: the statistics below wait for them, the figures are wanted only at the end
+            pools = {js: work.submit("pools", completeness.pool_keys, js)
+                     for js in dict.fromkeys(js for rs in by_protocol.values() for js in completeness.pool_jsons(rs))}
+            fig_jobs = figures.submit_all(work, by_protocol[main], study_dir / "figures", baselines)
+            adaptive_summary = adaptive.summary(adaptive_runs)
+            adaptive_jobs = adaptive_figures.submit_all(work, adaptive_runs, study_dir / "figures") if adaptive_summary else {}
+            submitted = clock()
+            for js, job in pools.items():
+                try:
+                    completeness.remember_pool_keys(js, job.result())
+                except (ValueError, TypeError, KeyError):  # a record this version cannot rebuild: key_overlap notes it
+                    pass
+            pooled = clock()
+            summaries = {p: summary(rs, baselines) for p, rs in by_protocol.items()}
+            cov = coverage.summary(runs, baselines, list(summaries))
+            computed = clock()
+            figs = {name: job.result() for name, job in fig_jobs.items()}
+            adaptive_figs = {name: job.result() for name, job in adaptive_jobs.items()}
+            drawn = clock()
+            workers = work.jobs if work.parallel else 0
+    finally:
+        pool_cache.use(kept_pools)
     doc = build(study_dir, runs, baselines, config, summaries, figs, adaptive_summary, adaptive_figs, cov)
     md_path, html_path = write_documents(doc, "RLBAM ablation study: report", study_dir)
     extra: dict[str, Any] = {"protocol": main, "coverage": cov,
