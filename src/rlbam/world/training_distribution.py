@@ -104,6 +104,13 @@ def summarize(trials: Sequence[TrialLike], counts: Sequence[int] | None = None,
         obs = trial.base_obs.tobytes()
         observations[obs] = observations.get(obs, 0) + w
 
+    return _distribution(total, persons, factors, frames, observations)
+
+
+def _distribution(total: int, persons: Mapping[Any, int], factors: Mapping[Any, int], frames: Mapping[Any, int],
+                  observations: Mapping[Any, int]) -> dict[str, Any]:
+    """The record's ``training.distribution`` from the episode counts (shares of ``total``)."""
+
     def share(table: Mapping[Any, int]) -> dict[str, float]:
         return {str(k): (v / total if total else 0.0) for k, v in table.items()}
 
@@ -159,18 +166,7 @@ class PoolFacts:
             frames[self.frame[r]] = frames.get(self.frame[r], 0) + w
             observations[self.observation[r]] = observations.get(self.observation[r], 0) + w
 
-        def share(table: Mapping[Any, int]) -> dict[str, float]:
-            return {str(k): (v / total if total else 0.0) for k, v in table.items()}
-
-        return {
-            "episodes": total,
-            "persons": share(persons),
-            "factors": share(factors),
-            "distinct_frames": len(frames),
-            "distinct_observations": len(observations),
-            "largest_frame_share": max(frames.values()) / total if total else 0.0,
-            "largest_observation_share": max(observations.values()) / total if total else 0.0,
-        }
+        return _distribution(total, persons, factors, frames, observations)
 
 
 _POOL_FACTS: dict[tuple, PoolFacts] = {}
