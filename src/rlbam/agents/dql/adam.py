@@ -54,9 +54,7 @@ def adam_constants(config: Any, t: int, dtype: DTypeLike) -> AdamConstants:
     """The constants of step ``t`` (1 for the first) for a config with ``adam_betas``,
     ``adam_eps`` and ``learning_rate``, computed in float64 and rounded once to ``dtype``."""
     b1, b2 = config.adam_betas
-
-    def dt(x: float) -> np.floating:
-        return cast(np.floating, np.asarray(x, dtype=dtype)[()])  # the dtype's number nearest x
+    dt = cast(Callable[[float], np.floating], np.dtype(dtype).type)  # the dtype's number nearest x (round to nearest)
 
     return AdamConstants(
         one_minus_b1=dt(1.0 - b1), b2=dt(b2), one_minus_b2=dt(1.0 - b2),
@@ -120,6 +118,8 @@ def _fused_kernel() -> Callable[..., None]:
 
 
 _KERNEL: list[Callable[..., None]] = []
+#: the smallest normal number of each dtype, as a number of that dtype (the flush's threshold)
+_TINY = {np.dtype(t).char: np.dtype(t).type(np.finfo(t).tiny) for t in (np.float32, np.float64)}
 
 
 def adam_step(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, c: AdamConstants, flush: bool) -> None:
@@ -127,9 +127,8 @@ def adam_step(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, c: Ada
     operations in one compiled pass, bit for bit equal to it."""
     if not _KERNEL:
         _KERNEL.append(_fused_kernel())
-    dtype = p.dtype.type
     _KERNEL[0](p, g, m, v, c.one_minus_b1, c.b2, c.one_minus_b2, c.bias2_sqrt, c.eps, c.step,
-               dtype(np.finfo(p.dtype).tiny), bool(flush))
+               _TINY[p.dtype.char], bool(flush))
 
 
 __all__ = ["ADAM_FLUSH_EVERY", "AdamConstants", "adam_constants", "adam_step", "numpy_adam_step"]
