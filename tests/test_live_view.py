@@ -131,11 +131,15 @@ def test_a_slow_browser_gets_the_newest_frame_not_a_backlog():
     try:
         d = Decision(t=0.0, target="environment", action=7, look_at=(3.0, 0.0, 1.5), confidence=None, margin=None,
                      oversight=False, source="empty", proposal=None)
-        with connect(f"ws://127.0.0.1:{view.port}/ws", open_timeout=5) as ws:
-            view.publish(view_frame(None, d, tick=1))
+        # Frames of 1 MiB: a browser that does not read fills the socket's buffers after a few of
+        # them, so the server is made to wait for it whatever the machine's speed (small frames
+        # would race the publishing loop into the buffers, and how many got there was timing).
+        pad = "x" * (1 << 20)
+        with connect(f"ws://127.0.0.1:{view.port}/ws", open_timeout=5, max_size=None) as ws:
+            view.publish({**view_frame(None, d, tick=1), "pad": pad})
             assert json.loads(ws.recv(timeout=5))["tick"] == 1
             for k in range(2, 502):  # the browser is busy: 500 ticks go by
-                view.publish(view_frame(None, d, tick=k))
+                view.publish({**view_frame(None, d, tick=k), "pad": pad})
             got = []
             while not got or got[-1] != 501:
                 got.append(json.loads(ws.recv(timeout=5))["tick"])
