@@ -14,6 +14,7 @@ import numpy as np
 
 from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants, adam_step
 from rlbam.agents.dql.config import DQLConfig
+from rlbam.agents.dql.kernels import kernels
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
 from rlbam.agents.replay.buffer import NextObs
 
@@ -101,8 +102,6 @@ class NumpyLearner:
 
     def _alloc(self) -> None:
         """Scratch buffers and index helpers (after the stacks change)."""
-        self._ri = np.arange(self.R)[:, None]
-        self._bi = np.arange(self.config.batch_size)[None, :]
         self._ones = np.ones((self.R, 1, self.config.batch_size), dtype=self.dtype)  # bias grads as GEMMs
 
     # parameters in the canonical layout (float64 numpy, W as [in, out])
@@ -160,65 +159,65 @@ class NumpyLearner:
         path). A row's bits depend on the GEMM's shape under some BLAS kernels (OpenBLAS's
         Haswell SGEMM treats row tails differently), so a shape shared across the batch (the
         largest live count) would make a run's numbers depend on its batch mates
-        (docs/design.md#identical-numbers).
+        (docs/design.md#identical-numbers). The packing, bias, ReLU and max are compiled
+        (:mod:`.kernels`); the three products stay one BLAS GEMM each per run.
         """
         R, B = D.shape
-        live = D == 0
-        counts = live.sum(axis=1)
+        if isinstance(Xn, NextObs):
+            packed, cols, counts = Xn.live(D)
+        else:  # an array of every next observation (R, B, obs_dim): the same packing
+            packed, cols, counts = NextObs(Xn, np.broadcast_to(np.arange(B), (R, B))).live(D)
         gamma = self.dtype.type(self.config.gamma)
-        views = self.target.views
-        order = np.argsort(~live, axis=1, kind="stable")  # live rows first, in order
-        for r in range(R):
-            n = int(counts[r])
+        W1, b1, W2, b2, W3, b3 = self.target.views
+        k = kernels()
+        for r, n in enumerate(counts.tolist()):
             if n == 0:
                 continue
-            cols = order[r, :min(max(n, 2), B)]
-            rows = np.full((1, 1), r)
-            X = Xn.take(rows, cols[None, :]) if isinstance(Xn, NextObs) else Xn[r, cols][None]
-            nxt = _forward([v[r:r + 1] for v in views], X)[0].max(axis=1)
-            nxt *= gamma
-            y[r, cols[:n]] += nxt[:n]
+            s = slice(r, r + 1)
+            h = packed[s, :min(max(n, 2), B)] @ W1[s]
+            k.bias_relu(h, b1[s])
+            h = h @ W2[s]
+            k.bias_relu(h, b2[s])
+            k.target_max(h @ W3[s], b3[r], gamma, cols[r], n, y[r])
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """One gradient step on the batches X, A, Rw, Xn, D (each (R, B, ...); Xn an array or
-        a :class:`NextObs`) for every run."""
+        a :class:`NextObs`) for every run.
+
+        The products are those of the readable forward and backward (``_activations``, the
+        chain rule through two ReLUs), each one BLAS GEMM per run; the elementwise steps
+        between them are :mod:`.kernels`' compiled passes, numpy's operations bit for bit."""
         cfg = self.config
         R, B = A.shape
         dt = self.dtype.type
+        k = kernels()
         # TD target y = r + gamma * max_a' Q_target(s', a'), only where the step did not
         # terminate (y = r there: torch's r + gamma * max * (1 - d) adds an exact 0).
         y = Rw.copy()
         self._add_target(y, Xn, D)
-        # forward, keeping the activations
+        # forward, keeping the activations; the last layer's bias is added by td_grad to the
+        # one Q-value per transition the loss reads
         W1, b1, W2, b2, W3, b3 = self.params.views
         gW1, gb1, gW2, gb2, gW3, gb3 = self.grads.views
-        h1, h2, q = _activations(self.params.views, X)
-        ri = self._ri if R == self.R else np.arange(R)[:, None]
-        bi = self._bi if B == self._bi.shape[1] else np.arange(B)[None, :]
-        diff = q[ri, bi, A]
-        diff -= y
+        h1 = X @ W1
+        k.bias_relu(h1, b1)
+        h2 = h1 @ W2
+        k.bias_relu(h2, b2)
+        q = h2 @ W3
         # dLoss/dQ(s, a): mean over the batch of Huber (smooth L1) or squared error
-        if cfg.loss == "huber":
-            delta = cfg.huber_delta
-            g = np.clip(diff, -delta, delta, out=diff)
-            if delta != 1.0:
-                g /= dt(delta)
-        else:
-            g = diff
-            g *= dt(2.0)
-        g *= dt(1.0 / B)
-        dq = np.zeros_like(q)
-        dq[ri, bi, A] = g
+        delta = dt(cfg.huber_delta)
+        dq = np.empty_like(q)
+        k.td_grad(q, b3, A, y, cfg.loss == "huber", -delta, delta, delta, dt(2.0), dt(1.0 / B), dq)
         # backward
         ones = self._ones if (R, B) == self._ones.shape[::2] else np.ones((R, 1, B), dtype=self.dtype)
         np.matmul(h2.transpose(0, 2, 1), dq, out=gW3)
         np.matmul(ones, dq, out=gb3[:, None])  # sum over the batch, 3x faster than np.sum here
         dh = dq @ W3.transpose(0, 2, 1)
-        dh *= h2 > 0
+        k.relu_mask(dh, h2)
         np.matmul(h1.transpose(0, 2, 1), dh, out=gW2)
         np.matmul(ones, dh, out=gb2[:, None])
         dh = dh @ W2.transpose(0, 2, 1)
-        dh *= h1 > 0
+        k.relu_mask(dh, h1)
         np.matmul(X.transpose(0, 2, 1), dh, out=gW1)
         np.matmul(ones, dh, out=gb1[:, None])
         if cfg.max_grad_norm is not None:

@@ -1,12 +1,85 @@
-"""Experience replay: R circular buffers filled in lockstep (DQL and the set network share it)."""
+"""Experience replay: R circular buffers filled in lockstep (DQL and the set network share it).
+
+A sample's gathers (the batch's observations, actions, rewards and terminations, and later the
+next observations of the transitions that did not terminate) are numba-compiled copies, one
+pass for all runs instead of a numpy fancy index per field (docs/design.md#dqls-step-overhead):
+copies move values, so they are numpy's gathers bit for bit (tests/test_dql_kernels.py).
+"""
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Callable
+from typing import Any, NamedTuple, Sequence, cast
 
 import numpy as np
 
 from rlbam.world.observation import OBS_DIM
+
+
+class _Gathers(NamedTuple):
+    sample: Callable[..., None]
+    live: Callable[..., None]
+
+
+def _compile() -> _Gathers:
+    import numba  # imported on first use (rlbam.agents.dql.adam says why)
+
+    jit = numba.njit(cache=True, nogil=True, boundscheck=False)
+
+    @jit
+    def sample(u, size, obs, scal, X, A, Rw, D, idx):  # type: ignore[no-untyped-def]
+        """Transition floor(u * size) of each run (numpy's ``(u * size).astype(np.intp)``:
+        the float64 product, truncated) into X, A (the stored action, truncated), Rw, D."""
+        R, B = u.shape
+        dim = obs.shape[2]
+        for r in range(R):
+            for b in range(B):
+                i = int(u[r, b] * size)
+                idx[r, b] = i
+                for j in range(dim):
+                    X[r, b, j] = obs[r, i, j]
+                A[r, b] = int(scal[r, i, 0])
+                Rw[r, b] = scal[r, i, 1]
+                D[r, b] = scal[r, i, 2]
+
+    @jit
+    def live(array, idx, D, out, cols, counts):  # type: ignore[no-untyped-def]
+        """Per run: the batch positions that did not terminate (D == 0) first, in order, then
+        (when fewer than 2 did) the first terminal ones up to 2 rows (``np.argsort(~live,
+        kind="stable")`` cut at min(max(n, 2), B)); their next observations packed into out."""
+        R, B = D.shape
+        for r in range(R):
+            n = 0
+            for b in range(B):
+                if D[r, b] == 0:
+                    cols[r, n] = b
+                    n += 1
+            counts[r] = n
+            m = 0 if n == 0 else min(max(n, 2), B)
+            k = n
+            for b in range(B):
+                if k >= m:
+                    break
+                if D[r, b] != 0:
+                    cols[r, k] = b
+                    k += 1
+            dim = array.shape[2]
+            for k in range(m):
+                i = idx[r, cols[r, k]]
+                for j in range(dim):
+                    out[r, k, j] = array[r, i, j]
+
+    return _Gathers(cast(Callable[..., None], sample), cast(Callable[..., None], live))
+
+
+_GATHERS: list[_Gathers] = []
+
+
+def _gathers() -> _Gathers:
+    if not _GATHERS:
+        _GATHERS.append(_compile())
+    return _GATHERS[0]
+
 
 class NextObs:
     """The next observations of a sampled batch, gathered on demand."""
@@ -22,6 +95,19 @@ class NextObs:
     def all(self) -> np.ndarray:
         R = self.idx.shape[0]
         return self.array[np.arange(R)[:, None], self.idx]
+
+    def live(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next observations of the transitions that did not terminate (``D == 0``), per run
+        packed in order into rows 0..M-1 of a (R, B, dim) array, M = min(max(n, 2), B) for the
+        run's live count n (0 when n = 0; one live row is padded with the first terminal one).
+        Returns that array, the packed batch positions (R, B; the first M of a run's row are
+        used) and n per run."""
+        R, B = D.shape
+        out = np.empty((R, B, self.array.shape[2]), dtype=self.array.dtype)
+        cols = np.empty((R, B), dtype=np.intp)
+        counts = np.empty(R, dtype=np.intp)
+        _gathers().live(self.array, self.idx, D, out, cols, counts)
+        return out, cols, counts
 
 
 class Replay:
@@ -70,10 +156,12 @@ class Replay:
             u = self._u = np.empty((self.R, batch))
         for r, rng in enumerate(rngs):
             rng.random(out=u[r])  # uniform [0, 1): floor(u * size) is uniform on 0..size-1
-        idx = (u * self.size).astype(np.intp)
-        scal = self.scal[self._rows, idx]
-        return (self.obs[self._rows, idx], scal[..., 0].astype(np.intp), scal[..., 1],
-                NextObs(self.next_obs, idx), scal[..., 2])
+        R, dt = self.R, self.scal.dtype
+        X = np.empty((R, batch, self.obs.shape[2]), dtype=self.obs.dtype)
+        A, idx = np.empty((R, batch), dtype=np.intp), np.empty((R, batch), dtype=np.intp)
+        Rw, D = np.empty((R, batch), dtype=dt), np.empty((R, batch), dtype=dt)
+        _gathers().sample(u, self.size, self.obs, self.scal, X, A, Rw, D, idx)
+        return X, A, Rw, NextObs(self.next_obs, idx), D
 
     def get_state(self, r: int) -> dict[str, Any]:
         n = self.size

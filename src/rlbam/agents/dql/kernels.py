@@ -1,0 +1,155 @@
+"""The elementwise parts of DQL's numpy update, compiled by numba (docs/design.md#dqls-step-overhead).
+
+Between its BLAS products the update made about thirty small numpy calls per step (bias adds,
+ReLU, the TD error's gather, clip and scatter, the ReLU masks of the backward, the target's
+max), each a pass over a small array plus a temporary; fused here into a few compiled passes.
+Every operation is an elementwise IEEE operation correctly rounded in the array's dtype, as
+numpy's, compiled without fast-math (nothing reassociated or contracted into a fused
+multiply-add), so each value is numpy's bit for bit (tests/test_dql_kernels.py holds them to
+their numpy references). No sum is computed here: the sums of the update stay BLAS GEMMs.
+
+Compiled on first use and cached on disk by numba (:mod:`.adam` says why not at import).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple, cast
+
+import numpy as np
+
+
+class Kernels(NamedTuple):
+    bias_relu: Callable[..., None]
+    td_grad: Callable[..., None]
+    relu_mask: Callable[..., None]
+    target_max: Callable[..., None]
+
+
+def _compile() -> Kernels:
+    import numba
+
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+
+    @jit
+    def bias_relu(h, b):  # type: ignore[no-untyped-def]
+        """h (R, n, H) += b (R, H) per run, then max(h, 0): numpy's ``h += b[:, None]``,
+        ``np.maximum(h, 0, out=h)`` (which keeps a NaN and a -0.0: ``v < 0`` is false for both)."""
+        R, n, H = h.shape
+        for r in range(R):
+            for i in range(n):
+                for j in range(H):
+                    v = h[r, i, j] + b[r, j]
+                    if v < 0:
+                        h[r, i, j] = 0
+                    else:
+                        h[r, i, j] = v
+
+    @jit
+    def td_grad(q, b3, A, y, huber, lo, hi, delta, two, scale, dq):  # type: ignore[no-untyped-def]
+        """dLoss/dQ (R, B, actions) into dq from the last layer's product q (before its bias):
+        Q(s, a) = q[r, i, a] + b3[r, a] (numpy's ``q += b3[:, None]`` on the one element the loss
+        reads), diff = Q(s, a) - y; Huber: clipped to [lo, hi] (``np.clip``, a NaN kept), divided
+        by ``delta`` unless it is 1; else (squared error) times 2; then times ``scale`` (1 / B).
+        Every other entry of dq is 0 (numpy's zeros with the gradients scattered in)."""
+        R, B, N = dq.shape
+        for r in range(R):
+            for i in range(B):
+                a = A[r, i]
+                d = (q[r, i, a] + b3[r, a]) - y[r, i]
+                if huber:
+                    if d < lo:
+                        d = lo
+                    elif d > hi:
+                        d = hi
+                    if delta != 1:
+                        d = d / delta
+                else:
+                    d = d * two
+                d = d * scale
+                for k in range(N):
+                    dq[r, i, k] = 0
+                dq[r, i, a] = d
+
+    @jit
+    def relu_mask(dh, h):  # type: ignore[no-untyped-def]
+        """dh *= (h > 0), numpy's product with the mask as 1.0 / 0.0: where h is not positive
+        dh becomes dh * 0 (a -0.0 for a negative dh, a NaN for an infinite one, as numpy's)."""
+        R, n, H = dh.shape
+        for r in range(R):
+            for i in range(n):
+                for j in range(H):
+                    if not h[r, i, j] > 0:
+                        dh[r, i, j] = dh[r, i, j] * 0  # exact in any precision: the dtype's +-0 or NaN
+
+    @jit
+    def target_max(q, b, gamma, cols, n, y):  # type: ignore[no-untyped-def]
+        """y[cols[k]] += gamma * max_a (q[0, k, a] + b[a]) for k < n: one run's target pass
+        after its last product (numpy's ``q += b3``, ``q.max(axis=1)``, ``*= gamma`` and the
+        scatter-add; the max is exact, and a NaN wins as in numpy's)."""
+        N = q.shape[2]
+        for k in range(n):
+            m = q[0, k, 0] + b[0]
+            for a in range(1, N):
+                v = q[0, k, a] + b[a]
+                if v > m or v != v:  # a NaN, once taken, stays (nothing compares above it)
+                    m = v
+            y[cols[k]] = y[cols[k]] + m * gamma
+
+    return Kernels(cast(Callable[..., None], bias_relu), cast(Callable[..., None], td_grad),
+                   cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max))
+
+
+_KERNELS: list[Kernels] = []
+
+
+def kernels() -> Kernels:
+    """The compiled kernels (compiled, or loaded from numba's cache, on the first call)."""
+    if not _KERNELS:
+        _KERNELS.append(_compile())
+    return _KERNELS[0]
+
+
+# ------------------------------------------------------------------------------------------
+# the readable references (numpy, what the update computed before; the tests compare)
+# ------------------------------------------------------------------------------------------
+def bias_relu_reference(h: np.ndarray, b: np.ndarray) -> None:
+    h += b[:, None]
+    np.maximum(h, 0, out=h)
+
+
+def td_grad_reference(q: np.ndarray, b3: np.ndarray, A: np.ndarray, y: np.ndarray, loss: str, delta: float,
+                      B: int) -> np.ndarray:
+    q = q + b3[:, None]
+    dt = q.dtype.type
+    R = q.shape[0]
+    ri, bi = np.arange(R)[:, None], np.arange(q.shape[1])[None, :]
+    diff = q[ri, bi, A]
+    diff -= y
+    if loss == "huber":
+        g = np.clip(diff, -delta, delta, out=diff)
+        if delta != 1.0:
+            g /= dt(delta)
+    else:
+        g = diff
+        g *= dt(2.0)
+    g *= dt(1.0 / B)
+    dq = np.zeros_like(q)
+    dq[ri, bi, A] = g
+    return dq
+
+
+def relu_mask_reference(dh: np.ndarray, h: np.ndarray) -> None:
+    dh *= h > 0
+
+
+def target_max_reference(q: np.ndarray, b: np.ndarray, gamma: np.floating, cols: np.ndarray, n: int,
+                         y: np.ndarray) -> None:
+    q = q + b
+    nxt = q[0].max(axis=1)
+    nxt *= gamma
+    y[cols[:n]] += nxt[:n]
+
+
+__all__ = ["Kernels", "bias_relu_reference", "kernels", "relu_mask_reference", "target_max_reference",
+           "td_grad_reference"]
