@@ -403,22 +403,28 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
 
 def _train_tabular(configs: list[TrainConfig], indices: list[int],
                    progress: Callable[[Progress], None] | None) -> list[TrainResult]:
-    """The lockstep loop of tabular runs (docs/design.md#tabular-lockstep): the envs' step state
-    in a :class:`~rlbam.envs.batch.GazeBatch`, the learners' tables in a
-    :class:`~rlbam.agents.tabular_batch.TabularBatch`, one array operation per step for all
-    rows. Each run gets what :func:`_train_lockstep` gives it alone, bit for bit (tested): the
-    same draws in the same order per run, the same IEEE operations, and the exploration
-    schedule told of every step that can change it (past tau, or the last of an episode)."""
+    """The tabular runs (docs/design.md#tabular-lockstep), each as :func:`_train_lockstep` trains it alone, bit for bit
+    (tested): whole in compiled code (:mod:`rlbam.learning.tabular_fast`), or (perception noise, a ``progress``) in a
+    Python lockstep (:class:`~rlbam.envs.batch.GazeBatch`, :class:`~rlbam.agents.tabular_batch.TabularBatch`)."""
     from rlbam.agents.tabular import TabularAgent
     from rlbam.agents.tabular_batch import TabularBatch
     from rlbam.envs.batch import GazeBatch
+    from rlbam.learning import tabular_fast as fast
 
-    runs = [_Run(c, i) for c, i in zip(configs, indices)]
-    batch = TabularBatch([cast(TabularAgent, make_agent(c)) for c in configs])
-    envs = GazeBatch([run.env for run in runs])
-    live = runs[:]
+    every = [_Run(c, i) for c, i in zip(configs, indices)]
+    agents = {id(run): cast(TabularAgent, make_agent(run.config)) for run in every}
     out: dict[int, TrainResult] = {}
-    start = time.perf_counter()
+    for run, agent in zip(every, agents.values()):
+        if progress is None and fast.compiles(run.env, agent, run.exploration):
+            t0 = time.perf_counter()
+            fast.train_compiled(run, agent)  # fills the run's series, steps and training distribution
+            out[id(run)] = run.result(agent, time.perf_counter() - t0, batched_with=len(every))
+    runs = [run for run in every if id(run) not in out]
+    if not runs:
+        return [out[id(run)] for run in every]
+    batch = TabularBatch([agents[id(run)] for run in runs])
+    envs = GazeBatch([run.env for run in runs])
+    live, start = runs[:], time.perf_counter()
     max_steps = np.array([run.max_steps for run in runs])
     limited = bool(np.isfinite(max_steps).any())
 
@@ -428,11 +434,8 @@ def _train_tabular(configs: list[TrainConfig], indices: list[int],
         tau[row] = live[row].exploration.threshold()  # fixed within an episode (AHAB adapts it between)
         ep_return[row] = 0.0
 
-    tau = np.zeros(len(runs), dtype=np.int64)
-    ep_return = np.zeros(len(runs))
-    total = np.zeros(len(runs), dtype=np.int64)
-    for run in runs:  # every scene of a pool keyed at once (the trials live as long as the pools)
-        trials = run.env.trials
+    tau, total, ep_return = np.zeros(len(runs), dtype=np.int64), np.zeros(len(runs), dtype=np.int64), np.zeros(len(runs))
+    for trials in [run.env.trials for run in runs]:  # every scene of a pool keyed at once (trials live as long as pools)
         batch.prime([id(t) for t in trials], np.stack([t.base_obs for t in trials]))
     for row in range(len(live)):
         begin(row)
@@ -473,12 +476,12 @@ def _train_tabular(configs: list[TrainConfig], indices: list[int],
             wall = time.perf_counter() - start
             keep = [row for row in range(len(live)) if row not in finished_rows]
             for row, agent in zip(finished_rows, batch.keep(keep)):
-                out[id(live[row])] = live[row].result(agent, wall, batched_with=len(runs))
+                out[id(live[row])] = live[row].result(agent, wall, batched_with=len(every))
             live = [live[row] for row in keep]
             envs.keep(keep)
             epsilons = epsilons[keep]
             tau, ep_return, total, max_steps = tau[keep], ep_return[keep], total[keep], max_steps[keep]
-    return [out[id(run)] for run in runs]
+    return [out[id(run)] for run in every]
 
 
 # ------------------------------------------------------------------------------------------
