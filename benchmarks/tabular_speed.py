@@ -26,7 +26,10 @@ import hashlib, json, sys, time
 import numpy as np
 from rlbam.study.grid import build_config
 from rlbam.study.runner import plan_jobs
-from rlbam.learning.training import TrainConfig, make_env, train_many
+try:
+    from rlbam.learning.training import TrainConfig, make_env, train_many
+except ImportError:  # the flatter layout of older commits (e.g. 7f46496, before issue 23)
+    from rlbam.training import TrainConfig, make_env, train_many
 seeds, episodes = int(sys.argv[1]), int(sys.argv[2])
 config = build_config("paper")
 specs = [s for s in config.specs() if s.method in ("vql", "mol") and s.seed < seeds]

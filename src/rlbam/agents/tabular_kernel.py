@@ -184,8 +184,8 @@ def end_episode(xf: np.ndarray, xi: np.ndarray, pf: np.ndarray, pi: np.ndarray, 
 
 
 @njit(cache=True, error_model="numpy")
-def _greedy(q: np.ndarray, row: int, weights: np.ndarray, vector: bool, gen: np.ndarray) -> int:
-    values = np.empty(_N_ACTIONS)
+def _greedy(q: np.ndarray, row: int, weights: np.ndarray, vector: bool, gen: np.ndarray, values: np.ndarray) -> int:
+    """The greedy action of table row ``row`` (``values``: scratch for its scalar Q)."""
     for a in range(_N_ACTIONS):
         if vector:
             s = q[row, a, 0] * weights[0]
@@ -231,6 +231,7 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
     gaze = first_gaze
     r = np.empty(_N_OBJECTIVES)
     target = np.empty(_N_OBJECTIVES)
+    values = np.empty(_N_ACTIONS)
     while True:
         rec_epsilon[begun] = xf[0]  # begin_episode
         rec_tau[begun] = xi[0]
@@ -247,7 +248,7 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
             if random(agent_gen) < xf[0]:
                 a = integers(agent_gen, _N_ACTIONS)
             else:
-                a = _greedy(q, here, weights, vector, agent_gen)
+                a = _greedy(q, here, weights, vector, agent_gen, values)
             success = a == g
             scalar = 0.0 if success else (ea[trial, a] - ea[trial, g]) / ea_scale - penalty
             steps += 1
@@ -272,7 +273,7 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
                     for i in range(_N_OBJECTIVES):
                         target[i] = r[i]
                 else:
-                    a_star = _greedy(q, nxt, weights, vector, agent_gen)
+                    a_star = _greedy(q, nxt, weights, vector, agent_gen, values)
                     for i in range(_N_OBJECTIVES):
                         target[i] = r[i] + gamma * q[nxt, a_star, i]
                 for i in range(_N_OBJECTIVES):

@@ -51,6 +51,8 @@ class _Pool:
         self.local: dict[int, int] = {}  # scene key -> its index among the pool's distinct scenes
         self.scene_of = np.array([self.local.setdefault(k, len(self.local)) for k in keys], dtype=np.int64)
         self.keys = list(self.local)
+        #: the tabular key of (scene i, gaze g) at i * 8 + g, the kernel's code of a table row
+        self.state_keys = [k * N_ACTIONS + g for k in self.keys for g in range(N_ACTIONS)]
         self._align: np.ndarray | None = None
 
     @property
@@ -152,7 +154,7 @@ def train_compiled(run: Any, learner: TabularAgent) -> None:
     begun, ended, total, used, in_episode = out.tolist()
 
     # the learner: its keys in the order it created them, its rows views of one block, its generator
-    keys = [pool.keys[code // N_ACTIONS] * N_ACTIONS + code % N_ACTIONS for code in order[1:used].tolist()]
+    keys = list(map(pool.state_keys.__getitem__, order[1:used].tolist()))
     block = np.ascontiguousarray(q[1:used] if vector else q[1:used, :, 0])
     learner.table = dict(zip(keys, block))
     kernel.unpack_generator(agent_gen, learner.rng)
@@ -172,14 +174,13 @@ def train_compiled(run: Any, learner: TabularAgent) -> None:
 
     met = rec_trial[:ended]
     firsts, first_at = np.unique(met, return_index=True)
-    counts = np.bincount(met, minlength=len(pool.trials)) if ended else np.zeros(len(pool.trials), dtype=np.int64)
-    trained = [[pool.trials[t], int(counts[t])] for t in firsts[np.argsort(first_at, kind="stable")].tolist()]
-    series = {"epsilons": rec_epsilon[:ended].tolist(), "thresholds": rec_tau[:ended].tolist(),
-              "steps": rec_steps[:ended].tolist(), "success": rec_success[:ended].tolist(),
-              "resets": rec_resets[:ended].tolist(), "test_scene": pool.test[met].tolist(),
-              "returns": rec_return[:ended].tolist()}
-    run.series, run.total_steps = series, total
-    run.trained = {id(t): [t, n] for t, n in trained}  # first met first, as _Run.end fills it
-
+    counts, trials = np.bincount(met, minlength=len(pool.trials)).tolist(), pool.trials
+    run.series = {"epsilons": rec_epsilon[:ended].tolist(), "thresholds": rec_tau[:ended].tolist(),
+                  "steps": rec_steps[:ended].tolist(), "success": rec_success[:ended].tolist(),
+                  "resets": rec_resets[:ended].tolist(), "test_scene": pool.test[met].tolist(),
+                  "returns": rec_return[:ended].tolist()}
+    run.total_steps = total
+    # the training distribution's (trial, episodes), first met first, as _Run.end fills it
+    run.trained = {id(trials[t]): [trials[t], counts[t]] for t in firsts[np.argsort(first_at)].tolist()}
 
 __all__ = ["compiles", "schedule_arrays", "train_compiled"]

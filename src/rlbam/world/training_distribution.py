@@ -46,18 +46,18 @@ def trial_factor(trial: Any, profile: SaliencyProfile = PAPER) -> str:
         return "object"
     if goal == env_a:
         return "environment"
-    ea = trial.ea
+    ea, social, prox = trial.ea.tolist(), trial.social.tolist(), trial.proxemics.tolist()  # the same floats, read once
     # the present targets: (rounded EA, cue rank, distance, action, rounded F + P, rounded F + P + EAM)
     rows = []
     for p in scene.persons:
         a = p.slot - 1
-        core = float(trial.social[a]) + float(trial.proxemics[a])
-        rows.append((round(float(ea[a]), 9), profile.cue_priority(p.activity), p.distance, a, round(core, 9),
+        core = social[a] + prox[a]
+        rows.append((round(ea[a], 9), profile.cue_priority(p.activity), p.distance, a, round(core, 9),
                      round(core + p.eam, 9)))
     if scene.object is not None:
-        v = round(float(ea[obj_a]), 9)
+        v = round(ea[obj_a], 9)
         rows.append((v, profile.cue_priority("passive"), scene.object.distance, obj_a, v, v))
-    v = round(float(ea[env_a]), 9)
+    v = round(ea[env_a], 9)
     rows.append((v, profile.cue_priority("environment"), float("inf"), env_a, v, v))
     rows.sort(key=lambda r: (-r[0], r[1], r[2], r[3]))
     if len(rows) > 1 and rows[0][0] == rows[1][0]:
