@@ -97,3 +97,88 @@ def test_the_runner_names_what_is_wrong():
         run_episodes(RandomPolicy(0), env, [Label("a", "-", "-")], passes=0)
     with pytest.raises(ValueError, match="labels: 52 for an env of 51 trials"):
         run_episodes(RandomPolicy(0), env, [Label("a", "-", "-")] * 52)
+
+
+def tied_table_agent(env, seed):
+    """A VQL agent whose rows take 3 values (ties of every size, 2 to 8: numpy's rejection
+    thresholds of integers(n) are not 0 for n = 3, 5, 6, 7) and some states left unseen (all 8
+    tied): compiled walks draw its ties themselves."""
+    from rlbam.agents.vql import VQLAgent, VQLConfig
+
+    agent = VQLAgent(VQLConfig(seed=seed))
+    values = np.random.default_rng(seed + 1)
+    for trial in env.trials[::2]:
+        for g in range(env.n_actions):
+            obs = trial.base_obs.copy()
+            obs[env.gaze_flag(g)] = 1.0
+            agent.row_for_update(agent.key(obs))[:] = values.integers(-2, 1, size=env.n_actions)
+    return agent
+
+
+def reference_run(policy, env, passes, seed):
+    """run_episodes's episodes the readable way: every reset, every step through env.step."""
+    env.reset(seed=seed)
+    out = []
+    for _ in range(passes):
+        for k in range(len(env.trials)):
+            obs, _ = env.reset(options={"index": k})
+            goal, gaze = env.goal, env.gaze
+            first, success, steps, ret, stats = through_step(policy, env, obs)
+            means = [float(np.mean(col)) for col in zip(*stats)] if stats else [None] * 3
+            out.append((goal, gaze, first, success, steps, ret, *means))
+    return out
+
+
+@pytest.mark.parametrize("name", ["test", "stress", "noisy", "mo"])
+def test_compiled_walks_are_the_episodes_env_step_plays(name):
+    """The compiled walks (docs/design.md#compiled-walks) give every episode and every draw of the
+    readable play: a tabular policy's ties drawn in the kernel, a policy's own greedy's in Python."""
+    from rlbam.learning.episode_runner import EpisodeRunner, tie_generator
+
+    env_a, env_b, env_c = ENVS[name](), ENVS[name](), ENVS[name]()
+    size = env_a.observation_space.shape[0]
+    pairs = [(tied_table_agent(env_a, 5), tied_table_agent(env_a, 5), tied_table_agent(env_a, 5)),
+             (Rounded(size, 8, 4), Rounded(size, 8, 4), Rounded(size, 8, 4))]
+    labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
+    for fast, slow, python in pairs:
+        cache = DecisionCache()
+        episodes = run_episodes(fast, env_a, labels, passes=3, seed=7, cache=cache)
+        got = [(e.goal, e.initial_gaze, e.first_action, e.success, e.steps, e.ret, e.confidence, e.margin,
+                e.certainty) for e in episodes]
+        assert got == reference_run(slow, env_b, 3, 7), (name, fast.name)
+        assert fast.rng.bit_generator.state == slow.rng.bit_generator.state  # the same draws, in order
+        assert env_a.np_random.bit_generator.state == env_b.np_random.bit_generator.state
+        assert EpisodeRunner(python, env_c, compiled=False).run(labels, passes=3, seed=7) == episodes
+        assert (tie_generator(fast) is not None) == (fast.name == "vql")
+        assert sum(d.tied for d in cache.by_values.values()) and sum(not d.tied for d in cache.by_values.values())
+
+
+def test_compiled_walks_draw_as_the_generator_across_blocks():
+    """Walks that draw more than a block of raw outputs, from a generator holding a 32-bit half:
+    the same draws and the same final state as greedy_random_ties drawing alone."""
+    from rlbam.agents.vql import VQLAgent, VQLConfig
+    from rlbam.learning.walk_kernel import BLOCK
+
+    env_a, env_b = GazeEnv("stress"), GazeEnv("stress")
+    fast, slow = VQLAgent(VQLConfig(seed=3)), VQLAgent(VQLConfig(seed=3))  # unseen: every decision a tie of 8
+    for agent in (fast, slow):
+        agent.rng.integers(3)  # leaves the high half of an output for the next integers
+    labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
+    episodes = run_episodes(fast, env_a, labels, passes=40, seed=1)
+    assert sum(e.steps for e in episodes) > 3 * BLOCK  # a draw a step, two draws an output: a refill or more
+    got = [(e.goal, e.initial_gaze, e.first_action, e.success, e.steps, e.ret, e.confidence, e.margin, e.certainty)
+           for e in episodes]
+    assert got == reference_run(slow, env_b, 40, 1)
+    assert fast.rng.bit_generator.state == slow.rng.bit_generator.state
+
+
+def test_every_action_s_confidences_at_once_are_each_action_s():
+    from rlbam.agents.confidence import decision_confidences
+
+    rng = np.random.default_rng(0)
+    rows = [rng.normal(size=8), np.round(rng.normal(size=8)), np.zeros(8), np.array([1.0, np.nan, 0, 0, 0, 0, 0, 0]),
+            np.array([-0.0, 0.0, -1, -1, -1, -1, -1, -1]), np.array([np.inf, 1, 2, 3, 4, 5, 6, 7])]
+    for q in rows:
+        p, margin, cert = decision_confidences(q)
+        for a in range(8):
+            assert np.array_equal(np.array((p[a], margin, cert)), np.array(decision_confidence(q, a)), equal_nan=True)

@@ -40,6 +40,13 @@ def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float
     same values (the normaliser from a list of the same floats, the two largest values from a
     sort when they differ), hence the same bits (tested).
     """
+    p, margin, certainty = decision_confidences(q)
+    return p[action], margin, certainty
+
+
+def decision_confidences(q: np.ndarray) -> tuple[list[float], float, float]:
+    """:func:`decision_confidence` for every action at once: the softmax probabilities, the
+    Q-margin and the certainty (the last two do not depend on the action)."""
     q = np.asarray(q, dtype=np.float64)
     best = q.max()
     e = np.exp(q - best)
@@ -51,7 +58,7 @@ def decision_confidence(q: np.ndarray, action: int) -> tuple[float, float, float
         top2 = np.partition(q, -2)[-2:]
         margin = float(top2[1] - top2[0])
     entropy = -float((p * np.log(np.maximum(p, 1e-300))).sum())
-    return float(p[action]), margin, 1.0 - entropy / math.log(len(p))
+    return p.tolist(), margin, 1.0 - entropy / math.log(len(p))
 
 
 def decision_confidence_reference(q: np.ndarray, action: int) -> tuple[float, float, float]:

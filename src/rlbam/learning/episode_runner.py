@@ -21,9 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from rlbam.agents.confidence import decision_confidence
+from rlbam.agents.confidence import decision_confidence, decision_confidences
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
+from rlbam.learning import walk_kernel
+from rlbam.learning.walk_kernel import DecisionArrays, RawDraws
+
+#: The longest episode the compiled walks play (their confidence means are numpy's pairwise
+#: sums up to this many values, mean_as_numpy's; a longer t_max plays in Python).
+COMPILED_MAX_STEPS = 128
 
 
 @dataclass(frozen=True)
@@ -62,11 +68,13 @@ class Decision:
     """A fixed policy's decision at one observation: its Q-values, whether their maximum is
     shared (then greedy draws), the action when it is not, and each action's confidence."""
 
-    __slots__ = ("action", "q", "scores", "tied")
+    __slots__ = ("action", "index", "q", "scores", "tied", "ties")
 
     def __init__(self, q: np.ndarray, tied: bool, action: int) -> None:
         self.q, self.tied, self.action = q, tied, action
         self.scores: dict[int, tuple[float, float, float]] = {}
+        self.index = -1  # its row in the cache's DecisionArrays (compiled walks), once there
+        self.ties: tuple[int, ...] = ()  # a tie's maximising actions, in order (compiled walks)
 
 
 class DecisionCache:
@@ -88,12 +96,14 @@ class DecisionCache:
 
     def __init__(self) -> None:
         self.decisions: dict[bytes, Decision] = {}  # observation -> decision
+        self.by_values: dict[bytes, Decision] = {}  # Q-values -> decision
         self.walks: dict[bytes, list[Decision | None]] = {}  # observation without its gaze -> decision per gaze
         self.by_q: dict[tuple[bytes, int], tuple[float, float, float]] = {}  # (Q-values, action) -> confidences
         self.tie_decisions = 0  # decisions made on a tie so far
         self.episodes: dict[tuple[int, int, bytes], tuple] = {}  # (id(env), id(trial), first obs) -> outcome
         self.rewards: dict[tuple[int, int], dict[int, Any]] = {}  # (id(env), id(trial)) -> {previous * n + action: reward}
         self._alive: dict[int, Any] = {}  # the envs and trials whose ids key the dicts above (ids stay theirs)
+        self.arrays: dict[int, DecisionArrays] = {}  # actions -> the decisions compiled walks read
 
     def decision(self, policy: Any, obs: np.ndarray) -> Decision:
         """The decision at ``obs`` (Q-values computed on its first sight)."""
@@ -101,11 +111,17 @@ class DecisionCache:
         found = self.decisions.get(key)
         if found is None:
             q = np.asarray(policy.q_values(obs), dtype=np.float64)
-            tied = has_tie(q)
-            greedy = getattr(policy, "greedy", None)
-            # a function of q alone without a tie: asked once (with a tie it draws, every decision)
-            action = int(greedy(q)) if greedy is not None and not tied else -1
-            found = self.decisions[key] = Decision(q, tied, action)
+            # a decision is a function of its Q-values: observations with the same (a table's
+            # state, or an unseen one) share it
+            qkey = q.tobytes()
+            found = self.by_values.get(qkey)
+            if found is None:
+                tied = has_tie(q)
+                greedy = getattr(policy, "greedy", None)
+                # a function of q alone without a tie: asked once (with a tie it draws, every decision)
+                action = int(greedy(q)) if greedy is not None and not tied else -1
+                found = self.by_values[qkey] = Decision(q, tied, action)
+            self.decisions[key] = found
         return found
 
     def scores(self, decision: Decision, action: int) -> tuple[float, float, float]:
@@ -144,8 +160,10 @@ class EpisodeRunner:
     one :class:`Episode`, :meth:`play` one episode's outcome.
     """
 
-    def __init__(self, policy: Policy, env: GazeEnv, cache: DecisionCache | None = None) -> None:
+    def __init__(self, policy: Policy, env: GazeEnv, cache: DecisionCache | None = None,
+                 compiled: bool = True) -> None:
         self.policy, self.env = policy, env
+        self.compiled = compiled  # False: every walk in Python (the reference the compiled walks are tested against)
         self.cache = cache if cache is not None else DecisionCache()
         self.q_policy = getattr(policy, "q_values", None) is not None
         self.greedy: Callable[[np.ndarray], Any] | None = getattr(policy, "greedy", None) if self.q_policy else None
@@ -162,6 +180,8 @@ class EpisodeRunner:
         if len(labels) > len(env.trials):
             raise ValueError(f"labels: {len(labels)} for an env of {len(env.trials)} trials; give one per trial")
         env.reset(seed=seed)  # seeds the initial gazes; each pass then walks the trials in order
+        if self.compiled and self.greedy is not None and not self.own_step and env.t_max <= COMPILED_MAX_STEPS:
+            return _CompiledRun(self).run(labels, passes, progress)
         episodes: list[Episode] = []
         for _ in range(passes):
             for k, label in enumerate(labels):
@@ -279,6 +299,181 @@ class EpisodeRunner:
                 return first, bool(terminated), steps, ret, stats
 
 
+def tie_generator(policy: Any) -> np.random.Generator | None:
+    """The PCG64 generator ``policy``'s greedy draws its ties from with
+    :func:`~rlbam.agents.policy.greedy_random_ties` (a tabular learner's), else None: compiled
+    walks draw such ties themselves, the same numbers."""
+    from rlbam.agents.tabular import TabularAgent
+
+    if getattr(type(policy), "greedy", None) is not TabularAgent.greedy:
+        return None
+    rng = getattr(policy, "rng", None)
+    return rng if RawDraws.accepts(rng) else None
+
+
+class _CompiledRun:
+    """:meth:`EpisodeRunner.run` for a greedy policy, its walks compiled (docs/design.md#compiled-walks).
+
+    The resets are the env's, in order; each episode's walk row is its trial and the reset's
+    observation without its gaze flag. Before the walks are played, the decisions they are sure
+    to meet are made in Python (the one at each initial gaze, and from each the untied action's
+    gaze, short of the goal); :func:`walk_kernel.play_walks` plays them, and stops where a draw
+    leads to a gaze not decided yet: that decision is made and the episode played again from its
+    start (its draws too). Then the env's rewards of the steps taken are asked and added in order."""
+
+    def __init__(self, runner: EpisodeRunner) -> None:
+        self.runner, self.env, self.cache = runner, runner.env, runner.cache
+        self.n = n = self.env.n_actions
+        self.arrays = self.cache.arrays.get(n) or self.cache.arrays.setdefault(n, DecisionArrays(n))
+        self.rng = tie_generator(runner.policy)
+        self.rows: dict[tuple[int, bytes], int] = {}
+        self.info: list[tuple[Any, np.ndarray, list[Decision | None], dict[int, Any]]] = []  # trial, base, walk, rewards
+        self.walk = np.full((64, n), -1, dtype=np.int64)  # row, gaze -> decision index
+        self.expanded = bytearray()  # row * n + gaze: its decision and its successors' are made
+        self.pending: list[tuple[Label, int, int, int]] = []  # label, goal, row, initial gaze
+
+    def run(self, labels: Sequence[Label], passes: int, progress: Callable[[int], None] | None) -> list[Episode]:
+        env, flags, n = self.env, self.runner.flags, self.n
+        episodes: list[Episode] = []
+        for _ in range(passes):
+            for k, label in enumerate(labels):
+                obs, _ = env.reset(options={"index": k})
+                gaze = env.gaze
+                base = obs.copy()
+                base[flags[gaze]] = 0.0
+                if base[flags].any():  # not a walk: played through the env's step, in its turn
+                    self.flush(episodes, progress)
+                    episodes.append(self.runner.episode(label, obs))
+                    if progress is not None:
+                        progress(1)
+                    continue
+                trial = env.trial
+                key = (id(trial), base.tobytes())
+                r = self.rows.get(key)
+                if r is None:
+                    r = self.rows[key] = len(self.info)
+                    walk = self.cache.walks.get(key[1])
+                    if walk is None:
+                        walk = self.cache.walks[key[1]] = [None] * n
+                    self.info.append((trial, base, walk, self.cache.rewards_of(env, trial)))
+                    if r == self.walk.shape[0]:
+                        self.walk = np.concatenate([self.walk, np.full_like(self.walk, -1)])
+                    self.expanded.extend(bytes(n))
+                self.pending.append((label, trial.goal, r, gaze))
+        self.flush(episodes, progress)
+        return episodes
+
+    def expand(self, r: int, gaze: int) -> None:
+        """Make the decisions of row ``r`` at ``gaze`` and along its untied actions."""
+        cache, policy, flags, n, walk_ids = self.cache, self.runner.policy, self.runner.flags, self.n, self.walk
+        trial, base, walk, _ = self.info[r]
+        goal = trial.goal
+        self.expanded[r * n + gaze] = 1
+        todo = [gaze]
+        while todo:
+            g = todo.pop()
+            d = walk[g]
+            if d is None:
+                obs = base.copy()
+                obs[flags[g]] = 1.0
+                d = walk[g] = cache.decision(policy, obs)
+            if d.index < 0:
+                d.index = self.add(d)
+            walk_ids[r, g] = d.index
+            # an untied action's gaze is the walk's next (a tie's: made when a draw goes there)
+            s = d.action
+            if not d.tied and s != goal and not self.expanded[r * n + s]:
+                self.expanded[r * n + s] = 1
+                todo.append(s)
+
+    def add(self, d: Decision) -> int:
+        """``d`` into the decision arrays: its action or tied actions, every action's confidences."""
+        n, q = self.n, d.q
+        if q.shape != (n,):
+            raise ValueError(f"q_values: must give {n} values (got shape {q.shape})")
+        conf = decision_confidences(q)  # once per decision, and a decision per distinct Q-values
+        if d.tied:
+            values = q.tolist()
+            best = values[int(q.argmax())]
+            d.ties = tuple(i for i, v in enumerate(values) if v == best)  # greedy_random_ties's candidates
+        elif not 0 <= d.action < n:
+            raise ValueError(f"action: must be 0..{n - 1} (got {d.action!r})")
+        return self.arrays.add(d.tied, d.action, d.ties, *conf)
+
+    def flush(self, episodes: list[Episode], progress: Callable[[int], None] | None) -> None:
+        """Play the pending episodes and append them to ``episodes``."""
+        pending, n, env = self.pending, self.n, self.env
+        if not pending:
+            return
+        E, t_max = len(pending), env.t_max
+        ep_row = np.array([p[2] for p in pending], dtype=np.int64)
+        ep_gaze = np.array([p[3] for p in pending], dtype=np.int64)
+        for _, _, r, g in pending:
+            if not self.expanded[r * n + g]:
+                self.expand(r, g)
+        row_goal = np.array([info[0].goal for info in self.info], dtype=np.int64)
+        draws = RawDraws(self.rng) if self.rng is not None else None
+        st = draws.st if draws is not None else np.zeros(3, dtype=np.int64)
+        half = draws.half if draws is not None else np.zeros(1, dtype=np.uint64)
+        out = np.zeros((E, 7), dtype=np.float64)
+        stats = np.zeros((3, t_max), dtype=np.float64)
+        step_key = np.zeros(E * t_max, dtype=np.int64)
+        in_python: dict[int, tuple] = {}
+        e = 0
+        try:
+            while True:
+                a = self.arrays
+                status, e, r, g = walk_kernel.play_walks(
+                    e, ep_row, ep_gaze, row_goal, self.walk, a.tied, a.action, a.n_ties, a.ties, a.p, a.margin,
+                    a.cert, t_max, draws is not None, draws.block if draws is not None else np.zeros(0, np.uint64),
+                    st, half, out, stats, step_key)
+                if status == walk_kernel.DONE:
+                    break
+                if status == walk_kernel.NEED_DRAWS and draws is not None:
+                    draws.refill()
+                elif status == walk_kernel.NEED_DECISION:
+                    self.expand(r, g)
+                else:  # a tie greedy draws in Python: this episode is the Python walk's
+                    trial, base, walk, _ = self.info[int(ep_row[e])]
+                    first, success, steps, ret, scores = self.runner._walk(trial, int(ep_gaze[e]), base, walk)
+                    in_python[e] = (first, success, steps, ret, *(mean_as_numpy(col) for col in zip(*scores)))
+                    e += 1
+        finally:
+            if draws is not None:
+                draws.sync()
+        rets = self.returns(out, int(st[2]), step_key)
+        rows, ret_list = out.tolist(), rets.tolist()
+        for e, (label, goal, _, initial) in enumerate(pending):
+            if e in in_python:
+                first, success, steps, ret, conf, margin, cert = in_python[e]
+            else:
+                row = rows[e]
+                first, success, steps, ret = int(row[0]), row[1] == 1.0, int(row[2]), ret_list[e]
+                conf, margin, cert = row[4], row[5], row[6]
+            episodes.append(Episode(label.state, label.persons, label.decided_by, goal, initial, first, success, steps,
+                                    ret, conf, margin, cert))
+            if progress is not None:
+                progress(1)
+        pending.clear()
+
+    def returns(self, out: np.ndarray, used: int, step_key: np.ndarray) -> np.ndarray:
+        """Each walk's return: the env's reward of each step taken (kept per trial), added in order."""
+        env, n = self.env, self.n
+        keys, where = np.unique(step_key[:used], return_inverse=True)
+        values = np.empty(keys.size, dtype=np.float64)
+        for i, k in enumerate(keys.tolist()):
+            r, step = divmod(k, n * n)
+            trial, _, _, rewards = self.info[r]
+            reward = rewards.get(step)
+            if reward is None:
+                reward = rewards[step] = env.reward(trial, *divmod(step, n))
+            # the Python walk's float of the reward
+            values[i] = reward if type(reward) is float else float(np.sum(reward)) if np.ndim(reward) else float(reward)
+        rets = np.zeros(out.shape[0], dtype=np.float64)
+        walk_kernel.sum_returns(out[:, 3].astype(np.int64), out[:, 2].astype(np.int64), values[where], rets)
+        return rets
+
+
 def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | None = None) -> Outcome:
     """Play one episode of ``env`` (just reset to ``obs``) greedily: first action, success,
     steps, return, and each decision's confidences (none for a policy without Q-values).
@@ -357,5 +552,5 @@ def count_labels(env: GazeEnv, name: str) -> list[Label]:
     return [Label(f"{name}-{k}", str(len(t.scene.persons)), "-") for k, t in enumerate(env.trials)]
 
 
-__all__ = ["Decision", "DecisionCache", "Episode", "EpisodeRunner", "Label", "count_labels", "mean_as_numpy", "play", "play_episode",
-           "run_episodes", "scene_labels"]
+__all__ = ["COMPILED_MAX_STEPS", "Decision", "DecisionCache", "Episode", "EpisodeRunner", "Label", "count_labels",
+           "mean_as_numpy", "play", "play_episode", "run_episodes", "scene_labels", "tie_generator"]

@@ -1,0 +1,245 @@
+"""The episode runner's compiled walks (docs/design.md#compiled-walks).
+
+:class:`~rlbam.learning.episode_runner.EpisodeRunner` plays a greedy policy's episodes as walks
+over a trial's gazes; once every decision a walk can meet is known (its Q-values computed in
+Python, by the policy, as before), the walk itself is arithmetic on small tables: the action at
+each gaze (or, on a tie, a draw from the policy's generator), each decision's confidences, and
+the rewards. :func:`play_walks` plays many episodes on those tables in one compiled call, in the
+order the Python walk plays them, and :func:`sum_returns` adds their rewards afterwards (a
+reward never changes where a walk goes, so the rewards are asked of the env only for the steps
+actually taken, as before).
+
+A tie is drawn here only for a policy whose ``greedy`` is
+:func:`~rlbam.agents.policy.greedy_random_ties` on a PCG64 generator it names: the draw is
+numpy's ``Generator.integers(n)`` computed from the generator's raw outputs by numpy's own
+algorithm (:class:`RawDraws`), the same numbers, and the generator is handed back in the state
+those draws leave it in. Any other tie stops the call, and Python plays that episode.
+
+Everything is compiled without fast-math: each float operation is the Python walk's, in its
+order (the confidence means are :func:`~rlbam.learning.episode_runner.mean_as_numpy`'s sums).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+DONE, NEED_DECISION, NEED_DRAWS, PYTHON_TIE = 0, 1, 2, 3
+_LOW32 = np.uint64(0xFFFFFFFF)
+BLOCK = 4096  # raw generator outputs read at a time
+
+
+@numba.njit(cache=True)
+def _mean(values: np.ndarray, n: int) -> float:  # pragma: no cover - compiled (tested through the runner)
+    """mean_as_numpy(values[:n]) for n <= 128: numpy's pairwise sum's order of additions."""
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += values[i]
+        return total / n
+    r0, r1, r2, r3 = values[0], values[1], values[2], values[3]
+    r4, r5, r6, r7 = values[4], values[5], values[6], values[7]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        r0 += values[i]
+        r1 += values[i + 1]
+        r2 += values[i + 2]
+        r3 += values[i + 3]
+        r4 += values[i + 4]
+        r5 += values[i + 5]
+        r6 += values[i + 6]
+        r7 += values[i + 7]
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(end, n):
+        res += values[i]
+    return (0.0 + res) / n
+
+
+@numba.njit(cache=True)
+def _uint32(block: np.ndarray, st: np.ndarray, half: np.ndarray) -> np.int64:  # pragma: no cover - compiled
+    """PCG64's next_uint32: the kept high half of the last output, else the low half of a fresh
+    one (keeping its high half); -1 when the block is used up."""
+    if st[1] != 0:
+        st[1] = 0
+        return np.int64(half[0])
+    if st[0] >= block.size:
+        return np.int64(-1)
+    raw = block[st[0]]
+    st[0] += 1
+    half[0] = raw >> np.uint64(32)
+    st[1] = 1
+    return np.int64(raw & np.uint64(0xFFFFFFFF))
+
+
+@numba.njit(cache=True)
+def _integers(n: int, block: np.ndarray, st: np.ndarray, half: np.ndarray) -> np.int64:  # pragma: no cover
+    """Generator.integers(n) for 2 <= n < 2**32: Lemire's multiply-shift with numpy's rejection
+    (numpy's buffered_bounded_lemire_uint32); -1 when the block is used up."""
+    excl = np.uint64(n)
+    x = _uint32(block, st, half)
+    if x < 0:
+        return np.int64(-1)
+    m = np.uint64(x) * excl
+    leftover = m & np.uint64(0xFFFFFFFF)
+    if leftover < excl:
+        threshold = (np.uint64(0xFFFFFFFF) - (excl - np.uint64(1))) % excl
+        while leftover < threshold:
+            x = _uint32(block, st, half)
+            if x < 0:
+                return np.int64(-1)
+            m = np.uint64(x) * excl
+            leftover = m & np.uint64(0xFFFFFFFF)
+    return np.int64(m >> np.uint64(32))
+
+
+@numba.njit(cache=True)
+def play_walks(e0: int, ep_row: np.ndarray, ep_gaze: np.ndarray, row_goal: np.ndarray, walk: np.ndarray,
+               tied: np.ndarray, action: np.ndarray, n_ties: np.ndarray, ties: np.ndarray, p: np.ndarray,
+               margin: np.ndarray, cert: np.ndarray, t_max: int, can_draw: bool, block: np.ndarray,
+               st: np.ndarray, half: np.ndarray, out: np.ndarray, stats: np.ndarray,
+               step_key: np.ndarray) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
+    """Play episodes ``e0, e0 + 1, ...`` (row ``ep_row[e]`` from gaze ``ep_gaze[e]``) until done or
+    until one needs Python: (status, episode, row, gaze).
+
+    ``walk[r, g]``: the decision at gaze ``g`` of row ``r`` (-1: not computed yet); a decision
+    ``d`` is ``tied[d]``, ``action[d]`` (untied), ``ties[d, :n_ties[d]]`` (tied: the maximising
+    actions in order), ``p[d, a]``, ``margin[d]``, ``cert[d]`` (its confidences). ``st``:
+    (raw outputs used, has a kept 32-bit half, steps recorded); ``half``: the kept half. A stop
+    leaves them as at the stopped episode's start, which is played again from there.
+    ``out[e]``: first action, success, steps, step offset, confidence, margin, certainty means;
+    ``step_key``: each step's ``(row * n + gaze) * n + action``.
+    """
+    n = walk.shape[1]
+    for e in range(e0, ep_row.shape[0]):
+        r, g = ep_row[e], ep_gaze[e]
+        goal = row_goal[r]
+        used0, kept0, cursor0, half0 = st[0], st[1], st[2], half[0]
+        cursor = cursor0
+        first, steps, success = -1, 0, 0
+        status = DONE
+        while True:
+            d = walk[r, g]
+            if d < 0:
+                status = NEED_DECISION
+                break
+            if tied[d]:
+                if not can_draw:
+                    status = PYTHON_TIE
+                    break
+                j = _integers(n_ties[d], block, st, half)
+                if j < 0:
+                    status = NEED_DRAWS
+                    break
+                a = ties[d, j]
+            else:
+                a = action[d]
+            stats[0, steps] = p[d, a]
+            stats[1, steps] = margin[d]
+            stats[2, steps] = cert[d]
+            step_key[cursor] = (r * n + g) * n + a
+            cursor += 1
+            if first < 0:
+                first = a
+            steps += 1
+            if a == goal:
+                success = 1
+                break
+            if steps >= t_max:
+                break
+            g = a
+        if status != DONE:
+            st[0], st[1], st[2], half[0] = used0, kept0, cursor0, half0
+            return status, e, r, g
+        st[2] = cursor
+        out[e, 0], out[e, 1], out[e, 2], out[e, 3] = first, success, steps, cursor0
+        out[e, 4] = _mean(stats[0], steps)
+        out[e, 5] = _mean(stats[1], steps)
+        out[e, 6] = _mean(stats[2], steps)
+    return DONE, ep_row.shape[0], -1, -1
+
+
+@numba.njit(cache=True)
+def sum_returns(offsets: np.ndarray, steps: np.ndarray, values: np.ndarray, ret: np.ndarray) -> None:  # pragma: no cover
+    """Each episode's return: its steps' rewards ``values[offsets[e]:offsets[e] + steps[e]]``
+    added one after the other from 0.0, as the Python walk adds them."""
+    for e in range(offsets.shape[0]):
+        total = 0.0
+        for i in range(offsets[e], offsets[e] + steps[e]):
+            total += values[i]
+        ret[e] = total
+
+
+class DecisionArrays:
+    """The decisions :func:`play_walks` reads, by index (grown as decisions are added)."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.size = n, 0
+        self._alloc(256)
+
+    def _alloc(self, capacity: int) -> None:
+        old = self.__dict__.copy()
+        n = self.n
+        self.tied = np.zeros(capacity, dtype=np.bool_)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.n_ties = np.zeros(capacity, dtype=np.int64)
+        self.ties = np.zeros((capacity, n), dtype=np.int64)
+        self.p = np.zeros((capacity, n), dtype=np.float64)
+        self.margin = np.zeros(capacity, dtype=np.float64)
+        self.cert = np.zeros(capacity, dtype=np.float64)
+        if "tied" in old:
+            for name in ("tied", "action", "n_ties", "ties", "p", "margin", "cert"):
+                getattr(self, name)[:self.size] = old[name][:self.size]
+
+    def add(self, tied: bool, action: int, ties: tuple[int, ...], p: list[float], margin: float, cert: float) -> int:
+        """The index of a new decision: ``action`` (untied) or ``ties`` (tied), its confidences."""
+        k = self.size
+        if k == self.tied.shape[0]:
+            self._alloc(2 * k)
+        self.tied[k], self.action[k], self.n_ties[k] = tied, action, len(ties)
+        self.ties[k, :len(ties)] = ties
+        self.p[k] = p
+        self.margin[k], self.cert[k] = margin, cert
+        self.size = k + 1
+        return k
+
+
+class RawDraws:
+    """A PCG64 generator's raw outputs in blocks, for :func:`play_walks`'s tie draws; :meth:`sync`
+    hands the generator back in the state the draws used leave it in (rewound to the block's
+    start, advanced by the outputs used, its kept 32-bit half restored)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        state = rng.bit_generator.state
+        self.st = np.array([0, int(state["has_uint32"]), 0], dtype=np.int64)
+        self.half = np.array([int(state["uinteger"])], dtype=np.uint64)
+        self.start: Any = None
+        self.block = np.zeros(0, dtype=np.uint64)
+
+    @staticmethod
+    def accepts(rng: Any) -> bool:
+        return isinstance(rng, np.random.Generator) and rng.bit_generator.state.get("bit_generator") == "PCG64"
+
+    def refill(self) -> None:
+        """A fresh block of raw outputs (after the ones used so far)."""
+        self.sync()
+        bitgen = self.rng.bit_generator
+        self.start = bitgen.state
+        self.block = bitgen.random_raw(BLOCK)
+        self.st[0] = 0
+
+    def sync(self) -> None:
+        if self.start is None:
+            return
+        bitgen = self.rng.bit_generator
+        bitgen.state = self.start
+        bitgen.random_raw(int(self.st[0]))  # the outputs used; the rest of the block is discarded
+        bitgen.state = {**bitgen.state, "has_uint32": int(self.st[1]), "uinteger": int(self.half[0])}
+        self.start = None
+        self.block = np.zeros(0, dtype=np.uint64)
+        self.st[0] = 0
+
+
+__all__ = ["BLOCK", "DONE", "DecisionArrays", "NEED_DECISION", "NEED_DRAWS", "PYTHON_TIE", "RawDraws", "play_walks", "sum_returns"]
