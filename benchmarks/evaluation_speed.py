@@ -3,13 +3,16 @@
 another checkout's code in the same run (issue 23).
 
     python benchmarks/evaluation_speed.py [--runs /work/ref/paper] [--methods dql,vql,mol] [--seeds 9]
-                                         [--previous /tmp/old/src] [--repeat 1]
+                                         [--previous /tmp/old/src] [--repeat 1] [--rounds 1]
 
 The agents are the checkpoints of a finished paper-scale study (``RUNS/agents``), each scored with
 its record's spec, one after the other in one process (as a worker scores its job's runs: the
 test states, the K draws' env and the random policy's return are built once per process, and
 timed with the rest). The figure is the process's CPU time (``time.process_time``) of the
-scoring alone, per method; the ratio is what to read. With ``--previous SRC`` (the ``src/`` of
+scoring alone, per method; the ratio is what to read. numba's start-up (~0.6 s, once a process)
+is paid before the timing and printed apart: a study's worker has paid it when it trained DQL
+(Adam's compiled step). ``--rounds N`` measures the codes alternately N times and keeps each
+code's least CPU (a shared machine's load inflates CPU time too). With ``--previous SRC`` (the ``src/`` of
 another checkout, e.g. ``git archive 8b7c645 | tar -x -C /tmp/old``) both codes run one after the
 other. Every run's evaluation is compared with its record's (``metrics``, ``by_persons``, ...,
 ``draws``, ``scoring``): they must be equal.
@@ -37,6 +40,10 @@ for path in sorted((runs / "runs").glob("*.json")):
     rec = json.loads(path.read_text())
     if rec["method"] in methods and rec["seed"] < seeds:
         records.append((path.stem, rec))
+t0 = time.process_time()
+import numba  # numba's start-up, paid once a process (a study's worker: by DQL training's Adam), timed apart
+numba.njit(lambda x: x + 1)(1)
+startup = time.process_time() - t0
 cpu = {m: 0.0 for m in methods}
 same, total = 0, 0
 for _ in range(repeat):
@@ -53,7 +60,7 @@ for _ in range(repeat):
         fields = json.loads(json.dumps(dataclasses.asdict(result.evaluation)))
         total += 1
         same += all(fields[k] == rec.get(k) for k in BLOCKS)
-print(json.dumps({"cpu": cpu, "runs": len(records), "same": same, "total": total}))
+print(json.dumps({"cpu": cpu, "runs": len(records), "same": same, "total": total, "numba": startup}))
 """
 
 
@@ -71,15 +78,26 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=9)
     ap.add_argument("--repeat", type=int, default=1, help="score every run this many times")
     ap.add_argument("--previous", type=Path, default=None, help="the src/ of the code to compare with")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="measure the codes alternately this many times; each code's least CPU is kept")
     args = ap.parse_args()
     here = Path(__file__).resolve().parents[1] / "src"
     codes = ([("previous", args.previous)] if args.previous else []) + [("this", here)]
-    results = {}
+    results: dict[str, dict] = {}
+    for _ in range(args.rounds):  # alternately, so that a neighbour's load falls on both
+        for name, src in codes:
+            r = measure(src, args.runs, args.methods, args.seeds, args.repeat)
+            best = results.get(name)
+            if best is None or sum(r["cpu"].values()) < sum(best["cpu"].values()):
+                results[name] = r
+            elif r["same"] < best["same"]:
+                best["same"] = r["same"]
     for name, src in codes:
-        results[name] = r = measure(src, args.runs, args.methods, args.seeds, args.repeat)
+        r = results[name]
         split = ", ".join(f"{m} {s:.2f} s" for m, s in r["cpu"].items())
         print(f"{name:>8}: evaluation CPU {sum(r['cpu'].values()):.2f} s over {r['total']} scorings ({split}); "
-              f"{r['same']} of {r['total']} evaluations equal to their records  [{src}]")
+              f"{r['same']} of {r['total']} evaluations equal to their records; numba start-up {r['numba']:.2f} s "
+              f"(not counted)  [{src}]")
     if args.previous:
         before, after = (sum(results[n]["cpu"].values()) for n in ("previous", "this"))
         per = ", ".join(f"{m} {results['previous']['cpu'][m] / max(results['this']['cpu'][m], 1e-9):.2f}x"

@@ -214,3 +214,24 @@ def test_steps_count_a_failure_as_t_max_beside_the_success_only_mean():
     assert rates["avg_steps"] == pytest.approx((9 * 1 + 50) / 10)
     none = episode_rates([ep(False, 50)] * 3)
     assert none["avg_steps"] == 50.0 and none["avg_steps_success"] is None
+
+
+def test_the_summaries_means_are_numpy_s():
+    """episode_rates's means (mean_as_numpy for a state's few episodes) are np.mean's to the bit."""
+    from rlbam.learning.episode_runner import Episode
+    from rlbam.learning.evaluation import episode_rates
+
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 7, 8, 20, 127, 128, 129, 1020):
+        eps = [Episode("s", "1", "-", 0, 1, int(rng.integers(8)), bool(rng.random() < 0.7), int(rng.integers(1, 51)),
+                       float(rng.normal()), float(rng.random()), float(rng.random()), float(rng.random()) * -0.0)
+               for _ in range(n)]
+        got = episode_rates(eps)
+        succ = [e.steps for e in eps if e.success]
+        want = {"avg_steps": float(np.mean([e.steps if e.success else 50 for e in eps])),
+                "avg_steps_success": float(np.mean(succ)) if succ else None,
+                "efficiency": float(np.mean([max(0.0, 1.0 - e.steps / 50) if e.success else 0.0 for e in eps])),
+                "avg_return": float(np.mean([e.ret for e in eps])), "confidence": float(np.mean([e.confidence for e in eps])),
+                "certainty": float(np.mean([e.certainty for e in eps]))}
+        for key, value in want.items():
+            assert repr(got[key]) == repr(value), (n, key)

@@ -17,15 +17,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rlbam.agents.confidence import decision_confidence, decision_confidences
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
-from rlbam.learning import walk_kernel
-from rlbam.learning.walk_kernel import DecisionArrays, RawDraws
+
+if TYPE_CHECKING:
+    from rlbam.learning.walk_kernel import DecisionArrays
 
 #: The longest episode the compiled walks play (their confidence means are numpy's pairwise
 #: sums up to this many values, mean_as_numpy's; a longer t_max plays in Python).
@@ -308,7 +309,8 @@ def tie_generator(policy: Any) -> np.random.Generator | None:
     if getattr(type(policy), "greedy", None) is not TabularAgent.greedy:
         return None
     rng = getattr(policy, "rng", None)
-    return rng if RawDraws.accepts(rng) else None
+    pcg64 = isinstance(rng, np.random.Generator) and rng.bit_generator.state.get("bit_generator") == "PCG64"
+    return rng if pcg64 else None
 
 
 class _CompiledRun:
@@ -322,6 +324,9 @@ class _CompiledRun:
     start (its draws too). Then the env's rewards of the steps taken are asked and added in order."""
 
     def __init__(self, runner: EpisodeRunner) -> None:
+        # numba's start-up (~0.6 s, once a process) is paid by the processes that score a policy
+        from rlbam.learning.walk_kernel import DecisionArrays
+
         self.runner, self.env, self.cache = runner, runner.env, runner.cache
         self.n = n = self.env.n_actions
         self.arrays = self.cache.arrays.get(n) or self.cache.arrays.setdefault(n, DecisionArrays(n))
@@ -335,9 +340,16 @@ class _CompiledRun:
     def run(self, labels: Sequence[Label], passes: int, progress: Callable[[int], None] | None) -> list[Episode]:
         env, flags, n = self.env, self.runner.flags, self.n
         episodes: list[Episode] = []
+        seen: dict[tuple[int, bytes], int] = {}  # (trial, reset's observation) -> row
+        pending = self.pending
         for _ in range(passes):
             for k, label in enumerate(labels):
                 obs, _ = env.reset(options={"index": k})
+                trial = env.trial
+                r = seen.get((id(trial), obs.tobytes()), -1)
+                if r >= 0:  # this trial from this observation before: its row, no flag to check
+                    pending.append((label, trial.goal, r, env.gaze))
+                    continue
                 gaze = env.gaze
                 base = obs.copy()
                 base[flags[gaze]] = 0.0
@@ -347,7 +359,6 @@ class _CompiledRun:
                     if progress is not None:
                         progress(1)
                     continue
-                trial = env.trial
                 key = (id(trial), base.tobytes())
                 r = self.rows.get(key)
                 if r is None:
@@ -359,7 +370,8 @@ class _CompiledRun:
                     if r == self.walk.shape[0]:
                         self.walk = np.concatenate([self.walk, np.full_like(self.walk, -1)])
                     self.expanded.extend(bytes(n))
-                self.pending.append((label, trial.goal, r, gaze))
+                seen[id(trial), obs.tobytes()] = r
+                pending.append((label, trial.goal, r, gaze))
         self.flush(episodes, progress)
         return episodes
 
@@ -411,6 +423,9 @@ class _CompiledRun:
         for _, _, r, g in pending:
             if not self.expanded[r * n + g]:
                 self.expand(r, g)
+        from rlbam.learning import walk_kernel
+        from rlbam.learning.walk_kernel import RawDraws
+
         row_goal = np.array([info[0].goal for info in self.info], dtype=np.int64)
         draws = RawDraws(self.rng) if self.rng is not None else None
         st = draws.st if draws is not None else np.zeros(3, dtype=np.int64)
@@ -458,6 +473,8 @@ class _CompiledRun:
 
     def returns(self, out: np.ndarray, used: int, step_key: np.ndarray) -> np.ndarray:
         """Each walk's return: the env's reward of each step taken (kept per trial), added in order."""
+        from rlbam.learning.walk_kernel import sum_returns
+
         env, n = self.env, self.n
         keys, where = np.unique(step_key[:used], return_inverse=True)
         values = np.empty(keys.size, dtype=np.float64)
@@ -470,7 +487,7 @@ class _CompiledRun:
             # the Python walk's float of the reward
             values[i] = reward if type(reward) is float else float(np.sum(reward)) if np.ndim(reward) else float(reward)
         rets = np.zeros(out.shape[0], dtype=np.float64)
-        walk_kernel.sum_returns(out[:, 3].astype(np.int64), out[:, 2].astype(np.int64), values[where], rets)
+        sum_returns(out[:, 3].astype(np.int64), out[:, 2].astype(np.int64), values[where], rets)
         return rets
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from rlbam.agents.policy import Policy
 from rlbam.envs.gaze import GazeEnv
-from rlbam.learning.episode_runner import DecisionCache, Episode, Label, run_episodes, scene_labels
+from rlbam.learning.episode_runner import DecisionCache, Episode, Label, mean_as_numpy, run_episodes, scene_labels
 from rlbam.world.data import DEFAULT_SET, check_set, load_test_states
 from rlbam.world.scene import TARGETS
 
@@ -124,9 +124,15 @@ def draws_summary(pairs: list[tuple[int, Episode]]) -> dict[str, Any]:
             "success_rate": mean_se([r["success_rate"] for r in per_draw]), "by_factor": by_factor, "per_draw": per_draw}
 
 
+def _mean_of_counts(values: list[int]) -> float:
+    """``float(np.mean(values))`` of integers: numpy sums them as float64 (in one buffer up to
+    8,192), so up to 128 they are mean_as_numpy's floats."""
+    return mean_as_numpy([float(v) for v in values]) if len(values) <= 128 else float(np.mean(values))
+
+
 def _mean(values: list[float | None]) -> float | None:
     vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else None
+    return mean_as_numpy(vals) if vals else None
 
 
 def episode_rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
@@ -140,16 +146,17 @@ def episode_rates(episodes: list[Episode], t_max: int = 50) -> dict[str, Any]:
     """
     n = len(episodes)
     successes = [e.steps for e in episodes if e.success]
+    # mean_as_numpy: float(np.mean(values)) to the bit, without an array for a state's 20 episodes
     return {
         "episodes": n,
         "first_gaze_accuracy": sum(e.first_correct for e in episodes) / n,
         "success_rate": len(successes) / n,
         "stuck": sum(not e.success for e in episodes),
-        "avg_steps": float(np.mean([e.steps if e.success else t_max for e in episodes])),
-        "avg_steps_success": float(np.mean(successes)) if successes else None,
+        "avg_steps": _mean_of_counts([e.steps if e.success else t_max for e in episodes]),
+        "avg_steps_success": _mean_of_counts(successes) if successes else None,
         # a failed episode has efficiency 0; with every episode a success this is 1 - steps/50
-        "efficiency": float(np.mean([max(0.0, 1.0 - e.steps / t_max) if e.success else 0.0 for e in episodes])),
-        "avg_return": float(np.mean([e.ret for e in episodes])),
+        "efficiency": mean_as_numpy([max(0.0, 1.0 - e.steps / t_max) if e.success else 0.0 for e in episodes]),
+        "avg_return": mean_as_numpy([e.ret for e in episodes]),
         "confidence": _mean([e.confidence for e in episodes]),
         "q_margin": _mean([e.margin for e in episodes]),
         "certainty": _mean([e.certainty for e in episodes]),

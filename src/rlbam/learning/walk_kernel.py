@@ -218,10 +218,6 @@ class RawDraws:
         self.start: Any = None
         self.block = np.zeros(0, dtype=np.uint64)
 
-    @staticmethod
-    def accepts(rng: Any) -> bool:
-        return isinstance(rng, np.random.Generator) and rng.bit_generator.state.get("bit_generator") == "PCG64"
-
     def refill(self) -> None:
         """A fresh block of raw outputs (after the ones used so far)."""
         self.sync()
