@@ -77,19 +77,37 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
         for name, seconds in job.items():
             parts[name] = parts.get(name, 0.0) + seconds
 
-    # an older runner (``PYTHONPATH=OLD/src``) reports no split: wall and CPU only
-    split = "phases" in inspect.signature(run_study).parameters
+    # an older runner (``PYTHONPATH=OLD/src``) reports no split: wall and CPU only; nor does it
+    # score the baselines in a worker beside the runs, nor load the report's modules meanwhile, as
+    # ``rlbam study`` now does: then both are timed after the runs, as that code's CLI did them
+    parameters = inspect.signature(run_study).parameters
+    split, beside = "phases" in parameters, "baselines" in parameters
     wall0, (driver0, workers0) = time.perf_counter(), cpu_split()
-    results = run_study(config, out, workers=workers, **({"phases": add} if split else {}))
+    loading = None
+    if beside:
+        from rlbam.study.parallel import import_in_background
+
+        loading = import_in_background("rlbam.study.report")
+    results = run_study(config, out, workers=workers, **({"phases": add} if split else {}),
+                        **({"baselines": True} if beside else {}))
     driver1, workers1 = cpu_split()
     wall_runs, cpu_runs = time.perf_counter() - wall0, driver1 + workers1 - driver0 - workers0
     load1 = os.getloadavg()
-    t1 = time.perf_counter()
-    from rlbam.learning.evaluation import baselines
+    t1, cpu1 = time.perf_counter(), sum(cpu_split())
+    if loading is not None:
+        loading.join()
+    if beside:
+        from rlbam.files import jsonio
+        from rlbam.study.runner import BASELINES_FILE
+
+        base = jsonio.load(out / BASELINES_FILE)["policies"]
+    else:
+        from rlbam.learning.evaluation import baselines
+
+        base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
     from rlbam.study.report import write_report
 
-    base = baselines(iterations=config.iterations, heldout=config.heldout, draws=getattr(config, "draws", 0))["policies"]
-    t2 = time.perf_counter()
+    t2, cpu_baselines = time.perf_counter(), sum(cpu_split()) - cpu1
     report_parts: dict[str, float] = {}
     cpu_driver = time.process_time()
     report_cpu0 = cpu_split()
@@ -114,8 +132,11 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
         named = sum(parts.values())
         print("CPU time, by part      " + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in sorted(
             parts.items(), key=lambda kv: -kv[1])) + f"; the rest {cpu_runs - named:.1f} s (driver, worker exits, packaging)")
-    print(f"wall time, report      {wall_report:8.1f} s   (baselines {wall_baselines:.1f} s; statistics, figures and "
-          f"report {wall_write:.1f} s)")
+    print(f"wall time, report      {wall_report:8.1f} s   (baselines {wall_baselines:.1f} s"
+          + (" (scored in a worker beside the runs: their CPU is in the runs')" if beside else "")
+          + f"; statistics, figures and report {wall_write:.1f} s)")
+    print(f"wall time, in all      {wall_runs + wall_report:8.1f} s   (runs, baselines and report; CPU "
+          f"{cpu_runs + sum(report_cpu) + cpu_baselines:.1f} s)")
     print(f"CPU time, report       {sum(report_cpu):8.1f} s   (statistics, figures and report: this process "
           f"{report_cpu[0]:.1f} s, its workers {report_cpu[1]:.1f} s)")
     if report_parts:

@@ -78,12 +78,17 @@ def _parse_ints(text: str | None, option: str) -> tuple[int, ...] | None:
         exit_error(f"{option}: expected comma-separated integers, e.g. 10,30,50 (got {text!r})")
 
 
-def _write_study_report(study_dir: Path) -> tuple[Path, Path]:
+def _write_study_report(study_dir: Path, runs: Sequence[RunRecord] | None = None) -> tuple[Path, Path]:
+    """The report of a study directory, from its stored results (``runs``: those ``run_study``
+    just returned, the same records, not read a second time)."""
     from rlbam.files import jsonio
     from rlbam.study.report import write_report
-    from rlbam.study.runner import BASELINES_FILE, load_study
+    from rlbam.study.runner import BASELINES_FILE, load_study, load_study_config
 
-    config, _, runs = load_study(study_dir, warn=print_warning)
+    if runs is None:
+        config, _, runs = load_study(study_dir, warn=print_warning)
+    else:
+        config = load_study_config(study_dir)
     baselines_path = study_dir / BASELINES_FILE
     base = None
     if baselines_path.exists():
@@ -154,10 +159,9 @@ def study_command(
     """
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from rlbam.files.atomic_io import write_json
-    from rlbam.learning.evaluation import baselines as run_baselines
     from rlbam.study.grid import build_config
-    from rlbam.study.runner import BASELINES_FILE, run_study
+    from rlbam.study.parallel import import_in_background
+    from rlbam.study.runner import run_study
 
     try:
         config = build_config(scale, config_file, protocol=parse_list(protocol), methods=parse_list(methods),
@@ -175,6 +179,8 @@ def study_command(
                   f"{protocols}{sweep}), {config.episodes:,} episodes each, into {study_dir}")
     columns = (TextColumn("{task.description}"), bar_column(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
+    # the report's modules (matplotlib, scipy, statsmodels: about a second) load while the runs run
+    loading = import_in_background("rlbam.study.report") if report else None
     with Progress(*columns, console=console) as bar:
         task = bar.add_task("runs", total=n)
 
@@ -183,7 +189,9 @@ def study_command(
                        description=f"runs: {p.done} done ({p.skipped} from before), {p.running} running, {p.left} left")
 
         try:
-            run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show, warn=print_warning)
+            # the baselines (baselines.json) are scored in a worker beside the runs
+            runs = run_study(config, study_dir, workers=workers, backend=backend, address=address, progress=show,
+                             warn=print_warning, baselines=True)
         except (ValueError, RuntimeError) as exc:
             exit_error(str(exc))
         except OSError as exc:
@@ -193,17 +201,11 @@ def study_command(
             console.print(f"study: stopped ({exc or 'interrupted'}); the finished runs are kept, the same command resumes")
             raise typer.Exit(code=130) from None
     try:
-        with console.status("baselines"):
-            from rlbam.world.profile_file import profile_of_env
-
-            # a lab's scene file and profile score the baselines too (docs/design.md#own-scenes)
-            base = run_baselines(iterations=config.iterations, seed=0, heldout=config.heldout, draws=config.draws,
-                                 profile=profile_of_env(config.env),
-                                 scene_file=config.env.get("scene_file") if config.scenes == "file" else None)
-            write_json(study_dir / BASELINES_FILE, base, nonfinite="null")
         if report:
             with console.status("statistics, figures, report"):
-                md, html = _write_study_report(study_dir)
+                if loading is not None:
+                    loading.join()  # the report's workers are forked: no thread but the spinner's then
+                md, html = _write_study_report(study_dir, runs)
     except OSError as exc:
         exit_error(out_error("--out", study_dir, exc))
     if report:

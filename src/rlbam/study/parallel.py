@@ -19,9 +19,11 @@ dies (:func:`rlbam.study.orphans.watch_parent`).
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -93,6 +95,22 @@ class ReportJobs:
         self.close()
 
 
+def import_in_background(module: str) -> threading.Thread:
+    """Import ``module`` in a thread (started; join it before forking :class:`ReportJobs`):
+    ``rlbam study`` loads the report's modules while its runs run in worker processes. An
+    error is left for the import where the module is used to raise."""
+
+    def load() -> None:
+        try:
+            importlib.import_module(module)
+        except Exception:  # noqa: BLE001 - raised again, with its traceback, by the real import
+            pass
+
+    thread = threading.Thread(target=load, name=f"import {module}", daemon=True)
+    thread.start()
+    return thread
+
+
 def _timed(fn: Callable[..., T], args: tuple) -> tuple[T, float]:
     start = time.process_time()
     value = fn(*args)
@@ -109,4 +127,4 @@ def _finish(done: Future, cpu: dict[str, float], kind: str, get: Callable[..., t
     done.set_result(value)
 
 
-__all__ = ["ReportJobs", "available_cores", "can_fork"]
+__all__ = ["ReportJobs", "available_cores", "can_fork", "import_in_background"]

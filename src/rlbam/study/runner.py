@@ -6,6 +6,8 @@ share in lockstep with stacked weights (``training.train_many``, identical to tr
 alone); the VQL runs make one job and the MOL runs another, each trained in the tabular lockstep. A job trains, evaluates (51 test states x
 ``iterations``, plus ``heldout`` fresh scenes) and returns its results; the driver writes each
 run's checkpoint and then its run file (atomically: the run file is the completion mark).
+The study's baselines (``baselines=True``) are one more job, handed out after the runs': they depend
+on no run, so a worker computes them while the others finish (docs/design.md#the-reports-time).
 Killing a study at any point loses only the runs in flight; the same command resumes it.
 One study writes a directory at a time (a lock), leftovers of a killed write are removed on
 resume, damaged run files are named and recomputed, SIGINT/SIGTERM/SIGHUP stop the workers too, and a
@@ -87,6 +89,24 @@ def plan_jobs(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     return [g for g in groups if g] + rest
 
 
+def baseline_settings(config: StudyConfig) -> dict[str, Any]:
+    """The arguments of :func:`baselines_job` for a study: its test episodes, held-out frames and
+    draws, and a lab's profile and scene file, which score the baselines too
+    (docs/design.md#own-scenes). The profile as the config holds it (its name or its tables: a
+    profile object does not pickle), resolved where the baselines are scored."""
+    return {"iterations": config.iterations, "seed": 0, "heldout": config.heldout, "draws": config.draws,
+            "profile": (config.env or {}).get("profile", "paper"),
+            "scene_file": config.env.get("scene_file") if config.scenes == "file" else None}
+
+
+def baselines_job(settings: dict[str, Any]) -> dict[str, Any]:
+    """The study's baselines (what ``baselines.json`` holds), in a worker or in the driver."""
+    from rlbam.learning.evaluation import baselines
+    from rlbam.world.profile_file import profile_of_env
+
+    return baselines(**{**settings, "profile": profile_of_env({"profile": settings["profile"]})})
+
+
 _STARTED = [False]  # whether this process has run a job (its first job also reports the start-up)
 
 
@@ -163,6 +183,9 @@ class _RayExecutor:
     def submit(self, specs: list[RunSpec], pool_cache: str | None = None) -> Any:
         return self._remote.remote(specs, extra_learners(), pool_cache)
 
+    def call(self, fn: Callable[..., Any], *args: Any) -> Any:
+        return self.ray.remote(num_cpus=1)(fn).remote(*args)
+
     def wait(self, pending: list[Any], timeout: float) -> tuple[list[Any], list[Any]]:
         done, rest = self.ray.wait(pending, num_returns=1, timeout=timeout)
         return done, rest
@@ -188,9 +211,12 @@ def run_study(
     progress: Callable[[StudyProgress], None] | None = None,
     warn: Callable[[str], None] | None = None,
     phases: Callable[[dict[str, float]], None] | None = None,
+    baselines: bool = False,
 ) -> list[RunRecord]:
     """Run every pending run of ``config`` into ``study_dir``; return all the study's run records (in the grid's order).
-    ``phases`` hears each finished job's CPU seconds per part (:func:`run_job`).
+    ``phases`` hears each finished job's CPU seconds per part (:func:`run_job`). ``baselines``:
+    also score the study's baselines (:func:`baseline_settings`) into ``study_dir/baselines.json``,
+    in a worker after the runs' jobs are handed out (in this process when no run is pending).
 
     Holds the directory's lock throughout (a second study there raises
     :class:`~rlbam.study.lock.StudyLockedError`); SIGINT and SIGTERM raise
@@ -199,7 +225,7 @@ def run_study(
     with study_lock(study_dir), signals_interrupt():
         remove_stale_parts(study_dir)
         return _run_study_locked(config, study_dir, workers=workers, backend=backend, address=address,
-                                 progress=progress, warn=warn, phases=phases)
+                                 progress=progress, warn=warn, phases=phases, baselines=baselines)
 
 
 def _run_study_locked(
@@ -212,6 +238,7 @@ def _run_study_locked(
     progress: Callable[[StudyProgress], None] | None,
     warn: Callable[[str], None] | None,
     phases: Callable[[dict[str, float]], None] | None = None,
+    baselines: bool = False,
 ) -> list[RunRecord]:
     if backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {', '.join(BACKENDS)} (got {backend!r})")
@@ -234,12 +261,13 @@ def _run_study_locked(
             progress(StudyProgress(len(specs), done, skipped, running, time.perf_counter() - start))
 
     report()
+    settings = baseline_settings(config) if baselines else None
     if pending:
         jobs = plan_jobs(pending, workers)
         cache = study_dir / POOL_CACHE
         cache.mkdir(parents=True, exist_ok=True)
         if backend == "local":
-            executor: Any = _local_executor(min(workers, len(jobs)))
+            executor: Any = _local_executor(min(workers, len(jobs) + (settings is not None)))
         else:
             executor = _RayExecutor(workers, address)
         finished_cleanly = False
@@ -249,6 +277,10 @@ def _run_study_locked(
                                                      for job in jobs}
             else:
                 futures = {executor.submit(job, str(cache)): job for job in jobs}
+            # submitted last, so a worker takes it when the runs' jobs are all handed out; not in
+            # `futures`, whose first `workers` entries are the runs in flight
+            side = None if settings is None else (executor.submit(baselines_job, settings) if backend == "local"
+                                                  else executor.call(baselines_job, settings))
             in_flight: Any = list(futures)  # a list of futures (local) or of Ray object refs
             finished: Any
             while in_flight:
@@ -267,6 +299,10 @@ def _run_study_locked(
                     for spec, result in zip(futures[fut], results):
                         _store(store, spec, result)
                         done += 1
+            if side is not None:
+                running = 0
+                report()
+                _write_baselines(study_dir, side.result() if backend == "local" else executor.result(side))
             finished_cleanly = True
         finally:
             if backend == "local":
@@ -277,9 +313,15 @@ def _run_study_locked(
                 executor.shutdown(wait=finished_cleanly, cancel_futures=not finished_cleanly)
             else:
                 executor.shutdown()
+    elif settings is not None:
+        _write_baselines(study_dir, baselines_job(settings))
     running = 0
     report()
     return store.records(specs)
+
+
+def _write_baselines(study_dir: Path, data: dict[str, Any]) -> None:
+    write_json(study_dir / BASELINES_FILE, data, nonfinite="null")
 
 
 def _stop_workers(executor: ProcessPoolExecutor) -> None:
@@ -312,6 +354,17 @@ def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
     """The config, the grid and the finished results of a study directory (stored data only);
     a damaged run file is left out and named to ``warn``. A bad ``study.json`` is a ValueError."""
     study_dir = Path(study_dir)
+    config = load_study_config(study_dir)
+    specs = config.specs()
+    store = RunStore(study_dir)
+    results = store.records(specs)
+    _report_problems(store, warn, "left out (rlbam study on this directory recomputes it)")
+    return config, specs, results
+
+
+def load_study_config(study_dir: str | Path) -> StudyConfig:
+    """The config of a study directory (its ``study.json``; a bad one is a ValueError)."""
+    study_dir = Path(study_dir)
     path = study_dir / STUDY_FILE
     try:
         data = jsonio.load(path)
@@ -325,8 +378,4 @@ def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
         config = StudyConfig.from_dict(data["config"])
     except (TypeError, KeyError) as exc:
         raise ValueError(f"study: {path}: config: {exc}") from None
-    specs = config.specs()
-    store = RunStore(study_dir)
-    results = store.records(specs)
-    _report_problems(store, warn, "left out (rlbam study on this directory recomputes it)")
-    return config, specs, results
+    return config
