@@ -70,3 +70,42 @@ def test_a_jobs_error_is_raised_by_its_result_and_cpu_is_counted_by_kind(jobs):
 def test_jobs_must_be_a_positive_integer(jobs):
     with pytest.raises(ValueError, match="jobs: must be an integer >= 1"):
         ReportJobs(jobs)
+
+
+def _laid_out_then_saved(fig, path, dpi):
+    """The readable reference of ``save_legible``: lay the figure out to find its smallest font,
+    then let savefig write the PNG with both text entries."""
+    from rlbam.files.atomic_io import atomic_savefig
+    from rlbam.reporting import legibility
+
+    smallest = legibility.smallest_font_pt(fig)
+    return atomic_savefig(fig, path, dpi=dpi, bbox_inches="tight",
+                          metadata={legibility.KEY: f"{smallest:g}", "Software": "rlbam"})
+
+
+@pytest.mark.parametrize("name", list(figures.FIGURES))
+def test_every_figure_saved_with_a_layout_fewer_is_the_png_saved_after_laying_it_out(tmp_path, monkeypatch, name):
+    from rlbam.reporting.legibility import shown_text_px
+
+    runs = synthetic_study(seeds=2, episodes=120)
+    fast = figures.draw(name, runs, tmp_path / "fast", BASELINES)
+    monkeypatch.setattr(figures, "save_legible", _laid_out_then_saved)
+    reference = figures.draw(name, runs, tmp_path / "reference", BASELINES)
+    assert fast.read_bytes() == reference.read_bytes()
+    assert shown_text_px(fast) > 0  # the font's text chunk is there and read back
+
+
+def test_a_text_chunk_goes_after_the_pngs_last_one_and_a_png_without_one_is_refused():
+    import struct
+    import zlib
+
+    from rlbam.reporting.legibility import with_text_chunk
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    head, text, idat = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", bytes(13)), chunk(b"tEXt", b"a\x00b"), chunk(b"IDAT", b"x")
+    tail = chunk(b"pHYs", bytes(9)) + idat + chunk(b"IEND", b"")
+    assert with_text_chunk(head + text + tail, "k", "1.5") == head + text + chunk(b"tEXt", b"k\x001.5") + tail
+    with pytest.raises(ValueError, match="no text chunk"):
+        with_text_chunk(head + tail, "k", "1")

@@ -57,6 +57,24 @@ def test_jobs_batch_dql_per_worker_and_the_tabular_runs_by_method():
     assert sorted(s.name for j in jobs for s in j) == sorted(s.name for s in specs)
 
 
+def test_the_baselines_scored_in_a_worker_beside_the_runs_are_those_scored_alone(tmp_path):
+    from rlbam.files.atomic_io import write_json
+    from rlbam.learning.evaluation import baselines
+    from rlbam.study.runner import BASELINES_FILE
+
+    config = StudyConfig(**TINY)
+    out = tmp_path / "study"
+    run_study(config, out, workers=2, baselines=True)  # a worker scores them after the runs' jobs are handed out
+    write_json(tmp_path / "alone.json", baselines(iterations=config.iterations, seed=0, heldout=config.heldout,
+                                                  draws=config.draws), nonfinite="null")
+    beside = (out / BASELINES_FILE).read_bytes()
+    assert beside == (tmp_path / "alone.json").read_bytes()
+    (out / BASELINES_FILE).unlink()
+    seen = []
+    run_study(config, out, workers=2, baselines=True, progress=seen.append)  # nothing pending: in this process
+    assert seen[-1].skipped == len(config.specs()) and (out / BASELINES_FILE).read_bytes() == beside
+
+
 def test_a_finished_study_resumes_as_done_and_reports_from_stored_results(reference, tmp_path):
     out, results = reference
     assert len(results) == 6 and {r.method for r in results} == {"dql", "vql", "mol"}

@@ -9,17 +9,21 @@ reader, can check any figure the report embeds without drawing it again.
 
 from __future__ import annotations
 
+import io
+import struct
+import zlib
 from pathlib import Path
 from typing import Any
 
 from matplotlib.text import Text
 from PIL import Image
 
-from rlbam.files.atomic_io import atomic_savefig
+from rlbam.files.atomic_io import atomic_savefig, atomic_write_bytes
 from rlbam.reporting.document import CONTENT_WIDTH_PX
 
 MIN_TEXT_PX = 11.0  # the smallest text the report shows at 100 % zoom
 KEY = "rlbam:smallest-text-pt"  # the PNG text chunk holding the smallest font size, in points
+SOFTWARE = {"Software": "rlbam"}  # the PNG's other text chunk
 
 
 def smallest_font_pt(fig: Any) -> float:
@@ -27,6 +31,11 @@ def smallest_font_pt(fig: Any) -> float:
     # lays out (constrained layout, tick labels) as the PNG will have it, without rasterising
     # (the PNG is drawn by savefig: the same layout, the same bytes, one raster fewer)
     fig.draw_without_rendering()
+    return _smallest_drawn(fig)
+
+
+def _smallest_drawn(fig: Any) -> float:
+    """:func:`smallest_font_pt` of a figure already drawn (laid out), without drawing it again."""
     sizes = [t.get_fontsize() for t in fig.findobj(Text)
              if t.get_visible() and t.get_text().strip() and _shown(t)]
     return float(min(sizes)) if sizes else float("inf")
@@ -38,10 +47,41 @@ def _shown(text: Text) -> bool:
 
 
 def save_legible(fig: Any, path: str | Path, dpi: float) -> Path:
-    """Save ``fig`` as a PNG (atomically, cropped to its content) with its smallest font recorded."""
-    smallest = smallest_font_pt(fig)
-    return atomic_savefig(fig, Path(path), dpi=dpi, bbox_inches="tight",
-                          metadata={KEY: f"{smallest:g}", "Software": "rlbam"})
+    """Save ``fig`` as a PNG (atomically, cropped to its content) with its smallest font recorded.
+
+    The PNG is the one ``savefig`` writes with both text entries (``Software``, :data:`KEY`) once
+    :func:`smallest_font_pt` has laid the figure out (``tests/test_report_parallel.py``), with one
+    layout fewer where that first layout changes nothing: a figure without a layout engine is laid
+    out by ``savefig`` alone, its font read after, its text chunk put after ``savefig``'s own,
+    where PIL writes a second entry. A constrained layout moves again on a third pass, so such a
+    figure is still laid out first (its PNG would differ in the last pixels otherwise)."""
+    if fig.get_layout_engine() is not None:
+        smallest = smallest_font_pt(fig)
+        return atomic_savefig(fig, Path(path), dpi=dpi, bbox_inches="tight",
+                              metadata={KEY: f"{smallest:g}", **SOFTWARE})
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight", metadata=SOFTWARE)
+    png = with_text_chunk(buffer.getvalue(), KEY, f"{_smallest_drawn(fig):g}")
+    return atomic_write_bytes(Path(path), png)
+
+
+def with_text_chunk(png: bytes, key: str, text: str) -> bytes:
+    """``png`` with a ``tEXt`` chunk ``key``: ``text`` (Latin-1, as PIL writes one) after its last
+    text chunk before the image data."""
+    pos, after_text = 8, None  # past the PNG signature
+    while pos + 8 <= len(png):
+        (length,) = struct.unpack(">I", png[pos:pos + 4])
+        kind = png[pos + 4:pos + 8]
+        if kind == b"IDAT":
+            break
+        pos += 12 + length  # length, type, data, CRC
+        if kind == b"tEXt":
+            after_text = pos
+    if after_text is None:
+        raise ValueError("PNG: no text chunk before the image data")
+    body = b"tEXt" + key.encode("latin-1") + b"\0" + text.encode("latin-1")
+    chunk = struct.pack(">I", len(body) - 4) + body + struct.pack(">I", zlib.crc32(body))
+    return png[:after_text] + chunk + png[after_text:]
 
 
 def text_px(points: float, dpi: float, png_width: int, page_width: float = CONTENT_WIDTH_PX) -> float:
@@ -61,4 +101,4 @@ def shown_text_px(path: str | Path, page_width: float = CONTENT_WIDTH_PX) -> flo
     return text_px(float(recorded), float(dpi), width, page_width)
 
 
-__all__ = ["KEY", "MIN_TEXT_PX", "save_legible", "shown_text_px", "smallest_font_pt", "text_px"]
+__all__ = ["KEY", "MIN_TEXT_PX", "save_legible", "shown_text_px", "smallest_font_pt", "text_px", "with_text_chunk"]
