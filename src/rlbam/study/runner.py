@@ -249,7 +249,10 @@ def _run_study_locked(
     store = RunStore(study_dir)
     specs = config.specs()
     write_json(study_dir / STUDY_FILE, {"config": config.to_dict(), "runs": [s.filename for s in specs]})
-    pending = store.pending(specs)
+    # every run file read once (as store.pending and store.records would read them): the runs
+    # done before are kept, those done here are read back as they are written, during the runs
+    stored = {s.filename: store.read(s) for s in specs}
+    pending = [s for s in specs if stored[s.filename] is None]
     _report_problems(store, warn, "recomputed")
     skipped = len(specs) - len(pending)
     start = time.perf_counter()
@@ -298,6 +301,7 @@ def _run_study_locked(
                         phases(results[0]["phases"])
                     for spec, result in zip(futures[fut], results):
                         _store(store, spec, result)
+                        stored[spec.filename] = store.read(spec)
                         done += 1
             if side is not None:
                 running = 0
@@ -317,7 +321,7 @@ def _run_study_locked(
         _write_baselines(study_dir, baselines_job(settings))
     running = 0
     report()
-    return store.records(specs)
+    return [r for r in (stored[s.filename] for s in specs) if r is not None]
 
 
 def _write_baselines(study_dir: Path, data: dict[str, Any]) -> None:
