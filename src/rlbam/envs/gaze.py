@@ -448,6 +448,84 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         return self._obs.copy(), reward, success, truncated, info
 
 
+class GazeRows:
+    """R plain :class:`GazeEnv` s stepped at once, observations included: the DQL lockstep's
+    envs (docs/design.md#dqls-step-overhead). A row's env still draws its own scenes (its
+    ``reset``); between resets ``step`` moves every row's gaze flag in one (R, obs) array and
+    computes rewards, success and truncation elementwise, the IEEE operations of
+    :meth:`GazeEnv.step` and :func:`scalar_reward` (so the same bits; tested). The envs are not
+    stepped: their gaze and step counter stay as the reset left them (their trial is current).
+
+    Per row it also keeps the steps of the episode (``steps``), the episode's return
+    (``returns``, the scalar rewards summed in step order) and the steps since the first reset
+    (``total``), and says which rows a step must be told to (:meth:`told`).
+    """
+
+    def __init__(self, envs: Sequence[GazeEnv], max_steps: Sequence[float]) -> None:
+        if any(type(env) is not GazeEnv for env in envs):
+            raise TypeError("envs: GazeRows steps plain GazeEnv rows only")
+        self.envs = list(envs)
+        R = len(self.envs)
+        self.obs = np.zeros((R, OBS_DIM), dtype=np.float32)
+        self.flags = np.array([[env.gaze_flag(a) for a in range(env.n_actions)] for env in self.envs], dtype=np.intp)
+        self.ea = np.zeros((R, self.flags.shape[1]))
+        self.t_max = np.array([env.t_max for env in self.envs], dtype=np.int64)
+        self.ea_scale = np.array([env.ea_scale for env in self.envs])
+        self.penalty = np.array([env.mis_gaze_penalty for env in self.envs])
+        self.max_steps = np.array(max_steps, dtype=np.float64)  # inf: never stopped mid-episode
+        self.tau = np.zeros(R, dtype=np.int64)  # the habituation threshold of each row's episode
+        self.gaze, self.goal = np.zeros(R, dtype=np.intp), np.zeros(R, dtype=np.intp)
+        self.steps, self.total = np.zeros(R, dtype=np.int64), np.zeros(R, dtype=np.int64)
+        self.returns = np.zeros(R)
+        self._rows = np.arange(R)
+
+    def resetter(self, row: int, tau: int) -> Callable[[int | None], np.ndarray]:
+        """``reset(seed)`` of row ``row`` (for :meth:`rlbam.learning.training._Run.begin`), its
+        episode under the habituation threshold ``tau``."""
+        def reset(seed: int | None) -> np.ndarray:
+            env = self.envs[row]
+            obs = env.reset(seed=seed)[0]
+            trial = env.trial
+            self.obs[row], self.gaze[row], self.goal[row], self.ea[row] = obs, env.gaze, trial.goal, trial.ea
+            self.steps[row], self.returns[row], self.tau[row] = 0, 0.0, tau
+            return obs
+        return reset
+
+    def step(self, actions: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every row gazes at its action: (next observations (R, obs), rewards, terminated, truncated).
+        The next observations become :attr:`obs` (a new array: the previous one is left as it was)."""
+        rows, a, previous, goal, ea = self._rows, np.asarray(actions, dtype=np.intp), self.gaze, self.goal, self.ea
+        obs = self.obs.copy()
+        obs[rows, self.flags[rows, previous]] = 0.0
+        obs[rows, self.flags[rows, a]] = 1.0
+        success = a == goal
+        # scalar_reward: (EA(a) - EA(goal)) / ea_scale - penalty, 0 on success
+        reward = np.where(success, 0.0, (ea[rows, a] - ea[rows, goal]) / self.ea_scale - self.penalty)
+        self.obs, self.gaze = obs, a
+        self.steps += 1
+        self.total += 1
+        self.returns += reward  # elementwise: each row's own running sum, as alone
+        return obs, reward, success, ~success & (self.steps >= self.t_max)
+
+    def told(self, terminated: np.ndarray, truncated: np.ndarray) -> np.ndarray:
+        """The rows whose exploration schedule must hear of the last step: past the threshold
+        (dishabituation can fire), at an episode's end, or at the run's last step (max_steps)."""
+        return np.flatnonzero((self.steps > self.tau) | terminated | truncated | (self.total >= self.max_steps))
+
+    def counts(self, row: int) -> tuple[int, int, float]:
+        """Row ``row``'s steps in its episode, steps in all and the episode's return so far."""
+        return int(self.steps[row]), int(self.total[row]), float(self.returns[row])
+
+    def keep(self, rows: Sequence[int]) -> None:
+        """Drop every row not in ``rows`` (finished runs), keeping their order."""
+        keep = list(rows)
+        self.envs = [self.envs[r] for r in keep]
+        for name in ("obs", "flags", "ea", "t_max", "ea_scale", "penalty", "max_steps", "tau", "gaze", "goal",
+                     "steps", "total", "returns"):
+            setattr(self, name, getattr(self, name)[keep])
+        self._rows = np.arange(len(keep))
+
+
 def scalar_reward(trial: Trial, a: int, ea_scale: float = 100.0, penalty: float = 3.0) -> float:
     """docs/design.md#the-trial-and-its-reward: (EA(a) - EA(goal)) / ea_scale - penalty * [a != goal]; 0 on success."""
     if a == trial.goal:

@@ -57,7 +57,7 @@ from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.replay import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, scalar_reward
-from rlbam.envs.gaze import states_in_pool
+from rlbam.envs.gaze import GazeRows, states_in_pool
 from rlbam.learning.exploration import make_exploration
 from rlbam.reporting.provenance import run_provenance
 from rlbam.files.run_record import Evaluation, RunRecord, Timing, TrainingRecord
@@ -354,25 +354,38 @@ def _batch(configs: list[TrainConfig]) -> tuple[LearnerBatch, bool]:
 def _train_lockstep(configs: list[TrainConfig], indices: list[int],
                     progress: Callable[[Progress], None] | None) -> list[TrainResult]:
     """The training loop: every live run (a row of the batch) takes one env step per iteration;
-    truncation bootstraps (``observe`` sees ``terminated``, the goal, only). Observations go to
-    a stacked batch as one array, to a one-by-one batch as a list (no copy: tabular runs are
-    bound by this loop's overhead)."""
+    truncation bootstraps (``observe`` sees ``terminated``, the goal, only). Observations go to a
+    stacked batch as one array (its plain GazeEnvs stepped together by :class:`~rlbam.envs.gaze.GazeRows`,
+    the runs told of the steps their exploration can act on: docs/design.md#dqls-step-overhead), to
+    a one-by-one batch as a list (no copy: tabular runs are bound by this loop's overhead)."""
     runs = [_Run(c, i) for c, i in zip(configs, indices)]
     batch, stacked = _batch(configs)
     live = runs[:]  # the live runs, in the batch's row order
     limited = any(run.max_steps < math.inf for run in runs)
     out: dict[int, TrainResult] = {}
     start = time.perf_counter()
-    obs: Any = [run.begin() for run in live]
+    rows = (GazeRows([run.env for run in runs], [run.max_steps for run in runs]) if stacked and all(
+        type(run.env) is GazeEnv and not run.vector for run in runs) else None)
+
+    def begin(row: int, run: _Run) -> Any:
+        return run.begin(None if rows is None else rows.resetter(row, run.exploration.threshold()))
+
+    obs: Any = list(map(begin, range(len(live)), live))
     next_obs: Any  # a tuple of the runs' observations, then their stack or a list
     if stacked:
         obs = np.stack(obs)
     # map and zip, not comprehensions: a tabular step costs ~17 us, so this loop's own work counts
     while live:
         actions = batch.select(obs, list(map(_EPSILON, live)))
-        next_obs, rewards, terminated, truncated = zip(*map(_Run.step, live, actions))
-        if stacked:
-            next_obs = np.stack(next_obs)
+        if rows is None:
+            next_obs, rewards, terminated, truncated = cast(Any, zip(*map(_Run.step, live, actions)))  # or arrays
+            if stacked:
+                next_obs = np.stack(next_obs)
+        else:
+            next_obs, rewards, terminated, truncated = rows.step(actions)
+            for row, run in ((row, live[row]) for row in rows.told(terminated, truncated).tolist()):
+                run._ep_steps, run.total_steps, run._ep_return = rows.counts(row)
+                run.exploration.after_step(run._ep_steps, bool(terminated[row]))
         batch.observe(obs, actions, rewards, next_obs, terminated)
         finished_rows = []
         if any(terminated) or any(truncated) or limited:  # an episode ended, or a run may hit max_steps
@@ -381,13 +394,13 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             for row, run in enumerate(live):
                 if terminated[row] or truncated[row]:
                     batch.end_episode(row)
-                    run.end(terminated[row])
+                    run.end(bool(terminated[row]))
                     if progress is not None:
                         progress(run.progress())
                     if run.done:
                         finished_rows.append(row)
                     else:
-                        next_obs[row] = run.begin()
+                        next_obs[row] = begin(row, run)
                 elif run.done:  # max_steps reached mid-episode
                     finished_rows.append(row)
         obs = next_obs
@@ -398,6 +411,8 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             keep = [row for row in range(len(live)) if row not in finished_rows]
             live = [live[row] for row in keep]
             obs = obs[keep] if stacked else [obs[row] for row in keep]
+            if rows is not None:
+                rows.keep(keep)
     return [out[id(run)] for run in runs]
 
 
@@ -576,22 +591,7 @@ def load_agent(out_dir: str | Path) -> Learner:
 
 
 __all__ = [
-    "METHODS",
-    "PROTOCOLS",
-    "Progress",
-    "TrainConfig",
-    "TrainResult",
-    "checkpoint_bytes",
-    "evaluate_run",
-    "is_complete",
-    "load_agent",
-    "load_record",
-    "make_agent",
-    "make_env",
-    "peak_memory_mb",
-    "save_run",
-    "train",
-    "train_and_save",
-    "train_many",
-    "train_spec",
+    "METHODS", "PROTOCOLS", "Progress", "TrainConfig", "TrainResult", "checkpoint_bytes", "evaluate_run",
+    "is_complete", "load_agent", "load_record", "make_agent", "make_env", "peak_memory_mb", "save_run",
+    "train", "train_and_save", "train_many", "train_spec",
 ]

@@ -34,16 +34,17 @@ def _compile() -> Kernels:
     @jit
     def bias_relu(h, b):  # type: ignore[no-untyped-def]
         """h (R, n, H) += b (R, H) per run, then max(h, 0): numpy's ``h += b[:, None]``,
-        ``np.maximum(h, 0, out=h)`` (which keeps a NaN and a -0.0: ``v < 0`` is false for both)."""
+        ``np.maximum(h, 0, out=h)``, whose rule is ``v if v > 0 or v is NaN else 0`` (a -0.0
+        becomes 0.0, a NaN stays)."""
         R, n, H = h.shape
         for r in range(R):
             for i in range(n):
                 for j in range(H):
                     v = h[r, i, j] + b[r, j]
-                    if v < 0:
-                        h[r, i, j] = 0
-                    else:
+                    if v > 0 or v != v:
                         h[r, i, j] = v
+                    else:
+                        h[r, i, j] = 0
 
     @jit
     def td_grad(q, b3, A, y, huber, lo, hi, delta, two, scale, dq):  # type: ignore[no-untyped-def]
@@ -86,13 +87,14 @@ def _compile() -> Kernels:
     def target_max(q, b, gamma, cols, n, y):  # type: ignore[no-untyped-def]
         """y[cols[k]] += gamma * max_a (q[0, k, a] + b[a]) for k < n: one run's target pass
         after its last product (numpy's ``q += b3``, ``q.max(axis=1)``, ``*= gamma`` and the
-        scatter-add; the max is exact, and a NaN wins as in numpy's)."""
+        scatter-add). The max is numpy's over the actions in order, ``m = maximum(m, v)``: v
+        unless m > v or m is NaN (so a NaN wins, and of two equal zeros the later one)."""
         N = q.shape[2]
         for k in range(n):
             m = q[0, k, 0] + b[0]
             for a in range(1, N):
                 v = q[0, k, a] + b[a]
-                if v > m or v != v:  # a NaN, once taken, stays (nothing compares above it)
+                if m == m and not m > v:
                     m = v
             y[cols[k]] = y[cols[k]] + m * gamma
 
