@@ -135,3 +135,17 @@ def test_only_what_the_kernel_reproduces_is_compiled():
     mt = VQLAgent(VQLConfig())
     mt.rng = np.random.Generator(np.random.MT19937(0))
     assert not compiles(plain, mt, schedule)
+
+
+@pytest.mark.parametrize("scenes", ["sim", "mix", "test", "stress"])
+def test_pool_states_are_states_in_pool(scenes):
+    from rlbam.envs.gaze import states_in_pool
+    from rlbam.world.training_distribution import pool_states
+
+    env = GazeEnv(scenes, sim_seed=3)
+    for name in ("stress", "test"):
+        expected = states_in_pool(env.trials, name)
+        assert pool_states(env.trials, name, env.profile) == expected
+        assert pool_states(env.trials, name, env.profile) == expected  # from the kept facts
+    if scenes != "test":
+        assert pool_states(env.trials, "stress", env.profile)  # the empty room is in every simulator pool

@@ -57,7 +57,7 @@ from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.replay import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, scalar_reward
-from rlbam.envs.gaze import states_in_pool
+from rlbam.world.training_distribution import pool_states
 from rlbam.learning.exploration import make_exploration
 from rlbam.reporting.provenance import run_provenance
 from rlbam.files.run_record import Evaluation, RunRecord, Timing, TrainingRecord
@@ -250,7 +250,7 @@ class _Run:
             test_scene_episodes=int(test.sum()),
             # hand-built stress states that are also training scenes (the empty room without
             # an object is in every pool): docs/design.md#study-protocols
-            stress_in_pool=states_in_pool(self.env.trials, "stress"),
+            stress_in_pool=pool_states(self.env.trials, "stress", self.env.profile),
             reset_episodes=int((resets > 0).sum()),
             reset_episodes_test=int(((resets > 0) & test).sum()),
             reset_episodes_fresh=int(((resets > 0) & ~test).sum()),

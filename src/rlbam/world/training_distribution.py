@@ -140,7 +140,15 @@ class PoolFacts:
         frames: dict[tuple, int] = {}
         observations: dict[bytes, int] = {}
         self.frame = [frames.setdefault(t.scene.content, len(frames)) for t in self.trials]
+        self._contents = frames
         self.observation = [observations.setdefault(t.base_obs.tobytes(), len(observations)) for t in self.trials]
+
+    def states_in(self, name: str) -> list[str]:
+        """Ids of the states of test set ``name`` whose scene is one of the pool's (by content:
+        :func:`rlbam.envs.gaze.states_in_pool`'s rule and answer, from the frames found once)."""
+        from rlbam.world.data import load_test_states
+
+        return [s.id for s in load_test_states(name=name) if s.scene.content in self._contents]
 
     def summarize(self, pairs: Sequence[tuple[TrialLike, int]]) -> dict[str, Any] | None:
         """:func:`summarize` of the (trial, episodes) ``pairs`` (the same numbers, integer sums),
@@ -173,21 +181,33 @@ _POOL_FACTS: dict[tuple, PoolFacts] = {}
 _POOL_FACTS_MAX = 64  # pools whose facts are kept (a worker trains up to 9 seeds' pools)
 
 
-def summarize_pool(pool: Sequence[TrialLike], pairs: Iterable[Sequence[Any]],
-                   profile: SaliencyProfile = PAPER) -> dict[str, Any]:
-    """:func:`summarize` of the (trial, episodes) ``pairs`` of a run that drew them from
-    ``pool``, with the pool's :class:`PoolFacts` kept for the next run on it."""
-    rows: list[tuple[TrialLike, int]] = [(t, n) for t, n in pairs]
+def _facts(pool: Sequence[TrialLike], profile: SaliencyProfile) -> PoolFacts:
+    """The :class:`PoolFacts` of ``pool``, found once and kept for the next run on it."""
     key = (id(profile), *map(id, pool))
     facts = _POOL_FACTS.get(key)
     if facts is None or facts.profile is not profile:
         if len(_POOL_FACTS) >= _POOL_FACTS_MAX:
             _POOL_FACTS.pop(next(iter(_POOL_FACTS)))
         facts = _POOL_FACTS[key] = PoolFacts(pool, profile)
-    out = facts.summarize(rows)
+    return facts
+
+
+def summarize_pool(pool: Sequence[TrialLike], pairs: Iterable[Sequence[Any]],
+                   profile: SaliencyProfile = PAPER) -> dict[str, Any]:
+    """:func:`summarize` of the (trial, episodes) ``pairs`` of a run that drew them from
+    ``pool``, with the pool's :class:`PoolFacts` kept for the next run on it."""
+    rows: list[tuple[TrialLike, int]] = [(t, n) for t, n in pairs]
+    out = _facts(pool, profile).summarize(rows)
     if out is None:
         return summarize([t for t, _ in rows], [n for _, n in rows], profile)
     return out
+
+
+def pool_states(pool: Sequence[Any], name: str, profile: SaliencyProfile = PAPER) -> list[str]:
+    """:func:`rlbam.envs.gaze.states_in_pool` of ``pool`` (the same ids, tested) from the pool's
+    :class:`PoolFacts`, whose frames a run's record finds anyway: a run's record asks for its
+    pool's stress states, and the 2,000 scenes' contents cost 8 ms each time."""
+    return _facts(pool, profile).states_in(name)
 
 
 def of_states(states: Iterable[Any], profile: SaliencyProfile = PAPER) -> dict[str, Any]:
@@ -205,5 +225,5 @@ def of_states(states: Iterable[Any], profile: SaliencyProfile = PAPER) -> dict[s
     return summarize([_T(s) for s in rows], profile=profile, labels=labels)
 
 
-__all__ = ["FACTORS", "PoolFacts", "factor_label", "factor_of_state", "of_states", "summarize", "summarize_pool",
-           "trial_factor"]
+__all__ = ["FACTORS", "PoolFacts", "factor_label", "factor_of_state", "of_states", "pool_states", "summarize",
+           "summarize_pool", "trial_factor"]
