@@ -118,8 +118,8 @@ def train_compiled(run: Any, learner: TabularAgent) -> None:
     exploration: Exploration = run.exploration
     seed, episodes, max_steps = run.config.seed, run.config.episodes, run.max_steps
 
-    if learner.table:
-        raise ValueError("train_compiled: a learner that has not trained yet only (see compiles)")
+    if learner.table or episodes < 1:  # the kernel writes its records unchecked: one per episode
+        raise ValueError("train_compiled: a learner that has not trained yet, and episodes >= 1 (see compiles)")
     trial0 = env.begin_trial(seed)  # the seeded reset: the env's own generator (and pool, if it follows the seed)
     if trial0 is None or not accepts(env.np_random):
         raise ValueError("train_compiled: a noise-free env on a PCG64 generator only (see compiles)")
