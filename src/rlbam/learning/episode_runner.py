@@ -335,20 +335,28 @@ class _CompiledRun:
         self.info: list[tuple[Any, np.ndarray, list[Decision | None], dict[int, Any]]] = []  # trial, base, walk, rewards
         self.walk = np.full((64, n), -1, dtype=np.int64)  # row, gaze -> decision index
         self.expanded = bytearray()  # row * n + gaze: its decision and its successors' are made
-        self.pending: list[tuple[Label, int, int, int]] = []  # label, goal, row, initial gaze
+        # the episodes to play: label, goal, row, initial gaze
+        self.labels: list[Label] = []
+        self.goals: list[int] = []
+        self.ep_rows: list[int] = []
+        self.ep_gazes: list[int] = []
 
     def run(self, labels: Sequence[Label], passes: int, progress: Callable[[int], None] | None) -> list[Episode]:
         env, flags, n = self.env, self.runner.flags, self.n
         episodes: list[Episode] = []
         seen: dict[tuple[int, bytes], int] = {}  # (trial, reset's observation) -> row
-        pending = self.pending
+        reset, options = env.reset, [{"index": k} for k in range(len(labels))]
+        ep_labels, goals, ep_rows, ep_gazes = self.labels, self.goals, self.ep_rows, self.ep_gazes
         for _ in range(passes):
             for k, label in enumerate(labels):
-                obs, _ = env.reset(options={"index": k})
+                obs, _ = reset(options=options[k])
                 trial = env.trial
                 r = seen.get((id(trial), obs.tobytes()), -1)
                 if r >= 0:  # this trial from this observation before: its row, no flag to check
-                    pending.append((label, trial.goal, r, env.gaze))
+                    ep_labels.append(label)
+                    goals.append(trial.goal)
+                    ep_rows.append(r)
+                    ep_gazes.append(env.gaze)
                     continue
                 gaze = env.gaze
                 base = obs.copy()
@@ -371,7 +379,10 @@ class _CompiledRun:
                         self.walk = np.concatenate([self.walk, np.full_like(self.walk, -1)])
                     self.expanded.extend(bytes(n))
                 seen[id(trial), obs.tobytes()] = r
-                pending.append((label, trial.goal, r, gaze))
+                ep_labels.append(label)
+                goals.append(trial.goal)
+                ep_rows.append(r)
+                ep_gazes.append(gaze)
         self.flush(episodes, progress)
         return episodes
 
@@ -414,14 +425,14 @@ class _CompiledRun:
 
     def flush(self, episodes: list[Episode], progress: Callable[[int], None] | None) -> None:
         """Play the pending episodes and append them to ``episodes``."""
-        pending, n, env = self.pending, self.n, self.env
-        if not pending:
+        n, env, expanded = self.n, self.env, self.expanded
+        if not self.labels:
             return
-        E, t_max = len(pending), env.t_max
-        ep_row = np.array([p[2] for p in pending], dtype=np.int64)
-        ep_gaze = np.array([p[3] for p in pending], dtype=np.int64)
-        for _, _, r, g in pending:
-            if not self.expanded[r * n + g]:
+        E, t_max = len(self.labels), env.t_max
+        ep_row = np.array(self.ep_rows, dtype=np.int64)
+        ep_gaze = np.array(self.ep_gazes, dtype=np.int64)
+        for r, g in zip(self.ep_rows, self.ep_gazes):
+            if not expanded[r * n + g]:
                 self.expand(r, g)
         from rlbam.learning import walk_kernel
         from rlbam.learning.walk_kernel import RawDraws
@@ -457,19 +468,18 @@ class _CompiledRun:
             if draws is not None:
                 draws.sync()
         rets = self.returns(out, int(st[2]), step_key)
-        rows, ret_list = out.tolist(), rets.tolist()
-        for e, (label, goal, _, initial) in enumerate(pending):
-            if e in in_python:
+        firsts, steps_of = out[:, 0].astype(np.int64).tolist(), out[:, 2].astype(np.int64).tolist()
+        successes, rest = (out[:, 1] == 1.0).tolist(), out[:, 4:].tolist()
+        for e, (label, goal, initial, first, success, steps, ret, (conf, margin, cert)) in enumerate(zip(
+                self.labels, self.goals, self.ep_gazes, firsts, successes, steps_of, rets.tolist(), rest)):
+            if in_python and e in in_python:
                 first, success, steps, ret, conf, margin, cert = in_python[e]
-            else:
-                row = rows[e]
-                first, success, steps, ret = int(row[0]), row[1] == 1.0, int(row[2]), ret_list[e]
-                conf, margin, cert = row[4], row[5], row[6]
             episodes.append(Episode(label.state, label.persons, label.decided_by, goal, initial, first, success, steps,
                                     ret, conf, margin, cert))
             if progress is not None:
                 progress(1)
-        pending.clear()
+        for pending in (self.labels, self.goals, self.ep_rows, self.ep_gazes):
+            pending.clear()
 
     def returns(self, out: np.ndarray, used: int, step_key: np.ndarray) -> np.ndarray:
         """Each walk's return: the env's reward of each step taken (kept per trial), added in order."""
