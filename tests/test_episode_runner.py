@@ -172,13 +172,22 @@ def test_compiled_walks_draw_as_the_generator_across_blocks():
     assert fast.rng.bit_generator.state == slow.rng.bit_generator.state
 
 
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # the infinite rows, alike both ways
 def test_every_action_s_confidences_at_once_are_each_action_s():
-    from rlbam.agents.confidence import decision_confidences
+    """decision_confidences (every action of a row) and decision_confidences_of_rows (every row of
+    many, the compiled walks' batch) give decision_confidence's bits, whatever the batch's size."""
+    from rlbam.agents.confidence import decision_confidences, decision_confidences_of_rows
 
     rng = np.random.default_rng(0)
-    rows = [rng.normal(size=8), np.round(rng.normal(size=8)), np.zeros(8), np.array([1.0, np.nan, 0, 0, 0, 0, 0, 0]),
-            np.array([-0.0, 0.0, -1, -1, -1, -1, -1, -1]), np.array([np.inf, 1, 2, 3, 4, 5, 6, 7])]
-    for q in rows:
-        p, margin, cert = decision_confidences(q)
-        for a in range(8):
-            assert np.array_equal(np.array((p[a], margin, cert)), np.array(decision_confidence(q, a)), equal_nan=True)
+    special = [np.zeros(8), np.array([1.0, np.nan, 0, 0, 0, 0, 0, 0]), np.array([-0.0, 0.0, -1, -1, -1, -1, -1, -1]),
+               np.array([np.inf, 1, 2, 3, 4, 5, 6, 7]), np.array([-np.inf, 1, 2, 3, 4, 5, 6, 7]), np.full(8, -np.inf)]
+    for m in (1, 2, 7, 8, 9, 300):
+        rows = np.concatenate([rng.normal(size=(m, 8)) * rng.choice([1e-3, 1.0, 40.0]), np.array(special)])
+        rows[::3] = np.round(rows[::3])
+        batch = decision_confidences_of_rows(rows)
+        for k, q in enumerate(rows):
+            p, margin, cert = decision_confidences(q)
+            assert np.array_equal(np.array(batch[0][k] + [batch[1][k], batch[2][k]]), np.array(p + [margin, cert]),
+                                  equal_nan=True), (m, k)
+            for a in range(8):
+                assert np.array_equal(np.array((p[a], margin, cert)), np.array(decision_confidence(q, a)), equal_nan=True)

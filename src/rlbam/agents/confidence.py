@@ -61,6 +61,29 @@ def decision_confidences(q: np.ndarray) -> tuple[list[float], float, float]:
     return p.tolist(), margin, 1.0 - entropy / math.log(len(p))
 
 
+def decision_confidences_of_rows(q: np.ndarray) -> tuple[list[list[float]], list[float], list[float]]:
+    """:func:`decision_confidences` of each row of ``q`` (m, n): the same bits (tested), with the
+    elementwise numpy operations made once over the rows (each value rounded alike however many
+    rows an array holds) and each row's exactly rounded sum and sort as for one row."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] < 2:
+        raise ValueError(f"q: must be (rows, actions >= 2) (got shape {q.shape})")
+    best = q.max(axis=1)
+    e = np.exp(q - best[:, None])
+    p = e / np.array([math.fsum(row) for row in e.tolist()])[:, None]
+    entropy = (p * np.log(np.maximum(p, 1e-300))).sum(axis=1).tolist()
+    log_n = math.log(q.shape[1])
+    margins = []
+    for k, (values, top_value) in enumerate(zip(q.tolist(), best.tolist())):
+        top = sorted(values)[-2:] if top_value == top_value else []
+        if len(top) == 2 and top[0] < top[1]:
+            margins.append(top[1] - top[0])
+        else:  # equal (the sign of a zero difference is partition's) or NaN: as for one row
+            top2 = np.partition(q[k], -2)[-2:]
+            margins.append(float(top2[1] - top2[0]))
+    return p.tolist(), margins, [1.0 - (-h) / log_n for h in entropy]
+
+
 def decision_confidence_reference(q: np.ndarray, action: int) -> tuple[float, float, float]:
     """The readable form of :func:`decision_confidence` (the same three values, to the bit)."""
     p = softmax(q)

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rlbam.agents.confidence import decision_confidence, decision_confidences
+from rlbam.agents.confidence import decision_confidence
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
 
@@ -414,14 +414,13 @@ class _CompiledRun:
         n, q = self.n, d.q
         if q.shape != (n,):
             raise ValueError(f"q_values: must give {n} values (got shape {q.shape})")
-        conf = decision_confidences(q)  # once per decision, and a decision per distinct Q-values
         if d.tied:
             values = q.tolist()
             best = values[int(q.argmax())]
             d.ties = tuple(i for i, v in enumerate(values) if v == best)  # greedy_random_ties's candidates
         elif not 0 <= d.action < n:
             raise ValueError(f"action: must be 0..{n - 1} (got {d.action!r})")
-        return self.arrays.add(d.tied, d.action, d.ties, *conf)
+        return self.arrays.add(d.tied, d.action, d.ties, q)  # its confidences at the next commit
 
     def flush(self, episodes: list[Episode], progress: Callable[[int], None] | None) -> None:
         """Play the pending episodes and append them to ``episodes``."""
@@ -449,6 +448,7 @@ class _CompiledRun:
         try:
             while True:
                 a = self.arrays
+                a.commit()
                 status, e, r, g = walk_kernel.play_walks(
                     e, ep_row, ep_gaze, row_goal, self.walk, a.tied, a.action, a.n_ties, a.ties, a.p, a.margin,
                     a.cert, t_max, draws is not None, draws.block if draws is not None else np.zeros(0, np.uint64),

@@ -172,10 +172,12 @@ def sum_returns(offsets: np.ndarray, steps: np.ndarray, values: np.ndarray, ret:
 
 
 class DecisionArrays:
-    """The decisions :func:`play_walks` reads, by index (grown as decisions are added)."""
+    """The decisions :func:`play_walks` reads, by index: each added decision's row is written,
+    with every action's confidences, at the next :meth:`commit` (all the new ones at once)."""
 
     def __init__(self, n: int) -> None:
         self.n, self.size = n, 0
+        self._new: list[tuple[bool, int, tuple[int, ...], np.ndarray]] = []
         self._alloc(256)
 
     def _alloc(self, capacity: int) -> None:
@@ -192,17 +194,35 @@ class DecisionArrays:
             for name in ("tied", "action", "n_ties", "ties", "p", "margin", "cert"):
                 getattr(self, name)[:self.size] = old[name][:self.size]
 
-    def add(self, tied: bool, action: int, ties: tuple[int, ...], p: list[float], margin: float, cert: float) -> int:
-        """The index of a new decision: ``action`` (untied) or ``ties`` (tied), its confidences."""
-        k = self.size
-        if k == self.tied.shape[0]:
-            self._alloc(2 * k)
-        self.tied[k], self.action[k], self.n_ties[k] = tied, action, len(ties)
-        self.ties[k, :len(ties)] = ties
-        self.p[k] = p
-        self.margin[k], self.cert[k] = margin, cert
-        self.size = k + 1
-        return k
+    def add(self, tied: bool, action: int, ties: tuple[int, ...], q: np.ndarray) -> int:
+        """The index of a new decision of Q-values ``q``: ``action`` (untied) or ``ties`` (tied)."""
+        self._new.append((tied, action, ties, q))
+        return self.size + len(self._new) - 1
+
+    def commit(self) -> None:
+        """Write the decisions added since the last commit."""
+        from rlbam.agents.confidence import decision_confidences_of_rows
+
+        new, k = self._new, self.size
+        if not new:
+            return
+        m = len(new)
+        capacity = self.tied.shape[0]
+        if k + m > capacity:
+            while capacity < k + m:
+                capacity *= 2
+            self._alloc(capacity)
+        tied, action, ties, q = zip(*new)
+        p, margin, cert = decision_confidences_of_rows(np.array(q))
+        end = k + m
+        self.tied[k:end], self.action[k:end] = tied, action
+        self.n_ties[k:end] = [len(t) for t in ties]
+        for i, t in enumerate(ties):
+            if t:
+                self.ties[k + i, :len(t)] = t
+        self.p[k:end], self.margin[k:end], self.cert[k:end] = p, margin, cert
+        self.size = end
+        new.clear()
 
 
 class RawDraws:
