@@ -149,3 +149,14 @@ def test_pool_states_are_states_in_pool(scenes):
         assert pool_states(env.trials, name, env.profile) == expected  # from the kept facts
     if scenes != "test":
         assert pool_states(env.trials, "stress", env.profile)  # the empty room is in every simulator pool
+
+
+def test_trained_on_reads_as_the_dict_run_end_fills():
+    from rlbam.learning.tabular_fast import TrainedOn
+
+    trials = GazeEnv("sim", sim_seed=2).trials[:5]
+    met = TrainedOn(trials, [3, 0, 4], [7, 0, 0, 2, 1])
+    assert dict(met) == {id(trials[3]): [trials[3], 2], id(trials[0]): [trials[0], 7], id(trials[4]): [trials[4], 1]}
+    assert list(met) == [id(trials[3]), id(trials[0]), id(trials[4])] and len(met) == 3  # first met first
+    with pytest.raises(KeyError):
+        met[id(trials[1])]

@@ -18,6 +18,7 @@ Python lockstep (``rlbam.learning.training``).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -79,6 +80,27 @@ def _pool(trials: list[Trial]) -> _Pool:
             _POOLS.pop(next(iter(_POOLS)))
         pool = _POOLS[key] = _Pool(trials)
     return pool
+
+
+class TrainedOn(Mapping[int, list]):
+    """A run's training distribution as ``_Run.end`` fills it, id(trial) -> [trial, episodes] in
+    the order first met, read-only: the pairs made when read, not kept. (Kept, a list per trial
+    met is some 70,000 long-lived objects for the 36 runs of a study, and cost a full garbage
+    collection over the pools' objects: 0.15 s.)"""
+
+    def __init__(self, trials: Sequence[Trial], met: list[int], counts: list[int]) -> None:
+        self._trials, self._counts = trials, counts
+        self._at = {id(trials[t]): t for t in met}
+
+    def __getitem__(self, key: int) -> list:
+        t = self._at[key]
+        return [self._trials[t], self._counts[t]]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._at)
+
+    def __len__(self) -> int:
+        return len(self._at)
 
 
 def compiles(env: Any, learner: Any, exploration: Exploration) -> bool:
@@ -180,7 +202,6 @@ def train_compiled(run: Any, learner: TabularAgent) -> None:
                   "resets": rec_resets[:ended].tolist(), "test_scene": pool.test[met].tolist(),
                   "returns": rec_return[:ended].tolist()}
     run.total_steps = total
-    # the training distribution's (trial, episodes), first met first, as _Run.end fills it
-    run.trained = {id(trials[t]): [trials[t], counts[t]] for t in firsts[np.argsort(first_at)].tolist()}
+    run.trained = TrainedOn(trials, firsts[np.argsort(first_at)].tolist(), counts)
 
-__all__ = ["compiles", "schedule_arrays", "train_compiled"]
+__all__ = ["TrainedOn", "compiles", "schedule_arrays", "train_compiled"]

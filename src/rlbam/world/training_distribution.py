@@ -13,6 +13,7 @@ from typing import Any, Protocol, cast
 
 import numpy as np
 
+from rlbam.world.data import TEST_SETS, load_test_states
 from rlbam.world.saliency import PAPER, SaliencyProfile, deciding_factor
 from rlbam.world.scene import MAX_PERSONS, Scene
 
@@ -140,15 +141,17 @@ class PoolFacts:
         frames: dict[tuple, int] = {}
         observations: dict[bytes, int] = {}
         self.frame = [frames.setdefault(t.scene.content, len(frames)) for t in self.trials]
-        self._contents = frames
+        # the test states among the pool's scenes, found while the contents are at hand (kept, the
+        # 2,000 contents would be some 10^4 long-lived objects more for every collection to walk)
+        self._states = {name: [s.id for s in load_test_states(name=name) if s.scene.content in frames] for name in TEST_SETS}
         self.observation = [observations.setdefault(t.base_obs.tobytes(), len(observations)) for t in self.trials]
 
     def states_in(self, name: str) -> list[str]:
         """Ids of the states of test set ``name`` whose scene is one of the pool's (by content:
         :func:`rlbam.envs.gaze.states_in_pool`'s rule and answer, from the frames found once)."""
-        from rlbam.world.data import load_test_states
-
-        return [s.id for s in load_test_states(name=name) if s.scene.content in self._contents]
+        if name not in self._states:
+            raise ValueError(f"name: one of {', '.join(TEST_SETS)} (got {name!r})")
+        return list(self._states[name])
 
     def summarize(self, pairs: Sequence[tuple[TrialLike, int]]) -> dict[str, Any] | None:
         """:func:`summarize` of the (trial, episodes) ``pairs`` (the same numbers, integer sums),
