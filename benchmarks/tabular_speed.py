@@ -7,8 +7,10 @@ Each code trains the runs in one process, in the jobs its own ``plan_jobs`` make
 workers (``train_many`` per job), after building the scene pools (timed apart). The figure is
 the process's CPU time (``time.process_time``), which a loaded machine inflates less than wall
 time; the ratio is what to read. With ``--previous SRC`` (the ``src/`` of another checkout, e.g.
-``git worktree add /tmp/old COMMIT``) both codes run one after the other and the ratio is printed.
-Every run's training record and Q-table are compared between the two (they must be equal).
+``git worktree add /tmp/old COMMIT``, or the flatter layout of commits before issue 23, e.g.
+7f46496) both codes run one after the other and the ratio is printed. Every run's training record
+and Q-table are compared between the two: equal, unless the other code's study trains other runs
+(7f46496's paper-scale runs are not today's: 1.27 million env steps against 1.72).
 """
 
 from __future__ import annotations
