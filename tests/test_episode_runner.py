@@ -133,7 +133,8 @@ def reference_run(policy, env, passes, seed):
 def test_compiled_walks_are_the_episodes_env_step_plays(name):
     """The compiled walks (docs/design.md#compiled-walks) give every episode and every draw of the
     readable play: a tabular policy's ties drawn in the kernel, a policy's own greedy's in Python."""
-    from rlbam.learning.episode_runner import EpisodeRunner, tie_generator
+    from rlbam.learning.episode_runner import EpisodeRunner
+    from rlbam.learning.walk_tables import tie_generator
 
     env_a, env_b, env_c = ENVS[name](), ENVS[name](), ENVS[name]()
     size = env_a.observation_space.shape[0]
@@ -157,7 +158,7 @@ def test_compiled_walks_draw_as_the_generator_across_blocks():
     """Walks that draw more than a block of raw outputs, from a generator holding a 32-bit half:
     the same draws and the same final state as greedy_random_ties drawing alone."""
     from rlbam.agents.vql import VQLAgent, VQLConfig
-    from rlbam.learning.walk_kernel import BLOCK
+    from rlbam.learning.walk_tables import BLOCK
 
     env_a, env_b = GazeEnv("stress"), GazeEnv("stress")
     fast, slow = VQLAgent(VQLConfig(seed=3)), VQLAgent(VQLConfig(seed=3))  # unseen: every decision a tie of 8
@@ -191,3 +192,17 @@ def test_every_action_s_confidences_at_once_are_each_action_s():
                                   equal_nan=True), (m, k)
             for a in range(8):
                 assert np.array_equal(np.array((p[a], margin, cert)), np.array(decision_confidence(q, a)), equal_nan=True)
+
+
+def test_an_env_s_kept_rewards_change_no_episode():
+    """An env whose rewards are kept across runs (evaluation's own, walk_tables.keep_rewards) gives
+    every later run, with another policy and cache, the episodes of a fresh env."""
+    from rlbam.learning.walk_tables import keep_rewards
+
+    for make in (lambda: GazeEnv("test"), lambda: GazeMOEnv("stress")):
+        kept = keep_rewards(make())
+        labels = [Label(f"s{k}", "-", "-") for k in range(len(kept.trials))]
+        for seed in (1, 2, 1):
+            fresh = make()
+            a, b = tied_table_agent(fresh, seed), tied_table_agent(fresh, seed)
+            assert run_episodes(a, kept, labels, passes=2, seed=seed) == run_episodes(b, fresh, labels, passes=2, seed=seed)

@@ -17,16 +17,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from rlbam.agents.confidence import decision_confidence
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
-
-if TYPE_CHECKING:
-    from rlbam.learning.walk_kernel import DecisionArrays
+from rlbam.learning.walk_tables import DecisionArrays, RawDraws, kept_rewards, tie_generator
 
 #: The longest episode the compiled walks play (their confidence means are numpy's pairwise
 #: sums up to this many values, mean_as_numpy's; a longer t_max plays in Python).
@@ -105,6 +103,7 @@ class DecisionCache:
         self.rewards: dict[tuple[int, int], dict[int, Any]] = {}  # (id(env), id(trial)) -> {previous * n + action: reward}
         self._alive: dict[int, Any] = {}  # the envs and trials whose ids key the dicts above (ids stay theirs)
         self.arrays: dict[int, DecisionArrays] = {}  # actions -> the decisions compiled walks read
+        self.reward_rows: dict[int, dict[int, tuple[Any, np.ndarray]]] = {}  # id(env) -> id(trial) -> its rewards
 
     def decision(self, policy: Any, obs: np.ndarray) -> Decision:
         """The decision at ``obs`` (Q-values computed on its first sight)."""
@@ -148,6 +147,19 @@ class DecisionCache:
         self._alive.setdefault(id(env), env)
         self._alive.setdefault(id(trial), trial)
         return self.rewards.setdefault((id(env), id(trial)), {})
+
+    def reward_row(self, env: GazeEnv, trial: Any) -> np.ndarray:
+        """The compiled walks' rewards of ``env``'s steps in ``trial``: the float the walk adds at
+        ``previous * n + action`` (NaN: not asked yet), kept for every later run on ``env`` if it
+        is kept (:func:`keep_rewards`), else in this cache."""
+        store = kept_rewards(env)
+        if store is None:
+            self._alive.setdefault(id(env), env)
+            store = self.reward_rows.setdefault(id(env), {})
+        found = store.get(id(trial))
+        if found is None:  # the trial is kept with its row, so its id stays its own
+            found = store[id(trial)] = (trial, np.full(env.n_actions ** 2, np.nan))
+        return found[1]
 
 
 Outcome = tuple[int, bool, int, float, list[tuple[float, float, float]]]
@@ -300,19 +312,6 @@ class EpisodeRunner:
                 return first, bool(terminated), steps, ret, stats
 
 
-def tie_generator(policy: Any) -> np.random.Generator | None:
-    """The PCG64 generator ``policy``'s greedy draws its ties from with
-    :func:`~rlbam.agents.policy.greedy_random_ties` (a tabular learner's), else None: compiled
-    walks draw such ties themselves, the same numbers."""
-    from rlbam.agents.tabular import TabularAgent
-
-    if getattr(type(policy), "greedy", None) is not TabularAgent.greedy:
-        return None
-    rng = getattr(policy, "rng", None)
-    pcg64 = isinstance(rng, np.random.Generator) and rng.bit_generator.state.get("bit_generator") == "PCG64"
-    return rng if pcg64 else None
-
-
 class _CompiledRun:
     """:meth:`EpisodeRunner.run` for a greedy policy, its walks compiled (docs/design.md#compiled-walks).
 
@@ -324,25 +323,21 @@ class _CompiledRun:
     start (its draws too). Then the env's rewards of the steps taken are asked and added in order."""
 
     def __init__(self, runner: EpisodeRunner) -> None:
-        # numba's start-up (~0.6 s, once a process) is paid by the processes that score a policy
-        from rlbam.learning.walk_kernel import DecisionArrays
-
         self.runner, self.env, self.cache = runner, runner.env, runner.cache
         self.n = n = self.env.n_actions
         self.arrays = self.cache.arrays.get(n) or self.cache.arrays.setdefault(n, DecisionArrays(n))
         self.rng = tie_generator(runner.policy)
         self.rows: dict[tuple[int, bytes], int] = {}
-        self.info: list[tuple[Any, np.ndarray, list[Decision | None], dict[int, Any]]] = []  # trial, base, walk, rewards
+        self.info: list[tuple[Any, np.ndarray, list[Decision | None], np.ndarray]] = []  # trial, base, walk, rewards
         self.walk = np.full((64, n), -1, dtype=np.int64)  # row, gaze -> decision index
         self.expanded = bytearray()  # row * n + gaze: its decision and its successors' are made
-        # the episodes to play: label, goal, row, initial gaze
-        self.labels: list[Label] = []
+        self.labels: list[Label] = []  # the episodes to play: label, goal, row, initial gaze
         self.goals: list[int] = []
         self.ep_rows: list[int] = []
         self.ep_gazes: list[int] = []
 
     def run(self, labels: Sequence[Label], passes: int, progress: Callable[[int], None] | None) -> list[Episode]:
-        env, flags, n = self.env, self.runner.flags, self.n
+        env = self.env
         episodes: list[Episode] = []
         seen: dict[tuple[int, bytes], int] = {}  # (trial, reset's observation) -> row
         reset, options = env.reset, [{"index": k} for k in range(len(labels))]
@@ -350,41 +345,43 @@ class _CompiledRun:
         for _ in range(passes):
             for k, label in enumerate(labels):
                 obs, _ = reset(options=options[k])
-                trial = env.trial
-                r = seen.get((id(trial), obs.tobytes()), -1)
-                if r >= 0:  # this trial from this observation before: its row, no flag to check
-                    ep_labels.append(label)
-                    goals.append(trial.goal)
-                    ep_rows.append(r)
-                    ep_gazes.append(env.gaze)
-                    continue
-                gaze = env.gaze
-                base = obs.copy()
-                base[flags[gaze]] = 0.0
-                if base[flags].any():  # not a walk: played through the env's step, in its turn
-                    self.flush(episodes, progress)
-                    episodes.append(self.runner.episode(label, obs))
-                    if progress is not None:
-                        progress(1)
-                    continue
-                key = (id(trial), base.tobytes())
-                r = self.rows.get(key)
-                if r is None:
-                    r = self.rows[key] = len(self.info)
-                    walk = self.cache.walks.get(key[1])
-                    if walk is None:
-                        walk = self.cache.walks[key[1]] = [None] * n
-                    self.info.append((trial, base, walk, self.cache.rewards_of(env, trial)))
-                    if r == self.walk.shape[0]:
-                        self.walk = np.concatenate([self.walk, np.full_like(self.walk, -1)])
-                    self.expanded.extend(bytes(n))
-                seen[id(trial), obs.tobytes()] = r
+                trial, gaze = env.trial, env.gaze
+                r = seen.get((id(trial), obs.tobytes()), -1)  # this trial from this observation before
+                if r < 0:
+                    r = self.row_of(trial, obs, gaze)
+                    if r < 0:  # not a walk: played through the env's step, in its turn
+                        self.flush(episodes, progress)
+                        episodes.append(self.runner.episode(label, obs))
+                        if progress is not None:
+                            progress(1)
+                        continue
+                    seen[id(trial), obs.tobytes()] = r
                 ep_labels.append(label)
                 goals.append(trial.goal)
                 ep_rows.append(r)
                 ep_gazes.append(gaze)
         self.flush(episodes, progress)
         return episodes
+
+    def row_of(self, trial: Any, obs: np.ndarray, gaze: int) -> int:
+        """The walk row of ``trial`` from a reset's ``obs`` at ``gaze`` (-1: not a walk)."""
+        flags, n = self.runner.flags, self.n
+        base = obs.copy()
+        base[flags[gaze]] = 0.0
+        if base[flags].any():
+            return -1
+        key = (id(trial), base.tobytes())
+        r = self.rows.get(key)
+        if r is None:
+            r = self.rows[key] = len(self.info)
+            walk = self.cache.walks.get(key[1])
+            if walk is None:
+                walk = self.cache.walks[key[1]] = [None] * n
+            self.info.append((trial, base, walk, self.cache.reward_row(self.env, trial)))
+            if r == self.walk.shape[0]:
+                self.walk = np.concatenate([self.walk, np.full_like(self.walk, -1)])
+            self.expanded.extend(bytes(n))
+        return r
 
     def expand(self, r: int, gaze: int) -> None:
         """Make the decisions of row ``r`` at ``gaze`` and along its untied actions."""
@@ -433,8 +430,8 @@ class _CompiledRun:
         for r, g in zip(self.ep_rows, self.ep_gazes):
             if not expanded[r * n + g]:
                 self.expand(r, g)
+        # numba's start-up (~0.6 s, once a process) is paid by the processes that score a policy
         from rlbam.learning import walk_kernel
-        from rlbam.learning.walk_kernel import RawDraws
 
         row_goal = np.array([info[0].goal for info in self.info], dtype=np.int64)
         draws = RawDraws(self.rng) if self.rng is not None else None
@@ -486,18 +483,20 @@ class _CompiledRun:
         from rlbam.learning.walk_kernel import sum_returns
 
         env, n = self.env, self.n
-        keys, where = np.unique(step_key[:used], return_inverse=True)
-        values = np.empty(keys.size, dtype=np.float64)
-        for i, k in enumerate(keys.tolist()):
-            r, step = divmod(k, n * n)
-            trial, _, _, rewards = self.info[r]
-            reward = rewards.get(step)
-            if reward is None:
-                reward = rewards[step] = env.reward(trial, *divmod(step, n))
-            # the Python walk's float of the reward
-            values[i] = reward if type(reward) is float else float(np.sum(reward)) if np.ndim(reward) else float(reward)
+        keys = step_key[:used]
+        rows, steps = np.divmod(keys, n * n)
+        values = np.stack([info[3] for info in self.info])[rows, steps]
+        missing = np.isnan(values)
+        if missing.any():  # the steps taken for the first time: their rewards asked of the env
+            for k in np.unique(keys[missing]).tolist():
+                r, step = divmod(k, n * n)
+                trial, _, _, row = self.info[r]
+                reward = env.reward(trial, *divmod(step, n))
+                # the Python walk's float of the reward
+                row[step] = reward if type(reward) is float else float(np.sum(reward)) if np.ndim(reward) else float(reward)
+            values[missing] = np.stack([info[3] for info in self.info])[rows[missing], steps[missing]]
         rets = np.zeros(out.shape[0], dtype=np.float64)
-        sum_returns(out[:, 3].astype(np.int64), out[:, 2].astype(np.int64), values[where], rets)
+        sum_returns(out[:, 3].astype(np.int64), out[:, 2].astype(np.int64), values, rets)
         return rets
 
 
@@ -580,4 +579,4 @@ def count_labels(env: GazeEnv, name: str) -> list[Label]:
 
 
 __all__ = ["COMPILED_MAX_STEPS", "Decision", "DecisionCache", "Episode", "EpisodeRunner", "Label", "count_labels",
-           "mean_as_numpy", "play", "play_episode", "run_episodes", "scene_labels", "tie_generator"]
+           "mean_as_numpy", "play", "play_episode", "run_episodes", "scene_labels"]

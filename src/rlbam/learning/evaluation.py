@@ -21,6 +21,7 @@ import numpy as np
 from rlbam.agents.policy import Policy
 from rlbam.envs.gaze import GazeEnv
 from rlbam.learning.episode_runner import DecisionCache, Episode, Label, mean_as_numpy, run_episodes, scene_labels
+from rlbam.learning.walk_tables import keep_rewards
 from rlbam.world.data import DEFAULT_SET, check_set, load_test_states
 from rlbam.world.scene import TARGETS
 
@@ -43,8 +44,18 @@ def run_test_episodes(
     """
     states = load_test_states(name=check_set(test_set))
     labels = [Label(s.id, s.persons, s.decided_by) for s in states]
-    return run_episodes(policy, env if env is not None else GazeEnv(test_set), labels, passes=iterations, seed=seed,
+    return run_episodes(policy, env if env is not None else own_env(test_set), labels, passes=iterations, seed=seed,
                         cache=cache, progress=progress)
+
+
+@lru_cache(maxsize=16)
+def own_env(source: str, sim_frames: int = 0, sim_seed: int = 0) -> GazeEnv:
+    """Evaluation's own env of a test set (or of ``sim_frames`` held-out frames drawn with
+    ``sim_seed``), under the paper's profile: kept for the next run's scoring, with the rewards
+    its walks met (:func:`~rlbam.learning.walk_tables.keep_rewards`; it is never handed out, so
+    never changed, and each run's episodes start from its own ``reset(seed=...)``)."""
+    env = GazeEnv(source, sim_frames=sim_frames, sim_seed=sim_seed) if sim_frames else GazeEnv(source)
+    return keep_rewards(env)
 
 
 def run_heldout_episodes(
@@ -54,7 +65,9 @@ def run_heldout_episodes(
     """One episode on each fresh simulator scene never used in training (generalisation)."""
     from rlbam.world.data import person_bucket
 
-    env = GazeEnv("heldout", sim_frames=scenes, sim_seed=seed, profile=profile)
+    paper = isinstance(profile, str) and profile == "paper"
+    env = own_env("heldout", scenes, seed) if paper else GazeEnv("heldout", sim_frames=scenes, sim_seed=seed,
+                                                                  profile=profile)
     labels = [Label(f"heldout-{k}", person_bucket(len(t.scene.persons)), "-") for k, t in enumerate(env.trials)]
     return run_episodes(policy, env, labels, seed=seed, cache=cache, progress=progress)
 
@@ -83,6 +96,7 @@ def draws_env(k: int, crowd: bool = False) -> tuple[GazeEnv, tuple[tuple[int, st
         env: GazeEnv = CrowdGazeEnv([s.scene for _, s in states], max_persons=MAX_PERSONS)
     else:
         env = GazeEnv([s.scene for _, s in states])
+    keep_rewards(env)  # never handed out but to the runner: its rewards are kept with it
     return env, tuple((d, s.id, s.persons, factor_of_state(s.decided_by, s.expected)) for d, s in states)
 
 

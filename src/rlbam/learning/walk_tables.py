@@ -1,0 +1,135 @@
+"""The tables the episode runner's compiled walks read (docs/design.md#compiled-walks), kept apart
+from the kernels (:mod:`rlbam.learning.walk_kernel`) so that reading them imports no numba."""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+
+BLOCK = 4096  # raw generator outputs read at a time
+
+
+def tie_generator(policy: Any) -> np.random.Generator | None:
+    """The PCG64 generator ``policy``'s greedy draws its ties from with
+    :func:`~rlbam.agents.policy.greedy_random_ties` (a tabular learner's), else None: compiled
+    walks draw such ties themselves, the same numbers."""
+    from rlbam.agents.tabular import TabularAgent
+
+    if getattr(type(policy), "greedy", None) is not TabularAgent.greedy:
+        return None
+    rng = getattr(policy, "rng", None)
+    pcg64 = isinstance(rng, np.random.Generator) and rng.bit_generator.state.get("bit_generator") == "PCG64"
+    return rng if pcg64 else None
+
+
+#: The envs whose rewards outlive one evaluation (evaluation's own envs, which nobody changes).
+_KEPT: weakref.WeakKeyDictionary[Any, dict[int, tuple[Any, np.ndarray]]] = weakref.WeakKeyDictionary()
+
+
+def keep_rewards(env: Any) -> Any:
+    """Keep ``env``'s rewards (a function of the trial, the gaze and the action) for every run of
+    compiled walks on it, whatever its cache; for an env that never changes (evaluation's own)."""
+    _KEPT.setdefault(env, {})
+    return env
+
+
+def kept_rewards(env: Any) -> dict[int, tuple[Any, np.ndarray]] | None:
+    """The rewards kept for ``env`` (:func:`keep_rewards`), or None."""
+    return _KEPT.get(env)
+
+
+class DecisionArrays:
+    """The decisions :func:`~rlbam.learning.walk_kernel.play_walks` reads, by index: each added
+    decision's row is written, with every action's confidences, at the next :meth:`commit` (all
+    the new ones at once)."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.size = n, 0
+        self._new: list[tuple[bool, int, tuple[int, ...], np.ndarray]] = []
+        self._alloc(256)
+
+    def _alloc(self, capacity: int) -> None:
+        old = self.__dict__.copy()
+        n = self.n
+        self.tied = np.zeros(capacity, dtype=np.bool_)
+        self.action = np.zeros(capacity, dtype=np.int64)
+        self.n_ties = np.zeros(capacity, dtype=np.int64)
+        self.ties = np.zeros((capacity, n), dtype=np.int64)
+        self.p = np.zeros((capacity, n), dtype=np.float64)
+        self.margin = np.zeros(capacity, dtype=np.float64)
+        self.cert = np.zeros(capacity, dtype=np.float64)
+        if "tied" in old:
+            for name in ("tied", "action", "n_ties", "ties", "p", "margin", "cert"):
+                getattr(self, name)[:self.size] = old[name][:self.size]
+
+    def add(self, tied: bool, action: int, ties: tuple[int, ...], q: np.ndarray) -> int:
+        """The index of a new decision of Q-values ``q``: ``action`` (untied) or ``ties`` (tied)."""
+        self._new.append((tied, action, ties, q))
+        return self.size + len(self._new) - 1
+
+    def commit(self) -> None:
+        """Write the decisions added since the last commit."""
+        from rlbam.agents.confidence import decision_confidences, decision_confidences_of_rows
+
+        new, k = self._new, self.size
+        if not new:
+            return
+        m = len(new)
+        capacity = self.tied.shape[0]
+        if k + m > capacity:
+            while capacity < k + m:
+                capacity *= 2
+            self._alloc(capacity)
+        tied, action, ties, q = zip(*new)
+        if m < 8:  # a few: numpy's per-call cost would outweigh the batch (the same bits either way)
+            p, margin, cert = map(list, zip(*(decision_confidences(row) for row in q)))
+        else:
+            p, margin, cert = decision_confidences_of_rows(np.array(q))
+        end = k + m
+        self.tied[k:end], self.action[k:end] = tied, action
+        self.n_ties[k:end] = [len(t) for t in ties]
+        for i, t in enumerate(ties):
+            if t:
+                self.ties[k + i, :len(t)] = t
+        self.p[k:end], self.margin[k:end], self.cert[k:end] = p, margin, cert
+        self.size = end
+        new.clear()
+
+
+class RawDraws:
+    """A PCG64 generator's raw outputs in blocks, for the tie draws of
+    :func:`~rlbam.learning.walk_kernel.play_walks`; :meth:`sync` hands the generator back in the
+    state the draws used leave it in (rewound to the block's start, advanced by the outputs used,
+    its kept 32-bit half restored)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        state = rng.bit_generator.state
+        self.st = np.array([0, int(state["has_uint32"]), 0], dtype=np.int64)
+        self.half = np.array([int(state["uinteger"])], dtype=np.uint64)
+        self.start: Any = None
+        self.block = np.zeros(0, dtype=np.uint64)
+
+    def refill(self) -> None:
+        """A fresh block of raw outputs (after the ones used so far)."""
+        self.sync()
+        bitgen = self.rng.bit_generator
+        self.start = bitgen.state
+        self.block = bitgen.random_raw(BLOCK)
+        self.st[0] = 0
+
+    def sync(self) -> None:
+        if self.start is None:
+            return
+        bitgen = self.rng.bit_generator
+        bitgen.state = self.start
+        bitgen.random_raw(int(self.st[0]))  # the outputs used; the rest of the block is discarded
+        bitgen.state = {**bitgen.state, "has_uint32": int(self.st[1]), "uinteger": int(self.half[0])}
+        self.start = None
+        self.block = np.zeros(0, dtype=np.uint64)
+        self.st[0] = 0
+
+
+__all__ = ["BLOCK", "DecisionArrays", "RawDraws", "keep_rewards", "kept_rewards", "tie_generator"]
