@@ -42,7 +42,8 @@ for path in sorted((runs / "runs").glob("*.json")):
         records.append((path.stem, rec))
 t0 = time.process_time()
 import numba  # numba's start-up, paid once a process (a study's worker: by DQL training's Adam), timed apart
-numba.njit(lambda x: x + 1)(1)
+import numpy as np
+numba.njit(lambda a: (a * np.uint64(3) >> np.uint64(1)).sum() + np.exp(1.0))(np.zeros(2, np.uint64))
 startup = time.process_time() - t0
 cpu = {m: 0.0 for m in methods}
 same, total = 0, 0
