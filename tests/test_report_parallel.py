@@ -109,3 +109,17 @@ def test_a_text_chunk_goes_after_the_pngs_last_one_and_a_png_without_one_is_refu
     assert with_text_chunk(head + text + tail, "k", "1.5") == head + text + chunk(b"tEXt", b"k\x001.5") + tail
     with pytest.raises(ValueError, match="no text chunk"):
         with_text_chunk(head + tail, "k", "1")
+
+
+def test_a_process_told_to_exit_without_collecting_freezes_its_objects_once_at_exit():
+    import subprocess
+    import sys
+
+    code = ("import atexit, gc\n"
+            "atexit.register(lambda: print('frozen at exit:', gc.get_freeze_count() > 0))  # runs after those registered later\n"
+            "from rlbam.study.parallel import exit_without_collecting\n"
+            "exit_without_collecting(); exit_without_collecting()\n"
+            "print('frozen before:', gc.get_freeze_count() > 0)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:2] == ["frozen before: False", "frozen at exit: True"]

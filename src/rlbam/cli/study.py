@@ -160,8 +160,10 @@ def study_command(
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rlbam.study.grid import build_config
-    from rlbam.study.parallel import import_in_background
+    from rlbam.study.parallel import exit_without_collecting, import_in_background
     from rlbam.study.runner import run_study
+
+    exit_without_collecting()
 
     try:
         config = build_config(scale, config_file, protocol=parse_list(protocol), methods=parse_list(methods),
@@ -217,6 +219,9 @@ def report_command(
     study_dir: Path = typer.Argument(..., metavar="STUDY_DIR", help="A study directory written by rlbam study."),
 ) -> None:
     """Rebuild a study's statistics, figures, report.md and report.html from its stored results alone."""
+    from rlbam.study.parallel import exit_without_collecting
+
+    exit_without_collecting()
     try:
         md, html = _write_study_report(study_dir)
     except (FileNotFoundError, ValueError) as exc:

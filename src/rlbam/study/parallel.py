@@ -19,6 +19,8 @@ dies (:func:`rlbam.study.orphans.watch_parent`).
 
 from __future__ import annotations
 
+import atexit
+import gc
 import importlib
 import multiprocessing
 import os
@@ -95,6 +97,16 @@ class ReportJobs:
         self.close()
 
 
+def exit_without_collecting() -> None:
+    """Let this process end without its last garbage collections: its objects are frozen at exit
+    (``gc.freeze``), so the interpreter's final collections have nothing to walk (docs/design.md#the-reports-time).
+    A study's worker spent a second there with numba's compiled code loaded, ``rlbam study``'s
+    process about as long with the report's modules; the memory goes back to the system at exit
+    either way. Files are closed by their ``with`` blocks before then, not by a collection."""
+    atexit.unregister(gc.freeze)  # once, however often asked
+    atexit.register(gc.freeze)
+
+
 def import_in_background(module: str) -> threading.Thread:
     """Import ``module`` in a thread (started; join it before forking :class:`ReportJobs`):
     ``rlbam study`` loads the report's modules while its runs run in worker processes. An
@@ -127,4 +139,4 @@ def _finish(done: Future, cpu: dict[str, float], kind: str, get: Callable[..., t
     done.set_result(value)
 
 
-__all__ = ["ReportJobs", "available_cores", "can_fork", "import_in_background"]
+__all__ = ["ReportJobs", "available_cores", "can_fork", "exit_without_collecting", "import_in_background"]

@@ -36,6 +36,7 @@ from rlbam.files.run_record import RunRecord
 from rlbam.study.grid import StudyConfig
 from rlbam.study.lock import remove_stale_parts, signals_interrupt, study_lock
 from rlbam.study.orphans import watch_parent
+from rlbam.study.parallel import exit_without_collecting
 from rlbam.files.run_store import RunSpec, RunStore
 
 BACKENDS = ("local", "ray")
@@ -161,7 +162,14 @@ def _local_executor(workers: int) -> ProcessPoolExecutor:
     # spawn, not fork: the driver runs a live display thread, and forking threads is unsafe;
     # watch_parent: a worker ends when the driver dies, however it dies (no orphans)
     return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=watch_parent, initargs=(os.getpid(),))
+                               initializer=_start_worker, initargs=(os.getpid(),))
+
+
+def _start_worker(parent: int) -> None:
+    """A local worker's start: it ends with its driver, and ends quickly (the driver waits for
+    its exit, which the final garbage collections made a second long)."""
+    watch_parent(parent)
+    exit_without_collecting()
 
 
 class _RayExecutor:
