@@ -7,7 +7,10 @@
 Target (issues 4 and 8): all 54 runs of the default study (3 methods x 2 modes x 9 seeds, protocol
 held-out, 10,000 episodes each, 51 x 20 test episodes and 51 x 20 stress episodes) in at most
 60 s on a 2-core machine. The paper: about 45 minutes per run,
-40.5 hours in all. Baselines, statistics, figures and the report are timed separately.
+40.5 hours in all. Statistics, figures and the report are timed separately; the baselines are
+scored in a worker beside the runs, as ``rlbam study`` does (an older runner: after them), and
+the report's modules load during the runs. ``benchmarks/study_command.py`` times the command itself,
+start to exit.
 
 Where the time goes (issue 23): the workers' CPU by part (start-up: a worker's imports before
 its first job; pools: the training scene pools; DQL training; tabular training; evaluation),
