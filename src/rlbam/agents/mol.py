@@ -65,9 +65,13 @@ class MOLAgent(TabularAgent):
     def __init__(self, config: MOLConfig | None = None) -> None:
         super().__init__(config)
         self.weights = np.asarray(self.config.weights, dtype=np.float64)
+        # every unseen state's scalarised Q (most states a greedy evaluation meets): computed once
+        self._default_scalar = self.scalarise(self._default)
+        self._default_scalar.flags.writeable = False
 
     def scalar_q(self, key: int) -> np.ndarray:
-        return self.scalarise(self.row(key))
+        row = self.table.get(key)
+        return self._default_scalar.copy() if row is None else self.scalarise(row)
 
     def scalarise(self, q: np.ndarray) -> np.ndarray:
         """w . Q(s, a) for each action of the (8, 6) vector Q: elementwise products summed in

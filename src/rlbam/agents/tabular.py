@@ -8,7 +8,10 @@ strings.
 Speed: ``scene_key`` walks six slots in Python. The scene is fixed during an episode and
 only the gaze one-hot (the last 8 entries of the observation) changes, so the scene part is
 keyed by its bytes in a cache and ``scene_key`` runs once per distinct scene; the whole
-observation's key is cached too (training keys each observation three times).
+observation's key is cached too (training keys each observation three times). A key is a
+function of the observation's bytes alone, so the caches are the process's, shared by every
+agent (a study's worker scores every run on the same test, stress and draw states): an
+observation that differs in any bit is another entry, so a cached key is never stale.
 
 Ties between equal Q-values break uniformly at random with the agent's own seeded
 generator, never towards the lowest index (docs/design.md#tabular-key): on a fresh table every action is
@@ -17,6 +20,7 @@ equally likely, so no target is favoured by its position in ``TARGETS``.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict
 from typing import Any, ClassVar
 
@@ -29,6 +33,32 @@ from rlbam.world.observation import GAZE_OFFSET, scene_key
 from rlbam.world.scene import N_ACTIONS
 
 _SCENE_CACHE_MAX = 200_000  # distinct scenes cached before the cache is cleared (memory bound)
+
+# The process's keys (see the module docstring): float32 bytes of the scene part / of the whole
+# observation -> key. Cleared together when the scenes reach _SCENE_CACHE_MAX (memory bound).
+_SCENE_KEYS: dict[bytes, int] = {}
+_KEYS: dict[bytes, int] = {}  # at most N_ACTIONS per cached scene
+
+
+def _new_key(obs: np.ndarray, whole: bytes) -> int:
+    """The tabular key of float32 ``obs`` (bytes ``whole``), not cached yet; cached now."""
+    if len(_KEYS) >= N_ACTIONS * _SCENE_CACHE_MAX:
+        _KEYS.clear()
+    scene_bytes = obs[:GAZE_OFFSET].tobytes()
+    skey = _SCENE_KEYS.get(scene_bytes)
+    if skey is None:
+        if len(_SCENE_KEYS) >= _SCENE_CACHE_MAX:
+            _SCENE_KEYS.clear()
+            _KEYS.clear()
+        skey = _SCENE_KEYS[scene_bytes] = scene_key(obs)
+    key = _KEYS[whole] = skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
+    return key
+
+
+def clear_key_cache() -> None:
+    """Forget the process's cached keys (they are never stale; this frees their memory)."""
+    _SCENE_KEYS.clear()
+    _KEYS.clear()
 
 
 def validate_common(config: Any) -> None:
@@ -60,28 +90,14 @@ class TabularAgent(Checkpointed):
         # A read-only row for unseen states, so reading never grows the table.
         self._default = np.full(self.row_shape, self.config.init_q, dtype=np.float64)
         self._default.flags.writeable = False
-        self._scene_keys: dict[bytes, int] = {}
-        self._keys: dict[bytes, int] = {}  # whole observation -> key (at most 8 per cached scene)
 
     # -- keys and rows ---------------------------------------------------------------------
     def key(self, obs: np.ndarray) -> int:
         """The tabular key (docs/design.md#tabular-key) of ``obs`` (equal to ``features.tabular_key(obs)``), cached by scene."""
         obs = np.asarray(obs, dtype=np.float32)
         whole = obs.tobytes()  # training keys each observation 3 times (select, observe twice)
-        key = self._keys.get(whole)
-        if key is not None:
-            return key
-        if len(self._keys) >= N_ACTIONS * _SCENE_CACHE_MAX:
-            self._keys.clear()
-        scene_bytes = obs[:GAZE_OFFSET].tobytes()
-        skey = self._scene_keys.get(scene_bytes)
-        if skey is None:
-            if len(self._scene_keys) >= _SCENE_CACHE_MAX:
-                self._scene_keys.clear()
-                self._keys.clear()
-            skey = self._scene_keys[scene_bytes] = scene_key(obs)
-        key = self._keys[whole] = skey * N_ACTIONS + int(obs[GAZE_OFFSET:].argmax())  # the method: np.argmax() costs 4x its call overhead here
-        return key
+        key = _KEYS.get(whole)
+        return key if key is not None else _new_key(obs, whole)
 
     def row(self, key: int) -> np.ndarray:
         """The stored row of ``key`` for reading (the shared init row if unseen)."""
@@ -158,6 +174,16 @@ class TabularAgent(Checkpointed):
             raise ValueError(f"q: expected shape {(len(keys), *self.row_shape)} (got {rows.shape})")
         self.table = {k: rows[i].copy() for i, k in enumerate(keys)}
         self.rng.bit_generator.state = state["rng"]
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> TabularAgent:
+        """A deep copy (what ``evaluate_run`` scores): every attribute deep-copied, the table's
+        rows each by ``ndarray.copy`` (deepcopy's bookkeeping per row costs several times the copy)."""
+        new = object.__new__(type(self))
+        memo[id(self)] = new
+        for name, value in self.__dict__.items():
+            new.__dict__[name] = ({k: row.copy() for k, row in value.items()} if name == "table"
+                                  else copy.deepcopy(value, memo))
+        return new
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.config!r}, states={len(self)})"
