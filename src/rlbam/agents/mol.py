@@ -66,7 +66,7 @@ class MOLAgent(TabularAgent):
         super().__init__(config)
         self.weights = np.asarray(self.config.weights, dtype=np.float64)
         # every unseen state's scalarised Q (most states a greedy evaluation meets): computed once
-        self._default_scalar = self.scalarise(self._default)
+        self._default_scalar = self.scalarise(np.full(self.row_shape, self.config.init_q, dtype=np.float64))
         self._default_scalar.flags.writeable = False
 
     def scalar_q(self, key: int) -> np.ndarray:

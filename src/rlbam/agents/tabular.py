@@ -55,6 +55,11 @@ def _new_key(obs: np.ndarray, whole: bytes) -> int:
     return key
 
 
+def key_cache_size() -> tuple[int, int]:
+    """How many scenes and whole observations the process's key cache holds."""
+    return len(_SCENE_KEYS), len(_KEYS)
+
+
 def clear_key_cache() -> None:
     """Forget the process's cached keys (they are never stale; this frees their memory)."""
     _SCENE_KEYS.clear()

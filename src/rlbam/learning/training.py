@@ -506,10 +506,9 @@ def _train_tabular(configs: list[TrainConfig], indices: list[int],
 def evaluate_run(result: TrainResult, iterations: int = TRAIN_ITERATIONS, seed: int | None = None,
                  heldout: int = 0, stress: bool = True, draws: int = 0) -> Evaluation:
     """Score the trained agent greedily on the test set (``iterations`` passes), the stress set
-    (``stress``), the first ``draws`` K draws of 51 and ``heldout`` fresh simulator scenes;
-    stored in the result (with its time).
-
-    A copy of the agent is scored, so the agent (and its checkpoint) stay as training left them.
+    (``stress``), the first ``draws`` K draws of 51 and ``heldout`` fresh simulator scenes; stored
+    in the result (with its time). A deep copy of the agent is scored (a tabular one's: its table
+    row by row, ``TabularAgent.__deepcopy__``), so the agent and its checkpoint stay as trained.
     """
     from rlbam.learning.evaluation import evaluate_run_config
 
