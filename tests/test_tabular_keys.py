@@ -131,3 +131,11 @@ def test_mol_unseen_scalar_q_is_scalarise_of_init(env):
     assert agent.q_values(obs).tobytes() == want.tobytes()
     agent.table[agent.key(obs)] = np.arange(48.0).reshape(8, 6)
     assert agent.q_values(obs).tobytes() == agent.scalarise(np.arange(48.0).reshape(8, 6)).tobytes()
+
+
+def test_deep_copy_keeps_shared_references(env):
+    agent = trained(VQLAgent(), env)
+    k = next(iter(agent.table))
+    twin, table, row = copy.deepcopy([agent, agent.table, agent.table[k]])
+    assert table is twin.table and row is twin.table[k] and table is not agent.table
+    assert copy.deepcopy(agent, {}).table.keys() == agent.table.keys()

@@ -186,8 +186,14 @@ class TabularAgent(Checkpointed):
         new = object.__new__(type(self))
         memo[id(self)] = new
         for name, value in self.__dict__.items():
-            new.__dict__[name] = ({k: row.copy() for k, row in value.items()} if name == "table"
-                                  else copy.deepcopy(value, memo))
+            if name == "table" and type(value) is dict and id(value) not in memo:
+                table = memo[id(value)] = {}  # in the memo as deepcopy would put it (shared references stay shared)
+                for k, row in value.items():
+                    found = memo.get(id(row))
+                    table[k] = found if found is not None else memo.setdefault(id(row), row.copy())
+                new.__dict__[name] = table
+            else:
+                new.__dict__[name] = copy.deepcopy(value, memo)
         return new
 
     def __repr__(self) -> str:
