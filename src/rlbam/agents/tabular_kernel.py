@@ -118,7 +118,7 @@ def random(gen: np.ndarray) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def integers(gen: np.ndarray, n: int) -> np.int64:
+def integers(gen: np.ndarray, n: int | np.int64) -> np.int64:
     """``Generator.integers(n)`` for ``1 <= n < 2**32``."""
     if n == 1:
         return np.int64(0)  # numpy draws nothing for a single value
@@ -179,8 +179,27 @@ def end_episode(xf: np.ndarray, xi: np.ndarray, pf: np.ndarray, pi: np.ndarray, 
         if xi[2] < window:
             xi[2] += 1
         if xi[2] == window:
-            xi[0] = tau_table[np.sort(lengths)[pi[3]]]
+            xi[0] = tau_table[kth_smallest(lengths, pi[3])]
     return resets
+
+
+@njit(cache=True, error_model="numpy")
+def kth_smallest(lengths: np.ndarray, k: int) -> int:
+    """``np.sort(lengths)[k]`` of non-negative episode lengths, by counting each length: the same
+    integer, without numba's compiled sort (over a second of the kernel's first compile)."""
+    top = 0
+    for n in lengths:
+        if n > top:
+            top = n
+    counts = np.zeros(top + 1, dtype=np.int64)
+    for n in lengths:
+        counts[n] += 1
+    seen = 0
+    for n in range(top + 1):
+        seen += counts[n]
+        if seen > k:
+            return n
+    return top
 
 
 @njit(cache=True, error_model="numpy")
@@ -198,7 +217,7 @@ def _greedy(q: np.ndarray, row: int, weights: np.ndarray, vector: bool, gen: np.
     for a in range(1, _N_ACTIONS):
         if values[a] > values[best]:
             best = a
-    n = 0
+    n = np.int64(0)  # not a literal 0 (integers' one specialisation is for an int64 n)
     for a in range(_N_ACTIONS):
         if values[a] == values[best]:
             n += 1
@@ -232,6 +251,7 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
     r = np.empty(_N_OBJECTIVES)
     target = np.empty(_N_OBJECTIVES)
     values = np.empty(_N_ACTIONS)
+    n_actions = np.int64(_N_ACTIONS)  # an int64, not the literal 8: integers compiles once, for every n
     while True:
         rec_epsilon[begun] = xf[0]  # begin_episode
         rec_tau[begun] = xi[0]
@@ -246,7 +266,7 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
         while True:
             here = slots[sc, gaze]
             if random(agent_gen) < xf[0]:
-                a = integers(agent_gen, _N_ACTIONS)
+                a = integers(agent_gen, n_actions)
             else:
                 a = _greedy(q, here, weights, vector, agent_gen, values)
             success = a == g
@@ -256,7 +276,9 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
             truncated = not success and steps >= t_max
             if here == 0:  # the state's first update: its row, at init_q
                 here = used
-                q[used] = q[0]
+                for b in range(q.shape[1]):  # q[used] = q[0], as a loop: a slice assignment compiles
+                    for i in range(q.shape[2]):  # numba's shape-mismatch message (its string code), ~2 s
+                        q[used, b, i] = q[0, b, i]
                 slots[sc, gaze] = used
                 order[used] = sc * _N_ACTIONS + gaze
                 used += 1
@@ -313,9 +335,9 @@ def train_run(agent_gen, env_gen, episodes, max_steps, first_trial, first_gaze,
         else:
             first = n_test > 0
         trial = integers(env_gen, n_test) if first else n_test + integers(env_gen, n_sim)
-        gaze = integers(env_gen, _N_ACTIONS)
+        gaze = integers(env_gen, n_actions)
     out[0], out[1], out[2], out[3] = begun, ended_count, total, used
 
 
 __all__ = ["EXPLORATION_FLOATS", "EXPLORATION_INTS", "GEN_FIELDS", "MODE_CODES", "OUT_FIELDS", "after_step", "begin_episode",
-           "end_episode", "integers", "next_raw", "pack_generator", "random", "train_run", "unpack_generator"]
+           "end_episode", "integers", "kth_smallest", "next_raw", "pack_generator", "random", "train_run", "unpack_generator"]
