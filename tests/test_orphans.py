@@ -78,3 +78,34 @@ def test_killing_the_driver_alone_leaves_no_worker_and_the_rerun_completes(tmp_p
     files = sorted(p.name for p in runs.glob("*.json"))
     assert len(files) == 6 == len({f.rsplit("-", 1)[0] for f in files})
     assert not list((tmp_path / "study").rglob(".*.part"))
+
+
+DRIVER_WITH_WARMUP = """
+import sys, time
+from rlbam.learning import kernels
+kernels.warm = lambda names: time.sleep(120)  # a warm-up that outlasts the test (a cold cache's compile)
+from rlbam.study.parallel import warm_kernels_in_background
+process = warm_kernels_in_background()
+print(process.pid if process is not None else 0, flush=True)
+time.sleep(120)
+"""
+
+
+def test_the_kernel_warm_up_of_rlbam_study_ends_with_its_driver():
+    driver = subprocess.Popen([sys.executable, "-c", DRIVER_WITH_WARMUP], stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    warm = 0
+    try:
+        assert driver.stdout is not None
+        warm = int(driver.stdout.readline())
+        if warm == 0:
+            pytest.skip("no fork here: rlbam study warms no kernels in the background")
+        assert wait_for(lambda: _alive(warm), 30)
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=30)
+        assert wait_for(lambda: not _alive(warm), 10), "the warm-up process outlived its driver by more than 10 s"
+    finally:
+        if warm and _alive(warm):
+            os.kill(warm, signal.SIGKILL)
+        if driver.poll() is None:
+            driver.kill()

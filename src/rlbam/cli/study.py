@@ -160,7 +160,7 @@ def study_command(
     from rich.progress import MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from rlbam.study.grid import build_config
-    from rlbam.study.parallel import exit_without_collecting, import_in_background
+    from rlbam.study.parallel import exit_without_collecting, import_in_background, warm_kernels_in_background
     from rlbam.study.runner import run_study
 
     exit_without_collecting()
@@ -181,6 +181,9 @@ def study_command(
                   f"{protocols}{sweep}), {config.episodes:,} episodes each, into {study_dir}")
     columns = (TextColumn("{task.description}"), bar_column(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
+    # numba's kernels compiled once, beside the workers' first jobs, on a study's first run after an install
+    if backend == "local":
+        warm_kernels_in_background()
     # the report's modules (matplotlib, scipy, statsmodels: about a second) load while the runs run
     loading = import_in_background("rlbam.study.report") if report else None
     with Progress(*columns, console=console) as bar:

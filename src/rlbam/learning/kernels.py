@@ -18,7 +18,7 @@ study's to say.
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -83,16 +83,25 @@ def warm(names: Iterable[str] | None = None) -> None:
         _WARMERS[name]()
 
 
-def warm_in_background(names: Iterable[str] | None = None) -> multiprocessing.process.BaseProcess | None:
+def _warm_after(before: Callable[[], None] | None, names: tuple[str, ...]) -> None:
+    if before is not None:
+        before()
+    warm(names)
+
+
+def warm_in_background(names: Iterable[str] | None = None,
+                       before: Callable[[], None] | None = None) -> multiprocessing.process.BaseProcess | None:
     """:func:`warm` in a forked daemon process (started, not joined; the caller may ``join`` it);
-    None where processes cannot be forked (spawning one would cost as much as it saves)."""
+    None where processes cannot be forked (spawning one would cost as much as it saves).
+    ``before``: called first in that process (``rlbam study`` makes it end with its driver)."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return None
     chosen = KERNELS if names is None else tuple(names)
     unknown = sorted(set(chosen) - set(KERNELS))
     if unknown:
         raise ValueError(f"warm_in_background: unknown kernels {unknown} (known: {list(KERNELS)})")
-    process = multiprocessing.get_context("fork").Process(target=warm, args=(chosen,), name="rlbam-warm", daemon=True)
+    process = multiprocessing.get_context("fork").Process(target=_warm_after, args=(before, chosen), name="rlbam-warm",
+                                                          daemon=True)
     process.start()
     return process
 

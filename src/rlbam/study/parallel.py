@@ -20,6 +20,7 @@ dies (:func:`rlbam.study.orphans.watch_parent`).
 from __future__ import annotations
 
 import atexit
+import functools
 import gc
 import importlib
 import multiprocessing
@@ -123,6 +124,19 @@ def import_in_background(module: str) -> threading.Thread:
     return thread
 
 
+def warm_kernels_in_background() -> multiprocessing.process.BaseProcess | None:
+    """Compile (cold cache) or load (warm cache) numba's tabular and walk kernels in a forked
+    daemon process while the study's workers train their DQL jobs, so that they find the kernels
+    in numba's cache when they reach their tabular runs and evaluations instead of each compiling
+    them (:func:`rlbam.learning.kernels.warm_in_background`; docs/design.md#compiled-kernels-the-first-run).
+    The process ends with this one, as a worker does (docs/design.md#no-orphan-workers). Call it
+    before any thread starts (a fork copies no thread but its own). None where this process cannot fork."""
+    from rlbam.learning.kernels import warm_in_background
+    from rlbam.study.orphans import watch_parent
+
+    return warm_in_background(before=functools.partial(watch_parent, os.getpid())) if can_fork() else None
+
+
 def _timed(fn: Callable[..., T], args: tuple) -> tuple[T, float]:
     start = time.process_time()
     value = fn(*args)
@@ -139,4 +153,5 @@ def _finish(done: Future, cpu: dict[str, float], kind: str, get: Callable[..., t
     done.set_result(value)
 
 
-__all__ = ["ReportJobs", "available_cores", "can_fork", "exit_without_collecting", "import_in_background"]
+__all__ = ["ReportJobs", "available_cores", "can_fork", "exit_without_collecting", "import_in_background",
+           "warm_kernels_in_background"]
