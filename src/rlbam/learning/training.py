@@ -381,17 +381,20 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             next_obs, rewards, terminated, truncated = cast(Any, zip(*map(_Run.step, live, actions)))  # or arrays
             if stacked:
                 next_obs = np.stack(next_obs)
+            # the rows to look at: all when an episode ended, or a run may hit max_steps
+            told: Any = range(len(live)) if any(terminated) or any(truncated) or limited else ()
         else:
             next_obs, rewards, terminated, truncated = rows.step(actions)
-            for row, run in ((row, live[row]) for row in rows.told(terminated, truncated).tolist()):
+            told = rows.told(terminated, truncated).tolist()  # every row that may have ended is told
+            for row, run in ((row, live[row]) for row in told):
                 run._ep_steps, run.total_steps, run._ep_return = rows.counts(row)
                 run.exploration.after_step(run._ep_steps, bool(terminated[row]))
         batch.observe(obs, actions, rewards, next_obs, terminated)
         finished_rows = []
-        if any(terminated) or any(truncated) or limited:  # an episode ended, or a run may hit max_steps
+        if told:
             if not stacked:
                 next_obs = list(next_obs)  # a new episode's first observation replaces its row
-            for row, run in enumerate(live):
+            for row, run in ((row, live[row]) for row in told):
                 if terminated[row] or truncated[row]:
                     batch.end_episode(row)
                     run.end(bool(terminated[row]))

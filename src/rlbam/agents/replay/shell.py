@@ -61,9 +61,10 @@ class Core:
         if greedy_rows:
             q = self.learner.q(np.asarray(obs, dtype=self.replay.dtype)[:, None, :])[:, 0]
             best = q.argmax(axis=1)
-            tied = np.count_nonzero(q == q[np.arange(self.R), best][:, None], axis=1) > 1
+            tied = (np.count_nonzero(q == q[np.arange(self.R), best][:, None], axis=1) > 1).tolist()
+            best_actions = best.tolist()  # Python ints, read once
             for r in greedy_rows:
-                actions[r] = self.greedy(r, q[r]) if tied[r] else int(best[r])
+                actions[r] = self.greedy(r, q[r]) if tied[r] else best_actions[r]
         return actions
 
     def observe(self, obs: np.ndarray, actions: Any, rewards: Any, next_obs: np.ndarray, dones: Any) -> bool:
