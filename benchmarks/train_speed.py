@@ -30,7 +30,8 @@ run, and their ratio: how far from the hardware the learner is.
 
 With ``--previous SRC`` (the ``src/`` of another checkout, e.g. ``git worktree add /tmp/old
 HEAD~1``), (b) and (c) are also run on that code, in the same run, and the ratio of this code's
-CPU rates to the previous code's is printed.
+CPU rates to the previous code's is printed; ``--repeat N`` runs both N times, alternately, and
+keeps each one's least CPU time (on a shared machine other processes only ever slow a run down).
 """
 
 from __future__ import annotations
@@ -199,6 +200,9 @@ def main() -> None:
     parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     parser.add_argument("--previous", metavar="SRC",
                         help="the src/ directory of another checkout: run (b) and (c) on it too, and print the ratios")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="with --previous: run this code's and the previous code's (b) and (c) alternately N "
+                             "times and keep each one's least CPU time (a shared machine's load only slows a run)")
     parser.add_argument("--stage", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
@@ -235,6 +239,14 @@ def main() -> None:
         if args.seeds > 1:
             rows[f"(c) previous code, {args.seeds} runs batched"] = _run_stage(
                 ["ours", str(args.steps), str(args.seeds), "numpy"], args.previous)
+        for _ in range(args.repeat - 1):  # alternately, each keeping its least CPU time
+            for name, runs, src in (("(b) rlbam DQL, 1 run, numpy", 1, None), ("(b) previous code, 1 run, numpy", 1, args.previous),
+                                    (f"(c) rlbam DQL, {args.seeds} runs batched", args.seeds, None),
+                                    (f"(c) previous code, {args.seeds} runs batched", args.seeds, args.previous)):
+                if name in rows:
+                    again = _run_stage(["ours", str(args.steps), str(runs), "numpy"], src)
+                    if again["cpu_s"] < rows[name]["cpu_s"]:
+                        rows[name] = again
 
     base = rows.get("(a) stable-baselines3 DQN")
     order = sorted(rows, key=lambda k: (k[:3], "torch" in k, "previous" in k))
