@@ -75,7 +75,8 @@ def stage_ours(steps: int, seeds: int, backend: str) -> dict:
 
     limit_threads(1)
     configs = [_train_config(steps, s, backend) for s in range(seeds)]
-    make_env(configs[0])  # build the scene pools outside the timing
+    for config in configs:  # build every seed's scene pool outside the timing (each seed has its own)
+        make_env(config)
     wall, cpu = time.perf_counter(), time.process_time()
     if seeds == 1:
         results = [train(configs[0])]
