@@ -32,6 +32,8 @@ With ``--previous SRC`` (the ``src/`` of another checkout, e.g. ``git worktree a
 HEAD~1``), (b) and (c) are also run on that code, in the same run, and the ratio of this code's
 CPU rates to the previous code's is printed; ``--repeat N`` runs both N times, alternately, and
 keeps each one's least CPU time (on a shared machine other processes only ever slow a run down).
+``--paper-job eps`` (or ``hab``) times instead what a paper study's worker trains, its 9 DQL runs
+of one mode at 10,000 episodes (the study's configs), on both codes.
 """
 
 from __future__ import annotations
@@ -96,6 +98,25 @@ def stage_ours(steps: int, seeds: int, backend: str) -> dict:
         "warmup": first.config.agent.warmup_steps,
         "target_every_episodes": first.config.agent.target_every_episodes,
     }
+
+
+def stage_paper_job(mode: str) -> dict:
+    """What a paper-scale study's worker trains: its 9 DQL runs of one mode (10,000 episodes
+    each, the study's own configs), in lockstep; every seed's pool built outside the timing."""
+    from rlbam.agents.replay import limit_threads
+    from rlbam.learning.train_config import TrainConfig
+    from rlbam.learning.training import make_env, train_many
+    from rlbam.study.grid import build_config
+
+    limit_threads(1)
+    specs = [s for s in build_config("paper").specs() if s.method == "dql" and s.mode == mode]
+    configs = [TrainConfig.from_dict(s.config["train"]) for s in specs]
+    for config in configs:
+        make_env(config)
+    wall, cpu = time.perf_counter(), time.process_time()
+    results = train_many(configs)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {"steps": sum(r.training.steps_total for r in results), "runs": len(results), "wall_s": wall, "cpu_s": cpu}
 
 
 def stage_sb3(steps: int, warmup: int, target_interval: int, exploration_fraction: float) -> dict:
@@ -204,6 +225,9 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1,
                         help="with --previous: run this code's and the previous code's (b) and (c) alternately N "
                              "times and keep each one's least CPU time (a shared machine's load only slows a run)")
+    parser.add_argument("--paper-job", metavar="MODE",
+                        help="instead: time what a paper study's worker trains, its 9 DQL runs of MODE (eps or hab) "
+                             "at 10,000 episodes, on this code and (with --previous) the previous code, alternately")
     parser.add_argument("--stage", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
@@ -211,6 +235,8 @@ def main() -> None:
         kind = args.stage[0]
         if kind == "ours":
             result = stage_ours(int(args.stage[1]), int(args.stage[2]), args.stage[3])
+        elif kind == "paper":
+            result = stage_paper_job(args.stage[1])
         elif kind == "matmul":
             result = stage_matmul(int(args.stage[1]))
         else:
@@ -218,6 +244,9 @@ def main() -> None:
         print(json.dumps(result))
         return
 
+    if args.paper_job:
+        _paper_job(args.paper_job, args.previous, args.repeat)
+        return
     if args.steps < 1 or args.seeds < 1:
         parser.error(f"--steps and --seeds must be >= 1 (got {args.steps}, {args.seeds})")
     print(f"training speed on GazeEnv('mix'), {args.steps} env steps per run, one thread "
@@ -276,6 +305,25 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"steps": args.steps, "seeds": args.seeds, "results": rows, "flops": machine}, handle, indent=2)
+
+
+def _paper_job(mode: str, previous: str | None, repeat: int) -> None:
+    print(f"a paper study worker's DQL job: 9 DQL-{mode.upper()} runs x 10,000 episodes in lockstep "
+          f"(load {os.getloadavg()[0]:.2f}); least CPU time of {repeat}", flush=True)
+    best: dict[str, dict] = {}
+    for _ in range(repeat):
+        for name, src in (("this code", None), ("previous code", previous)):
+            if name == "previous code" and previous is None:
+                continue
+            r = _run_stage(["paper", mode], src)
+            if name not in best or r["cpu_s"] < best[name]["cpu_s"]:
+                best[name] = r
+    for name, r in best.items():
+        print(f"{name:14s} {r['steps']:8d} env steps  CPU {r['cpu_s']:6.1f} s ({r['steps'] / r['cpu_s']:6.0f} steps/s)  "
+              f"wall {r['wall_s']:6.1f} s")
+    if len(best) == 2:
+        now, before = best["this code"]["cpu_s"], best["previous code"]["cpu_s"]
+        print(f"this code / previous code: {now / before:.2f}x the CPU time ({1 - now / before:.0%} less)")
 
 
 def _flop_rates(rows: dict[str, dict], seeds: int) -> dict:
