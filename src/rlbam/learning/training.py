@@ -42,8 +42,6 @@ from __future__ import annotations
 import copy
 import math
 import operator
-import resource
-import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -60,7 +58,7 @@ from rlbam.envs import GazeEnv, scalar_reward
 from rlbam.envs.gaze import GazeRows
 from rlbam.world.training_distribution import pool_states
 from rlbam.learning.exploration import make_exploration
-from rlbam.reporting.provenance import run_provenance
+from rlbam.reporting.provenance import peak_memory_mb, run_provenance
 from rlbam.files.run_record import Evaluation, RunRecord, Timing, TrainingRecord
 from rlbam.files.run_store import RunSpec, RunStore
 from rlbam.learning.train_config import PROTOCOLS, TrainConfig
@@ -111,12 +109,6 @@ class TrainResult:
         return RunRecord(name=spec.name, hash=spec.hash, method=spec.method, mode=spec.mode, seed=spec.seed,
                          protocol=spec.protocol, variant=spec.variant, config=spec.config, training=self.training,
                          timing=self.timing, evaluation=self.evaluation, provenance=run_provenance())
-
-
-def peak_memory_mb() -> float:
-    """Peak resident memory of this process so far (ru_maxrss), in MB."""
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0
 
 
 # ------------------------------------------------------------------------------------------

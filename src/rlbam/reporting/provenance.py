@@ -7,7 +7,9 @@ from __future__ import annotations
 import functools
 import os
 import platform
+import resource
 import subprocess
+import sys
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -100,3 +102,9 @@ def describe_numerics(numerics: dict[str, Any]) -> str:
         parts.append(f"torch {numerics['torch']}")
     text = ", ".join(parts)
     return text + (f", on {numerics['cpu']}" if numerics.get("cpu") else "")
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far (ru_maxrss), in MB (a run's ``timing``)."""
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return rss / (1024.0 * 1024.0) if sys.platform == "darwin" else rss / 1024.0
