@@ -146,21 +146,7 @@ def reference_update(lr: NumpyLearner, X, A, Rw, Xn, D) -> None:
     h2 = h1 @ W2
     h2 += b2[:, None]
     np.maximum(h2, 0, out=h2)
-    q = h2 @ W3
-    q += b3[:, None]
-    ri, bi = np.arange(R)[:, None], np.arange(B)[None, :]
-    diff = q[ri, bi, A]
-    diff -= y
-    if cfg.loss == "huber":
-        g = np.clip(diff, -cfg.huber_delta, cfg.huber_delta, out=diff)
-        if cfg.huber_delta != 1.0:
-            g /= dt(cfg.huber_delta)
-    else:
-        g = diff
-        g *= dt(2.0)
-    g *= dt(1.0 / B)
-    dq = np.zeros_like(q)
-    dq[ri, bi, A] = g
+    dq = td_grad_reference(h2 @ W3, b3, A, y, cfg.loss, cfg.huber_delta, B)  # tested alone above
     ones = np.ones((R, 1, B), dtype=lr.dtype)
     np.matmul(h2.transpose(0, 2, 1), dq, out=gW3)
     np.matmul(ones, dq, out=gb3[:, None])

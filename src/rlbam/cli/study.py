@@ -131,7 +131,7 @@ def _profile_option_data(data):
 
 @app.command("study")
 def study_command(
-    scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about a minute)."),
+    scale: str = typer.Option("paper", "--scale", help="paper: 3 methods x 2 modes x 9 seeds, 10,000 episodes, 51 x 20 test episodes (the paper's study); quick: every cell, 3 seeds, fewer episodes (about 10 s on 2 cores)."),
     config_file: Path | None = typer.Option(None, "--config", metavar="STUDY.toml", help="A TOML file with any study, env, exploration or learner setting (see rlbam.study.grid); flags win over it."),
     protocol: str | None = typer.Option(None, "--protocol", help="Comma-separated study protocols, each the whole grid: held-out (the default: training on simulator scenes only, never on a test state) and/or seen (half the training episodes are the test states, for comparison). With both, the report adds a protocol sensitivity section (docs/design.md#study-protocols)."),
     methods: str | None = typer.Option(None, "--methods", help="Comma-separated subset of dql,vql,mol."),
