@@ -93,6 +93,13 @@ def test_generalisation_is_scored_on_fresh_scenes_with_somebody_present():
     assert sum(v["episodes"] for v in gen["by_persons"].values()) == gen["episodes"]
 
 
+def test_too_few_fresh_scenes_for_anybody_to_be_in_them_is_an_error_naming_heldout():
+    # seed 0's first 10 simulator frames are empty rooms: nothing to score generalisation on
+    with pytest.raises(ValueError, match=r"heldout: the 5 fresh simulator frames of seed 0 hold no scene with a person"):
+        evaluate(RuleBasedController(), iterations=1, seed=0, heldout=5)
+    assert evaluate(RuleBasedController(), iterations=1, seed=1, heldout=5)["generalisation"]["episodes"] == 5
+
+
 def test_recurring_observations_reuse_their_q_values_and_change_no_number():
     """play() computes each distinct observation's Q once per episode; a readable reference that
     asks every step gives the same episodes, on the stress set where many episodes are stuck."""

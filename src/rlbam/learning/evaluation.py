@@ -68,6 +68,9 @@ def run_heldout_episodes(
     paper = isinstance(profile, str) and profile == "paper"
     env = own_env("heldout", scenes, seed) if paper else GazeEnv("heldout", sim_frames=scenes, sim_seed=seed,
                                                                   profile=profile)
+    if not env.trials:  # a short stream can begin with empty rooms only (seed 0's first 10 frames are)
+        raise ValueError(f"heldout: the {scenes} fresh simulator frames of seed {seed} hold no scene with a person, and "
+                         "generalisation is scored on scenes with somebody in them; ask for more (20 or more) or 0 for none")
     labels = [Label(f"heldout-{k}", person_bucket(len(t.scene.persons)), "-") for k, t in enumerate(env.trials)]
     return run_episodes(policy, env, labels, seed=seed, cache=cache, progress=progress)
 
