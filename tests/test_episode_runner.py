@@ -158,7 +158,6 @@ def test_compiled_walks_draw_as_the_generator_across_blocks():
     """Walks that draw more than a block of raw outputs, from a generator holding a 32-bit half:
     the same draws and the same final state as greedy_random_ties drawing alone."""
     from rlbam.agents.vql import VQLAgent, VQLConfig
-    from rlbam.learning.walk_tables import BLOCK
 
     env_a, env_b = GazeEnv("stress"), GazeEnv("stress")
     fast, slow = VQLAgent(VQLConfig(seed=3)), VQLAgent(VQLConfig(seed=3))  # unseen: every decision a tie of 8
@@ -166,7 +165,7 @@ def test_compiled_walks_draw_as_the_generator_across_blocks():
         agent.rng.integers(3)  # leaves the high half of an output for the next integers
     labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
     episodes = run_episodes(fast, env_a, labels, passes=40, seed=1)
-    assert sum(e.steps for e in episodes) > 3 * BLOCK  # a draw a step, two draws an output: a refill or more
+    assert sum(e.steps for e in episodes) > 3 * 4096  # a draw a step: thousands of outputs, halves kept between
     got = [(e.goal, e.initial_gaze, e.first_action, e.success, e.steps, e.ret, e.confidence, e.margin, e.certainty)
            for e in episodes]
     assert got == reference_run(slow, env_b, 40, 1)

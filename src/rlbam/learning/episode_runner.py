@@ -24,7 +24,7 @@ import numpy as np
 from rlbam.agents.confidence import decision_confidence
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
-from rlbam.learning.walk_tables import DecisionArrays, RawDraws, kept_rewards, tie_generator
+from rlbam.learning.walk_tables import DecisionArrays, kept_rewards, tie_generator
 
 #: The longest episode the compiled walks play (their confidence means are numpy's pairwise
 #: sums up to this many values, mean_as_numpy's; a longer t_max plays in Python).
@@ -431,12 +431,12 @@ class _CompiledRun:
             if not expanded[r * n + g]:
                 self.expand(r, g)
         # numba's start-up (~0.6 s, once a process) is paid by the processes that score a policy
+        from rlbam.agents.tabular_kernel import pack_generator, unpack_generator
         from rlbam.learning import walk_kernel
 
         row_goal = np.array([info[0].goal for info in self.info], dtype=np.int64)
-        draws = RawDraws(self.rng) if self.rng is not None else None
-        st = draws.st if draws is not None else np.zeros(3, dtype=np.int64)
-        half = draws.half if draws is not None else np.zeros(1, dtype=np.uint64)
+        gen = pack_generator(self.rng) if self.rng is not None else np.zeros(6, dtype=np.uint64)
+        gen0, st = np.zeros_like(gen), np.zeros(1, dtype=np.int64)
         out = np.zeros((E, 7), dtype=np.float64)
         stats = np.zeros((3, t_max), dtype=np.float64)
         step_key = np.zeros(E * t_max, dtype=np.int64)
@@ -448,13 +448,10 @@ class _CompiledRun:
                 a.commit()
                 status, e, r, g = walk_kernel.play_walks(
                     e, ep_row, ep_gaze, row_goal, self.walk, a.tied, a.action, a.n_ties, a.ties, a.p, a.margin,
-                    a.cert, t_max, draws is not None, draws.block if draws is not None else np.zeros(0, np.uint64),
-                    st, half, out, stats, step_key)
+                    a.cert, t_max, self.rng is not None, gen, gen0, st, out, stats, step_key)
                 if status == walk_kernel.DONE:
                     break
-                if status == walk_kernel.NEED_DRAWS and draws is not None:
-                    draws.refill()
-                elif status == walk_kernel.NEED_DECISION:
+                if status == walk_kernel.NEED_DECISION:
                     self.expand(r, g)
                 else:  # a tie greedy draws in Python: this episode is the Python walk's
                     trial, base, walk, _ = self.info[int(ep_row[e])]
@@ -462,9 +459,9 @@ class _CompiledRun:
                     in_python[e] = (first, success, steps, ret, *(mean_as_numpy(col) for col in zip(*scores)))
                     e += 1
         finally:
-            if draws is not None:
-                draws.sync()
-        rets = self.returns(out, int(st[2]), step_key)
+            if self.rng is not None:
+                unpack_generator(gen, self.rng)  # the state the draws leave it in
+        rets = self.returns(out, int(st[0]), step_key)
         firsts, steps_of = out[:, 0].astype(np.int64).tolist(), out[:, 2].astype(np.int64).tolist()
         successes, rest = (out[:, 1] == 1.0).tolist(), out[:, 4:].tolist()
         for e, (label, goal, initial, first, success, steps, ret, (conf, margin, cert)) in enumerate(zip(

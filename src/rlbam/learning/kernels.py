@@ -61,11 +61,11 @@ def _warm_walks() -> None:
     walk[0, 1] = 0
     ints = [np.zeros(1, dtype=np.int64) for _ in range(4)]
     ep_gaze = np.ones(1, dtype=np.int64)
-    st, half = np.zeros(3, dtype=np.int64), np.zeros(1, dtype=np.uint64)
+    gen = np.zeros(6, dtype=np.uint64)
     walk_kernel.play_walks(
         0, ints[0], ep_gaze, ints[1], walk, np.zeros(1, dtype=bool), ints[2], ints[3],
         np.zeros((1, n), dtype=np.int64), np.zeros((1, n)), np.zeros(1), np.zeros(1), 5, True,
-        np.zeros(4, dtype=np.uint64), st, half, np.zeros((1, 7)), np.zeros((3, 5)), np.zeros(5, dtype=np.int64))
+        gen, np.zeros_like(gen), np.zeros(1, dtype=np.int64), np.zeros((1, 7)), np.zeros((3, 5)), np.zeros(5, dtype=np.int64))
     walk_kernel.sum_returns(np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.ones(1), np.zeros(1))
 
 

@@ -11,9 +11,9 @@ actually taken, as before).
 
 A tie is drawn here only for a policy whose ``greedy`` is
 :func:`~rlbam.agents.policy.greedy_random_ties` on a PCG64 generator it names: the draw is
-numpy's ``Generator.integers(n)`` computed from the generator's raw outputs by numpy's own
-algorithm (:class:`RawDraws`), the same numbers, and the generator is handed back in the state
-those draws leave it in. Any other tie stops the call, and Python plays that episode.
+numpy's ``Generator.integers(n)``, drawn by the tabular kernel's compiled PCG64
+(:func:`rlbam.agents.tabular_kernel.integers` on the generator's packed state), the same numbers,
+and the generator is handed back in the state those draws leave it in. Any other tie stops the call, and Python plays that episode.
 
 Everything is compiled without fast-math: each float operation is the Python walk's, in its
 order (the confidence means are :func:`~rlbam.learning.episode_runner.mean_as_numpy`'s sums).
@@ -24,7 +24,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-DONE, NEED_DECISION, NEED_DRAWS, PYTHON_TIE = 0, 1, 2, 3
+from rlbam.agents.tabular_kernel import integers
+
+DONE, NEED_DECISION, PYTHON_TIE = 0, 1, 3
 
 
 @numba.njit(cache=True)
@@ -54,56 +56,20 @@ def _mean(values: np.ndarray, n: int) -> float:  # pragma: no cover - compiled (
 
 
 @numba.njit(cache=True)
-def _uint32(block: np.ndarray, st: np.ndarray, half: np.ndarray) -> np.int64:  # pragma: no cover - compiled
-    """PCG64's next_uint32: the kept high half of the last output, else the low half of a fresh
-    one (keeping its high half); -1 when the block is used up."""
-    if st[1] != 0:
-        st[1] = 0
-        return np.int64(half[0])
-    if st[0] >= block.size:
-        return np.int64(-1)
-    raw = block[st[0]]
-    st[0] += 1
-    half[0] = raw >> np.uint64(32)
-    st[1] = 1
-    return np.int64(raw & np.uint64(0xFFFFFFFF))
-
-
-@numba.njit(cache=True)
-def _integers(n: int, block: np.ndarray, st: np.ndarray, half: np.ndarray) -> np.int64:  # pragma: no cover
-    """Generator.integers(n) for 2 <= n < 2**32: Lemire's multiply-shift with numpy's rejection
-    (numpy's buffered_bounded_lemire_uint32); -1 when the block is used up."""
-    excl = np.uint64(n)
-    x = _uint32(block, st, half)
-    if x < 0:
-        return np.int64(-1)
-    m = np.uint64(x) * excl
-    leftover = m & np.uint64(0xFFFFFFFF)
-    if leftover < excl:
-        threshold = (np.uint64(0xFFFFFFFF) - (excl - np.uint64(1))) % excl
-        while leftover < threshold:
-            x = _uint32(block, st, half)
-            if x < 0:
-                return np.int64(-1)
-            m = np.uint64(x) * excl
-            leftover = m & np.uint64(0xFFFFFFFF)
-    return np.int64(m >> np.uint64(32))
-
-
-@numba.njit(cache=True)
 def play_walks(e0: int, ep_row: np.ndarray, ep_gaze: np.ndarray, row_goal: np.ndarray, walk: np.ndarray,
                tied: np.ndarray, action: np.ndarray, n_ties: np.ndarray, ties: np.ndarray, p: np.ndarray,
-               margin: np.ndarray, cert: np.ndarray, t_max: int, can_draw: bool, block: np.ndarray,
-               st: np.ndarray, half: np.ndarray, out: np.ndarray, stats: np.ndarray,
+               margin: np.ndarray, cert: np.ndarray, t_max: int, can_draw: bool, gen: np.ndarray,
+               gen0: np.ndarray, st: np.ndarray, out: np.ndarray, stats: np.ndarray,
                step_key: np.ndarray) -> tuple[int, int, int, int]:  # pragma: no cover - compiled
     """Play episodes ``e0, e0 + 1, ...`` (row ``ep_row[e]`` from gaze ``ep_gaze[e]``) until done or
     until one needs Python: (status, episode, row, gaze).
 
     ``walk[r, g]``: the decision at gaze ``g`` of row ``r`` (-1: not computed yet); a decision
     ``d`` is ``tied[d]``, ``action[d]`` (untied), ``ties[d, :n_ties[d]]`` (tied: the maximising
-    actions in order), ``p[d, a]``, ``margin[d]``, ``cert[d]`` (its confidences). ``st``:
-    (raw outputs used, has a kept 32-bit half, steps recorded); ``half``: the kept half. A stop
-    leaves them as at the stopped episode's start, which is played again from there.
+    actions in order), ``p[d, a]``, ``margin[d]``, ``cert[d]`` (its confidences). ``gen``: the
+    tie generator's packed state (:func:`~rlbam.agents.tabular_kernel.pack_generator`; ``gen0``
+    scratch of its size); ``st[0]``: steps recorded. A stop leaves both as at the stopped
+    episode's start, which is played again from there.
     ``out[e]``: first action, success, steps, step offset, confidence, margin, certainty means;
     ``step_key``: each step's ``(row * n + gaze) * n + action``.
     """
@@ -111,7 +77,8 @@ def play_walks(e0: int, ep_row: np.ndarray, ep_gaze: np.ndarray, row_goal: np.nd
     for e in range(e0, ep_row.shape[0]):
         r, g = ep_row[e], ep_gaze[e]
         goal = row_goal[r]
-        used0, kept0, cursor0, half0 = st[0], st[1], st[2], half[0]
+        gen0[:] = gen
+        cursor0 = st[0]
         cursor = cursor0
         first, steps, success = -1, 0, 0
         status = DONE
@@ -124,11 +91,7 @@ def play_walks(e0: int, ep_row: np.ndarray, ep_gaze: np.ndarray, row_goal: np.nd
                 if not can_draw:
                     status = PYTHON_TIE
                     break
-                j = _integers(n_ties[d], block, st, half)
-                if j < 0:
-                    status = NEED_DRAWS
-                    break
-                a = ties[d, j]
+                a = ties[d, integers(gen, n_ties[d])]
             else:
                 a = action[d]
             stats[0, steps] = p[d, a]
@@ -146,9 +109,10 @@ def play_walks(e0: int, ep_row: np.ndarray, ep_gaze: np.ndarray, row_goal: np.nd
                 break
             g = a
         if status != DONE:
-            st[0], st[1], st[2], half[0] = used0, kept0, cursor0, half0
+            gen[:] = gen0
+            st[0] = cursor0
             return status, e, r, g
-        st[2] = cursor
+        st[0] = cursor
         out[e, 0], out[e, 1], out[e, 2], out[e, 3] = first, success, steps, cursor0
         out[e, 4] = _mean(stats[0], steps)
         out[e, 5] = _mean(stats[1], steps)
@@ -167,4 +131,4 @@ def sum_returns(offsets: np.ndarray, steps: np.ndarray, values: np.ndarray, ret:
         ret[e] = total
 
 
-__all__ = ["DONE", "NEED_DECISION", "NEED_DRAWS", "PYTHON_TIE", "play_walks", "sum_returns"]
+__all__ = ["DONE", "NEED_DECISION", "PYTHON_TIE", "play_walks", "sum_returns"]

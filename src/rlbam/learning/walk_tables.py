@@ -8,9 +8,6 @@ from typing import Any
 
 import numpy as np
 
-BLOCK = 4096  # raw generator outputs read at a time
-
-
 def tie_generator(policy: Any) -> np.random.Generator | None:
     """The PCG64 generator ``policy``'s greedy draws its ties from with
     :func:`~rlbam.agents.policy.greedy_random_ties` (a tabular learner's), else None: compiled
@@ -98,38 +95,4 @@ class DecisionArrays:
         new.clear()
 
 
-class RawDraws:
-    """A PCG64 generator's raw outputs in blocks, for the tie draws of
-    :func:`~rlbam.learning.walk_kernel.play_walks`; :meth:`sync` hands the generator back in the
-    state the draws used leave it in (rewound to the block's start, advanced by the outputs used,
-    its kept 32-bit half restored)."""
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-        state = rng.bit_generator.state
-        self.st = np.array([0, int(state["has_uint32"]), 0], dtype=np.int64)
-        self.half = np.array([int(state["uinteger"])], dtype=np.uint64)
-        self.start: Any = None
-        self.block = np.zeros(0, dtype=np.uint64)
-
-    def refill(self) -> None:
-        """A fresh block of raw outputs (after the ones used so far)."""
-        self.sync()
-        bitgen = self.rng.bit_generator
-        self.start = bitgen.state
-        self.block = bitgen.random_raw(BLOCK)
-        self.st[0] = 0
-
-    def sync(self) -> None:
-        if self.start is None:
-            return
-        bitgen = self.rng.bit_generator
-        bitgen.state = self.start
-        bitgen.random_raw(int(self.st[0]))  # the outputs used; the rest of the block is discarded
-        bitgen.state = {**bitgen.state, "has_uint32": int(self.st[1]), "uinteger": int(self.half[0])}
-        self.start = None
-        self.block = np.zeros(0, dtype=np.uint64)
-        self.st[0] = 0
-
-
-__all__ = ["BLOCK", "DecisionArrays", "RawDraws", "keep_rewards", "kept_rewards", "tie_generator"]
+__all__ = ["DecisionArrays", "keep_rewards", "kept_rewards", "tie_generator"]
