@@ -107,6 +107,25 @@ def test_zero_resets_are_plotted_plus_one(tmp_path):
     assert _is_png(figures.fig6_resets(runs, tmp_path / "f6.png"))
 
 
+def test_fig4_value_labels_do_not_run_into_each_other(tmp_path, monkeypatch):
+    """Two equal means side by side (MOL's confidence, 0.200 and 0.200) used to print as one
+    "0.2000.200" in Fig. 4's narrow panels; every value label's box must stand clear of the others."""
+    drawn = []
+    save = figures.save_figure
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: (drawn.append(fig), save(fig, path))[1])
+    figures.fig4_confidence(synthetic_study(seeds=3), tmp_path / "f4.png")
+    (fig,) = drawn
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        boxes = [t.get_window_extent(renderer) for t in ax.texts if re.fullmatch(r"\d+\.\d+", t.get_text())]
+        assert len(boxes) == 6, ax.get_title()  # 3 methods x 2 modes
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1:]:
+                assert not a.overlaps(b), (ax.get_title(), a, b)
+                # and not merely touching: a gap a reader sees (2 px at 150 dpi) on one axis at least
+                assert max(b.x0 - a.x1, a.x0 - b.x1, b.y0 - a.y1, a.y0 - b.y1) >= 2, (ax.get_title(), a, b)
+
+
 def test_epsilon_curves_are_downsampled():
     runs = synthetic_study(seeds=3, episodes=2400, configs=[("dql", "eps"), ("dql", "hab")])
     curves = figures.epsilon_curves(runs)

@@ -19,8 +19,10 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.textpath import TextToPath
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.agents.registry import SpecField
@@ -83,12 +85,14 @@ def _paper_handle(label: str = "paper's mean (Table II)") -> Line2D:
     return Line2D([], [], marker="D", linestyle="none", markerfacecolor="white", markeredgecolor="#222222", label=label)
 
 
+LABEL_PT = 11.0  # a bar's value label
+
+
 def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None,
-          paper_shift: float = 0.0) -> bool:
+          paper_shift: float = 0.0, width: float = 0.38) -> bool:
     """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar, and the
     paper's Table II mean as a white diamond on each bar that has one. True when any was drawn."""
     methods = _methods(groups)
-    width = 0.38
     tops, entries = [], []
     for i, method in enumerate(methods):
         for j, mode in enumerate(stats.MODES):
@@ -104,8 +108,10 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
     if ylim is None:
         ylim = (0.0, top * 1.18 if top > 0 else 1.0)
     ax.set_ylim(*ylim)
+    ax.set_xlim(-0.6, len(methods) - 0.4)
     span = ylim[1] - ylim[0]
     any_paper = False
+    labels: list[list[Any]] = []  # [method, x, y, text] of each bar's value label
     for x, method, mode, st in entries:
         pv = stats.paper_ii(method, mode, key)
         pv = None if pv is None else pv - paper_shift  # on our count (steps: the paper's minus its offset)
@@ -124,16 +130,42 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         label_y = st["mean"] + (st["sd"] or 0.0)
         if pv is not None and label_y - 0.02 * span <= pv <= label_y + 0.07 * span:
             label_y = pv + 0.02 * span
-        ax.text(x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else ""),
-                ha="center", va="bottom", fontsize=11, zorder=6)
+        labels.append([method, x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else "")])
+    for _, x, y, text in _staggered(ax, labels, width):
+        ax.text(x, y, text, ha="center", va="bottom", fontsize=LABEL_PT, zorder=6)
     ax.set_xticks(range(len(methods)))
     ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
-    ax.set_xlim(-0.6, len(methods) - 0.4)
     if percent:
         ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
     ax.grid(axis="y", color="#dddddd", linewidth=0.8, zorder=0)
     ax.set_axisbelow(True)
     return any_paper
+
+
+def _staggered(ax, labels: list[list[Any]], spacing: float) -> list[list[Any]]:
+    """The value labels, the higher of a group's two raised above the other where they would
+    touch: two bars of a group stand ``spacing`` x-units apart, and in the three-panel Fig. 4
+    two labels at about the same height ran into each other ("0.1260.126"). The labels keep
+    their size (the report's smallest legible text, reporting.legibility); they are measured
+    in the figure's font, with 2 pt of air beside them and 3 pt above."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    box = ax.get_position()
+    fig = ax.get_figure()
+    gap = spacing / (x1 - x0) * box.width * fig.get_figwidth() * 72  # points between two bars' centres
+    per_point = (y1 - y0) / (box.height * fig.get_figheight() * 72)  # data units per point, upwards
+    prop = FontProperties(size=LABEL_PT)
+    measure = TextToPath()
+    size = {text: measure.get_text_width_height_descent(text, prop, ismath=False) for *_, text in labels}
+    for a, b in zip(labels, labels[1:]):
+        if a[0] != b[0]:  # not the same method's pair
+            continue
+        (wa, ha, _), (wb, hb, _) = size[a[3]], size[b[3]]
+        if (wa + wb) / 2 + 2 <= gap:
+            continue  # side by side with air between them
+        low, high = (a, b) if a[2] <= b[2] else (b, a)
+        lift = low[2] + (max(ha, hb) + 3) * per_point
+        high[2] = max(high[2], lift)
+    return labels
 
 
 def _n_text(groups) -> str:
@@ -194,7 +226,8 @@ def fig4_confidence(runs: Runs, path: str | Path) -> Path:
         has_paper = False
         for ax, (key, ylabel, ylim) in zip(axes, panels):
             row = metric_table.metric(key)  # its label and decimals
-            has_paper |= _bars(ax, groups, key, fmt=f"{{:.{row.decimals}f}}", ylim=ylim)
+            # wider bars than Fig. 2's: a third of the width each, and two three-decimal labels side by side
+            has_paper |= _bars(ax, groups, key, fmt=f"{{:.{row.decimals}f}}", ylim=ylim, width=0.43)
             ax.set_title(row.label + ("" if stats.paper_ii("dql", "eps", key) is not None else " (no paper value)"))
             ax.set_ylabel(ylabel)
         _mode_legend(axes[1], [_paper_handle()] if has_paper else [], below=-0.2)
