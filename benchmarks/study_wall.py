@@ -157,7 +157,7 @@ def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
           f"largest run record {max(per_run):.0f} MB (per-process peak, shared by batched runs)")
     print(f"paper                  {PAPER_HOURS} h for 54 runs -> ratio {PAPER_HOURS * 3600 / 54 / (wall_runs / runs):,.0f}x per run")
     print(f"report                 {out / 'report.html'}")
-    return {"runs": runs, "wall": wall_runs, "cpu": cpu_runs, "report": wall_report}
+    return {"runs": runs, "wall": wall_runs, "cpu": cpu_runs, "report": wall_report, "parts": parts}
 
 
 def main() -> None:
