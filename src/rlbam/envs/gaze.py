@@ -386,14 +386,15 @@ class GazeEnv(gym.Env[np.ndarray, np.int64]):
         self._obs[self._flags[self._gaze]] = 1.0
         return self._obs.copy(), {"gaze": self.targets[self._gaze], "source": trial.source}
 
-    def begin_trial(self, seed: int | None = None) -> Trial | None:
-        """``reset(seed=seed)``'s draws and state without building the observation, for a
-        batched env that steps the trial itself (:class:`rlbam.envs.batch.GazeBatch`): the drawn
-        trial (its ``base_obs`` is the scene the robot sees), or ``None`` when perception noise
-        makes the observation a draw too (then call :meth:`reset`)."""
+    def begin_trial(self, seed: int | None = None, options: dict[str, Any] | None = None) -> Trial | None:
+        """``reset(seed=seed, options=options)``'s draws and state without building the observation
+        or the info dict, for a batched env that steps the trial itself (:class:`rlbam.envs.batch.GazeBatch`)
+        and for the compiled walks (which read the trial and :attr:`gaze`): the drawn trial (its
+        ``base_obs`` is the scene the robot sees), or ``None`` when perception noise makes the
+        observation a draw too (then call :meth:`reset`; nothing was drawn)."""
         if not self._noise_free():
             return None
-        return self._start(seed, {})
+        return self._start(seed, options or {})
 
     def _start(self, seed: int | None, options: dict[str, Any]) -> Trial:
         """The draws of a reset: the trial and the initial gaze, set as the env's state."""

@@ -106,6 +106,7 @@ def _check_tree(data: Any, surrogates: bool) -> None:
     without recursion (a container is met before anything inside it)."""
     stack: list[tuple[Any, int]] = [(data, 1)]
     look = (dict, list, _Refused, str) if surrogates else (dict, list, _Refused)
+    plain = _NOT_LOOKED_AT - {str} if surrogates else _NOT_LOOKED_AT  # the types `look` leaves out
     while stack:
         item, depth = stack.pop()
         if isinstance(item, dict):
@@ -114,7 +115,9 @@ def _check_tree(data: Any, surrogates: bool) -> None:
                 for key in item:
                     _check_text(key, data, item)
         elif isinstance(item, list):
-            children = item
+            # a list of plain values (a run record's 10,000-entry series) pushes nothing: its
+            # element types are read at C speed instead of one isinstance per element
+            children = () if plain.issuperset(map(type, item)) else item
         elif isinstance(item, _Refused):
             raise JsonError(item.reason, field=_path_to(data, item) or "document", value=item.text)
         else:
@@ -124,6 +127,11 @@ def _check_tree(data: Any, surrogates: bool) -> None:
         if depth > MAX_DEPTH:
             raise JsonError(f"nested deeper than {MAX_DEPTH} levels")
         stack.extend((child, depth + 1) for child in children if isinstance(child, look))
+
+
+#: The exact types of decoded values that :func:`_check_tree` never looks inside (str: unless
+#: the text has \\u escapes).
+_NOT_LOOKED_AT = frozenset({int, float, bool, type(None), str})
 
 
 def _check_text(text: str, data: Any, holder: Any) -> None:

@@ -110,7 +110,7 @@ class TrainingRecord:
 
         cells = [_cells(columns[k]) for k in names]
         rows = [",".join(["episode", *names])]
-        rows += [",".join(row) for row in zip(map(str, range(1, len(self.steps) + 1)), *cells)]
+        rows += map(",".join, zip(map(str, range(1, len(self.steps) + 1)), *cells))  # 54 x 10,000 rows, at C speed
         return "\n".join(rows) + "\n"
 
 

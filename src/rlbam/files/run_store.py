@@ -213,6 +213,11 @@ class RunStore:
     def save(self, spec: RunSpec, record: RunRecord, checkpoint: bytes | Any) -> Path:
         """The checkpoint (bytes, or a learner to ``save``), the per-episode CSV, then the record,
         each atomically: the record is the completion mark. Returns the record's path."""
+        return self.saved(spec, record, checkpoint)[0]
+
+    def saved(self, spec: RunSpec, record: RunRecord, checkpoint: bytes | Any) -> tuple[Path, RunRecord]:
+        """:meth:`save`, and the record as :meth:`read` gives it back from its file (what a study's
+        driver keeps), made from the JSON the file holds rather than by reading the file again."""
         path = self.checkpoint_path(spec)
         if isinstance(checkpoint, (bytes, bytearray)):
             atomic_write_bytes(path, bytes(checkpoint))
@@ -220,10 +225,13 @@ class RunStore:
             path.parent.mkdir(parents=True, exist_ok=True)
             checkpoint.save(path)
         atomic_write_text(self.csv_path(spec), record.training.csv())
-        return self.write(spec, record)
+        return self._write(spec, record)
 
     def write(self, spec: RunSpec, record: RunRecord) -> Path:
         """The record alone (atomically), with its results hash."""
+        return self._write(spec, record)[0]
+
+    def _write(self, spec: RunSpec, record: RunRecord) -> tuple[Path, RunRecord]:
         data = record.to_dict()
         if data["hash"] != spec.hash or data["name"] != spec.name:
             raise ValueError(f"record: {data['name']}-{data['hash']} is not the record of {spec.filename}")
@@ -232,7 +240,11 @@ class RunStore:
         data = jsonio.loads(jsonio.dumps(data, nonfinite="null"))
         data[RESULTS_HASH] = results_hash(data)
         # one line (compact): ~0.7 MB per 10,000 episodes, and its format is on its first line
-        return atomic_write_text(self.path(spec), jsonio.dumps(data, separators=(",", ":")) + "\n")
+        path = atomic_write_text(self.path(spec), jsonio.dumps(data, separators=(",", ":")) + "\n")
+        # the file's JSON is `data`'s (JSON read back is a fixed point of dumps and loads: the
+        # same keys, strings and floats), so the record read from it is the record of `data`
+        self.problems.pop(self.path(spec), None)
+        return path, RunRecord.from_dict(data, path)
 
     def remove(self, spec: RunSpec) -> None:
         """Forget a run: its record first (so it is never complete without its checkpoint), then the rest."""

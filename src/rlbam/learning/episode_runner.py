@@ -339,28 +339,44 @@ class _CompiledRun:
     def run(self, labels: Sequence[Label], passes: int, progress: Callable[[int], None] | None) -> list[Episode]:
         env = self.env
         episodes: list[Episode] = []
-        seen: dict[tuple[int, bytes], int] = {}  # (trial, reset's observation) -> row
+        seen: dict[tuple[int, Any], int] = {}  # (trial, reset's observation or initial gaze) -> row
         reset, options = env.reset, [{"index": k} for k in range(len(labels))]
+        # a noise-free GazeEnv's reset observation is its trial's base_obs with the gaze flag: the
+        # reset's draws alone (begin_trial), no observation copies or info dict per episode
+        plain = type(env).reset is GazeEnv.reset and type(env).begin_trial is GazeEnv.begin_trial
+        begin = env.begin_trial if plain and env.noise.is_zero else None
         ep_labels, goals, ep_rows, ep_gazes = self.labels, self.goals, self.ep_rows, self.ep_gazes
         for _ in range(passes):
             for k, label in enumerate(labels):
-                obs, _ = reset(options=options[k])
-                trial, gaze = env.trial, env.gaze
-                r = seen.get((id(trial), obs.tobytes()), -1)  # this trial from this observation before
+                if begin is not None:
+                    trial = begin(options=options[k])
+                    gaze = env.gaze
+                    r = seen.get((id(trial), gaze), -1)  # this trial from this initial gaze before
+                    if r < 0:
+                        obs = trial.base_obs.copy()
+                        obs[self.runner.flags[gaze]] = 1.0
+                else:
+                    obs, _ = reset(options=options[k])
+                    trial, gaze = env.trial, env.gaze
+                    r = seen.get((id(trial), obs.tobytes()), -1)  # this trial from this observation before
                 if r < 0:
                     r = self.row_of(trial, obs, gaze)
                     if r < 0:  # not a walk: played through the env's step, in its turn
                         self.flush(episodes, progress)
+                        if begin is not None:  # the reset's observation in the env (no draws: index and gaze given)
+                            obs, _ = reset(options={"index": k, "gaze": gaze})
                         episodes.append(self.runner.episode(label, obs))
                         if progress is not None:
                             progress(1)
                         continue
-                    seen[id(trial), obs.tobytes()] = r
+                    seen[(id(trial), gaze) if begin is not None else (id(trial), obs.tobytes())] = r
                 ep_labels.append(label)
                 goals.append(trial.goal)
                 ep_rows.append(r)
                 ep_gazes.append(gaze)
         self.flush(episodes, progress)
+        if begin is not None and labels:  # the env as the last reset left it, its observation too (no draws)
+            reset(options={"index": len(labels) - 1, "gaze": env.gaze})
         return episodes
 
     def row_of(self, trial: Any, obs: np.ndarray, gaze: int) -> int:

@@ -258,7 +258,7 @@ def _run_study_locked(
     specs = config.specs()
     write_json(study_dir / STUDY_FILE, {"config": config.to_dict(), "runs": [s.filename for s in specs]})
     # every run file read once (as store.pending and store.records would read them): the runs
-    # done before are kept, those done here are read back as they are written, during the runs
+    # done before are kept, those done here as they are written (the record a read would give)
     stored = {s.filename: store.read(s) for s in specs}
     pending = [s for s in specs if stored[s.filename] is None]
     _report_problems(store, warn, "recomputed")
@@ -308,8 +308,8 @@ def _run_study_locked(
                     if phases is not None and results and "phases" in results[0]:
                         phases(results[0]["phases"])
                     for spec, result in zip(futures[fut], results):
-                        _store(store, spec, result)
-                        stored[spec.filename] = store.read(spec)
+                        # kept as a later read of its file gives it (RunStore.saved), not read back
+                        stored[spec.filename] = _store(store, spec, result)
                         done += 1
             if side is not None:
                 running = 0
@@ -355,10 +355,11 @@ def _report_problems(store: RunStore, warn: Callable[[str], None] | None, what: 
             warn(f"{path}: {reason}; {what}")
 
 
-def _store(store: RunStore, spec: RunSpec, result: dict[str, Any]) -> None:
-    """The checkpoint and the series CSV first, then the run record: the record marks the run complete."""
+def _store(store: RunStore, spec: RunSpec, result: dict[str, Any]) -> RunRecord:
+    """The checkpoint and the series CSV first, then the run record: the record marks the run
+    complete. Returns the record as the store reads it back."""
     record = RunRecord.from_dict(result["record"], spec.filename)
-    store.save(spec, record, result["checkpoint"])
+    return store.saved(spec, record, result["checkpoint"])[1]
 
 
 def load_study(study_dir: str | Path, warn: Callable[[str], None] | None = None,
