@@ -152,6 +152,38 @@ def test_compiled_walks_are_the_episodes_env_step_plays(name):
         assert EpisodeRunner(python, env_c, compiled=False).run(labels, passes=3, seed=7) == episodes
         assert (tie_generator(fast) is not None) == (fast.name == "vql")
         assert sum(d.tied for d in cache.by_values.values()) and sum(not d.tied for d in cache.by_values.values())
+        assert_left_alike(env_a, env_c)
+
+
+def assert_left_alike(env_a, env_c):
+    """The envs as their last reset left them (the compiled walks start a noise-free GazeEnv's
+    episodes with begin_trial): the same trial, gaze and generator, and the same observation
+    and reward from the next step."""
+    assert env_a.trials.index(env_a.trial) == env_c.trials.index(env_c.trial) and env_a.gaze == env_c.gaze
+    assert env_a.np_random.bit_generator.state == env_c.np_random.bit_generator.state
+    step_a, step_c = env_a.step(0), env_c.step(0)
+    assert np.array_equal(step_a[0], step_c[0]) and np.array_equal(step_a[1], step_c[1]) and step_a[2:4] == step_c[2:4]
+
+
+def test_compiled_walks_play_a_trial_that_is_no_walk_through_the_env():
+    """A trial whose scene already shows a gaze flag is no walk from another gaze: on a noise-free
+    GazeEnv (its episodes begun with begin_trial) it is reset for real and played through env.step,
+    in its turn, as the readable play does."""
+    from rlbam.learning.episode_runner import EpisodeRunner
+
+    env_a, env_b, env_c = GazeEnv("test"), GazeEnv("test"), GazeEnv("test")
+    for env in (env_a, env_b, env_c):
+        for k in (0, 7):
+            env.trials[k].base_obs[env.gaze_flag(3)] = 1.0
+    fast, slow, python = (tied_table_agent(env_a, 2) for _ in range(3))
+    labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
+    episodes = run_episodes(fast, env_a, labels, passes=4, seed=5)
+    got = [(e.goal, e.initial_gaze, e.first_action, e.success, e.steps, e.ret, e.confidence, e.margin, e.certainty)
+           for e in episodes]
+    assert got == reference_run(slow, env_b, 4, 5)
+    assert fast.rng.bit_generator.state == slow.rng.bit_generator.state
+    assert EpisodeRunner(python, env_c, compiled=False).run(labels, passes=4, seed=5) == episodes
+    assert_left_alike(env_a, env_c)
 
 
 def test_compiled_walks_draw_as_the_generator_across_blocks():
