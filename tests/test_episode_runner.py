@@ -237,3 +237,34 @@ def test_an_env_s_kept_rewards_change_no_episode():
             fresh = make()
             a, b = tied_table_agent(fresh, seed), tied_table_agent(fresh, seed)
             assert run_episodes(a, kept, labels, passes=2, seed=seed) == run_episodes(b, fresh, labels, passes=2, seed=seed)
+
+
+class NotDeclared:
+    """A controller's act without its ``deterministic`` flag: every step asks it, every episode is played."""
+
+    def __init__(self, controller):
+        self.controller, self.name = controller, controller.name
+
+    def act(self, obs):
+        return self.controller.act(obs)
+
+
+@pytest.mark.parametrize("name", ["test", "stress", "noisy", "mo", "crowd-six"])
+def test_a_deterministic_policy_s_replayed_episodes_are_the_played_ones(name):
+    """A policy declaring ``deterministic`` (the rule-based controllers) is asked once per
+    observation and its episodes from a first observation seen before are replayed: the same
+    episodes as asking it every step and playing every episode, the env's draws alike."""
+    from rlbam.agents import SOnlyController
+
+    env_a, env_b = ENVS[name](), ENVS[name]()
+    controllers = ([CrowdRuleBasedController] if name.startswith("crowd") else [RuleBasedController, SOnlyController])
+    labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
+    for make in controllers:
+        fast, slow = make(), NotDeclared(make())
+        assert fast.deterministic and not hasattr(slow, "deterministic")
+        cache = DecisionCache()
+        episodes = run_episodes(fast, env_a, labels, passes=4, seed=3, cache=cache)
+        assert episodes == run_episodes(slow, env_b, labels, passes=4, seed=3), (name, fast.name)
+        assert env_a.np_random.bit_generator.state == env_b.np_random.bit_generator.state
+        assert cache.actions and cache.episodes
+        assert sum(e.steps for e in episodes) > len(cache.actions)  # observations met again, asked once

@@ -62,6 +62,8 @@ class SOnlyController(_SaliencyTables):
 
     name: ClassVar[str] = "rule-based-s"
     use_orientation: ClassVar[bool] = False
+    #: ``act`` is a function of the observation alone (Policy): evaluation asks it once per observation
+    deterministic: ClassVar[bool] = True
 
     def scores(self, obs: np.ndarray) -> np.ndarray:
         """The controller's weighted saliency of each action (empty slot: -inf)."""
@@ -119,6 +121,7 @@ class CrowdRuleBasedController(_SaliencyTables):
     what :class:`RuleBasedController` chooses (a test checks it on the test sets)."""
 
     name: ClassVar[str] = "rule-based"
+    deterministic: ClassVar[bool] = True  # as RuleBasedController's
 
     def __init__(self, profile: SaliencyProfile = PAPER) -> None:
         super().__init__(profile)

@@ -17,6 +17,9 @@ class Policy(Protocol):
     so that one Q evaluation serves both. ``greedy`` is a function of ``q`` alone whenever one
     action has the highest value (it draws at random only on a tie, :func:`has_tie`):
     evaluation replays an episode that met no tie instead of playing it again (docs/design.md#metrics).
+    A policy without Q-values may set ``deterministic = True`` when ``act`` is a function of the
+    observation alone (no generator, no memory: the rule-based controllers): evaluation then asks
+    it once per distinct observation and replays an episode from a first observation it has played.
     """
 
     @property

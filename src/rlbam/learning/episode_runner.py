@@ -24,7 +24,7 @@ import numpy as np
 from rlbam.agents.confidence import decision_confidence
 from rlbam.agents.policy import Policy, has_tie
 from rlbam.envs.gaze import GazeEnv
-from rlbam.learning.walk_tables import DecisionArrays, kept_rewards, tie_generator
+from rlbam.learning.walk_tables import DecisionArrays, kept_rewards, mean_as_numpy, tie_generator
 
 #: The longest episode the compiled walks play (their confidence means are numpy's pairwise
 #: sums up to this many values, mean_as_numpy's; a longer t_max plays in Python).
@@ -100,6 +100,7 @@ class DecisionCache:
         self.by_q: dict[tuple[bytes, int], tuple[float, float, float]] = {}  # (Q-values, action) -> confidences
         self.tie_decisions = 0  # decisions made on a tie so far
         self.episodes: dict[tuple[int, int, bytes], tuple] = {}  # (id(env), id(trial), first obs) -> outcome
+        self.actions: dict[bytes, int] = {}  # observation -> a deterministic policy's act (Policy.deterministic)
         self.rewards: dict[tuple[int, int], dict[int, Any]] = {}  # (id(env), id(trial)) -> {previous * n + action: reward}
         self._alive: dict[int, Any] = {}  # the envs and trials whose ids key the dicts above (ids stay theirs)
         self.arrays: dict[int, DecisionArrays] = {}  # actions -> the decisions compiled walks read
@@ -183,6 +184,9 @@ class EpisodeRunner:
         self.flags = [env.gaze_flag(a) for a in range(env.n_actions)]
         # an env whose class has a step of its own is played through it
         self.own_step = type(env).step is not GazeEnv.step
+        # a policy without Q-values whose act is a function of the observation alone (a rule-based
+        # controller): each observation's act asked once, an episode from a first observation played once
+        self.deterministic = not self.q_policy and getattr(policy, "deterministic", False) is True
 
     def run(self, labels: Sequence[Label], *, passes: int = 1, seed: int = 0,
             progress: Callable[[int], None] | None = None) -> list[Episode]:
@@ -209,7 +213,7 @@ class EpisodeRunner:
         env, cache = self.env, self.cache
         goal, initial = env.goal, env.gaze
         memo = None
-        if self.greedy is not None:
+        if self.greedy is not None or self.deterministic and not self.own_step:
             memo = cache.memo_key(env, obs)
             known = cache.episodes.get(memo)
             if known is not None:  # the same trial from the same observation, and no tie on the way
@@ -288,8 +292,14 @@ class EpisodeRunner:
         env, cache, policy, greedy = self.env, self.cache, self.policy, self.greedy
         first, ret, steps = -1, 0.0, 0
         stats: list[tuple[float, float, float]] = []
+        acts = cache.actions if self.deterministic else None
         while True:
-            if not self.q_policy:
+            if acts is not None:
+                key = obs.tobytes()
+                action = acts.get(key, -1)
+                if action < 0:
+                    action = acts[key] = int(policy.act(obs))
+            elif not self.q_policy:
                 action = int(policy.act(obs))
             else:
                 decision = cache.decision(policy, obs)
@@ -344,7 +354,7 @@ class _CompiledRun:
         # a noise-free GazeEnv's reset observation is its trial's base_obs with the gaze flag: the
         # reset's draws alone (begin_trial), no observation copies or info dict per episode
         plain = type(env).reset is GazeEnv.reset and type(env).begin_trial is GazeEnv.begin_trial
-        begin = env.begin_trial if plain and env.noise.is_zero else None
+        begin: Callable[..., Any] | None = env.begin_trial if plain and env.noise.is_zero else None  # never None then
         ep_labels, goals, ep_rows, ep_gazes = self.labels, self.goals, self.ep_rows, self.ep_gazes
         for _ in range(passes):
             for k, label in enumerate(labels):
@@ -521,40 +531,6 @@ def play(policy: Policy, env: GazeEnv, obs: np.ndarray, cache: DecisionCache | N
     episode's own).
     """
     return EpisodeRunner(policy, env, cache).play(obs)
-
-
-def mean_as_numpy(values: Sequence[float]) -> float:
-    """``float(np.mean(values))``, to the last bit, without building an array (an episode has
-    at most ``t_max`` decisions).
-
-    numpy's pairwise sum adds fewer than 8 values one after the other; up to 128 it keeps 8
-    running sums (values ``j``, ``j + 8``, ...), adds them as ((0+1)+(2+3))+((4+5)+(6+7)),
-    then the tail one after the other; the reduction starts from 0.0, and the mean divides by
-    the count. Longer sequences go to numpy itself. Tested equal, ``-0.0`` and NaN included.
-    """
-    n = len(values)
-    if n > 128:
-        return float(np.mean(values))
-    if n < 8:
-        total = 0.0
-        for v in values:
-            total += v
-        return total / n
-    r0, r1, r2, r3, r4, r5, r6, r7 = values[:8]
-    end = n - n % 8
-    for i in range(8, end, 8):
-        r0 += values[i]
-        r1 += values[i + 1]
-        r2 += values[i + 2]
-        r3 += values[i + 3]
-        r4 += values[i + 4]
-        r5 += values[i + 5]
-        r6 += values[i + 6]
-        r7 += values[i + 7]
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    for i in range(end, n):
-        res += values[i]
-    return (0.0 + res) / n
 
 
 def play_episode(label: Label, env: GazeEnv, obs: np.ndarray, policy: Policy,

@@ -1,9 +1,12 @@
 """The tables the episode runner's compiled walks read (docs/design.md#compiled-walks), kept apart
-from the kernels (:mod:`rlbam.learning.walk_kernel`) so that reading them imports no numba."""
+from the kernels (:mod:`rlbam.learning.walk_kernel`) so that reading them imports no numba; and
+:func:`mean_as_numpy`, the means of a walk's confidences and of the summaries (the kernel's own
+mean adds in its order)."""
 
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -95,4 +98,38 @@ class DecisionArrays:
         new.clear()
 
 
-__all__ = ["DecisionArrays", "keep_rewards", "kept_rewards", "tie_generator"]
+def mean_as_numpy(values: Sequence[float]) -> float:
+    """``float(np.mean(values))``, to the last bit, without building an array (an episode has
+    at most ``t_max`` decisions).
+
+    numpy's pairwise sum adds fewer than 8 values one after the other; up to 128 it keeps 8
+    running sums (values ``j``, ``j + 8``, ...), adds them as ((0+1)+(2+3))+((4+5)+(6+7)),
+    then the tail one after the other; the reduction starts from 0.0, and the mean divides by
+    the count. Longer sequences go to numpy itself. Tested equal, ``-0.0`` and NaN included.
+    """
+    n = len(values)
+    if n > 128:
+        return float(np.mean(values))
+    if n < 8:
+        total = 0.0
+        for v in values:
+            total += v
+        return total / n
+    r0, r1, r2, r3, r4, r5, r6, r7 = values[:8]
+    end = n - n % 8
+    for i in range(8, end, 8):
+        r0 += values[i]
+        r1 += values[i + 1]
+        r2 += values[i + 2]
+        r3 += values[i + 3]
+        r4 += values[i + 4]
+        r5 += values[i + 5]
+        r6 += values[i + 6]
+        r7 += values[i + 7]
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(end, n):
+        res += values[i]
+    return (0.0 + res) / n
+
+
+__all__ = ["DecisionArrays", "keep_rewards", "kept_rewards", "mean_as_numpy", "tie_generator"]
