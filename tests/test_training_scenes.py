@@ -15,7 +15,7 @@ from rlbam.world.data import load_test_states
 from rlbam.world.data.draws import DRAW_SEEDS, FACTOR_STATES, K, check_draw_seeds, draw_one, factor_cells, load_draws
 from rlbam.envs.gaze import GazeEnv, Trial
 from rlbam.world.hard_scenes import HARD_RULES, hard_scene, hard_scenes, rule_decides
-from rlbam.world.saliency import deciding_factor, ranking
+from rlbam.world.saliency import PAPER, deciding_factor, ranking
 from rlbam.world.scene import OBJECT, Scene
 from rlbam.world.training_distribution import factor_label, summarize, summarize_pool, trial_factor
 from rlbam.world.training_scenes import (EMPTY_ROOM_SHARE, HARD_SHARES, PERSON_SHARES, HeldOutIndex, check_hard_shares,
@@ -165,6 +165,24 @@ def test_a_held_out_run_refuses_a_scene_file_holding_a_test_state(tmp_path):
     config = TrainConfig(method="vql", episodes=5, scenes="file", env={"scene_file": scene_file_spec(path, 0.2, 0)})
     with pytest.raises(ValueError, match=state.id):
         make_env(config)
+
+
+def test_a_pool_s_scenes_are_checked_once_whichever_learner_s_env_holds_them(monkeypatch):
+    """DQL's, VQL's and MOL's envs of one pool hold the same scenes: checked once in a process
+    (a scene file's, rebuilt, is checked again, and one holding a test state always raises)."""
+    from rlbam.learning.training import TrainConfig, make_env
+    from rlbam.world import training_scenes as ts
+
+    calls = []
+
+    def counted(scenes, profile=PAPER):
+        calls.append(len(scenes))
+        return check_held_out_scenes(scenes, profile)
+
+    monkeypatch.setattr(ts, "check_held_out_scenes", counted)
+    envs = [make_env(TrainConfig(method=method, episodes=5, seed=13)) for method in ("dql", "vql", "mol")]
+    assert len(calls) == 1 and calls[0] == len(envs[0].trials) > 0
+    assert [t.scene for t in envs[1].trials] == [t.scene for t in envs[2].trials] == [t.scene for t in envs[0].trials]
 
 
 # -- the K draws -----------------------------------------------------------------------------------

@@ -265,12 +265,19 @@ def run_env_settings(config: Any) -> dict[str, Any]:
 
 
 _CHECKED: set[str] = set()
+#: Scene lists found clean, by the ids of their (frozen) scenes and the profile: every learner's
+#: env of one pool holds the same scene objects (the process's pool cache), so a worker's VQL and
+#: MOL runs do not check again the pools its DQL runs checked. The scenes are held, so that the
+#: ids stay theirs.
+_CLEAN: dict[tuple[Any, ...], list[Scene]] = {}
+_CLEAN_KEPT = 64
 
 
 def check_run_scenes(config: Any, env: Any) -> None:
     """Under a held-out protocol, raise when the run's training scenes hold a held-out state.
 
-    A simulator pool is a function of its settings, so each is checked once per process.
+    A simulator pool is a function of its settings, so each is checked once per process (and
+    the same scenes once, whichever learner's env holds them).
     """
     import json
 
@@ -283,7 +290,12 @@ def check_run_scenes(config: Any, env: Any) -> None:
         if key in _CHECKED:
             return
     scenes = [t.scene for t in env.trials if all(p.slot <= MAX_PERSONS for p in t.scene.persons)]
-    check_held_out_scenes(scenes, env.profile)
+    same = (json.dumps(env.profile.to_dict(), sort_keys=True), *map(id, scenes))
+    if same not in _CLEAN:
+        check_held_out_scenes(scenes, env.profile)
+        if len(_CLEAN) >= _CLEAN_KEPT:
+            del _CLEAN[next(iter(_CLEAN))]  # the oldest
+        _CLEAN[same] = scenes
     if key is not None:
         _CHECKED.add(key)
 
