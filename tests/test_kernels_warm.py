@@ -4,6 +4,8 @@ tabular kernel's k-th smallest window length is numpy's sort's."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -48,6 +50,23 @@ def test_warm_in_background_ends_cleanly():
     if process is not None:  # a platform without fork returns None
         process.join(120)
         assert process.exitcode == 0
+
+
+def test_a_warm_cache_is_marked_and_no_warm_up_starts_until_the_mark_is_stale(monkeypatch):
+    """warm() of every kernel marks the cache warm (kernels.is_warm, read without numba's import);
+    warm_in_background then starts no process. Another NUMBA_CACHE_DIR, or a kernel's cache files
+    not as they were, make the mark stale."""
+    kernels.warm(["walks"])
+    kernels.warm()
+    if not kernels.is_warm():
+        pytest.skip("numba's cache is not beside the kernels' sources here: no mark, a warm-up every time")
+    assert kernels.warm_in_background() is None
+    monkeypatch.setenv("NUMBA_CACHE_DIR", os.environ.get("NUMBA_CACHE_DIR", "") + "/somewhere-else")
+    assert not kernels.is_warm()
+    monkeypatch.undo()
+    assert kernels.is_warm()
+    monkeypatch.setattr(kernels, "_SOURCES", kernels._SOURCES[1:])  # the tabular kernel's files not among them
+    assert not kernels.is_warm()
 
 
 @pytest.mark.parametrize("seed", range(5))

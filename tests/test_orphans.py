@@ -84,6 +84,7 @@ DRIVER_WITH_WARMUP = """
 import sys, time
 from rlbam.learning import kernels
 kernels.warm = lambda names: time.sleep(120)  # a warm-up that outlasts the test (a cold cache's compile)
+kernels.is_warm = lambda: False  # as after an install: the warm-up starts
 from rlbam.study.parallel import warm_kernels_in_background
 process = warm_kernels_in_background()
 print(process.pid if process is not None else 0, flush=True)

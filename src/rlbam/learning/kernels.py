@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 import numpy as np
 
@@ -74,13 +75,59 @@ _WARMERS = {"tabular": _warm_tabular, "walks": _warm_walks}
 
 def warm(names: Iterable[str] | None = None) -> None:
     """Compile (cold cache) or load (warm cache) the kernels ``names`` (default: all of
-    :data:`KERNELS`) in this process, writing numba's cache as a side effect."""
+    :data:`KERNELS`) in this process, writing numba's cache as a side effect (and, having
+    warmed every kernel, :func:`is_warm`'s mark)."""
     chosen = KERNELS if names is None else tuple(names)
     unknown = sorted(set(chosen) - set(KERNELS))
     if unknown:
         raise ValueError(f"warm: unknown kernels {unknown} (known: {list(KERNELS)})")
     for name in chosen:
         _WARMERS[name]()
+    if set(chosen) == set(KERNELS):
+        path, text = _mark()
+        try:
+            path.write_text(text)
+        except OSError:  # numba's cache is elsewhere (an unwritable install): no mark, warmed every time
+            pass
+
+
+#: The kernels' source files (beside this module's package), whose numba caches warm() writes
+#: (``__pycache__/STEM.*.nbi`` index files beside each).
+_SOURCES = (Path("..") / "agents" / "tabular_kernel.py", Path("walk_kernel.py"))
+
+
+def _mark() -> tuple[Path, str]:
+    """Where the mark of a warm cache is kept (beside the walks' cache) and what it must say: the
+    kernels' sources and numba's index files of them (names, sizes, modification times), numba's
+    and Python's versions, the machine and ``NUMBA_CACHE_DIR``. Any of them changed (a kernel
+    edited, its cache deleted or rewritten, another numba), the mark is stale."""
+    import json
+    import os
+    import platform
+    import sys
+    from importlib.metadata import version
+
+    here = Path(__file__).resolve().parent
+    files: list[Path] = []
+    for name in _SOURCES:
+        source = (here / name).resolve()
+        files += [source, *sorted((source.parent / "__pycache__").glob(f"{source.stem}.*.nbi"))]
+    facts = [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files if f.is_file()]
+    text = json.dumps({"files": facts, "numba": version("numba"), "python": sys.version, "machine": platform.machine(),
+                       "cache_dir": os.environ.get("NUMBA_CACHE_DIR")}, sort_keys=True)
+    return here / "__pycache__" / "rlbam-kernels-warm.json", text
+
+
+def is_warm() -> bool:
+    """Whether numba's cache held every kernel when :func:`warm` last warmed them all, and nothing
+    it depends on has changed since (:func:`_mark`; without numba's import, which costs more
+    than loading the kernels). Only a warm-up is skipped on it: a stale cache compiles where a
+    kernel is first called, as it does without a warm-up."""
+    path, text = _mark()
+    try:
+        return path.read_text() == text
+    except OSError:
+        return False
 
 
 def _warm_after(before: Callable[[], None] | None, names: tuple[str, ...]) -> None:
@@ -100,10 +147,12 @@ def warm_in_background(names: Iterable[str] | None = None,
     unknown = sorted(set(chosen) - set(KERNELS))
     if unknown:
         raise ValueError(f"warm_in_background: unknown kernels {unknown} (known: {list(KERNELS)})")
+    if set(chosen) == set(KERNELS) and is_warm():  # nothing to compile: numba's import would be the whole cost
+        return None
     process = multiprocessing.get_context("fork").Process(target=_warm_after, args=(before, chosen), name="rlbam-warm",
                                                           daemon=True)
     process.start()
     return process
 
 
-__all__ = ["KERNELS", "warm", "warm_in_background"]
+__all__ = ["KERNELS", "is_warm", "warm", "warm_in_background"]
