@@ -65,7 +65,7 @@ def test_a_warm_cache_is_marked_and_no_warm_up_starts_until_the_mark_is_stale(mo
     assert not kernels.is_warm()
     monkeypatch.undo()
     assert kernels.is_warm()
-    monkeypatch.setattr(kernels, "_SOURCES", kernels._SOURCES[1:])  # the tabular kernel's files not among them
+    monkeypatch.setattr(kernels, "SOURCES", kernels.SOURCES[1:])  # the tabular kernel's files not among them
     assert not kernels.is_warm()
 
 

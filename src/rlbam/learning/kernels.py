@@ -93,7 +93,7 @@ def warm(names: Iterable[str] | None = None) -> None:
 
 #: The kernels' source files (beside this module's package), whose numba caches warm() writes
 #: (``__pycache__/STEM.*.nbi`` index files beside each).
-_SOURCES = (Path("..") / "agents" / "tabular_kernel.py", Path("walk_kernel.py"))
+SOURCES = (Path("..") / "agents" / "tabular_kernel.py", Path("walk_kernel.py"))
 
 
 def _mark() -> tuple[Path, str]:
@@ -109,7 +109,7 @@ def _mark() -> tuple[Path, str]:
 
     here = Path(__file__).resolve().parent
     files: list[Path] = []
-    for name in _SOURCES:
+    for name in SOURCES:
         source = (here / name).resolve()
         files += [source, *sorted((source.parent / "__pycache__").glob(f"{source.stem}.*.nbi"))]
     facts = [[str(f), f.stat().st_size, f.stat().st_mtime_ns] for f in files if f.is_file()]
@@ -155,4 +155,4 @@ def warm_in_background(names: Iterable[str] | None = None,
     return process
 
 
-__all__ = ["KERNELS", "is_warm", "warm", "warm_in_background"]
+__all__ = ["KERNELS", "SOURCES", "is_warm", "warm", "warm_in_background"]

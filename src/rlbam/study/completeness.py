@@ -53,9 +53,16 @@ def pool_keys(train_json: str) -> frozenset[Any]:
     gives it), computed once per process."""
     keys = _KEYS.get(train_json)
     if keys is None:
+        import numpy as np
+
+        from rlbam.agents.tabular_batch import scene_keys
         from rlbam.world.observation import scene_key
 
-        keys = frozenset(scene_key(t.base_obs) for t in _pool_of(json.loads(train_json)))
+        obs = [t.base_obs for t in _pool_of(json.loads(train_json))]
+        rows = np.stack(obs) if obs else np.zeros((0, 0))
+        # the pool's 2,000 keys at once (scene_keys: scene_key's, row by row, tested), a scene one by one
+        # where a value is not finite (scene_key ranks a NaN distance by np.unique's rule)
+        keys = frozenset(scene_keys(rows) if obs and np.isfinite(rows).all() else (scene_key(o) for o in obs))
         remember_pool_keys(train_json, keys)
     return keys
 
