@@ -18,7 +18,7 @@ from rlbam.agents.dql.kernels import (bias_relu_reference, kernels, relu_mask_re
 from rlbam.agents.dql.params import initial_params
 from rlbam.agents.replay.buffer import NextObs, Replay
 from rlbam.envs import GazeEnv
-from rlbam.envs.gaze import GazeRows
+from rlbam.envs.rows import GazeRows
 from rlbam.learning import training
 from rlbam.learning.training import TrainConfig, train_many
 

@@ -55,7 +55,7 @@ from rlbam.agents.base import Learner, LearnerBatch
 from rlbam.agents.replay import limit_threads
 from rlbam.agents.registry import METHODS, learner_spec
 from rlbam.envs import GazeEnv, scalar_reward
-from rlbam.envs.gaze import GazeRows
+from rlbam.envs.rows import GazeRows
 from rlbam.world.training_distribution import pool_states
 from rlbam.learning.exploration import make_exploration
 from rlbam.reporting.provenance import peak_memory_mb, run_provenance
@@ -348,7 +348,7 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
                     progress: Callable[[Progress], None] | None) -> list[TrainResult]:
     """The training loop: every live run (a row of the batch) takes one env step per iteration;
     truncation bootstraps (``observe`` sees ``terminated``, the goal, only). Observations go to a
-    stacked batch as one array (its plain GazeEnvs stepped together by :class:`~rlbam.envs.gaze.GazeRows`,
+    stacked batch as one array (its plain GazeEnvs stepped together by :class:`~rlbam.envs.rows.GazeRows`,
     the runs told of the steps their exploration can act on: docs/design.md#dqls-step-overhead), to
     a one-by-one batch as a list (no copy: tabular runs are bound by this loop's overhead)."""
     runs = [_Run(c, i) for c, i in zip(configs, indices)]
@@ -378,7 +378,7 @@ def _train_lockstep(configs: list[TrainConfig], indices: list[int],
             told: Any = range(len(live)) if any(terminated) or any(truncated) or limited else ()
         else:
             next_obs, rewards, terminated, truncated = rows.step(actions)
-            told = rows.told(terminated, truncated).tolist()  # every row that may have ended is told
+            told = rows.last_told.tolist()  # every row that may have ended is told
             for row, run in ((row, live[row]) for row in told):
                 run._ep_steps, run.total_steps, run._ep_return = rows.counts(row)
                 run.exploration.after_step(run._ep_steps, bool(terminated[row]))

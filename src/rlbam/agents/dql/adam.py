@@ -63,6 +63,26 @@ def adam_constants(config: Any, t: int, dtype: DTypeLike) -> AdamConstants:
     )
 
 
+class AdamSchedule:
+    """:func:`adam_constants` of every step for one config and dtype, as the kernel takes them:
+    the four constants of every step rounded once, and per step only the two bias corrections,
+    by :func:`adam_constants`' own expressions (so the same numbers; tested). The learner's step
+    then builds no :class:`AdamConstants` (a frozen dataclass costs ~3 us a step to make)."""
+
+    def __init__(self, config: Any, dtype: DTypeLike) -> None:
+        c = adam_constants(config, 1, dtype)
+        self._b1, self._b2 = config.adam_betas
+        self._lr = config.learning_rate
+        self._dt = cast(Callable[[float], np.floating], np.dtype(dtype).type)
+        self.fixed = (c.one_minus_b1, c.b2, c.one_minus_b2, c.eps)
+
+    def at(self, t: int) -> tuple[np.floating, ...]:
+        """The kernel's scalars of step ``t``: (1 - b1, b2, 1 - b2, sqrt(1 - b2^t), eps, -lr / (1 - b1^t))."""
+        dt, b1, b2 = self._dt, self._b1, self._b2
+        one_minus_b1, b2_, one_minus_b2, eps = self.fixed
+        return (one_minus_b1, b2_, one_minus_b2, dt(math.sqrt(1.0 - b2 ** t)), eps, dt(-self._lr / (1.0 - b1 ** t)))
+
+
 def numpy_adam_step(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, c: AdamConstants,
                     flush: bool) -> None:
     """One Adam step in place on flat buffers of one dtype: the readable reference of
@@ -125,10 +145,16 @@ _TINY = {np.dtype(t).char: np.dtype(t).type(np.finfo(t).tiny) for t in (np.float
 def adam_step(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, c: AdamConstants, flush: bool) -> None:
     """One Adam step in place on flat, contiguous buffers of one dtype: :func:`numpy_adam_step`'s
     operations in one compiled pass, bit for bit equal to it."""
+    adam_step_at(p, g, m, v, (c.one_minus_b1, c.b2, c.one_minus_b2, c.bias2_sqrt, c.eps, c.step), flush)
+
+
+def adam_step_at(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, scalars: tuple[np.floating, ...],
+                 flush: bool) -> None:
+    """:func:`adam_step` with the constants as :meth:`AdamSchedule.at` gives them."""
     if not _KERNEL:
         _KERNEL.append(_fused_kernel())
-    _KERNEL[0](p, g, m, v, c.one_minus_b1, c.b2, c.one_minus_b2, c.bias2_sqrt, c.eps, c.step,
-               _TINY[p.dtype.char], bool(flush))
+    _KERNEL[0](p, g, m, v, *scalars, _TINY[p.dtype.char], bool(flush))
 
 
-__all__ = ["ADAM_FLUSH_EVERY", "AdamConstants", "adam_constants", "adam_step", "numpy_adam_step"]
+__all__ = ["ADAM_FLUSH_EVERY", "AdamConstants", "AdamSchedule", "adam_constants", "adam_step", "adam_step_at",
+           "numpy_adam_step"]

@@ -94,7 +94,8 @@ class DQLBatch:
 
     def observe(self, obs: np.ndarray, actions: Sequence[int], rewards: Sequence[float],
                 next_obs: np.ndarray, terminated: Sequence[bool]) -> bool:
-        return self.core.observe(obs, actions, rewards, next_obs, [1.0 if t else 0.0 for t in terminated])
+        # the flags as they are (bools, or a bool array): stored as 1.0 / 0.0 all the same
+        return self.core.observe(obs, actions, rewards, next_obs, terminated)
 
     def end_episode(self, r: int) -> None:
         self.core.end_episode(r)
@@ -114,8 +115,7 @@ class DQLBatch:
         out = [self._agent(self.core.take([r]), self.configs[r]) for r in rows]
         keep = [r for r in range(self.R) if r not in rows]
         if keep:
-            self.core = self.core.take(keep)
-            self.core.config = self.config
+            self.core.keep(keep)
             self.configs = [self.configs[r] for r in keep]
         else:
             self.configs = []

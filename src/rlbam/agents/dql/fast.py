@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, adam_constants, adam_step
+from rlbam.agents.dql.adam import ADAM_FLUSH_EVERY, AdamSchedule, adam_step_at
 from rlbam.agents.dql.config import DQLConfig
 from rlbam.agents.dql.kernels import kernels
 from rlbam.agents.dql.params import PARAM_NAMES, layer_shapes
@@ -77,6 +77,27 @@ def _activations(views: Sequence[np.ndarray], X: np.ndarray) -> tuple[np.ndarray
     return h1, h2, q
 
 
+class _Work:
+    """The scratch arrays of one update shape (R runs, batch B), reused every step instead of
+    fresh arrays (docs/design.md#dqls-step-overhead). Every product writes into one of them
+    with ``np.matmul(..., out=)``: the same BLAS call as ``@`` (the output block has the
+    strides a fresh array would have), so the same bits. The target network's blocks are
+    per run (R, B, .), of which each run's product fills its first M rows."""
+
+    def __init__(self, shapes: list[tuple[int, ...]], R: int, B: int, dtype: np.dtype) -> None:
+        (obs, h1), _, (_, h2), _, (_, n) = shapes[:5]
+        self.key = (R, B)
+        self.y = np.empty((R, B), dtype=dtype)
+        self.h1, self.h2, self.q = (np.empty((R, B, k), dtype=dtype) for k in (h1, h2, n))
+        self.dq, self.dh2, self.dh1 = (np.empty((R, B, k), dtype=dtype) for k in (n, h2, h1))
+        self.ones = np.ones((R, 1, B), dtype=dtype)  # bias grads as GEMMs
+        # the target network's: the packed live next observations, then each layer's output
+        self.live = (np.empty((R, B, obs), dtype=dtype), np.empty((R, B), dtype=np.intp), np.empty(R, dtype=np.intp))
+        self.t1, self.t2, self.tq = (np.empty((R, B, k), dtype=dtype) for k in (h1, h2, n))
+        # per run, its 2-D blocks (input, then the three layers' outputs), sliced to M each step
+        self.blocks = [(self.live[0][r], self.t1[r], self.t2[r], self.tq[r]) for r in range(R)]
+
+
 def _forward(views: Sequence[np.ndarray], X: np.ndarray) -> np.ndarray:
     """Q-values of X (R, n, in) -> (R, n, 8)."""
     return _activations(views, X)[2]
@@ -98,11 +119,28 @@ class NumpyLearner:
         self.m = _Stack(shapes, R, self.dtype)
         self.v = _Stack(shapes, R, self.dtype)
         self.t = 0  # Adam steps taken (lockstep: the same for every run)
+        self._adam_at = AdamSchedule(config, self.dtype)
         self._alloc()
 
     def _alloc(self) -> None:
         """Scratch buffers and index helpers (after the stacks change)."""
-        self._ones = np.ones((self.R, 1, self.config.batch_size), dtype=self.dtype)  # bias grads as GEMMs
+        self._work: _Work | None = None
+        self._target_rows: tuple[_Stack, list[tuple[np.ndarray, ...]]] | None = None
+
+    def _scratch(self, R: int, B: int) -> _Work:
+        work = self._work
+        if work is None or work.key != (R, B):
+            work = self._work = _Work(layer_shapes(self.config), R, B, self.dtype)
+        return work
+
+    def _target_weights(self) -> list[tuple[np.ndarray, ...]]:
+        """Each run's target W1, W2, W3 as 2-D views, made once per target stack (its rows
+        are refreshed in place, so the views stay the weights)."""
+        cached = self._target_rows
+        if cached is None or cached[0] is not self.target:
+            W1, _, W2, _, W3, _ = self.target.views
+            cached = self._target_rows = (self.target, [(W1[r], W2[r], W3[r]) for r in range(self.R)])
+        return cached[1]
 
     # parameters in the canonical layout (float64 numpy, W as [in, out])
     def init_row(self, r: int, params: dict[str, np.ndarray]) -> None:
@@ -149,7 +187,7 @@ class NumpyLearner:
         """Q-values of X (R, n, obs_dim) -> (R, n, 8)."""
         return _forward(self.params.views, X)
 
-    def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray) -> None:
+    def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray, work: _Work | None = None) -> None:
         """y += gamma * max_a' Q_target(s', a') on the rows that did not terminate.
 
         Once the policy is decent most sampled steps end their episode (success), so only the
@@ -159,64 +197,72 @@ class NumpyLearner:
         path). A row's bits depend on the GEMM's shape under some BLAS kernels (OpenBLAS's
         Haswell SGEMM treats row tails differently), so a shape shared across the batch (the
         largest live count) would make a run's numbers depend on its batch mates
-        (docs/design.md#identical-numbers). The packing, bias, ReLU and max are compiled
-        (:mod:`.kernels`); the three products stay one BLAS GEMM each per run.
+        (docs/design.md#identical-numbers). The three products stay one BLAS GEMM each per
+        run, layer by layer over the runs; the packing, and each layer's bias and ReLU (and
+        the last one's max) for every run at once, are compiled (:mod:`.kernels`): one call
+        per layer instead of one per run and layer.
         """
         R, B = D.shape
-        if isinstance(Xn, NextObs):
-            packed, cols, counts = Xn.live(D)
-        else:  # an array of every next observation (R, B, obs_dim): the same packing
-            packed, cols, counts = NextObs(Xn, np.broadcast_to(np.arange(B), (R, B))).live(D)
-        gamma = self.dtype.type(self.config.gamma)
-        W1, b1, W2, b2, W3, b3 = self.target.views
+        work = self._scratch(R, B) if work is None else work
+        nxt = Xn if isinstance(Xn, NextObs) else NextObs(Xn, np.broadcast_to(np.arange(B), (R, B)))
+        out = work.live if nxt.array.dtype == self.dtype else None
+        packed, cols, counts = nxt.live(D, out)
+        blocks = work.blocks if out is not None else [(packed[r], work.t1[r], work.t2[r], work.tq[r]) for r in range(R)]
+        runs = [(blocks[r], weights, min(max(n, 2), B))
+                for r, (n, weights) in enumerate(zip(counts.tolist(), self._target_weights())) if n]
+        _, b1, _, b2, _, b3 = self.target.views
         k = kernels()
-        for r, n in enumerate(counts.tolist()):
-            if n == 0:
-                continue
-            s = slice(r, r + 1)
-            h = packed[s, :min(max(n, 2), B)] @ W1[s]
-            k.bias_relu(h, b1[s])
-            h = h @ W2[s]
-            k.bias_relu(h, b2[s])
-            k.target_max(h @ W3[s], b3[r], gamma, cols[r], n, y[r])
+        for (x, h, _, _), (W1, _, _), m in runs:
+            np.matmul(x[:m], W1, out=h[:m])
+        k.bias_relu_rows(work.t1, b1, counts)
+        for (_, x, h, _), (_, W2, _), m in runs:
+            np.matmul(x[:m], W2, out=h[:m])
+        k.bias_relu_rows(work.t2, b2, counts)
+        for (_, _, x, h), (_, _, W3), m in runs:
+            np.matmul(x[:m], W3, out=h[:m])
+        k.target_max_rows(work.tq, b3, self.dtype.type(self.config.gamma), cols, counts, y)
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
         """One gradient step on the batches X, A, Rw, Xn, D (each (R, B, ...); Xn an array or
         a :class:`NextObs`) for every run.
 
         The products are those of the readable forward and backward (``_activations``, the
-        chain rule through two ReLUs), each one BLAS GEMM per run; the elementwise steps
-        between them are :mod:`.kernels`' compiled passes, numpy's operations bit for bit."""
+        chain rule through two ReLUs), each one BLAS GEMM per run, written into the reused
+        scratch arrays (:class:`_Work`); the elementwise steps between them are
+        :mod:`.kernels`' compiled passes, numpy's operations bit for bit."""
         cfg = self.config
         R, B = A.shape
         dt = self.dtype.type
         k = kernels()
+        w = self._scratch(R, B)
+        X = np.asarray(X, dtype=self.dtype)
         # TD target y = r + gamma * max_a' Q_target(s', a'), only where the step did not
         # terminate (y = r there: torch's r + gamma * max * (1 - d) adds an exact 0).
-        y = Rw.copy()
-        self._add_target(y, Xn, D)
+        y = w.y if Rw.dtype == self.dtype else np.empty_like(Rw)
+        np.copyto(y, Rw)
+        self._add_target(y, Xn, D, w)
         # forward, keeping the activations; the last layer's bias is added by td_grad to the
         # one Q-value per transition the loss reads
         W1, b1, W2, b2, W3, b3 = self.params.views
         gW1, gb1, gW2, gb2, gW3, gb3 = self.grads.views
-        h1 = X @ W1
+        h1, h2, q, dq = w.h1, w.h2, w.q, w.dq
+        np.matmul(X, W1, out=h1)
         k.bias_relu(h1, b1)
-        h2 = h1 @ W2
+        np.matmul(h1, W2, out=h2)
         k.bias_relu(h2, b2)
-        q = h2 @ W3
+        np.matmul(h2, W3, out=q)
         # dLoss/dQ(s, a): mean over the batch of Huber (smooth L1) or squared error
         delta = dt(cfg.huber_delta)
-        dq = np.empty_like(q)
         k.td_grad(q, b3, A, y, cfg.loss == "huber", -delta, delta, delta, dt(2.0), dt(1.0 / B), dq)
         # backward
-        ones = self._ones if (R, B) == self._ones.shape[::2] else np.ones((R, 1, B), dtype=self.dtype)
+        ones = w.ones
         np.matmul(h2.transpose(0, 2, 1), dq, out=gW3)
         np.matmul(ones, dq, out=gb3[:, None])  # sum over the batch, 3x faster than np.sum here
-        dh = dq @ W3.transpose(0, 2, 1)
+        dh = np.matmul(dq, W3.transpose(0, 2, 1), out=w.dh2)
         k.relu_mask(dh, h2)
         np.matmul(h1.transpose(0, 2, 1), dh, out=gW2)
         np.matmul(ones, dh, out=gb2[:, None])
-        dh = dh @ W2.transpose(0, 2, 1)
+        dh = np.matmul(dh, W2.transpose(0, 2, 1), out=w.dh1)
         k.relu_mask(dh, h1)
         np.matmul(X.transpose(0, 2, 1), dh, out=gW1)
         np.matmul(ones, dh, out=gb1[:, None])
@@ -248,9 +294,8 @@ class NumpyLearner:
         buffer (SIMD body or scalar tail), so a run batched with others gets the bits it gets
         alone (docs/design.md#identical-numbers)."""
         self.t += 1
-        c = adam_constants(self.config, self.t, self.dtype)
-        adam_step(self.params.flat, self.grads.flat, self.m.flat, self.v.flat, c,
-                  flush=self.t % ADAM_FLUSH_EVERY == 0)
+        adam_step_at(self.params.flat, self.grads.flat, self.m.flat, self.v.flat, self._adam_at.at(self.t),
+                     flush=self.t % ADAM_FLUSH_EVERY == 0)
 
     def sync_target(self, r: int) -> None:
         for mine, theirs in zip(self.target.views, self.params.views):

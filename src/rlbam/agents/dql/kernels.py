@@ -24,6 +24,8 @@ class Kernels(NamedTuple):
     td_grad: Callable[..., None]
     relu_mask: Callable[..., None]
     target_max: Callable[..., None]
+    bias_relu_rows: Callable[..., None]
+    target_max_rows: Callable[..., None]
 
 
 def _compile() -> Kernels:
@@ -98,8 +100,42 @@ def _compile() -> Kernels:
                     m = v
             y[cols[k]] = y[cols[k]] + m * gamma
 
+    @jit
+    def bias_relu_rows(h, b, counts):  # type: ignore[no-untyped-def]
+        """:func:`bias_relu` of each run's target block at once: run r's first M rows of h
+        (R, B, H), M = min(max(n, 2), B) for its live count n = counts[r] (none when n = 0),
+        the rows its own product wrote (the learner's ``_add_target`` says why M)."""
+        R, B, H = h.shape
+        for r in range(R):
+            n = counts[r]
+            m = 0 if n == 0 else min(max(n, 2), B)
+            for i in range(m):
+                for j in range(H):
+                    v = h[r, i, j] + b[r, j]
+                    if v > 0 or v != v:
+                        h[r, i, j] = v
+                    else:
+                        h[r, i, j] = 0
+
+    @jit
+    def target_max_rows(q, b, gamma, cols, counts, y):  # type: ignore[no-untyped-def]
+        """:func:`target_max` of every run at once: y[r, cols[r, k]] += gamma * max_a (q[r, k, a]
+        + b[r, a]) for k < counts[r]."""
+        R = q.shape[0]
+        N = q.shape[2]
+        for r in range(R):
+            for k in range(counts[r]):
+                m = q[r, k, 0] + b[r, 0]
+                for a in range(1, N):
+                    v = q[r, k, a] + b[r, a]
+                    if m == m and not m > v:
+                        m = v
+                c = cols[r, k]
+                y[r, c] = y[r, c] + m * gamma
+
     return Kernels(cast(Callable[..., None], bias_relu), cast(Callable[..., None], td_grad),
-                   cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max))
+                   cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max),
+                   cast(Callable[..., None], bias_relu_rows), cast(Callable[..., None], target_max_rows))
 
 
 _KERNELS: list[Kernels] = []

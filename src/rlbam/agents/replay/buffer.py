@@ -96,18 +96,20 @@ class NextObs:
         R = self.idx.shape[0]
         return self.array[np.arange(R)[:, None], self.idx]
 
-    def live(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def live(self, D: np.ndarray, out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next observations of the transitions that did not terminate (``D == 0``), per run
         packed in order into rows 0..M-1 of a (R, B, dim) array, M = min(max(n, 2), B) for the
         run's live count n (0 when n = 0; one live row is padded with the first terminal one).
         Returns that array, the packed batch positions (R, B; the first M of a run's row are
-        used) and n per run."""
+        used) and n per run: new arrays, or written into ``out``'s (a learner's scratch arrays
+        of those shapes, the first of this array's dtype)."""
         R, B = D.shape
-        out = np.empty((R, B, self.array.shape[2]), dtype=self.array.dtype)
-        cols = np.empty((R, B), dtype=np.intp)
-        counts = np.empty(R, dtype=np.intp)
-        _gathers().live(self.array, self.idx, D, out, cols, counts)
-        return out, cols, counts
+        if out is None:
+            out = (np.empty((R, B, self.array.shape[2]), dtype=self.array.dtype), np.empty((R, B), dtype=np.intp),
+                   np.empty(R, dtype=np.intp))
+        _gathers().live(self.array, self.idx, D, *out)
+        return out
 
 
 class Replay:
@@ -130,7 +132,7 @@ class Replay:
         self.pos = 0
         self.size = 0
         self._rows = np.arange(R)[:, None]
-        self._u: np.ndarray | None = None
+        self._out: tuple[Any, ...] | None = None  # sample's arrays, reused
 
     @property
     def dtype(self) -> np.dtype:
@@ -150,16 +152,19 @@ class Replay:
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, NextObs, np.ndarray]:
         """A batch per run, each drawn uniformly with replacement with that run's generator:
         obs (R, B, D), actions (R, B), rewards (R, B), next_obs (a :class:`NextObs`),
-        terminated (R, B)."""
-        u = self._u
-        if u is None or u.shape[1] != batch:
-            u = self._u = np.empty((self.R, batch))
-        for r, rng in enumerate(rngs):
-            rng.random(out=u[r])  # uniform [0, 1): floor(u * size) is uniform on 0..size-1
-        R, dt = self.R, self.scal.dtype
-        X = np.empty((R, batch, self.obs.shape[2]), dtype=self.obs.dtype)
-        A, idx = np.empty((R, batch), dtype=np.intp), np.empty((R, batch), dtype=np.intp)
-        Rw, D = np.empty((R, batch), dtype=dt), np.empty((R, batch), dtype=dt)
+        terminated (R, B). The arrays are the buffer's own, overwritten by its next sample
+        (the learner's update reads them and keeps none): no fresh arrays every step."""
+        out = self._out
+        if out is None or out[0].shape[1] != batch:
+            R, dt = self.R, self.scal.dtype
+            u = np.empty((R, batch))
+            out = self._out = (u, np.empty((R, batch, self.obs.shape[2]), dtype=self.obs.dtype),
+                               np.empty((R, batch), dtype=np.intp), np.empty((R, batch), dtype=dt),
+                               np.empty((R, batch), dtype=dt), np.empty((R, batch), dtype=np.intp),
+                               [u[r] for r in range(R)])  # u's rows, each a generator's out= target
+        u, X, A, Rw, D, idx, u_rows = out
+        for rng, row in zip(rngs, u_rows):
+            rng.random(out=row)  # uniform [0, 1): floor(u * size) is uniform on 0..size-1
         _gathers().sample(u, self.size, self.obs, self.scal, X, A, Rw, D, idx)
         return X, A, Rw, NextObs(self.next_obs, idx), D
 
@@ -188,8 +193,27 @@ class Replay:
         for name in self._FIELDS:
             setattr(out, name, getattr(self, name)[rows])  # indexing with a list copies already
         out._rows = np.arange(out.R)[:, None]
-        out._u = None
+        out._out = None
         return out
+
+    def keep(self, rows: Sequence[int]) -> None:
+        """Keep only the runs ``rows`` (ascending), in place: each kept run's transitions moved
+        down to its new row, the arrays then cut to the first rows (views, no fresh buffers:
+        :meth:`take` of the runs that go on copied every run's whole buffer into new memory
+        each time a run finished)."""
+        rows = list(rows)
+        if rows != sorted(set(rows)):
+            raise ValueError(f"rows: must ascend without repeats (got {rows})")
+        n = self.size
+        for name in self._FIELDS:
+            array = getattr(self, name)
+            for k, r in enumerate(rows):
+                if k != r:  # k < r: row k's old run is dropped or already moved down
+                    array[k, :n] = array[r, :n]
+            setattr(self, name, array[:len(rows)])
+        self.R = len(rows)
+        self._rows = np.arange(self.R)[:, None]
+        self._out = None
 
     @classmethod
     def concat(cls, buffers: Sequence[Replay]) -> Replay:
@@ -202,7 +226,7 @@ class Replay:
         for name in cls._FIELDS:
             setattr(out, name, np.concatenate([getattr(b, name) for b in buffers], axis=0))
         out._rows = np.arange(out.R)[:, None]
-        out._u = None
+        out._out = None
         return out
 
 

@@ -89,6 +89,16 @@ class Core:
         return Core(self.config, self.learner.take(rows), self.replay.take(rows),
                      [self.rngs[r] for r in rows], [self.episodes[r] for r in rows], self.steps, self.explore)
 
+    def keep(self, rows: Sequence[int]) -> None:
+        """Keep only the runs ``rows`` (ascending), in place: :meth:`take`'s runs without
+        copying the replay buffers (:meth:`Replay.keep`)."""
+        rows = list(rows)
+        self.learner = self.learner.take(rows)
+        self.replay.keep(rows)
+        self.rngs = [self.rngs[r] for r in rows]
+        self.episodes = [self.episodes[r] for r in rows]
+        self.R = len(rows)
+
     @classmethod
     def concat(cls, cores: Sequence[Core]) -> Core:
         if len({c.steps for c in cores}) != 1:
