@@ -187,6 +187,23 @@ class NumpyLearner:
         """Q-values of X (R, n, obs_dim) -> (R, n, 8)."""
         return _forward(self.params.views, X)
 
+    def q_best(self, X: np.ndarray) -> tuple[np.ndarray, list[int], list[bool]]:
+        """For acting: Q-values of one observation per run, X (R, 1, obs_dim) -> (R, 8), with each
+        run's argmax and whether its maximum is shared (then the run's generator breaks the
+        tie). :meth:`q`'s products (the same GEMV calls), its bias adds and ReLUs and numpy's
+        argmax and tie test done by compiled kernels (:func:`.kernels.bias_best_reference` is
+        the numpy it replaces): a handful of calls instead of a dozen numpy operations."""
+        W1, b1, W2, b2, W3, b3 = self.params.views
+        k = kernels()
+        h = X @ W1
+        k.bias_relu(h, b1)
+        h = h @ W2
+        k.bias_relu(h, b2)
+        q = h @ W3
+        best, tied = np.empty(self.R, dtype=np.intp), np.empty(self.R, dtype=np.bool_)
+        k.bias_best(q, b3, best, tied)
+        return q[:, 0], best.tolist(), tied.tolist()
+
     def _add_target(self, y: np.ndarray, Xn: Any, D: np.ndarray, work: _Work | None = None) -> None:
         """y += gamma * max_a' Q_target(s', a') on the rows that did not terminate.
 

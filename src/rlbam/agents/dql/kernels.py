@@ -26,6 +26,7 @@ class Kernels(NamedTuple):
     target_max: Callable[..., None]
     bias_relu_rows: Callable[..., None]
     target_max_rows: Callable[..., None]
+    bias_best: Callable[..., None]
 
 
 def _compile() -> Kernels:
@@ -133,9 +134,37 @@ def _compile() -> Kernels:
                 c = cols[r, k]
                 y[r, c] = y[r, c] + m * gamma
 
+    @jit
+    def bias_best(q, b, best, tied):  # type: ignore[no-untyped-def]
+        """Acting's last step for R runs on one observation each: q (R, 1, N) += b (R, N) (numpy's
+        ``q += b[:, None]``), then per run numpy's ``argmax`` (the first maximum; the first NaN
+        wins) into best, and into tied whether ``count_nonzero(q == q[best]) > 1`` (a NaN
+        equals nothing)."""
+        R, _, N = q.shape
+        for r in range(R):
+            for a in range(N):
+                q[r, 0, a] = q[r, 0, a] + b[r, a]
+            k = 0
+            m = q[r, 0, 0]
+            if m == m:
+                for a in range(1, N):
+                    v = q[r, 0, a]
+                    if not v <= m:
+                        m = v
+                        k = a
+                        if v != v:
+                            break
+            best[r] = k
+            n = 0
+            for a in range(N):
+                if q[r, 0, a] == m:
+                    n += 1
+            tied[r] = n > 1
+
     return Kernels(cast(Callable[..., None], bias_relu), cast(Callable[..., None], td_grad),
                    cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max),
-                   cast(Callable[..., None], bias_relu_rows), cast(Callable[..., None], target_max_rows))
+                   cast(Callable[..., None], bias_relu_rows), cast(Callable[..., None], target_max_rows),
+                   cast(Callable[..., None], bias_best))
 
 
 _KERNELS: list[Kernels] = []
@@ -177,6 +206,16 @@ def td_grad_reference(q: np.ndarray, b3: np.ndarray, A: np.ndarray, y: np.ndarra
     return dq
 
 
+def bias_best_reference(q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, list[int], list[bool]]:
+    """What :func:`rlbam.agents.replay.shell.Core.select` computed in numpy: Q (R, N) with the
+    bias added, the argmax of each run and whether its maximum is shared."""
+    q = q + b[:, None]
+    q = q[:, 0]
+    best = q.argmax(axis=1)
+    tied = np.count_nonzero(q == q[np.arange(q.shape[0]), best][:, None], axis=1) > 1
+    return q, best.tolist(), tied.tolist()
+
+
 def relu_mask_reference(dh: np.ndarray, h: np.ndarray) -> None:
     dh *= h > 0
 
@@ -189,5 +228,5 @@ def target_max_reference(q: np.ndarray, b: np.ndarray, gamma: np.floating, cols:
     y[cols[:n]] += nxt[:n]
 
 
-__all__ = ["Kernels", "bias_relu_reference", "kernels", "relu_mask_reference", "target_max_reference",
+__all__ = ["Kernels", "bias_best_reference", "bias_relu_reference", "kernels", "relu_mask_reference", "target_max_reference",
            "td_grad_reference"]

@@ -59,10 +59,15 @@ class Core:
             else:
                 greedy_rows.append(r)
         if greedy_rows:
-            q = self.learner.q(np.asarray(obs, dtype=self.replay.dtype)[:, None, :])[:, 0]
-            best = q.argmax(axis=1)
-            tied = (np.count_nonzero(q == q[np.arange(self.R), best][:, None], axis=1) > 1).tolist()
-            best_actions = best.tolist()  # Python ints, read once
+            X = np.asarray(obs, dtype=self.replay.dtype)[:, None, :]
+            q_best = getattr(self.learner, "q_best", None)  # the numpy DQL learner's compiled tail
+            if q_best is not None:
+                q, best_actions, tied = q_best(X)
+            else:
+                q = self.learner.q(X)[:, 0]
+                best = q.argmax(axis=1)
+                tied = (np.count_nonzero(q == q[np.arange(self.R), best][:, None], axis=1) > 1).tolist()
+                best_actions = best.tolist()  # Python ints, read once
             for r in greedy_rows:
                 actions[r] = self.greedy(r, q[r]) if tied[r] else best_actions[r]
         return actions
