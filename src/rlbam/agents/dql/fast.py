@@ -215,9 +215,11 @@ class NumpyLearner:
         Haswell SGEMM treats row tails differently), so a shape shared across the batch (the
         largest live count) would make a run's numbers depend on its batch mates
         (docs/design.md#identical-numbers). The three products stay one BLAS GEMM each per
-        run, layer by layer over the runs; the packing, and each layer's bias and ReLU (and
-        the last one's max) for every run at once, are compiled (:mod:`.kernels`): one call
-        per layer instead of one per run and layer.
+        run, layer by layer over the runs, each an ``np.dot`` of 2-D blocks into the scratch
+        arrays (the same ``cblas_sgemm`` call, operands, shape and strides as the ``@`` of
+        (1, M, .) blocks it replaced, for less of numpy's dispatch: traced, docs/design.md#dqls-step-overhead);
+        the packing, and each layer's bias and ReLU (and the last one's max) for every run at
+        once, are compiled (:mod:`.kernels`): one call per layer instead of one per run and layer.
         """
         R, B = D.shape
         work = self._scratch(R, B) if work is None else work
@@ -230,13 +232,13 @@ class NumpyLearner:
         _, b1, _, b2, _, b3 = self.target.views
         k = kernels()
         for (x, h, _, _), (W1, _, _), m in runs:
-            np.matmul(x[:m], W1, out=h[:m])
+            np.dot(x[:m], W1, out=h[:m])
         k.bias_relu_rows(work.t1, b1, counts)
         for (_, x, h, _), (_, W2, _), m in runs:
-            np.matmul(x[:m], W2, out=h[:m])
+            np.dot(x[:m], W2, out=h[:m])
         k.bias_relu_rows(work.t2, b2, counts)
         for (_, _, x, h), (_, _, W3), m in runs:
-            np.matmul(x[:m], W3, out=h[:m])
+            np.dot(x[:m], W3, out=h[:m])
         k.target_max_rows(work.tq, b3, self.dtype.type(self.config.gamma), cols, counts, y)
 
     def update(self, X: np.ndarray, A: np.ndarray, Rw: np.ndarray, Xn: Any, D: np.ndarray) -> None:
