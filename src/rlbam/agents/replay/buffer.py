@@ -223,8 +223,12 @@ class Replay:
         first = buffers[0]
         out.capacity, out.pos, out.size = first.capacity, first.pos, first.size
         out.R = sum(b.R for b in buffers)
+        n = first.size  # only the transitions held are read: the rest stays zeros, paged in lazily
         for name in cls._FIELDS:
-            setattr(out, name, np.concatenate([getattr(b, name) for b in buffers], axis=0))
+            array = getattr(first, name)
+            joined = np.zeros((out.R, *array.shape[1:]), dtype=array.dtype)
+            joined[:, :n] = np.concatenate([getattr(b, name)[:, :n] for b in buffers], axis=0)
+            setattr(out, name, joined)
         out._rows = np.arange(out.R)[:, None]
         out._out = None
         return out
