@@ -66,18 +66,18 @@ def step_rows() -> Callable[..., int]:
     return _KERNEL[0]
 
 
-
 class GazeRows:
     """R plain :class:`GazeEnv` s stepped at once, observations included: the DQL lockstep's
     envs (docs/design.md#dqls-step-overhead). A row's env still draws its own scenes (its
     ``reset``); between resets ``step`` moves every row's gaze flag in one (R, obs) array and
     computes rewards, success and truncation elementwise, the IEEE operations of
     :meth:`GazeEnv.step` and :func:`scalar_reward` (so the same bits; tested). The envs are not
-    stepped: their gaze and step counter stay as the reset left them (their trial is current).
+    stepped: their gaze and step counter stay as the reset left them (their trial is current;
+    without perception noise their own observation is not even built, :meth:`begin`).
 
     Per row it also keeps the steps of the episode (``steps``), the episode's return
     (``returns``, the scalar rewards summed in step order) and the steps since the first reset
-    (``total``), and says which rows a step must be told to (:meth:`told`).
+    (``total``), and says which rows a step must be told to (:attr:`last_told`).
     """
 
     def __init__(self, envs: Sequence[GazeEnv], max_steps: Sequence[float]) -> None:
@@ -124,8 +124,8 @@ class GazeRows:
     def step(self, actions: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every row gazes at its action: (next observations (R, obs), rewards, terminated, truncated).
         The next observations become :attr:`obs` (a new array: the previous one is left as it was).
-        One compiled pass (:mod:`rlbam.envs.rows_kernel`; :meth:`step_reference` is the numpy it
-        replaced); the rows to tell are then :attr:`last_told`."""
+        One compiled pass (:func:`step_rows`; :meth:`step_reference` is the numpy it replaced);
+        the rows to tell are then :attr:`last_told`."""
         R = len(self.envs)
         obs = np.empty_like(self.obs)
         reward, success, truncated = np.empty(R), np.empty(R, dtype=bool), np.empty(R, dtype=bool)
