@@ -24,6 +24,9 @@ class Kernels(NamedTuple):
     td_grad: Callable[..., None]
     relu_mask: Callable[..., None]
     target_max: Callable[..., None]
+    bias_relu_rows: Callable[..., None]
+    target_max_rows: Callable[..., None]
+    bias_best: Callable[..., None]
 
 
 def _compile() -> Kernels:
@@ -98,8 +101,70 @@ def _compile() -> Kernels:
                     m = v
             y[cols[k]] = y[cols[k]] + m * gamma
 
+    @jit
+    def bias_relu_rows(h, b, counts):  # type: ignore[no-untyped-def]
+        """:func:`bias_relu` of each run's target block at once: run r's first M rows of h
+        (R, B, H), M = min(max(n, 2), B) for its live count n = counts[r] (none when n = 0),
+        the rows its own product wrote (the learner's ``_add_target`` says why M)."""
+        R, B, H = h.shape
+        for r in range(R):
+            n = counts[r]
+            m = 0 if n == 0 else min(max(n, 2), B)
+            for i in range(m):
+                for j in range(H):
+                    v = h[r, i, j] + b[r, j]
+                    if v > 0 or v != v:
+                        h[r, i, j] = v
+                    else:
+                        h[r, i, j] = 0
+
+    @jit
+    def target_max_rows(q, b, gamma, cols, counts, y):  # type: ignore[no-untyped-def]
+        """:func:`target_max` of every run at once: y[r, cols[r, k]] += gamma * max_a (q[r, k, a]
+        + b[r, a]) for k < counts[r]."""
+        R = q.shape[0]
+        N = q.shape[2]
+        for r in range(R):
+            for k in range(counts[r]):
+                m = q[r, k, 0] + b[r, 0]
+                for a in range(1, N):
+                    v = q[r, k, a] + b[r, a]
+                    if m == m and not m > v:
+                        m = v
+                c = cols[r, k]
+                y[r, c] = y[r, c] + m * gamma
+
+    @jit
+    def bias_best(q, b, best, tied):  # type: ignore[no-untyped-def]
+        """Acting's last step for R runs on one observation each: q (R, 1, N) += b (R, N) (numpy's
+        ``q += b[:, None]``), then per run numpy's ``argmax`` (the first maximum; the first NaN
+        wins) into best, and into tied whether ``count_nonzero(q == q[best]) > 1`` (a NaN
+        equals nothing)."""
+        R, _, N = q.shape
+        for r in range(R):
+            for a in range(N):
+                q[r, 0, a] = q[r, 0, a] + b[r, a]
+            k = 0
+            m = q[r, 0, 0]
+            if m == m:
+                for a in range(1, N):
+                    v = q[r, 0, a]
+                    if not v <= m:
+                        m = v
+                        k = a
+                        if v != v:
+                            break
+            best[r] = k
+            n = 0
+            for a in range(N):
+                if q[r, 0, a] == m:
+                    n += 1
+            tied[r] = n > 1
+
     return Kernels(cast(Callable[..., None], bias_relu), cast(Callable[..., None], td_grad),
-                   cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max))
+                   cast(Callable[..., None], relu_mask), cast(Callable[..., None], target_max),
+                   cast(Callable[..., None], bias_relu_rows), cast(Callable[..., None], target_max_rows),
+                   cast(Callable[..., None], bias_best))
 
 
 _KERNELS: list[Kernels] = []
@@ -141,6 +206,16 @@ def td_grad_reference(q: np.ndarray, b3: np.ndarray, A: np.ndarray, y: np.ndarra
     return dq
 
 
+def bias_best_reference(q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, list[int], list[bool]]:
+    """What :func:`rlbam.agents.replay.shell.Core.select` computed in numpy: Q (R, N) with the
+    bias added, the argmax of each run and whether its maximum is shared."""
+    q = q + b[:, None]
+    q = q[:, 0]
+    best = q.argmax(axis=1)
+    tied = np.count_nonzero(q == q[np.arange(q.shape[0]), best][:, None], axis=1) > 1
+    return q, best.tolist(), tied.tolist()
+
+
 def relu_mask_reference(dh: np.ndarray, h: np.ndarray) -> None:
     dh *= h > 0
 
@@ -153,5 +228,5 @@ def target_max_reference(q: np.ndarray, b: np.ndarray, gamma: np.floating, cols:
     y[cols[:n]] += nxt[:n]
 
 
-__all__ = ["Kernels", "bias_relu_reference", "kernels", "relu_mask_reference", "target_max_reference",
+__all__ = ["Kernels", "bias_best_reference", "bias_relu_reference", "kernels", "relu_mask_reference", "target_max_reference",
            "td_grad_reference"]
