@@ -36,6 +36,7 @@ import resource
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from rlbam.study.grid import build_config
 from rlbam.study.runner import default_workers, run_study
@@ -63,7 +64,7 @@ def cpu_seconds() -> float:
     return sum(cpu_split())
 
 
-def timed_study(config, workers: int, out: Path | None) -> dict[str, float]:
+def timed_study(config, workers: int, out: Path | None) -> dict[str, Any]:
     """Run ``config`` from an empty directory and write its report; wall and CPU times."""
     out = out or Path(tempfile.mkdtemp(prefix="rlbam-study-"))
     if any(out.glob("runs/*.json")):
