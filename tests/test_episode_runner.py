@@ -1,5 +1,7 @@
 """The one episode runner (docs/design.md#the-episode-runner): its walk is GazeEnv.step's episode."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -172,9 +174,15 @@ def test_compiled_walks_play_a_trial_that_is_no_walk_through_the_env():
     from rlbam.learning.episode_runner import EpisodeRunner
 
     env_a, env_b, env_c = GazeEnv("test"), GazeEnv("test"), GazeEnv("test")
+    shared = env_a.trials[0].base_obs.copy()
     for env in (env_a, env_b, env_c):
         for k in (0, 7):
-            env.trials[k].base_obs[env.gaze_flag(3)] = 1.0
+            # the env's own flagged copy: the trials are the process's pool cache, never modified
+            trial = env.test_trials[k]
+            obs = trial.base_obs.copy()
+            obs[env.gaze_flag(3)] = 1.0
+            env.test_trials[k] = replace(trial, base_obs=obs)
+    assert np.array_equal(GazeEnv("test").trials[0].base_obs, shared)  # other envs see the cache's trial
     fast, slow, python = (tied_table_agent(env_a, 2) for _ in range(3))
     labels = [Label(f"s{k}", "-", "-") for k in range(len(env_a.trials))]
     episodes = run_episodes(fast, env_a, labels, passes=4, seed=5)
