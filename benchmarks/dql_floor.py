@@ -1,6 +1,6 @@
 """How low the study's CPU time can go with the same numbers: the floor set by DQL's products.
 
-    python benchmarks/dql_floor.py [--modes eps,hab] [--study] [--before SRC]
+    python benchmarks/dql_floor.py [--modes eps,hab] [--study [--out DIR]] [--before SRC]
 
 A DQL run's numbers are a function of its BLAS calls: one float32 GEMM per run with the run's
 own shapes (docs/design.md#identical-numbers). Whatever else is made faster, those calls stay,
@@ -192,6 +192,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--modes", default="eps,hab", help="the DQL jobs to measure (default: eps,hab, the paper study's)")
     parser.add_argument("--study", action="store_true", help="also run the paper-scale study for its CPU by part")
+    parser.add_argument("--out", type=Path, default=None, help="with --study: its (empty) study directory (default: a temp dir)")
     parser.add_argument("--before", metavar="SRC", default=None,
                         help="another checkout's src/: its study_wall's CPU time is the 'before' of the ratio")
     parser.add_argument("--stage", default=None, help=argparse.SUPPRESS)
@@ -233,7 +234,7 @@ def main() -> None:
     from rlbam.study.runner import default_workers
 
     print()
-    t = timed_study(build_config("paper"), default_workers(), None)
+    t = timed_study(build_config("paper"), default_workers(), args.out)
     parts = t["parts"]
     dql = parts.get("DQL training", 0.0)
     others = t["cpu"] - dql
