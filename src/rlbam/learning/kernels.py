@@ -93,7 +93,7 @@ def warm(names: Iterable[str] | None = None) -> None:
 
 #: The kernels' source files (beside this module's package), whose numba caches warm() writes
 #: (``__pycache__/STEM.*.nbi`` index files beside each).
-SOURCES = (Path("..") / "agents" / "tabular_kernel.py", Path("walk_kernel.py"))
+SOURCES = (Path("..") / "agents" / "tabular_kernel.py", Path("walk_kernel.py"), Path("walk_tables.py"))  # walk_tables: pairwise_mean is compiled into the walks
 
 
 def _mark() -> tuple[Path, str]:

@@ -25,34 +25,14 @@ import numba
 import numpy as np
 
 from rlbam.agents.tabular_kernel import integers
+from rlbam.learning.walk_tables import pairwise_mean
 
 DONE, NEED_DECISION, PYTHON_TIE = 0, 1, 3
 
 
-@numba.njit(cache=True)
-def _mean(values: np.ndarray, n: int) -> float:  # pragma: no cover - compiled (tested through the runner)
-    """mean_as_numpy(values[:n]) for n <= 128: numpy's pairwise sum's order of additions."""
-    if n < 8:
-        total = 0.0
-        for i in range(n):
-            total += values[i]
-        return total / n
-    r0, r1, r2, r3 = values[0], values[1], values[2], values[3]
-    r4, r5, r6, r7 = values[4], values[5], values[6], values[7]
-    end = n - n % 8
-    for i in range(8, end, 8):
-        r0 += values[i]
-        r1 += values[i + 1]
-        r2 += values[i + 2]
-        r3 += values[i + 3]
-        r4 += values[i + 4]
-        r5 += values[i + 5]
-        r6 += values[i + 6]
-        r7 += values[i + 7]
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    for i in range(end, n):
-        res += values[i]
-    return (0.0 + res) / n
+# mean_as_numpy(values[:n]) for n <= 128, compiled from the one readable function (the walks'
+# cache is keyed on this file: after editing walk_tables.pairwise_mean, clear it too)
+_mean = numba.njit(cache=True)(pairwise_mean)
 
 
 @numba.njit(cache=True)

@@ -98,24 +98,22 @@ class DecisionArrays:
         new.clear()
 
 
-def mean_as_numpy(values: Sequence[float]) -> float:
-    """``float(np.mean(values))``, to the last bit, without building an array (an episode has
-    at most ``t_max`` decisions).
+def pairwise_mean(values: Any, n: int) -> float:
+    """The mean of ``values[:n]`` (n <= 128) in numpy's pairwise sum's order of additions: a
+    list of floats here, a float64 array in the compiled walks (:mod:`rlbam.learning.walk_kernel`
+    compiles this very function), the same IEEE operations either way.
 
     numpy's pairwise sum adds fewer than 8 values one after the other; up to 128 it keeps 8
     running sums (values ``j``, ``j + 8``, ...), adds them as ((0+1)+(2+3))+((4+5)+(6+7)),
     then the tail one after the other; the reduction starts from 0.0, and the mean divides by
-    the count. Longer sequences go to numpy itself. Tested equal, ``-0.0`` and NaN included.
-    """
-    n = len(values)
-    if n > 128:
-        return float(np.mean(values))
+    the count."""
     if n < 8:
         total = 0.0
-        for v in values:
-            total += v
+        for i in range(n):
+            total += values[i]
         return total / n
-    r0, r1, r2, r3, r4, r5, r6, r7 = values[:8]
+    r0, r1, r2, r3 = values[0], values[1], values[2], values[3]
+    r4, r5, r6, r7 = values[4], values[5], values[6], values[7]
     end = n - n % 8
     for i in range(8, end, 8):
         r0 += values[i]
@@ -132,4 +130,12 @@ def mean_as_numpy(values: Sequence[float]) -> float:
     return (0.0 + res) / n
 
 
-__all__ = ["DecisionArrays", "keep_rewards", "kept_rewards", "mean_as_numpy", "tie_generator"]
+def mean_as_numpy(values: Sequence[float]) -> float:
+    """``float(np.mean(values))``, to the last bit, without building an array (an episode has
+    at most ``t_max`` decisions): :func:`pairwise_mean` up to 128 values, numpy itself beyond.
+    Tested equal, ``-0.0`` and NaN included."""
+    n = len(values)
+    return float(np.mean(values)) if n > 128 else pairwise_mean(values, n)
+
+
+__all__ = ["DecisionArrays", "keep_rewards", "kept_rewards", "mean_as_numpy", "pairwise_mean", "tie_generator"]

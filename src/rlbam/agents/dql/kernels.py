@@ -105,7 +105,9 @@ def _compile() -> Kernels:
     def bias_relu_rows(h, b, counts):  # type: ignore[no-untyped-def]
         """:func:`bias_relu` of each run's target block at once: run r's first M rows of h
         (R, B, H), M = min(max(n, 2), B) for its live count n = counts[r] (none when n = 0),
-        the rows its own product wrote (the learner's ``_add_target`` says why M)."""
+        the rows its own product wrote (the learner's ``_add_target`` says why M). Its own loop,
+        not a block shared with :func:`bias_relu`: with the row count a runtime argument there,
+        bias_relu lost its fixed-shape loop and ran 20 % slower (4.3 against 3.6 us a call)."""
         R, B, H = h.shape
         for r in range(R):
             n = counts[r]
