@@ -23,7 +23,9 @@ measures it rather than estimating it from FLOP counts:
    subprocess and the floor is printed as a share of its CPU time: issue 23 asks for at most 50 %.
 
 The products are timed with random weights and inputs of the recorded shapes: a GEMM's time
-does not depend on its values (no denormals in a standard normal draw).
+does not depend on its values (no denormals in a standard normal draw). ``play`` lists the
+products as ``NumpyLearner.update``, ``_add_target`` and ``q_best`` make them: a change there is
+a change here (``benchmarks/blas_calls.py`` traces the learner's real calls to compare).
 """
 
 from __future__ import annotations
