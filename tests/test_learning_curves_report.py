@@ -95,7 +95,7 @@ def test_the_report_reads_wall_time_from_timing_and_has_learning_curves(tmp_path
 def test_bars_mark_the_papers_value_where_it_has_one(key, has_paper):
     groups = stats.group_runs(synthetic_study(seeds=2, episodes=10))
     ax = Figure().subplots()
-    assert figures._bars(ax, groups, key, fmt="{:.2f}") is has_paper
+    assert bool(figures._bars(ax, groups, key, fmt="{:.2f}").marks) is has_paper
     diamonds = [c for c in ax.collections if len(c.get_offsets()) == 1 and len(c.get_facecolor())
                 and c.get_facecolor()[0][:3].tolist() == [1, 1, 1]]
     assert len(diamonds) == (6 if has_paper else 0)

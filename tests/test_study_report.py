@@ -9,6 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from matplotlib.collections import PathCollection
+from matplotlib.transforms import Affine2D, Bbox
 
 from rlbam.reporting import paper
 from rlbam.study import claims, figures, report
@@ -107,23 +109,47 @@ def test_zero_resets_are_plotted_plus_one(tmp_path):
     assert _is_png(figures.fig6_resets(runs, tmp_path / "f6.png"))
 
 
-def test_fig4_value_labels_do_not_run_into_each_other(tmp_path, monkeypatch):
+def _diamond_boxes(ax):
+    """The paper's diamonds of a drawn panel, in pixels: each scatter's marker path as matplotlib
+    scaled it for the draw, at its offset."""
+    boxes = []
+    for coll in ax.collections:
+        if not isinstance(coll, PathCollection) or not len(coll.get_offsets()):
+            continue
+        x, y = coll.get_offset_transform().transform(coll.get_offsets()[0])
+        ext = coll.get_paths()[0].transformed(Affine2D(coll.get_transforms()[0])).get_extents()
+        boxes.append(Bbox.from_extents(x + ext.x0, y + ext.y0, x + ext.x1, y + ext.y1))
+    return boxes
+
+
+def _apart(a, b, gap=2):
+    """Two boxes with a gap a reader sees (2 px at 150 dpi) on one axis at least, not merely not overlapping."""
+    return max(b.x0 - a.x1, a.x0 - b.x1, b.y0 - a.y1, a.y0 - b.y1) >= gap
+
+
+def test_fig4_value_labels_stand_clear_of_each_other_and_of_the_diamonds(tmp_path, monkeypatch):
     """Two equal means side by side (MOL's confidence, 0.200 and 0.200) used to print as one
-    "0.2000.200" in Fig. 4's narrow panels; every value label's box must stand clear of the others."""
+    "0.2000.200" in Fig. 4's narrow panels, and a mean just under the paper's (VQL-EPS 0.138
+    against 0.227, as in the quick study) wrote its label into the diamond: every value label's
+    box must stand clear of the other labels and of every diamond."""
+    runs = synthetic_study(seeds=3)
+    for r in runs:
+        if (r.method, r.mode) == ("vql", "eps"):
+            r.evaluation.metrics["confidence"] = 0.138 + 0.0005 * r.seed
     drawn = []
     save = figures.save_figure
     monkeypatch.setattr(figures, "save_figure", lambda fig, path: (drawn.append(fig), save(fig, path))[1])
-    figures.fig4_confidence(synthetic_study(seeds=3), tmp_path / "f4.png")
+    figures.fig4_confidence(runs, tmp_path / "f4.png")
     (fig,) = drawn
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
         boxes = [t.get_window_extent(renderer) for t in ax.texts if re.fullmatch(r"\d+\.\d+", t.get_text())]
         assert len(boxes) == 6, ax.get_title()  # 3 methods x 2 modes
+        diamonds = _diamond_boxes(ax)
+        assert len(diamonds) == (6 if "no paper value" not in ax.get_title() else 0), ax.get_title()
         for i, a in enumerate(boxes):
-            for b in boxes[i + 1:]:
-                assert not a.overlaps(b), (ax.get_title(), a, b)
-                # and not merely touching: a gap a reader sees (2 px at 150 dpi) on one axis at least
-                assert max(b.x0 - a.x1, a.x0 - b.x1, b.y0 - a.y1, a.y0 - b.y1) >= 2, (ax.get_title(), a, b)
+            for b in boxes[i + 1:] + diamonds:
+                assert _apart(a, b), (ax.get_title(), a, b)
 
 
 def test_epsilon_curves_are_downsampled():

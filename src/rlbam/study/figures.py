@@ -19,10 +19,8 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
-from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.textpath import TextToPath
 from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.agents.registry import SpecField
@@ -31,6 +29,7 @@ from rlbam.reporting import metrics as metric_table
 from rlbam.reporting import paper
 from rlbam.reporting.figure_style import DPI, STYLE
 from rlbam.reporting.legibility import save_legible
+from rlbam.reporting.value_labels import ValueLabels, place_labels
 from rlbam.study import stats
 from rlbam.study.baselines import baseline_overall
 
@@ -89,9 +88,10 @@ LABEL_PT = 11.0  # a bar's value label
 
 
 def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[float, float] | None = None,
-          paper_shift: float = 0.0, width: float = 0.38) -> bool:
+          paper_shift: float = 0.0, width: float = 0.38) -> ValueLabels:
     """Grouped bars, method x mode, mean +- 1 SD with the mean written above each bar, and the
-    paper's Table II mean as a white diamond on each bar that has one. True when any was drawn."""
+    paper's Table II mean as a white diamond on each bar that has one (``marks``: none drawn
+    when empty). The labels start above their error bars; :func:`place_labels` moves them clear."""
     methods = _methods(groups)
     tops, entries = [], []
     for i, method in enumerate(methods):
@@ -110,14 +110,12 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
     ax.set_ylim(*ylim)
     ax.set_xlim(-0.6, len(methods) - 0.4)
     span = ylim[1] - ylim[0]
-    any_paper = False
-    labels: list[list[Any]] = []  # [method, x, y, text] of each bar's value label
+    out = ValueLabels(ax)
     for x, method, mode, st in entries:
         pv = stats.paper_ii(method, mode, key)
         pv = None if pv is None else pv - paper_shift  # on our count (steps: the paper's minus its offset)
         if pv is not None:  # at the bar's right edge: clear of the value written above the bar's centre
-            ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER)
-            any_paper = True
+            out.marks.append(ax.scatter([x + 0.36 * width], [min(pv, ylim[1])], **PAPER_MARKER))
         if not st["n"]:
             ax.text(x, ylim[0] + 0.02 * span, "n/a", ha="center", va="bottom", fontsize=11, color="#555555")
             continue
@@ -126,46 +124,18 @@ def _bars(ax, groups, key: str, *, fmt: str, percent: bool = False, ylim: tuple[
         if st["sd"]:
             ax.errorbar(x, st["mean"], yerr=st["sd"], fmt="none", ecolor="#222222", elinewidth=1.1, capsize=4, zorder=3)
         value = st["mean"] * (100 if percent else 1)
-        # above the error bar; should the paper's diamond sit where the text would, above it
-        label_y = st["mean"] + (st["sd"] or 0.0)
-        if pv is not None and label_y - 0.02 * span <= pv <= label_y + 0.07 * span:
-            label_y = pv + 0.02 * span
-        labels.append([method, x, min(label_y, ylim[1]) + 0.012 * span, fmt.format(value) + (" %" if percent else "")])
-    for _, x, y, text in _staggered(ax, labels, width):
-        ax.text(x, y, text, ha="center", va="bottom", fontsize=LABEL_PT, zorder=6)
+        label_y = min(st["mean"] + (st["sd"] or 0.0), ylim[1]) + 0.012 * span  # just above the error bar
+        out.texts.append(ax.text(x, label_y, fmt.format(value) + (" %" if percent else ""), ha="center",
+                                 va="bottom", fontsize=LABEL_PT, zorder=6))
+    for artist in (*out.texts, *out.marks):  # the layout is computed without them, so placing them cannot move it
+        artist.set_in_layout(False)
     ax.set_xticks(range(len(methods)))
     ax.set_xticklabels([stats.METHOD_LONG_NAMES.get(m, m.upper()).replace(" ", "\n", 1) for m in methods])
     if percent:
         ax.yaxis.set_major_formatter(PercentFormatter(1.0, decimals=0))
     ax.grid(axis="y", color="#dddddd", linewidth=0.8, zorder=0)
     ax.set_axisbelow(True)
-    return any_paper
-
-
-def _staggered(ax, labels: list[list[Any]], spacing: float) -> list[list[Any]]:
-    """The value labels, the higher of a group's two raised above the other where they would
-    touch: two bars of a group stand ``spacing`` x-units apart, and in the three-panel Fig. 4
-    two labels at about the same height ran into each other ("0.1260.126"). The labels keep
-    their size (the report's smallest legible text, reporting.legibility); they are measured
-    in the figure's font, with 2 pt of air beside them and 3 pt above."""
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
-    box = ax.get_position()
-    fig = ax.get_figure()
-    gap = spacing / (x1 - x0) * box.width * fig.get_figwidth() * 72  # points between two bars' centres
-    per_point = (y1 - y0) / (box.height * fig.get_figheight() * 72)  # data units per point, upwards
-    prop = FontProperties(size=LABEL_PT)
-    measure = TextToPath()
-    size = {text: measure.get_text_width_height_descent(text, prop, ismath=False) for *_, text in labels}
-    for a, b in zip(labels, labels[1:]):
-        if a[0] != b[0]:  # not the same method's pair
-            continue
-        (wa, ha, _), (wb, hb, _) = size[a[3]], size[b[3]]
-        if (wa + wb) / 2 + 2 <= gap:
-            continue  # side by side with air between them
-        low, high = (a, b) if a[2] <= b[2] else (b, a)
-        lift = low[2] + (max(ha, hb) + 3) * per_point
-        high[2] = max(high[2], lift)
-    return labels
+    return out
 
 
 def _n_text(groups) -> str:
@@ -185,8 +155,8 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = new_figure(8.0, 5.0)
-        has_paper = _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
-        extra = [_paper_handle()] if has_paper else []
+        labels = _bars(ax, groups, "success_rate", fmt="{:.1f}", percent=True, ylim=(0.0, 1.16))
+        extra = [_paper_handle()] if labels.marks else []
         # the random policy's too: success within 50 steps says little alone
         for name, shown, style in (("rule-based", "rule-based controller", ":"), ("random", "random policy", "--")):
             rb = baseline_overall(baselines, name)
@@ -197,6 +167,7 @@ def fig2_success(runs: Runs, path: str | Path, baselines: Mapping[str, Any] | No
         ax.set_ylabel("Success rate (goal within 50 steps)")
         ax.set_title(f"Fig. 2  Success rate on the test episodes (mean ± 1 SD, {_n_text(groups)})")
         _mode_legend(ax, extra)
+        place_labels(fig, [labels], PAPER_MARKER)
         return save_figure(fig, path)
 
 
@@ -206,12 +177,13 @@ def fig3_steps(runs: Runs, path: str | Path) -> Path:
     groups = stats.group_runs(runs)
     with rc_context(STYLE):
         fig, (ax,) = new_figure(8.0, 5.0)
-        has_paper = _bars(ax, groups, "avg_steps", fmt=f"{{:.{metric_table.DECIMALS['avg_steps']}f}}",
-                          paper_shift=stats.PAPER_STEP_OFFSET)
+        labels = _bars(ax, groups, "avg_steps", fmt=f"{{:.{metric_table.DECIMALS['avg_steps']}f}}",
+                       paper_shift=stats.PAPER_STEP_OFFSET)
         ax.set_ylabel("Average steps (decisions; every episode, a failure as 50)")
         ax.set_title(f"Fig. 3  Average steps per test episode (mean ± 1 SD, {_n_text(groups)})")
         handle = _paper_handle(f"paper's mean (Table II) − {stats.PAPER_STEP_OFFSET:g}, on our count")
-        _mode_legend(ax, [handle] if has_paper else [])
+        _mode_legend(ax, [handle] if labels.marks else [])
+        place_labels(fig, [labels], PAPER_MARKER)
         return save_figure(fig, path)
 
 
@@ -223,15 +195,16 @@ def fig4_confidence(runs: Runs, path: str | Path) -> Path:
               ("certainty", "1 − H(softmax) / log 8, 0-1", (0.0, 1.15)))
     with rc_context(STYLE):
         fig, axes = new_figure(15.0, 4.8, ncols=3)
-        has_paper = False
+        placed = []
         for ax, (key, ylabel, ylim) in zip(axes, panels):
             row = metric_table.metric(key)  # its label and decimals
             # wider bars than Fig. 2's: a third of the width each, and two three-decimal labels side by side
-            has_paper |= _bars(ax, groups, key, fmt=f"{{:.{row.decimals}f}}", ylim=ylim, width=0.43)
+            placed.append(_bars(ax, groups, key, fmt=f"{{:.{row.decimals}f}}", ylim=ylim, width=0.43))
             ax.set_title(row.label + ("" if stats.paper_ii("dql", "eps", key) is not None else " (no paper value)"))
             ax.set_ylabel(ylabel)
-        _mode_legend(axes[1], [_paper_handle()] if has_paper else [], below=-0.2)
+        _mode_legend(axes[1], [_paper_handle()] if any(p.marks for p in placed) else [], below=-0.2)
         fig.suptitle(f"Fig. 4  Decision confidence on the test episodes (mean ± 1 SD, {_n_text(groups)})")
+        place_labels(fig, placed, PAPER_MARKER)
         return save_figure(fig, path)
 
 
