@@ -6,8 +6,9 @@ on a warm one, against another checkout's code in the same run (issue 23, the fi
 Each figure is a fresh process's ``time.process_time`` around one kernel's first call, with
 ``NUMBA_CACHE_DIR`` an empty directory (cold: numba compiles, and writes the cache) and then the
 same directory again (warm: numba loads it). numba's own start (its first compile of anything)
-is paid before, by a trivial function, and printed apart. The inputs are tiny arrays of the types
-the real callers pass (those of ``rlbam.learning.kernels.warm``), so the figure is the compile.
+is paid before, by a trivial function, and printed apart. Each kernel is called by ``rlbam.learning.kernels.warm([name])``,
+on tiny arrays of the types the real callers pass, so the figure is the compile (and the benchmark
+follows the kernels' signatures as they change; a ``--previous`` checkout needs that function too).
 With ``--previous SRC`` the codes alternate, round after round, and the ratio of the medians is
 printed; the machine's load changes what a compile costs, so read the ratio.
 """
@@ -32,34 +33,13 @@ def _trivial(x):
     return x + 1
 _trivial(1)
 start = time.process_time() - t0
-from rlbam.agents import tabular_kernel as tk
-from rlbam.learning import walk_kernel as wk
-
-def tabular():
-    rng = np.random.default_rng(0)
-    table, i1 = np.zeros((1, 8)), lambda: np.zeros(1, dtype=np.int64)
-    tk.train_run(tk.pack_generator(rng), tk.pack_generator(rng), 1, 8, 0, 0,
-                 i1(), table, table, table, table, table, i1(), 1, 0, 0.5, 8, 1.0, 0.0, 1.0, 1.0, True,
-                 np.zeros((9, 8, 6)), np.zeros((1, 8), dtype=np.int64), np.full(9, -1, dtype=np.int64), 0.1, 0.9,
-                 np.ones(6), np.array([0.0, 1.0]), np.array([3, 0, 0, 0, 0], dtype=np.int64), np.array([0.05, 0.9]),
-                 np.array([2, 0, 1, 0], dtype=np.int64), i1(), np.full(9, 3, dtype=np.int64),
-                 np.zeros(1), i1(), i1(), i1(), np.zeros(1, dtype=bool), i1(), np.zeros(1),
-                 np.array([0, 0, 0, 1, 0], dtype=np.int64))
-
-def walks():
-    i1 = lambda: np.zeros(1, dtype=np.int64)
-    walk = np.full((1, 8), -1, dtype=np.int64)
-    walk[0, 1] = 0
-    wk.play_walks(0, i1(), np.ones(1, dtype=np.int64), i1(), walk, np.zeros(1, dtype=bool), i1(), i1(),
-                  np.zeros((1, 8), dtype=np.int64), np.zeros((1, 8)), np.zeros(1), np.zeros(1), 5, True,
-                  np.zeros(4, dtype=np.uint64), np.zeros(3, dtype=np.int64), np.zeros(1, dtype=np.uint64),
-                  np.zeros((1, 7)), np.zeros((3, 5)), np.zeros(5, dtype=np.int64))
-    wk.sum_returns(i1(), np.ones(1, dtype=np.int64), np.ones(1), np.zeros(1))
+from rlbam.agents import tabular_kernel  # noqa: F401  (imported before the timing: the figure is the compile)
+from rlbam.learning import kernels, walk_kernel  # noqa: F401
 
 got = {"numba start": start}
-for name, f in (("tabular", tabular), ("walks", walks)):
+for name in ("tabular", "walks"):  # warm()'s own calls: the types the real callers pass
     s = time.process_time()
-    f()
+    kernels.warm([name])
     got[name] = time.process_time() - s
 print(json.dumps(got))
 """

@@ -74,4 +74,6 @@ def main(scenes_path: str, core: int) -> None:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) != 3 or not sys.argv[2].isdigit():  # -h included: it is run by runtime_latency.py, not by hand
+        sys.exit(f"usage: latency_stage.py SCENES.jsonl CORE\n{__doc__}")
     main(sys.argv[1], int(sys.argv[2]))
