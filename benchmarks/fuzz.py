@@ -1134,7 +1134,9 @@ def area_trials(rng: random.Random, tmp: Path, bar) -> Row:
         ("empty file", b"", None, None),
         ("blank lines only", b"\n \n\t\n", None, None),
         ("unknown field", (base + line(targte="x") + "\n").encode(), None, 40),
-        ("a 5 MB note", (base + line(note="x" * (5 << 20)) + "\n").encode(), 41, 41),
+        # over the 1 MiB line limit: read past (never held), a malformed line unless the limit is raised
+        ("a 5 MB note", (base + line(note="x" * (5 << 20)) + "\n").encode(), None, 40),
+        ("a 5 MB note, --max-line-bytes 8 MiB", (base + line(note="x" * (5 << 20)) + "\n").encode(), 41, 41),
         ("null line", (base + "null\n").encode(), None, 40),
     ]
     task = bar.add_task("trials files", total=len(cases) * 2)
@@ -1143,6 +1145,8 @@ def area_trials(rng: random.Random, tmp: Path, bar) -> Row:
         path.write_bytes(content)
         for skip, want in ((False, default), (True, skipping)):
             args = ["validate", "--trials", str(path), "--out", str(tmp / f"v{i}")] + (["--skip-malformed"] if skip else [])
+            if "--max-line-bytes" in name:
+                args += ["--max-line-bytes", str(8 << 20)]
             result = cli(row, args, 120)
             if result is not None:
                 flat = result.output.replace("\n", " ")

@@ -155,8 +155,19 @@ def area_models(tmp: Path, bar) -> Row:
 # ----------------------------------------------------------------------------- orphans
 
 
+def _index_lock() -> Path | None:
+    """The ``index.lock`` of the git checkout rlbam runs from (None when it runs from no checkout):
+    a killed study must not leave it behind (docs/design.md#identical-numbers, provenance)."""
+    import rlbam
+
+    out = subprocess.run(["git", "--no-optional-locks", "-C", str(Path(rlbam.__file__).parent), "rev-parse",
+                          "--absolute-git-dir"], capture_output=True, text=True)
+    return Path(out.stdout.strip()) / "index.lock" if out.returncode == 0 and out.stdout.strip() else None
+
+
 def area_orphans(tmp: Path, bar) -> Row:
     row = Row("orphaned workers (driver alone killed)")
+    lock = _index_lock()
     toml = tmp / "s.toml"
     toml.write_text("[study]\niterations = 1\nheldout = 0\n")
     task = bar.add_task("driver killed alone", total=2)
@@ -172,8 +183,11 @@ def area_orphans(tmp: Path, bar) -> Row:
                              and (out / "study.json").exists(), 120):
                 row.bad(f"{sig.name}: the study did not start two workers")
                 continue
+            locked_before = lock is not None and lock.exists()  # the user's own git at work: not ours
             os.kill(driver.pid, sig)  # the driver alone
             driver.wait(timeout=30)
+            if lock is not None and not locked_before and lock.exists():
+                row.lose(f"{sig.name}: the killed study left {lock} behind (the checkout's next git commit fails)")
             if not _wait_for(lambda workers=workers: not any(_alive(p) for p in workers), 10):
                 row.lose(f"{sig.name}: workers {sorted(p for p in workers if _alive(p))} outlived the driver by > 10 s")
         finally:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import re
 import subprocess
 import sys
@@ -15,7 +16,7 @@ from rlbam.reporting.document import (
 from rlbam.reporting.numbers import (
     DASH, NA, fmt_cell, fmt_mean_sd, fmt_num, fmt_p, fmt_pct, fmt_quoted, p_equals, p_text, paper_p, printed_decimals,
 )
-from rlbam.reporting.provenance import code_version
+from rlbam.reporting.provenance import code_version, git_state
 
 PNG = base64.b64decode(  # a 1x1 transparent PNG
     "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNkYPhfDwAChwGA60e6kgAAAABJRU5ErkJggg==")
@@ -104,6 +105,38 @@ def test_code_version_names_the_package_version_and_a_commit_or_none():
     assert info["version"] == rlbam.__version__
     assert info["commit"] is None or re.fullmatch(r"[0-9a-f]{40}", info["commit"])
     assert info["dirty"] in (None, True, False)
+
+
+def test_reading_the_commit_leaves_the_checkouts_index_alone(tmp_path):
+    """Provenance reads the commit and whether tracked files changed; a plain ``git status`` would
+    rewrite a stale index under .git/index.lock, which a study killed at that instant left behind
+    (the user's next commit failed). Here a tracked file's time stamp changed since it was staged,
+    so plain git status rewrites the index (checked first); provenance's read must not."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(tmp_path), "-c", "user.email=t@t", "-c", "user.name=t", *args],
+                              check=True, capture_output=True, text=True).stdout
+
+    git("init", "-q")
+    (tmp_path / "f.txt").write_text("a\n")
+    git("add", "f.txt")
+    git("commit", "-qm", "one")
+    index = tmp_path / ".git" / "index"
+
+    def stale(second: int) -> int:  # the file's stat no longer matches the index's record of it
+        os.utime(tmp_path / "f.txt", ns=(second * 10**9, second * 10**9))
+        os.utime(index, ns=((second + 1) * 10**9, (second + 1) * 10**9))
+        return index.stat().st_mtime_ns
+
+    before = stale(1)
+    git("status", "--porcelain")
+    assert index.stat().st_mtime_ns != before  # plain status writes the index (under its lock)
+    before = stale(3)
+    commit, dirty = git_state(tmp_path)
+    assert commit == git("rev-parse", "HEAD").strip() and dirty is False
+    assert index.stat().st_mtime_ns == before and not (tmp_path / ".git" / "index.lock").exists()
+    (tmp_path / "f.txt").write_text("b\n")
+    assert git_state(tmp_path)[1] is True
+    assert git_state(tmp_path / "nowhere") == (None, None)
 
 
 def test_a_runs_blas_provenance_does_not_depend_on_what_the_process_imported_before():

@@ -363,6 +363,29 @@ def test_cli_validate_reports_a_malformed_line(tmp_path):
     assert res.exit_code == 0 and "line 5" in res.output
 
 
+def test_cli_validate_a_line_over_the_limit_names_the_option_that_raises_it(tmp_path):
+    """A trial line longer than --max-line-bytes (1 MiB by default) is a malformed line read past
+    without being held; the refusal says how to score it (a larger --max-line-bytes), and with
+    one the line is a trial like any other."""
+    long = json.dumps({"target": "person1", "confidence": 0.9, "margin": 3.0, "truth": "person1", "note": "x" * 3000})
+    path = write_lines(tmp_path / "t.jsonl", GOOD + [long])
+    base = ["validate", "--trials", str(path), "--out", str(tmp_path / "o")]
+    res = runner.invoke(app, base + ["--max-line-bytes", "2000"], env={"COLUMNS": "200"})
+    assert res.exit_code == 2 and "line 5: line: line longer than 2000 bytes" in res.output
+    assert "raise --max-line-bytes (now 2,000)" in res.output
+    res = runner.invoke(app, base + ["--max-line-bytes", "2000", "--skip-malformed"], env={"COLUMNS": "200"})
+    assert res.exit_code == 0 and "3 trials from" in res.output
+    res = runner.invoke(app, base + ["--max-line-bytes", "4000"], env={"COLUMNS": "200"})
+    assert res.exit_code == 0 and "4 trials from" in res.output
+    res = runner.invoke(app, base + ["--max-line-bytes", "0"], env={"COLUMNS": "200"})
+    assert res.exit_code == 2 and "--max-line-bytes: must be an integer >= 1 (got 0)" in res.output
+    res = runner.invoke(app, ["validate", "--trials", str(path), "--out", str(tmp_path / "o")], env={"COLUMNS": "200"})
+    assert res.exit_code == 0 and "4 trials from" in res.output  # 3 kB is well under the default 1 MiB
+    policy = random_mlp().save(tmp_path / "p.npz")
+    res = runner.invoke(app, ["validate", "--policy", str(policy), "--max-line-bytes", "4000"], env={"COLUMNS": "200"})
+    assert res.exit_code == 2 and "--max-line-bytes: applies to --trials only" in res.output
+
+
 def test_cli_validate_options(tmp_path):
     path = write_lines(tmp_path / "t.jsonl", GOOD)
     res = runner.invoke(app, ["validate"], env={"COLUMNS": "200"})

@@ -469,6 +469,7 @@ def validate_command(
     stale_s: float = typer.Option(CoreConfig.stale_after_s, "--stale-s", help="--trials, a robot log: the staleness limit it ran with (rlbam run / ros --stale-s); a decision on older perception is reported, and so is a stale onset later than this plus one tick."),
     rate: float = typer.Option(_ROS_DEFAULTS["rate"], "--rate", help="--trials, a robot log: its decisions per second (one tick is the onset check's tolerance)."),
     min_trial_s: float = typer.Option(0.5, "--min-trial-s", help="--trials, a robot log: a new true target starts a trial once it has held this long; a briefer change (perception flicker) stays in the trial around it (0: every change starts one; docs/design.md#robot-logs-scored-as-trials)."),
+    max_line_bytes: int = typer.Option(MAX_LINE_BYTES, "--max-line-bytes", help="--trials: a line longer than this is a malformed line, read past without being held in memory (as rlbam run's --max-line-bytes); raise it for a log whose lines carry long notes."),
 ) -> None:
     """Run the paper's real-world validation protocol (Sec. VI.C): Table VI, Table VII, Fig. 8, the confidence analysis and the sim-to-real gap, beside the paper's numbers.
 
@@ -503,6 +504,8 @@ def validate_command(
                 exit_error(f"--{option.lstrip('-')}: must be a number > 0 (got {value:g})")
         if not 0 <= min_trial_s < float("inf"):
             exit_error(f"--min-trial-s: must be a number >= 0 (got {min_trial_s:g})")
+        if max_line_bytes < 1:
+            exit_error(f"--max-line-bytes: must be an integer >= 1 (got {max_line_bytes})")
         if not trials.is_file():
             exit_error(f"--trials: no such file: {trials}")
         import warnings
@@ -511,11 +514,13 @@ def validate_command(
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 read = v.read_trials(trials, skip_malformed=skip_malformed, oversight=oversight,
-                                     stale_after_s=stale_s, rate_hz=rate, min_trial_s=min_trial_s)
+                                     stale_after_s=stale_s, rate_hz=rate, min_trial_s=min_trial_s,
+                                     max_line_bytes=max_line_bytes)
             results = read.results
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:
-            exit_error(f"--trials: {exc}\n(fix the lines, or pass --skip-malformed to score the rest)")
+            raise_it = f", or raise --max-line-bytes (now {max_line_bytes:,})" if exc.overlong else ""
+            exit_error(f"--trials: {exc}\n(fix the lines{raise_it}, or pass --skip-malformed to score the rest)")
         except OSError as exc:
             exit_error(f"--trials: cannot read {trials} ({exc.strerror or exc})")
         for message in with_warnings:
@@ -539,8 +544,10 @@ def validate_command(
         what = f"{ticks['ticks']} ticks grouped into {len(results)} trials" if ticks is not None else f"{len(results)} trials"
         console.print(f"{what} from {trials}; wrote {md}, {html}, {out / 'validation.json'}, {out / 'fig8.png'}")
         return
-    if skip_malformed:
-        exit_error("--skip-malformed: applies to --trials only")
+    for option, given_value, default in (("--skip-malformed", skip_malformed, False),
+                                         ("--max-line-bytes", max_line_bytes, MAX_LINE_BYTES)):
+        if given_value != default:
+            exit_error(f"{option}: applies to --trials only")
 
     defaults = v.DEFAULT_NOISE
     try:

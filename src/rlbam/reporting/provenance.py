@@ -20,17 +20,28 @@ import rlbam
 def code_version() -> dict[str, Any]:
     """rlbam's version and, when the package sits in a git work tree, its commit."""
     info: dict[str, Any] = {"version": getattr(rlbam, "__version__", None), "commit": None, "dirty": None}
-    pkg = Path(rlbam.__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(pkg), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            info["commit"] = out.stdout.strip()
-            st = subprocess.run(["git", "-C", str(pkg), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=10)
-            info["dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        pass
+    info["commit"], info["dirty"] = git_state(Path(rlbam.__file__).resolve().parent)
     return info
+
+
+def git_state(path: Path) -> tuple[str | None, bool | None]:
+    """The commit checked out where ``path`` lies and whether tracked files differ from it (None,
+    None outside a git work tree or without git).
+
+    Read without taking git's optional locks (``--no-optional-locks``): a plain ``git status``
+    refreshes the index and writes it back under ``.git/index.lock``, and a study killed in that
+    instant (SIGKILL, as a user's ``kill -9`` or the fuzzer's) left the lock behind, so the
+    user's next ``git commit`` in their checkout failed ("index.lock: File exists")."""
+    git = ["git", "--no-optional-locks", "-C", str(path)]
+    try:
+        out = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if out.returncode != 0 or not out.stdout.strip():
+            return None, None
+        st = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                            timeout=10)
+        return out.stdout.strip(), (bool(st.stdout.strip()) if st.returncode == 0 else None)
+    except (OSError, subprocess.SubprocessError):
+        return None, None
 
 
 def _version(package: str) -> str | None:

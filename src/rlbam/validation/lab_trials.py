@@ -58,12 +58,15 @@ SHOW_PROBLEMS = 20
 
 class TrialsFileError(ValueError):
     """A trials file with malformed lines; ``problems`` lists the first :data:`SHOW_PROBLEMS`
-    (line, field, reason), ``count`` how many there are in all."""
+    (line, field, reason), ``count`` how many there are in all, ``overlong`` how many of them
+    were longer than the line limit (read past, not parsed)."""
 
-    def __init__(self, path: str | Path, problems: Sequence[TrialProblem], count: int | None = None):
+    def __init__(self, path: str | Path, problems: Sequence[TrialProblem], count: int | None = None,
+                 overlong: int = 0):
         self.path = str(path)
         self.problems = list(problems)
         self.count = len(self.problems) if count is None else count
+        self.overlong = overlong
         shown = "\n  ".join(str(p) for p in self.problems[:SHOW_PROBLEMS])
         more = f"\n  ... and {self.count - len(self.problems[:SHOW_PROBLEMS])} more" \
             if self.count > len(self.problems[:SHOW_PROBLEMS]) else ""
@@ -177,7 +180,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
     skipped lines are warned about one by one, the rest in one count.
     """
     problems: list[TrialProblem] = []
-    n_problems = 0
+    n_problems = n_overlong = 0
     results: list[TrialResult] = []
     grouper: TickGrouper | None = None
 
@@ -196,6 +199,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
         for number, raw in enumerate(jsonio.read_lines(handle, max_line_bytes), start=1):
             if isinstance(raw, jsonio.OverlongLine):
                 problem(TrialProblem(number, "line", f"<{raw.length} bytes>", raw.reason))
+                n_overlong += 1
                 continue
             raw = raw[:-1] if raw.endswith(b"\n") else raw
             if not raw.strip() or raw.strip() == b"---":  # "---": rostopic echo's message separator
@@ -223,7 +227,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
     if grouper is not None:
         keep(grouper.finish(len(results)))
     if n_problems and not skip_malformed:
-        raise TrialsFileError(path, problems, n_problems)
+        raise TrialsFileError(path, problems, n_problems, n_overlong)
     for p in problems:
         warnings.warn(f"{path}: skipped {p}", stacklevel=3)
     if n_problems > len(problems):
