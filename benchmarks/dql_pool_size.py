@@ -91,14 +91,14 @@ def fresh_scores(store: Path) -> dict[str, Any]:
     from rlbam.agents.policy_file import load_policy
     from rlbam.cli.common import app
     from rlbam.envs.gaze import GazeEnv
-    from rlbam.learning.crowd_evaluation import run_scene_episodes
+    from rlbam.learning.crowd_evaluation import run_pool_once
 
     path = store.parent / f"{store.name}-policy.npz"
     result = CliRunner().invoke(app, ["export", str(store), "--out", str(path)])
     if result.exit_code != 0:
         raise SystemExit(f"rlbam export {store} failed: {result.output}")
-    episodes = run_scene_episodes(load_policy(path), GazeEnv("heldout", sim_frames=FRESH, sim_seed=FRESH_SEED),
-                                  seed=FRESH_SEED)
+    episodes = run_pool_once(load_policy(path), GazeEnv("heldout", sim_frames=FRESH, sim_seed=FRESH_SEED),
+                             seed=FRESH_SEED)
     by: dict[str, list[bool]] = defaultdict(list)
     for e in episodes:
         by[e.persons].append(bool(e.first_correct))
