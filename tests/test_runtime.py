@@ -382,6 +382,29 @@ def test_fixed_rate_on_time_sleeps_to_each_deadline():
     assert stats.latency_ms["p50"] is not None and stats.latency_ms["max"] >= stats.latency_ms["p99"] >= stats.latency_ms["p50"]
 
 
+def test_the_log_gives_each_tick_the_ea_truth_of_the_scene_it_decided_on_and_none_when_stale():
+    """``rlbam validate --trials`` scores an ``rlbam run --log`` as it scores a bag's decisions
+    (bag2jsonl): each decision event's truth is the EA target of the perceived scene the tick decided
+    on, and null while perception has stopped (the stale ticks: no truth to score against)."""
+    from rlbam.world.saliency import PAPER, ground_truth
+
+    alone = [Scene(persons=(person(1, activity="idle"),), t=k * PERIOD) for k in range(15)]
+    later = [Scene(persons=(person(1, 3.0, activity="idle"), person(3, 1.2, -0.5, "speaking")), t=1.5 + k * PERIOD)
+             for k in range(15)]  # a second without frames between the two: stale ticks
+    truths = {TARGETS[ground_truth(s, PAPER)] for s in (alone[0], later[0])}
+    assert len(truths) == 2  # the two scenes have different EA targets
+    clock, log = FakeClock(), io.StringIO()
+    run(FixedQ([0, 0, 5, 0, 0, 0, 0, 0]), ReplaySource(alone + later), ListSink(), RuntimeConfig(), RunLog(log),
+        clock=clock, sleep=clock.sleep)
+    ticks = [e for e in map(json.loads, log.getvalue().splitlines()) if e["event"] == "decision"]
+    stale = [e for e in ticks if e["source"] == "stale"]
+    assert stale and all(e["truth"] is None for e in stale)
+    live = [e for e in ticks if e["source"] != "stale"]
+    assert all(e["truth"] == TARGETS[ground_truth(alone[0], PAPER)] for e in live if e["t"] < 1.0)
+    assert all(e["truth"] == TARGETS[ground_truth(later[0], PAPER)] for e in live if e["t"] >= 1.5)
+    assert {e["truth"] for e in live} == truths
+
+
 def test_slow_decisions_count_deadline_misses_without_a_catch_up_burst():
     clock = FakeClock()
     log = io.StringIO()

@@ -386,6 +386,35 @@ def test_cli_validate_a_line_over_the_limit_names_the_option_that_raises_it(tmp_
     assert res.exit_code == 2 and "--max-line-bytes: applies to --trials only" in res.output
 
 
+def test_an_rlbam_run_log_is_scored_as_a_robot_log(tmp_path):
+    """The engineer's first day without ROS: a recorded stream through ``rlbam run --log``, then
+    ``rlbam validate --trials`` on that log. Its decision events are the ticks (their truth the EA
+    target of the scene decided on), its start, skipped and stats events the run's own record."""
+    policy = random_mlp().save(tmp_path / "p.npz")
+    stream = tmp_path / "mp.jsonl"
+    env = {"COLUMNS": "200"}
+    res = runner.invoke(app, ["simulate", "-s", "multiparty", "--seconds", "8", "--seed", "3", "--out", str(stream)], env=env)
+    assert res.exit_code == 0, res.output
+    with stream.open("a") as f:
+        f.write("not a scene\n")  # a skipped frame: a "skipped" event in the log
+    log = tmp_path / "run.log.jsonl"
+    res = runner.invoke(app, ["run", "--policy", str(policy), "--source", str(stream), "--lockstep", "--log", str(log)], env=env)
+    assert res.exit_code == 0, res.output
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    assert {e["event"] for e in events} == {"start", "decision", "skipped", "stats"}
+    res = runner.invoke(app, ["validate", "--trials", str(log), "--out", str(tmp_path / "v")], env=env)
+    assert res.exit_code == 0, res.output
+    ticks = sum(e["event"] == "decision" for e in events)
+    assert f"{ticks} ticks grouped into" in res.output
+    report = json.loads((tmp_path / "v" / "validation.json").read_text())
+    assert report["robot_ticks"]["ticks"] == ticks and report["robot_ticks"]["no_truth"] == 0
+    # a line that claims to be a run log's but names no event of one is malformed, not skipped
+    lines = log.read_text().splitlines()
+    write_lines(tmp_path / "odd.jsonl", lines[:5] + ['{"event": "decisoin", "t": 0.0}'])
+    res = runner.invoke(app, ["validate", "--trials", str(tmp_path / "odd.jsonl"), "--out", str(tmp_path / "v2")], env=env)
+    assert res.exit_code == 2 and "line 6: event: must be one of start, decision, skipped, gap, stats" in res.output
+
+
 def test_cli_validate_options(tmp_path):
     path = write_lines(tmp_path / "t.jsonl", GOOD)
     res = runner.invoke(app, ["validate"], env={"COLUMNS": "200"})

@@ -40,7 +40,7 @@ from rlbam.runtime.sinks import RunLog
 from rlbam.runtime.sources import SkippedFrame, Source
 from rlbam.runtime.stop import RunStopped, stop_on_signals
 from rlbam.runtime.stability import CueFilterConfig, StabilityConfig
-from rlbam.world.saliency import RATE_HZ
+from rlbam.world.saliency import RATE_HZ, ground_truth
 from rlbam.world.scene import Scene
 
 KEEP_SKIPPED = 10
@@ -202,8 +202,10 @@ class _Runner:
     def __init__(self, policy: QPolicy, source: Source, sink: Sink, config: RuntimeConfig,
                  log: RunLog | None, clock: Callable[[], float], sleep: Callable[[float], None]) -> None:
         # the policy's own saliency profile encodes its scenes (docs/design.md#own-saliency-profile)
-        self.core = DecisionCore(policy, config.core, profile=profile_of(policy))
+        self.profile = profile_of(policy)
+        self.core = DecisionCore(policy, config.core, profile=self.profile)
         self.source, self.sink, self.config, self.log = source, sink, config, log
+        self.scene: Scene | None = None  # the perceived scene of the tick being decided (for the log's truth)
         self.clock, self.sleep = clock, sleep
         self.stats = RunStats()
         self.t0 = clock()
@@ -226,6 +228,7 @@ class _Runner:
     def decide(self, scene: Scene | None, clock_s: float, age_s: float | None, fresh: bool,
                t: float | None = None) -> tuple[Decision, float | None]:
         decision, latency = self.core.step(scene, clock_s=clock_s, age_s=age_s, fresh=fresh, t=t)
+        self.scene = scene
         self.stats.switches = self.core.switches
         self.stats.clock_backwards = self.core.clock_backwards
         if latency is None:
@@ -233,12 +236,23 @@ class _Runner:
         self.stats.latencies_s.append(latency)
         return decision, latency * 1000.0
 
+    def truth(self, decision: Decision) -> str | None:
+        """The log's ground truth of a tick: the EA argmax (the policy's saliency profile) of the
+        perceived scene it was decided on, as ``bag2jsonl`` gives a ROS node's decisions from their
+        ``/rlbam/world/scene``; None on a stale tick (perception had stopped: no truth), so that
+        ``rlbam validate --trials`` scores the log as it scores a bag's (docs/robot.md#4-record-convert-score)."""
+        if decision.source == "stale" or self.scene is None:
+            return None
+        targets = self.core.decider.targets  # the policy's: the paper's 8, or a set network's N + 2
+        action = ground_truth(self.scene, self.profile)
+        return targets[action] if action < len(targets) else None
+
     def emit(self, decision: Decision, latency_ms: float | None, now: float) -> bool:
         """Write a decision out; False when the sink is gone (the run stops)."""
         stats = self.stats
         self.sink.write(decision)
         if self.log is not None:
-            self.log.decision(stats.ticks, now - self.t0, decision, latency_ms)
+            self.log.decision(stats.ticks, now - self.t0, decision, latency_ms, self.truth(decision))
         stats.count(decision)
         if getattr(self.sink, "broken", False):
             stats.sink_closed = True

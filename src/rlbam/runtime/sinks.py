@@ -171,10 +171,13 @@ class RunLog(_LineWriter):
     def start(self, config: dict[str, Any], **about: Any) -> None:
         self.write_record({"event": "start", "config": config, **about})
 
-    def decision(self, tick: int, clock_s: float, decision: Decision, latency_ms: float | None) -> None:
+    def decision(self, tick: int, clock_s: float, decision: Decision, latency_ms: float | None,
+                 truth: str | None = None) -> None:
+        """A ``decision`` event: the decision's fields, its tick, clock and latency, and ``truth``
+        (the EA target of the scene it was decided on; null on a stale tick)."""
         self.write_record({"event": "decision", "tick": tick, "clock_s": round(clock_s, 6),
                            "latency_ms": None if latency_ms is None else round(latency_ms, 4),
-                           **decision.to_dict()})
+                           **decision.to_dict(), "truth": truth})
 
     def skipped(self, frame: SkippedFrame, tick: int | None = None) -> None:
         self.write_record({"event": "skipped", "tick": tick, **frame.to_dict()})

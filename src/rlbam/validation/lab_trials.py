@@ -34,6 +34,10 @@ from rlbam.validation.robot_ticks import TickGrouper, TickReport
 
 #: A tick's sources: the decision core's, and the fallback for unusable Q-values.
 TICK_SOURCES = (*DECISION_SOURCES, "invalid_q")
+#: ``rlbam run --log``'s events (runtime.sinks.RunLog): its ``decision`` events are ticks (their
+#: truth the EA target of the scene decided on), the others the run's own record, not decisions.
+RUN_LOG_EVENTS = ("start", "decision", "skipped", "gap", "stats")
+RUN_LOG_ONLY = ("event", "clock_s", "latency_ms")  # a decision event's fields beside the decision's
 
 
 # --------------------------------------------------------------------------- a lab's trials
@@ -210,6 +214,13 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
                 field = "line" if exc.field == "document" else exc.field
                 problem(TrialProblem(number, field, exc.value, exc.reason))
                 continue
+            if isinstance(data, dict) and "event" in data:  # a line of an rlbam run --log
+                if data["event"] not in RUN_LOG_EVENTS:
+                    problem(TrialProblem(number, "event", data["event"], f"must be one of {', '.join(RUN_LOG_EVENTS)}"))
+                    continue
+                if data["event"] != "decision":
+                    continue
+                data = {k: v for k, v in data.items() if k not in RUN_LOG_ONLY}
             try:
                 trial = parse_trial(data, number, len(results), oversight)
             except ValueError as exc:
