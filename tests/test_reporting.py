@@ -26,7 +26,10 @@ def test_numbers_at_fixed_decimals_and_tiny_ones_with_two_significant_digits():
     assert fmt_num(0.12345) == "0.123"
     assert fmt_num(2.5, 2) == "2.50"
     assert fmt_num(7) == "7"
-    assert fmt_num(0.00001234) == "1.2e-05"  # would print as 0.000
+    assert fmt_num(0.00001234) == "0.000012"  # would print as 0.000
+    # two significant digits, written out alike in one column (Python's .2g switches to 8.9e-05)
+    assert [fmt_num(x) for x in (0.00011, 8.9e-05, 9.96e-05, -3.04e-05)] == ["0.00011", "0.000089", "0.00010", "-0.000030"]
+    assert fmt_num(4.2e-8) == "4.2e-08" and fmt_num(0.0004999) == "0.00050"
     assert fmt_num(0.0) == "0.000"
     assert fmt_num(None) == NA
 

@@ -3,6 +3,8 @@ quoted figures at the precision the paper printed them with."""
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping
 from typing import Any
 
@@ -14,14 +16,18 @@ DASH = "—"
 
 def fmt_num(x: Any, digits: int = 3) -> str:
     """``x`` with ``digits`` decimals (an int as it is; ``n/a`` for None); a non-zero number too
-    small for the decimals gets two significant digits instead of printing as zero."""
+    small for the decimals gets two significant digits instead of printing as zero, written out
+    (0.00011, 0.000089: one column reads alike) down to 1e-6, in exponent form below."""
     if x is None:
         return NA
     if isinstance(x, int) and not isinstance(x, bool):
         return str(x)
     x = float(x)
     if x != 0 and abs(x) < 0.5 * 10 ** (-digits):
-        return f"{x:.2g}"
+        two = float(f"{x:.2g}")  # rounded to two significant digits first: 9.96e-5 is 0.00010
+        if abs(two) < 1e-6 or not math.isfinite(two):
+            return f"{x:.2g}"
+        return f"{two:.{1 - math.floor(math.log10(abs(two)))}f}"
     return f"{x:.{digits}f}"
 
 
