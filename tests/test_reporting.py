@@ -59,6 +59,10 @@ def test_the_papers_numbers_keep_the_precision_it_printed():
     assert fmt_quoted(0.942, 1) == "0.942"
     assert fmt_quoted(5.4, 2) == "5.40"
     assert fmt_quoted(None, 2) == DASH
+    # a zero has no printed decimals as a float: the finest of its column (Table II's Q-margins)
+    margins = [4.89, 5.00, 0.29, 0.25, 0.001, 0.000]
+    assert [fmt_quoted(m, 2, margins) for m in margins] == ["4.89", "5.00", "0.29", "0.25", "0.001", "0.000"]
+    assert fmt_quoted(0.0, 2) == "0.00"
 
 
 def _doc(tmp_path):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 #: An undefined number in running text (claim evidence, findings).
@@ -69,11 +69,17 @@ def printed_decimals(x: float) -> int:
     return len(text.split(".")[1]) if "." in text and "e" not in text else 0
 
 
-def fmt_quoted(x: float | None, digits: int) -> str:
-    """A number quoted from the paper, at ``digits`` decimals or the paper's own, if more."""
+def fmt_quoted(x: float | None, digits: int, column: Iterable[float | None] = ()) -> str:
+    """A number quoted from the paper, at ``digits`` decimals or the paper's own, if more. A zero
+    keeps no decimals of its own as a float, so it takes the finest of its ``column`` (the
+    paper's other values of the same quantity): MOL-HAB's Q-margin, printed 0.000 beside
+    MOL-EPS's 0.001, is quoted 0.000, not 0.00."""
     if x is None:
         return DASH
-    return f"{x:.{max(digits, printed_decimals(x))}f}"
+    decimals = max(digits, printed_decimals(x))
+    if x == 0:
+        decimals = max([decimals, *(printed_decimals(c) for c in column if c)])
+    return f"{x:.{decimals}f}"
 
 
 def fmt_mean_sd(entry: Mapping[str, Any], digits: int) -> str:

@@ -147,7 +147,8 @@ def _table_ii_section(doc: Doc, t2: Mapping[str, Any], runs: Sequence[RunRecord]
         cells = [row["label"], str(row["n"])]
         for k in keys:
             v = row["values"][k]
-            cells += [fmt_mean_sd(v, stats.DECIMALS[k]), fmt_quoted(v["paper"], stats.DECIMALS[k])]
+            column = [r["values"][k]["paper"] for r in t2["rows"]]
+            cells += [fmt_mean_sd(v, stats.DECIMALS[k]), fmt_quoted(v["paper"], stats.DECIMALS[k], column)]
             if k == "success_rate":
                 cells.append(fmt_cell(random_success, 3))
             if k == "avg_steps":

@@ -105,7 +105,8 @@ def summary_section(doc: Doc, ov: Mapping[str, Any], protocol: str) -> None:
             v = row["values"][key]
             d = stats.DECIMALS[key]
             shown = {"mean": v["paper_count"], "sd": v["sd"]} if key == "avg_steps" else v
-            cells += [fmt_mean_sd(shown, d), fmt_quoted(v["paper"], d)]
+            column = [r["values"][key]["paper"] for r in ov["headline"]]
+            cells += [fmt_mean_sd(shown, d), fmt_quoted(v["paper"], d, column)]
         rows.append(cells)
     doc.add(Table(headers, rows, f"Headline numbers, mean ± SD over seeds, beside the paper's Table II (protocol "
                                  f"{protocol}; every metric in section 2)"))
