@@ -171,6 +171,19 @@ def test_transfer_ranking_best_first_with_ci():
 # --------------------------------------------------------------------------- report
 
 
+def test_the_configuration_reads_as_settings_not_python(tmp_path):
+    """The report's configuration table: lists as ``a, b``, an empty one as ``none``, an unset
+    setting as a dash, not Python's ``['a', 'b']`` / ``None`` / ``True``."""
+    config = {"study": {"methods": ["dql", "vql"], "tau_sweep": [], "scenes": None, "stress": True}}
+    md, _ = report.write_report(tmp_path, synthetic_study(seeds=2, configs=[("dql", "eps"), ("vql", "eps")]), BASELINES, config)
+    text = md.read_text()
+    for row in ("| study.methods | dql, vql |", "| study.tau_sweep | none |", "| study.scenes | — (default) |",
+                "| study.stress | yes |"):
+        assert row in text, row
+    table = text.split("Configuration of the study:", 1)[1].split("\n\n", 2)[1]
+    assert "None" not in table and "[" not in table and "True" not in table
+
+
 def test_report_files_exist(written):
     out, md, html_path, _, _ = written
     assert md == out / "report.md" and html_path == out / "report.html"

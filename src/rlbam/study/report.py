@@ -49,8 +49,20 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
         from dataclasses import asdict
 
         return _flatten(asdict(config), prefix)
-    text = json.dumps(config, default=str) if isinstance(config, (list, tuple)) else str(config)
-    return [(prefix.rstrip("."), text)]
+    return [(prefix.rstrip("."), _setting_text(config))]
+
+
+def _setting_text(value: Any) -> str:
+    """A study setting as a reader reads it: ``held-out, seen`` for a list (``none`` when empty),
+    ``yes``/``no``, and ``— (default)`` for an unset one (not Python's ``None``)."""
+    if value is None:
+        return "— (default)"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_setting_text(v) if not isinstance(v, (list, tuple, Mapping)) else json.dumps(v, default=str)
+                         for v in value) or "none"
+    return str(value)
 
 
 def _config_section(doc: Doc, runs: Sequence[RunRecord], config: Any, issues: list[str],
