@@ -53,16 +53,10 @@ def _flatten(config: Any, prefix: str = "") -> list[tuple[str, str]]:
 
 
 def _setting_text(value: Any) -> str:
-    """A study setting as a reader reads it: ``held-out, seen`` for a list (``none`` when empty),
-    ``yes``/``no``, and ``— (default)`` for an unset one (not Python's ``None``)."""
-    if value is None:
-        return "— (default)"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
+    """A setting as a reader reads it: ``a, b`` (``none`` if empty), ``yes``/``no``, a dash if unset (not ``None``)."""
     if isinstance(value, (list, tuple)):
-        return ", ".join(_setting_text(v) if not isinstance(v, (list, tuple, Mapping)) else json.dumps(v, default=str)
-                         for v in value) or "none"
-    return str(value)
+        return ", ".join(json.dumps(v) if isinstance(v, (list, tuple, Mapping)) else _setting_text(v) for v in value) or "none"
+    return "— (default)" if value is None else ("yes" if value else "no") if isinstance(value, bool) else str(value)
 
 
 def _config_section(doc: Doc, runs: Sequence[RunRecord], config: Any, issues: list[str],
