@@ -184,6 +184,12 @@ def test_the_configuration_reads_as_settings_not_python(tmp_path):
     assert "None" not in table and "[" not in table and "True" not in table
 
 
+def test_claim_counts_are_written_in_english():
+    assert [claims.verdict_count(claims.HOLDS, n) for n in (1, 6)] == ["1 holds", "6 hold"]
+    assert [claims.verdict_count(claims.FAILS, n) for n in (1, 2)] == ["1 does not hold", "2 do not hold"]
+    assert claims.verdict_count(claims.NOT_SIGNIFICANT, 2) == "2 not significant"
+
+
 def test_report_files_exist(written):
     out, md, html_path, _, _ = written
     assert md == out / "report.md" and html_path == out / "report.html"

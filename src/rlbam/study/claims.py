@@ -66,6 +66,11 @@ from rlbam.study.families import correct_claim
 from rlbam.study.stats import ALPHA, DECIMALS, METHODS, METRICS, MODE_NAMES, MODES, describe, label, num
 
 HOLDS, FAILS, NOT_SIGNIFICANT, NOT_TESTABLE = "holds", "does not hold", "not significant", "not testable"
+
+
+def verdict_count(verdict: str, n: int) -> str:
+    """``3 do not hold`` / ``1 holds`` / ``2 not significant``: a count of claims with a verdict, in English."""
+    return f"{n} {verdict if n == 1 else {HOLDS: 'hold', FAILS: 'do not hold'}.get(verdict, verdict)}"
 INCONCLUSIVE = "inconclusive"  # a claim of no effect whose equivalence tests settle nothing
 VERDICTS = (HOLDS, NOT_SIGNIFICANT, INCONCLUSIVE, FAILS, NOT_TESTABLE)
 FAR_RATIO = 10.0  # "<<" in claim (7)

@@ -430,7 +430,7 @@ def _claims_section(doc: Doc, cl: Sequence[Mapping[str, Any]], protocol: str,
     doc.add(Heading(2, "7. The paper's claims, tested"))
     if ov is not None and not ov["scale"]["paper_scale"]:
         doc.add(Banner(scale_banner(ov["scale"])))
-    doc.add(Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n) + ". "
+    doc.add(Para(f"{len(cl)} claims of Sections VI.B and VII: " + ", ".join(claims.verdict_count(v, n) for v, n in counts.items() if n) + ". "
                  "Each claim is its own Holm family (*family*: the tests corrected together)."),
             Table(["#", "Claim", "Source", "Verdict", "Family", "Rule"],
                   [[str(c["id"]), c["claim"], c["source"], f"**{c['verdict']}**", family_text(c), c["rule"]] for c in cl],

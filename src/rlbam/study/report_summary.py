@@ -111,8 +111,7 @@ def summary_section(doc: Doc, ov: Mapping[str, Any], protocol: str) -> None:
     doc.add(Table(headers, rows, f"Headline numbers, mean ± SD over seeds, beside the paper's Table II (protocol "
                                  f"{protocol}; every metric in section 2)"))
     counts = ov["claims"]
-    plural = {claims.HOLDS: "hold", claims.FAILS: "do not hold"}
-    shown = [f"{n} {plural.get(v, v) if n != 1 else v}" for v, n in counts.items() if n or v in overview.COUNTED[:4]]
+    shown = [claims.verdict_count(v, n) for v, n in counts.items() if n or v in overview.COUNTED[:4]]
     doc.add(Para(f"**The paper's {ov['claims_total']} claims** (section 7): " + ", ".join(shown) + "."
                  + (" Indicative only at this scale." if not sc["paper_scale"] else "")))
     largest = ov["largest_differences"]
