@@ -21,7 +21,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import NullFormatter, PercentFormatter, ScalarFormatter
+from matplotlib.ticker import MaxNLocator, NullFormatter, PercentFormatter, ScalarFormatter
 
 from rlbam.agents.registry import SpecField
 from rlbam.files.run_record import RunRecord
@@ -282,6 +282,7 @@ def fig5_epsilon(runs: Runs, path: str | Path) -> Path:
             length = max((c["length"] for (m, _), c in curves.items() if m == method), default=0)
             if length > EPS_FLOOR_EPISODE:
                 bottom.set_xlim(EPS_FLOOR_EPISODE, length)
+                bottom.xaxis.set_major_locator(MaxNLocator(6, steps=[1, 2, 5, 10]))  # ten labels from 1,000 to 10,000 ran together
                 bottom.set_ylim(0.0, max(tail_top * 1.15, 0.03))
                 # inside its own panel (a title there read as the upper row's axis label)
                 bottom.text(0.98, 0.95, f"after episode {EPS_FLOOR_EPISODE:,}, linear scale", transform=bottom.transAxes,
