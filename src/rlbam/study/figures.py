@@ -21,7 +21,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator, NullFormatter, PercentFormatter, ScalarFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter, PercentFormatter
 
 from rlbam.agents.registry import SpecField
 from rlbam.files.run_record import RunRecord
@@ -499,8 +499,9 @@ def learning_curves(runs: Runs, path: str | Path, title: str | None = None) -> P
                     seeds.add(curve["n"])
                 if name != "first_correct":
                     ax.set_yscale("log")
-                if name == "steps":  # plain numbers on the log axis (1, 2, 5, 10), not 10^0
-                    ax.yaxis.set_major_formatter(ScalarFormatter())
+                if name == "steps":  # plain numbers on the log axis (1, 2, 5, 10), not 10^0 (nor one lone "10")
+                    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+                    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
                     ax.yaxis.set_minor_formatter(NullFormatter())
                 if ylim is not None:
                     ax.set_ylim(*ylim)
