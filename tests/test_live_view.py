@@ -149,6 +149,42 @@ def test_a_slow_browser_gets_the_newest_frame_not_a_backlog():
         view.close()
 
 
+def test_labels_of_persons_standing_close_do_not_overlap(tmp_path):
+    """Five persons in a tight group (as the multiparty scenario's entrances bring them): each
+    person's label (slot and cue, EA bar, EA and EAM) stands clear of every other's on the page,
+    a moved one tied to its person by a leader line."""
+    from rlbam.runtime.decision import Decision
+    from rlbam.world.scene import Person, Scene
+
+    scene = Scene(persons=tuple(Person(slot=k, x=2.4 + 0.05 * k, y=0.6 - 0.12 * k, activity="speaking")
+                                for k in range(1, 6)), t=0.0)
+    d = Decision(t=0.0, target="person1", action=0, look_at=(2.45, 0.48, 1.6), confidence=0.9, margin=2.0,
+                 oversight=False, source="policy", proposal="person1")
+    view = LiveView(port=0).start()
+    driver = None
+    try:
+        driver = browser()
+        driver.get(view.url)
+        wait_for(driver, "return document.getElementById('status').dataset.state", lambda s: s == "live")
+        view.publish(view_frame(scene, d, tick=1))
+        wait_for(driver, "return window.rlbamView.frames", lambda n: n and n >= 1)
+        boxes = driver.execute_script("""return [...document.querySelectorAll('#room g.person g.label')].map(l => {
+            const r = l.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; });""")
+        assert len(boxes) == 5
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1:]:
+                assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)
+        assert driver.execute_script("return document.querySelectorAll('#room g.person line.leader').length") >= 1
+        shot = tmp_path / "crowded.png"
+        assert driver.save_screenshot(str(shot))
+        if os.environ.get("RLBAM_VIEW_SCREENSHOT"):
+            shutil.copy(shot, Path(os.environ["RLBAM_VIEW_SCREENSHOT"]).with_name("live-view-crowded.png"))
+    finally:
+        if driver is not None:
+            driver.quit()
+        view.close()
+
+
 def test_nothing_but_the_page_is_served():
     view = LiveView(port=0).start()
     try:

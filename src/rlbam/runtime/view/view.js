@@ -18,6 +18,33 @@ function el(name, attrs, parent, text) {
 // page coordinates of a robot-frame point: page x = -y, page y = 5 - x (robot at the bottom)
 const px = (x, y) => [-y, 5 - x];
 
+// Persons standing close wrote their labels over each other: from the top of the page down,
+// each label is moved down the least it takes to clear the labels above it (boxes as drawn, with
+// a gap), and a moved label is tied to its person by a thin leader line.
+function unstack(labels) {
+  const gap = 0.04, placed = [];
+  labels.sort((a, b) => a.y - b.y || a.x - b.x);
+  for (const l of labels) {
+    const box = l.label.getBBox();
+    let dy = 0, moved = true;
+    while (moved) {
+      moved = false;
+      for (const o of placed) {
+        if (box.x < o.x + o.width + gap && o.x < box.x + box.width + gap &&
+            box.y + dy < o.y + o.height + gap && o.y < box.y + box.height + dy + gap) {
+          dy = o.y + o.height + gap - box.y;
+          moved = true;
+        }
+      }
+    }
+    if (dy) {
+      l.label.setAttribute("transform", `translate(0 ${dy})`);
+      el("line", { class: "leader", x1: l.x + 0.18, y1: l.y, x2: l.x + 0.24, y2: l.y + dy - 0.12 }, l.pg);
+    }
+    placed.push({ x: box.x, y: box.y + dy, width: box.width, height: box.height });
+  }
+}
+
 function draw(f) {
   while (room.firstChild) room.removeChild(room.firstChild);
   const g = el("g", {}, room);
@@ -39,6 +66,7 @@ function draw(f) {
     if (held && f.proposal === "object") el("circle", { class: "ring-proposal", cx: ox, cy: oy, r: 0.36 }, o);
   }
   const maxEa = Math.max(1, ...f.persons.map(p => p.ea));
+  const labels = [];
   for (const p of f.persons) {
     const [x, y] = px(p.x, p.y);
     const isTarget = f.target === p.target;
@@ -52,11 +80,14 @@ function draw(f) {
     if (isTarget) el("circle", { class: "ring-target", cx: x, cy: y, r: 0.27 }, pg);
     if (f.truth === p.target) el("circle", { class: "ring-truth", cx: x, cy: y, r: 0.33 }, pg);
     if (held && f.proposal === p.target) el("circle", { class: "ring-proposal", cx: x, cy: y, r: 0.39 }, pg);
-    el("text", { x: x + 0.24, y: y - 0.12 }, pg, `slot ${p.slot}${p.id ? " (" + p.id + ")" : ""}: ${p.activity}`);
-    el("rect", { class: "ea-back", x: x + 0.24, y: y - 0.05, width: 0.8, height: 0.08 }, pg);
-    el("rect", { class: "ea-bar", x: x + 0.24, y: y - 0.05, width: 0.8 * p.ea / maxEa, height: 0.08 }, pg);
-    el("text", { x: x + 0.24, y: y + 0.2 }, pg, `EA ${p.ea >= 10 ? p.ea.toFixed(0) : p.ea.toFixed(2)}  EAM ${p.eam.toFixed(0)}`);
+    const label = el("g", { class: "label" }, pg);
+    el("text", { x: x + 0.24, y: y - 0.12 }, label, `slot ${p.slot}${p.id ? " (" + p.id + ")" : ""}: ${p.activity}`);
+    el("rect", { class: "ea-back", x: x + 0.24, y: y - 0.05, width: 0.8, height: 0.08 }, label);
+    el("rect", { class: "ea-bar", x: x + 0.24, y: y - 0.05, width: 0.8 * p.ea / maxEa, height: 0.08 }, label);
+    el("text", { x: x + 0.24, y: y + 0.2 }, label, `EA ${p.ea >= 10 ? p.ea.toFixed(0) : p.ea.toFixed(2)}  EAM ${p.eam.toFixed(0)}`);
+    labels.push({ label, pg, x, y });
   }
+  unstack(labels);
   let by = -1.2;
   if (f.source === "stale") { el("text", { class: "banner stale", x: -4.8, y: by += 0.35 }, g, "STALE: no perception, scanning"); }
   if (f.source === "empty") { el("text", { class: "banner stale", x: -4.8, y: by += 0.35 }, g, "nobody there: scanning"); }
