@@ -59,6 +59,23 @@ def test_seeds_on_the_command_line_are_ascii_integers_checked_before_expansion(t
     assert result.exit_code == 2 and says in result.output, result.output
 
 
+@pytest.mark.parametrize("args, says", [
+    (["--methods", "foo"], "--methods (methods): must be a non-empty list of dql, vql, mol (got ['foo'])"),
+    (["--scale", "huge"], "--scale (scale): must be one of paper, quick (got 'huge')"),
+    (["--episodes", "0"], "--episodes (episodes): must be an integer >= 1 (got 0)"),
+    (["--config", "{toml}"], "--config {toml}: methods: must be a non-empty list of dql, vql, mol (got ['foo'])"),
+    (["--config", "{toml}", "--methods", "bar"], "--methods (methods): must be a non-empty list"),  # the flag wins
+    (["--config", "{toml}", "--seeds", "0-x"], "error: --seeds: expected e.g. 0-8"),  # the flag's own error
+])
+def test_a_bad_study_setting_names_the_flag_or_the_file_it_came_from(tmp_path, args, says):
+    toml = tmp_path / "study.toml"
+    toml.write_text('[study]\nmethods = ["foo"]\n')
+    args = [a.format(toml=toml) for a in args]
+    result = runner.invoke(app, ["study", *(["--scale", "quick"] if "--scale" not in args else []), *args,
+                                 "--out", str(tmp_path / "s"), "--no-report"], env={"COLUMNS": "250"})
+    assert result.exit_code == 2 and says.format(toml=toml) in result.output, result.output
+
+
 def test_the_check_reads_the_dataclasses_so_a_new_field_is_covered():
     @dataclasses.dataclass
     class Grown(StudyConfig):  # a field a later change adds (e.g. a training-scene setting)

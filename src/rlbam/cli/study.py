@@ -15,6 +15,7 @@ from rlbam.cli.common import (
     SPLIT_SEED_OPTION,
     TEST_FRACTION_OPTION,
     exit_error,
+    option_message,
     profile_option,
     require_kind,
     scenes_option,
@@ -170,7 +171,15 @@ def study_command(
                               modes=parse_list(modes), seeds=parse_seeds(seeds), episodes=episodes,
                               tau_sweep=_parse_ints(tau, "--tau"), sweep_methods=parse_list(sweep_methods))
     except (ValueError, OSError) as exc:
-        exit_error(str(exc))
+        # name where the setting came from: the flag when it was given, else the --config file
+        flags = {"scale": ("--scale", scale), "protocol": ("--protocol", protocol), "methods": ("--methods", methods),
+                 "modes": ("--modes", modes), "seeds": ("--seeds", seeds), "episodes": ("--episodes", episodes),
+                 "tau_sweep": ("--tau", tau), "sweep_methods": ("--sweep-methods", sweep_methods)}
+        field = str(exc).partition(":")[0]
+        if field in flags and flags[field][1] is not None:
+            exit_error(option_message(str(exc), {field: flags[field][0]}))
+        from_file = isinstance(exc, ValueError) and config_file is not None and not str(exc).startswith("-")
+        exit_error(f"--config {config_file}: {exc}" if from_file else str(exc))  # a flag's own parse error names it
     _own_scenes_and_profile(config, scenes, test_fraction, split_seed, profile)
     study_dir = out or Path("studies") / scale
     n = len(config.specs())
