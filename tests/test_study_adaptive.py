@@ -219,8 +219,8 @@ def test_report_section_keeps_sweep_runs_out_of_the_papers_tables(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--tau", "10,thirty"], "--tau: expected comma-separated integers"),
-    (["--tau", "30,30"], "tau_sweep: must be distinct integers"),
-    (["--modes", "eps,ahab,greedy"], "modes: must be a non-empty list of eps, hab, ahab"),
+    (["--tau", "30,30"], "--tau (tau_sweep): must be distinct integers"),
+    (["--modes", "eps,ahab,greedy"], "--modes (modes): must be a non-empty list of eps, hab, ahab"),
 ])
 def test_cli_study_errors_name_the_option(tmp_path, args, message):
     from typer.testing import CliRunner
