@@ -415,6 +415,20 @@ def test_an_rlbam_run_log_is_scored_as_a_robot_log(tmp_path):
     assert res.exit_code == 2 and "line 6: event: must be one of start, decision, skipped, gap, stats" in res.output
 
 
+def test_validate_given_a_scene_stream_says_how_to_score_one(tmp_path):
+    """A first-day mistake: the recorded scenes given to --trials instead of the decisions made on
+    them. The refusal says what the file is and the two commands that score it."""
+    stream = tmp_path / "mp.jsonl"
+    assert runner.invoke(app, ["simulate", "-s", "multiparty", "--seconds", "1", "--out", str(stream)]).exit_code == 0
+    res = runner.invoke(app, ["validate", "--trials", str(stream), "--out", str(tmp_path / "v")], env={"COLUMNS": "300"})
+    assert res.exit_code == 2 and "holds scenes (persons), not decisions" in res.output
+    assert f"rlbam run --policy POLICY.npz --source {stream} --lockstep --log run.log.jsonl" in res.output
+    # a trials file with one stray scene line among its trials keeps the line-by-line report
+    path = write_lines(tmp_path / "t.jsonl", GOOD + [stream.read_text().splitlines()[0]])
+    res = runner.invoke(app, ["validate", "--trials", str(path), "--out", str(tmp_path / "v2")], env={"COLUMNS": "300"})
+    assert res.exit_code == 2 and "line 5: persons: unknown field" in res.output
+
+
 def test_cli_validate_options(tmp_path):
     path = write_lines(tmp_path / "t.jsonl", GOOD)
     res = runner.invoke(app, ["validate"], env={"COLUMNS": "200"})

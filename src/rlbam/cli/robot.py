@@ -520,6 +520,10 @@ def validate_command(
             with_warnings = [str(w.message) for w in caught]
         except v.TrialsFileError as exc:
             raise_it = f", or raise --max-line-bytes (now {max_line_bytes:,})" if exc.overlong else ""
+            if not exc.read and exc.problems and all(p.field == "persons" for p in exc.problems):  # scenes, not decisions
+                exit_error(f"--trials: {trials} holds scenes (persons), not decisions: replay them through the policy "
+                           f"first (rlbam run --policy POLICY.npz --source {trials} --lockstep --log run.log.jsonl), "
+                           "then score that log (rlbam validate --trials run.log.jsonl)")
             exit_error(f"--trials: {exc}\n(fix the lines{raise_it}, or pass --skip-malformed to score the rest)")
         except OSError as exc:
             exit_error(f"--trials: cannot read {trials} ({exc.strerror or exc})")

@@ -63,14 +63,15 @@ SHOW_PROBLEMS = 20
 class TrialsFileError(ValueError):
     """A trials file with malformed lines; ``problems`` lists the first :data:`SHOW_PROBLEMS`
     (line, field, reason), ``count`` how many there are in all, ``overlong`` how many of them
-    were longer than the line limit (read past, not parsed)."""
+    were longer than the line limit (read past, not parsed), ``read`` how many trials the other lines gave."""
 
     def __init__(self, path: str | Path, problems: Sequence[TrialProblem], count: int | None = None,
-                 overlong: int = 0):
+                 overlong: int = 0, read: int = 0):
         self.path = str(path)
         self.problems = list(problems)
         self.count = len(self.problems) if count is None else count
         self.overlong = overlong
+        self.read = read  # the trials read from the good lines
         shown = "\n  ".join(str(p) for p in self.problems[:SHOW_PROBLEMS])
         more = f"\n  ... and {self.count - len(self.problems[:SHOW_PROBLEMS])} more" \
             if self.count > len(self.problems[:SHOW_PROBLEMS]) else ""
@@ -238,7 +239,7 @@ def read_trials(path: str | Path, *, skip_malformed: bool = False, oversight: Ov
     if grouper is not None:
         keep(grouper.finish(len(results)))
     if n_problems and not skip_malformed:
-        raise TrialsFileError(path, problems, n_problems, n_overlong)
+        raise TrialsFileError(path, problems, n_problems, n_overlong, len(results))
     for p in problems:
         warnings.warn(f"{path}: skipped {p}", stacklevel=3)
     if n_problems > len(problems):
