@@ -53,22 +53,12 @@ print("TRACE-END", core.learner.params.flat.tobytes().hex()[:64], flush=True)
 # dimensions and increments read back as the first small ones (the rest are addresses).
 WORDS = " ".join("%ld" for _ in range(8))
 STACK = ", ".join(f"*(long*)($rsp+{8 * k})" for k in range(1, 9))
-GDB = f"""set pagination off
-set breakpoint pending on
-break {{sgemm}}
-commands
-silent
-printf "sgemm %ld %ld %ld %ld %ld %ld %g %g | {WORDS}\\n", $rdi, $rsi, $rdx, $rcx, $r8, $r9, $xmm0.v4_float[0], $xmm1.v4_float[0], {STACK}
-continue
-end
-break {{sgemv}}
-commands
-silent
-printf "sgemv %ld %ld %ld %ld %ld %ld %g %g | {WORDS}\\n", $rdi, $rsi, $rdx, $rcx, $r8, $r9, $xmm0.v4_float[0], $xmm1.v4_float[0], {STACK}
-continue
-end
-run
-"""
+ROUTINES = ("sgemm", "sgemv")
+# one breakpoint per routine: its six integer registers, alpha and beta, then the stack's words
+BREAK = ("break {{{name}}}\ncommands\nsilent\n"
+         f'printf "{{name}} %ld %ld %ld %ld %ld %ld %g %g | {WORDS}\\n", '
+         f"$rdi, $rsi, $rdx, $rcx, $r8, $r9, $xmm0.v4_float[0], $xmm1.v4_float[0], {STACK}\ncontinue\nend\n")
+GDB = "set pagination off\nset breakpoint pending on\n" + "".join(BREAK.format(name=n) for n in ROUTINES) + "run\n"
 
 
 def canonical(line: str) -> str:

@@ -206,6 +206,7 @@ class _Runner:
         self.core = DecisionCore(policy, config.core, profile=self.profile)
         self.source, self.sink, self.config, self.log = source, sink, config, log
         self.scene: Scene | None = None  # the perceived scene of the tick being decided (for the log's truth)
+        self._truth_of: tuple[Scene | None, str | None] = (None, None)  # the last scene's truth: ticks between frames repeat it
         self.clock, self.sleep = clock, sleep
         self.stats = RunStats()
         self.t0 = clock()
@@ -243,9 +244,11 @@ class _Runner:
         ``rlbam validate --trials`` scores the log as it scores a bag's (docs/robot.md#4-record-convert-score)."""
         if decision.source == "stale" or self.scene is None:
             return None
-        targets = self.core.decider.targets  # the policy's: the paper's 8, or a set network's N + 2
-        action = ground_truth(self.scene, self.profile)
-        return targets[action] if action < len(targets) else None
+        if self._truth_of[0] is not self.scene:
+            targets = self.core.decider.targets  # the policy's: the paper's 8, or a set network's N + 2
+            action = ground_truth(self.scene, self.profile)
+            self._truth_of = (self.scene, targets[action] if action < len(targets) else None)
+        return self._truth_of[1]
 
     def emit(self, decision: Decision, latency_ms: float | None, now: float) -> bool:
         """Write a decision out; False when the sink is gone (the run stops)."""

@@ -34,20 +34,26 @@ def _compile() -> Kernels:
 
     jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
+    @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+    def relu_row(h, b, r, i):  # type: ignore[no-untyped-def]
+        """Row i of run r: h += b[r], then numpy's ``np.maximum(h, 0)`` rule, ``v if v > 0 or v is
+        NaN else 0`` (a -0.0 becomes 0.0, a NaN stays); inlined into both kernels below."""
+        for j in range(h.shape[2]):
+            v = h[r, i, j] + b[r, j]
+            if v > 0 or v != v:
+                h[r, i, j] = v
+            else:
+                h[r, i, j] = 0
+
     @jit
     def bias_relu(h, b):  # type: ignore[no-untyped-def]
         """h (R, n, H) += b (R, H) per run, then max(h, 0): numpy's ``h += b[:, None]``,
         ``np.maximum(h, 0, out=h)``, whose rule is ``v if v > 0 or v is NaN else 0`` (a -0.0
         becomes 0.0, a NaN stays)."""
-        R, n, H = h.shape
+        R, n, _ = h.shape
         for r in range(R):
             for i in range(n):
-                for j in range(H):
-                    v = h[r, i, j] + b[r, j]
-                    if v > 0 or v != v:
-                        h[r, i, j] = v
-                    else:
-                        h[r, i, j] = 0
+                relu_row(h, b, r, i)
 
     @jit
     def td_grad(q, b3, A, y, huber, lo, hi, delta, two, scale, dq):  # type: ignore[no-untyped-def]
@@ -105,20 +111,15 @@ def _compile() -> Kernels:
     def bias_relu_rows(h, b, counts):  # type: ignore[no-untyped-def]
         """:func:`bias_relu` of each run's target block at once: run r's first M rows of h
         (R, B, H), M = min(max(n, 2), B) for its live count n = counts[r] (none when n = 0),
-        the rows its own product wrote (the learner's ``_add_target`` says why M). Its own loop,
-        not a block shared with :func:`bias_relu`: with the row count a runtime argument there,
-        bias_relu lost its fixed-shape loop and ran 20 % slower (4.3 against 3.6 us a call)."""
-        R, B, H = h.shape
+        the rows its own product wrote (the learner's ``_add_target`` says why M). Both share the
+        row (``relu_row``, inlined) but keep their own row loops: with the row count a runtime
+        argument, bias_relu lost its fixed-shape loop and ran 20 % slower (4.3 against 3.6 us a
+        call); inlined, the row costs what the written-out loop did (alternating: 4.2-4.7 us both)."""
+        R, B, _ = h.shape
         for r in range(R):
             n = counts[r]
-            m = 0 if n == 0 else min(max(n, 2), B)
-            for i in range(m):
-                for j in range(H):
-                    v = h[r, i, j] + b[r, j]
-                    if v > 0 or v != v:
-                        h[r, i, j] = v
-                    else:
-                        h[r, i, j] = 0
+            for i in range(0 if n == 0 else min(max(n, 2), B)):
+                relu_row(h, b, r, i)
 
     @jit
     def target_max_rows(q, b, gamma, cols, counts, y):  # type: ignore[no-untyped-def]
