@@ -160,6 +160,12 @@ class JsonlSink(_LineWriter):
         self.write_record(decision.to_dict())
 
 
+#: The run log's events, and the fields a ``decision`` event adds to the decision's own (and its
+#: ``truth``): what ``rlbam validate --trials`` reads a run log by (rlbam.validation.lab_trials).
+RUN_LOG_EVENTS = ("start", "decision", "skipped", "gap", "stats")
+DECISION_EVENT_FIELDS = ("event", "tick", "clock_s", "latency_ms")
+
+
 class RunLog(_LineWriter):
     """The run log (JSON lines): every decision and every skipped frame, with the run's stats.
 

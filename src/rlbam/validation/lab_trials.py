@@ -15,6 +15,7 @@ from rlbam.files.atomic_io import atomic_write_text
 from rlbam.files.checks import is_int, is_number
 from rlbam.runtime.core import CoreConfig
 from rlbam.runtime.decision import DECISION_SOURCES, OversightConfig
+from rlbam.runtime.sinks import DECISION_EVENT_FIELDS, RUN_LOG_EVENTS
 from rlbam.world.saliency import RATE_HZ
 from rlbam.world.scene import (
     TARGETS,
@@ -36,8 +37,8 @@ from rlbam.validation.robot_ticks import TickGrouper, TickReport
 TICK_SOURCES = (*DECISION_SOURCES, "invalid_q")
 #: ``rlbam run --log``'s events (runtime.sinks.RunLog): its ``decision`` events are ticks (their
 #: truth the EA target of the scene decided on), the others the run's own record, not decisions.
-RUN_LOG_EVENTS = ("start", "decision", "skipped", "gap", "stats")
-RUN_LOG_ONLY = ("event", "clock_s", "latency_ms")  # a decision event's fields beside the decision's
+#: Of a decision event's own fields, ``tick`` is also a decision record's; the rest are dropped.
+RUN_LOG_ONLY = tuple(f for f in DECISION_EVENT_FIELDS if f != "tick")
 
 
 # --------------------------------------------------------------------------- a lab's trials
